@@ -1,0 +1,4 @@
+# Micro and scenario benchmarks (Google Benchmark). Programs that report; never run as tests.
+find_package(benchmark REQUIRED)
+add_executable(bench_geometry micro/bench_geometry.cc)
+target_link_libraries(bench_geometry PRIVATE rewam::core benchmark::benchmark rewam_warnings)

@@ -1,0 +1,16 @@
+// The rewam command line: each subcommand lives in its own cmd_*.cc and registers itself here.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+
+namespace rewam::cli {
+
+// A subcommand's body. It returns the process exit code; rewam::Error thrown from it is reported by main as
+// "rewam: error: <message>" with exit code 1.
+using Action = std::function<int()>;
+
+// Adds subcommands to `app`; `run` receives the action of the one the user chose.
+void AddDataCommands(CLI::App& app, Action& run);  // import, info, render
+
+}  // namespace rewam::cli

@@ -1,0 +1,24 @@
+find_package(Boost 1.71 REQUIRED)
+find_package(pugixml REQUIRED)
+find_package(nlohmann_json 3.9 REQUIRED)
+
+add_library(rewam_core
+  src/angles.cc
+  src/geometry.cc
+  src/vehicle.cc
+  src/trajectory.cc
+  src/scene.cc
+  src/scene_io.cc
+)
+add_library(rewam::core ALIAS rewam_core)
+set_target_properties(rewam_core PROPERTIES OUTPUT_NAME rewam_core EXPORT_NAME core)
+target_include_directories(rewam_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(rewam_core PUBLIC Eigen3::Eigen
+                                 PRIVATE Boost::headers pugixml::pugixml nlohmann_json::nlohmann_json
+                                         $<BUILD_INTERFACE:rewam_warnings>)
+target_compile_definitions(rewam_core PRIVATE BOOST_ALLOW_DEPRECATED_HEADERS)
+
+install(TARGETS rewam_core EXPORT rewamTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

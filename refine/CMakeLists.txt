@@ -1,0 +1,13 @@
+add_library(rewam_refine
+  src/build_info.cc
+)
+add_library(rewam::refine ALIAS rewam_refine)
+set_target_properties(rewam_refine PROPERTIES OUTPUT_NAME rewam_refine EXPORT_NAME refine)
+target_include_directories(rewam_refine PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                               $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(rewam_refine PUBLIC rewam::solvers PRIVATE $<BUILD_INTERFACE:rewam_warnings>)
+target_compile_definitions(rewam_refine PRIVATE REWAM_VERSION_STRING="${PROJECT_VERSION}")
+
+install(TARGETS rewam_refine EXPORT rewamTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

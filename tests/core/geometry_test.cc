@@ -1,0 +1,118 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "rewam/core/angles.h"
+#include "rewam/core/error.h"
+#include "rewam/core/geometry.h"
+
+namespace rewam {
+namespace {
+
+TEST(Angles, WrapIsInHalfOpenRange) {
+  EXPECT_DOUBLE_EQ(WrapAngle(kPi), kPi);
+  EXPECT_DOUBLE_EQ(WrapAngle(-kPi), kPi);
+  EXPECT_NEAR(WrapAngle(3 * kPi), kPi, 1e-12);
+  EXPECT_NEAR(WrapAngle(0.5 + 4 * kPi), 0.5, 1e-12);
+  EXPECT_NEAR(WrapAngle(-0.5 - 4 * kPi), -0.5, 1e-12);
+  EXPECT_NEAR(AngleDiff(kPi - 0.1, -kPi + 0.1), -0.2, 1e-12);
+}
+
+TEST(Angles, UnwrapRemovesJumps) {
+  const std::vector<double> wrapped{3.0, -3.0, -2.5, 3.1};
+  const auto u = UnwrapAngles(wrapped);
+  ASSERT_EQ(u.size(), 4u);
+  EXPECT_NEAR(u[1], -3.0 + kTwoPi, 1e-12);
+  EXPECT_NEAR(u[2], -2.5 + kTwoPi, 1e-12);
+  EXPECT_NEAR(u[3], 3.1, 1e-12);  // back down: -2.5+2pi=3.78 -> 3.1 is a step of -0.68
+  const auto p = UnwrapPhase(wrapped);
+  EXPECT_NEAR(p[1], -3.0 + kTwoPi, 1e-12);
+}
+
+TEST(Pose2, ComposeAndInverse) {
+  const Pose2 a(1.0, 2.0, 0.7), b(-3.0, 0.5, -2.9);
+  const Pose2 ab = Compose(a, b);
+  const Pose2 back = a.ToLocal(ab);
+  EXPECT_NEAR(back.x, b.x, 1e-12);
+  EXPECT_NEAR(back.y, b.y, 1e-12);
+  EXPECT_NEAR(back.heading, b.heading, 1e-12);
+  const Pose2 id = Compose(a, a.Inverse());
+  EXPECT_NEAR(id.x, 0, 1e-12);
+  EXPECT_NEAR(id.y, 0, 1e-12);
+  EXPECT_NEAR(id.heading, 0, 1e-12);
+  const Vec2 p(4.0, -1.0);
+  EXPECT_NEAR((a.PointToGlobal(a.PointToLocal(p)) - p).norm(), 0, 1e-12);
+}
+
+TEST(OrientedBox, CornersInNavsimOrder) {
+  const OrientedBox box{{0, 0, kPi / 2}, 4.0, 2.0};
+  const auto c = box.Corners();  // heading +y: front is +y, left is -x
+  EXPECT_NEAR(c[0].x(), -1, 1e-12);
+  EXPECT_NEAR(c[0].y(), 2, 1e-12);  // FL
+  EXPECT_NEAR(c[1].x(), -1, 1e-12);
+  EXPECT_NEAR(c[1].y(), -2, 1e-12);  // RL
+  EXPECT_NEAR(c[2].x(), 1, 1e-12);
+  EXPECT_NEAR(c[2].y(), -2, 1e-12);  // RR
+  EXPECT_NEAR(c[3].x(), 1, 1e-12);
+  EXPECT_NEAR(c[3].y(), 2, 1e-12);  // FR
+}
+
+TEST(Polyline, ArcLengthProjectionResampling) {
+  const Polyline line({{0, 0}, {10, 0}, {10, 10}});
+  EXPECT_DOUBLE_EQ(line.Length(), 20.0);
+  const auto pr = line.Project({5, 2});
+  EXPECT_DOUBLE_EQ(pr.s, 5.0);
+  EXPECT_DOUBLE_EQ(pr.lateral, 2.0);  // left of +x
+  const auto pr2 = line.Project({12, 5});
+  EXPECT_DOUBLE_EQ(pr2.s, 15.0);
+  EXPECT_DOUBLE_EQ(pr2.lateral, -2.0);  // right of +y
+  EXPECT_DOUBLE_EQ(line.Project({-3, 0}).s, 0.0);
+  const Vec2 mid = line.PointAt(12.5);
+  EXPECT_DOUBLE_EQ(mid.x(), 10.0);
+  EXPECT_DOUBLE_EQ(mid.y(), 2.5);
+  EXPECT_NEAR(line.HeadingAt(15), kPi / 2, 1e-12);
+  const Polyline r = line.Resampled(3.0);
+  ASSERT_EQ(r.Size(), 8u);  // 0,3,...,18 and the end point 20
+  EXPECT_DOUBLE_EQ(r.Points()[4].x(), 10.0);  // s = 12 lies on the second segment
+  EXPECT_DOUBLE_EQ(r.Points()[4].y(), 2.0);
+  EXPECT_DOUBLE_EQ(r.Points().back().y(), 10.0);
+  EXPECT_THROW(Polyline({{0, 0}, {NAN, 1}}), Error);
+}
+
+TEST(Polygon, ShapelySemantics) {
+  const Polygon sq({{0, 0}, {0, 2}, {2, 2}, {2, 0}});  // clockwise input is accepted
+  EXPECT_DOUBLE_EQ(sq.Area(), 4.0);
+  EXPECT_TRUE(sq.Contains({1, 1}));
+  EXPECT_FALSE(sq.Contains({0, 1}));  // boundary is outside, as shapely `contains`
+  EXPECT_TRUE(sq.Covers({0, 1}));
+  EXPECT_FALSE(sq.Contains({3, 1}));
+  EXPECT_DOUBLE_EQ(sq.SignedDistance({1, 1}), -1.0);
+  EXPECT_DOUBLE_EQ(sq.SignedDistance({3, 1}), 1.0);
+  const Polygon touching({{2, 0}, {4, 0}, {4, 2}, {2, 2}});
+  EXPECT_TRUE(sq.Intersects(touching));
+  const Polygon far({{5, 5}, {6, 5}, {6, 6}});
+  EXPECT_FALSE(sq.Intersects(far));
+  const Polygon inner({{0.5, 0.5}, {1.5, 0.5}, {1.5, 1.5}});
+  EXPECT_TRUE(sq.Intersects(inner));
+  EXPECT_TRUE(sq.Intersects(Vec2(-1, 1), Vec2(3, 1)));
+  EXPECT_FALSE(sq.Intersects(Vec2(-1, 3), Vec2(3, 3)));
+}
+
+TEST(Polygon, DegenerateRingsAreRefused) {
+  EXPECT_THROW(Polygon({{0, 0}, {1, 1}}), Error);                          // too few vertices
+  EXPECT_THROW(Polygon({{0, 0}, {1, 1}, {2, 2}}), Error);                  // zero area
+  EXPECT_THROW(Polygon({{0, 0}, {2, 2}, {2, 0}, {0, 2}}), Error);          // symmetric bow tie (zero area)
+  EXPECT_THROW(Polygon({{0, 0}, {3, 3}, {3, 0}, {0, 1}}), Error);          // bow tie
+  EXPECT_THROW(Polygon({{0, 0}, {1, 0}, {NAN, 1}}), Error);                // NaN
+  try {
+    Polygon({{0, 0}, {3, 3}, {3, 0}, {0, 1}}, "map.areas[3].polygon");
+    FAIL();
+  } catch (const Error& e) {
+    SCOPED_TRACE(e.what());
+    EXPECT_NE(std::string(e.what()).find("map.areas[3].polygon"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("self-intersecting"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace rewam
