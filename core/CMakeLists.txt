@@ -9,6 +9,9 @@ add_library(rewam_core
   src/trajectory.cc
   src/scene.cc
   src/scene_io.cc
+  src/commonroad.cc
+  src/render.cc
+  src/dataset_info.cc
 )
 add_library(rewam::core ALIAS rewam_core)
 set_target_properties(rewam_core PROPERTIES OUTPUT_NAME rewam_core EXPORT_NAME core)

@@ -1,11 +1,30 @@
 find_package(GTest REQUIRED)
+find_package(pugixml REQUIRED)
 include(GoogleTest)
 
 # One test executable per layer; tests mirror the source tree.
 add_executable(rewam_core_tests
   core/geometry_test.cc
+  core/trajectory_test.cc
+  core/scene_io_test.cc
+  core/commonroad_test.cc
 )
-target_link_libraries(rewam_core_tests PRIVATE rewam::core GTest::gtest_main rewam_warnings)
-target_compile_definitions(rewam_core_tests PRIVATE REWAM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
-                                                    REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(rewam_core_tests PRIVATE rewam::core pugixml::pugixml GTest::gtest_main rewam_warnings)
+target_compile_definitions(rewam_core_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(rewam_core_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(rewam_cli_tests cli/cli_test.cc)
+target_link_libraries(rewam_cli_tests PRIVATE GTest::gtest_main rewam_warnings)
+target_compile_definitions(rewam_cli_tests PRIVATE REWAM_CLI="$<TARGET_FILE:rewam>"
+                                                   REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(rewam_cli_tests rewam)
+gtest_discover_tests(rewam_cli_tests DISCOVERY_TIMEOUT 60)
+
+# The installed package works for an outside project: install into a scratch prefix, then configure, build and run
+# tests/consumer against it (find_package(rewam) + rewam::refine).
+add_test(NAME install_and_consume
+         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+                 -DWORK_DIR=${PROJECT_BINARY_DIR}/consumer-test -DCXX=${CMAKE_CXX_COMPILER}
+                 -DDATA=${PROJECT_SOURCE_DIR}/data/commonroad-fixtures/ZAM_Fixture-3_1_T-1.xml
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
+set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600)

@@ -271,9 +271,17 @@ double Polygon::SignedDistance(const Vec2& p) const {
   return Contains(p) ? -d : d;
 }
 
+Polygon::Polygon(std::vector<Vec2> ccw_ring, Unchecked) : ring_(std::move(ccw_ring)) {
+  bounds_.setEmpty();
+  for (const Vec2& p : ring_) bounds_.extend(p);
+}
+
 Polygon Polygon::FromBox(const OrientedBox& box) {
-  const auto c = box.Corners();
-  return Polygon({c[0], c[1], c[2], c[3]}, "box");
+  if (!(box.length > 0) || !(box.width > 0) || !std::isfinite(box.length) || !std::isfinite(box.width) ||
+      !box.center.Position().allFinite() || !std::isfinite(box.center.heading))
+    throw Error("box: length and width must be positive and the pose finite");
+  const auto c = box.Corners();  // FL, RL, RR, FR is counter-clockwise
+  return Polygon({c[0], c[1], c[2], c[3]}, Unchecked{});
 }
 
 }  // namespace rewam

@@ -113,9 +113,14 @@ class Polygon {
   [[nodiscard]] double BoundaryDistance(const Vec2& p) const;
   [[nodiscard]] double SignedDistance(const Vec2& p) const;  // negative inside
 
+  // A box is valid by construction when its length and width are positive: this skips the ring validation, so it
+  // is cheap enough for per-step collision checks. Throws rewam::Error for a non-positive or non-finite size.
   [[nodiscard]] static Polygon FromBox(const OrientedBox& box);
 
  private:
+  struct Unchecked {};
+  Polygon(std::vector<Vec2> ccw_ring, Unchecked);
+
   std::vector<Vec2> ring_;
   Eigen::AlignedBox2d bounds_;
 };

@@ -1,0 +1,99 @@
+// End-to-end tests of the `rewam` program: exit codes and messages for good and bad input.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sys/wait.h>
+
+namespace {
+
+namespace fs = std::filesystem;
+const std::string kRewam = REWAM_CLI;
+const std::string kData = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures/";
+
+struct RunResult {
+  int code = -1;
+  std::string output;  // stdout and stderr
+};
+
+RunResult Rewam(const std::string& args) {
+  RunResult r;
+  const std::string cmd = kRewam + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+  return r;
+}
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("rewam_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  void Write(const std::string& name, const std::string& text) const { std::ofstream(Path(name)) << text; }
+  fs::path dir_;
+};
+
+TEST_F(Cli, ImportInfoRender) {
+  const RunResult imp = Rewam("import commonroad " + kData + "ZAM_Fixture-1_1_T-1.xml " + kData +
+                        "ZAM_Fixture-3_1_T-1.xml -o " + Path("s.jsonl") + " --stride 4");
+  ASSERT_EQ(imp.code, 0) << imp.output;
+  EXPECT_NE(imp.output.find("CommonRoad 2018b"), std::string::npos) << imp.output;
+  const RunResult info = Rewam("info " + Path("s.jsonl"));
+  ASSERT_EQ(info.code, 0) << info.output;
+  EXPECT_NE(info.output.find("scenes: "), std::string::npos);
+  EXPECT_NE(info.output.find("box centres inside the drivable area"), std::string::npos);
+  const RunResult r = Rewam("render " + Path("s.jsonl") + " --scene ZAM_Fixture-1_1_T-1/1000/15 -o " + Path("a.svg"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::ifstream svg(Path("a.svg"));
+  const std::string text((std::istreambuf_iterator<char>(svg)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(text.rfind("<svg", 0), 0u);
+  EXPECT_NE(text.find("</svg>"), std::string::npos);
+  EXPECT_NE(text.find("ZAM_Fixture-1_1_T-1/1000/15"), std::string::npos);
+  const RunResult many = Rewam("render " + Path("s.jsonl") + " --first 3 -o " + Path("pics"));
+  ASSERT_EQ(many.code, 0) << many.output;
+  EXPECT_EQ(std::distance(fs::directory_iterator(Path("pics")), fs::directory_iterator{}), 3);
+}
+
+TEST_F(Cli, BadXmlGivesAClearErrorAndNoOutput) {
+  std::ifstream in(kData + "ZAM_Fixture-2_1_T-1.xml");
+  const std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  Write("trunc.xml", xml.substr(0, xml.size() / 2));
+  const RunResult r = Rewam("import commonroad " + Path("trunc.xml") + " -o " + Path("out.jsonl"));
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("rewam: error: " + Path("trunc.xml") + ": malformed XML"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(Path("out.jsonl")));  // nothing half-written
+}
+
+TEST_F(Cli, BadSceneFileGivesAClearError) {
+  Write("bad.jsonl", "{\"schema\":\"rewam.scene\",\"version\":99}\n");
+  const RunResult r = Rewam("info " + Path("bad.jsonl"));
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("bad.jsonl:1: version: unknown schema version 99"), std::string::npos) << r.output;
+  const RunResult m = Rewam("render " + Path("bad.jsonl") + " --scene x -o " + Path("x.svg"));
+  EXPECT_EQ(m.code, 1) << m.output;
+}
+
+TEST_F(Cli, UnknownSceneAndMissingArguments) {
+  ASSERT_EQ(Rewam("import commonroad " + kData + "ZAM_Fixture-3_1_T-1.xml -o " + Path("s.jsonl")).code, 0);
+  const RunResult r = Rewam("render " + Path("s.jsonl") + " --scene nope -o " + Path("x.svg"));
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.output.find("no scene with id 'nope'"), std::string::npos) << r.output;
+  EXPECT_NE(Rewam("import commonroad -o " + Path("s.jsonl")).code, 0);
+  EXPECT_NE(Rewam("import commonroad /no/such/file.xml -o " + Path("s.jsonl")).code, 0);
+  const RunResult bad_stride = Rewam("import commonroad " + kData + "ZAM_Fixture-3_1_T-1.xml -o " + Path("t.jsonl") + " --stride -1");
+  EXPECT_EQ(bad_stride.code, 1) << bad_stride.output;
+  EXPECT_NE(bad_stride.output.find("stride"), std::string::npos);
+  EXPECT_NE(Rewam("frobnicate").code, 0);
+}
+
+}  // namespace

@@ -1,0 +1,7 @@
+# An outside project that uses an installed rewam: what an embedding application writes.
+cmake_minimum_required(VERSION 3.20)
+project(rewam_consumer LANGUAGES CXX)
+set(CMAKE_CXX_STANDARD 17)
+find_package(rewam 0.1 REQUIRED)
+add_executable(consumer main.cc)
+target_link_libraries(consumer PRIVATE rewam::refine)
