@@ -11,6 +11,7 @@ add_library(rewam_core
   src/scene_io.cc
   src/commonroad.cc
   src/render.cc
+  src/plan_render.cc
   src/dataset_info.cc
 )
 add_library(rewam::core ALIAS rewam_core)

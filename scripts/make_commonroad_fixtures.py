@@ -30,6 +30,13 @@ class Path:
             self.s.append(self.s[-1] + math.dist(a, b))
 
     def at(self, s):
+        """Position at arc length s; heading from a 1 m chord around s, so it turns smoothly at vertices."""
+        x, y, _ = self.point(s)
+        xa, ya, _ = self.point(s - 0.5)
+        xb, yb, _ = self.point(s + 0.5)
+        return x, y, math.atan2(yb - ya, xb - xa)
+
+    def point(self, s):
         s = max(0.0, min(s, self.s[-1]))
         for i in range(1, len(self.s)):
             if s <= self.s[i] or i == len(self.s) - 1:
@@ -254,7 +261,9 @@ def intersection(benchmark):
     # Paths (box centres on lane centrelines).
     east = Path(seg(-L, -w / 2, L, -w / 2, 33))
     west = Path(seg(L, w / 2, -L, w / 2, 33))
-    turn_pts = seg(-L, -w / 2, -w, -w / 2, 20)[:-1] + arc(1.5 * w) + seg(w / 2, w, w / 2, L, 20)[1:]
+    dense_arc = [(c[0] + 1.5 * w * math.sin(t * math.pi / 2 / 32), c[1] - 1.5 * w * math.cos(t * math.pi / 2 / 32))
+                 for t in range(33)]
+    turn_pts = seg(-L, -w / 2, -w, -w / 2, 20)[:-1] + dense_arc + seg(w / 2, w, w / 2, L, 20)[1:]
     turn = Path(turn_pts)
     plans = [  # (id, path, start step, speed m/s, length)
         (2001, east, 0, 11.0, 4.6), (2002, east, 25, 10.0, 4.4), (2003, west, 0, 12.0, 4.8),

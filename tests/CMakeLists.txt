@@ -8,6 +8,7 @@ add_executable(rewam_core_tests
   core/trajectory_test.cc
   core/scene_io_test.cc
   core/commonroad_test.cc
+  core/plan_render_test.cc
 )
 target_link_libraries(rewam_core_tests PRIVATE rewam::core pugixml::pugixml GTest::gtest_main rewam_warnings)
 target_compile_definitions(rewam_core_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -11608,7 +11608,7 @@
           </point>
         </position>
         <orientation>
-          <exact>0.0000</exact>
+          <exact>0.0179</exact>
         </orientation>
         <time>
           <exact>160</exact>
@@ -11623,12 +11623,12 @@
       <state>
         <position>
           <point>
-            <x>-3.0783</x>
-            <y>-1.7085</y>
+            <x>-3.0768</x>
+            <y>-1.7315</y>
           </point>
         </position>
         <orientation>
-          <exact>0.0982</exact>
+          <exact>0.0828</exact>
         </orientation>
         <time>
           <exact>161</exact>
@@ -11643,12 +11643,12 @@
       <state>
         <position>
           <point>
-            <x>-2.5732</x>
-            <y>-1.6587</y>
+            <x>-2.5737</x>
+            <y>-1.6661</y>
           </point>
         </position>
         <orientation>
-          <exact>0.0982</exact>
+          <exact>0.1776</exact>
         </orientation>
         <time>
           <exact>162</exact>
@@ -11663,12 +11663,12 @@
       <state>
         <position>
           <point>
-            <x>-2.0844</x>
-            <y>-1.5304</y>
+            <x>-2.0800</x>
+            <y>-1.5527</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2945</exact>
+          <exact>0.2741</exact>
         </orientation>
         <time>
           <exact>163</exact>
@@ -11683,12 +11683,12 @@
       <state>
         <position>
           <point>
-            <x>-1.6000</x>
-            <y>-1.3835</y>
+            <x>-1.6002</x>
+            <y>-1.3925</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2945</exact>
+          <exact>0.3705</exact>
         </orientation>
         <time>
           <exact>164</exact>
@@ -11703,12 +11703,12 @@
       <state>
         <position>
           <point>
-            <x>-1.1456</x>
-            <y>-1.1658</y>
+            <x>-1.1385</x>
+            <y>-1.1871</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4909</exact>
+          <exact>0.4667</exact>
         </orientation>
         <time>
           <exact>165</exact>
@@ -11723,12 +11723,12 @@
       <state>
         <position>
           <point>
-            <x>-0.7002</x>
-            <y>-0.9277</y>
+            <x>-0.6992</x>
+            <y>-0.9386</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4909</exact>
+          <exact>0.5629</exact>
         </orientation>
         <time>
           <exact>166</exact>
@@ -11743,12 +11743,12 @@
       <state>
         <position>
           <point>
-            <x>-0.2958</x>
-            <y>-0.6293</y>
+            <x>-0.2862</x>
+            <y>-0.6494</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6872</exact>
+          <exact>0.6589</exact>
         </orientation>
         <time>
           <exact>167</exact>
@@ -11763,12 +11763,12 @@
       <state>
         <position>
           <point>
-            <x>0.0939</x>
-            <y>-0.3095</y>
+            <x>0.0968</x>
+            <y>-0.3222</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6872</exact>
+          <exact>0.7548</exact>
         </orientation>
         <time>
           <exact>168</exact>
@@ -11783,12 +11783,12 @@
       <state>
         <position>
           <point>
-            <x>0.4346</x>
-            <y>0.0586</y>
+            <x>0.4465</x>
+            <y>0.0398</y>
           </point>
         </position>
         <orientation>
-          <exact>0.8836</exact>
+          <exact>0.8507</exact>
         </orientation>
         <time>
           <exact>169</exact>
@@ -11803,12 +11803,12 @@
       <state>
         <position>
           <point>
-            <x>0.7539</x>
-            <y>0.4476</y>
+            <x>0.7597</x>
+            <y>0.4335</y>
           </point>
         </position>
         <orientation>
-          <exact>0.8836</exact>
+          <exact>0.9465</exact>
         </orientation>
         <time>
           <exact>170</exact>
@@ -11823,12 +11823,12 @@
       <state>
         <position>
           <point>
-            <x>1.0196</x>
-            <y>0.8721</y>
+            <x>1.0337</x>
+            <y>0.8550</y>
           </point>
         </position>
         <orientation>
-          <exact>1.0799</exact>
+          <exact>1.0423</exact>
         </orientation>
         <time>
           <exact>171</exact>
@@ -11843,12 +11843,12 @@
       <state>
         <position>
           <point>
-            <x>1.2565</x>
-            <y>1.3154</y>
+            <x>1.2659</x>
+            <y>1.3005</y>
           </point>
         </position>
         <orientation>
-          <exact>1.0799</exact>
+          <exact>1.1379</exact>
         </orientation>
         <time>
           <exact>172</exact>
@@ -11863,12 +11863,12 @@
       <state>
         <position>
           <point>
-            <x>1.4384</x>
-            <y>1.7812</y>
+            <x>1.4545</x>
+            <y>1.7659</y>
           </point>
         </position>
         <orientation>
-          <exact>1.2763</exact>
+          <exact>1.2336</exact>
         </orientation>
         <time>
           <exact>173</exact>
@@ -11883,12 +11883,12 @@
       <state>
         <position>
           <point>
-            <x>1.5842</x>
-            <y>2.2618</y>
+            <x>1.5977</x>
+            <y>2.2470</y>
           </point>
         </position>
         <orientation>
-          <exact>1.2763</exact>
+          <exact>1.3292</exact>
         </orientation>
         <time>
           <exact>174</exact>
@@ -11903,12 +11903,12 @@
       <state>
         <position>
           <point>
-            <x>1.6764</x>
-            <y>2.7527</y>
+            <x>1.6944</x>
+            <y>2.7393</y>
           </point>
         </position>
         <orientation>
-          <exact>1.4726</exact>
+          <exact>1.4250</exact>
         </orientation>
         <time>
           <exact>175</exact>
@@ -11923,12 +11923,12 @@
       <state>
         <position>
           <point>
-            <x>1.7256</x>
-            <y>3.2520</y>
+            <x>1.7434</x>
+            <y>3.2385</y>
           </point>
         </position>
         <orientation>
-          <exact>1.4726</exact>
+          <exact>1.5153</exact>
         </orientation>
         <time>
           <exact>176</exact>
@@ -11944,11 +11944,11 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>3.7524</y>
+            <y>3.7400</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.5643</exact>
         </orientation>
         <time>
           <exact>177</exact>
@@ -11964,7 +11964,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>4.2538</y>
+            <y>4.2414</y>
           </point>
         </position>
         <orientation>
@@ -11984,7 +11984,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>4.7551</y>
+            <y>4.7427</y>
           </point>
         </position>
         <orientation>
@@ -12004,7 +12004,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>5.2563</y>
+            <y>5.2438</y>
           </point>
         </position>
         <orientation>
@@ -12024,7 +12024,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>5.7573</y>
+            <y>5.7449</y>
           </point>
         </position>
         <orientation>
@@ -12044,7 +12044,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>6.2582</y>
+            <y>6.2458</y>
           </point>
         </position>
         <orientation>
@@ -12064,7 +12064,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>6.7590</y>
+            <y>6.7466</y>
           </point>
         </position>
         <orientation>
@@ -12084,7 +12084,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>7.2598</y>
+            <y>7.2474</y>
           </point>
         </position>
         <orientation>
@@ -12104,7 +12104,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>7.7605</y>
+            <y>7.7481</y>
           </point>
         </position>
         <orientation>
@@ -12124,7 +12124,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>8.2611</y>
+            <y>8.2487</y>
           </point>
         </position>
         <orientation>
@@ -12144,7 +12144,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>8.7616</y>
+            <y>8.7492</y>
           </point>
         </position>
         <orientation>
@@ -12164,7 +12164,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>9.2621</y>
+            <y>9.2497</y>
           </point>
         </position>
         <orientation>
@@ -12184,7 +12184,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>9.7626</y>
+            <y>9.7502</y>
           </point>
         </position>
         <orientation>
@@ -12204,7 +12204,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>10.2630</y>
+            <y>10.2506</y>
           </point>
         </position>
         <orientation>
@@ -12224,7 +12224,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>10.7633</y>
+            <y>10.7509</y>
           </point>
         </position>
         <orientation>
@@ -12244,7 +12244,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>11.2636</y>
+            <y>11.2512</y>
           </point>
         </position>
         <orientation>
@@ -12264,7 +12264,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>11.7639</y>
+            <y>11.7515</y>
           </point>
         </position>
         <orientation>
@@ -12284,7 +12284,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>12.2642</y>
+            <y>12.2518</y>
           </point>
         </position>
         <orientation>
@@ -12304,7 +12304,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>12.7644</y>
+            <y>12.7520</y>
           </point>
         </position>
         <orientation>
@@ -12324,7 +12324,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>13.2647</y>
+            <y>13.2522</y>
           </point>
         </position>
         <orientation>
@@ -12344,7 +12344,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>13.7648</y>
+            <y>13.7524</y>
           </point>
         </position>
         <orientation>
@@ -12364,7 +12364,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>14.2650</y>
+            <y>14.2526</y>
           </point>
         </position>
         <orientation>
@@ -12384,7 +12384,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>14.7802</y>
+            <y>14.7678</y>
           </point>
         </position>
         <orientation>
@@ -12404,7 +12404,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>15.3104</y>
+            <y>15.2979</y>
           </point>
         </position>
         <orientation>
@@ -12424,7 +12424,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>15.8555</y>
+            <y>15.8431</y>
           </point>
         </position>
         <orientation>
@@ -12444,7 +12444,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>16.4157</y>
+            <y>16.4033</y>
           </point>
         </position>
         <orientation>
@@ -12464,7 +12464,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>16.9899</y>
+            <y>16.9774</y>
           </point>
         </position>
         <orientation>
@@ -12484,7 +12484,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>17.5766</y>
+            <y>17.5642</y>
           </point>
         </position>
         <orientation>
@@ -12504,7 +12504,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>18.1747</y>
+            <y>18.1622</y>
           </point>
         </position>
         <orientation>
@@ -12524,7 +12524,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>18.7829</y>
+            <y>18.7705</y>
           </point>
         </position>
         <orientation>
@@ -12544,7 +12544,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>19.4004</y>
+            <y>19.3879</y>
           </point>
         </position>
         <orientation>
@@ -12564,7 +12564,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>20.0260</y>
+            <y>20.0136</y>
           </point>
         </position>
         <orientation>
@@ -12584,7 +12584,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>20.6592</y>
+            <y>20.6467</y>
           </point>
         </position>
         <orientation>
@@ -12604,7 +12604,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>21.2990</y>
+            <y>21.2866</y>
           </point>
         </position>
         <orientation>
@@ -12624,7 +12624,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>21.9448</y>
+            <y>21.9324</y>
           </point>
         </position>
         <orientation>
@@ -12644,7 +12644,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>22.5960</y>
+            <y>22.5836</y>
           </point>
         </position>
         <orientation>
@@ -12664,7 +12664,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>23.2522</y>
+            <y>23.2398</y>
           </point>
         </position>
         <orientation>
@@ -12684,7 +12684,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>23.9127</y>
+            <y>23.9003</y>
           </point>
         </position>
         <orientation>
@@ -12704,7 +12704,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>24.5771</y>
+            <y>24.5647</y>
           </point>
         </position>
         <orientation>
@@ -12724,7 +12724,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>25.2451</y>
+            <y>25.2327</y>
           </point>
         </position>
         <orientation>
@@ -12744,7 +12744,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>25.9164</y>
+            <y>25.9039</y>
           </point>
         </position>
         <orientation>
@@ -12764,7 +12764,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>26.5904</y>
+            <y>26.5780</y>
           </point>
         </position>
         <orientation>
@@ -12784,7 +12784,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>27.2671</y>
+            <y>27.2547</y>
           </point>
         </position>
         <orientation>
@@ -12804,7 +12804,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>27.9461</y>
+            <y>27.9337</y>
           </point>
         </position>
         <orientation>
@@ -12824,7 +12824,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>28.6272</y>
+            <y>28.6148</y>
           </point>
         </position>
         <orientation>
@@ -12844,7 +12844,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>29.3102</y>
+            <y>29.2978</y>
           </point>
         </position>
         <orientation>
@@ -12864,7 +12864,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>29.9949</y>
+            <y>29.9825</y>
           </point>
         </position>
         <orientation>
@@ -12884,7 +12884,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>30.6812</y>
+            <y>30.6688</y>
           </point>
         </position>
         <orientation>
@@ -12904,7 +12904,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>31.3688</y>
+            <y>31.3564</y>
           </point>
         </position>
         <orientation>
@@ -12924,7 +12924,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>32.0576</y>
+            <y>32.0452</y>
           </point>
         </position>
         <orientation>
@@ -12944,7 +12944,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>32.7476</y>
+            <y>32.7352</y>
           </point>
         </position>
         <orientation>
@@ -12964,7 +12964,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>33.4386</y>
+            <y>33.4261</y>
           </point>
         </position>
         <orientation>
@@ -12984,7 +12984,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>34.1304</y>
+            <y>34.1180</y>
           </point>
         </position>
         <orientation>
@@ -13004,7 +13004,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>34.8231</y>
+            <y>34.8107</y>
           </point>
         </position>
         <orientation>
@@ -13024,7 +13024,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>35.5165</y>
+            <y>35.5041</y>
           </point>
         </position>
         <orientation>
@@ -13044,7 +13044,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>36.2106</y>
+            <y>36.1982</y>
           </point>
         </position>
         <orientation>
@@ -13064,7 +13064,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>36.9053</y>
+            <y>36.8928</y>
           </point>
         </position>
         <orientation>
@@ -13084,7 +13084,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>37.6005</y>
+            <y>37.5880</y>
           </point>
         </position>
         <orientation>
@@ -13104,7 +13104,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>38.2961</y>
+            <y>38.2837</y>
           </point>
         </position>
         <orientation>
@@ -13124,7 +13124,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>38.9922</y>
+            <y>38.9798</y>
           </point>
         </position>
         <orientation>
@@ -13144,7 +13144,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>39.6887</y>
+            <y>39.6763</y>
           </point>
         </position>
         <orientation>
@@ -13164,7 +13164,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>40.3856</y>
+            <y>40.3732</y>
           </point>
         </position>
         <orientation>
@@ -13184,7 +13184,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>41.0828</y>
+            <y>41.0704</y>
           </point>
         </position>
         <orientation>
@@ -13204,7 +13204,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>41.7802</y>
+            <y>41.7678</y>
           </point>
         </position>
         <orientation>
@@ -13224,7 +13224,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>42.4779</y>
+            <y>42.4655</y>
           </point>
         </position>
         <orientation>
@@ -13244,7 +13244,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>43.1758</y>
+            <y>43.1634</y>
           </point>
         </position>
         <orientation>
@@ -13264,7 +13264,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>43.8740</y>
+            <y>43.8616</y>
           </point>
         </position>
         <orientation>
@@ -13284,7 +13284,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>44.5723</y>
+            <y>44.5599</y>
           </point>
         </position>
         <orientation>
@@ -13304,7 +13304,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>45.2708</y>
+            <y>45.2584</y>
           </point>
         </position>
         <orientation>
@@ -13324,7 +13324,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>45.9695</y>
+            <y>45.9570</y>
           </point>
         </position>
         <orientation>
@@ -13344,7 +13344,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>46.6682</y>
+            <y>46.6558</y>
           </point>
         </position>
         <orientation>
@@ -13364,7 +13364,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>47.3671</y>
+            <y>47.3547</y>
           </point>
         </position>
         <orientation>
@@ -13384,7 +13384,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>48.0661</y>
+            <y>48.0537</y>
           </point>
         </position>
         <orientation>
@@ -13404,7 +13404,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>48.7653</y>
+            <y>48.7528</y>
           </point>
         </position>
         <orientation>
@@ -13424,7 +13424,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>49.4645</y>
+            <y>49.4520</y>
           </point>
         </position>
         <orientation>
@@ -13444,7 +13444,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>50.1637</y>
+            <y>50.1513</y>
           </point>
         </position>
         <orientation>
@@ -13464,7 +13464,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>50.8631</y>
+            <y>50.8507</y>
           </point>
         </position>
         <orientation>
@@ -13484,7 +13484,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>51.5625</y>
+            <y>51.5501</y>
           </point>
         </position>
         <orientation>
@@ -13504,7 +13504,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>52.2620</y>
+            <y>52.2496</y>
           </point>
         </position>
         <orientation>
@@ -13524,7 +13524,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>52.9615</y>
+            <y>52.9491</y>
           </point>
         </position>
         <orientation>
@@ -13544,7 +13544,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>53.6611</y>
+            <y>53.6487</y>
           </point>
         </position>
         <orientation>
@@ -13564,7 +13564,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>54.3607</y>
+            <y>54.3483</y>
           </point>
         </position>
         <orientation>
@@ -13584,7 +13584,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>55.0603</y>
+            <y>55.0479</y>
           </point>
         </position>
         <orientation>
@@ -13604,7 +13604,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>55.7600</y>
+            <y>55.7476</y>
           </point>
         </position>
         <orientation>
@@ -13624,7 +13624,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>56.4598</y>
+            <y>56.4473</y>
           </point>
         </position>
         <orientation>
@@ -13644,7 +13644,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>57.1595</y>
+            <y>57.1471</y>
           </point>
         </position>
         <orientation>
@@ -13664,7 +13664,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>57.8593</y>
+            <y>57.8469</y>
           </point>
         </position>
         <orientation>
@@ -13684,7 +13684,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>58.5591</y>
+            <y>58.5467</y>
           </point>
         </position>
         <orientation>
@@ -13704,7 +13704,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>59.2589</y>
+            <y>59.2465</y>
           </point>
         </position>
         <orientation>
@@ -13724,7 +13724,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>59.9587</y>
+            <y>59.9463</y>
           </point>
         </position>
         <orientation>
@@ -13744,7 +13744,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>60.6586</y>
+            <y>60.6462</y>
           </point>
         </position>
         <orientation>
@@ -13764,7 +13764,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>61.3584</y>
+            <y>61.3460</y>
           </point>
         </position>
         <orientation>
@@ -13784,7 +13784,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>62.0583</y>
+            <y>62.0459</y>
           </point>
         </position>
         <orientation>
@@ -13804,7 +13804,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>62.7582</y>
+            <y>62.7458</y>
           </point>
         </position>
         <orientation>
@@ -13824,7 +13824,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>63.4581</y>
+            <y>63.4457</y>
           </point>
         </position>
         <orientation>
@@ -13844,7 +13844,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>64.1580</y>
+            <y>64.1456</y>
           </point>
         </position>
         <orientation>
@@ -13864,7 +13864,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>64.8580</y>
+            <y>64.8455</y>
           </point>
         </position>
         <orientation>
@@ -13884,7 +13884,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>65.5579</y>
+            <y>65.5455</y>
           </point>
         </position>
         <orientation>
@@ -13904,7 +13904,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>66.2578</y>
+            <y>66.2454</y>
           </point>
         </position>
         <orientation>
@@ -13924,7 +13924,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>66.9578</y>
+            <y>66.9454</y>
           </point>
         </position>
         <orientation>
@@ -13944,7 +13944,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>67.6577</y>
+            <y>67.6453</y>
           </point>
         </position>
         <orientation>
@@ -13964,7 +13964,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>68.3577</y>
+            <y>68.3453</y>
           </point>
         </position>
         <orientation>
@@ -13984,7 +13984,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>69.0576</y>
+            <y>69.0452</y>
           </point>
         </position>
         <orientation>
@@ -14004,7 +14004,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>69.7576</y>
+            <y>69.7452</y>
           </point>
         </position>
         <orientation>
@@ -14024,7 +14024,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>70.4576</y>
+            <y>70.4451</y>
           </point>
         </position>
         <orientation>
@@ -14044,7 +14044,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>71.1575</y>
+            <y>71.1451</y>
           </point>
         </position>
         <orientation>
@@ -14064,7 +14064,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>71.8575</y>
+            <y>71.8451</y>
           </point>
         </position>
         <orientation>
@@ -14084,7 +14084,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>72.5575</y>
+            <y>72.5451</y>
           </point>
         </position>
         <orientation>
@@ -14104,7 +14104,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>73.2574</y>
+            <y>73.2450</y>
           </point>
         </position>
         <orientation>
@@ -14124,7 +14124,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>73.9574</y>
+            <y>73.9450</y>
           </point>
         </position>
         <orientation>
@@ -14144,7 +14144,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>74.6574</y>
+            <y>74.6450</y>
           </point>
         </position>
         <orientation>
@@ -14164,7 +14164,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>75.3574</y>
+            <y>75.3450</y>
           </point>
         </position>
         <orientation>
@@ -14184,7 +14184,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>76.0574</y>
+            <y>76.0450</y>
           </point>
         </position>
         <orientation>
@@ -14204,7 +14204,7 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>76.7574</y>
+            <y>76.7450</y>
           </point>
         </position>
         <orientation>
