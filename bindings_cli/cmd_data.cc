@@ -1,4 +1,5 @@
 // rewam import commonroad | info | render
+#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -7,6 +8,7 @@
 #include "rewam/core/commonroad.h"
 #include "rewam/core/dataset_info.h"
 #include "rewam/core/error.h"
+#include "rewam/core/plan_render.h"
 #include "rewam/core/render.h"
 #include "rewam/core/scene_io.h"
 
@@ -65,14 +67,24 @@ int RunRender(const RenderArgs& args) {
   if (args.first > 0) {  // render the first N scenes into a folder
     std::filesystem::create_directories(args.output);
     int n = 0;
+    std::vector<IndexEntry> entries;
     ForEachScene(args.file, [&](Scene&& s) {
       std::string name = s.id;
       for (char& c : name)
         if (c == '/' || c == '\\' || c == ' ') c = '_';
       WriteFileAtomically((std::filesystem::path(args.output) / (name + ".svg")).string(), RenderSceneSvg(s, opts));
+      char speed[32];
+      std::snprintf(speed, sizeof(speed), "%.1f m/s", s.ego.speed);
+      entries.push_back({s.id, name + ".svg",
+                         {{"source", s.provenance.source},
+                          {"ego speed", speed},
+                          {"agents", std::to_string(s.agents.size())},
+                          {"command", ToString(s.route.command)}}});
       return ++n < args.first;
     });
-    std::cerr << "rendered " << n << " scenes into " << args.output << "\n";
+    WriteFileAtomically((std::filesystem::path(args.output) / "index.html").string(),
+                        HtmlIndex("rewam: " + args.file, entries));
+    std::cerr << "rendered " << n << " scenes into " << args.output << " (index.html)\n";
     return 0;
   }
   if (args.scene_id.empty()) throw Error("render: give --scene ID (or --first N with -o FOLDER)");

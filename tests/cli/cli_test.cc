@@ -61,7 +61,10 @@ TEST_F(Cli, ImportInfoRender) {
   EXPECT_NE(text.find("ZAM_Fixture-1_1_T-1/1000/15"), std::string::npos);
   const RunResult many = Rewam("render " + Path("s.jsonl") + " --first 3 -o " + Path("pics"));
   ASSERT_EQ(many.code, 0) << many.output;
-  EXPECT_EQ(std::distance(fs::directory_iterator(Path("pics")), fs::directory_iterator{}), 3);
+  int svgs = 0;
+  for (const auto& e : fs::directory_iterator(Path("pics"))) svgs += e.path().extension() == ".svg";
+  EXPECT_EQ(svgs, 3);
+  EXPECT_TRUE(fs::exists(Path("pics") + "/index.html"));
 }
 
 TEST_F(Cli, BadXmlGivesAClearErrorAndNoOutput) {
