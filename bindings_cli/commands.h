@@ -14,3 +14,7 @@ using Action = std::function<int()>;
 void AddDataCommands(CLI::App& app, Action& run);  // import, info, render
 
 }  // namespace rewam::cli
+
+namespace rewam::cli {
+void AddGenerateCommands(CLI::App& app, Action& run);  // generate (cmd_generate.cc)
+}  // namespace rewam::cli

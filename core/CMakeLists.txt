@@ -22,3 +22,8 @@ target_compile_definitions(rewam_core PRIVATE BOOST_ALLOW_DEPRECATED_HEADERS)
 install(TARGETS rewam_core EXPORT rewamTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# Synthetic interactive scenes and the interaction-intensity score (issue 3).
+target_sources(rewam_core PRIVATE src/synthetic/sim.cc src/synthetic/families.cc src/synthetic/generator.cc
+                                  src/interaction.cc)
+target_include_directories(rewam_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -1,0 +1,113 @@
+// rewam generate: synthetic interactive scenes (data.md section 3), streamed to a JSON Lines file.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "commands.h"
+#include "rewam/core/error.h"
+#include "rewam/core/interaction.h"
+#include "rewam/core/scene_io.h"
+#include "rewam/core/synthetic.h"
+
+namespace rewam::cli {
+namespace {
+
+struct GenerateArgs {
+  std::string family = "all";
+  long long count = 100;
+  unsigned long long seed = 0;
+  long long first = 0;
+  std::string output;
+  bool quiet = false;
+};
+
+std::string Seconds(double s) {
+  char buf[32];
+  if (s >= 3600) std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
+  else if (s >= 60) std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else std::snprintf(buf, sizeof buf, "%.1fs", s);
+  return buf;
+}
+
+int RunGenerate(const GenerateArgs& args) {
+  if (args.count < 1) throw Error("--count: must be >= 1");
+  if (args.first < 0) throw Error("--first: must be >= 0");
+  GeneratorOptions options;
+  options.seed = args.seed;
+  if (args.family != "all") options.family = ParseSyntheticFamily(args.family, "--family");
+  SceneGenerator generator(options);
+
+  const std::string tmp = args.output + ".tmp";
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  if (!out) throw Error("-o: cannot write '" + tmp + "'");
+  const bool tty = isatty(fileno(stderr)) != 0;
+  const auto start = std::chrono::steady_clock::now();
+  auto last_report = start;
+  IntensityTally tally;
+  for (long long k = 0; k < args.count; ++k) {
+    const Scene scene = generator.Generate(args.first + k);
+    tally.Add(ScoreInteraction(scene).group);
+    out << SceneToJson(scene) << '\n';
+    if (!out) throw Error("-o: write to '" + tmp + "' failed");
+    const auto now = std::chrono::steady_clock::now();
+    const double elapsed = std::chrono::duration<double>(now - start).count();
+    const bool last = k + 1 == args.count;
+    const double since = std::chrono::duration<double>(now - last_report).count();
+    if (!args.quiet && (last || (tty ? since > 0.2 : since > 10.0))) {
+      last_report = now;
+      const double rate = static_cast<double>(k + 1) / std::max(elapsed, 1e-9);
+      const double eta = static_cast<double>(args.count - k - 1) / rate;
+      std::ostringstream line;
+      line << "generate: " << (k + 1) << "/" << args.count << " scenes, " << static_cast<long long>(rate * 10) / 10.0
+           << " scenes/s, dropped " << generator.Stats().TotalDropped() << ", ETA " << Seconds(eta);
+      if (tty) std::cerr << "\r" << line.str() << "\033[K" << (last ? "\n" : "") << std::flush;
+      else std::cerr << line.str() << "\n";
+    }
+  }
+  out.close();
+  if (!out) throw Error("-o: closing '" + tmp + "' failed");
+  if (std::rename(tmp.c_str(), args.output.c_str()) != 0) throw Error("-o: cannot rename '" + tmp + "' to '" + args.output + "'");
+  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  const GeneratorStats& st = generator.Stats();
+  std::cout << "wrote " << st.generated << " scenes to " << args.output << " in " << Seconds(elapsed) << " ("
+            << static_cast<double>(st.generated) / std::max(elapsed, 1e-9) << " scenes/s, seed " << args.seed << ")\n";
+  std::cout << "attempts " << st.attempts << ", dropped " << st.TotalDropped();
+  for (int r = 0; r < kNumDropReasons; ++r)
+    std::cout << (r ? ", " : " (") << ToString(static_cast<DropReason>(r)) << " " << st.dropped[static_cast<size_t>(r)];
+  std::cout << ")\n";
+  for (SyntheticFamily f : AllSyntheticFamilies()) {
+    const size_t i = static_cast<size_t>(f);
+    if (st.per_family[i] == 0 && st.dropped_per_family[i] == std::array<std::int64_t, kNumDropReasons>{}) continue;
+    std::cout << "  " << ToString(f) << ": " << st.per_family[i] << " scenes, dropped";
+    for (int r = 0; r < kNumDropReasons; ++r)
+      std::cout << " " << ToString(static_cast<DropReason>(r)) << " " << st.dropped_per_family[i][static_cast<size_t>(r)];
+    std::cout << "\n";
+  }
+  std::cout << "interaction intensity: " << tally.Format() << "\n";
+  return 0;
+}
+
+}  // namespace
+
+void AddGenerateCommands(CLI::App& app, Action& run) {
+  auto args = std::make_shared<GenerateArgs>();
+  CLI::App* cmd = app.add_subcommand("generate", "Generate synthetic interactive scenes (JSON Lines)");
+  cmd->add_option("--family", args->family,
+                  "car_following, narrow_road, unprotected_left, four_way, merge, pedestrian_crossing or all "
+                  "(the default mix)")
+      ->capture_default_str();
+  cmd->add_option("--count,-n", args->count, "number of scenes")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "random seed (same seed, same bytes)")->capture_default_str();
+  cmd->add_option("--first", args->first, "index of the first scene (to split a run into parts)")->capture_default_str();
+  cmd->add_option("-o,--output", args->output, "output file (.jsonl)")->required();
+  cmd->add_flag("--quiet,-q", args->quiet, "no progress line");
+  cmd->callback([args, &run] { run = [args] { return RunGenerate(*args); }; });
+}
+
+}  // namespace rewam::cli
