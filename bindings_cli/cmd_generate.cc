@@ -24,6 +24,9 @@ struct GenerateArgs {
   long long first = 0;
   std::string output;
   bool quiet = false;
+  bool verbose = false;
+  bool keep_dropped = false;
+  std::string scores_csv;
 };
 
 std::string Seconds(double s) {
@@ -39,6 +42,7 @@ int RunGenerate(const GenerateArgs& args) {
   if (args.first < 0) throw Error("--first: must be >= 0");
   GeneratorOptions options;
   options.seed = args.seed;
+  options.keep_dropped = args.keep_dropped;
   if (args.family != "all") options.family = ParseSyntheticFamily(args.family, "--family");
   SceneGenerator generator(options);
 
@@ -49,9 +53,23 @@ int RunGenerate(const GenerateArgs& args) {
   const auto start = std::chrono::steady_clock::now();
   auto last_report = start;
   IntensityTally tally;
+  std::ofstream csv;
+  if (!args.scores_csv.empty()) {
+    csv.open(args.scores_csv, std::ios::trunc);
+    if (!csv) throw Error("--scores-csv: cannot write '" + args.scores_csv + "'");
+    csv << "id,family,score,group,agent,pet,pet_aligned,ttc,min_distance,first_at_conflicts\n";
+  }
   for (long long k = 0; k < args.count; ++k) {
     const Scene scene = generator.Generate(args.first + k);
-    tally.Add(ScoreInteraction(scene).group);
+    const InteractionScore score = ScoreInteraction(scene);
+    tally.Add(score.group);
+    if (csv.is_open()) {
+      const auto& a = score.strongest;
+      const auto tags = scene.provenance.tags.find("first_at_conflicts");
+      csv << scene.id << ',' << scene.provenance.family << ',' << score.score << ',' << ToString(score.group) << ','
+          << a.agent_id << ',' << a.pet << ',' << a.pet_aligned << ',' << a.ttc << ',' << a.min_distance << ','
+          << (tags == scene.provenance.tags.end() ? "" : tags->second) << '\n';
+    }
     out << SceneToJson(scene) << '\n';
     if (!out) throw Error("-o: write to '" + tmp + "' failed");
     const auto now = std::chrono::steady_clock::now();
@@ -89,6 +107,8 @@ int RunGenerate(const GenerateArgs& args) {
       std::cout << " " << ToString(static_cast<DropReason>(r)) << " " << st.dropped_per_family[i][static_cast<size_t>(r)];
     std::cout << "\n";
   }
+  if (args.verbose)
+    for (const auto& e : st.drop_examples) std::cout << "  dropped: " << e << "\n";
   std::cout << "interaction intensity: " << tally.Format() << "\n";
   return 0;
 }
@@ -107,6 +127,9 @@ void AddGenerateCommands(CLI::App& app, Action& run) {
   cmd->add_option("--first", args->first, "index of the first scene (to split a run into parts)")->capture_default_str();
   cmd->add_option("-o,--output", args->output, "output file (.jsonl)")->required();
   cmd->add_flag("--quiet,-q", args->quiet, "no progress line");
+  cmd->add_option("--scores-csv", args->scores_csv, "also write each scene's interaction score and its parts (CSV)");
+  cmd->add_flag("--keep-dropped", args->keep_dropped, "debugging: write the first attempt of every scene, sane or not");
+  cmd->add_flag("--verbose,-v", args->verbose, "print the first dropped scenes and why");
   cmd->callback([args, &run] { run = [args] { return RunGenerate(*args); }; });
 }
 

@@ -196,7 +196,7 @@ World CarFollowing(Rng& rng) {
   for (int k = 0; k < n_lead; ++k) {
     Style st = RandomStyle(rng, limit * rng.Uniform(0.6, 1.0));
     const double v = std::min(st.v_desired * 1.05, v_prev * rng.Uniform(0.8, 1.05));
-    const double gap = (k == 0 && rng.Bernoulli(0.3)) ? rng.Uniform(40.0, 90.0) : v * rng.Uniform(0.8, 2.5) + 4.0;
+    const double gap = (k == 0 && rng.Bernoulli(0.5)) ? rng.Uniform(40.0, 90.0) : v * rng.Uniform(0.8, 2.5) + 4.0;
     Participant& p = AddVehicle(w, "veh_" + std::to_string(id++), same[static_cast<size_t>(ego_lane)], 0, v, st, rng);
     p.s = s_prev + 0.5 * (len_prev + p.length) + gap;
     if (k == 0 && rng.Bernoulli(0.75)) {
@@ -244,7 +244,7 @@ World CarFollowing(Rng& rng) {
 World NarrowRoad(Rng& rng) {
   World w;
   const double lw = rng.Uniform(3.2, 3.7), limit = rng.Uniform(8.0, 13.0);
-  const double wn = rng.Uniform(3.5, 4.2), taper = rng.Uniform(10.0, 20.0), length = rng.Uniform(15.0, 50.0);
+  const double wn = rng.Uniform(3.5, 4.2), taper = rng.Uniform(8.0, 15.0), length = rng.Uniform(8.0, 30.0);
   const double xa = rng.Uniform(15.0, 45.0), xb = xa + length, ls = taper + 10.0;
   const double x0 = -250, x1 = xb + 250;
   Path east;
@@ -277,8 +277,8 @@ World NarrowRoad(Rng& rng) {
 
   const Style ego_style = RandomStyle(rng, limit);
   const double v_e = ego_style.v_desired * rng.Uniform(0.75, 1.0);
-  const double s_entry_e = xa - ls - x0;                 // where the ego starts to move over
-  const double t_e = rng.Uniform(-0.5, 4.5);             // when the ego would get there
+  const double s_entry_e = xa - x0 - ls;     // where the ego starts to move over into the narrow part
+  const double t_e = rng.Uniform(-0.5, 3.0);  // when the ego would get there
   double s_e = PlaceFor(s_entry_e, v_e, t_e);
   // Keep the ego near x = 0 at t = 0 (the map must extend 100 m around it).
   s_e = std::clamp(s_e, -x0 - 60 - v_e * 2.5, -x0 + 20 - v_e * 2.5);
@@ -286,7 +286,7 @@ World NarrowRoad(Rng& rng) {
   w.route = {"lane_e"};
   int id = 1;
   const int n_onc = rng.UniformInt(1, 2);
-  double t_o = t_e + rng.Uniform(-3.5, 3.5);
+  double t_o = std::max(-0.8, t_e + rng.Uniform(-2.0, 2.0));
   const double s_entry_w = x1 - xb - ls;
   double last_s = kInf;
   for (int k = 0; k < n_onc; ++k) {

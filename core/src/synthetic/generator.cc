@@ -41,7 +41,7 @@ SyntheticFamily ParseSyntheticFamily(const std::string& name, const std::string&
 FamilyMix FamilyMix::Default() {
   FamilyMix m;
   // car_following, narrow_road, unprotected_left, four_way, merge, pedestrian_crossing
-  m.weights = {0.40, 0.10, 0.12, 0.13, 0.13, 0.12};
+  m.weights = {0.25, 0.20, 0.10, 0.20, 0.10, 0.15};
   return m;
 }
 
@@ -337,9 +337,16 @@ Scene SceneGenerator::Generate(std::int64_t index) {
     } else {
       sanity = CheckPhysicalSanity(scene);
     }
+    if (!sanity.ok && options_.keep_dropped) {
+      scene.provenance.tags["dropped"] = std::string(ToString(sanity.reason)) + ": " + sanity.detail;
+      return scene;
+    }
     if (!sanity.ok) {
       ++stats_.dropped[static_cast<size_t>(sanity.reason)];
       ++stats_.dropped_per_family[fam][static_cast<size_t>(sanity.reason)];
+      if (stats_.drop_examples.size() < 20)
+        stats_.drop_examples.push_back(std::string(ToString(family)) + " " + ToString(sanity.reason) + ": " +
+                                       sanity.detail);
       continue;
     }
     ++stats_.generated;

@@ -128,11 +128,11 @@ std::vector<Vec2> Path::Offset(double s0, double s1, double offset, double step)
 
 double CurvatureSpeedCap(double curvature, double dcurvature_ds) {
   // Margins under pdms.md section 4: lateral accel 3.0 (< 4.89), yaw rate 0.7 (< 0.95), yaw accel from the
-  // curvature change v^2 |dk/ds| 1.2 (< 1.93), lateral jerk v^3 |dk/ds| 3.0 (jerk magnitude < 8.37).
+  // curvature change v^2 |dk/ds| 0.9 (< 1.93), lateral jerk v^3 |dk/ds| 3.0 (jerk magnitude < 8.37).
   double cap = 40.0;
   const double k = std::abs(curvature), dk = std::abs(dcurvature_ds);
   if (k > 1e-6) cap = std::min({cap, std::sqrt(3.0 / k), 0.7 / k});
-  if (dk > 1e-7) cap = std::min({cap, std::sqrt(1.2 / dk), std::cbrt(3.0 / dk)});
+  if (dk > 1e-7) cap = std::min({cap, std::sqrt(0.9 / dk), std::cbrt(3.0 / dk)});
   return cap;
 }
 
@@ -170,11 +170,13 @@ Envelope MakeEnvelope(const Path& path) {
   env.v.resize(static_cast<size_t>(n));
   for (int k = 0; k < n; ++k) {
     const double s = k * kEnvStep;
-    const double dk = (path.CurvatureAt(s + 0.5 * kEnvStep) - path.CurvatureAt(s - 0.5 * kEnvStep)) / kEnvStep;
-    // The curvature over the box's length matters, not only at its centre: take the worst of +-2 m.
-    double kmax = 0.0;
-    for (double o : {-2.0, -1.0, 0.0, 1.0, 2.0}) kmax = std::max(kmax, std::abs(path.CurvatureAt(s + o)));
-    env.v[static_cast<size_t>(k)] = CurvatureSpeedCap(kmax, dk);
+    // The worst curvature and curvature change within +-2 m (where the participant is within a step or two).
+    double kmax = 0.0, dkmax = 0.0;
+    for (double o = -2.0; o <= 2.0; o += 0.5) {
+      kmax = std::max(kmax, std::abs(path.CurvatureAt(s + o)));
+      dkmax = std::max(dkmax, std::abs(path.CurvatureAt(s + o + 0.25) - path.CurvatureAt(s + o - 0.25)) / 0.5);
+    }
+    env.v[static_cast<size_t>(k)] = CurvatureSpeedCap(kmax, dkmax);
   }
   for (int k = n - 2; k >= 0; --k) {
     auto& cur = env.v[static_cast<size_t>(k)];
@@ -367,7 +369,7 @@ class Simulator {
         z.first = in_i && in_j ? ((pi.s - z.ai) >= (pj.s - z.aj) ? z.i : z.j) : (in_i ? z.i : z.j);
         continue;
       }
-      const double range_i = std::max(40.0, 5.0 * pi.v), range_j = std::max(40.0, 5.0 * pj.v);
+      const double range_i = std::max(40.0, 6.0 * pi.v), range_j = std::max(40.0, 6.0 * pj.v);
       if (z.ai - pi.s > range_i || z.aj - pj.s > range_j) continue;  // too far to negotiate yet
       const double ti = std::max(Arrive(i, z.ai), held[i]), tj = std::max(Arrive(j, z.aj), held[j]);
       const double bonus = 1.5 * (pi.priority - pj.priority);
@@ -401,11 +403,12 @@ class Simulator {
       v0 = std::min(v0, q.brake_speed);
       b = q.brake_decel;
     }
-    v0 = std::min(v0, env_[i].At(q.s));
+    // The curvature envelope 1.5 s ahead: the free term below tracks v0 with a lag, so it must see curves early.
+    v0 = std::min({v0, env_[i].At(q.s), env_[i].At(q.s + 1.5 * q.v + 2.0)});
     const double v = q.v;
     // IDM+ (Schakel, Knoop, van Arem 2010): a = a_max min(1 - (v/v0)^4, 1 - (s*/gap)^2); above v0 a gentle
     // deceleration towards it.
-    double a = v <= v0 ? st.a_max * (1 - std::pow(v / std::max(v0, 1e-3), 4)) : -b * std::min(1.0, (v - v0) / 2.0);
+    double a = v <= v0 ? st.a_max * (1 - std::pow(v / std::max(v0, 1e-3), 4)) : -b * std::min(1.0, (v - v0) / 1.0);
     auto interact = [&](double gap, double dv) {
       if (gap <= 0.05) {
         a = std::min(a, -kInf);

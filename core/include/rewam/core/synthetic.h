@@ -69,6 +69,8 @@ struct GeneratorOptions {
   std::optional<SyntheticFamily> family;  // empty: draw from `mix`
   FamilyMix mix = FamilyMix::Default();
   int max_attempts = 50;  // per scene; a scene that fails this often raises rewam::Error
+  // Debugging: return the first attempt even when it fails the sanity check (tagged "dropped" with the reason).
+  bool keep_dropped = false;
 };
 
 struct GeneratorStats {
@@ -77,6 +79,7 @@ struct GeneratorStats {
   std::array<std::int64_t, kNumDropReasons> dropped{};
   std::array<std::int64_t, kNumSyntheticFamilies> per_family{};
   std::array<std::array<std::int64_t, kNumDropReasons>, kNumSyntheticFamilies> dropped_per_family{};
+  std::vector<std::string> drop_examples;  // the first few drops: family, reason and detail
   [[nodiscard]] std::int64_t TotalDropped() const;
 };
 
