@@ -9,3 +9,4 @@ target_link_libraries(rewam_core_tests PRIVATE rewam::core GTest::gtest_main rew
 target_compile_definitions(rewam_core_tests PRIVATE REWAM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                                     REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(rewam_core_tests DISCOVERY_TIMEOUT 60)
+target_sources(rewam_core_tests PRIVATE core/synthetic_test.cc core/interaction_test.cc)  # issue 3

@@ -310,7 +310,7 @@ World NarrowRoad(Rng& rng) {
 // ---- intersections ----------------------------------------------------------------------------------------------
 struct Intersection {
   std::array<double, 4> theta{};  // outward directions of the arms, counter-clockwise
-  double lw = 3.5, d = 10.0, arm = 150.0, limit = 10.0;
+  double lw = 3.5, d = 10.0, arm = 200.0, limit = 10.0;
   [[nodiscard]] Vec2 Out(int k) const { return {std::cos(theta[static_cast<size_t>(k)]), std::sin(theta[static_cast<size_t>(k)])}; }
   [[nodiscard]] Vec2 Normal(int k) const { return {-std::sin(theta[static_cast<size_t>(k)]), std::cos(theta[static_cast<size_t>(k)])}; }
   // Turn from arm k to arm m: left, straight or right.
