@@ -192,3 +192,25 @@ TEST(SyntheticTest, RejectsBadOptions) {
 
 }  // namespace
 }  // namespace rewam
+
+namespace rewam {
+namespace {
+
+// The committed sample must be exactly what this build generates (same seed, same bytes across builds).
+// Refresh it with the command in data/synthetic/README.md when the generator changes on purpose.
+TEST(SyntheticTest, CommittedSampleIsReproduced) {
+  const std::vector<Scene> sample = ReadScenes(std::string(REWAM_SOURCE_DIR) + "/data/synthetic/sample.jsonl");
+  ASSERT_EQ(sample.size(), 24u);
+  size_t k = 0;
+  for (SyntheticFamily f : AllSyntheticFamilies()) {
+    const auto made = MakeScenes(f, 0, 4);
+    for (const Scene& s : made) {
+      ASSERT_LT(k, sample.size());
+      EXPECT_EQ(SceneToJson(sample[k]), SceneToJson(s)) << "scene " << sample[k].id;
+      ++k;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace rewam

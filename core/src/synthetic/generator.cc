@@ -311,8 +311,8 @@ Scene SceneGenerator::Generate(std::int64_t index) {
         pick.Choose({options_.mix.weights.begin(), options_.mix.weights.end()}))];
   }
   const size_t fam = static_cast<size_t>(family);
-  char id[64];
-  std::snprintf(id, sizeof id, "syn-%llu-%07lld", static_cast<unsigned long long>(options_.seed),
+  char id[96];
+  std::snprintf(id, sizeof id, "syn-%s-%llu-%07lld", ToString(family), static_cast<unsigned long long>(options_.seed),
                 static_cast<long long>(index));
   for (int attempt = 0; attempt < options_.max_attempts; ++attempt) {
     ++stats_.attempts;

@@ -86,7 +86,7 @@ struct GeneratorStats {
 class SceneGenerator {
  public:
   explicit SceneGenerator(GeneratorOptions options);
-  // Scene number `index` of this seed: id "syn-<seed>-<index>", valid (ValidateScene) and physically sane.
+  // Scene number `index` of this seed: id "syn-<family>-<seed>-<index>", valid (ValidateScene) and physically sane.
   [[nodiscard]] Scene Generate(std::int64_t index);
   [[nodiscard]] const GeneratorStats& Stats() const { return stats_; }
 
