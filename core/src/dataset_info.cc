@@ -25,6 +25,11 @@ void DatasetInfo::Add(const Scene& scene) {
   ++datasets[scene.provenance.dataset.empty() ? "(none)" : scene.provenance.dataset];
   if (!scene.provenance.family.empty()) ++families[scene.provenance.family];
   ++sources[scene.provenance.source];
+  if (scene.ego.HasFuture()) {
+    const InteractionGroup g = ScoreInteraction(scene).group;
+    groups.Add(g);
+    if (!scene.provenance.family.empty()) groups_by_family[scene.provenance.family].Add(g);
+  }
   auto count_centre = [&](const Vec2& p, bool ego) {
     if (p.norm() > kInfoMapRadius) return;  // beyond the cropped map
     const bool in = scene.map.InDrivableArea(p);
@@ -76,6 +81,10 @@ std::string DatasetInfo::Report() const {
   long agents_total = 0;
   for (const auto& [k, v] : agent_types) agents_total += v;
   table("agent types", agent_types, std::max(1L, agents_total));
+  if (groups.Total()) {
+    out += "interaction groups: " + groups.Format() + "\n";
+    for (const auto& [family, tally] : groups_by_family) out += "  " + family + ": " + tally.Format() + "\n";
+  }
   if (centres_total)
     add("box centres inside the drivable area: %.2f%% of %ld (ego %.2f%% of %ld)\n",
         100.0 * static_cast<double>(centres_inside) / static_cast<double>(centres_total), centres_total,

@@ -52,6 +52,7 @@ TEST_F(Cli, ImportInfoRender) {
   ASSERT_EQ(info.code, 0) << info.output;
   EXPECT_NE(info.output.find("scenes: "), std::string::npos);
   EXPECT_NE(info.output.find("box centres inside the drivable area"), std::string::npos);
+  EXPECT_NE(info.output.find("interaction groups: None"), std::string::npos) << info.output;
   const RunResult r = Rewam("render " + Path("s.jsonl") + " --scene ZAM_Fixture-1_1_T-1/1000/15 -o " + Path("a.svg"));
   ASSERT_EQ(r.code, 0) << r.output;
   std::ifstream svg(Path("a.svg"));

@@ -3,13 +3,15 @@
 // Counts scenes, agents per scene (mean, min, max, and how many the model sees: at most kMaxModelAgents), ego and
 // agent speeds at t = 0 (mean, max), commands, datasets and families, and the share of recorded box centres (ego
 // and agents, at every recorded frame, within kInfoMapRadius of the ego at t = 0, since maps are cropped to that
-// radius) that lie strictly inside a drivable-area polygon, which checks the map import.
+// radius) that lie strictly inside a drivable-area polygon, which checks the map import; and the shares of the
+// interaction-intensity groups (interaction.h) over the scenes that have a logged ego future.
 #pragma once
 
 #include <map>
 #include <string>
 #include <vector>
 
+#include "rewam/core/interaction.h"
 #include "rewam/core/scene.h"
 
 namespace rewam {
@@ -31,6 +33,8 @@ struct DatasetInfo {
   std::map<std::string, long> commands, datasets, families, sources, agent_types;
   long centres_total = 0, centres_inside = 0;  // box centres in the drivable area
   long ego_centres_total = 0, ego_centres_inside = 0;
+  IntensityTally groups;                                    // scenes with a logged ego future
+  std::map<std::string, IntensityTally> groups_by_family;  // synthetic scenes
 
   void Add(const Scene& scene);
   [[nodiscard]] std::string Report() const;
