@@ -37,6 +37,8 @@ fi
 
 launcher=()
 if command -v ccache >/dev/null 2>&1; then
+  # Paths below the project become relative, so checkouts in other folders share cache entries.
+  export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$here}"
   launcher=(-DCMAKE_C_COMPILER_LAUNCHER=ccache -DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 fi
 generator=()
