@@ -4,3 +4,17 @@ add_executable(bench_geometry micro/bench_geometry.cc)
 target_link_libraries(bench_geometry PRIVATE rewam::core benchmark::benchmark rewam_warnings)
 add_executable(bench_generate bench_generate.cc)  # issue 3: synthetic scenes per second
 target_link_libraries(bench_generate PRIVATE rewam::core rewam_warnings)
+
+# The scenario-benchmark harness: isolated runs, self-describing logs, CSV / Markdown / SVG reports.
+find_package(nlohmann_json 3.9 REQUIRED)
+find_package(Git QUIET)
+set(REWAM_GIT_COMMIT "unknown")
+if(GIT_FOUND)
+  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short=12 HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
+                  OUTPUT_VARIABLE REWAM_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+endif()
+add_library(rewam_bench_harness STATIC harness/harness.cc)
+target_include_directories(rewam_bench_harness PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/harness)
+target_link_libraries(rewam_bench_harness PRIVATE nlohmann_json::nlohmann_json rewam_warnings)
+target_compile_definitions(rewam_bench_harness PRIVATE REWAM_VERSION_STRING="${PROJECT_VERSION}"
+                                                       REWAM_GIT_COMMIT="${REWAM_GIT_COMMIT}")

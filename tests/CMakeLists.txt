@@ -30,3 +30,10 @@ add_test(NAME install_and_consume
                  -DDATA=${PROJECT_SOURCE_DIR}/data/commonroad-fixtures/ZAM_Fixture-3_1_T-1.xml
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
 set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600)
+
+# The scenario-benchmark harness (benchmarks/harness).
+if(REWAM_BUILD_BENCHMARKS)
+  add_executable(rewam_bench_harness_tests benchmarks/harness_test.cc)
+  target_link_libraries(rewam_bench_harness_tests PRIVATE rewam_bench_harness GTest::gtest_main rewam_warnings)
+  gtest_discover_tests(rewam_bench_harness_tests DISCOVERY_TIMEOUT 60)
+endif()
