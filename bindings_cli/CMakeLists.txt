@@ -3,6 +3,7 @@ add_executable(rewam
   main.cc
   cmd_data.cc
 )
+target_sources(rewam PRIVATE cmd_eval.cc)
 target_include_directories(rewam PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(rewam PRIVATE rewam::refine CLI11::CLI11 rewam_warnings)
 install(TARGETS rewam RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -10,6 +10,9 @@ add_library(rewam_core
   src/scene.cc
   src/scene_io.cc
 )
+# Evaluation (PDMS): issue 4.
+target_sources(rewam_core PRIVATE src/eval/savgol.cc src/eval/simulator.cc src/eval/comfort.cc src/eval/pdms.cc
+  src/eval/pdm_closed.cc src/eval/planner.cc src/eval/plans_io.cc src/eval/report.cc)
 add_library(rewam::core ALIAS rewam_core)
 set_target_properties(rewam_core PROPERTIES OUTPUT_NAME rewam_core EXPORT_NAME core)
 target_include_directories(rewam_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -1,0 +1,118 @@
+// rewam eval: score a planner or a plans file on a scene dataset with NAVSIM's PDM Score (core/eval/pdms.h).
+//
+//   rewam eval SCENES.jsonl --planner NAME -o report/ [--extended] [--write-plans plans.jsonl]
+//   rewam eval SCENES.jsonl --plans PLANS.jsonl -o report/
+// Writes report/scenes.csv (every sub-score of every scene, its family and interaction group), report/summary.csv
+// and report/summary.md (means overall, per interaction group and per family), and prints the summary table.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <unistd.h>
+
+#include "commands.h"
+#include "rewam/core/error.h"
+#include "rewam/core/eval/pdms.h"
+#include "rewam/core/eval/planner.h"
+#include "rewam/core/eval/plans_io.h"
+#include "rewam/core/eval/report.h"
+#include "rewam/core/scene_io.h"
+
+namespace rewam::cli {
+namespace {
+
+struct EvalArgs {
+  std::string scenes;
+  std::string planner;
+  std::string plans;
+  std::string out_dir;
+  std::string write_plans;
+  bool extended = false;
+  int limit = 0;
+};
+
+// The interaction group of a scene. Empty until the synthetic-scenes branch's classifier
+// (rewam/core/interaction.h) is merged; the lead wires it here.
+std::string InteractionGroup(const Scene& /*scene*/) { return ""; }
+
+int RunEval(const EvalArgs& a) {
+  if (a.planner.empty() == a.plans.empty()) throw Error("eval: give exactly one of --planner and --plans");
+  std::unique_ptr<eval::Planner> planner;
+  std::map<std::string, eval::Plan> plans;
+  if (!a.planner.empty()) planner = eval::MakePlanner(a.planner);
+  else
+    for (auto& r : eval::ReadPlans(a.plans)) plans.emplace(r.scene_id, std::move(r.plan));
+
+  eval::PdmsOptions options;
+  options.extended = a.extended;
+  std::vector<eval::SceneRow> rows;
+  std::vector<eval::PlanRecord> written;
+  const bool tty = isatty(STDERR_FILENO) != 0;
+  const auto start = std::chrono::steady_clock::now();
+  ForEachScene(a.scenes, [&](Scene&& scene) {
+    eval::SceneRow row;
+    row.scene_id = scene.id;
+    row.family = scene.provenance.family;
+    row.interaction_group = InteractionGroup(scene);
+    try {
+      eval::Plan plan;
+      if (planner) {
+        plan = planner->PlanScene(scene);
+      } else {
+        const auto it = plans.find(scene.id);
+        if (it == plans.end()) throw Error("no plan for this scene in " + a.plans);
+        plan = it->second;
+      }
+      if (!a.write_plans.empty()) written.push_back({scene.id, a.planner, plan});
+      const eval::SceneEvaluator evaluator(scene, options);
+      row.scores = evaluator.Evaluate(plan.poses);
+    } catch (const Error& e) {
+      row.valid = false;
+      row.error = e.what();
+    }
+    rows.push_back(std::move(row));
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (tty) {
+      std::fprintf(stderr, "\reval: %zu scenes, %.1f scenes/s", rows.size(), rows.size() / std::max(secs, 1e-9));
+    } else if (rows.size() % 500 == 0) {
+      std::fprintf(stderr, "eval: %zu scenes, %.1f scenes/s\n", rows.size(), rows.size() / std::max(secs, 1e-9));
+    }
+    return a.limit <= 0 || static_cast<int>(rows.size()) < a.limit;
+  });
+  if (tty) std::fprintf(stderr, "\n");
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  std::filesystem::create_directories(a.out_dir);
+  const auto summary = eval::Summarize(rows);
+  const std::string name = planner ? planner->Name() : a.plans;
+  WriteFileAtomically(a.out_dir + "/scenes.csv", eval::ScenesCsv(rows, a.extended));
+  WriteFileAtomically(a.out_dir + "/summary.csv", eval::SummaryCsv(summary, a.extended));
+  const std::string table = eval::SummaryTable(summary, a.extended);
+  WriteFileAtomically(a.out_dir + "/summary.md", "# rewam eval\n\nscenes: " + a.scenes + "\nplanner: " + name +
+                                                     "\nscore: NAVSIM v1.1 PDMS" +
+                                                     (a.extended ? " and v2 EPDMS" : "") + "\n\n```\n" + table +
+                                                     "```\n");
+  if (!a.write_plans.empty()) eval::WritePlans(a.write_plans, written);
+  std::cout << "planner: " << name << "  (" << rows.size() << " scenes in " << secs << " s)\n" << table;
+  return 0;
+}
+
+}  // namespace
+
+void AddEvalCommands(CLI::App& app, Action& run) {
+  auto args = std::make_shared<EvalArgs>();
+  CLI::App* cmd = app.add_subcommand("eval", "Score a planner or a plans file with NAVSIM's PDM Score");
+  cmd->add_option("scenes", args->scenes, "Scene dataset (JSON Lines)")->required()->check(CLI::ExistingFile);
+  std::string known;
+  for (const auto& n : eval::BaselinePlannerNames()) known += (known.empty() ? "" : ", ") + n;
+  cmd->add_option("--planner", args->planner, "Planner to run: " + known);
+  cmd->add_option("--plans", args->plans, "Plans file (docs/plans-format.md)")->check(CLI::ExistingFile);
+  cmd->add_option("-o,--output", args->out_dir, "Report directory")->required();
+  cmd->add_flag("--extended", args->extended, "Also compute NAVSIM v2's EPDMS");
+  cmd->add_option("--write-plans", args->write_plans, "Also write the planner's plans to this file");
+  cmd->add_option("--limit", args->limit, "Score at most this many scenes (0: all)");
+  cmd->callback([args, &run] { run = [args] { return RunEval(*args); }; });
+}
+
+}  // namespace rewam::cli
