@@ -1,0 +1,383 @@
+// Hand-computed cases for every PDMS sub-metric (pdms.md section 1) on small scenes built in code.
+#include "rewam/core/eval/pdms.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "rewam/core/angles.h"
+#include "rewam/core/error.h"
+#include "rewam/core/eval/comfort.h"
+#include "rewam/core/eval/planner.h"
+#include "test_scenes.h"
+
+namespace rewam::eval {
+namespace {
+
+using rewam::testing::AddAgent;
+using rewam::testing::ConstantStates;
+using rewam::testing::kLaneWidth;
+using rewam::testing::StraightRoad;
+
+struct Fixture {
+  Scene scene;
+  DrivableMap map;
+  Observation obs;
+  Centerline centerline;
+  explicit Fixture(Scene s)
+      : scene(std::move(s)),
+        map(DrivableMap::FromScene(scene)),
+        obs(LogReplayObservation(scene)),
+        centerline(BuildCenterline(scene)) {}
+  SubScores Score(const std::vector<EgoState>& states, const PdmsOptions& o = {}) const {
+    return ScoreProposals({states}, obs, map, centerline.path, o).front();
+  }
+};
+
+// ---- NC ---------------------------------------------------------------------------------------------------------
+
+TEST(NoCollision, HeadOnCollisionIsAtFault) {
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "oncoming", AgentType::kVehicle, 40.0, 0.0, -10.0, kPi);
+  const Fixture f(s);
+  const SubScores r = f.Score(ConstantStates(10.0));
+  // Ego front at 10 t + 4.049, agent rear at 40 - 10 t - 2.25: contact at t = 1.685 s (step 17).
+  EXPECT_EQ(r.nc, 0.0);
+  EXPECT_EQ(r.collision_step, 17);
+  EXPECT_EQ(r.pdms, 0.0);
+}
+
+TEST(NoCollision, RearEndedWhileStoppedIsNotAtFault) {
+  Scene s = StraightRoad(0.0);
+  AddAgent(s, "follower", AgentType::kVehicle, -12.0, 0.0, 5.0);
+  const Fixture f(s);
+  const SubScores r = f.Score(ConstantStates(0.0));
+  EXPECT_EQ(r.nc, 1.0);
+  EXPECT_EQ(r.collision_step, -1);
+  EXPECT_EQ(r.ttc, 1.0);  // a stopped ego never triggers TTC
+}
+
+TEST(NoCollision, RearEndedWhileMovingIsNotAtFault) {
+  Scene s = StraightRoad(5.0);
+  AddAgent(s, "fast_follower", AgentType::kVehicle, -12.0, 0.0, 12.0);
+  const Fixture f(s);
+  const SubScores r = f.Score(ConstantStates(5.0));
+  EXPECT_EQ(r.nc, 1.0);  // the first contact is from behind: not at fault, the track is ignored for NC
+  // TTC is NAVSIM's too: the log-replayed follower drives through the ego; the ego box projected 0.9 s ahead then
+  // meets it at frame t + 9, where its centre is already ahead of the ego's rear axle at t (< 30 degrees).
+  EXPECT_EQ(r.ttc, 0.0);
+}
+
+TEST(NoCollision, StaticObjectCostsHalf) {
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "cone", AgentType::kStaticObject, 25.0, 0.0, 0.0, 0.0, 0.5, 0.5);
+  const Fixture f(s);
+  const SubScores r = f.Score(ConstantStates(10.0));
+  EXPECT_EQ(r.nc, 0.5);
+  // EP includes NC in v1.1 (a single proposal: M = progress * 0.5 = 20 m > 5 m, EP = 1), PDMS halves.
+  EXPECT_NEAR(r.pdms, 0.5 * (5.0 * r.ttc + 5.0 * r.ep + 2.0 * r.comfort) / 12.0, 1e-12);
+}
+
+TEST(NoCollision, StoppedVehicleAheadIsAtFault) {
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "parked", AgentType::kVehicle, 25.0, 0.0, 0.0);
+  const Fixture f(s);
+  EXPECT_EQ(f.Score(ConstantStates(10.0)).nc, 0.0);
+}
+
+TEST(NoCollision, LateralContactInsideTheLaneIsNotAtFault) {
+  // An agent cutting in from the left lane touches the ego's side while the ego stays in its lane.
+  Scene s = StraightRoad(10.0);
+  Agent a;
+  a.id = "cut_in";
+  a.type = AgentType::kVehicle;
+  a.length = 4.5;
+  a.width = 2.0;
+  for (int k = 0; k <= 10; ++k) {
+    const double t = 0.5 * k;
+    const double y = std::max(1.5, kLaneWidth - 0.6 * t);  // moves right until its side overlaps the ego's
+    ObjectState st{t, Pose2(1.461 + 10.0 * t, y, 0.0), 10.0, 0.0, 0.0};
+    (t <= 0 ? a.history : a.future).push_back(st);
+  }
+  s.agents.push_back(a);
+  const Fixture f(s);
+  const SubScores r = f.Score(ConstantStates(10.0));
+  EXPECT_EQ(r.nc, 1.0);
+}
+
+// ---- DAC --------------------------------------------------------------------------------------------------------
+
+TEST(DrivableArea, OneCornerOffTheRoadFails) {
+  const Fixture f(StraightRoad(10.0));
+  auto states = ConstantStates(10.0);
+  EXPECT_EQ(f.Score(states).dac, 1.0);
+  // Heading 0.1 at centre y = -0.7: the rear-right corner is at y = -2.10 (the road edge is -1.85), the
+  // front-right at -1.58, the others higher.
+  const double h = 0.1, c = 1.461;
+  states[20].heading = h;
+  states[20].y = -0.7 - c * std::sin(h);
+  states[20].x = states[20].x - c * std::cos(h) + c;
+  const SubScores r = f.Score(states);
+  EXPECT_EQ(r.dac, 0.0);
+  EXPECT_EQ(r.pdms, 0.0);
+}
+
+// ---- DDC --------------------------------------------------------------------------------------------------------
+
+// The ego in lane1 (not on the route: oncoming), moving `per_step` metres in each of `steps` steps from step 1.
+std::vector<EgoState> MovesInOncomingLane(double per_step, int steps) {
+  auto states = ConstantStates(0.0, 0.0, kLaneWidth);
+  double x = 0.0;
+  for (int k = 1; k < 41; ++k) {
+    if (k <= steps) x += per_step;
+    states[k].x = x;
+  }
+  return states;
+}
+
+TEST(DrivingDirection, ThresholdsAtTwoAndSixMetres) {
+  const Fixture f(StraightRoad(0.0));
+  EXPECT_EQ(f.Score(MovesInOncomingLane(0.19, 10)).ddc, 1.0);  // 1.9 m in 1 s
+  EXPECT_EQ(f.Score(MovesInOncomingLane(0.21, 10)).ddc, 0.5);  // 2.1 m
+  EXPECT_EQ(f.Score(MovesInOncomingLane(0.61, 10)).ddc, 0.0);  // 6.1 m
+  // The window holds 11 samples: 11 steps of 0.18 m are 1.98 m (< 2), 12 steps of 0.19 m give 2.09 m.
+  EXPECT_EQ(f.Score(MovesInOncomingLane(0.18, 30)).ddc, 1.0);
+  EXPECT_EQ(f.Score(MovesInOncomingLane(0.19, 12)).ddc, 0.5);
+  // The same motion in the on-route lane is compliant.
+  auto own = MovesInOncomingLane(0.61, 10);
+  for (auto& s : own) s.y = 0.0;
+  EXPECT_EQ(f.Score(own).ddc, 1.0);
+}
+
+TEST(DrivingDirection, DoesNotEnterTheV11Score) {
+  const Fixture f(StraightRoad(0.0));
+  const SubScores r = f.Score(MovesInOncomingLane(0.61, 10));
+  EXPECT_EQ(r.ddc, 0.0);
+  EXPECT_GT(r.pdms, 0.0);
+}
+
+// ---- TTC --------------------------------------------------------------------------------------------------------
+
+TEST(TimeToCollision, ObjectAheadWithinReachFails) {
+  // A stopped car whose rear is at x = 50 m: the ego front reaches 44.05 m at 4 s (no collision), but the box
+  // projected 0.9 s ahead at 10 m/s reaches 53.05 m.
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "stopped", AgentType::kVehicle, 52.25, 0.0, 0.0);
+  const Fixture f(s);
+  const SubScores r = f.Score(ConstantStates(10.0));
+  EXPECT_EQ(r.nc, 1.0);
+  EXPECT_EQ(r.ttc, 0.0);
+  // The projected front first reaches the rear at t: 10 t + 4.049 + 9 >= 50 -> t = 3.7 s (step 37, exactly
+  // 49.049 + 0.9 ... the first step where any projection hits).
+  EXPECT_GE(r.ttc_step, 36);
+  EXPECT_LE(r.ttc_step, 38);
+}
+
+TEST(TimeToCollision, ObjectFarAheadPasses) {
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "stopped_far", AgentType::kVehicle, 60.0, 0.0, 0.0);
+  const Fixture f(s);
+  EXPECT_EQ(f.Score(ConstantStates(10.0)).ttc, 1.0);
+}
+
+TEST(TimeToCollision, ObjectBehindPasses) {
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "tailgater", AgentType::kVehicle, -8.0, 0.0, 10.5);
+  const Fixture f(s);
+  const SubScores r = f.Score(ConstantStates(10.0));
+  EXPECT_EQ(r.ttc, 1.0);
+}
+
+// ---- EP ---------------------------------------------------------------------------------------------------------
+
+TEST(EgoProgress, NormalisedOnlyAboveFiveMetres) {
+  const Fixture f(StraightRoad(0.0));
+  // Progress 4 m and 2 m: the best is below 5 m, so both get 1.
+  auto a = ScoreProposals({ConstantStates(1.0), ConstantStates(0.5)}, f.obs, f.map, f.centerline.path);
+  EXPECT_NEAR(a[0].progress, 4.0, 1e-9);
+  EXPECT_NEAR(a[1].progress, 2.0, 1e-9);
+  EXPECT_EQ(a[0].ep, 1.0);
+  EXPECT_EQ(a[1].ep, 1.0);
+  // Progress 40 m and 10 m: EP = 10 / 40.
+  auto b = ScoreProposals({ConstantStates(10.0), ConstantStates(2.5)}, f.obs, f.map, f.centerline.path);
+  EXPECT_EQ(b[0].ep, 1.0);
+  EXPECT_NEAR(b[1].ep, 0.25, 1e-9);
+  EXPECT_NEAR(b[1].pdms, (5.0 + 5.0 * 0.25 + 2.0) / 12.0, 1e-9);
+}
+
+TEST(EgoProgress, NoProgressBackwards) {
+  const Fixture f(StraightRoad(0.0));
+  auto r = ScoreProposals({ConstantStates(10.0), ConstantStates(-1.0)}, f.obs, f.map, f.centerline.path);
+  EXPECT_EQ(r[1].progress, 0.0);
+  EXPECT_EQ(r[1].ep, 0.0);
+}
+
+// ---- Comfort ----------------------------------------------------------------------------------------------------
+
+std::array<bool, kNumComfortChecks> Passes(const std::vector<EgoState>& states) {
+  return EvaluateComfort(states).pass;
+}
+std::array<bool, kNumComfortChecks> AllBut(ComfortCheck c) {
+  std::array<bool, kNumComfortChecks> p;
+  p.fill(true);
+  p[static_cast<size_t>(c)] = false;
+  return p;
+}
+
+TEST(Comfort, EachBoundBrokenAlone) {
+  const auto base = ConstantStates(10.0);
+  std::array<bool, kNumComfortChecks> all;
+  all.fill(true);
+  EXPECT_EQ(Passes(base), all);
+
+  auto lon = base;  // 2.5 > 2.40
+  for (auto& s : lon) s.ax = 2.5;
+  EXPECT_EQ(Passes(lon), AllBut(ComfortCheck::kLonAccel));
+  for (auto& s : lon) s.ax = -4.0;  // inside (-4.05, 2.40)
+  EXPECT_EQ(Passes(lon), all);
+
+  auto lat = base;  // 5.0 > 4.89
+  for (auto& s : lat) s.ay = 5.0;
+  EXPECT_EQ(Passes(lat), AllBut(ComfortCheck::kLatAccel));
+
+  // Magnitude jerk alone: |ay| = 2.5 (t - 2)^2 with alternating sign; the global fit of ay is near 0, the fit of
+  // |ay| has slope -10 at t = 0 (> 8.37).
+  auto jerk = base;
+  for (int k = 0; k < 41; ++k) {
+    const double t = 0.1 * k;
+    jerk[k].ay = (k % 2 ? -1.0 : 1.0) * 2.5 * (t - 2.0) * (t - 2.0);
+  }
+  EXPECT_EQ(Passes(jerk), AllBut(ComfortCheck::kJerk));
+
+  // Longitudinal jerk alone: ax = -3.9 + 1.5 (t - 2)^2, slope -6 at t = 0 (> 4.13); ax stays in (-4.05, 2.40).
+  auto lj = base;
+  for (int k = 0; k < 41; ++k) {
+    const double t = 0.1 * k;
+    lj[k].ax = -3.9 + 1.5 * (t - 2.0) * (t - 2.0);
+  }
+  EXPECT_EQ(Passes(lj), AllBut(ComfortCheck::kLonJerk));
+
+  auto yaw = base;  // 1.0 rad/s > 0.95
+  for (int k = 0; k < 41; ++k) yaw[k].heading = WrapAngle(1.0 * 0.1 * k);
+  EXPECT_EQ(Passes(yaw), AllBut(ComfortCheck::kYawRate));
+
+  auto yaw_acc = base;  // h = 0.2 sin(4 t): rate <= 0.8, accel up to 3.2 rad/s^2
+  for (int k = 0; k < 41; ++k) yaw_acc[k].heading = 0.2 * std::sin(4.0 * 0.1 * k);
+  EXPECT_EQ(Passes(yaw_acc), AllBut(ComfortCheck::kYawAccel));
+}
+
+TEST(Comfort, HeadingWrapIsUnwrapped) {
+  auto s = ConstantStates(10.0);
+  for (int k = 0; k < 41; ++k) s[k].heading = WrapAngle(kPi - 0.2 + 0.01 * k);  // crosses +-pi
+  EXPECT_TRUE(EvaluateComfort(s).Comfortable());
+}
+
+// ---- geometry, observation --------------------------------------------------------------------------------------
+
+TEST(BoxesIntersect, AgreesWithExactPolygons) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> pos(-6.0, 6.0), ang(-kPi, kPi), size(0.5, 6.0);
+  int hits = 0;
+  for (int i = 0; i < 2000; ++i) {
+    const OrientedBox a{Pose2(0.0, 0.0, ang(rng)), size(rng), size(rng)};
+    const OrientedBox b{Pose2(pos(rng), pos(rng), ang(rng)), size(rng), size(rng)};
+    const bool exact = Polygon::FromBox(a).Intersects(Polygon::FromBox(b));
+    EXPECT_EQ(BoxesIntersect(a.Corners(), b.Corners()), exact) << i;
+    hits += exact;
+  }
+  EXPECT_GT(hits, 100);
+  // Touching edges intersect (closed sets).
+  const OrientedBox a{Pose2(0, 0, 0), 2.0, 2.0}, b{Pose2(2.0, 0, 0), 2.0, 2.0};
+  EXPECT_TRUE(BoxesIntersect(a.Corners(), b.Corners()));
+}
+
+TEST(Observation, InterpolatesAndIsAbsentOutsideTheSeenRange) {
+  Scene s = StraightRoad(0.0);
+  Agent a;
+  a.id = "late";
+  a.type = AgentType::kVehicle;
+  a.length = 4.0;
+  a.width = 2.0;
+  a.future = {{1.0, Pose2(10, 0, 0), 2, 0, 0}, {1.5, Pose2(11, 0, 0), 2, 0, 0}, {2.0, Pose2(12, 0, 0), 2, 0, 0}};
+  s.agents.push_back(a);
+  Agent once;
+  once.id = "once";
+  once.type = AgentType::kPedestrian;
+  once.length = once.width = 0.5;
+  once.future = {{2.5, Pose2(30, 3, 0), 1, 0, 0}};
+  s.agents.push_back(once);
+  const Observation obs = LogReplayObservation(s);
+  ASSERT_EQ(obs.frames.size(), 51u);
+  auto count = [&](int frame, int track) {
+    int n = 0;
+    for (const auto& b : obs.frames[frame]) n += b.track == track;
+    return n;
+  };
+  EXPECT_EQ(count(9, 0), 0);
+  EXPECT_EQ(count(10, 0), 1);
+  EXPECT_EQ(count(20, 0), 1);
+  EXPECT_EQ(count(21, 0), 0);
+  for (const auto& b : obs.frames[12])
+    if (b.track == 0) {
+      EXPECT_NEAR(b.center.x(), 10.4, 1e-9);
+    }
+  // Seen once: in all 51 frames, unmoved.
+  for (int k = 0; k < 51; ++k) EXPECT_EQ(count(k, 1), 1) << k;
+}
+
+// ---- the whole pipeline -----------------------------------------------------------------------------------------
+
+TEST(SceneEvaluator, HumanScoresNearOneHundred) {
+  Scene s = StraightRoad(10.0, 2, 10.0);
+  AddAgent(s, "leader", AgentType::kVehicle, 30.0, 0.0, 10.0);
+  AddAgent(s, "neighbour", AgentType::kVehicle, 5.0, kLaneWidth, 9.0);
+  const SceneEvaluator ev(s);
+  const auto human = MakePlanner("human")->PlanScene(s);
+  const SubScores r = ev.Evaluate(human.poses);
+  EXPECT_EQ(r.nc, 1.0);
+  EXPECT_EQ(r.dac, 1.0);
+  EXPECT_EQ(r.ttc, 1.0);
+  EXPECT_EQ(r.comfort, 1.0);
+  EXPECT_GT(r.ep, 0.95);
+  EXPECT_GT(r.pdms, 0.98);
+}
+
+TEST(SceneEvaluator, ConstantVelocityIntoAStoppedCarFails) {
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "stopped", AgentType::kVehicle, 30.0, 0.0, 0.0);
+  // The human brakes; constant velocity does not.
+  const SceneEvaluator ev(s);
+  const SubScores cv = ev.Evaluate(MakePlanner("constant_velocity")->PlanScene(s).poses);
+  EXPECT_EQ(cv.nc, 0.0);
+  // PDM-Closed stops behind it.
+  const SubScores pdm = ev.Evaluate(MakePlanner("pdm_closed")->PlanScene(s).poses);
+  EXPECT_EQ(pdm.nc, 1.0);
+  EXPECT_GT(pdm.pdms, 0.5);
+}
+
+TEST(SceneEvaluator, RejectsWrongPoseCounts) {
+  const Scene s = StraightRoad(5.0);
+  const SceneEvaluator ev(s);
+  EXPECT_THROW((void)ev.Evaluate(std::vector<Pose2>(7)), Error);
+}
+
+TEST(SceneEvaluator, ExtendedScoreIsComputed) {
+  Scene s = StraightRoad(10.0, 2, 10.0);
+  PdmsOptions o;
+  o.extended = true;
+  const SceneEvaluator ev(s, o);
+  const SubScores r = ev.Evaluate(MakePlanner("human")->PlanScene(s).poses);
+  EXPECT_EQ(r.lk, 1.0);
+  EXPECT_EQ(r.tlc, 1.0);
+  EXPECT_EQ(r.hc, 1.0);
+  EXPECT_GT(r.epdms, 0.95);
+  // Driving 1 m off the centreline for the whole horizon breaks lane keeping.
+  auto poses = MakePlanner("human")->PlanScene(s).poses;
+  for (auto& p : poses) p.y = 1.0;
+  const SubScores off = ev.Evaluate(poses);
+  EXPECT_EQ(off.lk, 0.0);
+}
+
+}  // namespace
+}  // namespace rewam::eval
