@@ -9,6 +9,9 @@ add_library(rewam_core
   src/trajectory.cc
   src/scene.cc
   src/scene_io.cc
+  src/commonroad.cc
+  src/render.cc
+  src/dataset_info.cc
 )
 # Evaluation (PDMS): issue 4.
 target_sources(rewam_core PRIVATE src/eval/savgol.cc src/eval/simulator.cc src/eval/comfort.cc src/eval/pdms.cc
