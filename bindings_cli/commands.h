@@ -15,3 +15,7 @@ void AddDataCommands(CLI::App& app, Action& run);  // import, info, render
 void AddEvalCommands(CLI::App& app, Action& run);  // eval
 
 }  // namespace rewam::cli
+
+namespace rewam::cli {
+void AddGenerateCommands(CLI::App& app, Action& run);  // generate (cmd_generate.cc)
+}  // namespace rewam::cli

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   rewam::cli::Action run;
   rewam::cli::AddDataCommands(app, run);
   rewam::cli::AddEvalCommands(app, run);
+  rewam::cli::AddGenerateCommands(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
