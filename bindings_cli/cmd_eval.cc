@@ -13,6 +13,7 @@
 
 #include "commands.h"
 #include "rewam/core/error.h"
+#include "rewam/core/interaction.h"
 #include "rewam/core/eval/pdms.h"
 #include "rewam/core/eval/planner.h"
 #include "rewam/core/eval/plans_io.h"
@@ -32,9 +33,15 @@ struct EvalArgs {
   int limit = 0;
 };
 
-// The interaction group of a scene. Empty until the synthetic-scenes branch's classifier
-// (rewam/core/interaction.h) is merged; the lead wires it here.
-std::string InteractionGroup(const Scene& /*scene*/) { return ""; }
+// The interaction group of a scene (rewam/core/interaction.h, from the synthetic-scenes branch); empty when it
+// cannot be computed (for example a scene without a logged ego future).
+std::string InteractionGroupOf(const Scene& scene) {
+  try {
+    return ToString(ScoreInteraction(scene).group);
+  } catch (const Error&) {
+    return "";
+  }
+}
 
 int RunEval(const EvalArgs& a) {
   if (a.planner.empty() == a.plans.empty()) throw Error("eval: give exactly one of --planner and --plans");
@@ -54,7 +61,7 @@ int RunEval(const EvalArgs& a) {
     eval::SceneRow row;
     row.scene_id = scene.id;
     row.family = scene.provenance.family;
-    row.interaction_group = InteractionGroup(scene);
+    row.interaction_group = InteractionGroupOf(scene);
     try {
       eval::Plan plan;
       if (planner) {

@@ -23,50 +23,66 @@ double IdmAcceleration(double v, double v0, double gap, double v_lead, const Idm
 
 Polyline OffsetPath(const Polyline& path, double offset) {
   if (offset == 0.0 || path.Size() < 2) return path;
+  // Each vertex moves along the normal of the chord through its neighbours (the segment itself at the ends).
+  const auto& p = path.Points();
   std::vector<Vec2> pts;
-  const double length = path.Length();
-  const int n = std::max(2, static_cast<int>(std::ceil(length)) + 1);
-  for (int i = 0; i < n; ++i) {
-    const double s = std::min(length, static_cast<double>(i));
-    const Pose2 p = path.PoseAt(s);
-    pts.push_back(p.Position() + offset * Vec2(-std::sin(p.heading), std::cos(p.heading)));
+  pts.reserve(p.size());
+  for (size_t i = 0; i < p.size(); ++i) {
+    const Vec2 t = (p[std::min(i + 1, p.size() - 1)] - p[i > 0 ? i - 1 : 0]).normalized();
+    pts.push_back(p[i] + offset * Vec2(-t.y(), t.x()));
   }
   return Polyline(std::move(pts));
 }
 
-std::vector<Pose2> UnrollIdm(const Scene& scene, const Polyline& path, double target_speed,
-                             const Observation& forecast, const IdmParameters& p) {
-  const VehicleParameters& vehicle = VehicleParameters::Pacifica();
+namespace {
+
+// The forecast boxes on `path`, per frame: the arc length of the box centre, of its nearest corner, and its speed
+// along the path. Computed once per path and shared by the five target speeds.
+struct PathObstacle {
+  double s_center = 0.0, s_min = 0.0, v_along = 0.0;
+};
+using PathObstacles = std::vector<std::vector<PathObstacle>>;
+
+PathObstacles FindPathObstacles(const Polyline& path, const Observation& forecast, double half_width) {
+  PathObstacles out(forecast.frames.size());
+  for (size_t k = 0; k < forecast.frames.size(); ++k) {
+    for (const ObservedBox& b : forecast.frames[k]) {
+      const auto pc = path.Project(b.center);
+      const double radius = (b.corners[0] - b.center).norm();
+      if (pc.distance > radius + half_width) continue;  // no corner can be within half the ego width of the path
+      double s_min = std::numeric_limits<double>::infinity();
+      bool near = false, left = false, right = false;
+      for (const Vec2& c : b.corners) {
+        const auto pr = path.Project(c);
+        s_min = std::min(s_min, pr.s);
+        if (std::abs(pr.lateral) < half_width) near = true;
+        (pr.lateral > 0 ? left : right) = true;
+      }
+      // On the path: a corner within half the ego width of it, or corners on both sides of it (straddling).
+      if (!(near || (left && right && pc.distance <= radius))) continue;
+      const double h = path.HeadingAt(pc.s);
+      out[k].push_back({pc.s, s_min, b.vx * std::cos(h) + b.vy * std::sin(h)});
+    }
+  }
+  return out;
+}
+
+std::vector<Pose2> Unroll(const Scene& scene, const Polyline& path, double target_speed, const PathObstacles& obstacles,
+                          const IdmParameters& p) {
+  const VehicleParameters vehicle = VehicleParameters::Pacifica();
   const Pose2 start = scene.ego.Current().pose;
   std::vector<Pose2> out{start};
   double s = path.Project(start.Position()).s;
   double v = std::max(0.0, scene.ego.speed);
-  const double half_width = 0.5 * vehicle.width;
   const double front = vehicle.FrontLength();
   for (int k = 0; k < kNumStates - 1; ++k) {
-    const size_t frame = std::min(static_cast<size_t>(k), forecast.frames.size() - 1);
     double gap = path.Length() - s - front;  // the end of the path stops the ego
     double v_lead = 0.0;
-    if (!forecast.frames.empty()) {
-      for (const ObservedBox& b : forecast.frames[frame]) {
-        double s_min = std::numeric_limits<double>::infinity();
-        bool near = false, left = false, right = false;
-        for (const Vec2& c : b.corners) {
-          const auto pr = path.Project(c);
-          s_min = std::min(s_min, pr.s);
-          if (std::abs(pr.lateral) < half_width) near = true;
-          (pr.lateral > 0 ? left : right) = true;
-        }
-        const auto pc = path.Project(b.center);
-        // On the path: a corner within half the ego width of it, or corners on both sides of it (straddling).
-        if (!(near || (left && right && pc.distance <= (b.corners[0] - b.center).norm()))) continue;
-        if (pc.s <= s) continue;  // behind the rear axle
-        const double g = s_min - s - front;
-        if (g < gap) {
-          gap = g;
-          const double h = path.HeadingAt(pc.s);
-          v_lead = b.vx * std::cos(h) + b.vy * std::sin(h);
-        }
+    if (!obstacles.empty()) {
+      for (const PathObstacle& o : obstacles[std::min(static_cast<size_t>(k), obstacles.size() - 1)]) {
+        if (o.s_center <= s) continue;  // behind the rear axle
+        const double g = o.s_min - s - front;
+        if (g < gap) gap = g, v_lead = o.v_along;
       }
     }
     const double a = IdmAcceleration(v, target_speed, gap, v_lead, p);
@@ -77,15 +93,43 @@ std::vector<Pose2> UnrollIdm(const Scene& scene, const Polyline& path, double ta
   return out;
 }
 
+// The part of `path` from `behind` metres behind to `ahead` metres ahead of the projection of `p` (projections on
+// the whole path are what the scorer needs; the generator only needs the stretch the ego can reach in 4 s).
+Polyline Crop(const Polyline& path, const Vec2& p, double behind, double ahead) {
+  const double s0 = path.Project(p).s;
+  const double a = std::max(0.0, s0 - behind), b = std::min(path.Length(), s0 + ahead);
+  std::vector<Vec2> pts{path.PointAt(a)};
+  const auto& all = path.Points();
+  const auto& s = path.ArcLengths();
+  for (size_t i = 0; i < all.size(); ++i)
+    if (s[i] > a && s[i] < b) pts.push_back(all[i]);
+  pts.push_back(path.PointAt(b));
+  if (pts.size() < 2 || b - a < 1e-6) return path;
+  return Polyline(std::move(pts));
+}
+
+}  // namespace
+
+std::vector<Pose2> UnrollIdm(const Scene& scene, const Polyline& path, double target_speed,
+                             const Observation& forecast, const IdmParameters& p) {
+  const double half_width = 0.5 * VehicleParameters::Pacifica().width;
+  return Unroll(scene, path, target_speed, FindPathObstacles(path, forecast, half_width), p);
+}
+
 PdmClosedResult RunPdmClosed(const Scene& scene, const DrivableMap& map, const Centerline& centerline,
                              const PdmClosedOptions& options) {
   const Observation forecast = ConstantVelocityObservation(scene);
   const EgoState initial = InitialEgoState(scene);
   std::vector<std::vector<EgoState>> proposals;
+  const double half_width = 0.5 * VehicleParameters::Pacifica().width;
+  // 4 s at up to 1.5 m/s^2 above the limit, plus the IDM look-ahead.
+  const double reach = 4.0 * (std::max(scene.ego.speed, centerline.speed_limit) + 6.0) + 200.0;
+  const Polyline local = Crop(centerline.path, scene.ego.Current().pose.Position(), 20.0, reach);
   for (double offset : options.lateral_offsets) {
-    const Polyline path = OffsetPath(centerline.path, offset);
+    const Polyline path = OffsetPath(local, offset);
+    const PathObstacles obstacles = FindPathObstacles(path, forecast, half_width);
     for (double fraction : options.speed_fractions) {
-      const auto poses = UnrollIdm(scene, path, fraction * centerline.speed_limit, forecast, options.idm);
+      const auto poses = Unroll(scene, path, fraction * centerline.speed_limit, obstacles, options.idm);
       proposals.push_back(SimulateProposal(initial, poses));
     }
   }

@@ -41,7 +41,8 @@ struct PdmClosedOptions {
 [[nodiscard]] std::vector<Pose2> UnrollIdm(const Scene& scene, const Polyline& path, double target_speed,
                                            const Observation& forecast, const IdmParameters& p = {});
 
-// `path` moved sideways by `offset` metres (left positive), sampled every metre.
+// `path` moved sideways by `offset` metres (left positive): every vertex moves along the normal of the chord
+// through its two neighbours.
 [[nodiscard]] Polyline OffsetPath(const Polyline& path, double offset);
 
 struct PdmClosedResult {
