@@ -69,7 +69,7 @@ PathObstacles FindPathObstacles(const Polyline& path, const Observation& forecas
 
 std::vector<Pose2> Unroll(const Scene& scene, const Polyline& path, double target_speed, const PathObstacles& obstacles,
                           const IdmParameters& p) {
-  const VehicleParameters vehicle = VehicleParameters::Pacifica();
+  const VehicleParameters& vehicle = scene.ego.vehicle;
   const Pose2 start = scene.ego.Current().pose;
   std::vector<Pose2> out{start};
   double s = path.Project(start.Position()).s;
@@ -112,7 +112,7 @@ Polyline Crop(const Polyline& path, const Vec2& p, double behind, double ahead) 
 
 std::vector<Pose2> UnrollIdm(const Scene& scene, const Polyline& path, double target_speed,
                              const Observation& forecast, const IdmParameters& p) {
-  const double half_width = 0.5 * VehicleParameters::Pacifica().width;
+  const double half_width = 0.5 * scene.ego.vehicle.width;
   return Unroll(scene, path, target_speed, FindPathObstacles(path, forecast, half_width), p);
 }
 
@@ -121,7 +121,7 @@ PdmClosedResult RunPdmClosed(const Scene& scene, const DrivableMap& map, const C
   const Observation forecast = ConstantVelocityObservation(scene);
   const EgoState initial = InitialEgoState(scene);
   std::vector<std::vector<EgoState>> proposals;
-  const double half_width = 0.5 * VehicleParameters::Pacifica().width;
+  const double half_width = 0.5 * scene.ego.vehicle.width;
   // 4 s at up to 1.5 m/s^2 above the limit, plus the IDM look-ahead.
   const double reach = 4.0 * (std::max(scene.ego.speed, centerline.speed_limit) + 6.0) + 200.0;
   const Polyline local = Crop(centerline.path, scene.ego.Current().pose.Position(), 20.0, reach);
@@ -134,7 +134,7 @@ PdmClosedResult RunPdmClosed(const Scene& scene, const DrivableMap& map, const C
     }
   }
   if (proposals.empty()) throw Error("PDM-Closed: no proposals (empty speed_fractions or lateral_offsets)");
-  const auto scores = ScoreProposals(proposals, forecast, map, centerline.path, {});
+  const auto scores = ScoreProposals(proposals, forecast, map, centerline.path, {}, {}, scene.ego.vehicle);
   PdmClosedResult r;
   double best = -1.0;
   for (size_t i = 0; i < scores.size(); ++i) {

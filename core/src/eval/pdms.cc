@@ -1,6 +1,7 @@
 #include "rewam/core/eval/pdms.h"
 
 #include <algorithm>
+#include <boost/geometry.hpp>
 #include <cmath>
 #include <set>
 #include <unordered_map>
@@ -181,6 +182,51 @@ Observation ConstantVelocityObservation(const Scene& scene, int num_frames, doub
 
 // ---- map ----------------------------------------------------------------------------------------------------------
 
+// Boost.Geometry's overlay (rescale_policy) trips GCC's -Wmaybe-uninitialized when inlined here.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+namespace {
+
+// The drivable area is the union of its polygons (data.md: "drivable area = union of the lanelet polygons"): a
+// corner on the seam between two abutting polygons lies in neither under `contains`, but inside their union.
+// Boost.Geometry computes the union; its outer rings replace the polygons and its holes are kept apart. When the
+// union fails or yields a ring our Polygon rejects, the polygons are kept as they are.
+void MergeDrivable(DrivableMap& m) {
+  if (m.drivable.size() < 2) return;
+  namespace bg = boost::geometry;
+  using Point = bg::model::d2::point_xy<double>;
+  using BgPolygon = bg::model::polygon<Point, false, false>;  // counter-clockwise, open
+  using Multi = bg::model::multi_polygon<BgPolygon>;
+  try {
+    Multi acc;
+    for (const Polygon& p : m.drivable) {
+      BgPolygon q;
+      for (const Vec2& v : p.Ring()) q.outer().emplace_back(v.x(), v.y());
+      bg::correct(q);
+      Multi out;
+      bg::union_(acc, q, out);
+      acc = std::move(out);
+    }
+    std::vector<Polygon> outer, holes;
+    const auto to_ring = [](const auto& ring) {
+      std::vector<Vec2> r;
+      for (const Point& pt : ring) r.emplace_back(pt.x(), pt.y());
+      return r;
+    };
+    for (const BgPolygon& q : acc) {
+      outer.emplace_back(to_ring(q.outer()), "drivable union");
+      for (const auto& inner : q.inners()) holes.emplace_back(to_ring(inner), "drivable hole");
+    }
+    m.drivable = std::move(outer);
+    m.drivable_holes = std::move(holes);
+  } catch (const std::exception&) {
+    // Keep the separate polygons (Boost.Geometry overlay exceptions or a degenerate union ring).
+  }
+}
+
+}  // namespace
+
 DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
   DrivableMap m;
   const Vec2 c = scene.ego.vehicle.CenterFromRearAxle(scene.ego.Current().pose).Position();
@@ -204,11 +250,15 @@ DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
   }
   if (m.drivable.empty())
     for (const auto& l : m.lanes) m.drivable.push_back(l.polygon);
+  MergeDrivable(m);
   return m;
 }
 
+#pragma GCC diagnostic pop
+
 bool DrivableMap::InDrivable(const Vec2& p) const {
-  return std::any_of(drivable.begin(), drivable.end(), [&](const Polygon& q) { return q.Contains(p); });
+  if (!std::any_of(drivable.begin(), drivable.end(), [&](const Polygon& q) { return q.Contains(p); })) return false;
+  return std::none_of(drivable_holes.begin(), drivable_holes.end(), [&](const Polygon& q) { return q.Covers(p); });
 }
 bool DrivableMap::InIntersection(const Vec2& p) const {
   return std::any_of(intersections.begin(), intersections.end(), [&](const Polygon& q) { return q.Contains(p); });
@@ -274,22 +324,25 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
         if (d < best) best = d, start = static_cast<int>(i);
       }
     }
-    // Follow the route from the starting lane: the next lane is the first later route lane that is a successor
-    // (or simply the next one in route order when the lane lists no successors).
+    // Follow the route from the starting lane (NAVSIM searches the on-route lane graph): the next lane is an unused
+    // route lane listed as a successor, else (maps without successor lists) an unused route lane starting within
+    // 1 m of the current lane's end. Parallel route lanes of the same roadblock are therefore never chained.
+    std::vector<char> used(route.size(), 0);
     size_t i = static_cast<size_t>(start);
+    used[i] = 1;
     chain.push_back(route[i]);
     while (static_cast<int>(chain.size()) < max_lanes) {
       const Lane* cur = route[i];
       size_t next = route.size();
-      for (size_t j = i + 1; j < route.size(); ++j) {
-        if (cur->successors.empty() ||
-            std::find(cur->successors.begin(), cur->successors.end(), route[j]->id) != cur->successors.end()) {
+      for (size_t j = 0; j < route.size() && next == route.size(); ++j)
+        if (!used[j] && std::find(cur->successors.begin(), cur->successors.end(), route[j]->id) != cur->successors.end())
           next = j;
-          break;
-        }
-      }
+      for (size_t j = 0; j < route.size() && next == route.size(); ++j)
+        if (!used[j] && (route[j]->centerline.Points().front() - cur->centerline.Points().back()).norm() < 1.0)
+          next = j;
       if (next == route.size()) break;
       i = next;
+      used[i] = 1;
       chain.push_back(route[i]);
     }
   } else if (!scene.map.lanes.empty()) {
@@ -457,8 +510,7 @@ double LaneKeeping(const std::vector<StepGeometry>& g, const Polyline& centerlin
 
 std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& states, const Observation& obs,
                                       const DrivableMap& map, const Polyline& centerline, const PdmsOptions& o,
-                                      const std::vector<EgoState>& history) {
-  const VehicleParameters vehicle = VehicleParameters::Pacifica();
+                                      const std::vector<EgoState>& history, const VehicleParameters& vehicle) {
   std::vector<SubScores> out(states.size());
   for (size_t i = 0; i < states.size(); ++i) {
     if (states[i].size() < 5) throw Error("ScoreProposals: proposal " + std::to_string(i) + " has too few states");
@@ -581,14 +633,15 @@ SceneEvaluator::SceneEvaluator(const Scene& scene, const PdmsOptions& options)
     history_ = HistoryEgoStates(scene);
     if (scene.ego.HasFuture() && scene.ego.future.back().t >= kNavsimInterval * kNavsimPoses - 1e-6) {
       const auto human = SimulatePoses(scene, ToNavsimPoses(scene.ego.FutureTrajectory()));
-      human_ = ScoreProposals({human}, observation_, map_, centerline_.path, options_, {}).front();
+      human_ = ScoreProposals({human}, observation_, map_, centerline_.path, options_, {}, scene.ego.vehicle).front();
     }
   }
 }
 
 SubScores SceneEvaluator::Evaluate(const std::vector<Pose2>& poses) const {
   const auto agent = SimulatePoses(*scene_, poses);
-  auto scores = ScoreProposals({pdm_states_, agent}, observation_, map_, centerline_.path, options_, history_);
+  auto scores =
+      ScoreProposals({pdm_states_, agent}, observation_, map_, centerline_.path, options_, history_, scene_->ego.vehicle);
   SubScores r = scores[1];
   if (options_.extended && human_) {
     // Human filter: a sub-metric the human trajectory fails does not count against the agent.

@@ -3,7 +3,8 @@
 // Pipeline for one scene and one submitted trajectory of 8 poses (ego rear-axle frame at t = 0):
 //   reference = ResampleLikeNavsim(8 poses) (41 states at 0.1 s); states = SimulateProposal(reference) (simulator.h);
 //   the PDM-Closed reference (pdm_closed.h) is simulated alongside, and both are scored together.
-// Per proposal and step t = 0..40, with the ego box of the Pacifica at the simulated rear axle:
+// Per proposal and step t = 0..40, with the ego box (the Pacifica unless the scene records another) at the simulated
+// rear axle:
 //   MULTIPLE_LANES(t)    more than one lane polygon contains a corner and no lane polygon contains all four;
 //   NON_DRIVABLE(t)      some corner lies in no drivable polygon (roadblock, intersection, carpark);
 //   ONCOMING(t)          the box centre lies in no on-route lane polygon.
@@ -95,14 +96,18 @@ struct Observation {
 // The map layers of pdms.md section 1.0, built from the scene map around the ego centre.
 // Lane polygons are the lanes' outlines; drivable polygons are the roadblock, intersection and carpark areas. A
 // scene with lanes but no drivable area gets its lane polygons as roadblocks (CommonRoad: drivable area = the
-// union of the lanelets). Lanes whose outline is not a valid simple polygon are skipped and counted.
+// union of the lanelets). The drivable polygons are merged into their union, so that a point on the seam of two
+// abutting polygons counts as inside (shapely would put it in neither; with real coordinates this almost never
+// happens, with grid-aligned maps it does). Lanes whose outline is not a valid simple polygon are skipped and
+// counted.
 struct DrivableMap {
   struct Layer {
     Polygon polygon;
     bool on_route = false;  // lanes only
   };
   std::vector<Layer> lanes;
-  std::vector<Polygon> drivable;
+  std::vector<Polygon> drivable;        // the union of the drivable polygons (outer rings)
+  std::vector<Polygon> drivable_holes;  // holes of that union
   std::vector<Polygon> intersections;
   int skipped_lanes = 0;
 
@@ -111,8 +116,8 @@ struct DrivableMap {
   [[nodiscard]] bool InIntersection(const Vec2& p) const;
 };
 
-// The ego-progress reference path (pdms.md section 5): the on-route lanes' centrelines from the starting lane on,
-// concatenated. Without a route: the lane nearest the ego (heading within 90 degrees) followed along its first
+// The ego-progress reference path (pdms.md section 5): the centrelines of the starting lane and of its on-route
+// successors (listed successors, else route lanes starting within 1 m of the previous lane's end), concatenated. Without a route: the lane nearest the ego (heading within 90 degrees) followed along its first
 // successors. `speed_limit` is the starting lane's limit (15 m/s when unknown).
 struct Centerline {
   Polyline path;
@@ -132,11 +137,14 @@ struct SubScores {
 };
 
 // Scores proposals together (EP is normalised over them). `states[i]` holds kNumStates simulated states.
-// `history` (v2 only) holds past ego states at 0.1 s before t = 0.
+// `history` (v2 only) holds past ego states at 0.1 s before t = 0. `vehicle` gives the ego box: NAVSIM's ego is
+// always the Pacifica (the default); SceneEvaluator passes the scene's ego vehicle, which is the Pacifica unless
+// the scene records another size (CommonRoad egos are recorded vehicles of their own size).
 [[nodiscard]] std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& states,
                                                     const Observation& observation, const DrivableMap& map,
                                                     const Polyline& centerline, const PdmsOptions& options = {},
-                                                    const std::vector<EgoState>& history = {});
+                                                    const std::vector<EgoState>& history = {},
+                                                    const VehicleParameters& vehicle = VehicleParameters::Pacifica());
 
 // The logged initial ego state of a scene (vx = speed, vy = 0, ax = acceleration, ay = 0: scenes carry no lateral
 // acceleration).
