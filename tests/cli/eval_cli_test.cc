@@ -1,0 +1,94 @@
+// End-to-end tests of `rewam eval`: planners and plans files on generated synthetic scenes.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <sys/wait.h>
+
+namespace {
+
+namespace fs = std::filesystem;
+const std::string kRewam = REWAM_CLI;
+
+struct RunResult {
+  int code = -1;
+  std::string output;
+};
+
+RunResult Rewam(const std::string& args) {
+  RunResult r;
+  FILE* p = popen((kRewam + " " + args + " 2>&1").c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+  return r;
+}
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+class EvalCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / "rewam_eval_cli";
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    scenes_ = (dir_ / "scenes.jsonl").string();
+    const auto g = Rewam("generate -n 12 --seed 3 -q -o " + scenes_);
+    ASSERT_EQ(g.code, 0) << g.output;
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+  std::string scenes_;
+};
+
+TEST_F(EvalCli, PlannerWritesReportsAndPlansThatScoreTheSame) {
+  const std::string out1 = (dir_ / "r1").string(), plans = (dir_ / "plans.jsonl").string();
+  const auto a = Rewam("eval " + scenes_ + " --planner idm -o " + out1 + " --write-plans " + plans);
+  ASSERT_EQ(a.code, 0) << a.output;
+  EXPECT_NE(a.output.find("PDMS"), std::string::npos);
+  const std::string csv = Slurp(fs::path(out1) / "scenes.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 13);  // header + 12 scenes
+  EXPECT_NE(Slurp(fs::path(out1) / "summary.csv").find("family,"), std::string::npos);
+  // The same plans through --plans give the same per-scene scores.
+  const std::string out2 = (dir_ / "r2").string();
+  const auto b = Rewam("eval " + scenes_ + " --plans " + plans + " -o " + out2);
+  ASSERT_EQ(b.code, 0) << b.output;
+  EXPECT_EQ(Slurp(fs::path(out2) / "scenes.csv"), csv);
+}
+
+TEST_F(EvalCli, RefusesBadArguments) {
+  const auto none = Rewam("eval " + scenes_ + " -o " + (dir_ / "x").string());
+  EXPECT_EQ(none.code, 1);
+  EXPECT_NE(none.output.find("exactly one of --planner and --plans"), std::string::npos) << none.output;
+  const auto unknown = Rewam("eval " + scenes_ + " --planner nope -o " + (dir_ / "x").string());
+  EXPECT_EQ(unknown.code, 1);
+  EXPECT_NE(unknown.output.find("unknown name 'nope'"), std::string::npos) << unknown.output;
+  std::ofstream(dir_ / "bad.jsonl") << "{\"schema\":\"rewam.plans\",\"version\":1,\"scene_id\":\"a\",\"poses\":[]}\n";
+  const auto bad = Rewam("eval " + scenes_ + " --plans " + (dir_ / "bad.jsonl").string() + " -o " +
+                         (dir_ / "x").string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.output.find("bad.jsonl:1 (scene 'a').poses"), std::string::npos) << bad.output;
+}
+
+TEST_F(EvalCli, MissingPlansMakeInvalidScenes) {
+  std::ofstream(dir_ / "one.jsonl") << "";
+  const auto r = Rewam("eval " + scenes_ + " --plans " + (dir_ / "one.jsonl").string() + " -o " +
+                       (dir_ / "y").string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("(12 invalid)"), std::string::npos) << r.output;
+  EXPECT_NE(Slurp(dir_ / "y" / "scenes.csv").find("no plan for this scene"), std::string::npos);
+}
+
+}  // namespace
