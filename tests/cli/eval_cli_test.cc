@@ -8,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 #include <sys/wait.h>
+#include <unistd.h>
 
 namespace {
 
@@ -41,7 +42,10 @@ std::string Slurp(const fs::path& p) {
 class EvalCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / "rewam_eval_cli";
+    // One directory per test and process: ctest runs the tests in parallel.
+    dir_ = fs::temp_directory_path() /
+           ("rewam_eval_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
+            std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     scenes_ = (dir_ / "scenes.jsonl").string();
