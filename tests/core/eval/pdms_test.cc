@@ -106,6 +106,19 @@ TEST(NoCollision, LateralContactInsideTheLaneIsNotAtFault) {
   EXPECT_EQ(r.nc, 1.0);
 }
 
+TEST(NoCollision, LateralContactAcrossTwoLanesIsAtFault) {
+  // The ego straddles the lane boundary (y = 1.85: corners in both lanes, neither holds all four) and a car in the
+  // left lane, level with it, touches its side: a lateral collision while in MULTIPLE_LANES is at fault.
+  Scene s = StraightRoad(10.0);
+  AddAgent(s, "alongside", AgentType::kVehicle, 1.461, 3.9, 10.0);  // its right side at y = 2.9, the ego top at 3.0
+  const Fixture f(s);
+  const SubScores in_lane = f.Score(ConstantStates(10.0, 0.0, 0.0));
+  EXPECT_EQ(in_lane.nc, 1.0);
+  const SubScores straddling = f.Score(ConstantStates(10.0, 0.0, 1.85));
+  EXPECT_EQ(straddling.nc, 0.0);
+  EXPECT_EQ(straddling.collision_step, 0);
+}
+
 // ---- DAC --------------------------------------------------------------------------------------------------------
 
 TEST(DrivableArea, OneCornerOffTheRoadFails) {
@@ -121,6 +134,24 @@ TEST(DrivableArea, OneCornerOffTheRoadFails) {
   const SubScores r = f.Score(states);
   EXPECT_EQ(r.dac, 0.0);
   EXPECT_EQ(r.pdms, 0.0);
+}
+
+TEST(DrivableArea, SeamBetweenAbuttingPolygonsIsInside) {
+  // Two roadblocks meeting at x = 20: a corner exactly on the seam is in neither polygon, but in their union.
+  Scene s = StraightRoad(10.0, 1);
+  s.map.areas.clear();
+  for (int i = 0; i < 2; ++i) {
+    MapArea a;
+    a.id = "block" + std::to_string(i);
+    const double x0 = i == 0 ? -100.0 : 20.0, x1 = i == 0 ? 20.0 : 400.0;
+    a.polygon = Polygon({{x0, -1.85}, {x1, -1.85}, {x1, 1.85}, {x0, 1.85}});
+    s.map.areas.push_back(a);
+  }
+  const DrivableMap map = DrivableMap::FromScene(s);
+  EXPECT_EQ(map.drivable.size(), 1u);
+  EXPECT_TRUE(map.InDrivable({20.0, 0.5}));
+  EXPECT_FALSE(map.InDrivable({20.0, 1.85}));  // the outer boundary stays outside
+  EXPECT_FALSE(s.map.areas[0].polygon.Contains({20.0, 0.5}) || s.map.areas[1].polygon.Contains({20.0, 0.5}));
 }
 
 // ---- DDC --------------------------------------------------------------------------------------------------------
@@ -377,6 +408,23 @@ TEST(SceneEvaluator, ExtendedScoreIsComputed) {
   for (auto& p : poses) p.y = 1.0;
   const SubScores off = ev.Evaluate(poses);
   EXPECT_EQ(off.lk, 0.0);
+}
+
+TEST(SceneEvaluator, HumanFilterForgivesWhatTheHumanFails) {
+  // The logged human drives 1 m off the centreline for the whole horizon (LK = 0 for it): in EPDMS an agent doing
+  // the same is not penalised for lane keeping, while an agent off the centreline in a scene where the human keeps
+  // its lane is.
+  Scene s = StraightRoad(10.0, 2, 10.0);
+  for (auto& st : s.ego.future) st.pose.y = std::min(1.0, st.t);
+  PdmsOptions o;
+  o.extended = true;
+  const SceneEvaluator ev(s, o);
+  auto poses = MakePlanner("human")->PlanScene(s).poses;
+  const SubScores r = ev.Evaluate(poses);
+  EXPECT_EQ(r.lk, 1.0);
+  Scene keeps = StraightRoad(10.0, 2, 10.0);
+  const SceneEvaluator ev2(keeps, o);
+  EXPECT_EQ(ev2.Evaluate(poses).lk, 0.0);
 }
 
 }  // namespace

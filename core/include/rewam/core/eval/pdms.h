@@ -155,7 +155,8 @@ struct SubScores {
 // 8 poses in the ego frame -> the 41 simulated states.
 [[nodiscard]] std::vector<EgoState> SimulatePoses(const Scene& scene, const std::vector<Pose2>& poses);
 
-// Scoring context for one scene: map, observation, centreline and the PDM-Closed reference built once.
+// Scoring context for one scene: map, observation, centreline and the PDM-Closed reference built once. The scene
+// must outlive the evaluator. Evaluate is const and may be called from several threads.
 class SceneEvaluator {
  public:
   explicit SceneEvaluator(const Scene& scene, const PdmsOptions& options = {});
