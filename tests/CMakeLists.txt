@@ -8,10 +8,12 @@ add_executable(rewam_core_tests
   core/trajectory_test.cc
   core/scene_io_test.cc
   core/commonroad_test.cc
+  core/plan_render_test.cc
 )
 target_link_libraries(rewam_core_tests PRIVATE rewam::core pugixml::pugixml GTest::gtest_main rewam_warnings)
 target_compile_definitions(rewam_core_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(rewam_core_tests DISCOVERY_TIMEOUT 60)
+target_sources(rewam_core_tests PRIVATE core/synthetic_test.cc core/interaction_test.cc)  # issue 3
 
 add_executable(rewam_cli_tests cli/cli_test.cc)
 target_link_libraries(rewam_cli_tests PRIVATE GTest::gtest_main rewam_warnings)

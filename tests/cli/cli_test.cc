@@ -52,6 +52,7 @@ TEST_F(Cli, ImportInfoRender) {
   ASSERT_EQ(info.code, 0) << info.output;
   EXPECT_NE(info.output.find("scenes: "), std::string::npos);
   EXPECT_NE(info.output.find("box centres inside the drivable area"), std::string::npos);
+  EXPECT_NE(info.output.find("interaction groups: None"), std::string::npos) << info.output;
   const RunResult r = Rewam("render " + Path("s.jsonl") + " --scene ZAM_Fixture-1_1_T-1/1000/15 -o " + Path("a.svg"));
   ASSERT_EQ(r.code, 0) << r.output;
   std::ifstream svg(Path("a.svg"));
@@ -61,7 +62,10 @@ TEST_F(Cli, ImportInfoRender) {
   EXPECT_NE(text.find("ZAM_Fixture-1_1_T-1/1000/15"), std::string::npos);
   const RunResult many = Rewam("render " + Path("s.jsonl") + " --first 3 -o " + Path("pics"));
   ASSERT_EQ(many.code, 0) << many.output;
-  EXPECT_EQ(std::distance(fs::directory_iterator(Path("pics")), fs::directory_iterator{}), 3);
+  int svgs = 0;
+  for (const auto& e : fs::directory_iterator(Path("pics"))) svgs += e.path().extension() == ".svg";
+  EXPECT_EQ(svgs, 3);
+  EXPECT_TRUE(fs::exists(Path("pics") + "/index.html"));
 }
 
 TEST_F(Cli, BadXmlGivesAClearErrorAndNoOutput) {

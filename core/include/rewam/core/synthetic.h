@@ -69,6 +69,8 @@ struct GeneratorOptions {
   std::optional<SyntheticFamily> family;  // empty: draw from `mix`
   FamilyMix mix = FamilyMix::Default();
   int max_attempts = 50;  // per scene; a scene that fails this often raises rewam::Error
+  // Debugging: return the first attempt even when it fails the sanity check (tagged "dropped" with the reason).
+  bool keep_dropped = false;
 };
 
 struct GeneratorStats {
@@ -77,13 +79,14 @@ struct GeneratorStats {
   std::array<std::int64_t, kNumDropReasons> dropped{};
   std::array<std::int64_t, kNumSyntheticFamilies> per_family{};
   std::array<std::array<std::int64_t, kNumDropReasons>, kNumSyntheticFamilies> dropped_per_family{};
+  std::vector<std::string> drop_examples;  // the first few drops: family, reason and detail
   [[nodiscard]] std::int64_t TotalDropped() const;
 };
 
 class SceneGenerator {
  public:
   explicit SceneGenerator(GeneratorOptions options);
-  // Scene number `index` of this seed: id "syn-<seed>-<index>", valid (ValidateScene) and physically sane.
+  // Scene number `index` of this seed: id "syn-<family>-<seed>-<index>", valid (ValidateScene) and physically sane.
   [[nodiscard]] Scene Generate(std::int64_t index);
   [[nodiscard]] const GeneratorStats& Stats() const { return stats_; }
 
