@@ -170,12 +170,13 @@ def freeway(version, benchmark, n_vehicles, seconds, curve=0.0008):
     vehicles = []
     for i in range(n_vehicles):
         lane = i % n_lanes
-        s = 20.0 + 28.0 * (i // n_lanes) + 9.0 * lane
+        s = 20.0 + 45.0 * (i // n_lanes) + 12.0 * lane
         v0 = [24.0, 21.0, 17.0][lane] + ((i * 7) % 5) * 0.6
         length = 4.3 + ((i * 3) % 4) * 0.35 if i % 7 else 12.0  # every 7th is a truck
         vehicles.append(dict(id=1000 + i, lane=lane, s=s, v=v0 * 0.8, v0=v0, L=length, W=1.8 if i % 7 else 2.5,
                              states=[], a=0.0, lc=None))
-    vehicles[4]["lc"] = (60, -1)  # at step 60, vehicle 4 changes one lane to the left over 4 s
+    if n_vehicles > 10:
+        vehicles[4]["lc"] = (60, -1)  # at step 60, vehicle 4 changes one lane to the left over 4 s (a free gap)
     steps = int(seconds / DT)
     for k in range(steps + 1):
         for v in vehicles:
@@ -242,7 +243,9 @@ def intersection(benchmark):
     xml += lanelet_xml(4, seg(L, w, w, w), seg(L, 0, w, 0), succ=[7], adj_left=(3, "opposite"), kind="urban",
                        sign=901)
     # North exit (x in [0, w] going north is... north-bound lane x in [0, w])
-    xml += lanelet_xml(8, seg(0, w, 0, L), seg(w, w, w, L), pred=[6], kind="urban", sign=901)
+    xml += lanelet_xml(8, seg(0, w, 0, L), seg(w, w, w, L), pred=[6], adj_left=(9, "opposite"), kind="urban",
+                       sign=901)
+    xml += lanelet_xml(9, seg(0, L, 0, w), seg(-w, L, -w, w), adj_left=(8, "opposite"), kind="urban", sign=901)
     # Intersection lanelets: straight east (5), straight west (7), left turn west->north (6).
     xml += lanelet_xml(5, seg(-w, 0, w, 0, 5), seg(-w, -w, w, -w, 5), pred=[1], succ=[3], kind="intersection")
     xml += lanelet_xml(7, seg(w, w, -w, w, 5), seg(w, 0, -w, 0, 5), pred=[4], succ=[2], kind="intersection")
@@ -267,7 +270,7 @@ def intersection(benchmark):
     turn = Path(turn_pts)
     plans = [  # (id, path, start step, speed m/s, length)
         (2001, east, 0, 11.0, 4.6), (2002, east, 25, 10.0, 4.4), (2003, west, 0, 12.0, 4.8),
-        (2004, turn, 45, 7.0, 4.5), (2005, west, 110, 11.5, 4.7), (2006, east, 160, 10.5, 4.5),
+        (2004, turn, 45, 7.0, 4.5), (2005, west, 175, 11.5, 4.7), (2006, east, 160, 10.5, 4.5),
     ]
     for oid, path, start, speed, length in plans:
         states, s, v = [], 0.0, speed
@@ -275,7 +278,7 @@ def intersection(benchmark):
         while s < path.s[-1] - 3 and k <= 300:
             # Slow down on the turn: target 5 m/s inside the curved part.
             in_turn = path is turn and 60 < s < 95
-            target = 5.0 if in_turn else speed
+            target = 4.0 if in_turn else speed
             a = max(-2.5, min(1.5, (target - v) / 1.0))
             x, y, h = path.at(s)
             states.append((k, x, y, h, v, a))

@@ -306,13 +306,24 @@ struct GlobalMap {
   void BuildAreas() {
     const auto& ls = rec->lanelets;
     std::vector<bool> done(ls.size(), false);
+    // Each <intersection>: the convex hull of its crossing lanelets, as nuPlan's intersection polygons cover the
+    // whole junction (a turning car's corners sweep outside the lanelets it follows).
+    for (const auto& is : rec->intersections) {
+      std::vector<Vec2> pts;
+      std::vector<size_t> members;
+      for (auto id : is.crossing_lanelets) {
+        const auto at = Find(id);
+        if (!at) continue;
+        members.push_back(*at);
+        pts.insert(pts.end(), lane_polygons[*at].Ring().begin(), lane_polygons[*at].Ring().end());
+      }
+      if (members.empty()) continue;
+      for (auto m : members) done[m] = true;
+      const std::string id = "intersection-" + std::to_string(is.id);
+      areas.push_back({AreaType::kIntersection, id, ConvexHull(pts, id), members});
+    }
     for (size_t i = 0; i < ls.size(); ++i) {
       if (done[i]) continue;
-      if (in_intersection[i]) {
-        done[i] = true;
-        areas.push_back({AreaType::kIntersection, "lanelet-" + std::to_string(ls[i].id), lane_polygons[i], {i}});
-        continue;
-      }
       // Walk to the leftmost same-direction neighbour, then collect to the right.
       size_t left = i;
       std::set<size_t> seen{left};

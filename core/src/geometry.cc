@@ -276,6 +276,13 @@ Polygon::Polygon(std::vector<Vec2> ccw_ring, Unchecked) : ring_(std::move(ccw_ri
   for (const Vec2& p : ring_) bounds_.extend(p);
 }
 
+Polygon ConvexHull(const std::vector<Vec2>& points, const std::string& what) {
+  bg::model::multi_point<Vec2> mp(points.begin(), points.end());
+  bg::model::ring<Vec2, false, false> hull;  // counter-clockwise, open
+  bg::convex_hull(mp, hull);
+  return Polygon(std::vector<Vec2>(hull.begin(), hull.end()), what);
+}
+
 Polygon Polygon::FromBox(const OrientedBox& box) {
   if (!(box.length > 0) || !(box.width > 0) || !std::isfinite(box.length) || !std::isfinite(box.width) ||
       !box.center.Position().allFinite() || !std::isfinite(box.center.heading))

@@ -426,6 +426,90 @@
       <lineMarking>dashed</lineMarking>
     </rightBound>
     <predecessor ref="6"/>
+    <adjacentLeft ref="9" drivingDir="opposite"/>
+    <laneletType>urban</laneletType>
+    <trafficSignRef ref="901"/>
+  </lanelet>
+  <lanelet id="9">
+    <leftBound>
+      <point>
+        <x>0.0000</x>
+        <y>80.0000</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>70.4375</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>60.8750</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>51.3125</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>41.7500</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>32.1875</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>22.6250</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>13.0625</y>
+      </point>
+      <point>
+        <x>0.0000</x>
+        <y>3.5000</y>
+      </point>
+      <lineMarking>dashed</lineMarking>
+    </leftBound>
+    <rightBound>
+      <point>
+        <x>-3.5000</x>
+        <y>80.0000</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>70.4375</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>60.8750</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>51.3125</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>41.7500</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>32.1875</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>22.6250</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>13.0625</y>
+      </point>
+      <point>
+        <x>-3.5000</x>
+        <y>3.5000</y>
+      </point>
+      <lineMarking>dashed</lineMarking>
+    </rightBound>
+    <adjacentLeft ref="8" drivingDir="opposite"/>
     <laneletType>urban</laneletType>
     <trafficSignRef ref="901"/>
   </lanelet>
@@ -11037,13 +11121,13 @@
           <exact>7.0000</exact>
         </velocity>
         <acceleration>
-          <exact>-2.0000</exact>
+          <exact>-2.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-19.1200</x>
+            <x>-19.1250</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11054,16 +11138,16 @@
           <exact>132</exact>
         </time>
         <velocity>
-          <exact>6.8000</exact>
+          <exact>6.7500</exact>
         </velocity>
         <acceleration>
-          <exact>-1.8000</exact>
+          <exact>-2.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-18.4580</x>
+            <x>-18.4750</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11074,16 +11158,16 @@
           <exact>133</exact>
         </time>
         <velocity>
-          <exact>6.6200</exact>
+          <exact>6.5000</exact>
         </velocity>
         <acceleration>
-          <exact>-1.6200</exact>
+          <exact>-2.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-17.8122</x>
+            <x>-17.8500</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11094,16 +11178,16 @@
           <exact>134</exact>
         </time>
         <velocity>
-          <exact>6.4580</exact>
+          <exact>6.2500</exact>
         </velocity>
         <acceleration>
-          <exact>-1.4580</exact>
+          <exact>-2.2500</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-17.1810</x>
+            <x>-17.2475</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11114,16 +11198,16 @@
           <exact>135</exact>
         </time>
         <velocity>
-          <exact>6.3122</exact>
+          <exact>6.0250</exact>
         </velocity>
         <acceleration>
-          <exact>-1.3122</exact>
+          <exact>-2.0250</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-16.5629</x>
+            <x>-16.6652</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11134,16 +11218,16 @@
           <exact>136</exact>
         </time>
         <velocity>
-          <exact>6.1810</exact>
+          <exact>5.8225</exact>
         </velocity>
         <acceleration>
-          <exact>-1.1810</exact>
+          <exact>-1.8225</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-15.9566</x>
+            <x>-16.1012</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11154,16 +11238,16 @@
           <exact>137</exact>
         </time>
         <velocity>
-          <exact>6.0629</exact>
+          <exact>5.6403</exact>
         </velocity>
         <acceleration>
-          <exact>-1.0629</exact>
+          <exact>-1.6403</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-15.3609</x>
+            <x>-15.5536</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11174,16 +11258,16 @@
           <exact>138</exact>
         </time>
         <velocity>
-          <exact>5.9566</exact>
+          <exact>5.4762</exact>
         </velocity>
         <acceleration>
-          <exact>-0.9566</exact>
+          <exact>-1.4762</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-14.7748</x>
+            <x>-15.0207</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11194,16 +11278,16 @@
           <exact>139</exact>
         </time>
         <velocity>
-          <exact>5.8609</exact>
+          <exact>5.3286</exact>
         </velocity>
         <acceleration>
-          <exact>-0.8609</exact>
+          <exact>-1.3286</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-14.1974</x>
+            <x>-14.5012</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11214,16 +11298,16 @@
           <exact>140</exact>
         </time>
         <velocity>
-          <exact>5.7748</exact>
+          <exact>5.1957</exact>
         </velocity>
         <acceleration>
-          <exact>-0.7748</exact>
+          <exact>-1.1957</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-13.6276</x>
+            <x>-13.9936</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11234,16 +11318,16 @@
           <exact>141</exact>
         </time>
         <velocity>
-          <exact>5.6974</exact>
+          <exact>5.0762</exact>
         </velocity>
         <acceleration>
-          <exact>-0.6974</exact>
+          <exact>-1.0762</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-13.0649</x>
+            <x>-13.4967</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11254,16 +11338,16 @@
           <exact>142</exact>
         </time>
         <velocity>
-          <exact>5.6276</exact>
+          <exact>4.9686</exact>
         </velocity>
         <acceleration>
-          <exact>-0.6276</exact>
+          <exact>-0.9686</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-12.5084</x>
+            <x>-13.0095</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11274,16 +11358,16 @@
           <exact>143</exact>
         </time>
         <velocity>
-          <exact>5.5649</exact>
+          <exact>4.8717</exact>
         </velocity>
         <acceleration>
-          <exact>-0.5649</exact>
+          <exact>-0.8717</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-11.9575</x>
+            <x>-12.5311</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11294,16 +11378,16 @@
           <exact>144</exact>
         </time>
         <velocity>
-          <exact>5.5084</exact>
+          <exact>4.7845</exact>
         </velocity>
         <acceleration>
-          <exact>-0.5084</exact>
+          <exact>-0.7845</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-11.4118</x>
+            <x>-12.0605</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11314,16 +11398,16 @@
           <exact>145</exact>
         </time>
         <velocity>
-          <exact>5.4575</exact>
+          <exact>4.7061</exact>
         </velocity>
         <acceleration>
-          <exact>-0.4575</exact>
+          <exact>-0.7061</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-10.8706</x>
+            <x>-11.5969</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11334,16 +11418,16 @@
           <exact>146</exact>
         </time>
         <velocity>
-          <exact>5.4118</exact>
+          <exact>4.6355</exact>
         </velocity>
         <acceleration>
-          <exact>-0.4118</exact>
+          <exact>-0.6355</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-10.3335</x>
+            <x>-11.1397</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11354,10 +11438,50 @@
           <exact>147</exact>
         </time>
         <velocity>
-          <exact>5.3706</exact>
+          <exact>4.5719</exact>
         </velocity>
         <acceleration>
-          <exact>-0.3706</exact>
+          <exact>-0.5719</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>-10.6883</x>
+            <y>-1.7500</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0000</exact>
+        </orientation>
+        <time>
+          <exact>148</exact>
+        </time>
+        <velocity>
+          <exact>4.5147</exact>
+        </velocity>
+        <acceleration>
+          <exact>-0.5147</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>-10.2419</x>
+            <y>-1.7500</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>0.0000</exact>
+        </orientation>
+        <time>
+          <exact>149</exact>
+        </time>
+        <velocity>
+          <exact>4.4633</exact>
+        </velocity>
+        <acceleration>
+          <exact>-0.4633</exact>
         </acceleration>
       </state>
       <state>
@@ -11371,59 +11495,19 @@
           <exact>0.0000</exact>
         </orientation>
         <time>
-          <exact>148</exact>
-        </time>
-        <velocity>
-          <exact>5.3335</exact>
-        </velocity>
-        <acceleration>
-          <exact>-0.3335</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-9.2702</x>
-            <y>-1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.0000</exact>
-        </orientation>
-        <time>
-          <exact>149</exact>
-        </time>
-        <velocity>
-          <exact>5.3002</exact>
-        </velocity>
-        <acceleration>
-          <exact>-0.3002</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-8.7432</x>
-            <y>-1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>0.0000</exact>
-        </orientation>
-        <time>
           <exact>150</exact>
         </time>
         <velocity>
-          <exact>5.2702</exact>
+          <exact>4.4169</exact>
         </velocity>
         <acceleration>
-          <exact>-0.2702</exact>
+          <exact>-0.4169</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-8.2188</x>
+            <x>-9.3627</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11434,16 +11518,16 @@
           <exact>151</exact>
         </time>
         <velocity>
-          <exact>5.2432</exact>
+          <exact>4.3752</exact>
         </velocity>
         <acceleration>
-          <exact>-0.2432</exact>
+          <exact>-0.3752</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-7.6970</x>
+            <x>-8.9289</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11454,16 +11538,16 @@
           <exact>152</exact>
         </time>
         <velocity>
-          <exact>5.2188</exact>
+          <exact>4.3377</exact>
         </velocity>
         <acceleration>
-          <exact>-0.2188</exact>
+          <exact>-0.3377</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-7.1773</x>
+            <x>-8.4985</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11474,16 +11558,16 @@
           <exact>153</exact>
         </time>
         <velocity>
-          <exact>5.1970</exact>
+          <exact>4.3039</exact>
         </velocity>
         <acceleration>
-          <exact>-0.1970</exact>
+          <exact>-0.3039</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-6.6595</x>
+            <x>-8.0712</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11494,16 +11578,16 @@
           <exact>154</exact>
         </time>
         <velocity>
-          <exact>5.1773</exact>
+          <exact>4.2735</exact>
         </velocity>
         <acceleration>
-          <exact>-0.1773</exact>
+          <exact>-0.2735</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-6.1436</x>
+            <x>-7.6466</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11514,16 +11598,16 @@
           <exact>155</exact>
         </time>
         <velocity>
-          <exact>5.1595</exact>
+          <exact>4.2462</exact>
         </velocity>
         <acceleration>
-          <exact>-0.1595</exact>
+          <exact>-0.2462</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-5.6292</x>
+            <x>-7.2244</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11534,16 +11618,16 @@
           <exact>156</exact>
         </time>
         <velocity>
-          <exact>5.1436</exact>
+          <exact>4.2216</exact>
         </velocity>
         <acceleration>
-          <exact>-0.1436</exact>
+          <exact>-0.2216</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-5.1163</x>
+            <x>-6.8045</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11554,16 +11638,16 @@
           <exact>157</exact>
         </time>
         <velocity>
-          <exact>5.1292</exact>
+          <exact>4.1994</exact>
         </velocity>
         <acceleration>
-          <exact>-0.1292</exact>
+          <exact>-0.1994</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-4.6047</x>
+            <x>-6.3865</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11574,16 +11658,16 @@
           <exact>158</exact>
         </time>
         <velocity>
-          <exact>5.1163</exact>
+          <exact>4.1795</exact>
         </velocity>
         <acceleration>
-          <exact>-0.1163</exact>
+          <exact>-0.1795</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-4.0942</x>
+            <x>-5.9704</x>
             <y>-1.7500</y>
           </point>
         </position>
@@ -11594,557 +11678,557 @@
           <exact>159</exact>
         </time>
         <velocity>
-          <exact>5.1047</exact>
+          <exact>4.1615</exact>
         </velocity>
         <acceleration>
-          <exact>-0.1047</exact>
+          <exact>-0.1615</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-3.5848</x>
+            <x>-5.5558</x>
             <y>-1.7500</y>
           </point>
         </position>
         <orientation>
-          <exact>0.0179</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>160</exact>
         </time>
         <velocity>
-          <exact>5.0942</exact>
+          <exact>4.1454</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0942</exact>
+          <exact>-0.1454</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-3.0768</x>
-            <y>-1.7315</y>
+            <x>-5.1428</x>
+            <y>-1.7500</y>
           </point>
         </position>
         <orientation>
-          <exact>0.0828</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>161</exact>
         </time>
         <velocity>
-          <exact>5.0848</exact>
+          <exact>4.1308</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0848</exact>
+          <exact>-0.1308</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-2.5737</x>
-            <y>-1.6661</y>
+            <x>-4.7310</x>
+            <y>-1.7500</y>
           </point>
         </position>
         <orientation>
-          <exact>0.1776</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>162</exact>
         </time>
         <velocity>
-          <exact>5.0763</exact>
+          <exact>4.1178</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0763</exact>
+          <exact>-0.1178</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-2.0800</x>
-            <y>-1.5527</y>
+            <x>-4.3204</x>
+            <y>-1.7500</y>
           </point>
         </position>
         <orientation>
-          <exact>0.2741</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>163</exact>
         </time>
         <velocity>
-          <exact>5.0687</exact>
+          <exact>4.1060</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0687</exact>
+          <exact>-0.1060</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-1.6002</x>
-            <y>-1.3925</y>
+            <x>-3.9108</x>
+            <y>-1.7500</y>
           </point>
         </position>
         <orientation>
-          <exact>0.3705</exact>
+          <exact>0.0022</exact>
         </orientation>
         <time>
           <exact>164</exact>
         </time>
         <velocity>
-          <exact>5.0618</exact>
+          <exact>4.0954</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0618</exact>
+          <exact>-0.0954</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-1.1385</x>
-            <y>-1.1871</y>
+            <x>-3.5023</x>
+            <y>-1.7500</y>
           </point>
         </position>
         <orientation>
-          <exact>0.4667</exact>
+          <exact>0.0240</exact>
         </orientation>
         <time>
           <exact>165</exact>
         </time>
         <velocity>
-          <exact>5.0556</exact>
+          <exact>4.0858</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0556</exact>
+          <exact>-0.0858</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-0.6992</x>
-            <y>-0.9386</y>
+            <x>-3.0950</x>
+            <y>-1.7328</y>
           </point>
         </position>
         <orientation>
-          <exact>0.5629</exact>
+          <exact>0.0797</exact>
         </orientation>
         <time>
           <exact>166</exact>
         </time>
         <velocity>
-          <exact>5.0501</exact>
+          <exact>4.0773</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0501</exact>
+          <exact>-0.0773</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>-0.2862</x>
-            <y>-0.6494</y>
+            <x>-2.6909</x>
+            <y>-1.6864</y>
           </point>
         </position>
         <orientation>
-          <exact>0.6589</exact>
+          <exact>0.1542</exact>
         </orientation>
         <time>
           <exact>167</exact>
         </time>
         <velocity>
-          <exact>5.0451</exact>
+          <exact>4.0695</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0451</exact>
+          <exact>-0.0695</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>0.0968</x>
-            <y>-0.3222</y>
+            <x>-2.2924</x>
+            <y>-1.6079</y>
           </point>
         </position>
         <orientation>
-          <exact>0.7548</exact>
+          <exact>0.2325</exact>
         </orientation>
         <time>
           <exact>168</exact>
         </time>
         <velocity>
-          <exact>5.0406</exact>
+          <exact>4.0626</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0406</exact>
+          <exact>-0.0626</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>0.4465</x>
-            <y>0.0398</y>
+            <x>-1.9017</x>
+            <y>-1.4994</y>
           </point>
         </position>
         <orientation>
-          <exact>0.8507</exact>
+          <exact>0.3091</exact>
         </orientation>
         <time>
           <exact>169</exact>
         </time>
         <velocity>
-          <exact>5.0365</exact>
+          <exact>4.0563</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0365</exact>
+          <exact>-0.0563</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>0.7597</x>
-            <y>0.4335</y>
+            <x>-1.5208</x>
+            <y>-1.3619</y>
           </point>
         </position>
         <orientation>
-          <exact>0.9465</exact>
+          <exact>0.3872</exact>
         </orientation>
         <time>
           <exact>170</exact>
         </time>
         <velocity>
-          <exact>5.0328</exact>
+          <exact>4.0507</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0328</exact>
+          <exact>-0.0507</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.0337</x>
-            <y>0.8550</y>
+            <x>-1.1528</x>
+            <y>-1.1943</y>
           </point>
         </position>
         <orientation>
-          <exact>1.0423</exact>
+          <exact>0.4636</exact>
         </orientation>
         <time>
           <exact>171</exact>
         </time>
         <velocity>
-          <exact>5.0296</exact>
+          <exact>4.0456</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0296</exact>
+          <exact>-0.0456</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.2659</x>
-            <y>1.3005</y>
+            <x>-0.7980</x>
+            <y>-1.0012</y>
           </point>
         </position>
         <orientation>
-          <exact>1.1379</exact>
+          <exact>0.5405</exact>
         </orientation>
         <time>
           <exact>172</exact>
         </time>
         <velocity>
-          <exact>5.0266</exact>
+          <exact>4.0411</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0266</exact>
+          <exact>-0.0411</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.4545</x>
-            <y>1.7659</y>
+            <x>-0.4610</x>
+            <y>-0.7791</y>
           </point>
         </position>
         <orientation>
-          <exact>1.2336</exact>
+          <exact>0.6177</exact>
         </orientation>
         <time>
           <exact>173</exact>
         </time>
         <velocity>
-          <exact>5.0239</exact>
+          <exact>4.0370</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0239</exact>
+          <exact>-0.0370</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.5977</x>
-            <y>2.2470</y>
+            <x>-0.1410</x>
+            <y>-0.5338</y>
           </point>
         </position>
         <orientation>
-          <exact>1.3292</exact>
+          <exact>0.6938</exact>
         </orientation>
         <time>
           <exact>174</exact>
         </time>
         <velocity>
-          <exact>5.0216</exact>
+          <exact>4.0333</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0216</exact>
+          <exact>-0.0333</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.6944</x>
-            <y>2.7393</y>
+            <x>0.1581</x>
+            <y>-0.2639</y>
           </point>
         </position>
         <orientation>
-          <exact>1.4250</exact>
+          <exact>0.7715</exact>
         </orientation>
         <time>
           <exact>175</exact>
         </time>
         <velocity>
-          <exact>5.0194</exact>
+          <exact>4.0299</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0194</exact>
+          <exact>-0.0299</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7434</x>
-            <y>3.2385</y>
+            <x>0.4358</x>
+            <y>0.0274</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5153</exact>
+          <exact>0.8475</exact>
         </orientation>
         <time>
           <exact>176</exact>
         </time>
         <velocity>
-          <exact>5.0175</exact>
+          <exact>4.0269</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0175</exact>
+          <exact>-0.0269</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>3.7400</y>
+            <x>0.6905</x>
+            <y>0.3388</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5643</exact>
+          <exact>0.9250</exact>
         </orientation>
         <time>
           <exact>177</exact>
         </time>
         <velocity>
-          <exact>5.0157</exact>
+          <exact>4.0242</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0157</exact>
+          <exact>-0.0242</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>4.2414</y>
+            <x>0.9196</x>
+            <y>0.6692</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.0010</exact>
         </orientation>
         <time>
           <exact>178</exact>
         </time>
         <velocity>
-          <exact>5.0141</exact>
+          <exact>4.0218</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0141</exact>
+          <exact>-0.0218</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>4.7427</y>
+            <x>1.1243</x>
+            <y>1.0150</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.0782</exact>
         </orientation>
         <time>
           <exact>179</exact>
         </time>
         <velocity>
-          <exact>5.0127</exact>
+          <exact>4.0196</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0127</exact>
+          <exact>-0.0196</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>5.2438</y>
+            <x>1.2996</x>
+            <y>1.3764</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.1542</exact>
         </orientation>
         <time>
           <exact>180</exact>
         </time>
         <velocity>
-          <exact>5.0115</exact>
+          <exact>4.0177</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0115</exact>
+          <exact>-0.0177</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>5.7449</y>
+            <x>1.4489</x>
+            <y>1.7490</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.2301</exact>
         </orientation>
         <time>
           <exact>181</exact>
         </time>
         <velocity>
-          <exact>5.0103</exact>
+          <exact>4.0159</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0103</exact>
+          <exact>-0.0159</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>6.2458</y>
+            <x>1.5672</x>
+            <y>2.1325</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.3074</exact>
         </orientation>
         <time>
           <exact>182</exact>
         </time>
         <velocity>
-          <exact>5.0093</exact>
+          <exact>4.0143</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0093</exact>
+          <exact>-0.0143</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>6.7466</y>
+            <x>1.6574</x>
+            <y>2.5233</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.3832</exact>
         </orientation>
         <time>
           <exact>183</exact>
         </time>
         <velocity>
-          <exact>5.0083</exact>
+          <exact>4.0129</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0083</exact>
+          <exact>-0.0129</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>7.2474</y>
+            <x>1.7167</x>
+            <y>2.9200</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.4604</exact>
         </orientation>
         <time>
           <exact>184</exact>
         </time>
         <velocity>
-          <exact>5.0075</exact>
+          <exact>4.0116</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0075</exact>
+          <exact>-0.0116</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
-            <x>1.7500</x>
-            <y>7.7481</y>
+            <x>1.7456</x>
+            <y>3.3198</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.5253</exact>
         </orientation>
         <time>
           <exact>185</exact>
         </time>
         <velocity>
-          <exact>5.0068</exact>
+          <exact>4.0104</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0068</exact>
+          <exact>-0.0104</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>8.2487</y>
+            <y>3.7207</y>
           </point>
         </position>
         <orientation>
-          <exact>1.5708</exact>
+          <exact>1.5629</exact>
         </orientation>
         <time>
           <exact>186</exact>
         </time>
         <velocity>
-          <exact>5.0061</exact>
+          <exact>4.0094</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0061</exact>
+          <exact>-0.0094</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>8.7492</y>
+            <y>4.1215</y>
           </point>
         </position>
         <orientation>
@@ -12154,17 +12238,17 @@
           <exact>187</exact>
         </time>
         <velocity>
-          <exact>5.0055</exact>
+          <exact>4.0085</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0055</exact>
+          <exact>-0.0085</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>9.2497</y>
+            <y>4.5223</y>
           </point>
         </position>
         <orientation>
@@ -12174,17 +12258,17 @@
           <exact>188</exact>
         </time>
         <velocity>
-          <exact>5.0049</exact>
+          <exact>4.0076</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0049</exact>
+          <exact>-0.0076</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>9.7502</y>
+            <y>4.9230</y>
           </point>
         </position>
         <orientation>
@@ -12194,17 +12278,17 @@
           <exact>189</exact>
         </time>
         <velocity>
-          <exact>5.0044</exact>
+          <exact>4.0068</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0044</exact>
+          <exact>-0.0068</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>10.2506</y>
+            <y>5.3236</y>
           </point>
         </position>
         <orientation>
@@ -12214,17 +12298,17 @@
           <exact>190</exact>
         </time>
         <velocity>
-          <exact>5.0040</exact>
+          <exact>4.0062</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0040</exact>
+          <exact>-0.0062</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>10.7509</y>
+            <y>5.7242</y>
           </point>
         </position>
         <orientation>
@@ -12234,17 +12318,17 @@
           <exact>191</exact>
         </time>
         <velocity>
-          <exact>5.0036</exact>
+          <exact>4.0055</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0036</exact>
+          <exact>-0.0055</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>11.2512</y>
+            <y>6.1247</y>
           </point>
         </position>
         <orientation>
@@ -12254,17 +12338,17 @@
           <exact>192</exact>
         </time>
         <velocity>
-          <exact>5.0032</exact>
+          <exact>4.0050</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0032</exact>
+          <exact>-0.0050</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>11.7515</y>
+            <y>6.5251</y>
           </point>
         </position>
         <orientation>
@@ -12274,17 +12358,17 @@
           <exact>193</exact>
         </time>
         <velocity>
-          <exact>5.0029</exact>
+          <exact>4.0045</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0029</exact>
+          <exact>-0.0045</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>12.2518</y>
+            <y>6.9255</y>
           </point>
         </position>
         <orientation>
@@ -12294,17 +12378,17 @@
           <exact>194</exact>
         </time>
         <velocity>
-          <exact>5.0026</exact>
+          <exact>4.0040</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0026</exact>
+          <exact>-0.0040</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>12.7520</y>
+            <y>7.3259</y>
           </point>
         </position>
         <orientation>
@@ -12314,17 +12398,17 @@
           <exact>195</exact>
         </time>
         <velocity>
-          <exact>5.0024</exact>
+          <exact>4.0036</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0024</exact>
+          <exact>-0.0036</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>13.2522</y>
+            <y>7.7262</y>
           </point>
         </position>
         <orientation>
@@ -12334,17 +12418,17 @@
           <exact>196</exact>
         </time>
         <velocity>
-          <exact>5.0021</exact>
+          <exact>4.0033</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0021</exact>
+          <exact>-0.0033</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>13.7524</y>
+            <y>8.1265</y>
           </point>
         </position>
         <orientation>
@@ -12354,17 +12438,17 @@
           <exact>197</exact>
         </time>
         <velocity>
-          <exact>5.0019</exact>
+          <exact>4.0029</exact>
         </velocity>
         <acceleration>
-          <exact>-0.0019</exact>
+          <exact>-0.0029</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>14.2526</y>
+            <y>8.5268</y>
           </point>
         </position>
         <orientation>
@@ -12374,17 +12458,17 @@
           <exact>198</exact>
         </time>
         <velocity>
-          <exact>5.0017</exact>
+          <exact>4.0027</exact>
         </velocity>
         <acceleration>
-          <exact>1.5000</exact>
+          <exact>-0.0027</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>14.7678</y>
+            <y>8.9270</y>
           </point>
         </position>
         <orientation>
@@ -12394,17 +12478,17 @@
           <exact>199</exact>
         </time>
         <velocity>
-          <exact>5.1517</exact>
+          <exact>4.0024</exact>
         </velocity>
         <acceleration>
-          <exact>1.5000</exact>
+          <exact>-0.0024</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>15.2979</y>
+            <y>9.3272</y>
           </point>
         </position>
         <orientation>
@@ -12414,17 +12498,17 @@
           <exact>200</exact>
         </time>
         <velocity>
-          <exact>5.3017</exact>
+          <exact>4.0021</exact>
         </velocity>
         <acceleration>
-          <exact>1.5000</exact>
+          <exact>-0.0021</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>15.8431</y>
+            <y>9.7274</y>
           </point>
         </position>
         <orientation>
@@ -12434,17 +12518,17 @@
           <exact>201</exact>
         </time>
         <velocity>
-          <exact>5.4517</exact>
+          <exact>4.0019</exact>
         </velocity>
         <acceleration>
-          <exact>1.5000</exact>
+          <exact>-0.0019</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>16.4033</y>
+            <y>10.1276</y>
           </point>
         </position>
         <orientation>
@@ -12454,17 +12538,17 @@
           <exact>202</exact>
         </time>
         <velocity>
-          <exact>5.6017</exact>
+          <exact>4.0017</exact>
         </velocity>
         <acceleration>
-          <exact>1.3983</exact>
+          <exact>-0.0017</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>16.9774</y>
+            <y>10.5277</y>
           </point>
         </position>
         <orientation>
@@ -12474,17 +12558,17 @@
           <exact>203</exact>
         </time>
         <velocity>
-          <exact>5.7415</exact>
+          <exact>4.0016</exact>
         </velocity>
         <acceleration>
-          <exact>1.2585</exact>
+          <exact>-0.0016</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>17.5642</y>
+            <y>10.9279</y>
           </point>
         </position>
         <orientation>
@@ -12494,17 +12578,17 @@
           <exact>204</exact>
         </time>
         <velocity>
-          <exact>5.8674</exact>
+          <exact>4.0014</exact>
         </velocity>
         <acceleration>
-          <exact>1.1326</exact>
+          <exact>-0.0014</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>18.1622</y>
+            <y>11.3280</y>
           </point>
         </position>
         <orientation>
@@ -12514,17 +12598,17 @@
           <exact>205</exact>
         </time>
         <velocity>
-          <exact>5.9807</exact>
+          <exact>4.0013</exact>
         </velocity>
         <acceleration>
-          <exact>1.0193</exact>
+          <exact>-0.0013</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>18.7705</y>
+            <y>11.7281</y>
           </point>
         </position>
         <orientation>
@@ -12534,17 +12618,17 @@
           <exact>206</exact>
         </time>
         <velocity>
-          <exact>6.0826</exact>
+          <exact>4.0011</exact>
         </velocity>
         <acceleration>
-          <exact>0.9174</exact>
+          <exact>-0.0011</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>19.3879</y>
+            <y>12.1282</y>
           </point>
         </position>
         <orientation>
@@ -12554,17 +12638,17 @@
           <exact>207</exact>
         </time>
         <velocity>
-          <exact>6.1743</exact>
+          <exact>4.0010</exact>
         </velocity>
         <acceleration>
-          <exact>0.8257</exact>
+          <exact>-0.0010</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>20.0136</y>
+            <y>12.5283</y>
           </point>
         </position>
         <orientation>
@@ -12574,17 +12658,17 @@
           <exact>208</exact>
         </time>
         <velocity>
-          <exact>6.2569</exact>
+          <exact>4.0009</exact>
         </velocity>
         <acceleration>
-          <exact>0.7431</exact>
+          <exact>-0.0009</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>20.6467</y>
+            <y>12.9284</y>
           </point>
         </position>
         <orientation>
@@ -12594,17 +12678,17 @@
           <exact>209</exact>
         </time>
         <velocity>
-          <exact>6.3312</exact>
+          <exact>4.0008</exact>
         </velocity>
         <acceleration>
-          <exact>0.6688</exact>
+          <exact>-0.0008</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>21.2866</y>
+            <y>13.3285</y>
           </point>
         </position>
         <orientation>
@@ -12614,17 +12698,17 @@
           <exact>210</exact>
         </time>
         <velocity>
-          <exact>6.3981</exact>
+          <exact>4.0007</exact>
         </velocity>
         <acceleration>
-          <exact>0.6019</exact>
+          <exact>-0.0007</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>21.9324</y>
+            <y>13.7285</y>
           </point>
         </position>
         <orientation>
@@ -12634,17 +12718,17 @@
           <exact>211</exact>
         </time>
         <velocity>
-          <exact>6.4583</exact>
+          <exact>4.0007</exact>
         </velocity>
         <acceleration>
-          <exact>0.5417</exact>
+          <exact>-0.0007</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>22.5836</y>
+            <y>14.1286</y>
           </point>
         </position>
         <orientation>
@@ -12654,17 +12738,17 @@
           <exact>212</exact>
         </time>
         <velocity>
-          <exact>6.5124</exact>
+          <exact>4.0006</exact>
         </velocity>
         <acceleration>
-          <exact>0.4876</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>23.2398</y>
+            <y>14.5437</y>
           </point>
         </position>
         <orientation>
@@ -12674,17 +12758,17 @@
           <exact>213</exact>
         </time>
         <velocity>
-          <exact>6.5612</exact>
+          <exact>4.1506</exact>
         </velocity>
         <acceleration>
-          <exact>0.4388</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>23.9003</y>
+            <y>14.9737</y>
           </point>
         </position>
         <orientation>
@@ -12694,17 +12778,17 @@
           <exact>214</exact>
         </time>
         <velocity>
-          <exact>6.6051</exact>
+          <exact>4.3006</exact>
         </velocity>
         <acceleration>
-          <exact>0.3949</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>24.5647</y>
+            <y>15.4188</y>
           </point>
         </position>
         <orientation>
@@ -12714,17 +12798,17 @@
           <exact>215</exact>
         </time>
         <velocity>
-          <exact>6.6446</exact>
+          <exact>4.4506</exact>
         </velocity>
         <acceleration>
-          <exact>0.3554</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>25.2327</y>
+            <y>15.8788</y>
           </point>
         </position>
         <orientation>
@@ -12734,17 +12818,17 @@
           <exact>216</exact>
         </time>
         <velocity>
-          <exact>6.6801</exact>
+          <exact>4.6006</exact>
         </velocity>
         <acceleration>
-          <exact>0.3199</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>25.9039</y>
+            <y>16.3539</y>
           </point>
         </position>
         <orientation>
@@ -12754,17 +12838,17 @@
           <exact>217</exact>
         </time>
         <velocity>
-          <exact>6.7121</exact>
+          <exact>4.7506</exact>
         </velocity>
         <acceleration>
-          <exact>0.2879</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>26.5780</y>
+            <y>16.8440</y>
           </point>
         </position>
         <orientation>
@@ -12774,17 +12858,17 @@
           <exact>218</exact>
         </time>
         <velocity>
-          <exact>6.7409</exact>
+          <exact>4.9006</exact>
         </velocity>
         <acceleration>
-          <exact>0.2591</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>27.2547</y>
+            <y>17.3490</y>
           </point>
         </position>
         <orientation>
@@ -12794,17 +12878,17 @@
           <exact>219</exact>
         </time>
         <velocity>
-          <exact>6.7668</exact>
+          <exact>5.0506</exact>
         </velocity>
         <acceleration>
-          <exact>0.2332</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>27.9337</y>
+            <y>17.8691</y>
           </point>
         </position>
         <orientation>
@@ -12814,17 +12898,17 @@
           <exact>220</exact>
         </time>
         <velocity>
-          <exact>6.7901</exact>
+          <exact>5.2006</exact>
         </velocity>
         <acceleration>
-          <exact>0.2099</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>28.6148</y>
+            <y>18.4041</y>
           </point>
         </position>
         <orientation>
@@ -12834,17 +12918,17 @@
           <exact>221</exact>
         </time>
         <velocity>
-          <exact>6.8111</exact>
+          <exact>5.3506</exact>
         </velocity>
         <acceleration>
-          <exact>0.1889</exact>
+          <exact>1.5000</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>29.2978</y>
+            <y>18.9542</y>
           </point>
         </position>
         <orientation>
@@ -12854,17 +12938,17 @@
           <exact>222</exact>
         </time>
         <velocity>
-          <exact>6.8300</exact>
+          <exact>5.5006</exact>
         </velocity>
         <acceleration>
-          <exact>0.1700</exact>
+          <exact>1.4994</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>29.9825</y>
+            <y>19.5193</y>
           </point>
         </position>
         <orientation>
@@ -12874,17 +12958,17 @@
           <exact>223</exact>
         </time>
         <velocity>
-          <exact>6.8470</exact>
+          <exact>5.6505</exact>
         </velocity>
         <acceleration>
-          <exact>0.1530</exact>
+          <exact>1.3495</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>30.6688</y>
+            <y>20.0978</y>
           </point>
         </position>
         <orientation>
@@ -12894,17 +12978,17 @@
           <exact>224</exact>
         </time>
         <velocity>
-          <exact>6.8623</exact>
+          <exact>5.7855</exact>
         </velocity>
         <acceleration>
-          <exact>0.1377</exact>
+          <exact>1.2145</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>31.3564</y>
+            <y>20.6885</y>
           </point>
         </position>
         <orientation>
@@ -12914,17 +12998,17 @@
           <exact>225</exact>
         </time>
         <velocity>
-          <exact>6.8761</exact>
+          <exact>5.9069</exact>
         </velocity>
         <acceleration>
-          <exact>0.1239</exact>
+          <exact>1.0931</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>32.0452</y>
+            <y>21.2901</y>
           </point>
         </position>
         <orientation>
@@ -12934,17 +13018,17 @@
           <exact>226</exact>
         </time>
         <velocity>
-          <exact>6.8885</exact>
+          <exact>6.0162</exact>
         </velocity>
         <acceleration>
-          <exact>0.1115</exact>
+          <exact>0.9838</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>32.7352</y>
+            <y>21.9016</y>
           </point>
         </position>
         <orientation>
@@ -12954,17 +13038,17 @@
           <exact>227</exact>
         </time>
         <velocity>
-          <exact>6.8996</exact>
+          <exact>6.1146</exact>
         </velocity>
         <acceleration>
-          <exact>0.1004</exact>
+          <exact>0.8854</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>33.4261</y>
+            <y>22.5219</y>
           </point>
         </position>
         <orientation>
@@ -12974,17 +13058,17 @@
           <exact>228</exact>
         </time>
         <velocity>
-          <exact>6.9097</exact>
+          <exact>6.2032</exact>
         </velocity>
         <acceleration>
-          <exact>0.0903</exact>
+          <exact>0.7968</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>34.1180</y>
+            <y>23.1502</y>
           </point>
         </position>
         <orientation>
@@ -12994,17 +13078,17 @@
           <exact>229</exact>
         </time>
         <velocity>
-          <exact>6.9187</exact>
+          <exact>6.2828</exact>
         </velocity>
         <acceleration>
-          <exact>0.0813</exact>
+          <exact>0.7172</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>34.8107</y>
+            <y>23.7856</y>
           </point>
         </position>
         <orientation>
@@ -13014,17 +13098,17 @@
           <exact>230</exact>
         </time>
         <velocity>
-          <exact>6.9268</exact>
+          <exact>6.3546</exact>
         </velocity>
         <acceleration>
-          <exact>0.0732</exact>
+          <exact>0.6454</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>35.5041</y>
+            <y>24.4276</y>
           </point>
         </position>
         <orientation>
@@ -13034,17 +13118,17 @@
           <exact>231</exact>
         </time>
         <velocity>
-          <exact>6.9341</exact>
+          <exact>6.4191</exact>
         </velocity>
         <acceleration>
-          <exact>0.0659</exact>
+          <exact>0.5809</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>36.1982</y>
+            <y>25.0753</y>
           </point>
         </position>
         <orientation>
@@ -13054,17 +13138,17 @@
           <exact>232</exact>
         </time>
         <velocity>
-          <exact>6.9407</exact>
+          <exact>6.4772</exact>
         </velocity>
         <acceleration>
-          <exact>0.0593</exact>
+          <exact>0.5228</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>36.8928</y>
+            <y>25.7282</y>
           </point>
         </position>
         <orientation>
@@ -13074,17 +13158,17 @@
           <exact>233</exact>
         </time>
         <velocity>
-          <exact>6.9467</exact>
+          <exact>6.5295</exact>
         </velocity>
         <acceleration>
-          <exact>0.0533</exact>
+          <exact>0.4705</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>37.5880</y>
+            <y>26.3859</y>
           </point>
         </position>
         <orientation>
@@ -13094,17 +13178,17 @@
           <exact>234</exact>
         </time>
         <velocity>
-          <exact>6.9520</exact>
+          <exact>6.5765</exact>
         </velocity>
         <acceleration>
-          <exact>0.0480</exact>
+          <exact>0.4235</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>38.2837</y>
+            <y>27.0478</y>
           </point>
         </position>
         <orientation>
@@ -13114,17 +13198,17 @@
           <exact>235</exact>
         </time>
         <velocity>
-          <exact>6.9568</exact>
+          <exact>6.6189</exact>
         </velocity>
         <acceleration>
-          <exact>0.0432</exact>
+          <exact>0.3811</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>38.9798</y>
+            <y>27.7135</y>
           </point>
         </position>
         <orientation>
@@ -13134,17 +13218,17 @@
           <exact>236</exact>
         </time>
         <velocity>
-          <exact>6.9611</exact>
+          <exact>6.6570</exact>
         </velocity>
         <acceleration>
-          <exact>0.0389</exact>
+          <exact>0.3430</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>39.6763</y>
+            <y>28.3826</y>
           </point>
         </position>
         <orientation>
@@ -13154,17 +13238,17 @@
           <exact>237</exact>
         </time>
         <velocity>
-          <exact>6.9650</exact>
+          <exact>6.6913</exact>
         </velocity>
         <acceleration>
-          <exact>0.0350</exact>
+          <exact>0.3087</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>40.3732</y>
+            <y>29.0548</y>
           </point>
         </position>
         <orientation>
@@ -13174,17 +13258,17 @@
           <exact>238</exact>
         </time>
         <velocity>
-          <exact>6.9685</exact>
+          <exact>6.7222</exact>
         </velocity>
         <acceleration>
-          <exact>0.0315</exact>
+          <exact>0.2778</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>41.0704</y>
+            <y>29.7298</y>
           </point>
         </position>
         <orientation>
@@ -13194,17 +13278,17 @@
           <exact>239</exact>
         </time>
         <velocity>
-          <exact>6.9716</exact>
+          <exact>6.7499</exact>
         </velocity>
         <acceleration>
-          <exact>0.0284</exact>
+          <exact>0.2501</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>41.7678</y>
+            <y>30.4073</y>
           </point>
         </position>
         <orientation>
@@ -13214,17 +13298,17 @@
           <exact>240</exact>
         </time>
         <velocity>
-          <exact>6.9745</exact>
+          <exact>6.7749</exact>
         </velocity>
         <acceleration>
-          <exact>0.0255</exact>
+          <exact>0.2251</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>42.4655</y>
+            <y>31.0870</y>
           </point>
         </position>
         <orientation>
@@ -13234,17 +13318,17 @@
           <exact>241</exact>
         </time>
         <velocity>
-          <exact>6.9770</exact>
+          <exact>6.7975</exact>
         </velocity>
         <acceleration>
-          <exact>0.0230</exact>
+          <exact>0.2025</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>43.1634</y>
+            <y>31.7688</y>
           </point>
         </position>
         <orientation>
@@ -13254,17 +13338,17 @@
           <exact>242</exact>
         </time>
         <velocity>
-          <exact>6.9793</exact>
+          <exact>6.8177</exact>
         </velocity>
         <acceleration>
-          <exact>0.0207</exact>
+          <exact>0.1823</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>43.8616</y>
+            <y>32.4524</y>
           </point>
         </position>
         <orientation>
@@ -13274,17 +13358,17 @@
           <exact>243</exact>
         </time>
         <velocity>
-          <exact>6.9814</exact>
+          <exact>6.8359</exact>
         </velocity>
         <acceleration>
-          <exact>0.0186</exact>
+          <exact>0.1641</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>44.5599</y>
+            <y>33.1376</y>
           </point>
         </position>
         <orientation>
@@ -13294,17 +13378,17 @@
           <exact>244</exact>
         </time>
         <velocity>
-          <exact>6.9833</exact>
+          <exact>6.8523</exact>
         </velocity>
         <acceleration>
-          <exact>0.0167</exact>
+          <exact>0.1477</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>45.2584</y>
+            <y>33.8244</y>
           </point>
         </position>
         <orientation>
@@ -13314,17 +13398,17 @@
           <exact>245</exact>
         </time>
         <velocity>
-          <exact>6.9849</exact>
+          <exact>6.8671</exact>
         </velocity>
         <acceleration>
-          <exact>0.0151</exact>
+          <exact>0.1329</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>45.9570</y>
+            <y>34.5124</y>
           </point>
         </position>
         <orientation>
@@ -13334,17 +13418,17 @@
           <exact>246</exact>
         </time>
         <velocity>
-          <exact>6.9864</exact>
+          <exact>6.8804</exact>
         </velocity>
         <acceleration>
-          <exact>0.0136</exact>
+          <exact>0.1196</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>46.6558</y>
+            <y>35.2016</y>
           </point>
         </position>
         <orientation>
@@ -13354,17 +13438,17 @@
           <exact>247</exact>
         </time>
         <velocity>
-          <exact>6.9878</exact>
+          <exact>6.8924</exact>
         </velocity>
         <acceleration>
-          <exact>0.0122</exact>
+          <exact>0.1076</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>47.3547</y>
+            <y>35.8919</y>
           </point>
         </position>
         <orientation>
@@ -13374,17 +13458,17 @@
           <exact>248</exact>
         </time>
         <velocity>
-          <exact>6.9890</exact>
+          <exact>6.9031</exact>
         </velocity>
         <acceleration>
-          <exact>0.0110</exact>
+          <exact>0.0969</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>48.0537</y>
+            <y>36.5832</y>
           </point>
         </position>
         <orientation>
@@ -13394,17 +13478,17 @@
           <exact>249</exact>
         </time>
         <velocity>
-          <exact>6.9901</exact>
+          <exact>6.9128</exact>
         </velocity>
         <acceleration>
-          <exact>0.0099</exact>
+          <exact>0.0872</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>48.7528</y>
+            <y>37.2754</y>
           </point>
         </position>
         <orientation>
@@ -13414,17 +13498,17 @@
           <exact>250</exact>
         </time>
         <velocity>
-          <exact>6.9911</exact>
+          <exact>6.9215</exact>
         </velocity>
         <acceleration>
-          <exact>0.0089</exact>
+          <exact>0.0785</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>49.4520</y>
+            <y>37.9683</y>
           </point>
         </position>
         <orientation>
@@ -13434,17 +13518,17 @@
           <exact>251</exact>
         </time>
         <velocity>
-          <exact>6.9920</exact>
+          <exact>6.9294</exact>
         </velocity>
         <acceleration>
-          <exact>0.0080</exact>
+          <exact>0.0706</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>50.1513</y>
+            <y>38.6620</y>
           </point>
         </position>
         <orientation>
@@ -13454,17 +13538,17 @@
           <exact>252</exact>
         </time>
         <velocity>
-          <exact>6.9928</exact>
+          <exact>6.9364</exact>
         </velocity>
         <acceleration>
-          <exact>0.0072</exact>
+          <exact>0.0636</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>50.8507</y>
+            <y>39.3562</y>
           </point>
         </position>
         <orientation>
@@ -13474,17 +13558,17 @@
           <exact>253</exact>
         </time>
         <velocity>
-          <exact>6.9935</exact>
+          <exact>6.9428</exact>
         </velocity>
         <acceleration>
-          <exact>0.0065</exact>
+          <exact>0.0572</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>51.5501</y>
+            <y>40.0511</y>
           </point>
         </position>
         <orientation>
@@ -13494,17 +13578,17 @@
           <exact>254</exact>
         </time>
         <velocity>
-          <exact>6.9942</exact>
+          <exact>6.9485</exact>
         </velocity>
         <acceleration>
-          <exact>0.0058</exact>
+          <exact>0.0515</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>52.2496</y>
+            <y>40.7465</y>
           </point>
         </position>
         <orientation>
@@ -13514,17 +13598,17 @@
           <exact>255</exact>
         </time>
         <velocity>
-          <exact>6.9947</exact>
+          <exact>6.9537</exact>
         </velocity>
         <acceleration>
-          <exact>0.0053</exact>
+          <exact>0.0463</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>52.9491</y>
+            <y>41.4423</y>
           </point>
         </position>
         <orientation>
@@ -13534,17 +13618,17 @@
           <exact>256</exact>
         </time>
         <velocity>
-          <exact>6.9953</exact>
+          <exact>6.9583</exact>
         </velocity>
         <acceleration>
-          <exact>0.0047</exact>
+          <exact>0.0417</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>53.6487</y>
+            <y>42.1385</y>
           </point>
         </position>
         <orientation>
@@ -13554,17 +13638,17 @@
           <exact>257</exact>
         </time>
         <velocity>
-          <exact>6.9957</exact>
+          <exact>6.9625</exact>
         </velocity>
         <acceleration>
-          <exact>0.0043</exact>
+          <exact>0.0375</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>54.3483</y>
+            <y>42.8352</y>
           </point>
         </position>
         <orientation>
@@ -13574,17 +13658,17 @@
           <exact>258</exact>
         </time>
         <velocity>
-          <exact>6.9962</exact>
+          <exact>6.9662</exact>
         </velocity>
         <acceleration>
-          <exact>0.0038</exact>
+          <exact>0.0338</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>55.0479</y>
+            <y>43.5321</y>
           </point>
         </position>
         <orientation>
@@ -13594,17 +13678,17 @@
           <exact>259</exact>
         </time>
         <velocity>
-          <exact>6.9966</exact>
+          <exact>6.9696</exact>
         </velocity>
         <acceleration>
-          <exact>0.0034</exact>
+          <exact>0.0304</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>55.7476</y>
+            <y>44.2294</y>
           </point>
         </position>
         <orientation>
@@ -13614,17 +13698,17 @@
           <exact>260</exact>
         </time>
         <velocity>
-          <exact>6.9969</exact>
+          <exact>6.9726</exact>
         </velocity>
         <acceleration>
-          <exact>0.0031</exact>
+          <exact>0.0274</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>56.4473</y>
+            <y>44.9269</y>
           </point>
         </position>
         <orientation>
@@ -13634,17 +13718,17 @@
           <exact>261</exact>
         </time>
         <velocity>
-          <exact>6.9972</exact>
+          <exact>6.9754</exact>
         </velocity>
         <acceleration>
-          <exact>0.0028</exact>
+          <exact>0.0246</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>57.1471</y>
+            <y>45.6247</y>
           </point>
         </position>
         <orientation>
@@ -13654,17 +13738,17 @@
           <exact>262</exact>
         </time>
         <velocity>
-          <exact>6.9975</exact>
+          <exact>6.9778</exact>
         </velocity>
         <acceleration>
-          <exact>0.0025</exact>
+          <exact>0.0222</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>57.8469</y>
+            <y>46.3227</y>
           </point>
         </position>
         <orientation>
@@ -13674,17 +13758,17 @@
           <exact>263</exact>
         </time>
         <velocity>
-          <exact>6.9977</exact>
+          <exact>6.9801</exact>
         </velocity>
         <acceleration>
-          <exact>0.0023</exact>
+          <exact>0.0199</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>58.5467</y>
+            <y>47.0209</y>
           </point>
         </position>
         <orientation>
@@ -13692,6 +13776,426 @@
         </orientation>
         <time>
           <exact>264</exact>
+        </time>
+        <velocity>
+          <exact>6.9820</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0180</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>47.7193</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>265</exact>
+        </time>
+        <velocity>
+          <exact>6.9838</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0162</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>48.4178</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>266</exact>
+        </time>
+        <velocity>
+          <exact>6.9855</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0145</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>49.1165</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>267</exact>
+        </time>
+        <velocity>
+          <exact>6.9869</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0131</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>49.8154</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>268</exact>
+        </time>
+        <velocity>
+          <exact>6.9882</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0118</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>50.5143</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>269</exact>
+        </time>
+        <velocity>
+          <exact>6.9894</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0106</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>51.2133</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>270</exact>
+        </time>
+        <velocity>
+          <exact>6.9905</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0095</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>51.9125</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>271</exact>
+        </time>
+        <velocity>
+          <exact>6.9914</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0086</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>52.6117</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>272</exact>
+        </time>
+        <velocity>
+          <exact>6.9923</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0077</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>53.3110</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>273</exact>
+        </time>
+        <velocity>
+          <exact>6.9930</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0070</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>54.0104</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>274</exact>
+        </time>
+        <velocity>
+          <exact>6.9937</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0063</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>54.7098</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>275</exact>
+        </time>
+        <velocity>
+          <exact>6.9944</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0056</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>55.4093</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>276</exact>
+        </time>
+        <velocity>
+          <exact>6.9949</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0051</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>56.1089</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>277</exact>
+        </time>
+        <velocity>
+          <exact>6.9954</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0046</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>56.8085</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>278</exact>
+        </time>
+        <velocity>
+          <exact>6.9959</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0041</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>57.5081</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>279</exact>
+        </time>
+        <velocity>
+          <exact>6.9963</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0037</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>58.2077</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>280</exact>
+        </time>
+        <velocity>
+          <exact>6.9967</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0033</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>58.9074</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>281</exact>
+        </time>
+        <velocity>
+          <exact>6.9970</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0030</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>59.6072</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>282</exact>
+        </time>
+        <velocity>
+          <exact>6.9973</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0027</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>60.3069</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>283</exact>
+        </time>
+        <velocity>
+          <exact>6.9976</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0024</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>61.0067</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>284</exact>
+        </time>
+        <velocity>
+          <exact>6.9978</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0022</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>61.7065</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>285</exact>
         </time>
         <velocity>
           <exact>6.9980</exact>
@@ -13704,14 +14208,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>59.2465</y>
+            <y>62.4063</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>265</exact>
+          <exact>286</exact>
         </time>
         <velocity>
           <exact>6.9982</exact>
@@ -13724,14 +14228,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>59.9463</y>
+            <y>63.1062</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>266</exact>
+          <exact>287</exact>
         </time>
         <velocity>
           <exact>6.9984</exact>
@@ -13744,34 +14248,34 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>60.6462</y>
+            <y>63.8060</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>267</exact>
+          <exact>288</exact>
         </time>
         <velocity>
-          <exact>6.9985</exact>
+          <exact>6.9986</exact>
         </velocity>
         <acceleration>
-          <exact>0.0015</exact>
+          <exact>0.0014</exact>
         </acceleration>
       </state>
       <state>
         <position>
           <point>
             <x>1.7500</x>
-            <y>61.3460</y>
+            <y>64.5059</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>268</exact>
+          <exact>289</exact>
         </time>
         <velocity>
           <exact>6.9987</exact>
@@ -13784,14 +14288,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>62.0459</y>
+            <y>65.2058</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>269</exact>
+          <exact>290</exact>
         </time>
         <velocity>
           <exact>6.9988</exact>
@@ -13804,34 +14308,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>62.7458</y>
+            <y>65.9057</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>270</exact>
-        </time>
-        <velocity>
-          <exact>6.9989</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0011</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>63.4457</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>271</exact>
+          <exact>291</exact>
         </time>
         <velocity>
           <exact>6.9990</exact>
@@ -13844,14 +14328,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>64.1456</y>
+            <y>66.6056</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>272</exact>
+          <exact>292</exact>
         </time>
         <velocity>
           <exact>6.9991</exact>
@@ -13864,14 +14348,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>64.8455</y>
+            <y>67.3055</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>273</exact>
+          <exact>293</exact>
         </time>
         <velocity>
           <exact>6.9992</exact>
@@ -13884,14 +14368,34 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>65.5455</y>
+            <y>68.0054</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>274</exact>
+          <exact>294</exact>
+        </time>
+        <velocity>
+          <exact>6.9992</exact>
+        </velocity>
+        <acceleration>
+          <exact>0.0008</exact>
+        </acceleration>
+      </state>
+      <state>
+        <position>
+          <point>
+            <x>1.7500</x>
+            <y>68.7054</y>
+          </point>
+        </position>
+        <orientation>
+          <exact>1.5708</exact>
+        </orientation>
+        <time>
+          <exact>295</exact>
         </time>
         <velocity>
           <exact>6.9993</exact>
@@ -13904,14 +14408,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>66.2454</y>
+            <y>69.4053</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>275</exact>
+          <exact>296</exact>
         </time>
         <velocity>
           <exact>6.9994</exact>
@@ -13924,14 +14428,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>66.9454</y>
+            <y>70.1053</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>276</exact>
+          <exact>297</exact>
         </time>
         <velocity>
           <exact>6.9994</exact>
@@ -13944,14 +14448,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>67.6453</y>
+            <y>70.8052</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>277</exact>
+          <exact>298</exact>
         </time>
         <velocity>
           <exact>6.9995</exact>
@@ -13964,34 +14468,14 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>68.3453</y>
+            <y>71.5052</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>278</exact>
-        </time>
-        <velocity>
-          <exact>6.9995</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0005</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>69.0452</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>279</exact>
+          <exact>299</exact>
         </time>
         <velocity>
           <exact>6.9996</exact>
@@ -14004,220 +14488,20 @@
         <position>
           <point>
             <x>1.7500</x>
-            <y>69.7452</y>
+            <y>72.2051</y>
           </point>
         </position>
         <orientation>
           <exact>1.5708</exact>
         </orientation>
         <time>
-          <exact>280</exact>
+          <exact>300</exact>
         </time>
         <velocity>
           <exact>6.9996</exact>
         </velocity>
         <acceleration>
           <exact>0.0004</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>70.4451</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>281</exact>
-        </time>
-        <velocity>
-          <exact>6.9997</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0003</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>71.1451</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>282</exact>
-        </time>
-        <velocity>
-          <exact>6.9997</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0003</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>71.8451</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>283</exact>
-        </time>
-        <velocity>
-          <exact>6.9997</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0003</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>72.5451</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>284</exact>
-        </time>
-        <velocity>
-          <exact>6.9998</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0002</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>73.2450</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>285</exact>
-        </time>
-        <velocity>
-          <exact>6.9998</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0002</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>73.9450</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>286</exact>
-        </time>
-        <velocity>
-          <exact>6.9998</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0002</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>74.6450</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>287</exact>
-        </time>
-        <velocity>
-          <exact>6.9998</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0002</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>75.3450</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>288</exact>
-        </time>
-        <velocity>
-          <exact>6.9998</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0002</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>76.0450</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>289</exact>
-        </time>
-        <velocity>
-          <exact>6.9999</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0001</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>1.7500</x>
-            <y>76.7450</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>1.5708</exact>
-        </orientation>
-        <time>
-          <exact>290</exact>
-        </time>
-        <velocity>
-          <exact>6.9999</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0001</exact>
         </acceleration>
       </state>
     </trajectory>
@@ -14241,7 +14525,7 @@
         <exact>3.1416</exact>
       </orientation>
       <time>
-        <exact>110</exact>
+        <exact>175</exact>
       </time>
       <velocity>
         <exact>11.5000</exact>
@@ -14262,7 +14546,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>111</exact>
+          <exact>176</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14282,7 +14566,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>112</exact>
+          <exact>177</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14302,7 +14586,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>113</exact>
+          <exact>178</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14322,7 +14606,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>114</exact>
+          <exact>179</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14342,7 +14626,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>115</exact>
+          <exact>180</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14362,7 +14646,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>116</exact>
+          <exact>181</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14382,7 +14666,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>117</exact>
+          <exact>182</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14402,7 +14686,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>118</exact>
+          <exact>183</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14422,7 +14706,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>119</exact>
+          <exact>184</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14442,7 +14726,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>120</exact>
+          <exact>185</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14462,7 +14746,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>121</exact>
+          <exact>186</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14482,7 +14766,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>122</exact>
+          <exact>187</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14502,7 +14786,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>123</exact>
+          <exact>188</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14522,7 +14806,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>124</exact>
+          <exact>189</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14542,7 +14826,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>125</exact>
+          <exact>190</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14562,7 +14846,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>126</exact>
+          <exact>191</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14582,7 +14866,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>127</exact>
+          <exact>192</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14602,7 +14886,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>128</exact>
+          <exact>193</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14622,7 +14906,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>129</exact>
+          <exact>194</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14642,7 +14926,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>130</exact>
+          <exact>195</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14662,7 +14946,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>131</exact>
+          <exact>196</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14682,7 +14966,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>132</exact>
+          <exact>197</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14702,7 +14986,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>133</exact>
+          <exact>198</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14722,7 +15006,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>134</exact>
+          <exact>199</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14742,7 +15026,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>135</exact>
+          <exact>200</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14762,7 +15046,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>136</exact>
+          <exact>201</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14782,7 +15066,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>137</exact>
+          <exact>202</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14802,7 +15086,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>138</exact>
+          <exact>203</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14822,7 +15106,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>139</exact>
+          <exact>204</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14842,7 +15126,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>140</exact>
+          <exact>205</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14862,7 +15146,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>141</exact>
+          <exact>206</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14882,7 +15166,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>142</exact>
+          <exact>207</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14902,7 +15186,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>143</exact>
+          <exact>208</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14922,7 +15206,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>144</exact>
+          <exact>209</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14942,7 +15226,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>145</exact>
+          <exact>210</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14962,7 +15246,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>146</exact>
+          <exact>211</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -14982,7 +15266,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>147</exact>
+          <exact>212</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15002,7 +15286,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>148</exact>
+          <exact>213</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15022,7 +15306,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>149</exact>
+          <exact>214</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15042,7 +15326,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>150</exact>
+          <exact>215</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15062,7 +15346,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>151</exact>
+          <exact>216</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15082,7 +15366,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>152</exact>
+          <exact>217</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15102,7 +15386,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>153</exact>
+          <exact>218</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15122,7 +15406,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>154</exact>
+          <exact>219</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15142,7 +15426,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>155</exact>
+          <exact>220</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15162,7 +15446,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>156</exact>
+          <exact>221</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15182,7 +15466,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>157</exact>
+          <exact>222</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15202,7 +15486,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>158</exact>
+          <exact>223</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15222,7 +15506,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>159</exact>
+          <exact>224</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15242,7 +15526,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>160</exact>
+          <exact>225</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15262,7 +15546,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>161</exact>
+          <exact>226</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15282,7 +15566,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>162</exact>
+          <exact>227</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15302,7 +15586,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>163</exact>
+          <exact>228</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15322,7 +15606,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>164</exact>
+          <exact>229</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15342,7 +15626,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>165</exact>
+          <exact>230</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15362,7 +15646,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>166</exact>
+          <exact>231</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15382,7 +15666,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>167</exact>
+          <exact>232</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15402,7 +15686,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>168</exact>
+          <exact>233</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15422,7 +15706,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>169</exact>
+          <exact>234</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15442,7 +15726,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>170</exact>
+          <exact>235</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15462,7 +15746,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>171</exact>
+          <exact>236</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15482,7 +15766,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>172</exact>
+          <exact>237</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15502,7 +15786,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>173</exact>
+          <exact>238</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15522,7 +15806,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>174</exact>
+          <exact>239</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15542,7 +15826,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>175</exact>
+          <exact>240</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15562,7 +15846,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>176</exact>
+          <exact>241</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15582,7 +15866,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>177</exact>
+          <exact>242</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15602,7 +15886,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>178</exact>
+          <exact>243</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15622,7 +15906,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>179</exact>
+          <exact>244</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15642,7 +15926,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>180</exact>
+          <exact>245</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15662,7 +15946,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>181</exact>
+          <exact>246</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15682,7 +15966,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>182</exact>
+          <exact>247</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15702,7 +15986,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>183</exact>
+          <exact>248</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15722,7 +16006,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>184</exact>
+          <exact>249</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15742,7 +16026,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>185</exact>
+          <exact>250</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15762,7 +16046,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>186</exact>
+          <exact>251</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15782,7 +16066,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>187</exact>
+          <exact>252</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15802,7 +16086,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>188</exact>
+          <exact>253</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15822,7 +16106,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>189</exact>
+          <exact>254</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15842,7 +16126,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>190</exact>
+          <exact>255</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15862,7 +16146,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>191</exact>
+          <exact>256</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15882,7 +16166,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>192</exact>
+          <exact>257</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15902,7 +16186,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>193</exact>
+          <exact>258</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15922,7 +16206,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>194</exact>
+          <exact>259</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15942,7 +16226,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>195</exact>
+          <exact>260</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15962,7 +16246,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>196</exact>
+          <exact>261</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -15982,7 +16266,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>197</exact>
+          <exact>262</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16002,7 +16286,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>198</exact>
+          <exact>263</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16022,7 +16306,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>199</exact>
+          <exact>264</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16042,7 +16326,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>200</exact>
+          <exact>265</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16062,7 +16346,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>201</exact>
+          <exact>266</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16082,7 +16366,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>202</exact>
+          <exact>267</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16102,7 +16386,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>203</exact>
+          <exact>268</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16122,7 +16406,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>204</exact>
+          <exact>269</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16142,7 +16426,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>205</exact>
+          <exact>270</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16162,7 +16446,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>206</exact>
+          <exact>271</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16182,7 +16466,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>207</exact>
+          <exact>272</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16202,7 +16486,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>208</exact>
+          <exact>273</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16222,7 +16506,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>209</exact>
+          <exact>274</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16242,7 +16526,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>210</exact>
+          <exact>275</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16262,7 +16546,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>211</exact>
+          <exact>276</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16282,7 +16566,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>212</exact>
+          <exact>277</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16302,7 +16586,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>213</exact>
+          <exact>278</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16322,7 +16606,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>214</exact>
+          <exact>279</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16342,7 +16626,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>215</exact>
+          <exact>280</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16362,7 +16646,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>216</exact>
+          <exact>281</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16382,7 +16666,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>217</exact>
+          <exact>282</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16402,7 +16686,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>218</exact>
+          <exact>283</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16422,7 +16706,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>219</exact>
+          <exact>284</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16442,7 +16726,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>220</exact>
+          <exact>285</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16462,7 +16746,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>221</exact>
+          <exact>286</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16482,7 +16766,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>222</exact>
+          <exact>287</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16502,7 +16786,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>223</exact>
+          <exact>288</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16522,7 +16806,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>224</exact>
+          <exact>289</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16542,7 +16826,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>225</exact>
+          <exact>290</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16562,7 +16846,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>226</exact>
+          <exact>291</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16582,7 +16866,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>227</exact>
+          <exact>292</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16602,7 +16886,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>228</exact>
+          <exact>293</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16622,7 +16906,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>229</exact>
+          <exact>294</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16642,7 +16926,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>230</exact>
+          <exact>295</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16662,7 +16946,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>231</exact>
+          <exact>296</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16682,7 +16966,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>232</exact>
+          <exact>297</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16702,7 +16986,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>233</exact>
+          <exact>298</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16722,7 +17006,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>234</exact>
+          <exact>299</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>
@@ -16742,227 +17026,7 @@
           <exact>3.1416</exact>
         </orientation>
         <time>
-          <exact>235</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-64.9000</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>236</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-66.0500</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>237</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-67.2000</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>238</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-68.3500</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>239</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-69.5000</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>240</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-70.6500</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>241</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-71.8000</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>242</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-72.9500</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>243</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-74.1000</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>244</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-75.2500</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>245</exact>
-        </time>
-        <velocity>
-          <exact>11.5000</exact>
-        </velocity>
-        <acceleration>
-          <exact>0.0000</exact>
-        </acceleration>
-      </state>
-      <state>
-        <position>
-          <point>
-            <x>-76.4000</x>
-            <y>1.7500</y>
-          </point>
-        </position>
-        <orientation>
-          <exact>3.1416</exact>
-        </orientation>
-        <time>
-          <exact>246</exact>
+          <exact>300</exact>
         </time>
         <velocity>
           <exact>11.5000</exact>

@@ -945,7 +945,7 @@
       <state>
         <position>
           <point>
-            <x>21.8982</x>
+            <x>21.9200</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -956,13 +956,13 @@
           <exact>1</exact>
         </time>
         <velocity>
-          <exact>18.9817</exact>
+          <exact>19.2003</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>23.7765</x>
+            <x>23.8401</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -973,13 +973,13 @@
           <exact>2</exact>
         </time>
         <velocity>
-          <exact>18.7831</exact>
+          <exact>19.2011</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>25.6368</x>
+            <x>25.7604</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -990,13 +990,13 @@
           <exact>3</exact>
         </time>
         <velocity>
-          <exact>18.6036</exact>
+          <exact>19.2027</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>27.4810</x>
+            <x>27.6809</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1007,13 +1007,13 @@
           <exact>4</exact>
         </time>
         <velocity>
-          <exact>18.4420</exact>
+          <exact>19.2049</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>29.3108</x>
+            <x>29.6017</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1024,13 +1024,13 @@
           <exact>5</exact>
         </time>
         <velocity>
-          <exact>18.2972</exact>
+          <exact>19.2079</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>31.1276</x>
+            <x>31.5229</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1041,13 +1041,13 @@
           <exact>6</exact>
         </time>
         <velocity>
-          <exact>18.1680</exact>
+          <exact>19.2117</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>32.9329</x>
+            <x>33.4445</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1058,13 +1058,13 @@
           <exact>7</exact>
         </time>
         <velocity>
-          <exact>18.0532</exact>
+          <exact>19.2162</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>34.7280</x>
+            <x>35.3666</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1075,13 +1075,13 @@
           <exact>8</exact>
         </time>
         <velocity>
-          <exact>17.9515</exact>
+          <exact>19.2215</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>36.5142</x>
+            <x>37.2894</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1092,13 +1092,13 @@
           <exact>9</exact>
         </time>
         <velocity>
-          <exact>17.8618</exact>
+          <exact>19.2276</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>38.2925</x>
+            <x>39.2128</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1109,13 +1109,13 @@
           <exact>10</exact>
         </time>
         <velocity>
-          <exact>17.7832</exact>
+          <exact>19.2346</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>40.0640</x>
+            <x>41.1371</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1126,13 +1126,13 @@
           <exact>11</exact>
         </time>
         <velocity>
-          <exact>17.7147</exact>
+          <exact>19.2423</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>41.8296</x>
+            <x>43.0622</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1143,13 +1143,13 @@
           <exact>12</exact>
         </time>
         <velocity>
-          <exact>17.6555</exact>
+          <exact>19.2508</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>43.5900</x>
+            <x>44.9882</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1160,13 +1160,13 @@
           <exact>13</exact>
         </time>
         <velocity>
-          <exact>17.6048</exact>
+          <exact>19.2602</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>45.3462</x>
+            <x>46.9152</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1177,13 +1177,13 @@
           <exact>14</exact>
         </time>
         <velocity>
-          <exact>17.5620</exact>
+          <exact>19.2703</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>47.0989</x>
+            <x>48.8433</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1194,13 +1194,13 @@
           <exact>15</exact>
         </time>
         <velocity>
-          <exact>17.5262</exact>
+          <exact>19.2812</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>48.8486</x>
+            <x>50.7726</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1211,13 +1211,13 @@
           <exact>16</exact>
         </time>
         <velocity>
-          <exact>17.4971</exact>
+          <exact>19.2928</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>50.5960</x>
+            <x>52.7031</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1228,13 +1228,13 @@
           <exact>17</exact>
         </time>
         <velocity>
-          <exact>17.4740</exact>
+          <exact>19.3052</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>52.3416</x>
+            <x>54.6349</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1245,13 +1245,13 @@
           <exact>18</exact>
         </time>
         <velocity>
-          <exact>17.4565</exact>
+          <exact>19.3183</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>54.0860</x>
+            <x>56.5682</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1262,13 +1262,13 @@
           <exact>19</exact>
         </time>
         <velocity>
-          <exact>17.4441</exact>
+          <exact>19.3321</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>55.8297</x>
+            <x>58.5028</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1279,13 +1279,13 @@
           <exact>20</exact>
         </time>
         <velocity>
-          <exact>17.4364</exact>
+          <exact>19.3467</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>57.5730</x>
+            <x>60.4390</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1296,13 +1296,13 @@
           <exact>21</exact>
         </time>
         <velocity>
-          <exact>17.4331</exact>
+          <exact>19.3619</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>59.3164</x>
+            <x>62.3768</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1313,13 +1313,13 @@
           <exact>22</exact>
         </time>
         <velocity>
-          <exact>17.4338</exact>
+          <exact>19.3777</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>61.0602</x>
+            <x>64.3162</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1330,13 +1330,13 @@
           <exact>23</exact>
         </time>
         <velocity>
-          <exact>17.4383</exact>
+          <exact>19.3942</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>62.8048</x>
+            <x>66.2573</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1347,13 +1347,13 @@
           <exact>24</exact>
         </time>
         <velocity>
-          <exact>17.4461</exact>
+          <exact>19.4113</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>64.5505</x>
+            <x>68.2002</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1364,13 +1364,13 @@
           <exact>25</exact>
         </time>
         <velocity>
-          <exact>17.4572</exact>
+          <exact>19.4289</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>66.2976</x>
+            <x>70.1449</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1381,13 +1381,13 @@
           <exact>26</exact>
         </time>
         <velocity>
-          <exact>17.4711</exact>
+          <exact>19.4472</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>68.0464</x>
+            <x>72.0915</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1398,13 +1398,13 @@
           <exact>27</exact>
         </time>
         <velocity>
-          <exact>17.4878</exact>
+          <exact>19.4659</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>69.7971</x>
+            <x>74.0401</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1415,13 +1415,13 @@
           <exact>28</exact>
         </time>
         <velocity>
-          <exact>17.5069</exact>
+          <exact>19.4852</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>71.5499</x>
+            <x>75.9906</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1432,13 +1432,13 @@
           <exact>29</exact>
         </time>
         <velocity>
-          <exact>17.5284</exact>
+          <exact>19.5050</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>73.3051</x>
+            <x>77.9431</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1449,13 +1449,13 @@
           <exact>30</exact>
         </time>
         <velocity>
-          <exact>17.5520</exact>
+          <exact>19.5253</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>75.0629</x>
+            <x>79.8977</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1466,13 +1466,13 @@
           <exact>31</exact>
         </time>
         <velocity>
-          <exact>17.5776</exact>
+          <exact>19.5460</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>76.8234</x>
+            <x>81.8544</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1483,13 +1483,13 @@
           <exact>32</exact>
         </time>
         <velocity>
-          <exact>17.6050</exact>
+          <exact>19.5672</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>78.5868</x>
+            <x>83.8133</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1500,13 +1500,13 @@
           <exact>33</exact>
         </time>
         <velocity>
-          <exact>17.6341</exact>
+          <exact>19.5887</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>80.3533</x>
+            <x>85.7743</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1517,13 +1517,13 @@
           <exact>34</exact>
         </time>
         <velocity>
-          <exact>17.6647</exact>
+          <exact>19.6107</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>82.1229</x>
+            <x>87.7376</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1534,13 +1534,13 @@
           <exact>35</exact>
         </time>
         <velocity>
-          <exact>17.6967</exact>
+          <exact>19.6330</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>83.8960</x>
+            <x>89.7032</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1551,13 +1551,13 @@
           <exact>36</exact>
         </time>
         <velocity>
-          <exact>17.7301</exact>
+          <exact>19.6556</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>85.6724</x>
+            <x>91.6711</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1568,13 +1568,13 @@
           <exact>37</exact>
         </time>
         <velocity>
-          <exact>17.7646</exact>
+          <exact>19.6786</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>87.4524</x>
+            <x>93.6412</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1585,13 +1585,13 @@
           <exact>38</exact>
         </time>
         <velocity>
-          <exact>17.8003</exact>
+          <exact>19.7019</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>89.2361</x>
+            <x>95.6138</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1602,13 +1602,13 @@
           <exact>39</exact>
         </time>
         <velocity>
-          <exact>17.8369</exact>
+          <exact>19.7254</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>91.0236</x>
+            <x>97.5887</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1619,13 +1619,13 @@
           <exact>40</exact>
         </time>
         <velocity>
-          <exact>17.8745</exact>
+          <exact>19.7492</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>92.8149</x>
+            <x>99.5660</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1636,13 +1636,13 @@
           <exact>41</exact>
         </time>
         <velocity>
-          <exact>17.9129</exact>
+          <exact>19.7733</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>94.6101</x>
+            <x>101.5458</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1653,13 +1653,13 @@
           <exact>42</exact>
         </time>
         <velocity>
-          <exact>17.9521</exact>
+          <exact>19.7976</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>96.4093</x>
+            <x>103.5280</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1670,13 +1670,13 @@
           <exact>43</exact>
         </time>
         <velocity>
-          <exact>17.9919</exact>
+          <exact>19.8221</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>98.2125</x>
+            <x>105.5127</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1687,13 +1687,13 @@
           <exact>44</exact>
         </time>
         <velocity>
-          <exact>18.0324</exact>
+          <exact>19.8468</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>100.0198</x>
+            <x>107.4999</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1704,13 +1704,13 @@
           <exact>45</exact>
         </time>
         <velocity>
-          <exact>18.0734</exact>
+          <exact>19.8717</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>101.8313</x>
+            <x>109.4895</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1721,13 +1721,13 @@
           <exact>46</exact>
         </time>
         <velocity>
-          <exact>18.1149</exact>
+          <exact>19.8967</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>103.6470</x>
+            <x>111.4817</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1738,13 +1738,13 @@
           <exact>47</exact>
         </time>
         <velocity>
-          <exact>18.1569</exact>
+          <exact>19.9219</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>105.4669</x>
+            <x>113.4764</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1755,13 +1755,13 @@
           <exact>48</exact>
         </time>
         <velocity>
-          <exact>18.1992</exact>
+          <exact>19.9471</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>107.2911</x>
+            <x>115.4737</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1772,13 +1772,13 @@
           <exact>49</exact>
         </time>
         <velocity>
-          <exact>18.2419</exact>
+          <exact>19.9725</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>109.1196</x>
+            <x>117.4735</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1789,13 +1789,13 @@
           <exact>50</exact>
         </time>
         <velocity>
-          <exact>18.2849</exact>
+          <exact>19.9980</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>110.9524</x>
+            <x>119.4758</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1806,13 +1806,13 @@
           <exact>51</exact>
         </time>
         <velocity>
-          <exact>18.3281</exact>
+          <exact>20.0236</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>112.7896</x>
+            <x>121.4808</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1823,13 +1823,13 @@
           <exact>52</exact>
         </time>
         <velocity>
-          <exact>18.3715</exact>
+          <exact>20.0492</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>114.6311</x>
+            <x>123.4883</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1840,13 +1840,13 @@
           <exact>53</exact>
         </time>
         <velocity>
-          <exact>18.4151</exact>
+          <exact>20.0749</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>116.4770</x>
+            <x>125.4983</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1857,13 +1857,13 @@
           <exact>54</exact>
         </time>
         <velocity>
-          <exact>18.4588</exact>
+          <exact>20.1007</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>118.3273</x>
+            <x>127.5110</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1874,13 +1874,13 @@
           <exact>55</exact>
         </time>
         <velocity>
-          <exact>18.5026</exact>
+          <exact>20.1264</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>120.1819</x>
+            <x>129.5262</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1891,13 +1891,13 @@
           <exact>56</exact>
         </time>
         <velocity>
-          <exact>18.5465</exact>
+          <exact>20.1522</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>122.0409</x>
+            <x>131.5440</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1908,13 +1908,13 @@
           <exact>57</exact>
         </time>
         <velocity>
-          <exact>18.5904</exact>
+          <exact>20.1780</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>123.9044</x>
+            <x>133.5644</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1925,13 +1925,13 @@
           <exact>58</exact>
         </time>
         <velocity>
-          <exact>18.6343</exact>
+          <exact>20.2037</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>125.7722</x>
+            <x>135.5873</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1942,13 +1942,13 @@
           <exact>59</exact>
         </time>
         <velocity>
-          <exact>18.6781</exact>
+          <exact>20.2295</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>127.6444</x>
+            <x>137.6128</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1959,13 +1959,13 @@
           <exact>60</exact>
         </time>
         <velocity>
-          <exact>18.7220</exact>
+          <exact>20.2552</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>129.5210</x>
+            <x>139.6409</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1976,13 +1976,13 @@
           <exact>61</exact>
         </time>
         <velocity>
-          <exact>18.7657</exact>
+          <exact>20.2809</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>131.4019</x>
+            <x>141.6716</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -1993,13 +1993,13 @@
           <exact>62</exact>
         </time>
         <velocity>
-          <exact>18.8093</exact>
+          <exact>20.3065</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>133.2872</x>
+            <x>143.7048</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2010,13 +2010,13 @@
           <exact>63</exact>
         </time>
         <velocity>
-          <exact>18.8528</exact>
+          <exact>20.3321</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>135.1768</x>
+            <x>145.7405</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2027,13 +2027,13 @@
           <exact>64</exact>
         </time>
         <velocity>
-          <exact>18.8962</exact>
+          <exact>20.3576</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>137.0707</x>
+            <x>147.7788</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2044,13 +2044,13 @@
           <exact>65</exact>
         </time>
         <velocity>
-          <exact>18.9394</exact>
+          <exact>20.3830</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>138.9690</x>
+            <x>149.8197</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2061,13 +2061,13 @@
           <exact>66</exact>
         </time>
         <velocity>
-          <exact>18.9824</exact>
+          <exact>20.4084</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>140.8715</x>
+            <x>151.8630</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2078,13 +2078,13 @@
           <exact>67</exact>
         </time>
         <velocity>
-          <exact>19.0252</exact>
+          <exact>20.4336</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>142.7783</x>
+            <x>153.9089</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2095,13 +2095,13 @@
           <exact>68</exact>
         </time>
         <velocity>
-          <exact>19.0678</exact>
+          <exact>20.4588</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>144.6893</x>
+            <x>155.9573</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2112,13 +2112,13 @@
           <exact>69</exact>
         </time>
         <velocity>
-          <exact>19.1102</exact>
+          <exact>20.4838</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>146.6045</x>
+            <x>158.0082</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2129,13 +2129,13 @@
           <exact>70</exact>
         </time>
         <velocity>
-          <exact>19.1523</exact>
+          <exact>20.5088</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>148.5239</x>
+            <x>160.0615</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2146,13 +2146,13 @@
           <exact>71</exact>
         </time>
         <velocity>
-          <exact>19.1942</exact>
+          <exact>20.5336</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>150.4475</x>
+            <x>162.1174</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2163,13 +2163,13 @@
           <exact>72</exact>
         </time>
         <velocity>
-          <exact>19.2358</exact>
+          <exact>20.5583</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>152.3752</x>
+            <x>164.1757</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2180,13 +2180,13 @@
           <exact>73</exact>
         </time>
         <velocity>
-          <exact>19.2771</exact>
+          <exact>20.5829</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>154.3070</x>
+            <x>166.2364</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2197,13 +2197,13 @@
           <exact>74</exact>
         </time>
         <velocity>
-          <exact>19.3182</exact>
+          <exact>20.6073</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>156.2429</x>
+            <x>168.2995</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2214,13 +2214,13 @@
           <exact>75</exact>
         </time>
         <velocity>
-          <exact>19.3589</exact>
+          <exact>20.6316</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>158.1829</x>
+            <x>170.3651</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2231,13 +2231,13 @@
           <exact>76</exact>
         </time>
         <velocity>
-          <exact>19.3994</exact>
+          <exact>20.6557</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>160.1268</x>
+            <x>172.4331</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2248,13 +2248,13 @@
           <exact>77</exact>
         </time>
         <velocity>
-          <exact>19.4395</exact>
+          <exact>20.6797</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>162.0748</x>
+            <x>174.5034</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2265,13 +2265,13 @@
           <exact>78</exact>
         </time>
         <velocity>
-          <exact>19.4793</exact>
+          <exact>20.7035</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>164.0266</x>
+            <x>176.5762</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2282,13 +2282,13 @@
           <exact>79</exact>
         </time>
         <velocity>
-          <exact>19.5188</exact>
+          <exact>20.7272</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>165.9824</x>
+            <x>178.6512</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2299,13 +2299,13 @@
           <exact>80</exact>
         </time>
         <velocity>
-          <exact>19.5580</exact>
+          <exact>20.7507</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>167.9421</x>
+            <x>180.7286</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2316,13 +2316,13 @@
           <exact>81</exact>
         </time>
         <velocity>
-          <exact>19.5968</exact>
+          <exact>20.7741</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>169.9056</x>
+            <x>182.8084</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2333,13 +2333,13 @@
           <exact>82</exact>
         </time>
         <velocity>
-          <exact>19.6352</exact>
+          <exact>20.7973</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>171.8730</x>
+            <x>184.8904</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2350,13 +2350,13 @@
           <exact>83</exact>
         </time>
         <velocity>
-          <exact>19.6733</exact>
+          <exact>20.8203</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>173.8441</x>
+            <x>186.9747</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2367,13 +2367,13 @@
           <exact>84</exact>
         </time>
         <velocity>
-          <exact>19.7111</exact>
+          <exact>20.8431</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>175.8189</x>
+            <x>189.0613</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2384,13 +2384,13 @@
           <exact>85</exact>
         </time>
         <velocity>
-          <exact>19.7485</exact>
+          <exact>20.8658</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>177.7975</x>
+            <x>191.1501</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2401,13 +2401,13 @@
           <exact>86</exact>
         </time>
         <velocity>
-          <exact>19.7855</exact>
+          <exact>20.8882</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>179.7797</x>
+            <x>193.2412</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2418,13 +2418,13 @@
           <exact>87</exact>
         </time>
         <velocity>
-          <exact>19.8221</exact>
+          <exact>20.9105</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>181.7655</x>
+            <x>195.3344</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2435,13 +2435,13 @@
           <exact>88</exact>
         </time>
         <velocity>
-          <exact>19.8584</exact>
+          <exact>20.9326</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>183.7550</x>
+            <x>197.4299</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2452,13 +2452,13 @@
           <exact>89</exact>
         </time>
         <velocity>
-          <exact>19.8944</exact>
+          <exact>20.9546</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>185.7480</x>
+            <x>199.5275</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2469,13 +2469,13 @@
           <exact>90</exact>
         </time>
         <velocity>
-          <exact>19.9299</exact>
+          <exact>20.9763</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>187.7445</x>
+            <x>201.6273</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2486,13 +2486,13 @@
           <exact>91</exact>
         </time>
         <velocity>
-          <exact>19.9651</exact>
+          <exact>20.9978</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>189.7445</x>
+            <x>203.7292</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2503,13 +2503,13 @@
           <exact>92</exact>
         </time>
         <velocity>
-          <exact>19.9999</exact>
+          <exact>21.0192</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>191.7479</x>
+            <x>205.8332</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2520,13 +2520,13 @@
           <exact>93</exact>
         </time>
         <velocity>
-          <exact>20.0343</exact>
+          <exact>21.0403</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>193.7547</x>
+            <x>207.9394</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2537,13 +2537,13 @@
           <exact>94</exact>
         </time>
         <velocity>
-          <exact>20.0684</exact>
+          <exact>21.0613</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>195.7649</x>
+            <x>210.0476</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2554,13 +2554,13 @@
           <exact>95</exact>
         </time>
         <velocity>
-          <exact>20.1021</exact>
+          <exact>21.0821</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>197.7785</x>
+            <x>212.1578</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2571,13 +2571,13 @@
           <exact>96</exact>
         </time>
         <velocity>
-          <exact>20.1354</exact>
+          <exact>21.1027</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>199.7953</x>
+            <x>214.2701</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2588,13 +2588,13 @@
           <exact>97</exact>
         </time>
         <velocity>
-          <exact>20.1683</exact>
+          <exact>21.1230</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>201.8154</x>
+            <x>216.3845</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2605,13 +2605,13 @@
           <exact>98</exact>
         </time>
         <velocity>
-          <exact>20.2008</exact>
+          <exact>21.1432</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>203.8387</x>
+            <x>218.5008</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2622,13 +2622,13 @@
           <exact>99</exact>
         </time>
         <velocity>
-          <exact>20.2330</exact>
+          <exact>21.1632</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>205.8652</x>
+            <x>220.6191</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2639,13 +2639,13 @@
           <exact>100</exact>
         </time>
         <velocity>
-          <exact>20.2648</exact>
+          <exact>21.1830</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>207.8863</x>
+            <x>222.7393</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2656,13 +2656,13 @@
           <exact>101</exact>
         </time>
         <velocity>
-          <exact>20.2113</exact>
+          <exact>21.2026</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>209.9004</x>
+            <x>224.8615</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2673,13 +2673,13 @@
           <exact>102</exact>
         </time>
         <velocity>
-          <exact>20.1417</exact>
+          <exact>21.2220</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>211.9060</x>
+            <x>226.9857</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2690,13 +2690,13 @@
           <exact>103</exact>
         </time>
         <velocity>
-          <exact>20.0560</exact>
+          <exact>21.2412</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>213.9015</x>
+            <x>229.1117</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2707,13 +2707,13 @@
           <exact>104</exact>
         </time>
         <velocity>
-          <exact>19.9546</exact>
+          <exact>21.2602</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>215.8853</x>
+            <x>231.2396</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2724,13 +2724,13 @@
           <exact>105</exact>
         </time>
         <velocity>
-          <exact>19.8377</exact>
+          <exact>21.2790</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>217.8559</x>
+            <x>233.3694</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2741,13 +2741,13 @@
           <exact>106</exact>
         </time>
         <velocity>
-          <exact>19.7058</exact>
+          <exact>21.2977</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>219.8118</x>
+            <x>235.5010</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2758,13 +2758,13 @@
           <exact>107</exact>
         </time>
         <velocity>
-          <exact>19.5594</exact>
+          <exact>21.3161</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>221.7517</x>
+            <x>237.6344</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2775,13 +2775,13 @@
           <exact>108</exact>
         </time>
         <velocity>
-          <exact>19.3991</exact>
+          <exact>21.3343</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>223.6762</x>
+            <x>239.7696</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2792,13 +2792,13 @@
           <exact>109</exact>
         </time>
         <velocity>
-          <exact>19.2451</exact>
+          <exact>21.3524</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>225.5864</x>
+            <x>241.9067</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2809,13 +2809,13 @@
           <exact>110</exact>
         </time>
         <velocity>
-          <exact>19.1023</exact>
+          <exact>21.3702</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>227.4836</x>
+            <x>244.0454</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2826,13 +2826,13 @@
           <exact>111</exact>
         </time>
         <velocity>
-          <exact>18.9717</exact>
+          <exact>21.3879</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>229.3689</x>
+            <x>246.1860</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2843,13 +2843,13 @@
           <exact>112</exact>
         </time>
         <velocity>
-          <exact>18.8532</exact>
+          <exact>21.4053</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>231.2435</x>
+            <x>248.3282</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2860,13 +2860,13 @@
           <exact>113</exact>
         </time>
         <velocity>
-          <exact>18.7461</exact>
+          <exact>21.4226</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>233.1085</x>
+            <x>250.4722</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2877,13 +2877,13 @@
           <exact>114</exact>
         </time>
         <velocity>
-          <exact>18.6496</exact>
+          <exact>21.4397</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>234.9648</x>
+            <x>252.6179</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2894,13 +2894,13 @@
           <exact>115</exact>
         </time>
         <velocity>
-          <exact>18.5631</exact>
+          <exact>21.4566</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>236.8134</x>
+            <x>254.7652</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2911,13 +2911,13 @@
           <exact>116</exact>
         </time>
         <velocity>
-          <exact>18.4857</exact>
+          <exact>21.4733</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>238.6550</x>
+            <x>256.9142</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2928,13 +2928,13 @@
           <exact>117</exact>
         </time>
         <velocity>
-          <exact>18.4166</exact>
+          <exact>21.4898</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>240.4906</x>
+            <x>259.0648</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2945,13 +2945,13 @@
           <exact>118</exact>
         </time>
         <velocity>
-          <exact>18.3553</exact>
+          <exact>21.5062</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>242.3207</x>
+            <x>261.2170</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2962,13 +2962,13 @@
           <exact>119</exact>
         </time>
         <velocity>
-          <exact>18.3010</exact>
+          <exact>21.5224</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>244.1460</x>
+            <x>263.3709</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2979,13 +2979,13 @@
           <exact>120</exact>
         </time>
         <velocity>
-          <exact>18.2532</exact>
+          <exact>21.5383</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>245.9671</x>
+            <x>265.5263</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -2996,13 +2996,13 @@
           <exact>121</exact>
         </time>
         <velocity>
-          <exact>18.2114</exact>
+          <exact>21.5541</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>247.7846</x>
+            <x>267.6833</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3013,13 +3013,13 @@
           <exact>122</exact>
         </time>
         <velocity>
-          <exact>18.1750</exact>
+          <exact>21.5698</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>249.5990</x>
+            <x>269.8418</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3030,13 +3030,13 @@
           <exact>123</exact>
         </time>
         <velocity>
-          <exact>18.1438</exact>
+          <exact>21.5852</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>251.4107</x>
+            <x>272.0018</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3047,13 +3047,13 @@
           <exact>124</exact>
         </time>
         <velocity>
-          <exact>18.1172</exact>
+          <exact>21.6005</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>253.2202</x>
+            <x>274.1634</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3064,13 +3064,13 @@
           <exact>125</exact>
         </time>
         <velocity>
-          <exact>18.0950</exact>
+          <exact>21.6156</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>255.0279</x>
+            <x>276.3264</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3081,13 +3081,13 @@
           <exact>126</exact>
         </time>
         <velocity>
-          <exact>18.0767</exact>
+          <exact>21.6305</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>256.8341</x>
+            <x>278.4910</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3098,13 +3098,13 @@
           <exact>127</exact>
         </time>
         <velocity>
-          <exact>18.0621</exact>
+          <exact>21.6453</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>258.6392</x>
+            <x>280.6570</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3115,13 +3115,13 @@
           <exact>128</exact>
         </time>
         <velocity>
-          <exact>18.0509</exact>
+          <exact>21.6599</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>260.4435</x>
+            <x>282.8244</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3132,13 +3132,13 @@
           <exact>129</exact>
         </time>
         <velocity>
-          <exact>18.0428</exact>
+          <exact>21.6743</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>262.2472</x>
+            <x>284.9933</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3149,13 +3149,13 @@
           <exact>130</exact>
         </time>
         <velocity>
-          <exact>18.0376</exact>
+          <exact>21.6886</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>264.0507</x>
+            <x>287.1635</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3166,13 +3166,13 @@
           <exact>131</exact>
         </time>
         <velocity>
-          <exact>18.0352</exact>
+          <exact>21.7027</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>265.8543</x>
+            <x>289.3352</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3183,13 +3183,13 @@
           <exact>132</exact>
         </time>
         <velocity>
-          <exact>18.0352</exact>
+          <exact>21.7166</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>267.6580</x>
+            <x>291.5082</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3200,13 +3200,13 @@
           <exact>133</exact>
         </time>
         <velocity>
-          <exact>18.0376</exact>
+          <exact>21.7304</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>269.4622</x>
+            <x>293.6826</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3217,13 +3217,13 @@
           <exact>134</exact>
         </time>
         <velocity>
-          <exact>18.0421</exact>
+          <exact>21.7440</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>271.2671</x>
+            <x>295.8583</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3234,13 +3234,13 @@
           <exact>135</exact>
         </time>
         <velocity>
-          <exact>18.0486</exact>
+          <exact>21.7574</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>273.0728</x>
+            <x>298.0354</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3251,13 +3251,13 @@
           <exact>136</exact>
         </time>
         <velocity>
-          <exact>18.0569</exact>
+          <exact>21.7707</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>274.8795</x>
+            <x>300.2138</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3268,13 +3268,13 @@
           <exact>137</exact>
         </time>
         <velocity>
-          <exact>18.0669</exact>
+          <exact>21.7839</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>276.6873</x>
+            <x>302.3935</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3285,13 +3285,13 @@
           <exact>138</exact>
         </time>
         <velocity>
-          <exact>18.0785</exact>
+          <exact>21.7969</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>278.4965</x>
+            <x>304.5745</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3302,13 +3302,13 @@
           <exact>139</exact>
         </time>
         <velocity>
-          <exact>18.0916</exact>
+          <exact>21.8097</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>280.3071</x>
+            <x>306.7567</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3319,13 +3319,13 @@
           <exact>140</exact>
         </time>
         <velocity>
-          <exact>18.1060</exact>
+          <exact>21.8224</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>282.1192</x>
+            <x>308.9402</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3336,13 +3336,13 @@
           <exact>141</exact>
         </time>
         <velocity>
-          <exact>18.1216</exact>
+          <exact>21.8349</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>283.9331</x>
+            <x>311.1249</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3353,13 +3353,13 @@
           <exact>142</exact>
         </time>
         <velocity>
-          <exact>18.1384</exact>
+          <exact>21.8474</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>285.7487</x>
+            <x>313.3109</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3370,13 +3370,13 @@
           <exact>143</exact>
         </time>
         <velocity>
-          <exact>18.1563</exact>
+          <exact>21.8596</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>287.5662</x>
+            <x>315.4981</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3387,13 +3387,13 @@
           <exact>144</exact>
         </time>
         <velocity>
-          <exact>18.1752</exact>
+          <exact>21.8717</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>289.3857</x>
+            <x>317.6864</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3404,13 +3404,13 @@
           <exact>145</exact>
         </time>
         <velocity>
-          <exact>18.1950</exact>
+          <exact>21.8837</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>291.2073</x>
+            <x>319.8760</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3421,13 +3421,13 @@
           <exact>146</exact>
         </time>
         <velocity>
-          <exact>18.2156</exact>
+          <exact>21.8956</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>293.0310</x>
+            <x>322.0667</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3438,13 +3438,13 @@
           <exact>147</exact>
         </time>
         <velocity>
-          <exact>18.2369</exact>
+          <exact>21.9073</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>294.8569</x>
+            <x>324.2586</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3455,13 +3455,13 @@
           <exact>148</exact>
         </time>
         <velocity>
-          <exact>18.2590</exact>
+          <exact>21.9188</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>296.6850</x>
+            <x>326.4516</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3472,13 +3472,13 @@
           <exact>149</exact>
         </time>
         <velocity>
-          <exact>18.2817</exact>
+          <exact>21.9303</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>298.5155</x>
+            <x>328.6458</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -3489,7 +3489,7 @@
           <exact>150</exact>
         </time>
         <velocity>
-          <exact>18.3050</exact>
+          <exact>21.9416</exact>
         </velocity>
       </state>
     </trajectory>
@@ -3507,7 +3507,7 @@
       <state>
         <position>
           <point>
-            <x>29.0000</x>
+            <x>32.0000</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3524,7 +3524,7 @@
       <state>
         <position>
           <point>
-            <x>30.7657</x>
+            <x>33.7785</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3535,13 +3535,13 @@
           <exact>1</exact>
         </time>
         <velocity>
-          <exact>17.6572</exact>
+          <exact>17.7849</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>32.5209</x>
+            <x>35.5594</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3552,13 +3552,13 @@
           <exact>2</exact>
         </time>
         <velocity>
-          <exact>17.5522</exact>
+          <exact>17.8090</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>34.2658</x>
+            <x>37.3426</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3569,13 +3569,13 @@
           <exact>3</exact>
         </time>
         <velocity>
-          <exact>17.4483</exact>
+          <exact>17.8324</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>36.0005</x>
+            <x>39.1282</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3586,13 +3586,13 @@
           <exact>4</exact>
         </time>
         <velocity>
-          <exact>17.3473</exact>
+          <exact>17.8553</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>37.7256</x>
+            <x>40.9159</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3603,13 +3603,13 @@
           <exact>5</exact>
         </time>
         <velocity>
-          <exact>17.2509</exact>
+          <exact>17.8776</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>39.4416</x>
+            <x>42.7059</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3620,13 +3620,13 @@
           <exact>6</exact>
         </time>
         <velocity>
-          <exact>17.1599</exact>
+          <exact>17.8995</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>41.1491</x>
+            <x>44.4980</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3637,13 +3637,13 @@
           <exact>7</exact>
         </time>
         <velocity>
-          <exact>17.0748</exact>
+          <exact>17.9211</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>42.8487</x>
+            <x>46.2922</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3654,13 +3654,13 @@
           <exact>8</exact>
         </time>
         <velocity>
-          <exact>16.9961</exact>
+          <exact>17.9423</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>44.5410</x>
+            <x>48.0885</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3671,13 +3671,13 @@
           <exact>9</exact>
         </time>
         <velocity>
-          <exact>16.9238</exact>
+          <exact>17.9633</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>46.2268</x>
+            <x>49.8869</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3688,13 +3688,13 @@
           <exact>10</exact>
         </time>
         <velocity>
-          <exact>16.8579</exact>
+          <exact>17.9840</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>47.9067</x>
+            <x>51.6874</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3705,13 +3705,13 @@
           <exact>11</exact>
         </time>
         <velocity>
-          <exact>16.7983</exact>
+          <exact>18.0046</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>49.5811</x>
+            <x>53.4899</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3722,13 +3722,13 @@
           <exact>12</exact>
         </time>
         <velocity>
-          <exact>16.7448</exact>
+          <exact>18.0251</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>51.2509</x>
+            <x>55.2945</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3739,13 +3739,13 @@
           <exact>13</exact>
         </time>
         <velocity>
-          <exact>16.6972</exact>
+          <exact>18.0455</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>52.9164</x>
+            <x>57.1010</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3756,13 +3756,13 @@
           <exact>14</exact>
         </time>
         <velocity>
-          <exact>16.6553</exact>
+          <exact>18.0658</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>54.5783</x>
+            <x>58.9096</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3773,13 +3773,13 @@
           <exact>15</exact>
         </time>
         <velocity>
-          <exact>16.6187</exact>
+          <exact>18.0861</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>56.2370</x>
+            <x>60.7203</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3790,13 +3790,13 @@
           <exact>16</exact>
         </time>
         <velocity>
-          <exact>16.5873</exact>
+          <exact>18.1064</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>57.8931</x>
+            <x>62.5329</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3807,13 +3807,13 @@
           <exact>17</exact>
         </time>
         <velocity>
-          <exact>16.5607</exact>
+          <exact>18.1266</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>59.5469</x>
+            <x>64.3476</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3824,13 +3824,13 @@
           <exact>18</exact>
         </time>
         <velocity>
-          <exact>16.5388</exact>
+          <exact>18.1470</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>61.1991</x>
+            <x>66.1644</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3841,13 +3841,13 @@
           <exact>19</exact>
         </time>
         <velocity>
-          <exact>16.5211</exact>
+          <exact>18.1674</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>62.8498</x>
+            <x>67.9832</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3858,13 +3858,13 @@
           <exact>20</exact>
         </time>
         <velocity>
-          <exact>16.5075</exact>
+          <exact>18.1878</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>64.4996</x>
+            <x>69.8040</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3875,13 +3875,13 @@
           <exact>21</exact>
         </time>
         <velocity>
-          <exact>16.4978</exact>
+          <exact>18.2083</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>66.1487</x>
+            <x>71.6269</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3892,13 +3892,13 @@
           <exact>22</exact>
         </time>
         <velocity>
-          <exact>16.4916</exact>
+          <exact>18.2289</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>67.7976</x>
+            <x>73.4518</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3909,13 +3909,13 @@
           <exact>23</exact>
         </time>
         <velocity>
-          <exact>16.4889</exact>
+          <exact>18.2496</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>69.4466</x>
+            <x>75.2789</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3926,13 +3926,13 @@
           <exact>24</exact>
         </time>
         <velocity>
-          <exact>16.4893</exact>
+          <exact>18.2704</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>71.0958</x>
+            <x>77.1080</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3943,13 +3943,13 @@
           <exact>25</exact>
         </time>
         <velocity>
-          <exact>16.4927</exact>
+          <exact>18.2914</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>72.7457</x>
+            <x>78.9393</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3960,13 +3960,13 @@
           <exact>26</exact>
         </time>
         <velocity>
-          <exact>16.4989</exact>
+          <exact>18.3124</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>74.3965</x>
+            <x>80.7726</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3977,13 +3977,13 @@
           <exact>27</exact>
         </time>
         <velocity>
-          <exact>16.5077</exact>
+          <exact>18.3335</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>76.0484</x>
+            <x>82.6081</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -3994,13 +3994,13 @@
           <exact>28</exact>
         </time>
         <velocity>
-          <exact>16.5189</exact>
+          <exact>18.3547</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>77.7016</x>
+            <x>84.4457</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4011,13 +4011,13 @@
           <exact>29</exact>
         </time>
         <velocity>
-          <exact>16.5324</exact>
+          <exact>18.3761</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>79.3564</x>
+            <x>86.2855</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4028,13 +4028,13 @@
           <exact>30</exact>
         </time>
         <velocity>
-          <exact>16.5481</exact>
+          <exact>18.3975</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>81.0130</x>
+            <x>88.1274</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4045,13 +4045,13 @@
           <exact>31</exact>
         </time>
         <velocity>
-          <exact>16.5657</exact>
+          <exact>18.4191</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>82.6715</x>
+            <x>89.9714</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4062,13 +4062,13 @@
           <exact>32</exact>
         </time>
         <velocity>
-          <exact>16.5852</exact>
+          <exact>18.4408</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>84.3322</x>
+            <x>91.8177</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4079,13 +4079,13 @@
           <exact>33</exact>
         </time>
         <velocity>
-          <exact>16.6064</exact>
+          <exact>18.4625</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>85.9951</x>
+            <x>93.6661</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4096,13 +4096,13 @@
           <exact>34</exact>
         </time>
         <velocity>
-          <exact>16.6293</exact>
+          <exact>18.4844</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>87.6604</x>
+            <x>95.5168</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4113,13 +4113,13 @@
           <exact>35</exact>
         </time>
         <velocity>
-          <exact>16.6536</exact>
+          <exact>18.5063</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>89.3284</x>
+            <x>97.3696</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4130,13 +4130,13 @@
           <exact>36</exact>
         </time>
         <velocity>
-          <exact>16.6793</exact>
+          <exact>18.5284</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>90.9990</x>
+            <x>99.2246</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4147,13 +4147,13 @@
           <exact>37</exact>
         </time>
         <velocity>
-          <exact>16.7064</exact>
+          <exact>18.5505</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>92.6725</x>
+            <x>101.0819</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4164,13 +4164,13 @@
           <exact>38</exact>
         </time>
         <velocity>
-          <exact>16.7346</exact>
+          <exact>18.5727</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>94.3489</x>
+            <x>102.9414</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4181,13 +4181,13 @@
           <exact>39</exact>
         </time>
         <velocity>
-          <exact>16.7639</exact>
+          <exact>18.5949</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>96.0283</x>
+            <x>104.8031</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4198,13 +4198,13 @@
           <exact>40</exact>
         </time>
         <velocity>
-          <exact>16.7942</exact>
+          <exact>18.6172</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>97.7108</x>
+            <x>106.6671</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4215,13 +4215,13 @@
           <exact>41</exact>
         </time>
         <velocity>
-          <exact>16.8255</exact>
+          <exact>18.6396</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>99.3966</x>
+            <x>108.5333</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4232,13 +4232,13 @@
           <exact>42</exact>
         </time>
         <velocity>
-          <exact>16.8576</exact>
+          <exact>18.6620</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>101.0856</x>
+            <x>110.4017</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4249,13 +4249,13 @@
           <exact>43</exact>
         </time>
         <velocity>
-          <exact>16.8905</exact>
+          <exact>18.6844</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>102.7781</x>
+            <x>112.2724</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4266,13 +4266,13 @@
           <exact>44</exact>
         </time>
         <velocity>
-          <exact>16.9242</exact>
+          <exact>18.7069</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>104.4739</x>
+            <x>114.1454</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4283,13 +4283,13 @@
           <exact>45</exact>
         </time>
         <velocity>
-          <exact>16.9585</exact>
+          <exact>18.7294</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>106.1732</x>
+            <x>116.0206</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4300,13 +4300,13 @@
           <exact>46</exact>
         </time>
         <velocity>
-          <exact>16.9934</exact>
+          <exact>18.7519</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>107.8761</x>
+            <x>117.8980</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4317,13 +4317,13 @@
           <exact>47</exact>
         </time>
         <velocity>
-          <exact>17.0288</exact>
+          <exact>18.7744</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>109.5826</x>
+            <x>119.7777</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4334,13 +4334,13 @@
           <exact>48</exact>
         </time>
         <velocity>
-          <exact>17.0647</exact>
+          <exact>18.7970</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>111.2927</x>
+            <x>121.6596</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4351,13 +4351,13 @@
           <exact>49</exact>
         </time>
         <velocity>
-          <exact>17.1011</exact>
+          <exact>18.8195</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>113.0065</x>
+            <x>123.5438</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4368,13 +4368,13 @@
           <exact>50</exact>
         </time>
         <velocity>
-          <exact>17.1378</exact>
+          <exact>18.8420</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>114.7240</x>
+            <x>125.4303</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4385,13 +4385,13 @@
           <exact>51</exact>
         </time>
         <velocity>
-          <exact>17.1749</exact>
+          <exact>18.8645</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>116.4452</x>
+            <x>127.3190</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4402,13 +4402,13 @@
           <exact>52</exact>
         </time>
         <velocity>
-          <exact>17.2122</exact>
+          <exact>18.8869</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>118.1702</x>
+            <x>129.2099</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4419,13 +4419,13 @@
           <exact>53</exact>
         </time>
         <velocity>
-          <exact>17.2499</exact>
+          <exact>18.9093</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>119.8989</x>
+            <x>131.1031</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4436,13 +4436,13 @@
           <exact>54</exact>
         </time>
         <velocity>
-          <exact>17.2877</exact>
+          <exact>18.9317</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>121.6315</x>
+            <x>132.9985</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4453,13 +4453,13 @@
           <exact>55</exact>
         </time>
         <velocity>
-          <exact>17.3257</exact>
+          <exact>18.9541</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>123.3679</x>
+            <x>134.8961</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4470,13 +4470,13 @@
           <exact>56</exact>
         </time>
         <velocity>
-          <exact>17.3638</exact>
+          <exact>18.9763</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>125.1081</x>
+            <x>136.7960</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4487,13 +4487,13 @@
           <exact>57</exact>
         </time>
         <velocity>
-          <exact>17.4021</exact>
+          <exact>18.9985</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>126.8521</x>
+            <x>138.6980</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4504,13 +4504,13 @@
           <exact>58</exact>
         </time>
         <velocity>
-          <exact>17.4404</exact>
+          <exact>19.0207</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>128.6000</x>
+            <x>140.6023</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4521,13 +4521,13 @@
           <exact>59</exact>
         </time>
         <velocity>
-          <exact>17.4788</exact>
+          <exact>19.0428</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>130.3518</x>
+            <x>142.5088</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4538,13 +4538,13 @@
           <exact>60</exact>
         </time>
         <velocity>
-          <exact>17.5172</exact>
+          <exact>19.0648</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>132.1073</x>
+            <x>144.4175</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4555,13 +4555,13 @@
           <exact>61</exact>
         </time>
         <velocity>
-          <exact>17.5556</exact>
+          <exact>19.0867</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>133.8667</x>
+            <x>146.3283</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4572,13 +4572,13 @@
           <exact>62</exact>
         </time>
         <velocity>
-          <exact>17.5940</exact>
+          <exact>19.1085</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>135.6299</x>
+            <x>148.2413</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4589,13 +4589,13 @@
           <exact>63</exact>
         </time>
         <velocity>
-          <exact>17.6323</exact>
+          <exact>19.1302</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>137.3970</x>
+            <x>150.1565</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4606,13 +4606,13 @@
           <exact>64</exact>
         </time>
         <velocity>
-          <exact>17.6705</exact>
+          <exact>19.1519</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>139.1679</x>
+            <x>152.0739</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4623,13 +4623,13 @@
           <exact>65</exact>
         </time>
         <velocity>
-          <exact>17.7086</exact>
+          <exact>19.1734</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>140.9425</x>
+            <x>153.9933</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4640,13 +4640,13 @@
           <exact>66</exact>
         </time>
         <velocity>
-          <exact>17.7466</exact>
+          <exact>19.1948</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>142.7210</x>
+            <x>155.9150</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4657,13 +4657,13 @@
           <exact>67</exact>
         </time>
         <velocity>
-          <exact>17.7845</exact>
+          <exact>19.2161</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>144.5032</x>
+            <x>157.8387</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4674,13 +4674,13 @@
           <exact>68</exact>
         </time>
         <velocity>
-          <exact>17.8222</exact>
+          <exact>19.2373</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>146.2892</x>
+            <x>159.7645</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4691,13 +4691,13 @@
           <exact>69</exact>
         </time>
         <velocity>
-          <exact>17.8598</exact>
+          <exact>19.2583</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>148.0789</x>
+            <x>161.6924</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4708,13 +4708,13 @@
           <exact>70</exact>
         </time>
         <velocity>
-          <exact>17.8971</exact>
+          <exact>19.2792</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>149.8723</x>
+            <x>163.6224</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4725,13 +4725,13 @@
           <exact>71</exact>
         </time>
         <velocity>
-          <exact>17.9343</exact>
+          <exact>19.3000</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>151.6694</x>
+            <x>165.5545</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4742,13 +4742,13 @@
           <exact>72</exact>
         </time>
         <velocity>
-          <exact>17.9713</exact>
+          <exact>19.3207</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>153.4702</x>
+            <x>167.4886</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4759,13 +4759,13 @@
           <exact>73</exact>
         </time>
         <velocity>
-          <exact>18.0080</exact>
+          <exact>19.3412</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>155.2747</x>
+            <x>169.4248</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4776,13 +4776,13 @@
           <exact>74</exact>
         </time>
         <velocity>
-          <exact>18.0445</exact>
+          <exact>19.3616</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>157.0828</x>
+            <x>171.3630</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4793,13 +4793,13 @@
           <exact>75</exact>
         </time>
         <velocity>
-          <exact>18.0807</exact>
+          <exact>19.3818</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>158.8944</x>
+            <x>173.3032</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4810,13 +4810,13 @@
           <exact>76</exact>
         </time>
         <velocity>
-          <exact>18.1167</exact>
+          <exact>19.4019</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>160.7097</x>
+            <x>175.2454</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4827,13 +4827,13 @@
           <exact>77</exact>
         </time>
         <velocity>
-          <exact>18.1524</exact>
+          <exact>19.4219</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>162.5284</x>
+            <x>177.1895</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4844,13 +4844,13 @@
           <exact>78</exact>
         </time>
         <velocity>
-          <exact>18.1878</exact>
+          <exact>19.4417</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>164.3507</x>
+            <x>179.1356</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4861,13 +4861,13 @@
           <exact>79</exact>
         </time>
         <velocity>
-          <exact>18.2230</exact>
+          <exact>19.4613</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>166.1765</x>
+            <x>181.0837</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4878,13 +4878,13 @@
           <exact>80</exact>
         </time>
         <velocity>
-          <exact>18.2579</exact>
+          <exact>19.4808</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>168.0058</x>
+            <x>183.0337</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4895,13 +4895,13 @@
           <exact>81</exact>
         </time>
         <velocity>
-          <exact>18.2924</exact>
+          <exact>19.5001</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>169.8384</x>
+            <x>184.9857</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4912,13 +4912,13 @@
           <exact>82</exact>
         </time>
         <velocity>
-          <exact>18.3267</exact>
+          <exact>19.5193</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>171.6745</x>
+            <x>186.9395</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4929,13 +4929,13 @@
           <exact>83</exact>
         </time>
         <velocity>
-          <exact>18.3606</exact>
+          <exact>19.5383</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>173.5139</x>
+            <x>188.8952</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4946,13 +4946,13 @@
           <exact>84</exact>
         </time>
         <velocity>
-          <exact>18.3943</exact>
+          <exact>19.5571</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>175.3567</x>
+            <x>190.8528</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4963,13 +4963,13 @@
           <exact>85</exact>
         </time>
         <velocity>
-          <exact>18.4276</exact>
+          <exact>19.5758</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>177.2027</x>
+            <x>192.8122</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4980,13 +4980,13 @@
           <exact>86</exact>
         </time>
         <velocity>
-          <exact>18.4606</exact>
+          <exact>19.5943</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>179.0521</x>
+            <x>194.7735</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -4997,13 +4997,13 @@
           <exact>87</exact>
         </time>
         <velocity>
-          <exact>18.4932</exact>
+          <exact>19.6126</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>180.9046</x>
+            <x>196.7365</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5014,13 +5014,13 @@
           <exact>88</exact>
         </time>
         <velocity>
-          <exact>18.5256</exact>
+          <exact>19.6308</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>182.7604</x>
+            <x>198.7014</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5031,13 +5031,13 @@
           <exact>89</exact>
         </time>
         <velocity>
-          <exact>18.5576</exact>
+          <exact>19.6488</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>184.6193</x>
+            <x>200.6681</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5048,13 +5048,13 @@
           <exact>90</exact>
         </time>
         <velocity>
-          <exact>18.5893</exact>
+          <exact>19.6666</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>186.4814</x>
+            <x>202.6365</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5065,13 +5065,13 @@
           <exact>91</exact>
         </time>
         <velocity>
-          <exact>18.6206</exact>
+          <exact>19.6843</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>188.3465</x>
+            <x>204.6067</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5082,13 +5082,13 @@
           <exact>92</exact>
         </time>
         <velocity>
-          <exact>18.6516</exact>
+          <exact>19.7018</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>190.2148</x>
+            <x>206.5786</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5099,13 +5099,13 @@
           <exact>93</exact>
         </time>
         <velocity>
-          <exact>18.6823</exact>
+          <exact>19.7191</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>192.0860</x>
+            <x>208.5522</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5116,13 +5116,13 @@
           <exact>94</exact>
         </time>
         <velocity>
-          <exact>18.7126</exact>
+          <exact>19.7363</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>193.9603</x>
+            <x>210.5276</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5133,13 +5133,13 @@
           <exact>95</exact>
         </time>
         <velocity>
-          <exact>18.7426</exact>
+          <exact>19.7532</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>195.8375</x>
+            <x>212.5046</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5150,13 +5150,13 @@
           <exact>96</exact>
         </time>
         <velocity>
-          <exact>18.7722</exact>
+          <exact>19.7701</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>197.7176</x>
+            <x>214.4832</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5167,13 +5167,13 @@
           <exact>97</exact>
         </time>
         <velocity>
-          <exact>18.8015</exact>
+          <exact>19.7867</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>199.6007</x>
+            <x>216.4635</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5184,13 +5184,13 @@
           <exact>98</exact>
         </time>
         <velocity>
-          <exact>18.8304</exact>
+          <exact>19.8032</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>201.4866</x>
+            <x>218.4455</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5201,13 +5201,13 @@
           <exact>99</exact>
         </time>
         <velocity>
-          <exact>18.8591</exact>
+          <exact>19.8195</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>203.3753</x>
+            <x>220.4291</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5218,13 +5218,13 @@
           <exact>100</exact>
         </time>
         <velocity>
-          <exact>18.8873</exact>
+          <exact>19.8356</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>205.2711</x>
+            <x>222.4142</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5235,13 +5235,13 @@
           <exact>101</exact>
         </time>
         <velocity>
-          <exact>18.9574</exact>
+          <exact>19.8515</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>207.1737</x>
+            <x>224.4009</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5252,13 +5252,13 @@
           <exact>102</exact>
         </time>
         <velocity>
-          <exact>19.0262</exact>
+          <exact>19.8673</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>209.0830</x>
+            <x>226.3892</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5269,13 +5269,13 @@
           <exact>103</exact>
         </time>
         <velocity>
-          <exact>19.0937</exact>
+          <exact>19.8829</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>210.9990</x>
+            <x>228.3791</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5286,13 +5286,13 @@
           <exact>104</exact>
         </time>
         <velocity>
-          <exact>19.1600</exact>
+          <exact>19.8984</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>212.9215</x>
+            <x>230.3704</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5303,13 +5303,13 @@
           <exact>105</exact>
         </time>
         <velocity>
-          <exact>19.2250</exact>
+          <exact>19.9137</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>214.8504</x>
+            <x>232.3633</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5320,13 +5320,13 @@
           <exact>106</exact>
         </time>
         <velocity>
-          <exact>19.2887</exact>
+          <exact>19.9288</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>216.7855</x>
+            <x>234.3577</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5337,13 +5337,13 @@
           <exact>107</exact>
         </time>
         <velocity>
-          <exact>19.3513</exact>
+          <exact>19.9437</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>218.7268</x>
+            <x>236.3535</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5354,13 +5354,13 @@
           <exact>108</exact>
         </time>
         <velocity>
-          <exact>19.4126</exact>
+          <exact>19.9585</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>220.6741</x>
+            <x>238.3509</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5371,13 +5371,13 @@
           <exact>109</exact>
         </time>
         <velocity>
-          <exact>19.4727</exact>
+          <exact>19.9731</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>222.6272</x>
+            <x>240.3496</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5388,13 +5388,13 @@
           <exact>110</exact>
         </time>
         <velocity>
-          <exact>19.5316</exact>
+          <exact>19.9876</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>224.5862</x>
+            <x>242.3498</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5405,13 +5405,13 @@
           <exact>111</exact>
         </time>
         <velocity>
-          <exact>19.5893</exact>
+          <exact>20.0019</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>226.5507</x>
+            <x>244.3514</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5422,13 +5422,13 @@
           <exact>112</exact>
         </time>
         <velocity>
-          <exact>19.6459</exact>
+          <exact>20.0160</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>228.5209</x>
+            <x>246.3544</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5439,13 +5439,13 @@
           <exact>113</exact>
         </time>
         <velocity>
-          <exact>19.7013</exact>
+          <exact>20.0300</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>230.4964</x>
+            <x>248.3588</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5456,13 +5456,13 @@
           <exact>114</exact>
         </time>
         <velocity>
-          <exact>19.7555</exact>
+          <exact>20.0438</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>232.4773</x>
+            <x>250.3645</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5473,13 +5473,13 @@
           <exact>115</exact>
         </time>
         <velocity>
-          <exact>19.8086</exact>
+          <exact>20.0575</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>234.4633</x>
+            <x>252.3716</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5490,13 +5490,13 @@
           <exact>116</exact>
         </time>
         <velocity>
-          <exact>19.8606</exact>
+          <exact>20.0710</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>236.4545</x>
+            <x>254.3801</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5507,13 +5507,13 @@
           <exact>117</exact>
         </time>
         <velocity>
-          <exact>19.9114</exact>
+          <exact>20.0843</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>238.4506</x>
+            <x>256.3898</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5524,13 +5524,13 @@
           <exact>118</exact>
         </time>
         <velocity>
-          <exact>19.9612</exact>
+          <exact>20.0975</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>240.4516</x>
+            <x>258.4009</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5541,13 +5541,13 @@
           <exact>119</exact>
         </time>
         <velocity>
-          <exact>20.0099</exact>
+          <exact>20.1106</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>242.4573</x>
+            <x>260.4132</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5558,13 +5558,13 @@
           <exact>120</exact>
         </time>
         <velocity>
-          <exact>20.0575</exact>
+          <exact>20.1235</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>244.4677</x>
+            <x>262.4268</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5575,13 +5575,13 @@
           <exact>121</exact>
         </time>
         <velocity>
-          <exact>20.1041</exact>
+          <exact>20.1362</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>246.4827</x>
+            <x>264.4417</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5592,13 +5592,13 @@
           <exact>122</exact>
         </time>
         <velocity>
-          <exact>20.1496</exact>
+          <exact>20.1488</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>248.5021</x>
+            <x>266.4578</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5609,13 +5609,13 @@
           <exact>123</exact>
         </time>
         <velocity>
-          <exact>20.1942</exact>
+          <exact>20.1612</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>250.5259</x>
+            <x>268.4752</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5626,13 +5626,13 @@
           <exact>124</exact>
         </time>
         <velocity>
-          <exact>20.2377</exact>
+          <exact>20.1735</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>252.5539</x>
+            <x>270.4938</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5643,13 +5643,13 @@
           <exact>125</exact>
         </time>
         <velocity>
-          <exact>20.2802</exact>
+          <exact>20.1857</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>254.5861</x>
+            <x>272.5135</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5660,13 +5660,13 @@
           <exact>126</exact>
         </time>
         <velocity>
-          <exact>20.3218</exact>
+          <exact>20.1977</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>256.6223</x>
+            <x>274.5345</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5677,13 +5677,13 @@
           <exact>127</exact>
         </time>
         <velocity>
-          <exact>20.3624</exact>
+          <exact>20.2096</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>258.6625</x>
+            <x>276.5566</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5694,13 +5694,13 @@
           <exact>128</exact>
         </time>
         <velocity>
-          <exact>20.4021</exact>
+          <exact>20.2213</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>260.7066</x>
+            <x>278.5799</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5711,13 +5711,13 @@
           <exact>129</exact>
         </time>
         <velocity>
-          <exact>20.4408</exact>
+          <exact>20.2329</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>262.7545</x>
+            <x>280.6044</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5728,13 +5728,13 @@
           <exact>130</exact>
         </time>
         <velocity>
-          <exact>20.4786</exact>
+          <exact>20.2444</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>264.8060</x>
+            <x>282.6299</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5745,13 +5745,13 @@
           <exact>131</exact>
         </time>
         <velocity>
-          <exact>20.5156</exact>
+          <exact>20.2557</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>266.8612</x>
+            <x>284.6566</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5762,13 +5762,13 @@
           <exact>132</exact>
         </time>
         <velocity>
-          <exact>20.5517</exact>
+          <exact>20.2669</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>268.9199</x>
+            <x>286.6844</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5779,13 +5779,13 @@
           <exact>133</exact>
         </time>
         <velocity>
-          <exact>20.5869</exact>
+          <exact>20.2780</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>270.9820</x>
+            <x>288.7133</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5796,13 +5796,13 @@
           <exact>134</exact>
         </time>
         <velocity>
-          <exact>20.6213</exact>
+          <exact>20.2889</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>273.0475</x>
+            <x>290.7433</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5813,13 +5813,13 @@
           <exact>135</exact>
         </time>
         <velocity>
-          <exact>20.6548</exact>
+          <exact>20.2997</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>275.1163</x>
+            <x>292.7743</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5830,13 +5830,13 @@
           <exact>136</exact>
         </time>
         <velocity>
-          <exact>20.6875</exact>
+          <exact>20.3104</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>277.1882</x>
+            <x>294.8064</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5847,13 +5847,13 @@
           <exact>137</exact>
         </time>
         <velocity>
-          <exact>20.7195</exact>
+          <exact>20.3210</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>279.2633</x>
+            <x>296.8396</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5864,13 +5864,13 @@
           <exact>138</exact>
         </time>
         <velocity>
-          <exact>20.7507</exact>
+          <exact>20.3314</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>281.3414</x>
+            <x>298.8737</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5881,13 +5881,13 @@
           <exact>139</exact>
         </time>
         <velocity>
-          <exact>20.7811</exact>
+          <exact>20.3417</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>283.4224</x>
+            <x>300.9089</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5898,13 +5898,13 @@
           <exact>140</exact>
         </time>
         <velocity>
-          <exact>20.8107</exact>
+          <exact>20.3519</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>285.5064</x>
+            <x>302.9451</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5915,13 +5915,13 @@
           <exact>141</exact>
         </time>
         <velocity>
-          <exact>20.8396</exact>
+          <exact>20.3620</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>287.5932</x>
+            <x>304.9823</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5932,13 +5932,13 @@
           <exact>142</exact>
         </time>
         <velocity>
-          <exact>20.8679</exact>
+          <exact>20.3719</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>289.6827</x>
+            <x>307.0205</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5949,13 +5949,13 @@
           <exact>143</exact>
         </time>
         <velocity>
-          <exact>20.8954</exact>
+          <exact>20.3818</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>291.7749</x>
+            <x>309.0596</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5966,13 +5966,13 @@
           <exact>144</exact>
         </time>
         <velocity>
-          <exact>20.9222</exact>
+          <exact>20.3915</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>293.8698</x>
+            <x>311.0998</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -5983,13 +5983,13 @@
           <exact>145</exact>
         </time>
         <velocity>
-          <exact>20.9483</exact>
+          <exact>20.4011</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>295.9672</x>
+            <x>313.1408</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -6000,13 +6000,13 @@
           <exact>146</exact>
         </time>
         <velocity>
-          <exact>20.9738</exact>
+          <exact>20.4106</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>298.0670</x>
+            <x>315.1828</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -6017,13 +6017,13 @@
           <exact>147</exact>
         </time>
         <velocity>
-          <exact>20.9987</exact>
+          <exact>20.4200</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>300.1693</x>
+            <x>317.2257</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -6034,13 +6034,13 @@
           <exact>148</exact>
         </time>
         <velocity>
-          <exact>21.0229</exact>
+          <exact>20.4293</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>302.2740</x>
+            <x>319.2696</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -6051,13 +6051,13 @@
           <exact>149</exact>
         </time>
         <velocity>
-          <exact>21.0465</exact>
+          <exact>20.4384</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>304.3809</x>
+            <x>321.3143</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -6068,7 +6068,7 @@
           <exact>150</exact>
         </time>
         <velocity>
-          <exact>21.0695</exact>
+          <exact>20.4475</exact>
         </velocity>
       </state>
     </trajectory>
@@ -6086,7 +6086,7 @@
       <state>
         <position>
           <point>
-            <x>38.0000</x>
+            <x>44.0000</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6103,7 +6103,7 @@
       <state>
         <position>
           <point>
-            <x>39.5278</x>
+            <x>45.5500</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6114,13 +6114,13 @@
           <exact>1</exact>
         </time>
         <velocity>
-          <exact>15.2780</exact>
+          <exact>15.5000</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>41.0341</x>
+            <x>47.0982</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6131,13 +6131,13 @@
           <exact>2</exact>
         </time>
         <velocity>
-          <exact>15.0627</exact>
+          <exact>15.4815</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>42.5211</x>
+            <x>48.6446</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6148,13 +6148,13 @@
           <exact>3</exact>
         </time>
         <velocity>
-          <exact>14.8702</exact>
+          <exact>15.4646</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>43.9909</x>
+            <x>50.1895</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6165,13 +6165,13 @@
           <exact>4</exact>
         </time>
         <velocity>
-          <exact>14.6978</exact>
+          <exact>15.4491</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>45.4452</x>
+            <x>51.7330</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6182,13 +6182,13 @@
           <exact>5</exact>
         </time>
         <velocity>
-          <exact>14.5430</exact>
+          <exact>15.4349</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>46.8855</x>
+            <x>53.2752</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6199,13 +6199,13 @@
           <exact>6</exact>
         </time>
         <velocity>
-          <exact>14.4037</exact>
+          <exact>15.4221</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>48.3134</x>
+            <x>54.8163</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6216,13 +6216,13 @@
           <exact>7</exact>
         </time>
         <velocity>
-          <exact>14.2784</exact>
+          <exact>15.4105</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>49.7299</x>
+            <x>56.3563</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6233,13 +6233,13 @@
           <exact>8</exact>
         </time>
         <velocity>
-          <exact>14.1655</exact>
+          <exact>15.4001</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>51.1363</x>
+            <x>57.8954</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6250,13 +6250,13 @@
           <exact>9</exact>
         </time>
         <velocity>
-          <exact>14.0639</exact>
+          <exact>15.3908</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>52.5336</x>
+            <x>59.4336</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6267,13 +6267,13 @@
           <exact>10</exact>
         </time>
         <velocity>
-          <exact>13.9724</exact>
+          <exact>15.3827</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>53.9226</x>
+            <x>60.9712</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6284,13 +6284,13 @@
           <exact>11</exact>
         </time>
         <velocity>
-          <exact>13.8902</exact>
+          <exact>15.3756</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>55.3042</x>
+            <x>62.5081</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6301,13 +6301,13 @@
           <exact>12</exact>
         </time>
         <velocity>
-          <exact>13.8164</exact>
+          <exact>15.3695</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>56.6792</x>
+            <x>64.0446</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6318,13 +6318,13 @@
           <exact>13</exact>
         </time>
         <velocity>
-          <exact>13.7504</exact>
+          <exact>15.3643</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>58.0484</x>
+            <x>65.5806</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6335,13 +6335,13 @@
           <exact>14</exact>
         </time>
         <velocity>
-          <exact>13.6914</exact>
+          <exact>15.3601</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>59.4123</x>
+            <x>67.1162</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6352,13 +6352,13 @@
           <exact>15</exact>
         </time>
         <velocity>
-          <exact>13.6389</exact>
+          <exact>15.3567</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>60.7715</x>
+            <x>68.6517</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6369,13 +6369,13 @@
           <exact>16</exact>
         </time>
         <velocity>
-          <exact>13.5925</exact>
+          <exact>15.3542</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>62.1267</x>
+            <x>70.1869</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6386,13 +6386,13 @@
           <exact>17</exact>
         </time>
         <velocity>
-          <exact>13.5515</exact>
+          <exact>15.3524</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>63.4783</x>
+            <x>71.7220</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6403,13 +6403,13 @@
           <exact>18</exact>
         </time>
         <velocity>
-          <exact>13.5157</exact>
+          <exact>15.3514</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>64.8267</x>
+            <x>73.2572</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6420,13 +6420,13 @@
           <exact>19</exact>
         </time>
         <velocity>
-          <exact>13.4847</exact>
+          <exact>15.3512</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>66.1725</x>
+            <x>74.7923</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6437,13 +6437,13 @@
           <exact>20</exact>
         </time>
         <velocity>
-          <exact>13.4580</exact>
+          <exact>15.3516</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>67.5161</x>
+            <x>76.3276</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6454,13 +6454,13 @@
           <exact>21</exact>
         </time>
         <velocity>
-          <exact>13.4355</exact>
+          <exact>15.3527</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>68.8578</x>
+            <x>77.8630</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6471,13 +6471,13 @@
           <exact>22</exact>
         </time>
         <velocity>
-          <exact>13.4167</exact>
+          <exact>15.3544</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>70.1979</x>
+            <x>79.3987</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6488,13 +6488,13 @@
           <exact>23</exact>
         </time>
         <velocity>
-          <exact>13.4015</exact>
+          <exact>15.3567</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>71.5369</x>
+            <x>80.9346</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6505,13 +6505,13 @@
           <exact>24</exact>
         </time>
         <velocity>
-          <exact>13.3896</exact>
+          <exact>15.3595</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>72.8749</x>
+            <x>82.4709</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6522,13 +6522,13 @@
           <exact>25</exact>
         </time>
         <velocity>
-          <exact>13.3807</exact>
+          <exact>15.3629</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>74.2124</x>
+            <x>84.0076</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6539,13 +6539,13 @@
           <exact>26</exact>
         </time>
         <velocity>
-          <exact>13.3746</exact>
+          <exact>15.3668</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>75.5495</x>
+            <x>85.5447</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6556,13 +6556,13 @@
           <exact>27</exact>
         </time>
         <velocity>
-          <exact>13.3713</exact>
+          <exact>15.3711</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>76.8866</x>
+            <x>87.0823</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6573,13 +6573,13 @@
           <exact>28</exact>
         </time>
         <velocity>
-          <exact>13.3704</exact>
+          <exact>15.3759</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>78.2237</x>
+            <x>88.6204</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6590,13 +6590,13 @@
           <exact>29</exact>
         </time>
         <velocity>
-          <exact>13.3718</exact>
+          <exact>15.3812</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>79.5613</x>
+            <x>90.1591</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6607,13 +6607,13 @@
           <exact>30</exact>
         </time>
         <velocity>
-          <exact>13.3753</exact>
+          <exact>15.3868</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>80.8994</x>
+            <x>91.6984</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6624,13 +6624,13 @@
           <exact>31</exact>
         </time>
         <velocity>
-          <exact>13.3809</exact>
+          <exact>15.3928</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>82.2382</x>
+            <x>93.2383</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6641,13 +6641,13 @@
           <exact>32</exact>
         </time>
         <velocity>
-          <exact>13.3883</exact>
+          <exact>15.3992</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>83.5779</x>
+            <x>94.7789</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6658,13 +6658,13 @@
           <exact>33</exact>
         </time>
         <velocity>
-          <exact>13.3975</exact>
+          <exact>15.4059</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>84.9188</x>
+            <x>96.3202</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6675,13 +6675,13 @@
           <exact>34</exact>
         </time>
         <velocity>
-          <exact>13.4083</exact>
+          <exact>15.4129</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>86.2608</x>
+            <x>97.8622</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6692,13 +6692,13 @@
           <exact>35</exact>
         </time>
         <velocity>
-          <exact>13.4206</exact>
+          <exact>15.4202</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>87.6042</x>
+            <x>99.4050</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6709,13 +6709,13 @@
           <exact>36</exact>
         </time>
         <velocity>
-          <exact>13.4342</exact>
+          <exact>15.4278</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>88.9492</x>
+            <x>100.9486</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6726,13 +6726,13 @@
           <exact>37</exact>
         </time>
         <velocity>
-          <exact>13.4492</exact>
+          <exact>15.4356</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>90.2957</x>
+            <x>102.4929</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6743,13 +6743,13 @@
           <exact>38</exact>
         </time>
         <velocity>
-          <exact>13.4654</exact>
+          <exact>15.4437</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>91.6440</x>
+            <x>104.0381</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6760,13 +6760,13 @@
           <exact>39</exact>
         </time>
         <velocity>
-          <exact>13.4827</exact>
+          <exact>15.4520</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>92.9941</x>
+            <x>105.5842</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6777,13 +6777,13 @@
           <exact>40</exact>
         </time>
         <velocity>
-          <exact>13.5010</exact>
+          <exact>15.4605</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>94.3461</x>
+            <x>107.1311</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6794,13 +6794,13 @@
           <exact>41</exact>
         </time>
         <velocity>
-          <exact>13.5203</exact>
+          <exact>15.4692</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>95.7001</x>
+            <x>108.6789</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6811,13 +6811,13 @@
           <exact>42</exact>
         </time>
         <velocity>
-          <exact>13.5404</exact>
+          <exact>15.4780</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>97.0563</x>
+            <x>110.2276</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6828,13 +6828,13 @@
           <exact>43</exact>
         </time>
         <velocity>
-          <exact>13.5614</exact>
+          <exact>15.4870</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>98.4146</x>
+            <x>111.7772</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6845,13 +6845,13 @@
           <exact>44</exact>
         </time>
         <velocity>
-          <exact>13.5830</exact>
+          <exact>15.4962</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>99.7751</x>
+            <x>113.3278</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6862,13 +6862,13 @@
           <exact>45</exact>
         </time>
         <velocity>
-          <exact>13.6054</exact>
+          <exact>15.5054</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>101.1380</x>
+            <x>114.8793</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6879,13 +6879,13 @@
           <exact>46</exact>
         </time>
         <velocity>
-          <exact>13.6284</exact>
+          <exact>15.5148</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>102.5032</x>
+            <x>116.4317</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6896,13 +6896,13 @@
           <exact>47</exact>
         </time>
         <velocity>
-          <exact>13.6519</exact>
+          <exact>15.5243</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>103.8708</x>
+            <x>117.9851</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6913,13 +6913,13 @@
           <exact>48</exact>
         </time>
         <velocity>
-          <exact>13.6760</exact>
+          <exact>15.5339</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>105.2408</x>
+            <x>119.5394</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6930,13 +6930,13 @@
           <exact>49</exact>
         </time>
         <velocity>
-          <exact>13.7005</exact>
+          <exact>15.5435</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>106.6133</x>
+            <x>121.0947</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6947,13 +6947,13 @@
           <exact>50</exact>
         </time>
         <velocity>
-          <exact>13.7254</exact>
+          <exact>15.5532</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>107.9884</x>
+            <x>122.6510</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6964,13 +6964,13 @@
           <exact>51</exact>
         </time>
         <velocity>
-          <exact>13.7506</exact>
+          <exact>15.5630</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>109.3660</x>
+            <x>124.2083</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6981,13 +6981,13 @@
           <exact>52</exact>
         </time>
         <velocity>
-          <exact>13.7762</exact>
+          <exact>15.5728</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>110.7462</x>
+            <x>125.7666</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -6998,13 +6998,13 @@
           <exact>53</exact>
         </time>
         <velocity>
-          <exact>13.8021</exact>
+          <exact>15.5826</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>112.1291</x>
+            <x>127.3258</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7015,13 +7015,13 @@
           <exact>54</exact>
         </time>
         <velocity>
-          <exact>13.8282</exact>
+          <exact>15.5925</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>113.5145</x>
+            <x>128.8861</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7032,13 +7032,13 @@
           <exact>55</exact>
         </time>
         <velocity>
-          <exact>13.8545</exact>
+          <exact>15.6024</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>114.9026</x>
+            <x>130.4473</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7049,13 +7049,13 @@
           <exact>56</exact>
         </time>
         <velocity>
-          <exact>13.8810</exact>
+          <exact>15.6123</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>116.2934</x>
+            <x>132.0095</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7066,13 +7066,13 @@
           <exact>57</exact>
         </time>
         <velocity>
-          <exact>13.9077</exact>
+          <exact>15.6222</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>117.6868</x>
+            <x>133.5727</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7083,13 +7083,13 @@
           <exact>58</exact>
         </time>
         <velocity>
-          <exact>13.9344</exact>
+          <exact>15.6321</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>119.0830</x>
+            <x>135.1369</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7100,13 +7100,13 @@
           <exact>59</exact>
         </time>
         <velocity>
-          <exact>13.9613</exact>
+          <exact>15.6420</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>120.4818</x>
+            <x>136.7021</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7117,13 +7117,13 @@
           <exact>60</exact>
         </time>
         <velocity>
-          <exact>13.9882</exact>
+          <exact>15.6518</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>121.8833</x>
+            <x>138.2683</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7134,13 +7134,13 @@
           <exact>61</exact>
         </time>
         <velocity>
-          <exact>14.0151</exact>
+          <exact>15.6617</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>123.2875</x>
+            <x>139.8354</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7151,13 +7151,13 @@
           <exact>62</exact>
         </time>
         <velocity>
-          <exact>14.0420</exact>
+          <exact>15.6715</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>124.6944</x>
+            <x>141.4035</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7168,13 +7168,13 @@
           <exact>63</exact>
         </time>
         <velocity>
-          <exact>14.0689</exact>
+          <exact>15.6812</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>126.1040</x>
+            <x>142.9726</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7185,13 +7185,13 @@
           <exact>64</exact>
         </time>
         <velocity>
-          <exact>14.0958</exact>
+          <exact>15.6910</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>127.5162</x>
+            <x>144.5427</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7202,13 +7202,13 @@
           <exact>65</exact>
         </time>
         <velocity>
-          <exact>14.1226</exact>
+          <exact>15.7006</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>128.9312</x>
+            <x>146.1137</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7219,13 +7219,13 @@
           <exact>66</exact>
         </time>
         <velocity>
-          <exact>14.1494</exact>
+          <exact>15.7102</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>130.3488</x>
+            <x>147.6857</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7236,13 +7236,13 @@
           <exact>67</exact>
         </time>
         <velocity>
-          <exact>14.1761</exact>
+          <exact>15.7198</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>131.7690</x>
+            <x>149.2586</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7253,13 +7253,13 @@
           <exact>68</exact>
         </time>
         <velocity>
-          <exact>14.2026</exact>
+          <exact>15.7293</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>133.1919</x>
+            <x>150.8325</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7270,13 +7270,13 @@
           <exact>69</exact>
         </time>
         <velocity>
-          <exact>14.2290</exact>
+          <exact>15.7387</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>134.6175</x>
+            <x>152.4073</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7287,13 +7287,13 @@
           <exact>70</exact>
         </time>
         <velocity>
-          <exact>14.2553</exact>
+          <exact>15.7481</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>136.0456</x>
+            <x>153.9831</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7304,13 +7304,13 @@
           <exact>71</exact>
         </time>
         <velocity>
-          <exact>14.2815</exact>
+          <exact>15.7574</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>137.4764</x>
+            <x>155.5597</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7321,13 +7321,13 @@
           <exact>72</exact>
         </time>
         <velocity>
-          <exact>14.3075</exact>
+          <exact>15.7666</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>138.9097</x>
+            <x>157.1373</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7338,13 +7338,13 @@
           <exact>73</exact>
         </time>
         <velocity>
-          <exact>14.3333</exact>
+          <exact>15.7757</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>140.3456</x>
+            <x>158.7158</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7355,13 +7355,13 @@
           <exact>74</exact>
         </time>
         <velocity>
-          <exact>14.3589</exact>
+          <exact>15.7848</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>141.7840</x>
+            <x>160.2951</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7372,13 +7372,13 @@
           <exact>75</exact>
         </time>
         <velocity>
-          <exact>14.3844</exact>
+          <exact>15.7938</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>143.2250</x>
+            <x>161.8754</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7389,13 +7389,13 @@
           <exact>76</exact>
         </time>
         <velocity>
-          <exact>14.4096</exact>
+          <exact>15.8027</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>144.6684</x>
+            <x>163.4566</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7406,13 +7406,13 @@
           <exact>77</exact>
         </time>
         <velocity>
-          <exact>14.4346</exact>
+          <exact>15.8114</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>146.1144</x>
+            <x>165.0386</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7423,13 +7423,13 @@
           <exact>78</exact>
         </time>
         <velocity>
-          <exact>14.4594</exact>
+          <exact>15.8202</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>147.5628</x>
+            <x>166.6215</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7440,13 +7440,13 @@
           <exact>79</exact>
         </time>
         <velocity>
-          <exact>14.4840</exact>
+          <exact>15.8288</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>149.0136</x>
+            <x>168.2052</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7457,13 +7457,13 @@
           <exact>80</exact>
         </time>
         <velocity>
-          <exact>14.5084</exact>
+          <exact>15.8373</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>150.4669</x>
+            <x>169.7898</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7474,13 +7474,13 @@
           <exact>81</exact>
         </time>
         <velocity>
-          <exact>14.5325</exact>
+          <exact>15.8457</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>151.9225</x>
+            <x>171.3752</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7491,13 +7491,13 @@
           <exact>82</exact>
         </time>
         <velocity>
-          <exact>14.5564</exact>
+          <exact>15.8541</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>153.3805</x>
+            <x>172.9614</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7508,13 +7508,13 @@
           <exact>83</exact>
         </time>
         <velocity>
-          <exact>14.5800</exact>
+          <exact>15.8623</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>154.8409</x>
+            <x>174.5484</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7525,13 +7525,13 @@
           <exact>84</exact>
         </time>
         <velocity>
-          <exact>14.6034</exact>
+          <exact>15.8705</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>156.3035</x>
+            <x>176.1363</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7542,13 +7542,13 @@
           <exact>85</exact>
         </time>
         <velocity>
-          <exact>14.6265</exact>
+          <exact>15.8785</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>157.7685</x>
+            <x>177.7249</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7559,13 +7559,13 @@
           <exact>86</exact>
         </time>
         <velocity>
-          <exact>14.6494</exact>
+          <exact>15.8865</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>159.2357</x>
+            <x>179.3144</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7576,13 +7576,13 @@
           <exact>87</exact>
         </time>
         <velocity>
-          <exact>14.6720</exact>
+          <exact>15.8943</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>160.7051</x>
+            <x>180.9046</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7593,13 +7593,13 @@
           <exact>88</exact>
         </time>
         <velocity>
-          <exact>14.6944</exact>
+          <exact>15.9021</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>162.1767</x>
+            <x>182.4956</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7610,13 +7610,13 @@
           <exact>89</exact>
         </time>
         <velocity>
-          <exact>14.7165</exact>
+          <exact>15.9097</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>163.6506</x>
+            <x>184.0873</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7627,13 +7627,13 @@
           <exact>90</exact>
         </time>
         <velocity>
-          <exact>14.7383</exact>
+          <exact>15.9173</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>165.1266</x>
+            <x>185.6798</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7644,13 +7644,13 @@
           <exact>91</exact>
         </time>
         <velocity>
-          <exact>14.7599</exact>
+          <exact>15.9248</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>166.6047</x>
+            <x>187.2730</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7661,13 +7661,13 @@
           <exact>92</exact>
         </time>
         <velocity>
-          <exact>14.7812</exact>
+          <exact>15.9321</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>168.0849</x>
+            <x>188.8669</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7678,13 +7678,13 @@
           <exact>93</exact>
         </time>
         <velocity>
-          <exact>14.8022</exact>
+          <exact>15.9394</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>169.5672</x>
+            <x>190.4616</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7695,13 +7695,13 @@
           <exact>94</exact>
         </time>
         <velocity>
-          <exact>14.8230</exact>
+          <exact>15.9466</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>171.0516</x>
+            <x>192.0569</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7712,13 +7712,13 @@
           <exact>95</exact>
         </time>
         <velocity>
-          <exact>14.8435</exact>
+          <exact>15.9536</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>172.5379</x>
+            <x>193.6530</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7729,13 +7729,13 @@
           <exact>96</exact>
         </time>
         <velocity>
-          <exact>14.8637</exact>
+          <exact>15.9606</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>174.0263</x>
+            <x>195.2497</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7746,13 +7746,13 @@
           <exact>97</exact>
         </time>
         <velocity>
-          <exact>14.8837</exact>
+          <exact>15.9675</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>175.5166</x>
+            <x>196.8472</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7763,13 +7763,13 @@
           <exact>98</exact>
         </time>
         <velocity>
-          <exact>14.9034</exact>
+          <exact>15.9743</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>177.0089</x>
+            <x>198.4453</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7780,13 +7780,13 @@
           <exact>99</exact>
         </time>
         <velocity>
-          <exact>14.9229</exact>
+          <exact>15.9810</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>178.5031</x>
+            <x>200.0440</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7797,13 +7797,13 @@
           <exact>100</exact>
         </time>
         <velocity>
-          <exact>14.9420</exact>
+          <exact>15.9876</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>179.9992</x>
+            <x>201.6434</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7814,13 +7814,13 @@
           <exact>101</exact>
         </time>
         <velocity>
-          <exact>14.9610</exact>
+          <exact>15.9941</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>181.4972</x>
+            <x>203.2435</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7831,13 +7831,13 @@
           <exact>102</exact>
         </time>
         <velocity>
-          <exact>14.9796</exact>
+          <exact>16.0005</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>182.9970</x>
+            <x>204.8442</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7848,13 +7848,13 @@
           <exact>103</exact>
         </time>
         <velocity>
-          <exact>14.9980</exact>
+          <exact>16.0068</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>184.4986</x>
+            <x>206.4455</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7865,13 +7865,13 @@
           <exact>104</exact>
         </time>
         <velocity>
-          <exact>15.0162</exact>
+          <exact>16.0130</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>186.0020</x>
+            <x>208.0474</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7882,13 +7882,13 @@
           <exact>105</exact>
         </time>
         <velocity>
-          <exact>15.0341</exact>
+          <exact>16.0192</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>187.5072</x>
+            <x>209.6499</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7899,13 +7899,13 @@
           <exact>106</exact>
         </time>
         <velocity>
-          <exact>15.0517</exact>
+          <exact>16.0252</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>189.0141</x>
+            <x>211.2530</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7916,13 +7916,13 @@
           <exact>107</exact>
         </time>
         <velocity>
-          <exact>15.0691</exact>
+          <exact>16.0312</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>190.5227</x>
+            <x>212.8567</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7933,13 +7933,13 @@
           <exact>108</exact>
         </time>
         <velocity>
-          <exact>15.0863</exact>
+          <exact>16.0371</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>192.0330</x>
+            <x>214.4610</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7950,13 +7950,13 @@
           <exact>109</exact>
         </time>
         <velocity>
-          <exact>15.1032</exact>
+          <exact>16.0429</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>193.5450</x>
+            <x>216.0659</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7967,13 +7967,13 @@
           <exact>110</exact>
         </time>
         <velocity>
-          <exact>15.1198</exact>
+          <exact>16.0486</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>195.0587</x>
+            <x>217.6713</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -7984,13 +7984,13 @@
           <exact>111</exact>
         </time>
         <velocity>
-          <exact>15.1363</exact>
+          <exact>16.0542</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>196.5739</x>
+            <x>219.2773</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8001,13 +8001,13 @@
           <exact>112</exact>
         </time>
         <velocity>
-          <exact>15.1525</exact>
+          <exact>16.0597</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>198.0907</x>
+            <x>220.8838</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8018,13 +8018,13 @@
           <exact>113</exact>
         </time>
         <velocity>
-          <exact>15.1684</exact>
+          <exact>16.0652</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>199.6092</x>
+            <x>222.4908</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8035,13 +8035,13 @@
           <exact>114</exact>
         </time>
         <velocity>
-          <exact>15.1841</exact>
+          <exact>16.0706</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>201.1291</x>
+            <x>224.0984</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8052,13 +8052,13 @@
           <exact>115</exact>
         </time>
         <velocity>
-          <exact>15.1996</exact>
+          <exact>16.0759</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>202.6506</x>
+            <x>225.7065</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8069,13 +8069,13 @@
           <exact>116</exact>
         </time>
         <velocity>
-          <exact>15.2149</exact>
+          <exact>16.0811</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>204.1736</x>
+            <x>227.3152</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8086,13 +8086,13 @@
           <exact>117</exact>
         </time>
         <velocity>
-          <exact>15.2300</exact>
+          <exact>16.0863</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>205.6981</x>
+            <x>228.9243</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8103,13 +8103,13 @@
           <exact>118</exact>
         </time>
         <velocity>
-          <exact>15.2448</exact>
+          <exact>16.0913</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>207.2240</x>
+            <x>230.5339</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8120,13 +8120,13 @@
           <exact>119</exact>
         </time>
         <velocity>
-          <exact>15.2594</exact>
+          <exact>16.0963</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>208.7514</x>
+            <x>232.1441</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8137,13 +8137,13 @@
           <exact>120</exact>
         </time>
         <velocity>
-          <exact>15.2738</exact>
+          <exact>16.1013</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>210.2802</x>
+            <x>233.7547</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8154,13 +8154,13 @@
           <exact>121</exact>
         </time>
         <velocity>
-          <exact>15.2880</exact>
+          <exact>16.1061</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>211.8104</x>
+            <x>235.3658</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8171,13 +8171,13 @@
           <exact>122</exact>
         </time>
         <velocity>
-          <exact>15.3020</exact>
+          <exact>16.1109</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>213.3420</x>
+            <x>236.9773</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8188,13 +8188,13 @@
           <exact>123</exact>
         </time>
         <velocity>
-          <exact>15.3158</exact>
+          <exact>16.1156</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>214.8749</x>
+            <x>238.5894</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8205,13 +8205,13 @@
           <exact>124</exact>
         </time>
         <velocity>
-          <exact>15.3294</exact>
+          <exact>16.1203</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>216.4092</x>
+            <x>240.2019</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8222,13 +8222,13 @@
           <exact>125</exact>
         </time>
         <velocity>
-          <exact>15.3428</exact>
+          <exact>16.1249</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>217.9448</x>
+            <x>241.8148</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8239,13 +8239,13 @@
           <exact>126</exact>
         </time>
         <velocity>
-          <exact>15.3560</exact>
+          <exact>16.1294</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>219.4817</x>
+            <x>243.4282</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8256,13 +8256,13 @@
           <exact>127</exact>
         </time>
         <velocity>
-          <exact>15.3690</exact>
+          <exact>16.1338</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>221.0199</x>
+            <x>245.0420</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8273,13 +8273,13 @@
           <exact>128</exact>
         </time>
         <velocity>
-          <exact>15.3818</exact>
+          <exact>16.1382</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>222.5593</x>
+            <x>246.6563</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8290,13 +8290,13 @@
           <exact>129</exact>
         </time>
         <velocity>
-          <exact>15.3944</exact>
+          <exact>16.1426</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>224.1000</x>
+            <x>248.2709</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8307,13 +8307,13 @@
           <exact>130</exact>
         </time>
         <velocity>
-          <exact>15.4068</exact>
+          <exact>16.1468</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>225.6419</x>
+            <x>249.8860</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8324,13 +8324,13 @@
           <exact>131</exact>
         </time>
         <velocity>
-          <exact>15.4191</exact>
+          <exact>16.1510</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>227.1850</x>
+            <x>251.5016</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8341,13 +8341,13 @@
           <exact>132</exact>
         </time>
         <velocity>
-          <exact>15.4312</exact>
+          <exact>16.1552</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>228.7293</x>
+            <x>253.1175</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8358,13 +8358,13 @@
           <exact>133</exact>
         </time>
         <velocity>
-          <exact>15.4431</exact>
+          <exact>16.1593</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>230.2748</x>
+            <x>254.7338</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8375,13 +8375,13 @@
           <exact>134</exact>
         </time>
         <velocity>
-          <exact>15.4548</exact>
+          <exact>16.1633</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>231.8215</x>
+            <x>256.3505</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8392,13 +8392,13 @@
           <exact>135</exact>
         </time>
         <velocity>
-          <exact>15.4664</exact>
+          <exact>16.1673</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>233.3692</x>
+            <x>257.9677</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8409,13 +8409,13 @@
           <exact>136</exact>
         </time>
         <velocity>
-          <exact>15.4778</exact>
+          <exact>16.1712</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>234.9181</x>
+            <x>259.5852</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8426,13 +8426,13 @@
           <exact>137</exact>
         </time>
         <velocity>
-          <exact>15.4891</exact>
+          <exact>16.1751</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>236.4682</x>
+            <x>261.2031</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8443,13 +8443,13 @@
           <exact>138</exact>
         </time>
         <velocity>
-          <exact>15.5002</exact>
+          <exact>16.1789</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>238.0193</x>
+            <x>262.8213</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8460,13 +8460,13 @@
           <exact>139</exact>
         </time>
         <velocity>
-          <exact>15.5111</exact>
+          <exact>16.1827</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>239.5715</x>
+            <x>264.4400</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8477,13 +8477,13 @@
           <exact>140</exact>
         </time>
         <velocity>
-          <exact>15.5219</exact>
+          <exact>16.1864</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>241.1247</x>
+            <x>266.0590</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8494,13 +8494,13 @@
           <exact>141</exact>
         </time>
         <velocity>
-          <exact>15.5325</exact>
+          <exact>16.1901</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>242.6790</x>
+            <x>267.6783</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8511,13 +8511,13 @@
           <exact>142</exact>
         </time>
         <velocity>
-          <exact>15.5430</exact>
+          <exact>16.1937</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>244.2343</x>
+            <x>269.2981</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8528,13 +8528,13 @@
           <exact>143</exact>
         </time>
         <velocity>
-          <exact>15.5533</exact>
+          <exact>16.1972</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>245.7907</x>
+            <x>270.9181</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8545,13 +8545,13 @@
           <exact>144</exact>
         </time>
         <velocity>
-          <exact>15.5635</exact>
+          <exact>16.2008</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>247.3480</x>
+            <x>272.5386</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8562,13 +8562,13 @@
           <exact>145</exact>
         </time>
         <velocity>
-          <exact>15.5735</exact>
+          <exact>16.2043</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>248.9064</x>
+            <x>274.1593</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8579,13 +8579,13 @@
           <exact>146</exact>
         </time>
         <velocity>
-          <exact>15.5835</exact>
+          <exact>16.2077</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>250.4657</x>
+            <x>275.7804</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8596,13 +8596,13 @@
           <exact>147</exact>
         </time>
         <velocity>
-          <exact>15.5932</exact>
+          <exact>16.2111</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>252.0260</x>
+            <x>277.4019</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8613,13 +8613,13 @@
           <exact>148</exact>
         </time>
         <velocity>
-          <exact>15.6029</exact>
+          <exact>16.2144</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>253.5872</x>
+            <x>279.0237</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8630,13 +8630,13 @@
           <exact>149</exact>
         </time>
         <velocity>
-          <exact>15.6124</exact>
+          <exact>16.2177</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>255.1494</x>
+            <x>280.6458</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -8647,7 +8647,7 @@
           <exact>150</exact>
         </time>
         <velocity>
-          <exact>15.6218</exact>
+          <exact>16.2210</exact>
         </velocity>
       </state>
     </trajectory>
@@ -8665,7 +8665,7 @@
       <state>
         <position>
           <point>
-            <x>48.0000</x>
+            <x>65.0000</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8682,7 +8682,7 @@
       <state>
         <position>
           <point>
-            <x>49.9537</x>
+            <x>66.9692</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8693,13 +8693,13 @@
           <exact>1</exact>
         </time>
         <velocity>
-          <exact>19.5370</exact>
+          <exact>19.6915</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>51.8958</x>
+            <x>68.9397</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8710,13 +8710,13 @@
           <exact>2</exact>
         </time>
         <velocity>
-          <exact>19.4206</exact>
+          <exact>19.7053</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>53.8284</x>
+            <x>70.9118</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8727,13 +8727,13 @@
           <exact>3</exact>
         </time>
         <velocity>
-          <exact>19.3261</exact>
+          <exact>19.7213</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>55.7534</x>
+            <x>72.8857</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8744,13 +8744,13 @@
           <exact>4</exact>
         </time>
         <velocity>
-          <exact>19.2502</exact>
+          <exact>19.7392</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>57.6724</x>
+            <x>74.8616</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8761,13 +8761,13 @@
           <exact>5</exact>
         </time>
         <velocity>
-          <exact>19.1898</exact>
+          <exact>19.7590</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>59.5867</x>
+            <x>76.8397</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8778,13 +8778,13 @@
           <exact>6</exact>
         </time>
         <velocity>
-          <exact>19.1429</exact>
+          <exact>19.7805</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>61.4974</x>
+            <x>78.8201</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8795,13 +8795,13 @@
           <exact>7</exact>
         </time>
         <velocity>
-          <exact>19.1075</exact>
+          <exact>19.8036</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>63.4056</x>
+            <x>80.8029</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8812,13 +8812,13 @@
           <exact>8</exact>
         </time>
         <velocity>
-          <exact>19.0821</exact>
+          <exact>19.8282</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>65.3122</x>
+            <x>82.7883</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8829,13 +8829,13 @@
           <exact>9</exact>
         </time>
         <velocity>
-          <exact>19.0653</exact>
+          <exact>19.8542</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>67.2178</x>
+            <x>84.7764</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8846,13 +8846,13 @@
           <exact>10</exact>
         </time>
         <velocity>
-          <exact>19.0562</exact>
+          <exact>19.8814</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>69.1231</x>
+            <x>86.7674</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8863,13 +8863,13 @@
           <exact>11</exact>
         </time>
         <velocity>
-          <exact>19.0537</exact>
+          <exact>19.9097</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>71.0289</x>
+            <x>88.7613</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8880,13 +8880,13 @@
           <exact>12</exact>
         </time>
         <velocity>
-          <exact>19.0572</exact>
+          <exact>19.9392</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>72.9354</x>
+            <x>90.7583</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8897,13 +8897,13 @@
           <exact>13</exact>
         </time>
         <velocity>
-          <exact>19.0658</exact>
+          <exact>19.9696</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>74.8433</x>
+            <x>92.7584</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8914,13 +8914,13 @@
           <exact>14</exact>
         </time>
         <velocity>
-          <exact>19.0790</exact>
+          <exact>20.0010</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>76.7530</x>
+            <x>94.7617</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8931,13 +8931,13 @@
           <exact>15</exact>
         </time>
         <velocity>
-          <exact>19.0963</exact>
+          <exact>20.0332</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>78.6647</x>
+            <x>96.7683</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8948,13 +8948,13 @@
           <exact>16</exact>
         </time>
         <velocity>
-          <exact>19.1172</exact>
+          <exact>20.0662</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>80.5788</x>
+            <x>98.7783</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8965,13 +8965,13 @@
           <exact>17</exact>
         </time>
         <velocity>
-          <exact>19.1414</exact>
+          <exact>20.0998</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>82.4957</x>
+            <x>100.7917</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8982,13 +8982,13 @@
           <exact>18</exact>
         </time>
         <velocity>
-          <exact>19.1684</exact>
+          <exact>20.1341</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>84.4155</x>
+            <x>102.8086</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -8999,13 +8999,13 @@
           <exact>19</exact>
         </time>
         <velocity>
-          <exact>19.1980</exact>
+          <exact>20.1689</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>86.3384</x>
+            <x>104.8290</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9016,13 +9016,13 @@
           <exact>20</exact>
         </time>
         <velocity>
-          <exact>19.2299</exact>
+          <exact>20.2043</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>88.2648</x>
+            <x>106.8530</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9033,13 +9033,13 @@
           <exact>21</exact>
         </time>
         <velocity>
-          <exact>19.2638</exact>
+          <exact>20.2401</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>90.1948</x>
+            <x>108.8807</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9050,13 +9050,13 @@
           <exact>22</exact>
         </time>
         <velocity>
-          <exact>19.2995</exact>
+          <exact>20.2763</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>92.1285</x>
+            <x>110.9120</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9067,13 +9067,13 @@
           <exact>23</exact>
         </time>
         <velocity>
-          <exact>19.3368</exact>
+          <exact>20.3129</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>94.0660</x>
+            <x>112.9469</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9084,13 +9084,13 @@
           <exact>24</exact>
         </time>
         <velocity>
-          <exact>19.3755</exact>
+          <exact>20.3498</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>96.0076</x>
+            <x>114.9856</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9101,13 +9101,13 @@
           <exact>25</exact>
         </time>
         <velocity>
-          <exact>19.4155</exact>
+          <exact>20.3870</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>97.9532</x>
+            <x>117.0281</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9118,13 +9118,13 @@
           <exact>26</exact>
         </time>
         <velocity>
-          <exact>19.4566</exact>
+          <exact>20.4244</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>99.9031</x>
+            <x>119.0743</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9135,13 +9135,13 @@
           <exact>27</exact>
         </time>
         <velocity>
-          <exact>19.4987</exact>
+          <exact>20.4620</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>101.8572</x>
+            <x>121.1243</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9152,13 +9152,13 @@
           <exact>28</exact>
         </time>
         <velocity>
-          <exact>19.5416</exact>
+          <exact>20.4997</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>103.8158</x>
+            <x>123.1780</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9169,13 +9169,13 @@
           <exact>29</exact>
         </time>
         <velocity>
-          <exact>19.5853</exact>
+          <exact>20.5376</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>105.7787</x>
+            <x>125.2356</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9186,13 +9186,13 @@
           <exact>30</exact>
         </time>
         <velocity>
-          <exact>19.6296</exact>
+          <exact>20.5755</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>107.7462</x>
+            <x>127.2969</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9203,13 +9203,13 @@
           <exact>31</exact>
         </time>
         <velocity>
-          <exact>19.6744</exact>
+          <exact>20.6135</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>109.7181</x>
+            <x>129.3621</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9220,13 +9220,13 @@
           <exact>32</exact>
         </time>
         <velocity>
-          <exact>19.7197</exact>
+          <exact>20.6516</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>111.6947</x>
+            <x>131.4310</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9237,13 +9237,13 @@
           <exact>33</exact>
         </time>
         <velocity>
-          <exact>19.7653</exact>
+          <exact>20.6896</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>113.6758</x>
+            <x>133.5038</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9254,13 +9254,13 @@
           <exact>34</exact>
         </time>
         <velocity>
-          <exact>19.8113</exact>
+          <exact>20.7276</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>115.6616</x>
+            <x>135.5804</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9271,13 +9271,13 @@
           <exact>35</exact>
         </time>
         <velocity>
-          <exact>19.8575</exact>
+          <exact>20.7656</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>117.6519</x>
+            <x>137.6607</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9288,13 +9288,13 @@
           <exact>36</exact>
         </time>
         <velocity>
-          <exact>19.9039</exact>
+          <exact>20.8035</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>119.6470</x>
+            <x>139.7448</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9305,13 +9305,13 @@
           <exact>37</exact>
         </time>
         <velocity>
-          <exact>19.9504</exact>
+          <exact>20.8412</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>121.6467</x>
+            <x>141.8327</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9322,13 +9322,13 @@
           <exact>38</exact>
         </time>
         <velocity>
-          <exact>19.9970</exact>
+          <exact>20.8789</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>123.6510</x>
+            <x>143.9244</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9339,13 +9339,13 @@
           <exact>39</exact>
         </time>
         <velocity>
-          <exact>20.0435</exact>
+          <exact>20.9164</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>125.6600</x>
+            <x>146.0197</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9356,13 +9356,13 @@
           <exact>40</exact>
         </time>
         <velocity>
-          <exact>20.0901</exact>
+          <exact>20.9538</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>127.6737</x>
+            <x>148.1189</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9373,13 +9373,13 @@
           <exact>41</exact>
         </time>
         <velocity>
-          <exact>20.1366</exact>
+          <exact>20.9910</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>129.6920</x>
+            <x>150.2217</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9390,13 +9390,13 @@
           <exact>42</exact>
         </time>
         <velocity>
-          <exact>20.1830</exact>
+          <exact>21.0280</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>131.7149</x>
+            <x>152.3281</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9407,13 +9407,13 @@
           <exact>43</exact>
         </time>
         <velocity>
-          <exact>20.2293</exact>
+          <exact>21.0649</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>133.7425</x>
+            <x>154.4383</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9424,13 +9424,13 @@
           <exact>44</exact>
         </time>
         <velocity>
-          <exact>20.2754</exact>
+          <exact>21.1015</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>135.7746</x>
+            <x>156.5521</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9441,13 +9441,13 @@
           <exact>45</exact>
         </time>
         <velocity>
-          <exact>20.3213</exact>
+          <exact>21.1378</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>137.8113</x>
+            <x>158.6695</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9458,13 +9458,13 @@
           <exact>46</exact>
         </time>
         <velocity>
-          <exact>20.3669</exact>
+          <exact>21.1740</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>139.8525</x>
+            <x>160.7905</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9475,13 +9475,13 @@
           <exact>47</exact>
         </time>
         <velocity>
-          <exact>20.4124</exact>
+          <exact>21.2098</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>141.8983</x>
+            <x>162.9150</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9492,13 +9492,13 @@
           <exact>48</exact>
         </time>
         <velocity>
-          <exact>20.4575</exact>
+          <exact>21.2454</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>143.9485</x>
+            <x>165.0431</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9509,13 +9509,13 @@
           <exact>49</exact>
         </time>
         <velocity>
-          <exact>20.5024</exact>
+          <exact>21.2808</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>146.0032</x>
+            <x>167.1747</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9526,13 +9526,13 @@
           <exact>50</exact>
         </time>
         <velocity>
-          <exact>20.5469</exact>
+          <exact>21.3158</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>148.0623</x>
+            <x>169.3097</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9543,13 +9543,13 @@
           <exact>51</exact>
         </time>
         <velocity>
-          <exact>20.5912</exact>
+          <exact>21.3506</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>150.1258</x>
+            <x>171.4482</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9560,13 +9560,13 @@
           <exact>52</exact>
         </time>
         <velocity>
-          <exact>20.6350</exact>
+          <exact>21.3851</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>152.1937</x>
+            <x>173.5901</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9577,13 +9577,13 @@
           <exact>53</exact>
         </time>
         <velocity>
-          <exact>20.6786</exact>
+          <exact>21.4192</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>154.2658</x>
+            <x>175.7355</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9594,13 +9594,13 @@
           <exact>54</exact>
         </time>
         <velocity>
-          <exact>20.7217</exact>
+          <exact>21.4531</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>156.3423</x>
+            <x>177.8841</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9611,13 +9611,13 @@
           <exact>55</exact>
         </time>
         <velocity>
-          <exact>20.7645</exact>
+          <exact>21.4866</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>158.4230</x>
+            <x>180.0361</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9628,13 +9628,13 @@
           <exact>56</exact>
         </time>
         <velocity>
-          <exact>20.8068</exact>
+          <exact>21.5198</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>160.5079</x>
+            <x>182.1914</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9645,13 +9645,13 @@
           <exact>57</exact>
         </time>
         <velocity>
-          <exact>20.8488</exact>
+          <exact>21.5527</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>162.5969</x>
+            <x>184.3499</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9662,13 +9662,13 @@
           <exact>58</exact>
         </time>
         <velocity>
-          <exact>20.8903</exact>
+          <exact>21.5852</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>164.6900</x>
+            <x>186.5116</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9679,13 +9679,13 @@
           <exact>59</exact>
         </time>
         <velocity>
-          <exact>20.9315</exact>
+          <exact>21.6174</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>166.7873</x>
+            <x>188.6765</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9696,13 +9696,13 @@
           <exact>60</exact>
         </time>
         <velocity>
-          <exact>20.9722</exact>
+          <exact>21.6492</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>168.8885</x>
+            <x>190.8446</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9713,13 +9713,13 @@
           <exact>61</exact>
         </time>
         <velocity>
-          <exact>21.0124</exact>
+          <exact>21.6807</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>170.9937</x>
+            <x>193.0158</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9730,13 +9730,13 @@
           <exact>62</exact>
         </time>
         <velocity>
-          <exact>21.0523</exact>
+          <exact>21.7119</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>173.1029</x>
+            <x>195.1901</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9747,13 +9747,13 @@
           <exact>63</exact>
         </time>
         <velocity>
-          <exact>21.0916</exact>
+          <exact>21.7427</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>175.2159</x>
+            <x>197.3674</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9764,13 +9764,13 @@
           <exact>64</exact>
         </time>
         <velocity>
-          <exact>21.1305</exact>
+          <exact>21.7732</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>177.3328</x>
+            <x>199.5477</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9781,13 +9781,13 @@
           <exact>65</exact>
         </time>
         <velocity>
-          <exact>21.1690</exact>
+          <exact>21.8033</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>179.4535</x>
+            <x>201.7310</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9798,13 +9798,13 @@
           <exact>66</exact>
         </time>
         <velocity>
-          <exact>21.2070</exact>
+          <exact>21.8330</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>181.5780</x>
+            <x>203.9173</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9815,13 +9815,13 @@
           <exact>67</exact>
         </time>
         <velocity>
-          <exact>21.2446</exact>
+          <exact>21.8624</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>183.7062</x>
+            <x>206.1064</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9832,13 +9832,13 @@
           <exact>68</exact>
         </time>
         <velocity>
-          <exact>21.2817</exact>
+          <exact>21.8914</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>185.8380</x>
+            <x>208.2984</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9849,13 +9849,13 @@
           <exact>69</exact>
         </time>
         <velocity>
-          <exact>21.3183</exact>
+          <exact>21.9201</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>187.9734</x>
+            <x>210.4932</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9866,13 +9866,13 @@
           <exact>70</exact>
         </time>
         <velocity>
-          <exact>21.3545</exact>
+          <exact>21.9484</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>190.1125</x>
+            <x>212.6909</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9883,13 +9883,13 @@
           <exact>71</exact>
         </time>
         <velocity>
-          <exact>21.3902</exact>
+          <exact>21.9764</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>192.2550</x>
+            <x>214.8913</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9900,13 +9900,13 @@
           <exact>72</exact>
         </time>
         <velocity>
-          <exact>21.4254</exact>
+          <exact>22.0040</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>194.4010</x>
+            <x>217.0944</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9917,13 +9917,13 @@
           <exact>73</exact>
         </time>
         <velocity>
-          <exact>21.4602</exact>
+          <exact>22.0313</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>196.5505</x>
+            <x>219.3002</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9934,13 +9934,13 @@
           <exact>74</exact>
         </time>
         <velocity>
-          <exact>21.4945</exact>
+          <exact>22.0581</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>198.7033</x>
+            <x>221.5087</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9951,13 +9951,13 @@
           <exact>75</exact>
         </time>
         <velocity>
-          <exact>21.5284</exact>
+          <exact>22.0847</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>200.8595</x>
+            <x>223.7198</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9968,13 +9968,13 @@
           <exact>76</exact>
         </time>
         <velocity>
-          <exact>21.5618</exact>
+          <exact>22.1109</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>203.0190</x>
+            <x>225.9335</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -9985,13 +9985,13 @@
           <exact>77</exact>
         </time>
         <velocity>
-          <exact>21.5947</exact>
+          <exact>22.1367</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>205.1817</x>
+            <x>228.1497</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10002,13 +10002,13 @@
           <exact>78</exact>
         </time>
         <velocity>
-          <exact>21.6272</exact>
+          <exact>22.1622</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>207.3476</x>
+            <x>230.3684</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10019,13 +10019,13 @@
           <exact>79</exact>
         </time>
         <velocity>
-          <exact>21.6593</exact>
+          <exact>22.1873</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>209.5167</x>
+            <x>232.5896</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10036,13 +10036,13 @@
           <exact>80</exact>
         </time>
         <velocity>
-          <exact>21.6909</exact>
+          <exact>22.2121</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>211.6889</x>
+            <x>234.8133</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10053,13 +10053,13 @@
           <exact>81</exact>
         </time>
         <velocity>
-          <exact>21.7220</exact>
+          <exact>22.2366</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>213.8642</x>
+            <x>237.0394</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10070,13 +10070,13 @@
           <exact>82</exact>
         </time>
         <velocity>
-          <exact>21.7527</exact>
+          <exact>22.2607</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>216.0425</x>
+            <x>239.2678</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10087,13 +10087,13 @@
           <exact>83</exact>
         </time>
         <velocity>
-          <exact>21.7830</exact>
+          <exact>22.2845</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>218.2238</x>
+            <x>241.4986</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10104,13 +10104,13 @@
           <exact>84</exact>
         </time>
         <velocity>
-          <exact>21.8128</exact>
+          <exact>22.3079</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>220.4080</x>
+            <x>243.7317</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10121,13 +10121,13 @@
           <exact>85</exact>
         </time>
         <velocity>
-          <exact>21.8422</exact>
+          <exact>22.3310</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>222.5951</x>
+            <x>245.9671</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10138,13 +10138,13 @@
           <exact>86</exact>
         </time>
         <velocity>
-          <exact>21.8711</exact>
+          <exact>22.3538</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>224.7851</x>
+            <x>248.2047</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10155,13 +10155,13 @@
           <exact>87</exact>
         </time>
         <velocity>
-          <exact>21.8997</exact>
+          <exact>22.3762</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>226.9778</x>
+            <x>250.4445</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10172,13 +10172,13 @@
           <exact>88</exact>
         </time>
         <velocity>
-          <exact>21.9278</exact>
+          <exact>22.3984</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>229.1734</x>
+            <x>252.6866</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10189,13 +10189,13 @@
           <exact>89</exact>
         </time>
         <velocity>
-          <exact>21.9555</exact>
+          <exact>22.4202</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>231.3717</x>
+            <x>254.9307</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10206,13 +10206,13 @@
           <exact>90</exact>
         </time>
         <velocity>
-          <exact>21.9828</exact>
+          <exact>22.4416</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>233.5726</x>
+            <x>257.1770</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10223,13 +10223,13 @@
           <exact>91</exact>
         </time>
         <velocity>
-          <exact>22.0096</exact>
+          <exact>22.4628</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>235.7762</x>
+            <x>259.4254</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10240,13 +10240,13 @@
           <exact>92</exact>
         </time>
         <velocity>
-          <exact>22.0361</exact>
+          <exact>22.4837</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>237.9825</x>
+            <x>261.6758</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10257,13 +10257,13 @@
           <exact>93</exact>
         </time>
         <velocity>
-          <exact>22.0622</exact>
+          <exact>22.5042</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>240.1912</x>
+            <x>263.9282</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10274,13 +10274,13 @@
           <exact>94</exact>
         </time>
         <velocity>
-          <exact>22.0878</exact>
+          <exact>22.5244</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>242.4025</x>
+            <x>266.1827</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10291,13 +10291,13 @@
           <exact>95</exact>
         </time>
         <velocity>
-          <exact>22.1131</exact>
+          <exact>22.5444</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>244.6163</x>
+            <x>268.4391</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10308,13 +10308,13 @@
           <exact>96</exact>
         </time>
         <velocity>
-          <exact>22.1380</exact>
+          <exact>22.5640</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>246.8326</x>
+            <x>270.6974</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10325,13 +10325,13 @@
           <exact>97</exact>
         </time>
         <velocity>
-          <exact>22.1625</exact>
+          <exact>22.5833</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>249.0513</x>
+            <x>272.9576</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10342,13 +10342,13 @@
           <exact>98</exact>
         </time>
         <velocity>
-          <exact>22.1866</exact>
+          <exact>22.6024</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>251.2723</x>
+            <x>275.2198</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10359,13 +10359,13 @@
           <exact>99</exact>
         </time>
         <velocity>
-          <exact>22.2104</exact>
+          <exact>22.6212</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>253.4957</x>
+            <x>277.4837</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10376,13 +10376,13 @@
           <exact>100</exact>
         </time>
         <velocity>
-          <exact>22.2338</exact>
+          <exact>22.6396</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>255.7214</x>
+            <x>279.7495</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10393,13 +10393,13 @@
           <exact>101</exact>
         </time>
         <velocity>
-          <exact>22.2568</exact>
+          <exact>22.6578</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>257.9493</x>
+            <x>282.0171</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10410,13 +10410,13 @@
           <exact>102</exact>
         </time>
         <velocity>
-          <exact>22.2795</exact>
+          <exact>22.6757</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>260.1795</x>
+            <x>284.2864</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10427,13 +10427,13 @@
           <exact>103</exact>
         </time>
         <velocity>
-          <exact>22.3018</exact>
+          <exact>22.6934</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>262.4119</x>
+            <x>286.5575</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10444,13 +10444,13 @@
           <exact>104</exact>
         </time>
         <velocity>
-          <exact>22.3238</exact>
+          <exact>22.7107</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>264.6464</x>
+            <x>288.8303</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10461,13 +10461,13 @@
           <exact>105</exact>
         </time>
         <velocity>
-          <exact>22.3454</exact>
+          <exact>22.7279</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>266.8831</x>
+            <x>291.1047</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10478,13 +10478,13 @@
           <exact>106</exact>
         </time>
         <velocity>
-          <exact>22.3667</exact>
+          <exact>22.7447</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>269.1218</x>
+            <x>293.3809</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10495,13 +10495,13 @@
           <exact>107</exact>
         </time>
         <velocity>
-          <exact>22.3876</exact>
+          <exact>22.7613</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>271.3627</x>
+            <x>295.6586</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10512,13 +10512,13 @@
           <exact>108</exact>
         </time>
         <velocity>
-          <exact>22.4083</exact>
+          <exact>22.7776</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>273.6055</x>
+            <x>297.9380</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10529,13 +10529,13 @@
           <exact>109</exact>
         </time>
         <velocity>
-          <exact>22.4286</exact>
+          <exact>22.7937</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>275.8504</x>
+            <x>300.2189</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10546,13 +10546,13 @@
           <exact>110</exact>
         </time>
         <velocity>
-          <exact>22.4486</exact>
+          <exact>22.8095</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>278.0972</x>
+            <x>302.5015</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10563,13 +10563,13 @@
           <exact>111</exact>
         </time>
         <velocity>
-          <exact>22.4682</exact>
+          <exact>22.8251</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>280.3460</x>
+            <x>304.7855</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10580,13 +10580,13 @@
           <exact>112</exact>
         </time>
         <velocity>
-          <exact>22.4876</exact>
+          <exact>22.8404</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>282.5966</x>
+            <x>307.0710</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10597,13 +10597,13 @@
           <exact>113</exact>
         </time>
         <velocity>
-          <exact>22.5066</exact>
+          <exact>22.8555</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>284.8492</x>
+            <x>309.3581</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10614,13 +10614,13 @@
           <exact>114</exact>
         </time>
         <velocity>
-          <exact>22.5254</exact>
+          <exact>22.8704</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>287.1035</x>
+            <x>311.6466</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10631,13 +10631,13 @@
           <exact>115</exact>
         </time>
         <velocity>
-          <exact>22.5439</exact>
+          <exact>22.8850</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>289.3597</x>
+            <x>313.9365</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10648,13 +10648,13 @@
           <exact>116</exact>
         </time>
         <velocity>
-          <exact>22.5620</exact>
+          <exact>22.8994</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>291.6177</x>
+            <x>316.2279</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10665,13 +10665,13 @@
           <exact>117</exact>
         </time>
         <velocity>
-          <exact>22.5799</exact>
+          <exact>22.9136</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>293.8775</x>
+            <x>318.5206</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10682,13 +10682,13 @@
           <exact>118</exact>
         </time>
         <velocity>
-          <exact>22.5975</exact>
+          <exact>22.9275</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>296.1390</x>
+            <x>320.8148</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10699,13 +10699,13 @@
           <exact>119</exact>
         </time>
         <velocity>
-          <exact>22.6148</exact>
+          <exact>22.9413</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>298.4022</x>
+            <x>323.1102</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10716,13 +10716,13 @@
           <exact>120</exact>
         </time>
         <velocity>
-          <exact>22.6319</exact>
+          <exact>22.9548</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>300.6670</x>
+            <x>325.4071</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10733,13 +10733,13 @@
           <exact>121</exact>
         </time>
         <velocity>
-          <exact>22.6487</exact>
+          <exact>22.9681</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>302.9335</x>
+            <x>327.7052</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10750,13 +10750,13 @@
           <exact>122</exact>
         </time>
         <velocity>
-          <exact>22.6652</exact>
+          <exact>22.9812</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>305.2017</x>
+            <x>330.0046</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10767,13 +10767,13 @@
           <exact>123</exact>
         </time>
         <velocity>
-          <exact>22.6814</exact>
+          <exact>22.9941</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>307.4714</x>
+            <x>332.3053</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10784,13 +10784,13 @@
           <exact>124</exact>
         </time>
         <velocity>
-          <exact>22.6975</exact>
+          <exact>23.0068</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>309.7428</x>
+            <x>334.6072</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10801,13 +10801,13 @@
           <exact>125</exact>
         </time>
         <velocity>
-          <exact>22.7132</exact>
+          <exact>23.0194</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>312.0156</x>
+            <x>336.9104</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10818,13 +10818,13 @@
           <exact>126</exact>
         </time>
         <velocity>
-          <exact>22.7287</exact>
+          <exact>23.0317</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>314.2900</x>
+            <x>339.2148</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10835,13 +10835,13 @@
           <exact>127</exact>
         </time>
         <velocity>
-          <exact>22.7440</exact>
+          <exact>23.0438</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>316.5659</x>
+            <x>341.5203</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10852,13 +10852,13 @@
           <exact>128</exact>
         </time>
         <velocity>
-          <exact>22.7590</exact>
+          <exact>23.0557</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>318.8433</x>
+            <x>343.8271</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10869,13 +10869,13 @@
           <exact>129</exact>
         </time>
         <velocity>
-          <exact>22.7738</exact>
+          <exact>23.0675</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>321.1221</x>
+            <x>346.1350</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10886,13 +10886,13 @@
           <exact>130</exact>
         </time>
         <velocity>
-          <exact>22.7884</exact>
+          <exact>23.0790</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>323.4024</x>
+            <x>348.4440</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10903,13 +10903,13 @@
           <exact>131</exact>
         </time>
         <velocity>
-          <exact>22.8027</exact>
+          <exact>23.0904</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>325.6841</x>
+            <x>350.7542</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10920,13 +10920,13 @@
           <exact>132</exact>
         </time>
         <velocity>
-          <exact>22.8168</exact>
+          <exact>23.1016</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>327.9672</x>
+            <x>353.0655</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10937,13 +10937,13 @@
           <exact>133</exact>
         </time>
         <velocity>
-          <exact>22.8307</exact>
+          <exact>23.1127</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>330.2516</x>
+            <x>355.3778</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10954,13 +10954,13 @@
           <exact>134</exact>
         </time>
         <velocity>
-          <exact>22.8444</exact>
+          <exact>23.1236</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>332.5374</x>
+            <x>357.6912</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10971,13 +10971,13 @@
           <exact>135</exact>
         </time>
         <velocity>
-          <exact>22.8579</exact>
+          <exact>23.1343</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>334.8245</x>
+            <x>360.0057</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -10988,13 +10988,13 @@
           <exact>136</exact>
         </time>
         <velocity>
-          <exact>22.8711</exact>
+          <exact>23.1448</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>337.1129</x>
+            <x>362.3212</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11005,13 +11005,13 @@
           <exact>137</exact>
         </time>
         <velocity>
-          <exact>22.8842</exact>
+          <exact>23.1552</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>339.4026</x>
+            <x>364.6378</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11022,13 +11022,13 @@
           <exact>138</exact>
         </time>
         <velocity>
-          <exact>22.8971</exact>
+          <exact>23.1654</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>341.6936</x>
+            <x>366.9553</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11039,13 +11039,13 @@
           <exact>139</exact>
         </time>
         <velocity>
-          <exact>22.9097</exact>
+          <exact>23.1755</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>343.9858</x>
+            <x>369.2739</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11056,13 +11056,13 @@
           <exact>140</exact>
         </time>
         <velocity>
-          <exact>22.9222</exact>
+          <exact>23.1854</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>346.2793</x>
+            <x>371.5934</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11073,13 +11073,13 @@
           <exact>141</exact>
         </time>
         <velocity>
-          <exact>22.9345</exact>
+          <exact>23.1951</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>348.5739</x>
+            <x>373.9138</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11090,13 +11090,13 @@
           <exact>142</exact>
         </time>
         <velocity>
-          <exact>22.9466</exact>
+          <exact>23.2048</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>350.8698</x>
+            <x>376.2353</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11107,13 +11107,13 @@
           <exact>143</exact>
         </time>
         <velocity>
-          <exact>22.9585</exact>
+          <exact>23.2142</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>353.1668</x>
+            <x>378.5576</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11124,13 +11124,13 @@
           <exact>144</exact>
         </time>
         <velocity>
-          <exact>22.9702</exact>
+          <exact>23.2235</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>355.4650</x>
+            <x>380.8809</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11141,13 +11141,13 @@
           <exact>145</exact>
         </time>
         <velocity>
-          <exact>22.9818</exact>
+          <exact>23.2327</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>357.7643</x>
+            <x>383.2051</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11158,13 +11158,13 @@
           <exact>146</exact>
         </time>
         <velocity>
-          <exact>22.9932</exact>
+          <exact>23.2418</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>360.0647</x>
+            <x>385.5301</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11175,13 +11175,13 @@
           <exact>147</exact>
         </time>
         <velocity>
-          <exact>23.0044</exact>
+          <exact>23.2507</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>362.3663</x>
+            <x>387.8561</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11192,13 +11192,13 @@
           <exact>148</exact>
         </time>
         <velocity>
-          <exact>23.0154</exact>
+          <exact>23.2595</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>364.6689</x>
+            <x>390.1829</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11209,13 +11209,13 @@
           <exact>149</exact>
         </time>
         <velocity>
-          <exact>23.0263</exact>
+          <exact>23.2681</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>366.9726</x>
+            <x>392.5106</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -11226,7 +11226,7 @@
           <exact>150</exact>
         </time>
         <velocity>
-          <exact>23.0370</exact>
+          <exact>23.2766</exact>
         </velocity>
       </state>
     </trajectory>
@@ -11244,7 +11244,7 @@
       <state>
         <position>
           <point>
-            <x>57.0000</x>
+            <x>77.0000</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11261,7 +11261,7 @@
       <state>
         <position>
           <point>
-            <x>58.8054</x>
+            <x>78.8249</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11272,13 +11272,13 @@
           <exact>1</exact>
         </time>
         <velocity>
-          <exact>18.0545</exact>
+          <exact>18.2490</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>60.5961</x>
+            <x>80.6510</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11289,13 +11289,13 @@
           <exact>2</exact>
         </time>
         <velocity>
-          <exact>17.9065</exact>
+          <exact>18.2606</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>62.3749</x>
+            <x>82.4784</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11306,13 +11306,13 @@
           <exact>3</exact>
         </time>
         <velocity>
-          <exact>17.7885</exact>
+          <exact>18.2744</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>64.1444</x>
+            <x>84.3074</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11323,13 +11323,13 @@
           <exact>4</exact>
         </time>
         <velocity>
-          <exact>17.6948</exact>
+          <exact>18.2904</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>65.9066</x>
+            <x>86.1383</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11340,13 +11340,13 @@
           <exact>5</exact>
         </time>
         <velocity>
-          <exact>17.6213</exact>
+          <exact>18.3084</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>67.6630</x>
+            <x>87.9711</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11357,13 +11357,13 @@
           <exact>6</exact>
         </time>
         <velocity>
-          <exact>17.5645</exact>
+          <exact>18.3282</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>69.4152</x>
+            <x>89.8061</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11374,13 +11374,13 @@
           <exact>7</exact>
         </time>
         <velocity>
-          <exact>17.5219</exact>
+          <exact>18.3497</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>71.1643</x>
+            <x>91.6434</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11391,13 +11391,13 @@
           <exact>8</exact>
         </time>
         <velocity>
-          <exact>17.4913</exact>
+          <exact>18.3729</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>72.9114</x>
+            <x>93.4831</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11408,13 +11408,13 @@
           <exact>9</exact>
         </time>
         <velocity>
-          <exact>17.4710</exact>
+          <exact>18.3974</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>74.6574</x>
+            <x>95.3254</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11425,13 +11425,13 @@
           <exact>10</exact>
         </time>
         <velocity>
-          <exact>17.4596</exact>
+          <exact>18.4233</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>76.4030</x>
+            <x>97.1705</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11442,13 +11442,13 @@
           <exact>11</exact>
         </time>
         <velocity>
-          <exact>17.4558</exact>
+          <exact>18.4505</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>78.1488</x>
+            <x>99.0183</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11459,13 +11459,13 @@
           <exact>12</exact>
         </time>
         <velocity>
-          <exact>17.4587</exact>
+          <exact>18.4787</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>79.8956</x>
+            <x>100.8692</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11476,13 +11476,13 @@
           <exact>13</exact>
         </time>
         <velocity>
-          <exact>17.4675</exact>
+          <exact>18.5080</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>81.6437</x>
+            <x>102.7230</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11493,13 +11493,13 @@
           <exact>14</exact>
         </time>
         <velocity>
-          <exact>17.4813</exact>
+          <exact>18.5383</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>83.3937</x>
+            <x>104.5799</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11510,13 +11510,13 @@
           <exact>15</exact>
         </time>
         <velocity>
-          <exact>17.4997</exact>
+          <exact>18.5694</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>85.1459</x>
+            <x>106.4401</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11527,13 +11527,13 @@
           <exact>16</exact>
         </time>
         <velocity>
-          <exact>17.5219</exact>
+          <exact>18.6014</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>86.9006</x>
+            <x>108.3035</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11544,13 +11544,13 @@
           <exact>17</exact>
         </time>
         <velocity>
-          <exact>17.5477</exact>
+          <exact>18.6340</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>88.6583</x>
+            <x>110.1702</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11561,13 +11561,13 @@
           <exact>18</exact>
         </time>
         <velocity>
-          <exact>17.5765</exact>
+          <exact>18.6673</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>90.4191</x>
+            <x>112.0403</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11578,13 +11578,13 @@
           <exact>19</exact>
         </time>
         <velocity>
-          <exact>17.6080</exact>
+          <exact>18.7012</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>92.1833</x>
+            <x>113.9139</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11595,13 +11595,13 @@
           <exact>20</exact>
         </time>
         <velocity>
-          <exact>17.6419</exact>
+          <exact>18.7355</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>93.9511</x>
+            <x>115.7909</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11612,13 +11612,13 @@
           <exact>21</exact>
         </time>
         <velocity>
-          <exact>17.6778</exact>
+          <exact>18.7704</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>95.7226</x>
+            <x>117.6715</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11629,13 +11629,13 @@
           <exact>22</exact>
         </time>
         <velocity>
-          <exact>17.7157</exact>
+          <exact>18.8057</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>97.4981</x>
+            <x>119.5556</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11646,13 +11646,13 @@
           <exact>23</exact>
         </time>
         <velocity>
-          <exact>17.7551</exact>
+          <exact>18.8413</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>99.2777</x>
+            <x>121.4433</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11663,13 +11663,13 @@
           <exact>24</exact>
         </time>
         <velocity>
-          <exact>17.7959</exact>
+          <exact>18.8772</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>101.0615</x>
+            <x>123.3346</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11680,13 +11680,13 @@
           <exact>25</exact>
         </time>
         <velocity>
-          <exact>17.8380</exact>
+          <exact>18.9134</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>102.8497</x>
+            <x>125.2296</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11697,13 +11697,13 @@
           <exact>26</exact>
         </time>
         <velocity>
-          <exact>17.8812</exact>
+          <exact>18.9498</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>104.6422</x>
+            <x>127.1283</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11714,13 +11714,13 @@
           <exact>27</exact>
         </time>
         <velocity>
-          <exact>17.9253</exact>
+          <exact>18.9863</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>106.4392</x>
+            <x>129.0306</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11731,13 +11731,13 @@
           <exact>28</exact>
         </time>
         <velocity>
-          <exact>17.9702</exact>
+          <exact>19.0231</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>108.2408</x>
+            <x>130.9366</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11748,13 +11748,13 @@
           <exact>29</exact>
         </time>
         <velocity>
-          <exact>18.0158</exact>
+          <exact>19.0599</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>110.0470</x>
+            <x>132.8462</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11765,13 +11765,13 @@
           <exact>30</exact>
         </time>
         <velocity>
-          <exact>18.0619</exact>
+          <exact>19.0968</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>111.8578</x>
+            <x>134.7596</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11782,13 +11782,13 @@
           <exact>31</exact>
         </time>
         <velocity>
-          <exact>18.1085</exact>
+          <exact>19.1337</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>113.6734</x>
+            <x>136.6767</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11799,13 +11799,13 @@
           <exact>32</exact>
         </time>
         <velocity>
-          <exact>18.1555</exact>
+          <exact>19.1706</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>115.4937</x>
+            <x>138.5974</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11816,13 +11816,13 @@
           <exact>33</exact>
         </time>
         <velocity>
-          <exact>18.2028</exact>
+          <exact>19.2075</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>117.3187</x>
+            <x>140.5218</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11833,13 +11833,13 @@
           <exact>34</exact>
         </time>
         <velocity>
-          <exact>18.2503</exact>
+          <exact>19.2443</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>119.1485</x>
+            <x>142.4500</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11850,13 +11850,13 @@
           <exact>35</exact>
         </time>
         <velocity>
-          <exact>18.2980</exact>
+          <exact>19.2811</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>120.9831</x>
+            <x>144.3817</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11867,13 +11867,13 @@
           <exact>36</exact>
         </time>
         <velocity>
-          <exact>18.3458</exact>
+          <exact>19.3178</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>122.8224</x>
+            <x>146.3172</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11884,13 +11884,13 @@
           <exact>37</exact>
         </time>
         <velocity>
-          <exact>18.3935</exact>
+          <exact>19.3543</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>124.6666</x>
+            <x>148.2562</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11901,13 +11901,13 @@
           <exact>38</exact>
         </time>
         <velocity>
-          <exact>18.4413</exact>
+          <exact>19.3907</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>126.5155</x>
+            <x>150.1989</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11918,13 +11918,13 @@
           <exact>39</exact>
         </time>
         <velocity>
-          <exact>18.4890</exact>
+          <exact>19.4270</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>128.3691</x>
+            <x>152.1452</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11935,13 +11935,13 @@
           <exact>40</exact>
         </time>
         <velocity>
-          <exact>18.5366</exact>
+          <exact>19.4630</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>130.2275</x>
+            <x>154.0951</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11952,13 +11952,13 @@
           <exact>41</exact>
         </time>
         <velocity>
-          <exact>18.5841</exact>
+          <exact>19.4989</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>132.0907</x>
+            <x>156.0486</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11969,13 +11969,13 @@
           <exact>42</exact>
         </time>
         <velocity>
-          <exact>18.6314</exact>
+          <exact>19.5346</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>133.9585</x>
+            <x>158.0056</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -11986,13 +11986,13 @@
           <exact>43</exact>
         </time>
         <velocity>
-          <exact>18.6784</exact>
+          <exact>19.5700</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>135.8310</x>
+            <x>159.9661</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12003,13 +12003,13 @@
           <exact>44</exact>
         </time>
         <velocity>
-          <exact>18.7252</exact>
+          <exact>19.6051</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>137.7082</x>
+            <x>161.9301</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12020,13 +12020,13 @@
           <exact>45</exact>
         </time>
         <velocity>
-          <exact>18.7717</exact>
+          <exact>19.6401</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>139.5900</x>
+            <x>163.8976</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12037,13 +12037,13 @@
           <exact>46</exact>
         </time>
         <velocity>
-          <exact>18.8180</exact>
+          <exact>19.6747</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>141.4764</x>
+            <x>165.8685</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12054,13 +12054,13 @@
           <exact>47</exact>
         </time>
         <velocity>
-          <exact>18.8638</exact>
+          <exact>19.7091</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>143.3673</x>
+            <x>167.8428</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12071,13 +12071,13 @@
           <exact>48</exact>
         </time>
         <velocity>
-          <exact>18.9094</exact>
+          <exact>19.7432</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>145.2628</x>
+            <x>169.8205</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12088,13 +12088,13 @@
           <exact>49</exact>
         </time>
         <velocity>
-          <exact>18.9545</exact>
+          <exact>19.7769</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>147.1627</x>
+            <x>171.8015</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12105,13 +12105,13 @@
           <exact>50</exact>
         </time>
         <velocity>
-          <exact>18.9993</exact>
+          <exact>19.8104</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>149.0671</x>
+            <x>173.7859</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12122,13 +12122,13 @@
           <exact>51</exact>
         </time>
         <velocity>
-          <exact>19.0437</exact>
+          <exact>19.8436</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>150.9758</x>
+            <x>175.7735</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12139,13 +12139,13 @@
           <exact>52</exact>
         </time>
         <velocity>
-          <exact>19.0876</exact>
+          <exact>19.8764</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>152.8890</x>
+            <x>177.7644</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12156,13 +12156,13 @@
           <exact>53</exact>
         </time>
         <velocity>
-          <exact>19.1312</exact>
+          <exact>19.9089</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>154.8064</x>
+            <x>179.7585</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12173,13 +12173,13 @@
           <exact>54</exact>
         </time>
         <velocity>
-          <exact>19.1742</exact>
+          <exact>19.9411</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>156.7281</x>
+            <x>181.7558</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12190,13 +12190,13 @@
           <exact>55</exact>
         </time>
         <velocity>
-          <exact>19.2169</exact>
+          <exact>19.9729</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>158.6540</x>
+            <x>183.7562</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12207,13 +12207,13 @@
           <exact>56</exact>
         </time>
         <velocity>
-          <exact>19.2590</exact>
+          <exact>20.0044</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>160.5840</x>
+            <x>185.7598</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12224,13 +12224,13 @@
           <exact>57</exact>
         </time>
         <velocity>
-          <exact>19.3007</exact>
+          <exact>20.0355</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>162.5182</x>
+            <x>187.7664</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12241,13 +12241,13 @@
           <exact>58</exact>
         </time>
         <velocity>
-          <exact>19.3419</exact>
+          <exact>20.0663</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>164.4565</x>
+            <x>189.7761</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12258,13 +12258,13 @@
           <exact>59</exact>
         </time>
         <velocity>
-          <exact>19.3827</exact>
+          <exact>20.0967</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>166.3988</x>
+            <x>191.7888</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -12275,677 +12275,677 @@
           <exact>60</exact>
         </time>
         <velocity>
-          <exact>19.4229</exact>
+          <exact>20.1267</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>168.3451</x>
-            <y>-5.3945</y>
+            <x>193.8044</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0057</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>61</exact>
         </time>
         <velocity>
-          <exact>19.4627</exact>
+          <exact>20.1564</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>170.2953</x>
-            <y>-5.3778</y>
+            <x>195.8230</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0113</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>62</exact>
         </time>
         <velocity>
-          <exact>19.5019</exact>
+          <exact>20.1858</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>172.2493</x>
-            <y>-5.3503</y>
+            <x>197.8445</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0169</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>63</exact>
         </time>
         <velocity>
-          <exact>19.5407</exact>
+          <exact>20.2147</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>174.2072</x>
-            <y>-5.3119</y>
+            <x>199.8688</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0223</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>64</exact>
         </time>
         <velocity>
-          <exact>19.5789</exact>
+          <exact>20.2433</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>176.1689</x>
-            <y>-5.2630</y>
+            <x>201.8960</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0276</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>65</exact>
         </time>
         <velocity>
-          <exact>19.6166</exact>
+          <exact>20.2716</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>178.1343</x>
-            <y>-5.2038</y>
+            <x>203.9259</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0326</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>66</exact>
         </time>
         <velocity>
-          <exact>19.6539</exact>
+          <exact>20.2994</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>180.1033</x>
-            <y>-5.1348</y>
+            <x>205.9586</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0375</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>67</exact>
         </time>
         <velocity>
-          <exact>19.6906</exact>
+          <exact>20.3269</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>182.0760</x>
-            <y>-5.0562</y>
+            <x>207.9940</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0421</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>68</exact>
         </time>
         <velocity>
-          <exact>19.7268</exact>
+          <exact>20.3541</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>184.0523</x>
-            <y>-4.9687</y>
+            <x>210.0321</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0464</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>69</exact>
         </time>
         <velocity>
-          <exact>19.7625</exact>
+          <exact>20.3808</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>186.0320</x>
-            <y>-4.8728</y>
+            <x>212.0728</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0505</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>70</exact>
         </time>
         <velocity>
-          <exact>19.7977</exact>
+          <exact>20.4072</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>188.0153</x>
-            <y>-4.7690</y>
+            <x>214.1161</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0542</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>71</exact>
         </time>
         <velocity>
-          <exact>19.8325</exact>
+          <exact>20.4333</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>190.0019</x>
-            <y>-4.6580</y>
+            <x>216.1620</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0575</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>72</exact>
         </time>
         <velocity>
-          <exact>19.8667</exact>
+          <exact>20.4589</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>191.9920</x>
-            <y>-4.5405</y>
+            <x>218.2104</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0605</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>73</exact>
         </time>
         <velocity>
-          <exact>19.9004</exact>
+          <exact>20.4842</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>193.9853</x>
-            <y>-4.4172</y>
+            <x>220.2614</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0631</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>74</exact>
         </time>
         <velocity>
-          <exact>19.9336</exact>
+          <exact>20.5092</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>195.9820</x>
-            <y>-4.2888</y>
+            <x>222.3147</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0653</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>75</exact>
         </time>
         <velocity>
-          <exact>19.9663</exact>
+          <exact>20.5338</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>197.9818</x>
-            <y>-4.1562</y>
+            <x>224.3705</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0671</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>76</exact>
         </time>
         <velocity>
-          <exact>19.9985</exact>
+          <exact>20.5580</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>199.9848</x>
-            <y>-4.0202</y>
+            <x>226.4287</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0685</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>77</exact>
         </time>
         <velocity>
-          <exact>20.0303</exact>
+          <exact>20.5819</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>201.9910</x>
-            <y>-3.8816</y>
+            <x>228.4893</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0695</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>78</exact>
         </time>
         <velocity>
-          <exact>20.0615</exact>
+          <exact>20.6054</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>204.0002</x>
-            <y>-3.7412</y>
+            <x>230.5521</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0700</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>79</exact>
         </time>
         <velocity>
-          <exact>20.0923</exact>
+          <exact>20.6286</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>206.0125</x>
-            <y>-3.6000</y>
+            <x>232.6173</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0701</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>80</exact>
         </time>
         <velocity>
-          <exact>20.1226</exact>
+          <exact>20.6514</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>208.0277</x>
-            <y>-3.4588</y>
+            <x>234.6846</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0698</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>81</exact>
         </time>
         <velocity>
-          <exact>20.1524</exact>
+          <exact>20.6739</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>210.0459</x>
-            <y>-3.3184</y>
+            <x>236.7542</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0691</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>82</exact>
         </time>
         <velocity>
-          <exact>20.1818</exact>
+          <exact>20.6960</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>212.0670</x>
-            <y>-3.1798</y>
+            <x>238.8260</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0679</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>83</exact>
         </time>
         <velocity>
-          <exact>20.2107</exact>
+          <exact>20.7178</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>214.0909</x>
-            <y>-3.0438</y>
+            <x>240.9000</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0663</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>84</exact>
         </time>
         <velocity>
-          <exact>20.2392</exact>
+          <exact>20.7393</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>216.1176</x>
-            <y>-2.9112</y>
+            <x>242.9760</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0644</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>85</exact>
         </time>
         <velocity>
-          <exact>20.2672</exact>
+          <exact>20.7604</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>218.1471</x>
-            <y>-2.7828</y>
+            <x>245.0541</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0620</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>86</exact>
         </time>
         <velocity>
-          <exact>20.2947</exact>
+          <exact>20.7813</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>220.1793</x>
-            <y>-2.6595</y>
+            <x>247.1343</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0592</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>87</exact>
         </time>
         <velocity>
-          <exact>20.3218</exact>
+          <exact>20.8018</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>222.2141</x>
-            <y>-2.5420</y>
+            <x>249.2165</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0561</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>88</exact>
         </time>
         <velocity>
-          <exact>20.3485</exact>
+          <exact>20.8219</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>224.2516</x>
-            <y>-2.4310</y>
+            <x>251.3007</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0527</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>89</exact>
         </time>
         <velocity>
-          <exact>20.3747</exact>
+          <exact>20.8418</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>226.2916</x>
-            <y>-2.3272</y>
+            <x>253.3868</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0490</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>90</exact>
         </time>
         <velocity>
-          <exact>20.4005</exact>
+          <exact>20.8613</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>228.3342</x>
-            <y>-2.2313</y>
+            <x>255.4749</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0449</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>91</exact>
         </time>
         <velocity>
-          <exact>20.4259</exact>
+          <exact>20.8806</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>230.3793</x>
-            <y>-2.1438</y>
+            <x>257.5648</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0406</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>92</exact>
         </time>
         <velocity>
-          <exact>20.4509</exact>
+          <exact>20.8995</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>232.4269</x>
-            <y>-2.0652</y>
+            <x>259.6566</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0361</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>93</exact>
         </time>
         <velocity>
-          <exact>20.4755</exact>
+          <exact>20.9181</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>234.4768</x>
-            <y>-1.9962</y>
+            <x>261.7503</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0313</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>94</exact>
         </time>
         <velocity>
-          <exact>20.4996</exact>
+          <exact>20.9365</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>236.5292</x>
-            <y>-1.9370</y>
+            <x>263.8457</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0264</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>95</exact>
         </time>
         <velocity>
-          <exact>20.5234</exact>
+          <exact>20.9545</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>238.5839</x>
-            <y>-1.8881</y>
+            <x>265.9429</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0213</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>96</exact>
         </time>
         <velocity>
-          <exact>20.5468</exact>
+          <exact>20.9722</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>240.6408</x>
-            <y>-1.8497</y>
+            <x>268.0419</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0160</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>97</exact>
         </time>
         <velocity>
-          <exact>20.5698</exact>
+          <exact>20.9897</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>242.7001</x>
-            <y>-1.8222</y>
+            <x>270.1426</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0107</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>98</exact>
         </time>
         <velocity>
-          <exact>20.5924</exact>
+          <exact>21.0069</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>244.7615</x>
-            <y>-1.8055</y>
+            <x>272.2450</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
-          <exact>-0.0054</exact>
+          <exact>0.0000</exact>
         </orientation>
         <time>
           <exact>99</exact>
         </time>
         <velocity>
-          <exact>20.6146</exact>
+          <exact>21.0238</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>246.8252</x>
-            <y>-1.8000</y>
+            <x>274.3490</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -12955,14 +12955,14 @@
           <exact>100</exact>
         </time>
         <velocity>
-          <exact>20.6364</exact>
+          <exact>21.0404</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>248.8488</x>
-            <y>-1.8000</y>
+            <x>276.4547</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -12972,14 +12972,14 @@
           <exact>101</exact>
         </time>
         <velocity>
-          <exact>20.2364</exact>
+          <exact>21.0568</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>250.8325</x>
-            <y>-1.8000</y>
+            <x>278.5620</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -12989,14 +12989,14 @@
           <exact>102</exact>
         </time>
         <velocity>
-          <exact>19.8364</exact>
+          <exact>21.0729</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>252.7761</x>
-            <y>-1.8000</y>
+            <x>280.6709</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13006,14 +13006,14 @@
           <exact>103</exact>
         </time>
         <velocity>
-          <exact>19.4364</exact>
+          <exact>21.0887</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>254.6797</x>
-            <y>-1.8000</y>
+            <x>282.7813</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13023,14 +13023,14 @@
           <exact>104</exact>
         </time>
         <velocity>
-          <exact>19.0364</exact>
+          <exact>21.1043</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>256.5434</x>
-            <y>-1.8000</y>
+            <x>284.8932</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13040,14 +13040,14 @@
           <exact>105</exact>
         </time>
         <velocity>
-          <exact>18.6364</exact>
+          <exact>21.1196</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>258.3670</x>
-            <y>-1.8000</y>
+            <x>287.0067</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13057,14 +13057,14 @@
           <exact>106</exact>
         </time>
         <velocity>
-          <exact>18.2364</exact>
+          <exact>21.1346</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>260.1507</x>
-            <y>-1.8000</y>
+            <x>289.1217</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13074,14 +13074,14 @@
           <exact>107</exact>
         </time>
         <velocity>
-          <exact>17.8364</exact>
+          <exact>21.1495</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>261.9227</x>
-            <y>-1.8000</y>
+            <x>291.2381</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13091,14 +13091,14 @@
           <exact>108</exact>
         </time>
         <velocity>
-          <exact>17.7202</exact>
+          <exact>21.1640</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>263.6914</x>
-            <y>-1.8000</y>
+            <x>293.3559</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13108,14 +13108,14 @@
           <exact>109</exact>
         </time>
         <velocity>
-          <exact>17.6868</exact>
+          <exact>21.1784</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>265.4602</x>
-            <y>-1.8000</y>
+            <x>295.4751</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13125,14 +13125,14 @@
           <exact>110</exact>
         </time>
         <velocity>
-          <exact>17.6878</exact>
+          <exact>21.1925</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>267.2309</x>
-            <y>-1.8000</y>
+            <x>297.5958</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13142,14 +13142,14 @@
           <exact>111</exact>
         </time>
         <velocity>
-          <exact>17.7070</exact>
+          <exact>21.2064</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>269.0046</x>
-            <y>-1.8000</y>
+            <x>299.7178</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13159,14 +13159,14 @@
           <exact>112</exact>
         </time>
         <velocity>
-          <exact>17.7370</exact>
+          <exact>21.2200</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>270.7819</x>
-            <y>-1.8000</y>
+            <x>301.8411</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13176,14 +13176,14 @@
           <exact>113</exact>
         </time>
         <velocity>
-          <exact>17.7737</exact>
+          <exact>21.2334</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>272.5634</x>
-            <y>-1.8000</y>
+            <x>303.9658</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13193,14 +13193,14 @@
           <exact>114</exact>
         </time>
         <velocity>
-          <exact>17.8150</exact>
+          <exact>21.2466</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>274.3494</x>
-            <y>-1.8000</y>
+            <x>306.0918</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13210,14 +13210,14 @@
           <exact>115</exact>
         </time>
         <velocity>
-          <exact>17.8593</exact>
+          <exact>21.2596</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>276.1399</x>
-            <y>-1.8000</y>
+            <x>308.2190</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13227,14 +13227,14 @@
           <exact>116</exact>
         </time>
         <velocity>
-          <exact>17.9058</exact>
+          <exact>21.2724</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>277.9353</x>
-            <y>-1.8000</y>
+            <x>310.3475</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13244,14 +13244,14 @@
           <exact>117</exact>
         </time>
         <velocity>
-          <exact>17.9537</exact>
+          <exact>21.2850</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>279.7356</x>
-            <y>-1.8000</y>
+            <x>312.4772</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13261,14 +13261,14 @@
           <exact>118</exact>
         </time>
         <velocity>
-          <exact>18.0026</exact>
+          <exact>21.2973</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>281.5408</x>
-            <y>-1.8000</y>
+            <x>314.6082</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13278,14 +13278,14 @@
           <exact>119</exact>
         </time>
         <velocity>
-          <exact>18.0522</exact>
+          <exact>21.3095</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>283.3510</x>
-            <y>-1.8000</y>
+            <x>316.7403</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13295,14 +13295,14 @@
           <exact>120</exact>
         </time>
         <velocity>
-          <exact>18.1021</exact>
+          <exact>21.3215</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>285.1662</x>
-            <y>-1.8000</y>
+            <x>318.8736</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13312,14 +13312,14 @@
           <exact>121</exact>
         </time>
         <velocity>
-          <exact>18.1522</exact>
+          <exact>21.3332</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>286.9864</x>
-            <y>-1.8000</y>
+            <x>321.0081</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13329,14 +13329,14 @@
           <exact>122</exact>
         </time>
         <velocity>
-          <exact>18.2023</exact>
+          <exact>21.3448</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>288.8117</x>
-            <y>-1.8000</y>
+            <x>323.1437</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13346,14 +13346,14 @@
           <exact>123</exact>
         </time>
         <velocity>
-          <exact>18.2523</exact>
+          <exact>21.3562</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>290.6419</x>
-            <y>-1.8000</y>
+            <x>325.2805</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13363,14 +13363,14 @@
           <exact>124</exact>
         </time>
         <velocity>
-          <exact>18.3021</exact>
+          <exact>21.3674</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>292.4771</x>
-            <y>-1.8000</y>
+            <x>327.4183</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13380,14 +13380,14 @@
           <exact>125</exact>
         </time>
         <velocity>
-          <exact>18.3517</exact>
+          <exact>21.3784</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>294.3172</x>
-            <y>-1.8000</y>
+            <x>329.5573</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13397,14 +13397,14 @@
           <exact>126</exact>
         </time>
         <velocity>
-          <exact>18.4009</exact>
+          <exact>21.3893</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>296.1621</x>
-            <y>-1.8000</y>
+            <x>331.6972</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13414,14 +13414,14 @@
           <exact>127</exact>
         </time>
         <velocity>
-          <exact>18.4498</exact>
+          <exact>21.3999</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>298.0120</x>
-            <y>-1.8000</y>
+            <x>333.8383</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13431,14 +13431,14 @@
           <exact>128</exact>
         </time>
         <velocity>
-          <exact>18.4982</exact>
+          <exact>21.4104</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>299.8666</x>
-            <y>-1.8000</y>
+            <x>335.9804</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13448,14 +13448,14 @@
           <exact>129</exact>
         </time>
         <velocity>
-          <exact>18.5462</exact>
+          <exact>21.4208</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>301.7259</x>
-            <y>-1.8000</y>
+            <x>338.1235</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13465,14 +13465,14 @@
           <exact>130</exact>
         </time>
         <velocity>
-          <exact>18.5937</exact>
+          <exact>21.4309</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>303.5900</x>
-            <y>-1.8000</y>
+            <x>340.2676</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13482,14 +13482,14 @@
           <exact>131</exact>
         </time>
         <velocity>
-          <exact>18.6407</exact>
+          <exact>21.4409</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>305.4587</x>
-            <y>-1.8000</y>
+            <x>342.4126</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13499,14 +13499,14 @@
           <exact>132</exact>
         </time>
         <velocity>
-          <exact>18.6872</exact>
+          <exact>21.4508</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>307.3321</x>
-            <y>-1.8000</y>
+            <x>344.5587</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13516,14 +13516,14 @@
           <exact>133</exact>
         </time>
         <velocity>
-          <exact>18.7332</exact>
+          <exact>21.4605</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>309.2099</x>
-            <y>-1.8000</y>
+            <x>346.7057</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13533,14 +13533,14 @@
           <exact>134</exact>
         </time>
         <velocity>
-          <exact>18.7786</exact>
+          <exact>21.4700</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>311.0923</x>
-            <y>-1.8000</y>
+            <x>348.8536</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13550,14 +13550,14 @@
           <exact>135</exact>
         </time>
         <velocity>
-          <exact>18.8235</exact>
+          <exact>21.4794</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>312.9790</x>
-            <y>-1.8000</y>
+            <x>351.0025</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13567,14 +13567,14 @@
           <exact>136</exact>
         </time>
         <velocity>
-          <exact>18.8678</exact>
+          <exact>21.4886</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>314.8702</x>
-            <y>-1.8000</y>
+            <x>353.1522</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13584,14 +13584,14 @@
           <exact>137</exact>
         </time>
         <velocity>
-          <exact>18.9115</exact>
+          <exact>21.4977</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>316.7657</x>
-            <y>-1.8000</y>
+            <x>355.3029</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13601,14 +13601,14 @@
           <exact>138</exact>
         </time>
         <velocity>
-          <exact>18.9547</exact>
+          <exact>21.5066</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>318.6654</x>
-            <y>-1.8000</y>
+            <x>357.4544</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13618,14 +13618,14 @@
           <exact>139</exact>
         </time>
         <velocity>
-          <exact>18.9974</exact>
+          <exact>21.5154</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>320.5693</x>
-            <y>-1.8000</y>
+            <x>359.6069</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13635,14 +13635,14 @@
           <exact>140</exact>
         </time>
         <velocity>
-          <exact>19.0395</exact>
+          <exact>21.5241</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>322.4774</x>
-            <y>-1.8000</y>
+            <x>361.7601</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13652,14 +13652,14 @@
           <exact>141</exact>
         </time>
         <velocity>
-          <exact>19.0810</exact>
+          <exact>21.5327</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>324.3896</x>
-            <y>-1.8000</y>
+            <x>363.9142</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13669,14 +13669,14 @@
           <exact>142</exact>
         </time>
         <velocity>
-          <exact>19.1220</exact>
+          <exact>21.5411</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>326.3059</x>
-            <y>-1.8000</y>
+            <x>366.0692</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13686,14 +13686,14 @@
           <exact>143</exact>
         </time>
         <velocity>
-          <exact>19.1624</exact>
+          <exact>21.5493</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>328.2261</x>
-            <y>-1.8000</y>
+            <x>368.2249</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13703,14 +13703,14 @@
           <exact>144</exact>
         </time>
         <velocity>
-          <exact>19.2022</exact>
+          <exact>21.5575</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>330.1503</x>
-            <y>-1.8000</y>
+            <x>370.3815</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13720,14 +13720,14 @@
           <exact>145</exact>
         </time>
         <velocity>
-          <exact>19.2416</exact>
+          <exact>21.5655</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>332.0783</x>
-            <y>-1.8000</y>
+            <x>372.5388</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13737,14 +13737,14 @@
           <exact>146</exact>
         </time>
         <velocity>
-          <exact>19.2803</exact>
+          <exact>21.5734</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>334.0102</x>
-            <y>-1.8000</y>
+            <x>374.6969</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13754,14 +13754,14 @@
           <exact>147</exact>
         </time>
         <velocity>
-          <exact>19.3186</exact>
+          <exact>21.5812</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>335.9458</x>
-            <y>-1.8000</y>
+            <x>376.8558</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13771,14 +13771,14 @@
           <exact>148</exact>
         </time>
         <velocity>
-          <exact>19.3563</exact>
+          <exact>21.5888</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>337.8851</x>
-            <y>-1.8000</y>
+            <x>379.0154</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13788,14 +13788,14 @@
           <exact>149</exact>
         </time>
         <velocity>
-          <exact>19.3934</exact>
+          <exact>21.5964</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>339.8281</x>
-            <y>-1.8000</y>
+            <x>381.1758</x>
+            <y>-5.4000</y>
           </point>
         </position>
         <orientation>
@@ -13805,7 +13805,7 @@
           <exact>150</exact>
         </time>
         <velocity>
-          <exact>19.4301</exact>
+          <exact>21.6038</exact>
         </velocity>
       </state>
     </trajectory>
@@ -13823,7 +13823,7 @@
       <state>
         <position>
           <point>
-            <x>66.0000</x>
+            <x>89.0000</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13840,7 +13840,7 @@
       <state>
         <position>
           <point>
-            <x>67.3571</x>
+            <x>90.3649</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13851,13 +13851,13 @@
           <exact>1</exact>
         </time>
         <velocity>
-          <exact>13.5710</exact>
+          <exact>13.6494</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>68.7120</x>
+            <x>91.7348</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13868,13 +13868,13 @@
           <exact>2</exact>
         </time>
         <velocity>
-          <exact>13.5488</exact>
+          <exact>13.6984</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>70.0652</x>
+            <x>93.1095</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13885,13 +13885,13 @@
           <exact>3</exact>
         </time>
         <velocity>
-          <exact>13.5326</exact>
+          <exact>13.7469</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>71.4174</x>
+            <x>94.4890</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13902,13 +13902,13 @@
           <exact>4</exact>
         </time>
         <velocity>
-          <exact>13.5219</exact>
+          <exact>13.7949</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>72.7690</x>
+            <x>95.8732</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13919,13 +13919,13 @@
           <exact>5</exact>
         </time>
         <velocity>
-          <exact>13.5161</exact>
+          <exact>13.8425</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>74.1205</x>
+            <x>97.2622</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13936,13 +13936,13 @@
           <exact>6</exact>
         </time>
         <velocity>
-          <exact>13.5147</exact>
+          <exact>13.8895</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>75.4722</x>
+            <x>98.6558</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13953,13 +13953,13 @@
           <exact>7</exact>
         </time>
         <velocity>
-          <exact>13.5173</exact>
+          <exact>13.9360</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>76.8246</x>
+            <x>100.0540</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13970,13 +13970,13 @@
           <exact>8</exact>
         </time>
         <velocity>
-          <exact>13.5235</exact>
+          <exact>13.9820</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>78.1779</x>
+            <x>101.4567</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -13987,13 +13987,13 @@
           <exact>9</exact>
         </time>
         <velocity>
-          <exact>13.5329</exact>
+          <exact>14.0275</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>79.5324</x>
+            <x>102.8640</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14004,13 +14004,13 @@
           <exact>10</exact>
         </time>
         <velocity>
-          <exact>13.5453</exact>
+          <exact>14.0725</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>80.8884</x>
+            <x>104.2757</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14021,13 +14021,13 @@
           <exact>11</exact>
         </time>
         <velocity>
-          <exact>13.5604</exact>
+          <exact>14.1169</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>82.2462</x>
+            <x>105.6917</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14038,13 +14038,13 @@
           <exact>12</exact>
         </time>
         <velocity>
-          <exact>13.5778</exact>
+          <exact>14.1608</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>83.6060</x>
+            <x>107.1122</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14055,13 +14055,13 @@
           <exact>13</exact>
         </time>
         <velocity>
-          <exact>13.5974</exact>
+          <exact>14.2042</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>84.9679</x>
+            <x>108.5369</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14072,13 +14072,13 @@
           <exact>14</exact>
         </time>
         <velocity>
-          <exact>13.6190</exact>
+          <exact>14.2470</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>86.3321</x>
+            <x>109.9658</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14089,13 +14089,13 @@
           <exact>15</exact>
         </time>
         <velocity>
-          <exact>13.6423</exact>
+          <exact>14.2893</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>87.6988</x>
+            <x>111.3989</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14106,13 +14106,13 @@
           <exact>16</exact>
         </time>
         <velocity>
-          <exact>13.6671</exact>
+          <exact>14.3310</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>89.0682</x>
+            <x>112.8361</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14123,13 +14123,13 @@
           <exact>17</exact>
         </time>
         <velocity>
-          <exact>13.6934</exact>
+          <exact>14.3722</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>90.4402</x>
+            <x>114.2774</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14140,13 +14140,13 @@
           <exact>18</exact>
         </time>
         <velocity>
-          <exact>13.7209</exact>
+          <exact>14.4127</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>91.8152</x>
+            <x>115.7227</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14157,13 +14157,13 @@
           <exact>19</exact>
         </time>
         <velocity>
-          <exact>13.7495</exact>
+          <exact>14.4528</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>93.1931</x>
+            <x>117.1719</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14174,13 +14174,13 @@
           <exact>20</exact>
         </time>
         <velocity>
-          <exact>13.7790</exact>
+          <exact>14.4922</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>94.5740</x>
+            <x>118.6250</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14191,13 +14191,13 @@
           <exact>21</exact>
         </time>
         <velocity>
-          <exact>13.8095</exact>
+          <exact>14.5311</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>95.9581</x>
+            <x>120.0819</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14208,13 +14208,13 @@
           <exact>22</exact>
         </time>
         <velocity>
-          <exact>13.8407</exact>
+          <exact>14.5694</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>97.3454</x>
+            <x>121.5427</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14225,13 +14225,13 @@
           <exact>23</exact>
         </time>
         <velocity>
-          <exact>13.8725</exact>
+          <exact>14.6072</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>98.7358</x>
+            <x>123.0071</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14242,13 +14242,13 @@
           <exact>24</exact>
         </time>
         <velocity>
-          <exact>13.9049</exact>
+          <exact>14.6443</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>100.1296</x>
+            <x>124.4752</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14259,13 +14259,13 @@
           <exact>25</exact>
         </time>
         <velocity>
-          <exact>13.9377</exact>
+          <exact>14.6809</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>101.5267</x>
+            <x>125.9469</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14276,13 +14276,13 @@
           <exact>26</exact>
         </time>
         <velocity>
-          <exact>13.9709</exact>
+          <exact>14.7169</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>102.9272</x>
+            <x>127.4221</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14293,13 +14293,13 @@
           <exact>27</exact>
         </time>
         <velocity>
-          <exact>14.0045</exact>
+          <exact>14.7523</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>104.3310</x>
+            <x>128.9008</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14310,13 +14310,13 @@
           <exact>28</exact>
         </time>
         <velocity>
-          <exact>14.0383</exact>
+          <exact>14.7872</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>105.7382</x>
+            <x>130.3830</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14327,13 +14327,13 @@
           <exact>29</exact>
         </time>
         <velocity>
-          <exact>14.0723</exact>
+          <exact>14.8215</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>107.1488</x>
+            <x>131.8685</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14344,13 +14344,13 @@
           <exact>30</exact>
         </time>
         <velocity>
-          <exact>14.1064</exact>
+          <exact>14.8552</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>108.5629</x>
+            <x>133.3573</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14361,13 +14361,13 @@
           <exact>31</exact>
         </time>
         <velocity>
-          <exact>14.1405</exact>
+          <exact>14.8883</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>109.9804</x>
+            <x>134.8494</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14378,13 +14378,13 @@
           <exact>32</exact>
         </time>
         <velocity>
-          <exact>14.1747</exact>
+          <exact>14.9209</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>111.4013</x>
+            <x>136.3447</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14395,13 +14395,13 @@
           <exact>33</exact>
         </time>
         <velocity>
-          <exact>14.2089</exact>
+          <exact>14.9529</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>112.8256</x>
+            <x>137.8431</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14412,13 +14412,13 @@
           <exact>34</exact>
         </time>
         <velocity>
-          <exact>14.2430</exact>
+          <exact>14.9843</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>114.2533</x>
+            <x>139.3447</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14429,13 +14429,13 @@
           <exact>35</exact>
         </time>
         <velocity>
-          <exact>14.2770</exact>
+          <exact>15.0152</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>115.6844</x>
+            <x>140.8492</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14446,13 +14446,13 @@
           <exact>36</exact>
         </time>
         <velocity>
-          <exact>14.3109</exact>
+          <exact>15.0455</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>117.1188</x>
+            <x>142.3567</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14463,13 +14463,13 @@
           <exact>37</exact>
         </time>
         <velocity>
-          <exact>14.3446</exact>
+          <exact>15.0753</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>118.5566</x>
+            <x>143.8672</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14480,13 +14480,13 @@
           <exact>38</exact>
         </time>
         <velocity>
-          <exact>14.3781</exact>
+          <exact>15.1045</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>119.9978</x>
+            <x>145.3805</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14497,13 +14497,13 @@
           <exact>39</exact>
         </time>
         <velocity>
-          <exact>14.4114</exact>
+          <exact>15.1332</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>121.4422</x>
+            <x>146.8966</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14514,13 +14514,13 @@
           <exact>40</exact>
         </time>
         <velocity>
-          <exact>14.4444</exact>
+          <exact>15.1613</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>122.8899</x>
+            <x>148.4155</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14531,13 +14531,13 @@
           <exact>41</exact>
         </time>
         <velocity>
-          <exact>14.4772</exact>
+          <exact>15.1889</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>124.3409</x>
+            <x>149.9371</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14548,13 +14548,13 @@
           <exact>42</exact>
         </time>
         <velocity>
-          <exact>14.5096</exact>
+          <exact>15.2159</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>125.7951</x>
+            <x>151.4614</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14565,13 +14565,13 @@
           <exact>43</exact>
         </time>
         <velocity>
-          <exact>14.5418</exact>
+          <exact>15.2425</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>127.2524</x>
+            <x>152.9882</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14582,13 +14582,13 @@
           <exact>44</exact>
         </time>
         <velocity>
-          <exact>14.5736</exact>
+          <exact>15.2685</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>128.7129</x>
+            <x>154.5176</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14599,13 +14599,13 @@
           <exact>45</exact>
         </time>
         <velocity>
-          <exact>14.6051</exact>
+          <exact>15.2940</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>130.1766</x>
+            <x>156.0495</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14616,13 +14616,13 @@
           <exact>46</exact>
         </time>
         <velocity>
-          <exact>14.6362</exact>
+          <exact>15.3190</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>131.6433</x>
+            <x>157.5839</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14633,13 +14633,13 @@
           <exact>47</exact>
         </time>
         <velocity>
-          <exact>14.6669</exact>
+          <exact>15.3435</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>133.1130</x>
+            <x>159.1206</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14650,13 +14650,13 @@
           <exact>48</exact>
         </time>
         <velocity>
-          <exact>14.6972</exact>
+          <exact>15.3675</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>134.5857</x>
+            <x>160.6597</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14667,13 +14667,13 @@
           <exact>49</exact>
         </time>
         <velocity>
-          <exact>14.7272</exact>
+          <exact>15.3910</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>136.0614</x>
+            <x>162.2011</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14684,13 +14684,13 @@
           <exact>50</exact>
         </time>
         <velocity>
-          <exact>14.7568</exact>
+          <exact>15.4141</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>137.5400</x>
+            <x>163.7448</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14701,13 +14701,13 @@
           <exact>51</exact>
         </time>
         <velocity>
-          <exact>14.7859</exact>
+          <exact>15.4366</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>139.0214</x>
+            <x>165.2906</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14718,13 +14718,13 @@
           <exact>52</exact>
         </time>
         <velocity>
-          <exact>14.8147</exact>
+          <exact>15.4587</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>140.5057</x>
+            <x>166.8387</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14735,13 +14735,13 @@
           <exact>53</exact>
         </time>
         <velocity>
-          <exact>14.8430</exact>
+          <exact>15.4803</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>141.9928</x>
+            <x>168.3888</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14752,13 +14752,13 @@
           <exact>54</exact>
         </time>
         <velocity>
-          <exact>14.8709</exact>
+          <exact>15.5015</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>143.4827</x>
+            <x>169.9410</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14769,13 +14769,13 @@
           <exact>55</exact>
         </time>
         <velocity>
-          <exact>14.8984</exact>
+          <exact>15.5222</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>144.9752</x>
+            <x>171.4953</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14786,13 +14786,13 @@
           <exact>56</exact>
         </time>
         <velocity>
-          <exact>14.9255</exact>
+          <exact>15.5425</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>146.4704</x>
+            <x>173.0515</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14803,13 +14803,13 @@
           <exact>57</exact>
         </time>
         <velocity>
-          <exact>14.9521</exact>
+          <exact>15.5624</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>147.9682</x>
+            <x>174.6097</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14820,13 +14820,13 @@
           <exact>58</exact>
         </time>
         <velocity>
-          <exact>14.9783</exact>
+          <exact>15.5818</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>149.4687</x>
+            <x>176.1698</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14837,13 +14837,13 @@
           <exact>59</exact>
         </time>
         <velocity>
-          <exact>15.0041</exact>
+          <exact>15.6009</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>150.9716</x>
+            <x>177.7318</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14854,13 +14854,13 @@
           <exact>60</exact>
         </time>
         <velocity>
-          <exact>15.0294</exact>
+          <exact>15.6195</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>152.4770</x>
+            <x>179.2955</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14871,13 +14871,13 @@
           <exact>61</exact>
         </time>
         <velocity>
-          <exact>15.0543</exact>
+          <exact>15.6377</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>153.9849</x>
+            <x>180.8611</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14888,13 +14888,13 @@
           <exact>62</exact>
         </time>
         <velocity>
-          <exact>15.0788</exact>
+          <exact>15.6555</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>155.4952</x>
+            <x>182.4284</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14905,13 +14905,13 @@
           <exact>63</exact>
         </time>
         <velocity>
-          <exact>15.1029</exact>
+          <exact>15.6729</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>157.0079</x>
+            <x>183.9974</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14922,13 +14922,13 @@
           <exact>64</exact>
         </time>
         <velocity>
-          <exact>15.1265</exact>
+          <exact>15.6899</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>158.5228</x>
+            <x>185.5680</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14939,13 +14939,13 @@
           <exact>65</exact>
         </time>
         <velocity>
-          <exact>15.1498</exact>
+          <exact>15.7066</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>160.0401</x>
+            <x>187.1403</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14956,13 +14956,13 @@
           <exact>66</exact>
         </time>
         <velocity>
-          <exact>15.1726</exact>
+          <exact>15.7229</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>161.5596</x>
+            <x>188.7142</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14973,13 +14973,13 @@
           <exact>67</exact>
         </time>
         <velocity>
-          <exact>15.1950</exact>
+          <exact>15.7389</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>163.0813</x>
+            <x>190.2896</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -14990,13 +14990,13 @@
           <exact>68</exact>
         </time>
         <velocity>
-          <exact>15.2170</exact>
+          <exact>15.7544</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>164.6052</x>
+            <x>191.8666</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15007,13 +15007,13 @@
           <exact>69</exact>
         </time>
         <velocity>
-          <exact>15.2386</exact>
+          <exact>15.7697</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>166.1311</x>
+            <x>193.4451</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15024,13 +15024,13 @@
           <exact>70</exact>
         </time>
         <velocity>
-          <exact>15.2598</exact>
+          <exact>15.7846</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>167.6592</x>
+            <x>195.0250</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15041,13 +15041,13 @@
           <exact>71</exact>
         </time>
         <velocity>
-          <exact>15.2806</exact>
+          <exact>15.7992</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>169.1893</x>
+            <x>196.6063</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15058,13 +15058,13 @@
           <exact>72</exact>
         </time>
         <velocity>
-          <exact>15.3010</exact>
+          <exact>15.8134</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>170.7214</x>
+            <x>198.1891</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15075,13 +15075,13 @@
           <exact>73</exact>
         </time>
         <velocity>
-          <exact>15.3211</exact>
+          <exact>15.8274</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>172.2555</x>
+            <x>199.7732</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15092,13 +15092,13 @@
           <exact>74</exact>
         </time>
         <velocity>
-          <exact>15.3407</exact>
+          <exact>15.8410</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>173.7915</x>
+            <x>201.3586</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15109,13 +15109,13 @@
           <exact>75</exact>
         </time>
         <velocity>
-          <exact>15.3600</exact>
+          <exact>15.8543</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>175.3294</x>
+            <x>202.9453</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15126,13 +15126,13 @@
           <exact>76</exact>
         </time>
         <velocity>
-          <exact>15.3789</exact>
+          <exact>15.8673</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>176.8691</x>
+            <x>204.5333</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15143,13 +15143,13 @@
           <exact>77</exact>
         </time>
         <velocity>
-          <exact>15.3975</exact>
+          <exact>15.8801</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>178.4107</x>
+            <x>206.1226</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15160,13 +15160,13 @@
           <exact>78</exact>
         </time>
         <velocity>
-          <exact>15.4157</exact>
+          <exact>15.8925</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>179.9540</x>
+            <x>207.7131</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15177,13 +15177,13 @@
           <exact>79</exact>
         </time>
         <velocity>
-          <exact>15.4335</exact>
+          <exact>15.9047</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>181.4991</x>
+            <x>209.3047</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15194,13 +15194,13 @@
           <exact>80</exact>
         </time>
         <velocity>
-          <exact>15.4510</exact>
+          <exact>15.9166</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>183.0460</x>
+            <x>210.8976</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15211,13 +15211,13 @@
           <exact>81</exact>
         </time>
         <velocity>
-          <exact>15.4682</exact>
+          <exact>15.9283</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>184.5945</x>
+            <x>212.4915</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15228,13 +15228,13 @@
           <exact>82</exact>
         </time>
         <velocity>
-          <exact>15.4850</exact>
+          <exact>15.9396</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>186.1446</x>
+            <x>214.0866</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15245,13 +15245,13 @@
           <exact>83</exact>
         </time>
         <velocity>
-          <exact>15.5015</exact>
+          <exact>15.9508</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>187.6964</x>
+            <x>215.6828</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15262,13 +15262,13 @@
           <exact>84</exact>
         </time>
         <velocity>
-          <exact>15.5177</exact>
+          <exact>15.9617</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>189.2497</x>
+            <x>217.2800</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15279,13 +15279,13 @@
           <exact>85</exact>
         </time>
         <velocity>
-          <exact>15.5335</exact>
+          <exact>15.9723</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>190.8046</x>
+            <x>218.8783</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15296,13 +15296,13 @@
           <exact>86</exact>
         </time>
         <velocity>
-          <exact>15.5491</exact>
+          <exact>15.9827</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>192.3611</x>
+            <x>220.4775</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15313,13 +15313,13 @@
           <exact>87</exact>
         </time>
         <velocity>
-          <exact>15.5643</exact>
+          <exact>15.9929</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>193.9190</x>
+            <x>222.0778</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15330,13 +15330,13 @@
           <exact>88</exact>
         </time>
         <velocity>
-          <exact>15.5793</exact>
+          <exact>16.0028</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>195.4784</x>
+            <x>223.6791</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15347,13 +15347,13 @@
           <exact>89</exact>
         </time>
         <velocity>
-          <exact>15.5939</exact>
+          <exact>16.0126</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>197.0392</x>
+            <x>225.2813</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15364,13 +15364,13 @@
           <exact>90</exact>
         </time>
         <velocity>
-          <exact>15.6083</exact>
+          <exact>16.0221</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>198.6015</x>
+            <x>226.8844</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15381,13 +15381,13 @@
           <exact>91</exact>
         </time>
         <velocity>
-          <exact>15.6224</exact>
+          <exact>16.0314</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>200.1651</x>
+            <x>228.4885</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15398,13 +15398,13 @@
           <exact>92</exact>
         </time>
         <velocity>
-          <exact>15.6362</exact>
+          <exact>16.0405</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>201.7301</x>
+            <x>230.0934</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15415,13 +15415,13 @@
           <exact>93</exact>
         </time>
         <velocity>
-          <exact>15.6498</exact>
+          <exact>16.0494</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>203.2964</x>
+            <x>231.6992</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15432,13 +15432,13 @@
           <exact>94</exact>
         </time>
         <velocity>
-          <exact>15.6630</exact>
+          <exact>16.0581</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>204.8640</x>
+            <x>233.3059</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15449,13 +15449,13 @@
           <exact>95</exact>
         </time>
         <velocity>
-          <exact>15.6761</exact>
+          <exact>16.0667</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>206.4329</x>
+            <x>234.9134</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15466,13 +15466,13 @@
           <exact>96</exact>
         </time>
         <velocity>
-          <exact>15.6888</exact>
+          <exact>16.0750</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>208.0030</x>
+            <x>236.5217</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15483,13 +15483,13 @@
           <exact>97</exact>
         </time>
         <velocity>
-          <exact>15.7014</exact>
+          <exact>16.0832</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>209.5744</x>
+            <x>238.1308</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15500,13 +15500,13 @@
           <exact>98</exact>
         </time>
         <velocity>
-          <exact>15.7136</exact>
+          <exact>16.0912</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>211.1469</x>
+            <x>239.7407</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15517,13 +15517,13 @@
           <exact>99</exact>
         </time>
         <velocity>
-          <exact>15.7257</exact>
+          <exact>16.0990</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>212.7207</x>
+            <x>241.3514</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15534,13 +15534,13 @@
           <exact>100</exact>
         </time>
         <velocity>
-          <exact>15.7375</exact>
+          <exact>16.1066</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>214.2956</x>
+            <x>242.9628</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15551,13 +15551,13 @@
           <exact>101</exact>
         </time>
         <velocity>
-          <exact>15.7491</exact>
+          <exact>16.1141</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>215.8716</x>
+            <x>244.5750</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15568,13 +15568,13 @@
           <exact>102</exact>
         </time>
         <velocity>
-          <exact>15.7604</exact>
+          <exact>16.1215</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>217.4488</x>
+            <x>246.1878</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15585,13 +15585,13 @@
           <exact>103</exact>
         </time>
         <velocity>
-          <exact>15.7716</exact>
+          <exact>16.1287</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>219.0270</x>
+            <x>247.8014</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15602,13 +15602,13 @@
           <exact>104</exact>
         </time>
         <velocity>
-          <exact>15.7825</exact>
+          <exact>16.1357</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>220.6064</x>
+            <x>249.4157</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15619,13 +15619,13 @@
           <exact>105</exact>
         </time>
         <velocity>
-          <exact>15.7932</exact>
+          <exact>16.1426</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>222.1867</x>
+            <x>251.0306</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15636,13 +15636,13 @@
           <exact>106</exact>
         </time>
         <velocity>
-          <exact>15.8038</exact>
+          <exact>16.1493</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>223.7681</x>
+            <x>252.6462</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15653,13 +15653,13 @@
           <exact>107</exact>
         </time>
         <velocity>
-          <exact>15.8141</exact>
+          <exact>16.1559</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>225.3506</x>
+            <x>254.2624</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15670,13 +15670,13 @@
           <exact>108</exact>
         </time>
         <velocity>
-          <exact>15.8242</exact>
+          <exact>16.1624</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>226.9340</x>
+            <x>255.8793</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15687,13 +15687,13 @@
           <exact>109</exact>
         </time>
         <velocity>
-          <exact>15.8342</exact>
+          <exact>16.1688</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>228.5184</x>
+            <x>257.4968</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15704,13 +15704,13 @@
           <exact>110</exact>
         </time>
         <velocity>
-          <exact>15.8439</exact>
+          <exact>16.1750</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>230.1037</x>
+            <x>259.1149</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15721,13 +15721,13 @@
           <exact>111</exact>
         </time>
         <velocity>
-          <exact>15.8535</exact>
+          <exact>16.1811</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>231.6900</x>
+            <x>260.7336</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15738,13 +15738,13 @@
           <exact>112</exact>
         </time>
         <velocity>
-          <exact>15.8629</exact>
+          <exact>16.1870</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>233.2772</x>
+            <x>262.3529</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15755,13 +15755,13 @@
           <exact>113</exact>
         </time>
         <velocity>
-          <exact>15.8721</exact>
+          <exact>16.1929</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>234.8653</x>
+            <x>263.9728</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15772,13 +15772,13 @@
           <exact>114</exact>
         </time>
         <velocity>
-          <exact>15.8812</exact>
+          <exact>16.1986</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>236.4543</x>
+            <x>265.5932</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15789,13 +15789,13 @@
           <exact>115</exact>
         </time>
         <velocity>
-          <exact>15.8901</exact>
+          <exact>16.2042</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>238.0442</x>
+            <x>267.2142</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15806,13 +15806,13 @@
           <exact>116</exact>
         </time>
         <velocity>
-          <exact>15.8988</exact>
+          <exact>16.2097</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>239.6350</x>
+            <x>268.8357</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15823,13 +15823,13 @@
           <exact>117</exact>
         </time>
         <velocity>
-          <exact>15.9074</exact>
+          <exact>16.2152</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>241.2265</x>
+            <x>270.4577</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15840,13 +15840,13 @@
           <exact>118</exact>
         </time>
         <velocity>
-          <exact>15.9158</exact>
+          <exact>16.2205</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>242.8190</x>
+            <x>272.0803</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15857,13 +15857,13 @@
           <exact>119</exact>
         </time>
         <velocity>
-          <exact>15.9241</exact>
+          <exact>16.2257</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>244.4122</x>
+            <x>273.7034</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15874,13 +15874,13 @@
           <exact>120</exact>
         </time>
         <velocity>
-          <exact>15.9322</exact>
+          <exact>16.2308</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>246.0062</x>
+            <x>275.3269</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15891,13 +15891,13 @@
           <exact>121</exact>
         </time>
         <velocity>
-          <exact>15.9402</exact>
+          <exact>16.2358</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>247.6010</x>
+            <x>276.9510</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15908,13 +15908,13 @@
           <exact>122</exact>
         </time>
         <velocity>
-          <exact>15.9481</exact>
+          <exact>16.2407</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>249.1966</x>
+            <x>278.5756</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15925,13 +15925,13 @@
           <exact>123</exact>
         </time>
         <velocity>
-          <exact>15.9558</exact>
+          <exact>16.2455</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>250.7929</x>
+            <x>280.2006</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15942,13 +15942,13 @@
           <exact>124</exact>
         </time>
         <velocity>
-          <exact>15.9634</exact>
+          <exact>16.2503</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>252.3900</x>
+            <x>281.8261</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15959,13 +15959,13 @@
           <exact>125</exact>
         </time>
         <velocity>
-          <exact>15.9708</exact>
+          <exact>16.2549</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>253.9878</x>
+            <x>283.4520</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15976,13 +15976,13 @@
           <exact>126</exact>
         </time>
         <velocity>
-          <exact>15.9781</exact>
+          <exact>16.2595</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>255.5863</x>
+            <x>285.0784</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -15993,13 +15993,13 @@
           <exact>127</exact>
         </time>
         <velocity>
-          <exact>15.9853</exact>
+          <exact>16.2640</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>257.1856</x>
+            <x>286.7053</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16010,13 +16010,13 @@
           <exact>128</exact>
         </time>
         <velocity>
-          <exact>15.9924</exact>
+          <exact>16.2684</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>258.7855</x>
+            <x>288.3325</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16027,13 +16027,13 @@
           <exact>129</exact>
         </time>
         <velocity>
-          <exact>15.9994</exact>
+          <exact>16.2727</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>260.3862</x>
+            <x>289.9602</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16044,13 +16044,13 @@
           <exact>130</exact>
         </time>
         <velocity>
-          <exact>16.0062</exact>
+          <exact>16.2769</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>261.9874</x>
+            <x>291.5883</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16061,13 +16061,13 @@
           <exact>131</exact>
         </time>
         <velocity>
-          <exact>16.0130</exact>
+          <exact>16.2811</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>263.5894</x>
+            <x>293.2168</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16078,13 +16078,13 @@
           <exact>132</exact>
         </time>
         <velocity>
-          <exact>16.0196</exact>
+          <exact>16.2852</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>265.1920</x>
+            <x>294.8458</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16095,13 +16095,13 @@
           <exact>133</exact>
         </time>
         <velocity>
-          <exact>16.0261</exact>
+          <exact>16.2893</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>266.7953</x>
+            <x>296.4751</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16112,13 +16112,13 @@
           <exact>134</exact>
         </time>
         <velocity>
-          <exact>16.0325</exact>
+          <exact>16.2932</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>268.3991</x>
+            <x>298.1048</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16129,13 +16129,13 @@
           <exact>135</exact>
         </time>
         <velocity>
-          <exact>16.0388</exact>
+          <exact>16.2971</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>270.0037</x>
+            <x>299.7349</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16146,13 +16146,13 @@
           <exact>136</exact>
         </time>
         <velocity>
-          <exact>16.0450</exact>
+          <exact>16.3010</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>271.6088</x>
+            <x>301.3654</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16163,13 +16163,13 @@
           <exact>137</exact>
         </time>
         <velocity>
-          <exact>16.0512</exact>
+          <exact>16.3047</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>273.2145</x>
+            <x>302.9962</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16180,13 +16180,13 @@
           <exact>138</exact>
         </time>
         <velocity>
-          <exact>16.0572</exact>
+          <exact>16.3085</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>274.8208</x>
+            <x>304.6274</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16197,13 +16197,13 @@
           <exact>139</exact>
         </time>
         <velocity>
-          <exact>16.0631</exact>
+          <exact>16.3121</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>276.4277</x>
+            <x>306.2590</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16214,13 +16214,13 @@
           <exact>140</exact>
         </time>
         <velocity>
-          <exact>16.0689</exact>
+          <exact>16.3157</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>278.0352</x>
+            <x>307.8909</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16231,13 +16231,13 @@
           <exact>141</exact>
         </time>
         <velocity>
-          <exact>16.0747</exact>
+          <exact>16.3193</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>279.6432</x>
+            <x>309.5232</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16248,13 +16248,13 @@
           <exact>142</exact>
         </time>
         <velocity>
-          <exact>16.0803</exact>
+          <exact>16.3227</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>281.2518</x>
+            <x>311.1558</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16265,13 +16265,13 @@
           <exact>143</exact>
         </time>
         <velocity>
-          <exact>16.0859</exact>
+          <exact>16.3262</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>282.8609</x>
+            <x>312.7888</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16282,13 +16282,13 @@
           <exact>144</exact>
         </time>
         <velocity>
-          <exact>16.0914</exact>
+          <exact>16.3296</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>284.4706</x>
+            <x>314.4221</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16299,13 +16299,13 @@
           <exact>145</exact>
         </time>
         <velocity>
-          <exact>16.0968</exact>
+          <exact>16.3329</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>286.0808</x>
+            <x>316.0557</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16316,13 +16316,13 @@
           <exact>146</exact>
         </time>
         <velocity>
-          <exact>16.1021</exact>
+          <exact>16.3362</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>287.6916</x>
+            <x>317.6896</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16333,13 +16333,13 @@
           <exact>147</exact>
         </time>
         <velocity>
-          <exact>16.1074</exact>
+          <exact>16.3394</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>289.3028</x>
+            <x>319.3239</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16350,13 +16350,13 @@
           <exact>148</exact>
         </time>
         <velocity>
-          <exact>16.1126</exact>
+          <exact>16.3426</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>290.9146</x>
+            <x>320.9585</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16367,13 +16367,13 @@
           <exact>149</exact>
         </time>
         <velocity>
-          <exact>16.1177</exact>
+          <exact>16.3457</exact>
         </velocity>
       </state>
       <state>
         <position>
           <point>
-            <x>292.5269</x>
+            <x>322.5933</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -16384,7 +16384,7 @@
           <exact>150</exact>
         </time>
         <velocity>
-          <exact>16.1227</exact>
+          <exact>16.3488</exact>
         </velocity>
       </state>
     </trajectory>
@@ -16402,7 +16402,7 @@
       <state>
         <position>
           <point>
-            <x>76.0000</x>
+            <x>110.0000</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16419,7 +16419,7 @@
       <state>
         <position>
           <point>
-            <x>78.0248</x>
+            <x>112.0248</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16436,7 +16436,7 @@
       <state>
         <position>
           <point>
-            <x>80.0584</x>
+            <x>114.0584</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16453,7 +16453,7 @@
       <state>
         <position>
           <point>
-            <x>82.1006</x>
+            <x>116.1006</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16470,7 +16470,7 @@
       <state>
         <position>
           <point>
-            <x>84.1513</x>
+            <x>118.1513</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16487,7 +16487,7 @@
       <state>
         <position>
           <point>
-            <x>86.2104</x>
+            <x>120.2104</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16504,7 +16504,7 @@
       <state>
         <position>
           <point>
-            <x>88.2778</x>
+            <x>122.2778</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16521,7 +16521,7 @@
       <state>
         <position>
           <point>
-            <x>90.3534</x>
+            <x>124.3534</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16538,7 +16538,7 @@
       <state>
         <position>
           <point>
-            <x>92.4371</x>
+            <x>126.4371</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16555,7 +16555,7 @@
       <state>
         <position>
           <point>
-            <x>94.5288</x>
+            <x>128.5288</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16572,7 +16572,7 @@
       <state>
         <position>
           <point>
-            <x>96.6283</x>
+            <x>130.6283</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16589,7 +16589,7 @@
       <state>
         <position>
           <point>
-            <x>98.7356</x>
+            <x>132.7356</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16606,7 +16606,7 @@
       <state>
         <position>
           <point>
-            <x>100.8505</x>
+            <x>134.8505</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16623,7 +16623,7 @@
       <state>
         <position>
           <point>
-            <x>102.9730</x>
+            <x>136.9730</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16640,7 +16640,7 @@
       <state>
         <position>
           <point>
-            <x>105.1029</x>
+            <x>139.1029</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16657,7 +16657,7 @@
       <state>
         <position>
           <point>
-            <x>107.2401</x>
+            <x>141.2401</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16674,7 +16674,7 @@
       <state>
         <position>
           <point>
-            <x>109.3845</x>
+            <x>143.3845</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16691,7 +16691,7 @@
       <state>
         <position>
           <point>
-            <x>111.5361</x>
+            <x>145.5361</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16708,7 +16708,7 @@
       <state>
         <position>
           <point>
-            <x>113.6947</x>
+            <x>147.6947</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16725,7 +16725,7 @@
       <state>
         <position>
           <point>
-            <x>115.8601</x>
+            <x>149.8601</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16742,7 +16742,7 @@
       <state>
         <position>
           <point>
-            <x>118.0324</x>
+            <x>152.0324</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16759,7 +16759,7 @@
       <state>
         <position>
           <point>
-            <x>120.2114</x>
+            <x>154.2114</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16776,7 +16776,7 @@
       <state>
         <position>
           <point>
-            <x>122.3970</x>
+            <x>156.3970</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16793,7 +16793,7 @@
       <state>
         <position>
           <point>
-            <x>124.5891</x>
+            <x>158.5891</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16810,7 +16810,7 @@
       <state>
         <position>
           <point>
-            <x>126.7875</x>
+            <x>160.7875</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16827,7 +16827,7 @@
       <state>
         <position>
           <point>
-            <x>128.9923</x>
+            <x>162.9923</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16844,7 +16844,7 @@
       <state>
         <position>
           <point>
-            <x>131.2033</x>
+            <x>165.2033</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16861,7 +16861,7 @@
       <state>
         <position>
           <point>
-            <x>133.4203</x>
+            <x>167.4203</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16878,7 +16878,7 @@
       <state>
         <position>
           <point>
-            <x>135.6434</x>
+            <x>169.6434</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16895,7 +16895,7 @@
       <state>
         <position>
           <point>
-            <x>137.8723</x>
+            <x>171.8723</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16912,7 +16912,7 @@
       <state>
         <position>
           <point>
-            <x>140.1070</x>
+            <x>174.1070</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16929,7 +16929,7 @@
       <state>
         <position>
           <point>
-            <x>142.3475</x>
+            <x>176.3475</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16946,7 +16946,7 @@
       <state>
         <position>
           <point>
-            <x>144.5935</x>
+            <x>178.5935</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16963,7 +16963,7 @@
       <state>
         <position>
           <point>
-            <x>146.8451</x>
+            <x>180.8451</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16980,7 +16980,7 @@
       <state>
         <position>
           <point>
-            <x>149.1021</x>
+            <x>183.1021</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -16997,7 +16997,7 @@
       <state>
         <position>
           <point>
-            <x>151.3644</x>
+            <x>185.3644</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17014,7 +17014,7 @@
       <state>
         <position>
           <point>
-            <x>153.6320</x>
+            <x>187.6320</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17031,7 +17031,7 @@
       <state>
         <position>
           <point>
-            <x>155.9047</x>
+            <x>189.9047</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17048,7 +17048,7 @@
       <state>
         <position>
           <point>
-            <x>158.1824</x>
+            <x>192.1824</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17065,7 +17065,7 @@
       <state>
         <position>
           <point>
-            <x>160.4652</x>
+            <x>194.4652</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17082,7 +17082,7 @@
       <state>
         <position>
           <point>
-            <x>162.7528</x>
+            <x>196.7528</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17099,7 +17099,7 @@
       <state>
         <position>
           <point>
-            <x>165.0452</x>
+            <x>199.0452</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17116,7 +17116,7 @@
       <state>
         <position>
           <point>
-            <x>167.3423</x>
+            <x>201.3423</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17133,7 +17133,7 @@
       <state>
         <position>
           <point>
-            <x>169.6440</x>
+            <x>203.6440</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17150,7 +17150,7 @@
       <state>
         <position>
           <point>
-            <x>171.9503</x>
+            <x>205.9503</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17167,7 +17167,7 @@
       <state>
         <position>
           <point>
-            <x>174.2610</x>
+            <x>208.2610</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17184,7 +17184,7 @@
       <state>
         <position>
           <point>
-            <x>176.5761</x>
+            <x>210.5761</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17201,7 +17201,7 @@
       <state>
         <position>
           <point>
-            <x>178.8955</x>
+            <x>212.8955</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17218,7 +17218,7 @@
       <state>
         <position>
           <point>
-            <x>181.2192</x>
+            <x>215.2192</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17235,7 +17235,7 @@
       <state>
         <position>
           <point>
-            <x>183.5469</x>
+            <x>217.5469</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17252,7 +17252,7 @@
       <state>
         <position>
           <point>
-            <x>185.8787</x>
+            <x>219.8787</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17269,7 +17269,7 @@
       <state>
         <position>
           <point>
-            <x>188.2145</x>
+            <x>222.2145</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17286,7 +17286,7 @@
       <state>
         <position>
           <point>
-            <x>190.5542</x>
+            <x>224.5542</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17303,7 +17303,7 @@
       <state>
         <position>
           <point>
-            <x>192.8978</x>
+            <x>226.8978</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17320,7 +17320,7 @@
       <state>
         <position>
           <point>
-            <x>195.2451</x>
+            <x>229.2451</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17337,7 +17337,7 @@
       <state>
         <position>
           <point>
-            <x>197.5960</x>
+            <x>231.5960</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17354,7 +17354,7 @@
       <state>
         <position>
           <point>
-            <x>199.9506</x>
+            <x>233.9506</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17371,7 +17371,7 @@
       <state>
         <position>
           <point>
-            <x>202.3088</x>
+            <x>236.3088</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17388,7 +17388,7 @@
       <state>
         <position>
           <point>
-            <x>204.6704</x>
+            <x>238.6704</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17405,7 +17405,7 @@
       <state>
         <position>
           <point>
-            <x>207.0355</x>
+            <x>241.0355</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17422,7 +17422,7 @@
       <state>
         <position>
           <point>
-            <x>209.4038</x>
+            <x>243.4038</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17439,7 +17439,7 @@
       <state>
         <position>
           <point>
-            <x>211.7755</x>
+            <x>245.7755</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17456,7 +17456,7 @@
       <state>
         <position>
           <point>
-            <x>214.1503</x>
+            <x>248.1503</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17473,7 +17473,7 @@
       <state>
         <position>
           <point>
-            <x>216.5283</x>
+            <x>250.5283</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17490,7 +17490,7 @@
       <state>
         <position>
           <point>
-            <x>218.9094</x>
+            <x>252.9094</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17507,7 +17507,7 @@
       <state>
         <position>
           <point>
-            <x>221.2936</x>
+            <x>255.2936</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17524,7 +17524,7 @@
       <state>
         <position>
           <point>
-            <x>223.6806</x>
+            <x>257.6806</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17541,7 +17541,7 @@
       <state>
         <position>
           <point>
-            <x>226.0706</x>
+            <x>260.0706</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17558,7 +17558,7 @@
       <state>
         <position>
           <point>
-            <x>228.4634</x>
+            <x>262.4634</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17575,7 +17575,7 @@
       <state>
         <position>
           <point>
-            <x>230.8590</x>
+            <x>264.8590</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17592,7 +17592,7 @@
       <state>
         <position>
           <point>
-            <x>233.2574</x>
+            <x>267.2574</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17609,7 +17609,7 @@
       <state>
         <position>
           <point>
-            <x>235.6584</x>
+            <x>269.6584</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17626,7 +17626,7 @@
       <state>
         <position>
           <point>
-            <x>238.0620</x>
+            <x>272.0620</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17643,7 +17643,7 @@
       <state>
         <position>
           <point>
-            <x>240.4682</x>
+            <x>274.4682</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17660,7 +17660,7 @@
       <state>
         <position>
           <point>
-            <x>242.8769</x>
+            <x>276.8769</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17677,7 +17677,7 @@
       <state>
         <position>
           <point>
-            <x>245.2880</x>
+            <x>279.2880</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17694,7 +17694,7 @@
       <state>
         <position>
           <point>
-            <x>247.7016</x>
+            <x>281.7016</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17711,7 +17711,7 @@
       <state>
         <position>
           <point>
-            <x>250.1175</x>
+            <x>284.1175</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17728,7 +17728,7 @@
       <state>
         <position>
           <point>
-            <x>252.5357</x>
+            <x>286.5357</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17745,7 +17745,7 @@
       <state>
         <position>
           <point>
-            <x>254.9562</x>
+            <x>288.9562</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17762,7 +17762,7 @@
       <state>
         <position>
           <point>
-            <x>257.3789</x>
+            <x>291.3789</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17779,7 +17779,7 @@
       <state>
         <position>
           <point>
-            <x>259.8038</x>
+            <x>293.8038</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17796,7 +17796,7 @@
       <state>
         <position>
           <point>
-            <x>262.2308</x>
+            <x>296.2308</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17813,7 +17813,7 @@
       <state>
         <position>
           <point>
-            <x>264.6598</x>
+            <x>298.6598</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17830,7 +17830,7 @@
       <state>
         <position>
           <point>
-            <x>267.0909</x>
+            <x>301.0909</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17847,7 +17847,7 @@
       <state>
         <position>
           <point>
-            <x>269.5239</x>
+            <x>303.5239</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17864,7 +17864,7 @@
       <state>
         <position>
           <point>
-            <x>271.9589</x>
+            <x>305.9589</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17881,7 +17881,7 @@
       <state>
         <position>
           <point>
-            <x>274.3959</x>
+            <x>308.3959</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17898,7 +17898,7 @@
       <state>
         <position>
           <point>
-            <x>276.8346</x>
+            <x>310.8346</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17915,7 +17915,7 @@
       <state>
         <position>
           <point>
-            <x>279.2752</x>
+            <x>313.2752</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17932,7 +17932,7 @@
       <state>
         <position>
           <point>
-            <x>281.7176</x>
+            <x>315.7176</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17949,7 +17949,7 @@
       <state>
         <position>
           <point>
-            <x>284.1617</x>
+            <x>318.1617</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17966,7 +17966,7 @@
       <state>
         <position>
           <point>
-            <x>286.6075</x>
+            <x>320.6075</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -17983,7 +17983,7 @@
       <state>
         <position>
           <point>
-            <x>289.0550</x>
+            <x>323.0550</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18000,7 +18000,7 @@
       <state>
         <position>
           <point>
-            <x>291.5041</x>
+            <x>325.5041</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18017,7 +18017,7 @@
       <state>
         <position>
           <point>
-            <x>293.9548</x>
+            <x>327.9548</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18034,7 +18034,7 @@
       <state>
         <position>
           <point>
-            <x>296.4071</x>
+            <x>330.4071</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18051,7 +18051,7 @@
       <state>
         <position>
           <point>
-            <x>298.8609</x>
+            <x>332.8609</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18068,7 +18068,7 @@
       <state>
         <position>
           <point>
-            <x>301.3162</x>
+            <x>335.3162</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18085,7 +18085,7 @@
       <state>
         <position>
           <point>
-            <x>303.7729</x>
+            <x>337.7729</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18102,7 +18102,7 @@
       <state>
         <position>
           <point>
-            <x>306.2311</x>
+            <x>340.2311</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18119,7 +18119,7 @@
       <state>
         <position>
           <point>
-            <x>308.6907</x>
+            <x>342.6907</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18136,7 +18136,7 @@
       <state>
         <position>
           <point>
-            <x>311.1516</x>
+            <x>345.1516</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18153,7 +18153,7 @@
       <state>
         <position>
           <point>
-            <x>313.6139</x>
+            <x>347.6139</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18170,7 +18170,7 @@
       <state>
         <position>
           <point>
-            <x>316.0774</x>
+            <x>350.0774</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18187,7 +18187,7 @@
       <state>
         <position>
           <point>
-            <x>318.5423</x>
+            <x>352.5423</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18204,7 +18204,7 @@
       <state>
         <position>
           <point>
-            <x>321.0084</x>
+            <x>355.0084</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18221,7 +18221,7 @@
       <state>
         <position>
           <point>
-            <x>323.4757</x>
+            <x>357.4757</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18238,7 +18238,7 @@
       <state>
         <position>
           <point>
-            <x>325.9442</x>
+            <x>359.9442</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18255,7 +18255,7 @@
       <state>
         <position>
           <point>
-            <x>328.4139</x>
+            <x>362.4139</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18272,7 +18272,7 @@
       <state>
         <position>
           <point>
-            <x>330.8847</x>
+            <x>364.8847</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18289,7 +18289,7 @@
       <state>
         <position>
           <point>
-            <x>333.3567</x>
+            <x>367.3567</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18306,7 +18306,7 @@
       <state>
         <position>
           <point>
-            <x>335.8297</x>
+            <x>369.8297</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18323,7 +18323,7 @@
       <state>
         <position>
           <point>
-            <x>338.3038</x>
+            <x>372.3038</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18340,7 +18340,7 @@
       <state>
         <position>
           <point>
-            <x>340.7789</x>
+            <x>374.7789</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18357,7 +18357,7 @@
       <state>
         <position>
           <point>
-            <x>343.2551</x>
+            <x>377.2551</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18374,7 +18374,7 @@
       <state>
         <position>
           <point>
-            <x>345.7322</x>
+            <x>379.7322</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18391,7 +18391,7 @@
       <state>
         <position>
           <point>
-            <x>348.2103</x>
+            <x>382.2103</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18408,7 +18408,7 @@
       <state>
         <position>
           <point>
-            <x>350.6894</x>
+            <x>384.6894</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18425,7 +18425,7 @@
       <state>
         <position>
           <point>
-            <x>353.1694</x>
+            <x>387.1694</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18442,7 +18442,7 @@
       <state>
         <position>
           <point>
-            <x>355.6503</x>
+            <x>389.6503</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18459,7 +18459,7 @@
       <state>
         <position>
           <point>
-            <x>358.1320</x>
+            <x>392.1320</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18476,7 +18476,7 @@
       <state>
         <position>
           <point>
-            <x>360.6147</x>
+            <x>394.6147</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18493,7 +18493,7 @@
       <state>
         <position>
           <point>
-            <x>363.0982</x>
+            <x>397.0982</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18510,7 +18510,7 @@
       <state>
         <position>
           <point>
-            <x>365.5825</x>
+            <x>399.5825</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18527,7 +18527,7 @@
       <state>
         <position>
           <point>
-            <x>368.0676</x>
+            <x>402.0676</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18544,7 +18544,7 @@
       <state>
         <position>
           <point>
-            <x>370.5536</x>
+            <x>404.5536</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18561,7 +18561,7 @@
       <state>
         <position>
           <point>
-            <x>373.0403</x>
+            <x>407.0403</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18578,7 +18578,7 @@
       <state>
         <position>
           <point>
-            <x>375.5277</x>
+            <x>409.5277</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18595,7 +18595,7 @@
       <state>
         <position>
           <point>
-            <x>378.0159</x>
+            <x>412.0159</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18612,7 +18612,7 @@
       <state>
         <position>
           <point>
-            <x>380.5048</x>
+            <x>414.5048</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18629,7 +18629,7 @@
       <state>
         <position>
           <point>
-            <x>382.9944</x>
+            <x>416.9944</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18646,7 +18646,7 @@
       <state>
         <position>
           <point>
-            <x>385.4847</x>
+            <x>419.4847</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18663,7 +18663,7 @@
       <state>
         <position>
           <point>
-            <x>387.9757</x>
+            <x>421.9757</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18680,7 +18680,7 @@
       <state>
         <position>
           <point>
-            <x>390.4673</x>
+            <x>424.4673</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18697,7 +18697,7 @@
       <state>
         <position>
           <point>
-            <x>392.9596</x>
+            <x>426.9596</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18714,7 +18714,7 @@
       <state>
         <position>
           <point>
-            <x>395.4524</x>
+            <x>429.4524</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18731,7 +18731,7 @@
       <state>
         <position>
           <point>
-            <x>397.9459</x>
+            <x>431.9459</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18748,7 +18748,7 @@
       <state>
         <position>
           <point>
-            <x>400.4400</x>
+            <x>434.4400</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18765,7 +18765,7 @@
       <state>
         <position>
           <point>
-            <x>402.9347</x>
+            <x>436.9347</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18782,7 +18782,7 @@
       <state>
         <position>
           <point>
-            <x>405.4300</x>
+            <x>439.4300</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18799,7 +18799,7 @@
       <state>
         <position>
           <point>
-            <x>407.9258</x>
+            <x>441.9258</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18816,7 +18816,7 @@
       <state>
         <position>
           <point>
-            <x>410.4222</x>
+            <x>444.4222</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18833,7 +18833,7 @@
       <state>
         <position>
           <point>
-            <x>412.9190</x>
+            <x>446.9190</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18850,7 +18850,7 @@
       <state>
         <position>
           <point>
-            <x>415.4165</x>
+            <x>449.4165</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18867,7 +18867,7 @@
       <state>
         <position>
           <point>
-            <x>417.9144</x>
+            <x>451.9144</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18884,7 +18884,7 @@
       <state>
         <position>
           <point>
-            <x>420.4128</x>
+            <x>454.4128</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18901,7 +18901,7 @@
       <state>
         <position>
           <point>
-            <x>422.9117</x>
+            <x>456.9117</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18918,7 +18918,7 @@
       <state>
         <position>
           <point>
-            <x>425.4110</x>
+            <x>459.4110</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18935,7 +18935,7 @@
       <state>
         <position>
           <point>
-            <x>427.9109</x>
+            <x>461.9109</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18952,7 +18952,7 @@
       <state>
         <position>
           <point>
-            <x>430.4111</x>
+            <x>464.4111</x>
             <y>-1.8000</y>
           </point>
         </position>
@@ -18981,7 +18981,7 @@
       <state>
         <position>
           <point>
-            <x>85.0000</x>
+            <x>122.0000</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -18998,7 +18998,7 @@
       <state>
         <position>
           <point>
-            <x>86.8808</x>
+            <x>123.8808</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19015,7 +19015,7 @@
       <state>
         <position>
           <point>
-            <x>88.7704</x>
+            <x>125.7704</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19032,7 +19032,7 @@
       <state>
         <position>
           <point>
-            <x>90.6686</x>
+            <x>127.6686</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19049,7 +19049,7 @@
       <state>
         <position>
           <point>
-            <x>92.5753</x>
+            <x>129.5753</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19066,7 +19066,7 @@
       <state>
         <position>
           <point>
-            <x>94.4903</x>
+            <x>131.4903</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19083,7 +19083,7 @@
       <state>
         <position>
           <point>
-            <x>96.4136</x>
+            <x>133.4136</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19100,7 +19100,7 @@
       <state>
         <position>
           <point>
-            <x>98.3450</x>
+            <x>135.3450</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19117,7 +19117,7 @@
       <state>
         <position>
           <point>
-            <x>100.2845</x>
+            <x>137.2845</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19134,7 +19134,7 @@
       <state>
         <position>
           <point>
-            <x>102.2319</x>
+            <x>139.2319</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19151,7 +19151,7 @@
       <state>
         <position>
           <point>
-            <x>104.1870</x>
+            <x>141.1870</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19168,7 +19168,7 @@
       <state>
         <position>
           <point>
-            <x>106.1499</x>
+            <x>143.1499</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19185,7 +19185,7 @@
       <state>
         <position>
           <point>
-            <x>108.1202</x>
+            <x>145.1202</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19202,7 +19202,7 @@
       <state>
         <position>
           <point>
-            <x>110.0981</x>
+            <x>147.0981</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19219,7 +19219,7 @@
       <state>
         <position>
           <point>
-            <x>112.0832</x>
+            <x>149.0832</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19236,7 +19236,7 @@
       <state>
         <position>
           <point>
-            <x>114.0756</x>
+            <x>151.0756</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19253,7 +19253,7 @@
       <state>
         <position>
           <point>
-            <x>116.0751</x>
+            <x>153.0751</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19270,7 +19270,7 @@
       <state>
         <position>
           <point>
-            <x>118.0816</x>
+            <x>155.0816</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19287,7 +19287,7 @@
       <state>
         <position>
           <point>
-            <x>120.0949</x>
+            <x>157.0949</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19304,7 +19304,7 @@
       <state>
         <position>
           <point>
-            <x>122.1150</x>
+            <x>159.1150</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19321,7 +19321,7 @@
       <state>
         <position>
           <point>
-            <x>124.1418</x>
+            <x>161.1418</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19338,7 +19338,7 @@
       <state>
         <position>
           <point>
-            <x>126.1751</x>
+            <x>163.1751</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19355,7 +19355,7 @@
       <state>
         <position>
           <point>
-            <x>128.2148</x>
+            <x>165.2148</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19372,7 +19372,7 @@
       <state>
         <position>
           <point>
-            <x>130.2609</x>
+            <x>167.2609</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19389,7 +19389,7 @@
       <state>
         <position>
           <point>
-            <x>132.3132</x>
+            <x>169.3132</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19406,7 +19406,7 @@
       <state>
         <position>
           <point>
-            <x>134.3716</x>
+            <x>171.3716</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19423,7 +19423,7 @@
       <state>
         <position>
           <point>
-            <x>136.4360</x>
+            <x>173.4360</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19440,7 +19440,7 @@
       <state>
         <position>
           <point>
-            <x>138.5062</x>
+            <x>175.5062</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19457,7 +19457,7 @@
       <state>
         <position>
           <point>
-            <x>140.5823</x>
+            <x>177.5823</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19474,7 +19474,7 @@
       <state>
         <position>
           <point>
-            <x>142.6641</x>
+            <x>179.6641</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19491,7 +19491,7 @@
       <state>
         <position>
           <point>
-            <x>144.7514</x>
+            <x>181.7514</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19508,7 +19508,7 @@
       <state>
         <position>
           <point>
-            <x>146.8443</x>
+            <x>183.8443</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19525,7 +19525,7 @@
       <state>
         <position>
           <point>
-            <x>148.9425</x>
+            <x>185.9425</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19542,7 +19542,7 @@
       <state>
         <position>
           <point>
-            <x>151.0460</x>
+            <x>188.0460</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19559,7 +19559,7 @@
       <state>
         <position>
           <point>
-            <x>153.1547</x>
+            <x>190.1547</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19576,7 +19576,7 @@
       <state>
         <position>
           <point>
-            <x>155.2685</x>
+            <x>192.2685</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19593,7 +19593,7 @@
       <state>
         <position>
           <point>
-            <x>157.3873</x>
+            <x>194.3873</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19610,7 +19610,7 @@
       <state>
         <position>
           <point>
-            <x>159.5110</x>
+            <x>196.5110</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19627,7 +19627,7 @@
       <state>
         <position>
           <point>
-            <x>161.6395</x>
+            <x>198.6395</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19644,7 +19644,7 @@
       <state>
         <position>
           <point>
-            <x>163.7727</x>
+            <x>200.7727</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19661,7 +19661,7 @@
       <state>
         <position>
           <point>
-            <x>165.9105</x>
+            <x>202.9105</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19678,7 +19678,7 @@
       <state>
         <position>
           <point>
-            <x>168.0529</x>
+            <x>205.0529</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19695,7 +19695,7 @@
       <state>
         <position>
           <point>
-            <x>170.1997</x>
+            <x>207.1997</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19712,7 +19712,7 @@
       <state>
         <position>
           <point>
-            <x>172.3509</x>
+            <x>209.3509</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19729,7 +19729,7 @@
       <state>
         <position>
           <point>
-            <x>174.5063</x>
+            <x>211.5063</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19746,7 +19746,7 @@
       <state>
         <position>
           <point>
-            <x>176.6659</x>
+            <x>213.6659</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19763,7 +19763,7 @@
       <state>
         <position>
           <point>
-            <x>178.8296</x>
+            <x>215.8296</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19780,7 +19780,7 @@
       <state>
         <position>
           <point>
-            <x>180.9974</x>
+            <x>217.9974</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19797,7 +19797,7 @@
       <state>
         <position>
           <point>
-            <x>183.1690</x>
+            <x>220.1690</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19814,7 +19814,7 @@
       <state>
         <position>
           <point>
-            <x>185.3445</x>
+            <x>222.3445</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19831,7 +19831,7 @@
       <state>
         <position>
           <point>
-            <x>187.5238</x>
+            <x>224.5238</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19848,7 +19848,7 @@
       <state>
         <position>
           <point>
-            <x>189.7068</x>
+            <x>226.7068</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19865,7 +19865,7 @@
       <state>
         <position>
           <point>
-            <x>191.8934</x>
+            <x>228.8934</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19882,7 +19882,7 @@
       <state>
         <position>
           <point>
-            <x>194.0836</x>
+            <x>231.0836</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19899,7 +19899,7 @@
       <state>
         <position>
           <point>
-            <x>196.2772</x>
+            <x>233.2772</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19916,7 +19916,7 @@
       <state>
         <position>
           <point>
-            <x>198.4743</x>
+            <x>235.4743</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19933,7 +19933,7 @@
       <state>
         <position>
           <point>
-            <x>200.6746</x>
+            <x>237.6746</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19950,7 +19950,7 @@
       <state>
         <position>
           <point>
-            <x>202.8782</x>
+            <x>239.8782</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19967,7 +19967,7 @@
       <state>
         <position>
           <point>
-            <x>205.0850</x>
+            <x>242.0850</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -19984,7 +19984,7 @@
       <state>
         <position>
           <point>
-            <x>207.2949</x>
+            <x>244.2949</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20001,7 +20001,7 @@
       <state>
         <position>
           <point>
-            <x>209.5079</x>
+            <x>246.5079</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20018,7 +20018,7 @@
       <state>
         <position>
           <point>
-            <x>211.7238</x>
+            <x>248.7238</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20035,7 +20035,7 @@
       <state>
         <position>
           <point>
-            <x>213.9427</x>
+            <x>250.9427</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20052,7 +20052,7 @@
       <state>
         <position>
           <point>
-            <x>216.1644</x>
+            <x>253.1644</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20069,7 +20069,7 @@
       <state>
         <position>
           <point>
-            <x>218.3889</x>
+            <x>255.3889</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20086,7 +20086,7 @@
       <state>
         <position>
           <point>
-            <x>220.6161</x>
+            <x>257.6161</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20103,7 +20103,7 @@
       <state>
         <position>
           <point>
-            <x>222.8460</x>
+            <x>259.8460</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20120,7 +20120,7 @@
       <state>
         <position>
           <point>
-            <x>225.0785</x>
+            <x>262.0785</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20137,7 +20137,7 @@
       <state>
         <position>
           <point>
-            <x>227.3136</x>
+            <x>264.3136</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20154,7 +20154,7 @@
       <state>
         <position>
           <point>
-            <x>229.5512</x>
+            <x>266.5512</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20171,7 +20171,7 @@
       <state>
         <position>
           <point>
-            <x>231.7912</x>
+            <x>268.7912</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20188,7 +20188,7 @@
       <state>
         <position>
           <point>
-            <x>234.0336</x>
+            <x>271.0336</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20205,7 +20205,7 @@
       <state>
         <position>
           <point>
-            <x>236.2783</x>
+            <x>273.2783</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20222,7 +20222,7 @@
       <state>
         <position>
           <point>
-            <x>238.5253</x>
+            <x>275.5253</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20239,7 +20239,7 @@
       <state>
         <position>
           <point>
-            <x>240.7745</x>
+            <x>277.7745</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20256,7 +20256,7 @@
       <state>
         <position>
           <point>
-            <x>243.0259</x>
+            <x>280.0259</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20273,7 +20273,7 @@
       <state>
         <position>
           <point>
-            <x>245.2794</x>
+            <x>282.2794</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20290,7 +20290,7 @@
       <state>
         <position>
           <point>
-            <x>247.5350</x>
+            <x>284.5350</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20307,7 +20307,7 @@
       <state>
         <position>
           <point>
-            <x>249.7927</x>
+            <x>286.7927</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20324,7 +20324,7 @@
       <state>
         <position>
           <point>
-            <x>252.0523</x>
+            <x>289.0523</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20341,7 +20341,7 @@
       <state>
         <position>
           <point>
-            <x>254.3139</x>
+            <x>291.3139</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20358,7 +20358,7 @@
       <state>
         <position>
           <point>
-            <x>256.5773</x>
+            <x>293.5773</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20375,7 +20375,7 @@
       <state>
         <position>
           <point>
-            <x>258.8426</x>
+            <x>295.8426</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20392,7 +20392,7 @@
       <state>
         <position>
           <point>
-            <x>261.1097</x>
+            <x>298.1097</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20409,7 +20409,7 @@
       <state>
         <position>
           <point>
-            <x>263.3786</x>
+            <x>300.3786</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20426,7 +20426,7 @@
       <state>
         <position>
           <point>
-            <x>265.6492</x>
+            <x>302.6492</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20443,7 +20443,7 @@
       <state>
         <position>
           <point>
-            <x>267.9215</x>
+            <x>304.9215</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20460,7 +20460,7 @@
       <state>
         <position>
           <point>
-            <x>270.1954</x>
+            <x>307.1954</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20477,7 +20477,7 @@
       <state>
         <position>
           <point>
-            <x>272.4709</x>
+            <x>309.4709</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20494,7 +20494,7 @@
       <state>
         <position>
           <point>
-            <x>274.7480</x>
+            <x>311.7480</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20511,7 +20511,7 @@
       <state>
         <position>
           <point>
-            <x>277.0266</x>
+            <x>314.0266</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20528,7 +20528,7 @@
       <state>
         <position>
           <point>
-            <x>279.3068</x>
+            <x>316.3068</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20545,7 +20545,7 @@
       <state>
         <position>
           <point>
-            <x>281.5883</x>
+            <x>318.5883</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20562,7 +20562,7 @@
       <state>
         <position>
           <point>
-            <x>283.8713</x>
+            <x>320.8713</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20579,7 +20579,7 @@
       <state>
         <position>
           <point>
-            <x>286.1557</x>
+            <x>323.1557</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20596,7 +20596,7 @@
       <state>
         <position>
           <point>
-            <x>288.4414</x>
+            <x>325.4414</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20613,7 +20613,7 @@
       <state>
         <position>
           <point>
-            <x>290.7285</x>
+            <x>327.7285</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20630,7 +20630,7 @@
       <state>
         <position>
           <point>
-            <x>293.0169</x>
+            <x>330.0169</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20647,7 +20647,7 @@
       <state>
         <position>
           <point>
-            <x>295.3065</x>
+            <x>332.3065</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20664,7 +20664,7 @@
       <state>
         <position>
           <point>
-            <x>297.5973</x>
+            <x>334.5973</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20681,7 +20681,7 @@
       <state>
         <position>
           <point>
-            <x>299.8894</x>
+            <x>336.8894</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20698,7 +20698,7 @@
       <state>
         <position>
           <point>
-            <x>302.1826</x>
+            <x>339.1826</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20715,7 +20715,7 @@
       <state>
         <position>
           <point>
-            <x>304.4770</x>
+            <x>341.4770</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20732,7 +20732,7 @@
       <state>
         <position>
           <point>
-            <x>306.7725</x>
+            <x>343.7725</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20749,7 +20749,7 @@
       <state>
         <position>
           <point>
-            <x>309.0690</x>
+            <x>346.0690</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20766,7 +20766,7 @@
       <state>
         <position>
           <point>
-            <x>311.3667</x>
+            <x>348.3667</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20783,7 +20783,7 @@
       <state>
         <position>
           <point>
-            <x>313.6653</x>
+            <x>350.6653</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20800,7 +20800,7 @@
       <state>
         <position>
           <point>
-            <x>315.9650</x>
+            <x>352.9650</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20817,7 +20817,7 @@
       <state>
         <position>
           <point>
-            <x>318.2657</x>
+            <x>355.2657</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20834,7 +20834,7 @@
       <state>
         <position>
           <point>
-            <x>320.5673</x>
+            <x>357.5673</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20851,7 +20851,7 @@
       <state>
         <position>
           <point>
-            <x>322.8699</x>
+            <x>359.8699</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20868,7 +20868,7 @@
       <state>
         <position>
           <point>
-            <x>325.1734</x>
+            <x>362.1734</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20885,7 +20885,7 @@
       <state>
         <position>
           <point>
-            <x>327.4778</x>
+            <x>364.4778</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20902,7 +20902,7 @@
       <state>
         <position>
           <point>
-            <x>329.7831</x>
+            <x>366.7831</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20919,7 +20919,7 @@
       <state>
         <position>
           <point>
-            <x>332.0892</x>
+            <x>369.0892</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20936,7 +20936,7 @@
       <state>
         <position>
           <point>
-            <x>334.3961</x>
+            <x>371.3961</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20953,7 +20953,7 @@
       <state>
         <position>
           <point>
-            <x>336.7039</x>
+            <x>373.7039</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20970,7 +20970,7 @@
       <state>
         <position>
           <point>
-            <x>339.0124</x>
+            <x>376.0124</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -20987,7 +20987,7 @@
       <state>
         <position>
           <point>
-            <x>341.3217</x>
+            <x>378.3217</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21004,7 +21004,7 @@
       <state>
         <position>
           <point>
-            <x>343.6318</x>
+            <x>380.6318</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21021,7 +21021,7 @@
       <state>
         <position>
           <point>
-            <x>345.9426</x>
+            <x>382.9426</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21038,7 +21038,7 @@
       <state>
         <position>
           <point>
-            <x>348.2541</x>
+            <x>385.2541</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21055,7 +21055,7 @@
       <state>
         <position>
           <point>
-            <x>350.5663</x>
+            <x>387.5663</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21072,7 +21072,7 @@
       <state>
         <position>
           <point>
-            <x>352.8792</x>
+            <x>389.8792</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21089,7 +21089,7 @@
       <state>
         <position>
           <point>
-            <x>355.1927</x>
+            <x>392.1927</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21106,7 +21106,7 @@
       <state>
         <position>
           <point>
-            <x>357.5069</x>
+            <x>394.5069</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21123,7 +21123,7 @@
       <state>
         <position>
           <point>
-            <x>359.8217</x>
+            <x>396.8217</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21140,7 +21140,7 @@
       <state>
         <position>
           <point>
-            <x>362.1372</x>
+            <x>399.1372</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21157,7 +21157,7 @@
       <state>
         <position>
           <point>
-            <x>364.4532</x>
+            <x>401.4532</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21174,7 +21174,7 @@
       <state>
         <position>
           <point>
-            <x>366.7698</x>
+            <x>403.7698</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21191,7 +21191,7 @@
       <state>
         <position>
           <point>
-            <x>369.0870</x>
+            <x>406.0870</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21208,7 +21208,7 @@
       <state>
         <position>
           <point>
-            <x>371.4048</x>
+            <x>408.4048</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21225,7 +21225,7 @@
       <state>
         <position>
           <point>
-            <x>373.7231</x>
+            <x>410.7231</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21242,7 +21242,7 @@
       <state>
         <position>
           <point>
-            <x>376.0419</x>
+            <x>413.0419</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21259,7 +21259,7 @@
       <state>
         <position>
           <point>
-            <x>378.3612</x>
+            <x>415.3612</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21276,7 +21276,7 @@
       <state>
         <position>
           <point>
-            <x>380.6811</x>
+            <x>417.6811</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21293,7 +21293,7 @@
       <state>
         <position>
           <point>
-            <x>383.0014</x>
+            <x>420.0014</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21310,7 +21310,7 @@
       <state>
         <position>
           <point>
-            <x>385.3222</x>
+            <x>422.3222</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21327,7 +21327,7 @@
       <state>
         <position>
           <point>
-            <x>387.6435</x>
+            <x>424.6435</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21344,7 +21344,7 @@
       <state>
         <position>
           <point>
-            <x>389.9652</x>
+            <x>426.9652</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21361,7 +21361,7 @@
       <state>
         <position>
           <point>
-            <x>392.2874</x>
+            <x>429.2874</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21378,7 +21378,7 @@
       <state>
         <position>
           <point>
-            <x>394.6100</x>
+            <x>431.6100</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21395,7 +21395,7 @@
       <state>
         <position>
           <point>
-            <x>396.9330</x>
+            <x>433.9330</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21412,7 +21412,7 @@
       <state>
         <position>
           <point>
-            <x>399.2565</x>
+            <x>436.2565</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21429,7 +21429,7 @@
       <state>
         <position>
           <point>
-            <x>401.5803</x>
+            <x>438.5803</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21446,7 +21446,7 @@
       <state>
         <position>
           <point>
-            <x>403.9045</x>
+            <x>440.9045</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21463,7 +21463,7 @@
       <state>
         <position>
           <point>
-            <x>406.2291</x>
+            <x>443.2291</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21480,7 +21480,7 @@
       <state>
         <position>
           <point>
-            <x>408.5541</x>
+            <x>445.5541</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21497,7 +21497,7 @@
       <state>
         <position>
           <point>
-            <x>410.8794</x>
+            <x>447.8794</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21514,7 +21514,7 @@
       <state>
         <position>
           <point>
-            <x>413.2051</x>
+            <x>450.2051</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21531,7 +21531,7 @@
       <state>
         <position>
           <point>
-            <x>415.5311</x>
+            <x>452.5311</x>
             <y>-5.4000</y>
           </point>
         </position>
@@ -21560,7 +21560,7 @@
       <state>
         <position>
           <point>
-            <x>94.0000</x>
+            <x>134.0000</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21577,7 +21577,7 @@
       <state>
         <position>
           <point>
-            <x>95.4168</x>
+            <x>135.4168</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21594,7 +21594,7 @@
       <state>
         <position>
           <point>
-            <x>96.8424</x>
+            <x>136.8424</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21611,7 +21611,7 @@
       <state>
         <position>
           <point>
-            <x>98.2765</x>
+            <x>138.2765</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21628,7 +21628,7 @@
       <state>
         <position>
           <point>
-            <x>99.7189</x>
+            <x>139.7189</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21645,7 +21645,7 @@
       <state>
         <position>
           <point>
-            <x>101.1696</x>
+            <x>141.1696</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21662,7 +21662,7 @@
       <state>
         <position>
           <point>
-            <x>102.6283</x>
+            <x>142.6283</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21679,7 +21679,7 @@
       <state>
         <position>
           <point>
-            <x>104.0950</x>
+            <x>144.0950</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21696,7 +21696,7 @@
       <state>
         <position>
           <point>
-            <x>105.5694</x>
+            <x>145.5694</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21713,7 +21713,7 @@
       <state>
         <position>
           <point>
-            <x>107.0514</x>
+            <x>147.0514</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21730,7 +21730,7 @@
       <state>
         <position>
           <point>
-            <x>108.5409</x>
+            <x>148.5409</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21747,7 +21747,7 @@
       <state>
         <position>
           <point>
-            <x>110.0377</x>
+            <x>150.0377</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21764,7 +21764,7 @@
       <state>
         <position>
           <point>
-            <x>111.5416</x>
+            <x>151.5416</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21781,7 +21781,7 @@
       <state>
         <position>
           <point>
-            <x>113.0525</x>
+            <x>153.0525</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21798,7 +21798,7 @@
       <state>
         <position>
           <point>
-            <x>114.5703</x>
+            <x>154.5703</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21815,7 +21815,7 @@
       <state>
         <position>
           <point>
-            <x>116.0947</x>
+            <x>156.0947</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21832,7 +21832,7 @@
       <state>
         <position>
           <point>
-            <x>117.6257</x>
+            <x>157.6257</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21849,7 +21849,7 @@
       <state>
         <position>
           <point>
-            <x>119.1631</x>
+            <x>159.1631</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21866,7 +21866,7 @@
       <state>
         <position>
           <point>
-            <x>120.7067</x>
+            <x>160.7067</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21883,7 +21883,7 @@
       <state>
         <position>
           <point>
-            <x>122.2565</x>
+            <x>162.2565</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21900,7 +21900,7 @@
       <state>
         <position>
           <point>
-            <x>123.8122</x>
+            <x>163.8122</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21917,7 +21917,7 @@
       <state>
         <position>
           <point>
-            <x>125.3738</x>
+            <x>165.3738</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21934,7 +21934,7 @@
       <state>
         <position>
           <point>
-            <x>126.9411</x>
+            <x>166.9411</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21951,7 +21951,7 @@
       <state>
         <position>
           <point>
-            <x>128.5139</x>
+            <x>168.5139</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21968,7 +21968,7 @@
       <state>
         <position>
           <point>
-            <x>130.0922</x>
+            <x>170.0922</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -21985,7 +21985,7 @@
       <state>
         <position>
           <point>
-            <x>131.6757</x>
+            <x>171.6757</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22002,7 +22002,7 @@
       <state>
         <position>
           <point>
-            <x>133.2644</x>
+            <x>173.2644</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22019,7 +22019,7 @@
       <state>
         <position>
           <point>
-            <x>134.8581</x>
+            <x>174.8581</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22036,7 +22036,7 @@
       <state>
         <position>
           <point>
-            <x>136.4568</x>
+            <x>176.4568</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22053,7 +22053,7 @@
       <state>
         <position>
           <point>
-            <x>138.0602</x>
+            <x>178.0602</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22070,7 +22070,7 @@
       <state>
         <position>
           <point>
-            <x>139.6682</x>
+            <x>179.6682</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22087,7 +22087,7 @@
       <state>
         <position>
           <point>
-            <x>141.2808</x>
+            <x>181.2808</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22104,7 +22104,7 @@
       <state>
         <position>
           <point>
-            <x>142.8979</x>
+            <x>182.8979</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22121,7 +22121,7 @@
       <state>
         <position>
           <point>
-            <x>144.5192</x>
+            <x>184.5192</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22138,7 +22138,7 @@
       <state>
         <position>
           <point>
-            <x>146.1447</x>
+            <x>186.1447</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22155,7 +22155,7 @@
       <state>
         <position>
           <point>
-            <x>147.7743</x>
+            <x>187.7743</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22172,7 +22172,7 @@
       <state>
         <position>
           <point>
-            <x>149.4079</x>
+            <x>189.4079</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22189,7 +22189,7 @@
       <state>
         <position>
           <point>
-            <x>151.0453</x>
+            <x>191.0453</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22206,7 +22206,7 @@
       <state>
         <position>
           <point>
-            <x>152.6864</x>
+            <x>192.6864</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22223,7 +22223,7 @@
       <state>
         <position>
           <point>
-            <x>154.3312</x>
+            <x>194.3312</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22240,7 +22240,7 @@
       <state>
         <position>
           <point>
-            <x>155.9796</x>
+            <x>195.9796</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22257,7 +22257,7 @@
       <state>
         <position>
           <point>
-            <x>157.6314</x>
+            <x>197.6314</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22274,7 +22274,7 @@
       <state>
         <position>
           <point>
-            <x>159.2866</x>
+            <x>199.2866</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22291,7 +22291,7 @@
       <state>
         <position>
           <point>
-            <x>160.9450</x>
+            <x>200.9450</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22308,7 +22308,7 @@
       <state>
         <position>
           <point>
-            <x>162.6066</x>
+            <x>202.6066</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22325,7 +22325,7 @@
       <state>
         <position>
           <point>
-            <x>164.2712</x>
+            <x>204.2712</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22342,7 +22342,7 @@
       <state>
         <position>
           <point>
-            <x>165.9388</x>
+            <x>205.9388</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22359,7 +22359,7 @@
       <state>
         <position>
           <point>
-            <x>167.6094</x>
+            <x>207.6094</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22376,7 +22376,7 @@
       <state>
         <position>
           <point>
-            <x>169.2827</x>
+            <x>209.2827</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22393,7 +22393,7 @@
       <state>
         <position>
           <point>
-            <x>170.9588</x>
+            <x>210.9588</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22410,7 +22410,7 @@
       <state>
         <position>
           <point>
-            <x>172.6375</x>
+            <x>212.6375</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22427,7 +22427,7 @@
       <state>
         <position>
           <point>
-            <x>174.3188</x>
+            <x>214.3188</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22444,7 +22444,7 @@
       <state>
         <position>
           <point>
-            <x>176.0027</x>
+            <x>216.0027</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22461,7 +22461,7 @@
       <state>
         <position>
           <point>
-            <x>177.6889</x>
+            <x>217.6889</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22478,7 +22478,7 @@
       <state>
         <position>
           <point>
-            <x>179.3775</x>
+            <x>219.3775</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22495,7 +22495,7 @@
       <state>
         <position>
           <point>
-            <x>181.0683</x>
+            <x>221.0683</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22512,7 +22512,7 @@
       <state>
         <position>
           <point>
-            <x>182.7614</x>
+            <x>222.7614</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22529,7 +22529,7 @@
       <state>
         <position>
           <point>
-            <x>184.4566</x>
+            <x>224.4566</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22546,7 +22546,7 @@
       <state>
         <position>
           <point>
-            <x>186.1539</x>
+            <x>226.1539</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22563,7 +22563,7 @@
       <state>
         <position>
           <point>
-            <x>187.8532</x>
+            <x>227.8532</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22580,7 +22580,7 @@
       <state>
         <position>
           <point>
-            <x>189.5544</x>
+            <x>229.5544</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22597,7 +22597,7 @@
       <state>
         <position>
           <point>
-            <x>191.2576</x>
+            <x>231.2576</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22614,7 +22614,7 @@
       <state>
         <position>
           <point>
-            <x>192.9626</x>
+            <x>232.9626</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22631,7 +22631,7 @@
       <state>
         <position>
           <point>
-            <x>194.6693</x>
+            <x>234.6693</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22648,7 +22648,7 @@
       <state>
         <position>
           <point>
-            <x>196.3778</x>
+            <x>236.3778</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22665,7 +22665,7 @@
       <state>
         <position>
           <point>
-            <x>198.0880</x>
+            <x>238.0880</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22682,7 +22682,7 @@
       <state>
         <position>
           <point>
-            <x>199.7997</x>
+            <x>239.7997</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22699,7 +22699,7 @@
       <state>
         <position>
           <point>
-            <x>201.5131</x>
+            <x>241.5131</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22716,7 +22716,7 @@
       <state>
         <position>
           <point>
-            <x>203.2279</x>
+            <x>243.2279</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22733,7 +22733,7 @@
       <state>
         <position>
           <point>
-            <x>204.9443</x>
+            <x>244.9443</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22750,7 +22750,7 @@
       <state>
         <position>
           <point>
-            <x>206.6620</x>
+            <x>246.6620</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22767,7 +22767,7 @@
       <state>
         <position>
           <point>
-            <x>208.3811</x>
+            <x>248.3811</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22784,7 +22784,7 @@
       <state>
         <position>
           <point>
-            <x>210.1016</x>
+            <x>250.1016</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22801,7 +22801,7 @@
       <state>
         <position>
           <point>
-            <x>211.8233</x>
+            <x>251.8233</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22818,7 +22818,7 @@
       <state>
         <position>
           <point>
-            <x>213.5463</x>
+            <x>253.5463</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22835,7 +22835,7 @@
       <state>
         <position>
           <point>
-            <x>215.2705</x>
+            <x>255.2705</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22852,7 +22852,7 @@
       <state>
         <position>
           <point>
-            <x>216.9959</x>
+            <x>256.9959</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22869,7 +22869,7 @@
       <state>
         <position>
           <point>
-            <x>218.7225</x>
+            <x>258.7225</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22886,7 +22886,7 @@
       <state>
         <position>
           <point>
-            <x>220.4501</x>
+            <x>260.4501</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22903,7 +22903,7 @@
       <state>
         <position>
           <point>
-            <x>222.1787</x>
+            <x>262.1787</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22920,7 +22920,7 @@
       <state>
         <position>
           <point>
-            <x>223.9084</x>
+            <x>263.9084</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22937,7 +22937,7 @@
       <state>
         <position>
           <point>
-            <x>225.6391</x>
+            <x>265.6391</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22954,7 +22954,7 @@
       <state>
         <position>
           <point>
-            <x>227.3708</x>
+            <x>267.3708</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22971,7 +22971,7 @@
       <state>
         <position>
           <point>
-            <x>229.1034</x>
+            <x>269.1034</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -22988,7 +22988,7 @@
       <state>
         <position>
           <point>
-            <x>230.8369</x>
+            <x>270.8369</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23005,7 +23005,7 @@
       <state>
         <position>
           <point>
-            <x>232.5713</x>
+            <x>272.5713</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23022,7 +23022,7 @@
       <state>
         <position>
           <point>
-            <x>234.3065</x>
+            <x>274.3065</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23039,7 +23039,7 @@
       <state>
         <position>
           <point>
-            <x>236.0425</x>
+            <x>276.0425</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23056,7 +23056,7 @@
       <state>
         <position>
           <point>
-            <x>237.7793</x>
+            <x>277.7793</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23073,7 +23073,7 @@
       <state>
         <position>
           <point>
-            <x>239.5169</x>
+            <x>279.5169</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23090,7 +23090,7 @@
       <state>
         <position>
           <point>
-            <x>241.2552</x>
+            <x>281.2552</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23107,7 +23107,7 @@
       <state>
         <position>
           <point>
-            <x>242.9942</x>
+            <x>282.9942</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23124,7 +23124,7 @@
       <state>
         <position>
           <point>
-            <x>244.7340</x>
+            <x>284.7340</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23141,7 +23141,7 @@
       <state>
         <position>
           <point>
-            <x>246.4743</x>
+            <x>286.4743</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23158,7 +23158,7 @@
       <state>
         <position>
           <point>
-            <x>248.2154</x>
+            <x>288.2154</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23175,7 +23175,7 @@
       <state>
         <position>
           <point>
-            <x>249.9570</x>
+            <x>289.9570</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23192,7 +23192,7 @@
       <state>
         <position>
           <point>
-            <x>251.6993</x>
+            <x>291.6993</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23209,7 +23209,7 @@
       <state>
         <position>
           <point>
-            <x>253.4421</x>
+            <x>293.4421</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23226,7 +23226,7 @@
       <state>
         <position>
           <point>
-            <x>255.1855</x>
+            <x>295.1855</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23243,7 +23243,7 @@
       <state>
         <position>
           <point>
-            <x>256.9295</x>
+            <x>296.9295</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23260,7 +23260,7 @@
       <state>
         <position>
           <point>
-            <x>258.6740</x>
+            <x>298.6740</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23277,7 +23277,7 @@
       <state>
         <position>
           <point>
-            <x>260.4190</x>
+            <x>300.4190</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23294,7 +23294,7 @@
       <state>
         <position>
           <point>
-            <x>262.1645</x>
+            <x>302.1645</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23311,7 +23311,7 @@
       <state>
         <position>
           <point>
-            <x>263.9104</x>
+            <x>303.9104</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23328,7 +23328,7 @@
       <state>
         <position>
           <point>
-            <x>265.6568</x>
+            <x>305.6568</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23345,7 +23345,7 @@
       <state>
         <position>
           <point>
-            <x>267.4037</x>
+            <x>307.4037</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23362,7 +23362,7 @@
       <state>
         <position>
           <point>
-            <x>269.1510</x>
+            <x>309.1510</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23379,7 +23379,7 @@
       <state>
         <position>
           <point>
-            <x>270.8987</x>
+            <x>310.8987</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23396,7 +23396,7 @@
       <state>
         <position>
           <point>
-            <x>272.6469</x>
+            <x>312.6469</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23413,7 +23413,7 @@
       <state>
         <position>
           <point>
-            <x>274.3954</x>
+            <x>314.3954</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23430,7 +23430,7 @@
       <state>
         <position>
           <point>
-            <x>276.1442</x>
+            <x>316.1442</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23447,7 +23447,7 @@
       <state>
         <position>
           <point>
-            <x>277.8935</x>
+            <x>317.8935</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23464,7 +23464,7 @@
       <state>
         <position>
           <point>
-            <x>279.6431</x>
+            <x>319.6431</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23481,7 +23481,7 @@
       <state>
         <position>
           <point>
-            <x>281.3930</x>
+            <x>321.3930</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23498,7 +23498,7 @@
       <state>
         <position>
           <point>
-            <x>283.1433</x>
+            <x>323.1433</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23515,7 +23515,7 @@
       <state>
         <position>
           <point>
-            <x>284.8939</x>
+            <x>324.8939</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23532,7 +23532,7 @@
       <state>
         <position>
           <point>
-            <x>286.6448</x>
+            <x>326.6448</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23549,7 +23549,7 @@
       <state>
         <position>
           <point>
-            <x>288.3960</x>
+            <x>328.3960</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23566,7 +23566,7 @@
       <state>
         <position>
           <point>
-            <x>290.1474</x>
+            <x>330.1474</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23583,7 +23583,7 @@
       <state>
         <position>
           <point>
-            <x>291.8992</x>
+            <x>331.8992</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23600,7 +23600,7 @@
       <state>
         <position>
           <point>
-            <x>293.6512</x>
+            <x>333.6512</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23617,7 +23617,7 @@
       <state>
         <position>
           <point>
-            <x>295.4035</x>
+            <x>335.4035</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23634,7 +23634,7 @@
       <state>
         <position>
           <point>
-            <x>297.1560</x>
+            <x>337.1560</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23651,7 +23651,7 @@
       <state>
         <position>
           <point>
-            <x>298.9088</x>
+            <x>338.9088</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23668,7 +23668,7 @@
       <state>
         <position>
           <point>
-            <x>300.6618</x>
+            <x>340.6618</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23685,7 +23685,7 @@
       <state>
         <position>
           <point>
-            <x>302.4150</x>
+            <x>342.4150</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23702,7 +23702,7 @@
       <state>
         <position>
           <point>
-            <x>304.1684</x>
+            <x>344.1684</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23719,7 +23719,7 @@
       <state>
         <position>
           <point>
-            <x>305.9221</x>
+            <x>345.9221</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23736,7 +23736,7 @@
       <state>
         <position>
           <point>
-            <x>307.6759</x>
+            <x>347.6759</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23753,7 +23753,7 @@
       <state>
         <position>
           <point>
-            <x>309.4300</x>
+            <x>349.4300</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23770,7 +23770,7 @@
       <state>
         <position>
           <point>
-            <x>311.1842</x>
+            <x>351.1842</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23787,7 +23787,7 @@
       <state>
         <position>
           <point>
-            <x>312.9386</x>
+            <x>352.9386</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23804,7 +23804,7 @@
       <state>
         <position>
           <point>
-            <x>314.6932</x>
+            <x>354.6932</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23821,7 +23821,7 @@
       <state>
         <position>
           <point>
-            <x>316.4480</x>
+            <x>356.4480</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23838,7 +23838,7 @@
       <state>
         <position>
           <point>
-            <x>318.2030</x>
+            <x>358.2030</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23855,7 +23855,7 @@
       <state>
         <position>
           <point>
-            <x>319.9581</x>
+            <x>359.9581</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23872,7 +23872,7 @@
       <state>
         <position>
           <point>
-            <x>321.7133</x>
+            <x>361.7133</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23889,7 +23889,7 @@
       <state>
         <position>
           <point>
-            <x>323.4687</x>
+            <x>363.4687</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23906,7 +23906,7 @@
       <state>
         <position>
           <point>
-            <x>325.2243</x>
+            <x>365.2243</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23923,7 +23923,7 @@
       <state>
         <position>
           <point>
-            <x>326.9799</x>
+            <x>366.9799</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23940,7 +23940,7 @@
       <state>
         <position>
           <point>
-            <x>328.7358</x>
+            <x>368.7358</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23957,7 +23957,7 @@
       <state>
         <position>
           <point>
-            <x>330.4917</x>
+            <x>370.4917</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23974,7 +23974,7 @@
       <state>
         <position>
           <point>
-            <x>332.2478</x>
+            <x>372.2478</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -23991,7 +23991,7 @@
       <state>
         <position>
           <point>
-            <x>334.0040</x>
+            <x>374.0040</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -24008,7 +24008,7 @@
       <state>
         <position>
           <point>
-            <x>335.7603</x>
+            <x>375.7603</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -24025,7 +24025,7 @@
       <state>
         <position>
           <point>
-            <x>337.5167</x>
+            <x>377.5167</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -24042,7 +24042,7 @@
       <state>
         <position>
           <point>
-            <x>339.2733</x>
+            <x>379.2733</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -24059,7 +24059,7 @@
       <state>
         <position>
           <point>
-            <x>341.0299</x>
+            <x>381.0299</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -24076,7 +24076,7 @@
       <state>
         <position>
           <point>
-            <x>342.7866</x>
+            <x>382.7866</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -24093,7 +24093,7 @@
       <state>
         <position>
           <point>
-            <x>344.5435</x>
+            <x>384.5435</x>
             <y>-9.0000</y>
           </point>
         </position>
@@ -24110,7 +24110,7 @@
       <state>
         <position>
           <point>
-            <x>346.3004</x>
+            <x>386.3004</x>
             <y>-9.0000</y>
           </point>
         </position>

@@ -1,7 +1,6 @@
 #include "rewam/core/eval/pdms.h"
 
 #include <algorithm>
-#include <boost/geometry.hpp>
 #include <cmath>
 #include <set>
 #include <unordered_map>
@@ -182,51 +181,6 @@ Observation ConstantVelocityObservation(const Scene& scene, int num_frames, doub
 
 // ---- map ----------------------------------------------------------------------------------------------------------
 
-// Boost.Geometry's overlay (rescale_policy) trips GCC's -Wmaybe-uninitialized when inlined here.
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-
-namespace {
-
-// The drivable area is the union of its polygons (data.md: "drivable area = union of the lanelet polygons"): a
-// corner on the seam between two abutting polygons lies in neither under `contains`, but inside their union.
-// Boost.Geometry computes the union; its outer rings replace the polygons and its holes are kept apart. When the
-// union fails or yields a ring our Polygon rejects, the polygons are kept as they are.
-void MergeDrivable(DrivableMap& m) {
-  if (m.drivable.size() < 2) return;
-  namespace bg = boost::geometry;
-  using Point = bg::model::d2::point_xy<double>;
-  using BgPolygon = bg::model::polygon<Point, false, false>;  // counter-clockwise, open
-  using Multi = bg::model::multi_polygon<BgPolygon>;
-  try {
-    Multi acc;
-    for (const Polygon& p : m.drivable) {
-      BgPolygon q;
-      for (const Vec2& v : p.Ring()) q.outer().emplace_back(v.x(), v.y());
-      bg::correct(q);
-      Multi out;
-      bg::union_(acc, q, out);
-      acc = std::move(out);
-    }
-    std::vector<Polygon> outer, holes;
-    const auto to_ring = [](const auto& ring) {
-      std::vector<Vec2> r;
-      for (const Point& pt : ring) r.emplace_back(pt.x(), pt.y());
-      return r;
-    };
-    for (const BgPolygon& q : acc) {
-      outer.emplace_back(to_ring(q.outer()), "drivable union");
-      for (const auto& inner : q.inners()) holes.emplace_back(to_ring(inner), "drivable hole");
-    }
-    m.drivable = std::move(outer);
-    m.drivable_holes = std::move(holes);
-  } catch (const std::exception&) {
-    // Keep the separate polygons (Boost.Geometry overlay exceptions or a degenerate union ring).
-  }
-}
-
-}  // namespace
-
 DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
   DrivableMap m;
   const Vec2 c = scene.ego.vehicle.CenterFromRearAxle(scene.ego.Current().pose).Position();
@@ -250,15 +204,34 @@ DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
   }
   if (m.drivable.empty())
     for (const auto& l : m.lanes) m.drivable.push_back(l.polygon);
-  MergeDrivable(m);
   return m;
 }
 
-#pragma GCC diagnostic pop
 
+
+// Inside the union of the drivable polygons, without computing the union (Boost.Geometry's overlay loses whole
+// polygons when abutting edges are collinear up to rounding, which map frame changes always produce): p is inside
+// when it is strictly inside one polygon, or when it lies on a seam, i.e. within kSeamTolerance of the boundaries
+// of two or more polygons and every one of four probes kSeamProbe away from p (at directions that no map edge is
+// likely to follow) is strictly inside some polygon. A point on the outer boundary fails a probe and counts as
+// outside, as shapely's `contains` on the union would have it.
 bool DrivableMap::InDrivable(const Vec2& p) const {
-  if (!std::any_of(drivable.begin(), drivable.end(), [&](const Polygon& q) { return q.Contains(p); })) return false;
-  return std::none_of(drivable_holes.begin(), drivable_holes.end(), [&](const Polygon& q) { return q.Covers(p); });
+  constexpr double kSeamTolerance = 1e-9, kSeamProbe = 1e-6;
+  int near_boundary = 0;
+  for (const Polygon& q : drivable) {
+    if (q.Contains(p)) return true;
+    const Eigen::AlignedBox2d b(q.Bounds().min() - Vec2::Constant(kSeamTolerance),
+                                q.Bounds().max() + Vec2::Constant(kSeamTolerance));
+    if (b.contains(p) && q.BoundaryDistance(p) <= kSeamTolerance) ++near_boundary;
+  }
+  if (near_boundary < 2) return false;
+  for (int k = 0; k < 4; ++k) {
+    const double a = 0.4 + k * kPi / 2;
+    const Vec2 probe = p + kSeamProbe * Vec2(std::cos(a), std::sin(a));
+    if (std::none_of(drivable.begin(), drivable.end(), [&](const Polygon& q) { return q.Contains(probe); }))
+      return false;
+  }
+  return true;
 }
 bool DrivableMap::InIntersection(const Vec2& p) const {
   return std::any_of(intersections.begin(), intersections.end(), [&](const Polygon& q) { return q.Contains(p); });

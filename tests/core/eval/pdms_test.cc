@@ -148,8 +148,10 @@ TEST(DrivableArea, SeamBetweenAbuttingPolygonsIsInside) {
     s.map.areas.push_back(a);
   }
   const DrivableMap map = DrivableMap::FromScene(s);
-  EXPECT_EQ(map.drivable.size(), 1u);
+  EXPECT_EQ(map.drivable.size(), 2u);
   EXPECT_TRUE(map.InDrivable({20.0, 0.5}));
+  EXPECT_TRUE(map.InDrivable({20.0 + 1e-15, 0.5}));  // rounding across the seam
+  EXPECT_FALSE(map.InDrivable({20.0, 1.85 + 1e-6}));
   EXPECT_FALSE(map.InDrivable({20.0, 1.85}));  // the outer boundary stays outside
   EXPECT_FALSE(s.map.areas[0].polygon.Contains({20.0, 0.5}) || s.map.areas[1].polygon.Contains({20.0, 0.5}));
 }

@@ -125,6 +125,9 @@ class Polygon {
   Eigen::AlignedBox2d bounds_;
 };
 
+// The convex hull of a point set (Boost.Geometry), counter-clockwise; throws rewam::Error when it has no area.
+[[nodiscard]] Polygon ConvexHull(const std::vector<Vec2>& points, const std::string& what = "convex hull");
+
 // Why a ring is not a valid simple polygon, or "" when it is.
 [[nodiscard]] std::string RingDefect(const std::vector<Vec2>& ring);
 

@@ -96,18 +96,16 @@ struct Observation {
 // The map layers of pdms.md section 1.0, built from the scene map around the ego centre.
 // Lane polygons are the lanes' outlines; drivable polygons are the roadblock, intersection and carpark areas. A
 // scene with lanes but no drivable area gets its lane polygons as roadblocks (CommonRoad: drivable area = the
-// union of the lanelets). The drivable polygons are merged into their union, so that a point on the seam of two
-// abutting polygons counts as inside (shapely would put it in neither; with real coordinates this almost never
-// happens, with grid-aligned maps it does). Lanes whose outline is not a valid simple polygon are skipped and
-// counted.
+// union of the lanelets). A point is in the drivable area when it is strictly inside one drivable polygon or on the
+// seam of two abutting ones (covered by two), i.e. inside their union, without computing the union (see
+// InDrivable). Lanes whose outline is not a valid simple polygon are skipped and counted.
 struct DrivableMap {
   struct Layer {
     Polygon polygon;
     bool on_route = false;  // lanes only
   };
   std::vector<Layer> lanes;
-  std::vector<Polygon> drivable;        // the union of the drivable polygons (outer rings)
-  std::vector<Polygon> drivable_holes;  // holes of that union
+  std::vector<Polygon> drivable;  // the drivable polygons
   std::vector<Polygon> intersections;
   int skipped_lanes = 0;
 
