@@ -1,0 +1,298 @@
+// rewam/solvers/problem.h: a backend-neutral nonlinear program with automatic differentiation.
+//
+// The problem, written once and handed to any backend (solver.h):
+//
+//   minimise_x   f(x) = sum_r 1/2 ||r_r(x_{S_r})||^2  +  sum_g g_g(x_{S_g})
+//   subject to   lo_c <= c_c(x_{S_c}) <= up_c        for every constraint block c (equality when lo == up)
+//                lo_x <= x <= up_x                  (variable bounds, +-infinity allowed)
+//
+// x is the concatenation of named variable blocks. Every term (residual block r, general scalar cost g, constraint
+// block c) is a templated functor evaluated on an ordered list S of N distinct variables (its inputs) and returning
+// M outputs; S is fixed when the term is added, so every sparsity pattern is fixed at set-up:
+//   - constraint Jacobian dc/dx: one dense M x N block per constraint term, at its rows and at the columns S;
+//   - Hessian of the Lagrangian  sigma * f + sum_i lambda_i c_i: one dense N x N block per term, stored as the merged
+//     lower triangle (row >= column) of the whole matrix; for a residual term the exact block is
+//     J^T J + sum_k r_k Hess(r_k).
+// A trajectory NLP (states and controls per step, dynamics between neighbours) therefore gets a banded pattern.
+//
+// A functor has the form (T is double or a forward-mode dual number; return false when x is outside its domain):
+//   struct Dynamics { template <typename T> bool operator()(const T* x, T* out) const; };
+// Derivatives come from Eigen's forward-mode AutoDiffScalar with a fixed derivative size N (first order) and the
+// same type nested in itself (second order, exact Hessians; only for N <= kMaxSecondOrderInputs, above which a term
+// has first derivatives only and Ipopt must use a limited-memory Hessian). Use ADL-friendly maths in functors
+// (`using std::sin; sin(x)`), no std:: qualification on calls taking T.
+//
+// Problems with the same structure can be stacked into one block-diagonal problem (Append), which is how many small
+// problems are solved in one call. A Problem is not thread-safe to modify; its const evaluation methods are safe to
+// call from several threads at once.
+#pragma once
+
+#include <Eigen/Core>
+#include <unsupported/Eigen/AutoDiff>
+
+#include <array>
+#include <limits>
+#include <memory>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+namespace rewam::solvers {
+
+inline constexpr double kInfinity = std::numeric_limits<double>::infinity();
+// Terms with more inputs than this carry first derivatives only (the nested dual numbers grow as N^2).
+inline constexpr int kMaxSecondOrderInputs = 24;
+
+// A contiguous range of variables: [offset, offset + size).
+struct VariableBlock {
+  int offset = 0;
+  int size = 0;
+  [[nodiscard]] int operator[](int i) const { return offset + i; }
+  [[nodiscard]] VariableBlock Segment(int start, int n) const { return {offset + start, n}; }
+  [[nodiscard]] VariableBlock Element(int i) const { return {offset + i, 1}; }
+};
+
+enum class TermKind { kResidual, kCost, kConstraint };
+
+namespace internal {
+
+// Type-erased evaluation of one term: values (M), Jacobian (M x N, row-major) and the M Hessians (M x N x N).
+class TermEvaluator {
+ public:
+  virtual ~TermEvaluator() = default;
+  [[nodiscard]] virtual int num_inputs() const = 0;
+  [[nodiscard]] virtual int num_outputs() const = 0;
+  [[nodiscard]] virtual bool has_second_order() const = 0;
+  // `jacobian` and `hessians` may be null (not wanted). Returns false if the functor did, or if second order was
+  // asked of a term without it.
+  [[nodiscard]] virtual bool Evaluate(const double* x, double* values, double* jacobian, double* hessians) const = 0;
+  [[nodiscard]] virtual std::unique_ptr<TermEvaluator> Clone() const = 0;
+};
+
+template <typename T, int Size>
+using Scratch = std::conditional_t<(sizeof(T) * Size <= 16384), std::array<T, Size>, std::vector<T>>;
+
+template <typename T, int Size>
+void PrepareScratch(std::array<T, Size>& /*unused*/) {}
+template <typename T, int Size>
+void PrepareScratch(std::vector<T>& v) {
+  v.resize(Size);
+}
+
+template <int N, int M, typename Functor>
+class AutoDiffTerm final : public TermEvaluator {
+  static_assert(N > 0 && M > 0, "a term needs at least one input and one output");
+
+ public:
+  explicit AutoDiffTerm(Functor f) : f_(std::move(f)) {}
+  [[nodiscard]] int num_inputs() const override { return N; }
+  [[nodiscard]] int num_outputs() const override { return M; }
+  [[nodiscard]] bool has_second_order() const override { return N <= kMaxSecondOrderInputs; }
+  [[nodiscard]] std::unique_ptr<TermEvaluator> Clone() const override {
+    return std::make_unique<AutoDiffTerm>(*this);
+  }
+
+  [[nodiscard]] bool Evaluate(const double* x, double* values, double* jacobian, double* hessians) const override {
+    if (hessians != nullptr) {
+      if constexpr (N <= kMaxSecondOrderInputs) {
+        return EvaluateSecond(x, values, jacobian, hessians);
+      } else {
+        return false;
+      }
+    }
+    if (jacobian != nullptr) return EvaluateFirst(x, values, jacobian);
+    return static_cast<bool>(f_(x, values));
+  }
+
+ private:
+  using Jet = Eigen::AutoDiffScalar<Eigen::Matrix<double, N, 1>>;
+
+  bool EvaluateFirst(const double* x, double* values, double* jacobian) const {
+    Scratch<Jet, N> in;
+    Scratch<Jet, M> out;
+    PrepareScratch<Jet, N>(in);
+    PrepareScratch<Jet, M>(out);
+    for (int i = 0; i < N; ++i) in[i] = Jet(x[i], N, i);
+    for (int k = 0; k < M; ++k) out[k] = Jet(0.0);
+    if (!static_cast<bool>(f_(in.data(), out.data()))) return false;
+    for (int k = 0; k < M; ++k) {
+      values[k] = out[k].value();
+      for (int i = 0; i < N; ++i) jacobian[k * N + i] = out[k].derivatives()(i);
+    }
+    return true;
+  }
+
+  template <int NN = N>
+  std::enable_if_t<(NN <= kMaxSecondOrderInputs), bool> EvaluateSecond(const double* x, double* values,
+                                                                       double* jacobian, double* hessians) const {
+    using Jet2 = Eigen::AutoDiffScalar<Eigen::Matrix<Jet, N, 1>>;
+    Scratch<Jet2, N> in;
+    Scratch<Jet2, M> out;
+    PrepareScratch<Jet2, N>(in);
+    PrepareScratch<Jet2, M>(out);
+    for (int i = 0; i < N; ++i) {
+      in[i].value() = Jet(x[i], N, i);
+      for (int j = 0; j < N; ++j) {
+        in[i].derivatives()(j).value() = (i == j) ? 1.0 : 0.0;
+        in[i].derivatives()(j).derivatives().setZero();
+      }
+    }
+    for (int k = 0; k < M; ++k) {
+      out[k].value() = Jet(0.0);
+      for (int j = 0; j < N; ++j) out[k].derivatives()(j) = Jet(0.0);
+    }
+    if (!static_cast<bool>(f_(in.data(), out.data()))) return false;
+    for (int k = 0; k < M; ++k) {
+      values[k] = out[k].value().value();
+      if (jacobian != nullptr) {
+        for (int i = 0; i < N; ++i) jacobian[k * N + i] = out[k].value().derivatives()(i);
+      }
+      double* h = hessians + static_cast<std::size_t>(k) * N * N;
+      for (int i = 0; i < N; ++i) {
+        for (int j = 0; j < N; ++j) h[i * N + j] = out[k].derivatives()(i).derivatives()(j);
+      }
+    }
+    return true;
+  }
+
+  Functor f_;
+};
+
+}  // namespace internal
+
+// One term as the problem stores it (a read-only view for backends and tools).
+struct Term {
+  TermKind kind = TermKind::kResidual;
+  std::string name;
+  std::vector<int> inputs;  // N distinct variable indices, in the functor's order
+  int num_outputs = 0;
+  int offset = 0;           // first row in the residual vector (residuals) or constraint vector (constraints)
+  int jacobian_offset = 0;  // first entry of its M x N block in the constraint Jacobian values (constraints only)
+  std::vector<int> hessian_slots;  // local lower triangle (i >= j, row-major) -> entry of the Hessian values
+  std::unique_ptr<internal::TermEvaluator> evaluator;
+};
+
+struct Violation {
+  double worst = 0.0;  // max over bounds and constraint rows of the distance outside [lo, up]; inf if not finite
+  std::string where;   // "variable 'name'[i]" or "constraint 'name'[k]", empty when worst == 0
+};
+
+class Problem {
+ public:
+  Problem();
+  ~Problem();
+  Problem(Problem&&) noexcept;
+  Problem& operator=(Problem&&) noexcept;
+  Problem(const Problem& other);  // deep copy (terms are cloned)
+  Problem& operator=(const Problem& other);
+
+  // ---- set-up ----------------------------------------------------------------------------------------------------
+  // Adds `size` variables with common bounds and initial value. Throws rewam::Error (naming the block) on size < 1,
+  // NaN or lower > upper.
+  VariableBlock AddVariables(const std::string& name, int size, double lower = -kInfinity,
+                             double upper = kInfinity, double initial = 0.0);
+  VariableBlock AddVariables(const std::string& name, const Eigen::VectorXd& initial, const Eigen::VectorXd& lower,
+                             const Eigen::VectorXd& upper);
+  void SetBounds(const VariableBlock& block, double lower, double upper);
+  void SetInitialValues(const VariableBlock& block, const Eigen::VectorXd& values);
+
+  // cost += 1/2 ||r(x_S)||^2, r with M entries.
+  template <int N, int M, typename Functor>
+  int AddResidual(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs) {
+    return AddTerm(TermKind::kResidual, name, std::make_unique<internal::AutoDiffTerm<N, M, Functor>>(std::move(f)),
+                   inputs, Eigen::VectorXd(), Eigen::VectorXd());
+  }
+  // cost += g(x_S), a general scalar (the functor writes out[0]).
+  template <int N, typename Functor>
+  int AddCost(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs) {
+    return AddTerm(TermKind::kCost, name, std::make_unique<internal::AutoDiffTerm<N, 1, Functor>>(std::move(f)),
+                   inputs, Eigen::VectorXd(), Eigen::VectorXd());
+  }
+  // lower <= c(x_S) <= upper, c with M rows (bounds of size M, +-inf allowed, lower == upper for an equality).
+  template <int N, int M, typename Functor>
+  int AddConstraint(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs,
+                    const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
+    return AddTerm(TermKind::kConstraint, name,
+                   std::make_unique<internal::AutoDiffTerm<N, M, Functor>>(std::move(f)), inputs, lower, upper);
+  }
+  // The same bounds for every row.
+  template <int N, int M, typename Functor>
+  int AddConstraint(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs, double lower,
+                    double upper) {
+    return AddConstraint<N, M>(name, std::move(f), inputs, Eigen::VectorXd::Constant(M, lower),
+                               Eigen::VectorXd::Constant(M, upper));
+  }
+
+  // Appends a copy of `other` with its variables shifted behind this problem's (block-diagonal stacking: costs add,
+  // constraints are stacked). Returns the offset of `other`'s first variable; term names get `prefix`.
+  int Append(const Problem& other, const std::string& prefix = "");
+
+  // ---- sizes and structure ---------------------------------------------------------------------------------------
+  [[nodiscard]] int num_variables() const { return static_cast<int>(lower_.size()); }
+  [[nodiscard]] int num_constraints() const { return static_cast<int>(constraint_lower_.size()); }
+  [[nodiscard]] int num_residuals() const { return num_residuals_; }
+  [[nodiscard]] int num_equalities() const;
+  [[nodiscard]] int num_inequalities() const { return num_constraints() - num_equalities(); }
+  [[nodiscard]] bool has_general_costs() const;
+  [[nodiscard]] bool has_second_order() const;  // every term can give exact Hessians
+  [[nodiscard]] const Eigen::VectorXd& lower() const { return lower_; }
+  [[nodiscard]] const Eigen::VectorXd& upper() const { return upper_; }
+  [[nodiscard]] const Eigen::VectorXd& initial() const { return initial_; }
+  [[nodiscard]] const Eigen::VectorXd& constraint_lower() const { return constraint_lower_; }
+  [[nodiscard]] const Eigen::VectorXd& constraint_upper() const { return constraint_upper_; }
+  [[nodiscard]] const std::vector<Term>& terms() const { return terms_; }
+  // Name of the variable / constraint row, for messages: "block[i]".
+  [[nodiscard]] std::string VariableName(int index) const;
+  [[nodiscard]] std::string ConstraintName(int row) const;
+  // Constraint Jacobian in triplet form (row, column), fixed at set-up.
+  [[nodiscard]] const std::vector<int>& jacobian_rows() const { return jacobian_rows_; }
+  [[nodiscard]] const std::vector<int>& jacobian_cols() const { return jacobian_cols_; }
+  // Lower triangle (row >= column) of the Lagrangian Hessian, duplicates merged.
+  [[nodiscard]] const std::vector<int>& hessian_rows() const { return hessian_rows_; }
+  [[nodiscard]] const std::vector<int>& hessian_cols() const { return hessian_cols_; }
+
+  // ---- evaluation (x has num_variables() entries; false if a functor failed or a value is not finite) -----------
+  [[nodiscard]] bool EvalCost(const double* x, double* cost) const;
+  [[nodiscard]] bool EvalCostGradient(const double* x, double* cost, double* gradient) const;
+  [[nodiscard]] bool EvalConstraints(const double* x, double* c) const;
+  // Values in the order of jacobian_rows()/jacobian_cols(); `c` may be null.
+  [[nodiscard]] bool EvalConstraintJacobian(const double* x, double* c, double* values) const;
+  // Values in the order of hessian_rows()/hessian_cols(): sigma * Hess f + sum_i lambda_i Hess c_i.
+  [[nodiscard]] bool EvalHessian(const double* x, double sigma, const double* lambda, double* values) const;
+  // Worst bound or constraint violation at x, computed here, independently of any backend.
+  [[nodiscard]] Violation EvalViolation(const double* x) const;
+
+ private:
+  int AddTerm(TermKind kind, const std::string& name, std::unique_ptr<internal::TermEvaluator> evaluator,
+              const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
+  int HessianSlot(int row, int col);
+
+  struct BlockInfo {
+    std::string name;
+    VariableBlock range;
+  };
+  std::vector<BlockInfo> blocks_;
+  Eigen::VectorXd lower_, upper_, initial_;
+  Eigen::VectorXd constraint_lower_, constraint_upper_;
+  std::vector<Term> terms_;
+  std::vector<int> constraint_term_of_row_;
+  int num_residuals_ = 0;
+  int max_term_size_ = 0;  // max N * N * M over terms, for scratch buffers
+  std::vector<int> jacobian_rows_, jacobian_cols_;
+  std::vector<int> hessian_rows_, hessian_cols_;
+  struct HessianIndex;
+  std::unique_ptr<HessianIndex> hessian_index_;
+};
+
+// Finite-difference check of every derivative the problem provides, at x (central differences of step h).
+struct DerivativeCheck {
+  double gradient_error = 0.0;  // max |analytic - numeric| / max(1, |numeric|)
+  double jacobian_error = 0.0;
+  double hessian_error = 0.0;  // of the Lagrangian with the given sigma, lambda; 0 when not second order
+  std::string worst;           // where the largest error was
+};
+[[nodiscard]] DerivativeCheck CheckDerivatives(const Problem& problem, const Eigen::VectorXd& x, double h = 1e-6,
+                                               double sigma = 1.0, const Eigen::VectorXd& lambda = {});
+
+}  // namespace rewam::solvers

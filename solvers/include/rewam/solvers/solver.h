@@ -1,0 +1,189 @@
+// rewam/solvers/solver.h: one interface to several NLP backends, with shared and typed per-backend options and one
+// result type.
+//
+// Solver::Solve(problem, options) does, for every backend:
+//   1. options.Validate() (rewam::Error naming the field on bad options);
+//   2. capability check: WhyCannotSolve() explains why this backend cannot take the problem (status kUnavailable
+//      when not built, kInvalidInput when the problem has features the backend cannot express);
+//   3. the backend's own solve, under a wall-clock deadline of options.time_budget_s counted from the call;
+//   4. independent verification: cost and worst constraint violation are recomputed by the problem at the returned
+//      x (Problem::EvalViolation), never taken from the backend. A backend that claims success with a violation above
+//      options.constraint_tolerance gets status kInfeasible and says so in the message.
+// Only kConverged and kAcceptable are usable (Result::usable()); kAcceptable is Ipopt's "solved to acceptable level",
+// NLopt's ROUNDOFF_LIMITED, and a Ceres penalty solve that met the constraint tolerance without its own convergence.
+//
+// Backends and their declared behaviour:
+//   ipopt  the full NLP; exact sparse Jacobian; exact Hessian of the Lagrangian (second-order AD) or limited memory
+//          (IpoptOptions::hessian). Deadline via the intermediate callback (Ipopt checks max_cpu_time only between
+//          iterations and in CPU time). All Ipopt calls hold one process-wide mutex (MUMPS is not thread-safe), so
+//          Ipopt solves from several threads run one at a time. A Solver keeps its IpoptApplication between solves
+//          (IpoptOptions::reuse_application) to amortise set-up.
+//   nlopt  SLSQP (equalities and inequalities), AUGLAG around L-BFGS (equalities and inequalities), MMA
+//          (inequalities only). Constraint rows are turned into c - up <= 0, lo - c <= 0, c - b = 0. Deadline via
+//          maxtime and a forced stop from the callbacks. "iterations" counts objective evaluations.
+//   ceres  nonlinear least squares (residual terms only; general scalar costs are refused); variable bounds natively.
+//          Constraints are handled as declared by CeresOptions::constraint_handling: kPenalty adds the residuals
+//          sqrt(mu) * (distance outside [lo, up]) and re-solves with mu multiplied by penalty_growth until the worst
+//          violation is within tolerance or max_penalty_rounds is reached (the result is then verified like any
+//          other); kReject refuses problems with constraints. Deadline via an iteration callback.
+// Thread safety: a Solver object serves one thread at a time; distinct Solver objects may solve concurrently, and
+// the result does not depend on what other threads do.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <variant>
+#include <vector>
+
+#include "rewam/solvers/problem.h"
+
+namespace rewam::solvers {
+
+enum class BackendKind { kIpopt, kNlopt, kCeres };
+[[nodiscard]] const char* ToString(BackendKind kind);
+// "ipopt", "nlopt", "ceres"; throws rewam::Error on anything else.
+[[nodiscard]] BackendKind BackendFromString(std::string_view name);
+
+enum class SolveStatus {
+  kNotSet,            // no solve happened
+  kConverged,         // optimality and feasibility tolerances met
+  kAcceptable,        // a looser, still usable convergence (see above)
+  kIterationLimit,
+  kTimeLimit,
+  kInfeasible,        // the backend found no feasible point, or the returned point violates the constraints
+  kNumericalFailure,  // the backend failed (restoration failure, NaN, an exception in an evaluation, ...)
+  kInvalidInput,      // the backend cannot take this problem or these options (message says why)
+  kUnavailable,       // the backend was not built
+};
+[[nodiscard]] const char* ToString(SolveStatus status);
+[[nodiscard]] inline bool IsUsable(SolveStatus s) {
+  return s == SolveStatus::kConverged || s == SolveStatus::kAcceptable;
+}
+
+// ---- options ---------------------------------------------------------------------------------------------------
+struct IpoptOptions {
+  enum class Hessian { kAuto, kExact, kLimitedMemory };
+  Hessian hessian = Hessian::kAuto;        // kAuto: exact when every term has second derivatives
+  std::string linear_solver = "mumps";     // the only one in Debian's build
+  std::string mu_strategy = "monotone";    // or "adaptive"
+  double acceptable_tolerance = 1e-6;      // Ipopt's acceptable_tol
+  int acceptable_iterations = 15;          // Ipopt's acceptable_iter
+  bool reuse_application = true;           // keep one IpoptApplication per Solver (amortises set-up)
+  bool print_timing_statistics = false;    // Ipopt's print_timing_statistics (needs verbosity > 0 to be seen)
+  bool warm_start = false;                 // Ipopt's warm_start_init_point
+  // Any other Ipopt option, applied last: name -> value.
+  std::vector<std::pair<std::string, std::string>> string_options;
+  std::vector<std::pair<std::string, double>> numeric_options;
+  std::vector<std::pair<std::string, int>> integer_options;
+  void Validate() const;  // throws rewam::Error naming the field
+};
+
+struct NloptOptions {
+  enum class Algorithm { kSlsqp, kAuglagLbfgs, kMma };
+  Algorithm algorithm = Algorithm::kSlsqp;
+  double ftol_rel = 1e-12;         // SLSQP reports ROUNDOFF_LIMITED when no tolerance is set
+  double xtol_rel = 1e-10;
+  int lbfgs_storage = 10;          // vectors kept by L-BFGS (AUGLAG's inner solver)
+  double inner_ftol_rel = 1e-12;   // AUGLAG's inner solver
+  void Validate() const;
+};
+
+struct CeresOptions {
+  enum class ConstraintHandling { kPenalty, kReject };
+  enum class LinearSolver { kAuto, kDenseQr, kSparseNormalCholesky };
+  ConstraintHandling constraint_handling = ConstraintHandling::kPenalty;
+  double initial_penalty = 1e2;    // mu of the first round
+  double penalty_growth = 10.0;    // mu multiplier between rounds
+  int max_penalty_rounds = 8;
+  LinearSolver linear_solver = LinearSolver::kAuto;  // kAuto: dense QR up to 100 variables, else sparse Cholesky
+  double function_tolerance = 1e-12;
+  double parameter_tolerance = 1e-12;
+  void Validate() const;
+};
+
+struct SolverOptions {
+  double time_budget_s = kInfinity;     // wall clock for the whole Solve call, set-up included
+  int max_iterations = 3000;            // per backend: Ipopt iterations, NLopt evaluations, Ceres iterations
+  double tolerance = 1e-8;              // optimality (Ipopt tol, Ceres gradient tolerance, NLopt ftol_abs-like)
+  double constraint_tolerance = 1e-6;   // worst violation still counted as feasible (also Ipopt constr_viol_tol)
+  int verbosity = 0;                    // 0 silent, 1 summary, >= 2 the backend's iteration log
+  int threads = 1;                      // Ceres' num_threads; Ipopt and NLopt are single-threaded here
+  IpoptOptions ipopt;
+  NloptOptions nlopt;
+  CeresOptions ceres;
+  void Validate() const;  // validates the shared fields and every backend's options
+};
+
+// ---- result ----------------------------------------------------------------------------------------------------
+struct IpoptDetails {
+  int application_status = 0;     // Ipopt::ApplicationReturnStatus
+  std::string status_name;        // e.g. "Solve_Succeeded"
+  bool exact_hessian = true;
+  bool reused_application = false;
+  double initialize_seconds = 0;  // IpoptApplication creation and Initialize (0 when reused)
+  double optimize_seconds = 0;    // OptimizeTNLP wall time
+  double callback_seconds = 0;    // time spent in our evaluation callbacks inside OptimizeTNLP
+  double lock_wait_seconds = 0;   // waiting for the process-wide Ipopt mutex
+  int function_evaluations = 0;
+};
+struct NloptDetails {
+  int result_code = 0;  // nlopt_result
+  std::string result_name;
+  std::string algorithm;  // NLopt's algorithm name
+  int function_evaluations = 0;
+};
+struct CeresDetails {
+  int termination_type = 0;  // ceres::TerminationType of the last round
+  std::string brief_report;  // of the last round
+  int penalty_rounds = 0;
+  double final_penalty = 0;  // mu of the last round (0 without constraints)
+  std::string linear_solver;
+};
+using BackendDetails = std::variant<std::monostate, IpoptDetails, NloptDetails, CeresDetails>;
+
+struct Result {
+  SolveStatus status = SolveStatus::kNotSet;
+  std::string backend;
+  std::string message;
+  Eigen::VectorXd x;             // the returned point (the initial point when nothing ran)
+  double cost = kInfinity;       // recomputed by the problem at x
+  double max_violation = kInfinity;  // recomputed by the problem at x
+  std::string worst_violation;   // where
+  int iterations = 0;
+  double setup_seconds = 0.0;    // problem translation and backend set-up
+  double solve_seconds = 0.0;    // the backend's optimisation
+  BackendDetails details;
+  [[nodiscard]] bool usable() const { return IsUsable(status); }
+  [[nodiscard]] std::string Brief() const;  // one line
+};
+
+// ---- the interface -----------------------------------------------------------------------------------------------
+class Solver {
+ public:
+  virtual ~Solver() = default;
+  [[nodiscard]] virtual BackendKind kind() const = 0;
+  [[nodiscard]] const char* name() const { return ToString(kind()); }
+  [[nodiscard]] virtual bool available() const = 0;  // built into this library
+  // nullopt when the backend can take the problem with these options, otherwise the reason.
+  [[nodiscard]] std::optional<std::string> WhyCannotSolve(const Problem& problem, const SolverOptions& options) const;
+  // Solves from problem.initial(), or from x0.
+  [[nodiscard]] Result Solve(const Problem& problem, const SolverOptions& options = {});
+  [[nodiscard]] Result Solve(const Problem& problem, const Eigen::VectorXd& x0, const SolverOptions& options);
+
+ protected:
+  struct Context;  // deadline and bookkeeping of one Solve call (defined in src/)
+  [[nodiscard]] virtual std::optional<std::string> DoWhyCannotSolve(const Problem& problem,
+                                                                    const SolverOptions& options) const = 0;
+  // Fills result->status (the backend's own verdict), x, iterations, message, details, setup/solve seconds.
+  virtual void DoSolve(const Problem& problem, const SolverOptions& options, const Context& context,
+                       Result* result) = 0;
+};
+
+[[nodiscard]] std::unique_ptr<Solver> MakeSolver(BackendKind kind);
+
+}  // namespace rewam::solvers

@@ -1,0 +1,267 @@
+// The NLopt backend through NLopt's C API (see solver.h for the declared behaviour). NLopt's callbacks are C
+// function pointers: each catches everything, records the message and forces a stop.
+#include <nlopt.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "solver_internal.h"
+
+namespace rewam::solvers {
+namespace {
+
+// One constraint row as NLopt sees it: sign * (c_row - bound) <= 0, or c_row - bound = 0.
+struct Row {
+  int row;
+  double sign;
+  double bound;
+};
+
+struct CallbackData {
+  const Problem* problem = nullptr;
+  nlopt_opt opt = nullptr;
+  Clock::time_point deadline;
+  std::vector<Row> inequalities, equalities;
+  std::string error;
+  bool deadline_hit = false;
+  int evaluations = 0;
+  // Constraint values and Jacobian at the last x, shared by the inequality and equality callbacks.
+  std::vector<double> cached_x, c, jac;
+  bool cache_valid = false;
+  bool cache_ok = false;
+};
+
+bool StopRequested(CallbackData* d) {
+  if (!d->error.empty()) return true;
+  if (Clock::now() >= d->deadline) {
+    d->deadline_hit = true;
+    nlopt_force_stop(d->opt);
+    return true;
+  }
+  return false;
+}
+
+void Fail(CallbackData* d, const std::string& what) {
+  if (d->error.empty()) d->error = what;
+  nlopt_force_stop(d->opt);
+}
+
+double Objective(unsigned n, const double* x, double* grad, void* data) noexcept {
+  auto* d = static_cast<CallbackData*>(data);
+  try {
+    ++d->evaluations;
+    if (StopRequested(d)) {
+      if (grad != nullptr) std::fill(grad, grad + n, 0.0);
+      return HUGE_VAL;
+    }
+    double f = 0.0;
+    const bool ok = grad != nullptr ? d->problem->EvalCostGradient(x, &f, grad) : d->problem->EvalCost(x, &f);
+    if (!ok) Fail(d, "the cost could not be evaluated (a functor failed or gave a non-finite value)");
+    return ok ? f : HUGE_VAL;
+  } catch (const std::exception& e) {
+    Fail(d, std::string("exception in the cost: ") + e.what());
+  } catch (...) {
+    Fail(d, "unknown exception in the cost");
+  }
+  return HUGE_VAL;
+}
+
+bool UpdateCache(CallbackData* d, unsigned n, const double* x) {
+  if (d->cache_valid && std::memcmp(d->cached_x.data(), x, n * sizeof(double)) == 0) return d->cache_ok;
+  d->cached_x.assign(x, x + n);
+  d->cache_valid = true;
+  d->cache_ok = d->problem->EvalConstraintJacobian(x, d->c.data(), d->jac.data());
+  return d->cache_ok;
+}
+
+void Constraints(const std::vector<Row>& rows, unsigned m, double* result, unsigned n, const double* x,
+                 double* grad, CallbackData* d) {
+  if (StopRequested(d) || !UpdateCache(d, n, x)) {
+    if (d->error.empty() && !d->deadline_hit) Fail(d, "the constraints could not be evaluated");
+    std::fill(result, result + m, 0.0);
+    if (grad != nullptr) std::fill(grad, grad + static_cast<std::size_t>(m) * n, 0.0);
+    return;
+  }
+  // Row of each constraint among the NLopt rows (several NLopt rows may come from one problem row).
+  for (unsigned i = 0; i < m; ++i) result[i] = rows[i].sign * (d->c[rows[i].row] - rows[i].bound);
+  if (grad == nullptr) return;
+  std::fill(grad, grad + static_cast<std::size_t>(m) * n, 0.0);
+  const Problem& p = *d->problem;
+  // Scatter the sparse Jacobian into NLopt's dense row-major m x n gradient.
+  std::vector<std::vector<int>> targets(static_cast<std::size_t>(p.num_constraints()));
+  for (unsigned i = 0; i < m; ++i) targets[rows[i].row].push_back(static_cast<int>(i));
+  for (std::size_t e = 0; e < d->jac.size(); ++e) {
+    for (int i : targets[p.jacobian_rows()[e]]) {
+      grad[static_cast<std::size_t>(i) * n + p.jacobian_cols()[e]] += rows[i].sign * d->jac[e];
+    }
+  }
+}
+
+void Inequalities(unsigned m, double* result, unsigned n, const double* x, double* grad, void* data) noexcept {
+  auto* d = static_cast<CallbackData*>(data);
+  try {
+    Constraints(d->inequalities, m, result, n, x, grad, d);
+  } catch (const std::exception& e) {
+    Fail(d, std::string("exception in the constraints: ") + e.what());
+  } catch (...) {
+    Fail(d, "unknown exception in the constraints");
+  }
+}
+
+void Equalities(unsigned m, double* result, unsigned n, const double* x, double* grad, void* data) noexcept {
+  auto* d = static_cast<CallbackData*>(data);
+  try {
+    Constraints(d->equalities, m, result, n, x, grad, d);
+  } catch (const std::exception& e) {
+    Fail(d, std::string("exception in the constraints: ") + e.what());
+  } catch (...) {
+    Fail(d, "unknown exception in the constraints");
+  }
+}
+
+struct OptDeleter {
+  void operator()(nlopt_opt o) const { nlopt_destroy(o); }
+};
+using OptPtr = std::unique_ptr<std::remove_pointer_t<nlopt_opt>, OptDeleter>;
+
+class NloptSolver final : public Solver {
+ public:
+  [[nodiscard]] BackendKind kind() const override { return BackendKind::kNlopt; }
+  [[nodiscard]] bool available() const override { return true; }
+
+ protected:
+  [[nodiscard]] std::optional<std::string> DoWhyCannotSolve(const Problem& problem,
+                                                            const SolverOptions& options) const override {
+    if (options.nlopt.algorithm == NloptOptions::Algorithm::kMma && problem.num_equalities() > 0) {
+      for (int r = 0; r < problem.num_constraints(); ++r) {
+        if (problem.constraint_lower()[r] == problem.constraint_upper()[r]) {
+          return "NLopt's MMA takes inequality constraints only, and the problem has " +
+                 std::to_string(problem.num_equalities()) + " equality rows (first: " + problem.ConstraintName(r) +
+                 "); use SLSQP or AUGLAG";
+        }
+      }
+    }
+    return std::nullopt;
+  }
+
+  void DoSolve(const Problem& problem, const SolverOptions& options, const Context& context,
+               Result* result) override {
+    const Clock::time_point t_setup = Clock::now();
+    const unsigned n = static_cast<unsigned>(problem.num_variables());
+    const NloptOptions& no = options.nlopt;
+    nlopt_algorithm algorithm = NLOPT_LD_SLSQP;
+    if (no.algorithm == NloptOptions::Algorithm::kAuglagLbfgs) algorithm = NLOPT_LD_AUGLAG;
+    if (no.algorithm == NloptOptions::Algorithm::kMma) algorithm = NLOPT_LD_MMA;
+    OptPtr opt(nlopt_create(algorithm, n));
+    if (!opt) {
+      result->status = SolveStatus::kNumericalFailure;
+      result->message = "nlopt_create failed";
+      return;
+    }
+    NloptDetails details;
+    details.algorithm = nlopt_algorithm_name(algorithm);
+
+    CallbackData data;
+    data.problem = &problem;
+    data.opt = opt.get();
+    data.deadline = context.deadline;
+    data.c.resize(static_cast<std::size_t>(problem.num_constraints()));
+    data.jac.resize(problem.jacobian_rows().size());
+    for (int r = 0; r < problem.num_constraints(); ++r) {
+      const double lo = problem.constraint_lower()[r], up = problem.constraint_upper()[r];
+      if (lo == up) {
+        data.equalities.push_back({r, 1.0, lo});
+        continue;
+      }
+      if (std::isfinite(up)) data.inequalities.push_back({r, 1.0, up});
+      if (std::isfinite(lo)) data.inequalities.push_back({r, -1.0, lo});
+    }
+
+    std::vector<nlopt_result> codes;
+    codes.push_back(nlopt_set_lower_bounds(opt.get(), problem.lower().data()));
+    codes.push_back(nlopt_set_upper_bounds(opt.get(), problem.upper().data()));
+    codes.push_back(nlopt_set_min_objective(opt.get(), Objective, &data));
+    const double constraint_tol = 0.1 * options.constraint_tolerance;
+    if (!data.inequalities.empty()) {
+      std::vector<double> tol(data.inequalities.size(), constraint_tol);
+      codes.push_back(nlopt_add_inequality_mconstraint(opt.get(), static_cast<unsigned>(data.inequalities.size()),
+                                                       Inequalities, &data, tol.data()));
+    }
+    if (!data.equalities.empty()) {
+      std::vector<double> tol(data.equalities.size(), constraint_tol);
+      codes.push_back(nlopt_add_equality_mconstraint(opt.get(), static_cast<unsigned>(data.equalities.size()),
+                                                     Equalities, &data, tol.data()));
+    }
+    codes.push_back(nlopt_set_ftol_rel(opt.get(), no.ftol_rel));
+    codes.push_back(nlopt_set_xtol_rel(opt.get(), no.xtol_rel));
+    codes.push_back(nlopt_set_maxeval(opt.get(), options.max_iterations));
+    codes.push_back(nlopt_set_maxtime(opt.get(), std::max(1e-3, context.RemainingSeconds())));
+    if (algorithm == NLOPT_LD_AUGLAG) {
+      OptPtr local(nlopt_create(NLOPT_LD_LBFGS, n));
+      codes.push_back(nlopt_set_ftol_rel(local.get(), no.inner_ftol_rel));
+      codes.push_back(nlopt_set_xtol_rel(local.get(), no.xtol_rel));
+      codes.push_back(nlopt_set_vector_storage(local.get(), static_cast<unsigned>(no.lbfgs_storage)));
+      codes.push_back(nlopt_set_local_optimizer(opt.get(), local.get()));  // NLopt copies it
+    }
+    if (std::any_of(codes.begin(), codes.end(), [](nlopt_result c) { return c < 0; })) {
+      result->status = SolveStatus::kInvalidInput;
+      result->message = std::string("NLopt rejected the set-up: ") + nlopt_get_errmsg(opt.get());
+      return;
+    }
+    // NLopt wants a start inside the bounds.
+    std::vector<double> x(context.x0, context.x0 + n);
+    for (unsigned i = 0; i < n; ++i) x[i] = std::clamp(x[i], problem.lower()[i], problem.upper()[i]);
+    result->setup_seconds = SecondsSince(t_setup);
+
+    const Clock::time_point t_solve = Clock::now();
+    double f = 0.0;
+    const nlopt_result code = nlopt_optimize(opt.get(), x.data(), &f);
+    result->solve_seconds = SecondsSince(t_solve);
+
+    details.result_code = static_cast<int>(code);
+    details.result_name = nlopt_result_to_string(code);
+    details.function_evaluations = data.evaluations;
+    result->iterations = data.evaluations;
+    result->x = Eigen::Map<const Eigen::VectorXd>(x.data(), n);
+    result->message = details.result_name;
+    switch (code) {
+      case NLOPT_SUCCESS:
+      case NLOPT_STOPVAL_REACHED:
+      case NLOPT_FTOL_REACHED:
+      case NLOPT_XTOL_REACHED:
+        result->status = SolveStatus::kConverged;
+        break;
+      case NLOPT_ROUNDOFF_LIMITED:
+        result->status = SolveStatus::kAcceptable;
+        break;
+      case NLOPT_MAXEVAL_REACHED:
+        result->status = SolveStatus::kIterationLimit;
+        break;
+      case NLOPT_MAXTIME_REACHED:
+        result->status = SolveStatus::kTimeLimit;
+        break;
+      case NLOPT_INVALID_ARGS:
+        result->status = SolveStatus::kInvalidInput;
+        break;
+      default:  // FAILURE, OUT_OF_MEMORY, FORCED_STOP
+        result->status = SolveStatus::kNumericalFailure;
+        break;
+    }
+    if (!data.error.empty()) {
+      result->status = SolveStatus::kNumericalFailure;
+      result->message = data.error;
+    } else if (data.deadline_hit) {
+      result->status = SolveStatus::kTimeLimit;
+      result->message = "deadline reached after " + std::to_string(data.evaluations) + " evaluations";
+    }
+    result->details = details;
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Solver> MakeNloptSolver() { return std::make_unique<NloptSolver>(); }
+
+}  // namespace rewam::solvers

@@ -1,0 +1,490 @@
+#include "rewam/solvers/problem.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <sstream>
+#include <unordered_map>
+
+#include "rewam/core/error.h"
+
+namespace rewam::solvers {
+
+struct Problem::HessianIndex {
+  std::unordered_map<std::int64_t, int> slot_of;  // (row << 32 | col) -> entry
+};
+
+namespace {
+
+std::int64_t Key(int row, int col) { return (static_cast<std::int64_t>(row) << 32) | static_cast<std::uint32_t>(col); }
+
+bool AllFinite(const double* v, int n) {
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(v[i])) return false;
+  }
+  return true;
+}
+
+// Gathers the term's inputs from the full x.
+void Gather(const Term& t, const double* x, double* local) {
+  for (std::size_t i = 0; i < t.inputs.size(); ++i) local[i] = x[t.inputs[i]];
+}
+
+}  // namespace
+
+Problem::Problem() : hessian_index_(std::make_unique<HessianIndex>()) {}
+Problem::~Problem() = default;
+Problem::Problem(Problem&&) noexcept = default;
+Problem& Problem::operator=(Problem&&) noexcept = default;
+
+Problem::Problem(const Problem& other)
+    : blocks_(other.blocks_),
+      lower_(other.lower_),
+      upper_(other.upper_),
+      initial_(other.initial_),
+      constraint_lower_(other.constraint_lower_),
+      constraint_upper_(other.constraint_upper_),
+      constraint_term_of_row_(other.constraint_term_of_row_),
+      num_residuals_(other.num_residuals_),
+      max_term_size_(other.max_term_size_),
+      jacobian_rows_(other.jacobian_rows_),
+      jacobian_cols_(other.jacobian_cols_),
+      hessian_rows_(other.hessian_rows_),
+      hessian_cols_(other.hessian_cols_),
+      hessian_index_(std::make_unique<HessianIndex>(*other.hessian_index_)) {
+  terms_.reserve(other.terms_.size());
+  for (const Term& t : other.terms_) {
+    Term c;
+    c.kind = t.kind;
+    c.name = t.name;
+    c.inputs = t.inputs;
+    c.num_outputs = t.num_outputs;
+    c.offset = t.offset;
+    c.jacobian_offset = t.jacobian_offset;
+    c.hessian_slots = t.hessian_slots;
+    c.evaluator = t.evaluator->Clone();
+    terms_.push_back(std::move(c));
+  }
+}
+
+Problem& Problem::operator=(const Problem& other) {
+  if (this != &other) *this = Problem(other);
+  return *this;
+}
+
+VariableBlock Problem::AddVariables(const std::string& name, int size, double lower, double upper, double initial) {
+  if (size < 1) throw Error("variable block '" + name + "': size must be at least 1");
+  return AddVariables(name, Eigen::VectorXd::Constant(size, initial), Eigen::VectorXd::Constant(size, lower),
+                      Eigen::VectorXd::Constant(size, upper));
+}
+
+VariableBlock Problem::AddVariables(const std::string& name, const Eigen::VectorXd& initial,
+                                    const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
+  const int size = static_cast<int>(initial.size());
+  if (size < 1) throw Error("variable block '" + name + "': size must be at least 1");
+  if (lower.size() != size || upper.size() != size) {
+    throw Error("variable block '" + name + "': lower, upper and initial must have the same size");
+  }
+  for (int i = 0; i < size; ++i) {
+    if (std::isnan(lower[i]) || std::isnan(upper[i]) || lower[i] > upper[i]) {
+      throw Error("variable block '" + name + "'[" + std::to_string(i) + "]: bounds must satisfy lower <= upper");
+    }
+    if (!std::isfinite(initial[i])) {
+      throw Error("variable block '" + name + "'[" + std::to_string(i) + "]: initial value must be finite");
+    }
+  }
+  VariableBlock block{num_variables(), size};
+  blocks_.push_back({name, block});
+  const int n = num_variables() + size;
+  lower_.conservativeResize(n);
+  upper_.conservativeResize(n);
+  initial_.conservativeResize(n);
+  lower_.segment(block.offset, size) = lower;
+  upper_.segment(block.offset, size) = upper;
+  initial_.segment(block.offset, size) = initial;
+  return block;
+}
+
+void Problem::SetBounds(const VariableBlock& block, double lower, double upper) {
+  if (block.offset < 0 || block.size < 0 || block.offset + block.size > num_variables()) {
+    throw Error("SetBounds: variable range outside the problem");
+  }
+  if (std::isnan(lower) || std::isnan(upper) || lower > upper) {
+    throw Error("SetBounds: bounds must satisfy lower <= upper (" + VariableName(block.offset) + ")");
+  }
+  lower_.segment(block.offset, block.size).setConstant(lower);
+  upper_.segment(block.offset, block.size).setConstant(upper);
+}
+
+void Problem::SetInitialValues(const VariableBlock& block, const Eigen::VectorXd& values) {
+  if (block.offset < 0 || block.offset + block.size > num_variables() || values.size() != block.size) {
+    throw Error("SetInitialValues: values do not match the variable range");
+  }
+  if (!values.allFinite()) throw Error("SetInitialValues: initial values must be finite");
+  initial_.segment(block.offset, block.size) = values;
+}
+
+int Problem::HessianSlot(int row, int col) {
+  const auto [it, inserted] = hessian_index_->slot_of.emplace(Key(row, col), static_cast<int>(hessian_rows_.size()));
+  if (inserted) {
+    hessian_rows_.push_back(row);
+    hessian_cols_.push_back(col);
+  }
+  return it->second;
+}
+
+int Problem::AddTerm(TermKind kind, const std::string& name, std::unique_ptr<internal::TermEvaluator> evaluator,
+                     const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower,
+                     const Eigen::VectorXd& upper) {
+  const std::string what = "term '" + name + "'";
+  Term t;
+  t.kind = kind;
+  t.name = name;
+  for (const VariableBlock& b : inputs) {
+    if (b.size < 0 || b.offset < 0 || b.offset + b.size > num_variables()) {
+      throw Error(what + ": an input range lies outside the problem's " + std::to_string(num_variables()) +
+                  " variables");
+    }
+    for (int i = 0; i < b.size; ++i) t.inputs.push_back(b.offset + i);
+  }
+  const int n = evaluator->num_inputs();
+  const int m = evaluator->num_outputs();
+  if (static_cast<int>(t.inputs.size()) != n) {
+    throw Error(what + ": the functor takes " + std::to_string(n) + " inputs but the variable blocks give " +
+                std::to_string(t.inputs.size()));
+  }
+  std::vector<int> sorted = t.inputs;
+  std::sort(sorted.begin(), sorted.end());
+  if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end()) {
+    throw Error(what + ": a variable appears twice among its inputs");
+  }
+  t.num_outputs = m;
+  if (kind == TermKind::kConstraint) {
+    if (lower.size() != m || upper.size() != m) {
+      throw Error(what + ": lower and upper bounds need " + std::to_string(m) + " entries");
+    }
+    for (int k = 0; k < m; ++k) {
+      if (std::isnan(lower[k]) || std::isnan(upper[k]) || lower[k] > upper[k] || lower[k] == kInfinity ||
+          upper[k] == -kInfinity) {
+        throw Error(what + "[" + std::to_string(k) + "]: bounds must satisfy lower <= upper, finite on one side");
+      }
+    }
+    t.offset = num_constraints();
+    t.jacobian_offset = static_cast<int>(jacobian_rows_.size());
+    const int rows = num_constraints() + m;
+    constraint_lower_.conservativeResize(rows);
+    constraint_upper_.conservativeResize(rows);
+    constraint_lower_.tail(m) = lower;
+    constraint_upper_.tail(m) = upper;
+    for (int k = 0; k < m; ++k) {
+      constraint_term_of_row_.push_back(static_cast<int>(terms_.size()));
+      for (int i = 0; i < n; ++i) {
+        jacobian_rows_.push_back(t.offset + k);
+        jacobian_cols_.push_back(t.inputs[i]);
+      }
+    }
+  } else if (kind == TermKind::kResidual) {
+    t.offset = num_residuals_;
+    num_residuals_ += m;
+  }
+  if (evaluator->has_second_order()) {
+    t.hessian_slots.reserve(static_cast<std::size_t>(n) * (n + 1) / 2);
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j <= i; ++j) {
+        t.hessian_slots.push_back(HessianSlot(std::max(t.inputs[i], t.inputs[j]), std::min(t.inputs[i], t.inputs[j])));
+      }
+    }
+  }
+  max_term_size_ = std::max(max_term_size_, n * n * m + n * m + m + n);
+  t.evaluator = std::move(evaluator);
+  terms_.push_back(std::move(t));
+  return static_cast<int>(terms_.size()) - 1;
+}
+
+int Problem::Append(const Problem& other, const std::string& prefix) {
+  const int shift = num_variables();
+  for (const BlockInfo& b : other.blocks_) {
+    VariableBlock r = b.range;
+    AddVariables(prefix + b.name, other.initial_.segment(r.offset, r.size), other.lower_.segment(r.offset, r.size),
+                 other.upper_.segment(r.offset, r.size));
+  }
+  for (const Term& t : other.terms_) {
+    std::vector<VariableBlock> inputs;
+    inputs.reserve(t.inputs.size());
+    for (int i : t.inputs) inputs.push_back({i + shift, 1});
+    Eigen::VectorXd lo, up;
+    if (t.kind == TermKind::kConstraint) {
+      lo = other.constraint_lower_.segment(t.offset, t.num_outputs);
+      up = other.constraint_upper_.segment(t.offset, t.num_outputs);
+    }
+    AddTerm(t.kind, prefix + t.name, t.evaluator->Clone(), inputs, lo, up);
+  }
+  return shift;
+}
+
+int Problem::num_equalities() const {
+  int count = 0;
+  for (int i = 0; i < num_constraints(); ++i) count += constraint_lower_[i] == constraint_upper_[i] ? 1 : 0;
+  return count;
+}
+
+bool Problem::has_general_costs() const {
+  return std::any_of(terms_.begin(), terms_.end(), [](const Term& t) { return t.kind == TermKind::kCost; });
+}
+
+bool Problem::has_second_order() const {
+  return std::all_of(terms_.begin(), terms_.end(), [](const Term& t) { return t.evaluator->has_second_order(); });
+}
+
+std::string Problem::VariableName(int index) const {
+  for (const BlockInfo& b : blocks_) {
+    if (index >= b.range.offset && index < b.range.offset + b.range.size) {
+      return "variable '" + b.name + "'[" + std::to_string(index - b.range.offset) + "]";
+    }
+  }
+  return "variable " + std::to_string(index);
+}
+
+std::string Problem::ConstraintName(int row) const {
+  if (row < 0 || row >= num_constraints()) return "constraint row " + std::to_string(row);
+  const Term& t = terms_[constraint_term_of_row_[row]];
+  return "constraint '" + t.name + "'[" + std::to_string(row - t.offset) + "]";
+}
+
+bool Problem::EvalCost(const double* x, double* cost) const {
+  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  double f = 0.0;
+  for (const Term& t : terms_) {
+    if (t.kind == TermKind::kConstraint) continue;
+    double* local = scratch.data();
+    double* values = local + t.inputs.size();
+    Gather(t, x, local);
+    if (!t.evaluator->Evaluate(local, values, nullptr, nullptr)) return false;
+    if (t.kind == TermKind::kCost) {
+      f += values[0];
+    } else {
+      for (int k = 0; k < t.num_outputs; ++k) f += 0.5 * values[k] * values[k];
+    }
+  }
+  *cost = f;
+  return std::isfinite(f);
+}
+
+bool Problem::EvalCostGradient(const double* x, double* cost, double* gradient) const {
+  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  std::fill(gradient, gradient + num_variables(), 0.0);
+  double f = 0.0;
+  for (const Term& t : terms_) {
+    if (t.kind == TermKind::kConstraint) continue;
+    const int n = static_cast<int>(t.inputs.size());
+    const int m = t.num_outputs;
+    double* local = scratch.data();
+    double* values = local + n;
+    double* jac = values + m;
+    Gather(t, x, local);
+    if (!t.evaluator->Evaluate(local, values, jac, nullptr)) return false;
+    if (t.kind == TermKind::kCost) {
+      f += values[0];
+      for (int i = 0; i < n; ++i) gradient[t.inputs[i]] += jac[i];
+    } else {
+      for (int k = 0; k < m; ++k) {
+        f += 0.5 * values[k] * values[k];
+        for (int i = 0; i < n; ++i) gradient[t.inputs[i]] += values[k] * jac[k * n + i];
+      }
+    }
+  }
+  if (cost != nullptr) *cost = f;
+  return std::isfinite(f) && AllFinite(gradient, num_variables());
+}
+
+bool Problem::EvalConstraints(const double* x, double* c) const {
+  std::vector<double> local(static_cast<std::size_t>(max_term_size_) + 1);
+  for (const Term& t : terms_) {
+    if (t.kind != TermKind::kConstraint) continue;
+    Gather(t, x, local.data());
+    if (!t.evaluator->Evaluate(local.data(), c + t.offset, nullptr, nullptr)) return false;
+  }
+  return AllFinite(c, num_constraints());
+}
+
+bool Problem::EvalConstraintJacobian(const double* x, double* c, double* values) const {
+  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  for (const Term& t : terms_) {
+    if (t.kind != TermKind::kConstraint) continue;
+    double* local = scratch.data();
+    double* out = local + t.inputs.size();
+    Gather(t, x, local);
+    if (!t.evaluator->Evaluate(local, c != nullptr ? c + t.offset : out, values + t.jacobian_offset, nullptr)) {
+      return false;
+    }
+  }
+  return AllFinite(values, static_cast<int>(jacobian_rows_.size())) &&
+         (c == nullptr || AllFinite(c, num_constraints()));
+}
+
+bool Problem::EvalHessian(const double* x, double sigma, const double* lambda, double* values) const {
+  std::fill(values, values + hessian_rows_.size(), 0.0);
+  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  for (const Term& t : terms_) {
+    const int n = static_cast<int>(t.inputs.size());
+    const int m = t.num_outputs;
+    double* local = scratch.data();
+    double* out = local + n;
+    double* jac = out + m;
+    double* hess = jac + n * m;
+    Gather(t, x, local);
+    if (!t.evaluator->Evaluate(local, out, jac, hess)) return false;
+    int slot = 0;
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j <= i; ++j, ++slot) {
+        double h = 0.0;
+        if (t.kind == TermKind::kCost) {
+          h = sigma * hess[i * n + j];
+        } else if (t.kind == TermKind::kResidual) {
+          for (int k = 0; k < m; ++k) {
+            h += jac[k * n + i] * jac[k * n + j] + out[k] * hess[(k * n + i) * n + j];
+          }
+          h *= sigma;
+        } else {
+          for (int k = 0; k < m; ++k) h += lambda[t.offset + k] * hess[(k * n + i) * n + j];
+        }
+        values[t.hessian_slots[slot]] += h;
+      }
+    }
+  }
+  return AllFinite(values, static_cast<int>(hessian_rows_.size()));
+}
+
+Violation Problem::EvalViolation(const double* x) const {
+  Violation v;
+  auto consider = [&v](double amount, auto&& where) {
+    if (!(amount <= v.worst)) {  // also catches NaN
+      v.worst = std::isnan(amount) ? kInfinity : amount;
+      v.where = where();
+    }
+  };
+  for (int i = 0; i < num_variables(); ++i) {
+    const double amount = std::isfinite(x[i]) ? std::max({0.0, lower_[i] - x[i], x[i] - upper_[i]}) : kInfinity;
+    if (amount > 0.0 || std::isnan(amount)) consider(amount, [&] { return VariableName(i); });
+  }
+  if (num_constraints() > 0) {
+    std::vector<double> c(static_cast<std::size_t>(num_constraints()));
+    if (!EvalConstraints(x, c.data())) {
+      // Find the offending rows one by one: a failed or non-finite evaluation counts as infinitely violated.
+      std::fill(c.begin(), c.end(), std::numeric_limits<double>::quiet_NaN());
+      std::vector<double> local(static_cast<std::size_t>(max_term_size_) + 1);
+      for (const Term& t : terms_) {
+        if (t.kind != TermKind::kConstraint) continue;
+        Gather(t, x, local.data());
+        if (!t.evaluator->Evaluate(local.data(), c.data() + t.offset, nullptr, nullptr)) {
+          std::fill(c.begin() + t.offset, c.begin() + t.offset + t.num_outputs,
+                    std::numeric_limits<double>::quiet_NaN());
+        }
+      }
+    }
+    for (int r = 0; r < num_constraints(); ++r) {
+      const double amount = std::isfinite(c[r])
+                                ? std::max({0.0, constraint_lower_[r] - c[r], c[r] - constraint_upper_[r]})
+                                : kInfinity;
+      if (amount > 0.0) consider(amount, [&] { return ConstraintName(r); });
+    }
+  }
+  return v;
+}
+
+DerivativeCheck CheckDerivatives(const Problem& problem, const Eigen::VectorXd& x, double h, double sigma,
+                                 const Eigen::VectorXd& lambda) {
+  const int n = problem.num_variables();
+  const int m = problem.num_constraints();
+  if (x.size() != n) throw Error("CheckDerivatives: x must have num_variables() entries");
+  if (!(h > 0.0)) throw Error("CheckDerivatives: step h must be positive");
+  Eigen::VectorXd lam = lambda.size() == m ? lambda : Eigen::VectorXd::Ones(m);
+  DerivativeCheck check;
+  auto rel = [](double analytic, double numeric) {
+    return std::abs(analytic - numeric) / std::max(1.0, std::abs(numeric));
+  };
+  auto fail = [&](const std::string& where) {
+    check.gradient_error = check.jacobian_error = check.hessian_error = kInfinity;
+    check.worst = where;
+    return check;
+  };
+  // Gradient and Jacobian (dense) at x.
+  Eigen::VectorXd grad(n);
+  double f = 0.0;
+  if (!problem.EvalCostGradient(x.data(), &f, grad.data())) return fail("cost gradient at x");
+  std::vector<double> jac_values(problem.jacobian_rows().size());
+  Eigen::MatrixXd jac = Eigen::MatrixXd::Zero(m, n);
+  if (m > 0) {
+    if (!problem.EvalConstraintJacobian(x.data(), nullptr, jac_values.data())) return fail("jacobian at x");
+    for (std::size_t e = 0; e < jac_values.size(); ++e) {
+      jac(problem.jacobian_rows()[e], problem.jacobian_cols()[e]) += jac_values[e];
+    }
+  }
+  Eigen::MatrixXd hess = Eigen::MatrixXd::Zero(n, n);
+  const bool second = problem.has_second_order();
+  if (second) {
+    std::vector<double> hv(problem.hessian_rows().size());
+    if (!problem.EvalHessian(x.data(), sigma, lam.data(), hv.data())) return fail("hessian at x");
+    for (std::size_t e = 0; e < hv.size(); ++e) {
+      const int r = problem.hessian_rows()[e], c = problem.hessian_cols()[e];
+      hess(r, c) += hv[e];
+      if (r != c) hess(c, r) += hv[e];
+    }
+  }
+  Eigen::VectorXd xp = x, xm = x;
+  Eigen::VectorXd cp(m), cm(m), gp(n), gm(n);
+  std::vector<double> jp(jac_values.size()), jm(jac_values.size());
+  for (int j = 0; j < n; ++j) {
+    xp = x;
+    xm = x;
+    xp[j] += h;
+    xm[j] -= h;
+    double fp = 0.0, fm = 0.0;
+    if (!problem.EvalCost(xp.data(), &fp) || !problem.EvalCost(xm.data(), &fm)) return fail("cost near x");
+    const double e_grad = rel(grad[j], (fp - fm) / (2.0 * h));
+    if (e_grad > check.gradient_error) {
+      check.gradient_error = e_grad;
+      check.worst = "gradient wrt " + problem.VariableName(j);
+    }
+    if (m > 0) {
+      if (!problem.EvalConstraints(xp.data(), cp.data()) || !problem.EvalConstraints(xm.data(), cm.data())) {
+        return fail("constraints near x");
+      }
+      for (int i = 0; i < m; ++i) {
+        const double e = rel(jac(i, j), (cp[i] - cm[i]) / (2.0 * h));
+        if (e > check.jacobian_error) {
+          check.jacobian_error = e;
+          check.worst = "jacobian of " + problem.ConstraintName(i) + " wrt " + problem.VariableName(j);
+        }
+      }
+    }
+    if (second) {
+      // Column j of the Lagrangian Hessian from differences of the analytic gradient of sigma f + lambda^T c.
+      if (!problem.EvalCostGradient(xp.data(), nullptr, gp.data()) ||
+          !problem.EvalCostGradient(xm.data(), nullptr, gm.data())) {
+        return fail("gradient near x");
+      }
+      Eigen::VectorXd column = sigma * (gp - gm);
+      if (m > 0) {
+        if (!problem.EvalConstraintJacobian(xp.data(), nullptr, jp.data()) ||
+            !problem.EvalConstraintJacobian(xm.data(), nullptr, jm.data())) {
+          return fail("jacobian near x");
+        }
+        for (std::size_t e = 0; e < jp.size(); ++e) {
+          column[problem.jacobian_cols()[e]] += lam[problem.jacobian_rows()[e]] * (jp[e] - jm[e]);
+        }
+      }
+      column /= 2.0 * h;
+      for (int i = 0; i < n; ++i) {
+        const double e = rel(hess(i, j), column[i]);
+        if (e > check.hessian_error) {
+          check.hessian_error = e;
+          check.worst = "hessian entry (" + problem.VariableName(i) + ", " + problem.VariableName(j) + ")";
+        }
+      }
+    }
+  }
+  return check;
+}
+
+}  // namespace rewam::solvers

@@ -1,0 +1,218 @@
+#include <cmath>
+#include <cstdio>
+#include <exception>
+
+#include "rewam/core/error.h"
+#include "rewam/solvers/solver.h"
+#include "solver_internal.h"
+
+namespace rewam::solvers {
+
+const char* ToString(BackendKind kind) {
+  switch (kind) {
+    case BackendKind::kIpopt:
+      return "ipopt";
+    case BackendKind::kNlopt:
+      return "nlopt";
+    case BackendKind::kCeres:
+      return "ceres";
+  }
+  return "unknown";
+}
+
+BackendKind BackendFromString(std::string_view name) {
+  if (name == "ipopt") return BackendKind::kIpopt;
+  if (name == "nlopt") return BackendKind::kNlopt;
+  if (name == "ceres") return BackendKind::kCeres;
+  throw Error("backend: unknown name '" + std::string(name) + "' (expected ipopt, nlopt or ceres)");
+}
+
+const char* ToString(SolveStatus status) {
+  switch (status) {
+    case SolveStatus::kNotSet:
+      return "not set";
+    case SolveStatus::kConverged:
+      return "converged";
+    case SolveStatus::kAcceptable:
+      return "acceptable";
+    case SolveStatus::kIterationLimit:
+      return "iteration limit";
+    case SolveStatus::kTimeLimit:
+      return "time limit";
+    case SolveStatus::kInfeasible:
+      return "infeasible";
+    case SolveStatus::kNumericalFailure:
+      return "numerical failure";
+    case SolveStatus::kInvalidInput:
+      return "invalid input";
+    case SolveStatus::kUnavailable:
+      return "unavailable";
+  }
+  return "unknown";
+}
+
+namespace {
+
+void RequirePositive(double v, const char* field) {
+  if (!(v > 0.0)) throw Error(std::string("solver options: ") + field + " must be positive");
+}
+void RequirePositiveFinite(double v, const char* field) {
+  if (!(v > 0.0) || !std::isfinite(v)) throw Error(std::string("solver options: ") + field + " must be positive and finite");
+}
+
+}  // namespace
+
+void IpoptOptions::Validate() const {
+  if (linear_solver.empty()) throw Error("solver options: ipopt.linear_solver must not be empty");
+  if (mu_strategy != "monotone" && mu_strategy != "adaptive") {
+    throw Error("solver options: ipopt.mu_strategy must be 'monotone' or 'adaptive'");
+  }
+  RequirePositiveFinite(acceptable_tolerance, "ipopt.acceptable_tolerance");
+  if (acceptable_iterations < 0) throw Error("solver options: ipopt.acceptable_iterations must be >= 0");
+  for (const auto& [name, value] : string_options) {
+    if (name.empty()) throw Error("solver options: ipopt.string_options has an empty name");
+  }
+  for (const auto& [name, value] : numeric_options) {
+    if (name.empty() || std::isnan(value)) throw Error("solver options: ipopt.numeric_options['" + name + "'] invalid");
+  }
+  for (const auto& [name, value] : integer_options) {
+    if (name.empty()) throw Error("solver options: ipopt.integer_options has an empty name");
+  }
+}
+
+void NloptOptions::Validate() const {
+  if (!(ftol_rel >= 0.0)) throw Error("solver options: nlopt.ftol_rel must be >= 0");
+  if (!(xtol_rel >= 0.0)) throw Error("solver options: nlopt.xtol_rel must be >= 0");
+  if (!(inner_ftol_rel >= 0.0)) throw Error("solver options: nlopt.inner_ftol_rel must be >= 0");
+  if (lbfgs_storage < 1) throw Error("solver options: nlopt.lbfgs_storage must be >= 1");
+}
+
+void CeresOptions::Validate() const {
+  RequirePositiveFinite(initial_penalty, "ceres.initial_penalty");
+  if (!(penalty_growth > 1.0) || !std::isfinite(penalty_growth)) {
+    throw Error("solver options: ceres.penalty_growth must be > 1 and finite");
+  }
+  if (max_penalty_rounds < 1) throw Error("solver options: ceres.max_penalty_rounds must be >= 1");
+  RequirePositive(function_tolerance, "ceres.function_tolerance");
+  RequirePositive(parameter_tolerance, "ceres.parameter_tolerance");
+}
+
+void SolverOptions::Validate() const {
+  RequirePositive(time_budget_s, "time_budget_s");
+  if (max_iterations < 1) throw Error("solver options: max_iterations must be >= 1");
+  RequirePositiveFinite(tolerance, "tolerance");
+  RequirePositiveFinite(constraint_tolerance, "constraint_tolerance");
+  if (verbosity < 0) throw Error("solver options: verbosity must be >= 0");
+  if (threads < 1) throw Error("solver options: threads must be >= 1");
+  ipopt.Validate();
+  nlopt.Validate();
+  ceres.Validate();
+}
+
+std::string Result::Brief() const {
+  char buf[256];
+  std::snprintf(buf, sizeof(buf), "%s: %s, cost %.9g, worst violation %.3g, %d iterations, set-up %.3f ms, solve %.3f ms",
+                backend.c_str(), ToString(status), cost, max_violation, iterations, 1e3 * setup_seconds,
+                1e3 * solve_seconds);
+  std::string s = buf;
+  if (!message.empty()) s += " (" + message + ")";
+  return s;
+}
+
+std::optional<std::string> Solver::WhyCannotSolve(const Problem& problem, const SolverOptions& options) const {
+  if (problem.num_variables() == 0) return std::string("the problem has no variables");
+  return DoWhyCannotSolve(problem, options);
+}
+
+Result Solver::Solve(const Problem& problem, const SolverOptions& options) {
+  return Solve(problem, problem.initial(), options);
+}
+
+Result Solver::Solve(const Problem& problem, const Eigen::VectorXd& x0, const SolverOptions& options) {
+  options.Validate();
+  if (x0.size() != problem.num_variables()) {
+    throw Error("Solve: x0 has " + std::to_string(x0.size()) + " entries but the problem has " +
+                std::to_string(problem.num_variables()) + " variables");
+  }
+  if (!x0.allFinite()) throw Error("Solve: x0 must be finite");
+  Context context;
+  context.start = Clock::now();
+  context.deadline = Clock::time_point::max();
+  if (std::isfinite(options.time_budget_s) && options.time_budget_s < 1e8) {
+    context.deadline =
+        context.start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.time_budget_s));
+  }
+  context.x0 = x0.data();
+
+  Result result;
+  result.backend = name();
+  result.x = x0;
+  if (!available()) {
+    result.status = SolveStatus::kUnavailable;
+    result.message = DoWhyCannotSolve(problem, options).value_or("backend not built");
+  } else if (std::optional<std::string> why = WhyCannotSolve(problem, options)) {
+    result.status = SolveStatus::kInvalidInput;
+    result.message = *why;
+  } else {
+    try {
+      DoSolve(problem, options, context, &result);
+    } catch (const std::exception& e) {
+      result.status = SolveStatus::kNumericalFailure;
+      result.message = std::string("backend error: ") + e.what();
+    } catch (...) {
+      result.status = SolveStatus::kNumericalFailure;
+      result.message = "backend error: unknown exception";
+    }
+    if (result.x.size() != problem.num_variables()) {
+      result.x = x0;
+      result.status = SolveStatus::kNumericalFailure;
+      result.message += " (backend returned no point)";
+    }
+  }
+
+  // Independent verification at the returned point.
+  try {
+    double cost = kInfinity;
+    result.cost = problem.EvalCost(result.x.data(), &cost) ? cost : kInfinity;
+    const Violation violation = problem.EvalViolation(result.x.data());
+    result.max_violation = violation.worst;
+    result.worst_violation = violation.where;
+  } catch (const std::exception& e) {
+    // A functor that throws at the returned point: the point cannot be verified, so it is not usable.
+    result.cost = result.max_violation = kInfinity;
+    result.worst_violation = std::string("evaluation threw: ") + e.what();
+    if (result.usable()) result.status = SolveStatus::kNumericalFailure;
+    if (result.message.empty()) result.message = result.worst_violation;
+  }
+  if (result.usable()) {
+    if (!result.x.allFinite() || !std::isfinite(result.cost)) {
+      result.message = std::string("backend reported ") + ToString(result.status) +
+                       " but the cost is not finite at the returned point" +
+                       (result.message.empty() ? "" : "; " + result.message);
+      result.status = SolveStatus::kNumericalFailure;
+    } else if (result.max_violation > options.constraint_tolerance) {
+      char buf[160];
+      std::snprintf(buf, sizeof(buf), "backend reported %s but the worst violation is %.3g at %s (tolerance %.3g)",
+                    ToString(result.status), result.max_violation, result.worst_violation.c_str(),
+                    options.constraint_tolerance);
+      result.message = buf + (result.message.empty() ? std::string() : "; " + result.message);
+      result.status = SolveStatus::kInfeasible;
+    }
+  }
+  if (options.verbosity >= 1) std::fprintf(stderr, "rewam::solvers: %s\n", result.Brief().c_str());
+  return result;
+}
+
+std::unique_ptr<Solver> MakeSolver(BackendKind kind) {
+  switch (kind) {
+    case BackendKind::kIpopt:
+      return MakeIpoptSolver();
+    case BackendKind::kNlopt:
+      return MakeNloptSolver();
+    case BackendKind::kCeres:
+      return MakeCeresSolver();
+  }
+  throw Error("MakeSolver: unknown backend");
+}
+
+}  // namespace rewam::solvers

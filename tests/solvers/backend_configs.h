@@ -1,0 +1,55 @@
+// The backend settings every conformance test runs: each backend, and each algorithm / Hessian mode it offers.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "rewam/solvers/solver.h"
+
+namespace rewam::solvers::testing {
+
+struct BackendConfig {
+  std::string label;
+  BackendKind kind;
+  SolverOptions options;
+};
+
+inline std::vector<BackendConfig> AllBackendConfigs() {
+  std::vector<BackendConfig> configs;
+  {
+    BackendConfig c{"ipopt_exact", BackendKind::kIpopt, {}};
+    c.options.ipopt.hessian = IpoptOptions::Hessian::kExact;
+    configs.push_back(c);
+  }
+  {
+    BackendConfig c{"ipopt_lbfgs", BackendKind::kIpopt, {}};
+    c.options.ipopt.hessian = IpoptOptions::Hessian::kLimitedMemory;
+    configs.push_back(c);
+  }
+  {
+    BackendConfig c{"nlopt_slsqp", BackendKind::kNlopt, {}};
+    c.options.nlopt.algorithm = NloptOptions::Algorithm::kSlsqp;
+    configs.push_back(c);
+  }
+  {
+    BackendConfig c{"nlopt_auglag", BackendKind::kNlopt, {}};
+    c.options.nlopt.algorithm = NloptOptions::Algorithm::kAuglagLbfgs;
+    c.options.nlopt.ftol_rel = c.options.nlopt.inner_ftol_rel = 1e-10;  // 1e-12 stalls its outer loop
+    c.options.max_iterations = 20000;
+    configs.push_back(c);
+  }
+  {
+    BackendConfig c{"nlopt_mma", BackendKind::kNlopt, {}};
+    c.options.nlopt.algorithm = NloptOptions::Algorithm::kMma;
+    c.options.max_iterations = 20000;
+    configs.push_back(c);
+  }
+  {
+    BackendConfig c{"ceres", BackendKind::kCeres, {}};
+    c.options.ceres.max_penalty_rounds = 10;
+    configs.push_back(c);
+  }
+  return configs;
+}
+
+}  // namespace rewam::solvers::testing

@@ -1,0 +1,178 @@
+// The problem description: set-up errors name the field, sparsity is fixed and banded, derivatives match finite
+// differences for every example problem, stacking is block-diagonal, violations are computed by the problem.
+#include <gtest/gtest.h>
+
+#include <random>
+#include <set>
+
+#include "rewam/core/error.h"
+#include "rewam/solvers/examples.h"
+#include "rewam/solvers/problem.h"
+
+namespace rewam::solvers {
+namespace {
+
+struct Square {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = x[0] * x[0];
+    return true;
+  }
+};
+
+struct Sum2 {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = x[0] + x[1];
+    return true;
+  }
+};
+
+// Its value is x^2 but its dual part says d/dx = 1.
+struct Broken {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    if constexpr (std::is_same_v<T, double>) {
+      out[0] = x[0] * x[0];
+    } else {
+      out[0] = x[0];  // d/dx = 1 instead of 2x
+    }
+    return true;
+  }
+};
+
+std::vector<examples::Example> AllExamples() {
+  std::vector<examples::Example> all = examples::Classic();
+  all.push_back(examples::BicycleCollocation(40));
+  all.push_back(examples::BicycleShooting());
+  return all;
+}
+
+TEST(Problem, RejectsBadInputNamingTheField) {
+  Problem p;
+  EXPECT_THROW((void)p.AddVariables("empty", 0), Error);
+  try {
+    (void)p.AddVariables("speed", 2, 1.0, 0.0);
+    FAIL() << "lower > upper accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("speed"), std::string::npos) << e.what();
+  }
+  VariableBlock x = p.AddVariables("x", 2);
+  try {
+    (void)p.AddResidual<1, 1>("wrong_arity", Square{}, {x});
+    FAIL() << "arity mismatch accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("wrong_arity"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW((void)(p.AddConstraint<2, 1>("twice", Sum2{}, {x.Element(0), x.Element(0)}, 0.0, 1.0)), Error);
+  EXPECT_THROW((void)(p.AddConstraint<2, 1>("outside", Sum2{}, {VariableBlock{1, 2}}, 0.0, 1.0)), Error);
+  EXPECT_THROW((void)(p.AddConstraint<2, 1>("empty_range", Sum2{}, {x}, 2.0, 1.0)), Error);
+  EXPECT_EQ(p.terms().size(), 0u);
+}
+
+TEST(Problem, CostGradientAndViolationByHand) {
+  Problem p;
+  VariableBlock x = p.AddVariables("x", 2, -1.0, 1.0, 0.0);
+  (void)p.AddResidual<1, 1>("r", Square{}, {x.Element(0)});   // 1/2 x0^4
+  (void)p.AddCost<2>("g", Sum2{}, {x});                          // x0 + x1
+  (void)p.AddConstraint<2, 1>("c", Sum2{}, {x}, 0.5, 0.5);      // x0 + x1 = 0.5
+  const double pt[2] = {2.0, 0.25};
+  double f = 0.0;
+  ASSERT_TRUE(p.EvalCost(pt, &f));
+  EXPECT_DOUBLE_EQ(f, 0.5 * 16.0 + 2.25);
+  double g[2];
+  ASSERT_TRUE(p.EvalCostGradient(pt, &f, g));
+  EXPECT_DOUBLE_EQ(g[0], 2.0 * 8.0 + 1.0);
+  EXPECT_DOUBLE_EQ(g[1], 1.0);
+  const Violation v = p.EvalViolation(pt);
+  EXPECT_DOUBLE_EQ(v.worst, 1.75);  // c = 2.25 vs 0.5, more than the bound excess of 1.0
+  EXPECT_NE(v.where.find("constraint 'c'[0]"), std::string::npos) << v.where;
+  const double inside[2] = {0.25, 0.25};
+  EXPECT_EQ(p.EvalViolation(inside).worst, 0.0);
+  EXPECT_EQ(p.num_equalities(), 1);
+  EXPECT_TRUE(p.has_general_costs());
+}
+
+TEST(Problem, EveryExampleDerivativeMatchesFiniteDifferences) {
+  std::mt19937 rng(12345);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  for (const examples::Example& e : AllExamples()) {
+    const Problem& p = e.problem;
+    Eigen::VectorXd x = p.initial();
+    for (int i = 0; i < x.size(); ++i) x[i] += noise(rng);
+    Eigen::VectorXd lambda(p.num_constraints());
+    for (int i = 0; i < lambda.size(); ++i) lambda[i] = 1.0 + noise(rng) * 10.0;
+    const DerivativeCheck check = CheckDerivatives(p, x, 1e-6, 0.7, lambda);
+    EXPECT_LT(check.gradient_error, 1e-6) << e.name << ": " << check.worst;
+    EXPECT_LT(check.jacobian_error, 1e-6) << e.name << ": " << check.worst;
+    EXPECT_LT(check.hessian_error, 1e-5) << e.name << ": " << check.worst;
+    EXPECT_EQ(p.has_second_order(), e.name.find("shooting") == std::string::npos) << e.name;
+  }
+}
+
+TEST(Problem, DerivativeCheckCatchesAWrongDerivative) {
+  // A functor whose derivative is wrong: the check must notice.
+  Problem p;
+  VariableBlock x = p.AddVariables("x", 1, -kInfinity, kInfinity, 3.0);
+  (void)p.AddConstraint<1, 1>("broken", Broken{}, {x}, 0.0, 1.0);
+  const DerivativeCheck check = CheckDerivatives(p, p.initial());
+  EXPECT_GT(check.jacobian_error, 0.5);  // analytic 1 against 2x = 6
+}
+
+TEST(Problem, BicycleSparsityIsBandedAndFixed) {
+  const examples::Example e = examples::BicycleCollocation(40);
+  const Problem& p = e.problem;
+  EXPECT_EQ(p.num_variables(), 40 * 5 + 40 * 2);
+  EXPECT_EQ(p.num_constraints(), 40 * 5 + 40 * 2);
+  EXPECT_EQ(p.num_equalities(), 40 * 5);
+  // Dynamics blocks 5x7 + 39 * 5x12, limits 40 * 2x2.
+  EXPECT_EQ(p.jacobian_rows().size(), static_cast<std::size_t>(5 * 7 + 39 * 5 * 12 + 40 * 2 * 2));
+  // Banded: every Jacobian entry of a dynamics row for step k touches only states k, k+1 and control k.
+  for (std::size_t i = 0; i < p.jacobian_rows().size(); ++i) {
+    const int row = p.jacobian_rows()[i], col = p.jacobian_cols()[i];
+    if (row >= 200) continue;
+    const int k = row / 5;  // dynamics_k links s_k (k >= 1), u_k, s_{k+1}
+    const bool state = col < 200;
+    if (state) {
+      const int step = col / 5 + 1;
+      EXPECT_TRUE(step == k || step == k + 1) << "row " << row << " col " << col;
+    } else {
+      EXPECT_EQ((col - 200) / 2, k) << "row " << row << " col " << col;
+    }
+  }
+  // Hessian entries are unique lower-triangle positions.
+  std::set<std::pair<int, int>> seen;
+  for (std::size_t i = 0; i < p.hessian_rows().size(); ++i) {
+    EXPECT_GE(p.hessian_rows()[i], p.hessian_cols()[i]);
+    EXPECT_TRUE(seen.insert({p.hessian_rows()[i], p.hessian_cols()[i]}).second);
+  }
+  EXPECT_LT(p.hessian_rows().size(), static_cast<std::size_t>(280 * 281 / 20));  // far from dense
+}
+
+TEST(Problem, AppendStacksBlockDiagonally) {
+  const examples::Example a = examples::Hs071();
+  Problem stacked;
+  EXPECT_EQ(stacked.Append(a.problem, "a."), 0);
+  EXPECT_EQ(stacked.Append(a.problem, "b."), 4);
+  EXPECT_EQ(stacked.num_variables(), 8);
+  EXPECT_EQ(stacked.num_constraints(), 4);
+  EXPECT_EQ(stacked.jacobian_rows().size(), 2 * a.problem.jacobian_rows().size());
+  EXPECT_EQ(stacked.hessian_rows().size(), 2 * a.problem.hessian_rows().size());
+  Eigen::VectorXd x(8);
+  x << a.optimal_x, a.optimal_x;
+  double f1 = 0.0, f2 = 0.0;
+  ASSERT_TRUE(a.problem.EvalCost(a.optimal_x.data(), &f1));
+  ASSERT_TRUE(stacked.EvalCost(x.data(), &f2));
+  EXPECT_DOUBLE_EQ(f2, 2.0 * f1);
+  EXPECT_LT(stacked.EvalViolation(x.data()).worst, 1e-6);
+  x[5] = 0.0;  // below the bound 1 of b.x[1]: the violation is found in the second copy
+  const Violation v = stacked.EvalViolation(x.data());
+  EXPECT_GT(v.worst, 0.5);
+  EXPECT_EQ(v.where.find("variable 'b.x'[1]") == 0 || v.where.find("constraint 'b.g'") == 0, true) << v.where;
+  // A copy is deep: the original keeps working after the copy is gone.
+  Problem copy = stacked;
+  EXPECT_EQ(copy.terms().size(), stacked.terms().size());
+}
+
+}  // namespace
+}  // namespace rewam::solvers

@@ -1,0 +1,248 @@
+// What every backend must do beyond reaching optima: honour deadlines, turn exceptions in callbacks into statuses,
+// give the same result from several threads, explain refusals, and be verified independently of its own word.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <stdexcept>
+#include <thread>
+
+#include "backend_configs.h"
+#include "rewam/core/error.h"
+#include "rewam/solvers/build_info.h"
+#include "rewam/solvers/examples.h"
+#include "rewam/solvers/solver.h"
+
+namespace rewam::solvers {
+namespace {
+
+using testing::AllBackendConfigs;
+using testing::BackendConfig;
+
+// Rosenbrock whose every evaluation takes 2 ms: any backend needs many evaluations, so a 20 ms budget must stop it.
+struct SlowRosenbrock {
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    r[0] = 10.0 * (x[1] - x[0] * x[0]);
+    r[1] = 1.0 - x[0];
+    return true;
+  }
+};
+
+// Rosenbrock that throws from its fifth evaluation on.
+struct ThrowingRosenbrock {
+  std::atomic<int>* calls;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    if (calls->fetch_add(1) >= 4) throw std::runtime_error("functor exploded");
+    r[0] = 10.0 * (x[1] - x[0] * x[0]);
+    r[1] = 1.0 - x[0];
+    return true;
+  }
+};
+
+struct CircleConstraint {
+  template <typename T>
+  bool operator()(const T* x, T* c) const {
+    c[0] = x[0] * x[0] + x[1] * x[1];
+    return true;
+  }
+};
+
+template <typename Functor>
+Problem RosenbrockWith(const Functor& functor, bool constrained) {
+  Problem p;
+  VariableBlock x = p.AddVariables("x", 2, -kInfinity, kInfinity, 0.0);
+  p.SetInitialValues(x, Eigen::Vector2d(-1.2, 1.0));
+  (void)p.AddResidual<2, 2>("rosenbrock", functor, {x});
+  // A constraint keeps MMA (inequalities only) in play and makes Ceres run its penalty loop.
+  if (constrained) (void)p.AddConstraint<2, 1>("circle", CircleConstraint{}, {x}, -kInfinity, 1.5);
+  return p;
+}
+
+class Behaviour : public ::testing::TestWithParam<BackendConfig> {
+ protected:
+  void SetUp() override {
+    solver_ = MakeSolver(GetParam().kind);
+    if (!solver_->available()) GTEST_SKIP() << GetParam().label << " not built";
+  }
+  std::unique_ptr<Solver> solver_;
+};
+
+TEST_P(Behaviour, HonoursTheDeadline) {
+  const Problem p = RosenbrockWith(SlowRosenbrock{}, true);
+  SolverOptions options = GetParam().options;
+  options.time_budget_s = 0.02;
+  const Result r = solver_->Solve(p, options);
+  EXPECT_EQ(r.status, SolveStatus::kTimeLimit) << r.Brief();
+  EXPECT_FALSE(r.usable());
+  EXPECT_EQ(r.x.size(), 2);
+}
+
+TEST_P(Behaviour, AnExceptionInACallbackBecomesAStatus) {
+  std::atomic<int> calls{0};
+  const Problem p = RosenbrockWith(ThrowingRosenbrock{&calls}, true);
+  const Result r = solver_->Solve(p, GetParam().options);
+  EXPECT_EQ(r.status, SolveStatus::kNumericalFailure) << r.Brief();
+  EXPECT_NE(r.message.find("functor exploded"), std::string::npos) << r.message;
+}
+
+TEST_P(Behaviour, SolvingFromSeveralThreadsGivesTheSameResultAsAlone) {
+  const BackendConfig& c = GetParam();
+  // The trajectory problem where it is quick (SLSQP is dense and takes seconds on 40 steps: see the benchmark).
+  examples::Example e = examples::BicycleCollocation(c.label == "ipopt_exact" ? 40 : 12);
+  if (c.kind == BackendKind::kCeres) e = examples::BicycleShooting();
+  if (c.label == "nlopt_mma") e = examples::Hs035();
+  if (c.label == "nlopt_auglag") e = examples::Hs071();  // seconds on the bicycle
+  const Result alone = solver_->Solve(e.problem, c.options);
+  ASSERT_NE(alone.status, SolveStatus::kNotSet);
+  constexpr int kThreads = 4;
+  std::vector<Result> results(kThreads);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&, t] {
+      std::unique_ptr<Solver> own = MakeSolver(c.kind);
+      for (int repeat = 0; repeat < 2; ++repeat) results[t] = own->Solve(e.problem, c.options);
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (const Result& r : results) {
+    EXPECT_EQ(r.status, alone.status) << r.Brief();
+    EXPECT_EQ(r.iterations, alone.iterations);
+    ASSERT_EQ(r.x.size(), alone.x.size());
+    EXPECT_EQ((r.x - alone.x).cwiseAbs().maxCoeff(), 0.0) << c.label;  // bitwise the same point
+  }
+}
+
+TEST_P(Behaviour, ReusingTheSolverGivesTheSameResult) {
+  const examples::Example e = examples::Hs071();
+  SolverOptions options = GetParam().options;
+  const Result first = solver_->Solve(e.problem, options);
+  const Result second = solver_->Solve(e.problem, options);
+  EXPECT_EQ(first.status, second.status);
+  EXPECT_EQ(first.x, second.x);
+  if (const auto* d = std::get_if<IpoptDetails>(&second.details)) {
+    EXPECT_TRUE(d->reused_application);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(AllBackends, Behaviour, ::testing::ValuesIn(AllBackendConfigs()),
+                         [](const ::testing::TestParamInfo<BackendConfig>& param_info) { return param_info.param.label; });
+
+TEST(Capabilities, RefusalsExplainWhy) {
+  const examples::Example hs071 = examples::Hs071();
+  const examples::Example hs040 = examples::Hs040();
+  SolverOptions options;
+  std::unique_ptr<Solver> ceres = MakeSolver(BackendKind::kCeres);
+  std::unique_ptr<Solver> nlopt = MakeSolver(BackendKind::kNlopt);
+  if (ceres->available()) {
+    const std::optional<std::string> why = ceres->WhyCannotSolve(hs071.problem, options);
+    ASSERT_TRUE(why.has_value());
+    EXPECT_NE(why->find("general scalar cost"), std::string::npos) << *why;
+    const Result r = ceres->Solve(hs071.problem, options);
+    EXPECT_EQ(r.status, SolveStatus::kInvalidInput);
+    EXPECT_EQ(r.message, *why);
+    SolverOptions reject;
+    reject.ceres.constraint_handling = CeresOptions::ConstraintHandling::kReject;
+    const std::optional<std::string> why2 = ceres->WhyCannotSolve(examples::Hs006().problem, reject);
+    ASSERT_TRUE(why2.has_value());
+    EXPECT_NE(why2->find("kReject"), std::string::npos) << *why2;
+  }
+  if (nlopt->available()) {
+    SolverOptions mma;
+    mma.nlopt.algorithm = NloptOptions::Algorithm::kMma;
+    const std::optional<std::string> why = nlopt->WhyCannotSolve(hs040.problem, mma);
+    ASSERT_TRUE(why.has_value());
+    EXPECT_NE(why->find("equality"), std::string::npos) << *why;
+    EXPECT_FALSE(nlopt->WhyCannotSolve(examples::Hs035().problem, mma).has_value());
+  }
+  std::unique_ptr<Solver> ipopt = MakeSolver(BackendKind::kIpopt);
+  if (ipopt->available()) {
+    SolverOptions exact;
+    exact.ipopt.hessian = IpoptOptions::Hessian::kExact;
+    const std::optional<std::string> why = ipopt->WhyCannotSolve(examples::BicycleShooting().problem, exact);
+    ASSERT_TRUE(why.has_value());
+    EXPECT_NE(why->find("kLimitedMemory"), std::string::npos) << *why;
+  }
+}
+
+TEST(Capabilities, BackendsNotBuiltAreStubsThatSaySo) {
+  for (const BackendBuildInfo& info : BuiltBackends()) {
+    std::unique_ptr<Solver> solver = MakeSolver(BackendFromString(info.name));
+    EXPECT_EQ(solver->available(), info.built) << info.name;
+    if (info.built) continue;
+    const Result r = solver->Solve(examples::Rosenbrock().problem, SolverOptions{});
+    EXPECT_EQ(r.status, SolveStatus::kUnavailable);
+    EXPECT_NE(r.message.find("REWAM_WITH_"), std::string::npos) << r.message;
+  }
+}
+
+// A backend that claims convergence at an infeasible point: Solve must not believe it.
+class LyingSolver final : public Solver {
+ public:
+  [[nodiscard]] BackendKind kind() const override { return BackendKind::kNlopt; }
+  [[nodiscard]] bool available() const override { return true; }
+
+ protected:
+  [[nodiscard]] std::optional<std::string> DoWhyCannotSolve(const Problem& /*p*/,
+                                                            const SolverOptions& /*o*/) const override {
+    return std::nullopt;
+  }
+  void DoSolve(const Problem& /*p*/, const SolverOptions& /*o*/, const Context& /*c*/, Result* r) override {
+    r->status = SolveStatus::kConverged;
+    r->x = Eigen::Vector2d(0.0, 0.0);
+  }
+};
+
+TEST(Verification, ViolationIsComputedByTheProblemNotTakenFromTheBackend) {
+  const examples::Example e = examples::Infeasible();
+  LyingSolver liar;
+  const Result r = liar.Solve(e.problem, SolverOptions{});
+  EXPECT_EQ(r.status, SolveStatus::kInfeasible);
+  EXPECT_DOUBLE_EQ(r.max_violation, 3.0);  // x1 + x2 = 0 against >= 3
+  EXPECT_NE(r.message.find("disk_and_halfplane"), std::string::npos) << r.message;
+  EXPECT_DOUBLE_EQ(r.cost, 0.0);
+}
+
+TEST(Options, ValidateNamesTheField) {
+  SolverOptions o;
+  EXPECT_NO_THROW(o.Validate());
+  o.max_iterations = 0;
+  try {
+    o.Validate();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("max_iterations"), std::string::npos);
+  }
+  o = SolverOptions{};
+  o.ceres.penalty_growth = 1.0;
+  EXPECT_THROW(o.Validate(), Error);
+  o = SolverOptions{};
+  o.ipopt.mu_strategy = "fast";
+  EXPECT_THROW(o.Validate(), Error);
+  o = SolverOptions{};
+  o.time_budget_s = 0.0;
+  EXPECT_THROW(o.Validate(), Error);
+  // Solve validates too, before touching the backend.
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kNlopt);
+  EXPECT_THROW((void)s->Solve(examples::Rosenbrock().problem, o), Error);
+  EXPECT_EQ(std::string(ToString(Result{}.status)), "not set");
+  EXPECT_THROW((void)BackendFromString("snopt"), Error);
+}
+
+TEST(Options, UnknownIpoptOptionIsAStatusNotACrash) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  SolverOptions o;
+  o.ipopt.string_options.push_back({"no_such_option", "yes"});
+  const Result r = s->Solve(examples::Hs071().problem, o);
+  EXPECT_EQ(r.status, SolveStatus::kInvalidInput);
+  EXPECT_NE(r.message.find("no_such_option"), std::string::npos) << r.message;
+  // The next solve on the same solver is unaffected.
+  const Result ok = s->Solve(examples::Hs071().problem, SolverOptions{});
+  EXPECT_TRUE(ok.usable()) << ok.Brief();
+}
+
+}  // namespace
+}  // namespace rewam::solvers
