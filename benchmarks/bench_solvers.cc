@@ -5,6 +5,7 @@
 //
 //   bench_solvers [--repeats N] [--slow-repeats M] [--only hs071|bicycle|ipopt|batch]
 #include <sys/utsname.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -46,7 +47,7 @@ Stats Summarise(std::vector<double> v) {
 struct Row {
   std::string problem, setting;
   int repeats = 0;
-  Stats total_ms, setup_ms, solve_ms;
+  Stats total_ms, setup_ms, solve_ms, cpu_ms;
   int iterations = 0;
   std::string status;
   double cost = 0;
@@ -56,16 +57,24 @@ struct Row {
 
 std::vector<Row> g_rows;
 
+// CPU time of this thread: on a shared machine wall clock includes waiting for a core, CPU time does not.
+double ThreadCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
 void PrintRow(const Row& r) {
-  std::printf("%-22s %-34s %4d %9.3f %9.3f %9.3f %9.3f %9.3f %5d %-11s %12.6g  %s\n", r.problem.c_str(),
-              r.setting.c_str(), r.repeats, r.total_ms.median, r.total_ms.p95, r.setup_ms.median, r.solve_ms.median,
-              r.per_problem_ms, r.iterations, r.status.c_str(), r.cost, r.note.c_str());
+  std::printf("%-22s %-34s %4d %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f %5d %-11s %12.6g  %s\n", r.problem.c_str(),
+              r.setting.c_str(), r.repeats, r.total_ms.median, r.total_ms.p95, r.cpu_ms.median, r.setup_ms.median,
+              r.solve_ms.median, r.per_problem_ms, r.iterations, r.status.c_str(), r.cost, r.note.c_str());
   std::fflush(stdout);
 }
 
 void Header(const char* title) {
-  std::printf("\n## %s\n%-22s %-34s %4s %9s %9s %9s %9s %9s %5s %-11s %12s  %s\n", title, "problem", "setting", "n",
-              "total_med", "total_p95", "setup_med", "solve_med", "per_prob", "iter", "status", "cost", "note");
+  std::printf("\n## %s\n%-22s %-34s %4s %9s %9s %9s %9s %9s %9s %5s %-11s %12s  %s\n", title, "problem", "setting",
+              "n", "total_med", "total_p95", "cpu_med", "setup_med", "solve_med", "per_prob", "iter", "status", "cost",
+              "note");
 }
 
 // Runs `repeats` solves of `problem` on `solver` (the same object, so reuse shows) and records a row.
@@ -81,12 +90,14 @@ Row Measure(const std::string& problem_name, const std::string& setting, Solver&
     g_rows.push_back(row);
     return row;
   }
-  std::vector<double> total, setup, solve;
+  std::vector<double> total, setup, solve, cpu;
   Result last;
   for (int i = 0; i < repeats; ++i) {
+    const double c0 = ThreadCpuSeconds();
     const Clock::time_point t0 = Clock::now();
     last = solver.Solve(problem, options);
     total.push_back(1e3 * std::chrono::duration<double>(Clock::now() - t0).count());
+    cpu.push_back(1e3 * (ThreadCpuSeconds() - c0));
     setup.push_back(1e3 * last.setup_seconds);
     solve.push_back(1e3 * last.solve_seconds);
     if (keep != nullptr) keep->push_back(last);
@@ -95,6 +106,7 @@ Row Measure(const std::string& problem_name, const std::string& setting, Solver&
   row.total_ms = Summarise(total);
   row.setup_ms = Summarise(setup);
   row.solve_ms = Summarise(solve);
+  row.cpu_ms = Summarise(cpu);
   row.iterations = last.iterations;
   row.status = ToString(last.status);
   std::replace(row.status.begin(), row.status.end(), ' ', '_');
@@ -159,7 +171,8 @@ void Describe(int repeats, int slow_repeats) {
   for (const BackendBuildInfo& b : BuiltBackends()) std::printf(" %s=%s", b.name.c_str(), b.built ? "on" : "off");
   std::printf("  (Ipopt 3.11.9 + MUMPS 5.5.1 seq, Ceres 2.1, NLopt 2.7.1 from Debian)\n");
   std::printf("# repeats %d (fast cases), %d (slow cases); times in ms, wall clock of Solver::Solve; "
-              "per_prob = total_med / problems in the NLP\n", repeats, slow_repeats);
+              "per_prob = total_med / problems in the NLP; cpu = this thread's CPU time (wall minus waiting for a core)\n",
+              repeats, slow_repeats);
 }
 
 void BenchBackends(const examples::Example& e, const char* title, int repeats, int slow_repeats,

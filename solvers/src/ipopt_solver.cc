@@ -213,9 +213,13 @@ class IpoptSolver final : public Solver {
     details.lock_wait_seconds = SecondsSince(t_setup);
     const bool console = options.verbosity >= 2;
     const Clock::time_point t_init = Clock::now();
-    if (!options.ipopt.reuse_application || Ipopt::IsNull(app_) || console != app_console_) {
+    // Raw options stay in a reused application's OptionsList: start afresh whenever this or the last solve set any.
+    const bool raw = !options.ipopt.string_options.empty() || !options.ipopt.numeric_options.empty() ||
+                     !options.ipopt.integer_options.empty();
+    if (!options.ipopt.reuse_application || Ipopt::IsNull(app_) || console != app_console_ || raw || app_raw_) {
       app_ = new Ipopt::IpoptApplication(console);
       app_console_ = console;
+      app_raw_ = raw;
       app_->Options()->SetStringValue("sb", "yes");
       app_->Options()->SetIntegerValue("print_level", console ? 5 : 0);
       if (app_->Initialize("") != Ipopt::Solve_Succeeded) {
@@ -326,6 +330,7 @@ class IpoptSolver final : public Solver {
 
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app_;
   bool app_console_ = false;
+  bool app_raw_ = false;  // the application carries raw options from IpoptOptions::*_options
 };
 
 }  // namespace

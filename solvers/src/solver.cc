@@ -215,4 +215,48 @@ std::unique_ptr<Solver> MakeSolver(BackendKind kind) {
   throw Error("MakeSolver: unknown backend");
 }
 
+std::vector<Result> SolveStacked(Solver& solver, const std::vector<const Problem*>& problems,
+                                 const SolverOptions& options) {
+  if (problems.empty()) return {};
+  Problem stacked;
+  std::vector<int> offsets;
+  offsets.reserve(problems.size());
+  for (std::size_t i = 0; i < problems.size(); ++i) {
+    if (problems[i] == nullptr) throw Error("SolveStacked: problems[" + std::to_string(i) + "] is null");
+    offsets.push_back(stacked.Append(*problems[i], "[" + std::to_string(i) + "]."));
+  }
+  const Result batch = solver.Solve(stacked, options);
+  std::vector<Result> results;
+  results.reserve(problems.size());
+  for (std::size_t i = 0; i < problems.size(); ++i) {
+    const Problem& p = *problems[i];
+    Result r;
+    r.status = batch.status;
+    r.backend = batch.backend;
+    r.message = batch.message;
+    r.x = batch.x.segment(offsets[i], p.num_variables());
+    r.iterations = batch.iterations;
+    r.setup_seconds = batch.setup_seconds;
+    r.solve_seconds = batch.solve_seconds;
+    r.details = batch.details;
+    try {
+      double cost = kInfinity;
+      r.cost = p.EvalCost(r.x.data(), &cost) ? cost : kInfinity;
+      const Violation v = p.EvalViolation(r.x.data());
+      r.max_violation = v.worst;
+      r.worst_violation = v.where;
+    } catch (const std::exception& e) {
+      r.cost = r.max_violation = kInfinity;
+      r.worst_violation = std::string("evaluation threw: ") + e.what();
+    }
+    if (r.usable() && !(r.max_violation <= options.constraint_tolerance)) {
+      r.status = SolveStatus::kInfeasible;
+      r.message = "member of a usable batch, but its worst violation is " + std::to_string(r.max_violation) +
+                  " at " + r.worst_violation;
+    }
+    results.push_back(std::move(r));
+  }
+  return results;
+}
+
 }  // namespace rewam::solvers

@@ -130,6 +130,43 @@ TEST_P(Behaviour, ReusingTheSolverGivesTheSameResult) {
 INSTANTIATE_TEST_SUITE_P(AllBackends, Behaviour, ::testing::ValuesIn(AllBackendConfigs()),
                          [](const ::testing::TestParamInfo<BackendConfig>& param_info) { return param_info.param.label; });
 
+TEST(SolveStacked, MembersComeBackSeparatelyAndVerified) {
+  const examples::Example hs071 = examples::Hs071();
+  const examples::Example hs035 = examples::Hs035();
+  const examples::Example bicycle = examples::BicycleCollocation(10);
+  for (const BackendKind kind : {BackendKind::kIpopt, BackendKind::kNlopt}) {
+    std::unique_ptr<Solver> solver = MakeSolver(kind);
+    if (!solver->available()) continue;
+    const std::vector<const Problem*> members = {&hs071.problem, &hs035.problem, &hs071.problem, &bicycle.problem};
+    const std::vector<Result> results = SolveStacked(*solver, members);
+    ASSERT_EQ(results.size(), members.size());
+    const Result alone = solver->Solve(bicycle.problem, SolverOptions{});
+    for (std::size_t i = 0; i < results.size(); ++i) {
+      const Result& r = results[i];
+      SCOPED_TRACE(r.Brief());
+      ASSERT_TRUE(r.usable());
+      ASSERT_EQ(r.x.size(), members[i]->num_variables());
+      EXPECT_LE(r.max_violation, 1e-6);
+    }
+    EXPECT_NEAR(results[0].cost, hs071.optimal_cost, 1e-5 * hs071.optimal_cost);
+    EXPECT_NEAR(results[1].cost, hs035.optimal_cost, 1e-5);
+    EXPECT_NEAR(results[2].cost, hs071.optimal_cost, 1e-5 * hs071.optimal_cost);
+    EXPECT_NEAR(results[3].cost, alone.cost, 1e-5 * alone.cost);
+  }
+}
+
+TEST(SolveStacked, AnInfeasibleMemberFailsTheBatchAndIsNamed) {
+  std::unique_ptr<Solver> solver = MakeSolver(BackendKind::kIpopt);
+  if (!solver->available()) GTEST_SKIP() << "ipopt not built";
+  const examples::Example hs071 = examples::Hs071();
+  const examples::Example infeasible = examples::Infeasible();
+  const std::vector<Result> results = SolveStacked(*solver, {&hs071.problem, &infeasible.problem});
+  ASSERT_EQ(results.size(), 2u);
+  EXPECT_FALSE(results[1].usable());
+  EXPECT_GT(results[1].max_violation, 1e-3);
+  EXPECT_FALSE(results[0].usable());  // the batch's status: the optimality test is global
+}
+
 TEST(Capabilities, RefusalsExplainWhy) {
   const examples::Example hs071 = examples::Hs071();
   const examples::Example hs040 = examples::Hs040();

@@ -73,7 +73,8 @@ struct IpoptOptions {
   std::string mu_strategy = "monotone";    // or "adaptive"
   double acceptable_tolerance = 1e-6;      // Ipopt's acceptable_tol
   int acceptable_iterations = 15;          // Ipopt's acceptable_iter
-  bool reuse_application = true;           // keep one IpoptApplication per Solver (amortises set-up)
+  bool reuse_application = true;           // keep one IpoptApplication per Solver (saves ~0.7 ms per solve here);
+                                           // not reused when raw options below are set (they would persist)
   bool print_timing_statistics = false;    // Ipopt's print_timing_statistics (needs verbosity > 0 to be seen)
   bool warm_start = false;                 // Ipopt's warm_start_init_point
   // Any other Ipopt option, applied last: name -> value.
@@ -185,5 +186,15 @@ class Solver {
 };
 
 [[nodiscard]] std::unique_ptr<Solver> MakeSolver(BackendKind kind);
+
+// Solves several independent problems as one block-diagonal NLP (Problem::Append) in a single backend call, which
+// shares the backend's fixed per-solve cost among them (Debian's Ipopt pays ~29 MUMPS calls of ~0.2 ms per solve
+// whatever the size: see benchmarks/bench_solvers.cc). Returns one Result per member, in order: its x, and its cost
+// and worst violation recomputed by its own problem; its status is the batch's, downgraded to kInfeasible when its
+// own violation exceeds options.constraint_tolerance; iterations, times and details are the batch's. One hard or
+// infeasible member slows or fails the whole batch (the optimality test is global), so a caller that needs
+// isolation re-solves the members that did not come back usable on their own.
+[[nodiscard]] std::vector<Result> SolveStacked(Solver& solver, const std::vector<const Problem*>& problems,
+                                               const SolverOptions& options = {});
 
 }  // namespace rewam::solvers
