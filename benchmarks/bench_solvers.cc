@@ -3,7 +3,7 @@
 // small problems into one block-diagonal NLP). A reporting program, not a test: it prints a self-describing table
 // (host, versions, repeats) with medians and p95 of one run.
 //
-//   bench_solvers [--repeats N] [--slow-repeats M] [--only hs071|bicycle|ipopt|batch]
+//   bench_solvers [--repeats N] [--slow-repeats M] [--only hs071|bicycle|ipopt|ipopt-default|batch]
 #include <sys/utsname.h>
 #include <time.h>
 
@@ -189,7 +189,7 @@ void BenchBackends(const examples::Example& e, const char* title, int repeats, i
 }
 
 // Ipopt's fixed cost: the same HS071 solve with the parts switched on and off, and the time inside our callbacks.
-void BenchIpoptFixedCost(int repeats) {
+void BenchIpoptFixedCost(int repeats, bool default_only) {
   Header("Ipopt fixed per-solve cost on HS071 (4 variables, 2 constraints)");
   const examples::Example e = examples::Hs071();
   struct Variant {
@@ -219,10 +219,10 @@ void BenchIpoptFixedCost(int repeats) {
   o = base;
   o.ipopt.hessian = IpoptOptions::Hessian::kLimitedMemory;
   variants.push_back({"new app, L-BFGS Hessian", o});
-  o = base;
-  o.ipopt.reuse_application = true;
+  o = base;  // raw options always get a fresh application (they would persist)
   o.ipopt.integer_options.push_back({"min_refinement_steps", 0});
-  variants.push_back({"reused app, min_refinement_steps 0", o});
+  variants.push_back({"new app, min_refinement_steps 0", o});
+  if (default_only) variants.resize(1);  // for the MUMPS call timer: totals / (repeats + 1) = per solve
   for (const Variant& v : variants) {
     std::unique_ptr<Solver> solver = MakeSolver(BackendKind::kIpopt);
     (void)solver->Solve(e.problem, v.options);
@@ -294,7 +294,7 @@ int main(int argc, char** argv) {
     } else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) {
       only = argv[++i];
     } else {
-      std::fprintf(stderr, "usage: bench_solvers [--repeats N] [--slow-repeats M] [--only hs071|bicycle|ipopt|batch]\n");
+      std::fprintf(stderr, "usage: bench_solvers [--repeats N] [--slow-repeats M] [--only hs071|bicycle|ipopt|ipopt-default|batch]\n");
       return 2;
     }
   }
@@ -309,7 +309,7 @@ int main(int argc, char** argv) {
     BenchBackends(col, "40-step kinematic bicycle: collocation (Ipopt, NLopt), single shooting (Ceres)", repeats,
                   slow_repeats, &shoot);
   }
-  if (only.empty() || only == "ipopt") BenchIpoptFixedCost(repeats);
+  if (only.empty() || only == "ipopt" || only == "ipopt-default") BenchIpoptFixedCost(repeats, only == "ipopt-default");
   if (only.empty() || only == "batch") BenchBatching(repeats, slow_repeats);
   return 0;
 }

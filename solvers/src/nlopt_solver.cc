@@ -24,6 +24,7 @@ struct CallbackData {
   nlopt_opt opt = nullptr;
   Clock::time_point deadline;
   std::vector<Row> inequalities, equalities;
+  std::vector<std::vector<int>> inequality_targets, equality_targets;  // problem row -> NLopt rows
   std::string error;
   bool deadline_hit = false;
   int evaluations = 0;
@@ -84,19 +85,25 @@ void Constraints(const std::vector<Row>& rows, unsigned m, double* result, unsig
     if (grad != nullptr) std::fill(grad, grad + static_cast<std::size_t>(m) * n, 0.0);
     return;
   }
-  // Row of each constraint among the NLopt rows (several NLopt rows may come from one problem row).
   for (unsigned i = 0; i < m; ++i) result[i] = rows[i].sign * (d->c[rows[i].row] - rows[i].bound);
   if (grad == nullptr) return;
   std::fill(grad, grad + static_cast<std::size_t>(m) * n, 0.0);
   const Problem& p = *d->problem;
-  // Scatter the sparse Jacobian into NLopt's dense row-major m x n gradient.
-  std::vector<std::vector<int>> targets(static_cast<std::size_t>(p.num_constraints()));
-  for (unsigned i = 0; i < m; ++i) targets[rows[i].row].push_back(static_cast<int>(i));
+  // Scatter the sparse Jacobian into NLopt's dense row-major m x n gradient. `targets` lists, per problem row, the
+  // NLopt rows made from it (a two-sided row gives two inequalities); built once per set of rows.
+  const std::vector<std::vector<int>>& targets = &rows == &d->inequalities ? d->inequality_targets
+                                                                           : d->equality_targets;
   for (std::size_t e = 0; e < d->jac.size(); ++e) {
     for (int i : targets[p.jacobian_rows()[e]]) {
       grad[static_cast<std::size_t>(i) * n + p.jacobian_cols()[e]] += rows[i].sign * d->jac[e];
     }
   }
+}
+
+std::vector<std::vector<int>> Targets(const std::vector<Row>& rows, int num_constraints) {
+  std::vector<std::vector<int>> targets(static_cast<std::size_t>(num_constraints));
+  for (std::size_t i = 0; i < rows.size(); ++i) targets[rows[i].row].push_back(static_cast<int>(i));
+  return targets;
 }
 
 void Inequalities(unsigned m, double* result, unsigned n, const double* x, double* grad, void* data) noexcept {
@@ -178,6 +185,8 @@ class NloptSolver final : public Solver {
       if (std::isfinite(up)) data.inequalities.push_back({r, 1.0, up});
       if (std::isfinite(lo)) data.inequalities.push_back({r, -1.0, lo});
     }
+    data.inequality_targets = Targets(data.inequalities, problem.num_constraints());
+    data.equality_targets = Targets(data.equalities, problem.num_constraints());
 
     std::vector<nlopt_result> codes;
     codes.push_back(nlopt_set_lower_bounds(opt.get(), problem.lower().data()));
