@@ -1,7 +1,7 @@
-// bench_solvers: time per solve for every backend on HS071 and on the 40-step kinematic-bicycle problem, set-up and
-// solve split; where Ipopt's fixed per-solve cost goes; what amortises it (reusing the IpoptApplication, stacking many
-// small problems into one block-diagonal NLP). A reporting program, not a test: it prints a self-describing table
-// (host, versions, repeats) with medians and p95 of one run.
+// bench_solvers: time per solve for every backend on HS071 and on the 40-step kinematic-bicycle problem,
+// set-up and solve split; where Ipopt's fixed per-solve cost goes; what amortises it (reusing the
+// IpoptApplication, stacking many small problems into one block-diagonal NLP). A reporting program, not a
+// test: it prints a self-describing table (host, versions, repeats) with medians and p95 of one run.
 //
 //   bench_solvers [--repeats N] [--slow-repeats M] [--only hs071|bicycle|ipopt|ipopt-default|batch]
 #include <sys/utsname.h>
@@ -66,20 +66,22 @@ double ThreadCpuSeconds() {
 
 void PrintRow(const Row& r) {
   std::printf("%-22s %-34s %4d %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f %5d %-11s %12.6g  %s\n", r.problem.c_str(),
-              r.setting.c_str(), r.repeats, r.total_ms.median, r.total_ms.p95, r.cpu_ms.median, r.setup_ms.median,
-              r.solve_ms.median, r.per_problem_ms, r.iterations, r.status.c_str(), r.cost, r.note.c_str());
+              r.setting.c_str(), r.repeats, r.total_ms.median, r.total_ms.p95, r.cpu_ms.median,
+              r.setup_ms.median, r.solve_ms.median, r.per_problem_ms, r.iterations, r.status.c_str(), r.cost,
+              r.note.c_str());
   std::fflush(stdout);
 }
 
 void Header(const char* title) {
-  std::printf("\n## %s\n%-22s %-34s %4s %9s %9s %9s %9s %9s %9s %5s %-11s %12s  %s\n", title, "problem", "setting",
-              "n", "total_med", "total_p95", "cpu_med", "setup_med", "solve_med", "per_prob", "iter", "status", "cost",
-              "note");
+  std::printf("\n## %s\n%-22s %-34s %4s %9s %9s %9s %9s %9s %9s %5s %-11s %12s  %s\n", title, "problem",
+              "setting", "n", "total_med", "total_p95", "cpu_med", "setup_med", "solve_med", "per_prob",
+              "iter", "status", "cost", "note");
 }
 
 // Runs `repeats` solves of `problem` on `solver` (the same object, so reuse shows) and records a row.
-Row Measure(const std::string& problem_name, const std::string& setting, Solver& solver, const Problem& problem,
-            const SolverOptions& options, int repeats, int problems_in_nlp = 1, std::vector<Result>* keep = nullptr) {
+Row Measure(const std::string& problem_name, const std::string& setting, Solver& solver,
+            const Problem& problem, const SolverOptions& options, int repeats, int problems_in_nlp = 1,
+            std::vector<Result>* keep = nullptr) {
   Row row;
   row.problem = problem_name;
   row.setting = setting;
@@ -165,14 +167,17 @@ void Describe(int repeats, int slow_repeats) {
   char when[64];
   const std::time_t now = std::time(nullptr);
   std::strftime(when, sizeof(when), "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
-  std::printf("# bench_solvers  %s\n# host %s (%s %s), cpu %s, load %.2f %.2f %.2f\n", when, u.nodename, u.sysname,
-              u.release, cpu.c_str(), load[0], load[1], load[2]);
+  std::printf("# bench_solvers  %s\n# host %s (%s %s), cpu %s, load %.2f %.2f %.2f\n", when, u.nodename,
+              u.sysname, u.release, cpu.c_str(), load[0], load[1], load[2]);
   std::printf("# backends:");
-  for (const BackendBuildInfo& b : BuiltBackends()) std::printf(" %s=%s", b.name.c_str(), b.built ? "on" : "off");
+  for (const BackendBuildInfo& b : BuiltBackends())
+    std::printf(" %s=%s", b.name.c_str(), b.built ? "on" : "off");
   std::printf("  (Ipopt 3.11.9 + MUMPS 5.5.1 seq, Ceres 2.1, NLopt 2.7.1 from Debian)\n");
-  std::printf("# repeats %d (fast cases), %d (slow cases); times in ms, wall clock of Solver::Solve; "
-              "per_prob = total_med / problems in the NLP; cpu = this thread's CPU time (wall minus waiting for a core)\n",
-              repeats, slow_repeats);
+  std::printf(
+      "# repeats %d (fast cases), %d (slow cases); times in ms, wall clock of Solver::Solve; "
+      "per_prob = total_med / problems in the NLP; cpu = this thread's CPU time (wall minus waiting for a "
+      "core)\n",
+      repeats, slow_repeats);
 }
 
 void BenchBackends(const examples::Example& e, const char* title, int repeats, int slow_repeats,
@@ -180,15 +185,17 @@ void BenchBackends(const examples::Example& e, const char* title, int repeats, i
   Header(title);
   for (const Setting& s : Settings()) {
     std::unique_ptr<Solver> solver = MakeSolver(s.kind);
-    const bool slow = (s.kind == BackendKind::kNlopt || s.options.ipopt.hessian == IpoptOptions::Hessian::kLimitedMemory) &&
-                      e.problem.num_variables() > 50;
+    const bool slow =
+        (s.kind == BackendKind::kNlopt || s.options.ipopt.hessian == IpoptOptions::Hessian::kLimitedMemory) &&
+        e.problem.num_variables() > 50;
     const examples::Example& used = (s.kind == BackendKind::kCeres && shooting != nullptr) ? *shooting : e;
     (void)solver->Solve(used.problem, s.options);  // warm-up (page faults, first-touch)
     Measure(used.name, s.label, *solver, used.problem, s.options, slow ? slow_repeats : repeats);
   }
 }
 
-// Ipopt's fixed cost: the same HS071 solve with the parts switched on and off, and the time inside our callbacks.
+// Ipopt's fixed cost: the same HS071 solve with the parts switched on and off, and the time inside our
+// callbacks.
 void BenchIpoptFixedCost(int repeats, bool default_only) {
   Header("Ipopt fixed per-solve cost on HS071 (4 variables, 2 constraints)");
   const examples::Example e = examples::Hs071();
@@ -239,16 +246,18 @@ void BenchIpoptFixedCost(int repeats, bool default_only) {
         per_iter.push_back(1e3 * (d->optimize_seconds - d->callback_seconds) / std::max(1, r.iterations));
       }
     }
-    std::printf("%-22s   -> application create+Initialize %.3f, OptimizeTNLP %.3f (our callbacks %.3f, Ipopt+MUMPS "
-                "%.3f = %.3f per iteration) ms, medians\n",
-                "", Summarise(init).median, Summarise(optimize).median, Summarise(callbacks).median,
-                Summarise(internal).median, Summarise(per_iter).median);
+    std::printf(
+        "%-22s   -> application create+Initialize %.3f, OptimizeTNLP %.3f (our callbacks %.3f, Ipopt+MUMPS "
+        "%.3f = %.3f per iteration) ms, medians\n",
+        "", Summarise(init).median, Summarise(optimize).median, Summarise(callbacks).median,
+        Summarise(internal).median, Summarise(per_iter).median);
   }
 }
 
 // Batching: K independent problems stacked into one block-diagonal NLP, one Ipopt call.
 void BenchBatching(int repeats, int slow_repeats) {
-  Header("Amortising Ipopt: K problems stacked into one block-diagonal NLP (reused application, exact Hessian)");
+  Header(
+      "Amortising Ipopt: K problems stacked into one block-diagonal NLP (reused application, exact Hessian)");
   SolverOptions o;
   o.ipopt.hessian = IpoptOptions::Hessian::kExact;
   for (const bool bicycle : {false, true}) {
@@ -266,8 +275,8 @@ void BenchBatching(int repeats, int slow_repeats) {
         single_ms = row.per_problem_ms;
         single_cost = row.cost;
       }
-      std::printf("%-22s   -> cost per problem %.9g (K=1: %.9g), per-problem time / K=1: %.3f\n", "", row.cost / k,
-                  single_cost, single_ms > 0 ? row.per_problem_ms / single_ms : 0.0);
+      std::printf("%-22s   -> cost per problem %.9g (K=1: %.9g), per-problem time / K=1: %.3f\n", "",
+                  row.cost / k, single_cost, single_ms > 0 ? row.per_problem_ms / single_ms : 0.0);
     }
     // The same K problems one after another on one reused solver, for comparison.
     const int k = sizes.back();
@@ -276,8 +285,10 @@ void BenchBatching(int repeats, int slow_repeats) {
     const Clock::time_point t0 = Clock::now();
     for (int i = 0; i < k; ++i) (void)solver->Solve(one.problem, o);
     const double ms = 1e3 * std::chrono::duration<double>(Clock::now() - t0).count();
-    std::printf("%-22s   -> the same %d problems solved one by one (reused application): %.3f ms, %.3f per "
-                "problem\n", (one.name + " x" + std::to_string(k)).c_str(), k, ms, ms / k);
+    std::printf(
+        "%-22s   -> the same %d problems solved one by one (reused application): %.3f ms, %.3f per "
+        "problem\n",
+        (one.name + " x" + std::to_string(k)).c_str(), k, ms, ms / k);
   }
 }
 
@@ -294,7 +305,9 @@ int main(int argc, char** argv) {
     } else if (!std::strcmp(argv[i], "--only") && i + 1 < argc) {
       only = argv[++i];
     } else {
-      std::fprintf(stderr, "usage: bench_solvers [--repeats N] [--slow-repeats M] [--only hs071|bicycle|ipopt|ipopt-default|batch]\n");
+      std::fprintf(stderr,
+                   "usage: bench_solvers [--repeats N] [--slow-repeats M] [--only "
+                   "hs071|bicycle|ipopt|ipopt-default|batch]\n");
       return 2;
     }
   }
@@ -306,10 +319,11 @@ int main(int argc, char** argv) {
   if (only.empty() || only == "bicycle") {
     const examples::Example col = examples::BicycleCollocation(40);
     const examples::Example shoot = examples::BicycleShooting();
-    BenchBackends(col, "40-step kinematic bicycle: collocation (Ipopt, NLopt), single shooting (Ceres)", repeats,
-                  slow_repeats, &shoot);
+    BenchBackends(col, "40-step kinematic bicycle: collocation (Ipopt, NLopt), single shooting (Ceres)",
+                  repeats, slow_repeats, &shoot);
   }
-  if (only.empty() || only == "ipopt" || only == "ipopt-default") BenchIpoptFixedCost(repeats, only == "ipopt-default");
+  if (only.empty() || only == "ipopt" || only == "ipopt-default")
+    BenchIpoptFixedCost(repeats, only == "ipopt-default");
   if (only.empty() || only == "batch") BenchBatching(repeats, slow_repeats);
   return 0;
 }

@@ -1,5 +1,5 @@
-// rewam solvers: which optimisation backends this build carries, and each one run on the classic problems with
-// known optima (examples.h), so a build can be checked on a new machine.
+// rewam solvers: which optimisation backends this build carries, and each one run on the classic problems
+// with known optima (examples.h), so a build can be checked on a new machine.
 //   rewam solvers [--backend ipopt|nlopt|ceres] [--problem NAME] [--verbosity N]
 #include <algorithm>
 #include <cmath>
@@ -23,7 +23,8 @@ void AddSolverCommands(CLI::App& app, Action& run) {
     int verbosity = 0;
   };
   auto args = std::make_shared<Args>();
-  CLI::App* cmd = app.add_subcommand("solvers", "List the optimisation backends and run them on problems with known optima");
+  CLI::App* cmd = app.add_subcommand(
+      "solvers", "List the optimisation backends and run them on problems with known optima");
   cmd->add_option("--backend", args->backend, "Only this backend (ipopt, nlopt, ceres)");
   cmd->add_option("--problem", args->problem,
                   "Only this problem (rosenbrock, hs006, hs035, hs040, hs071, bounds, infeasible, bicycle)");
@@ -62,15 +63,18 @@ void AddSolverCommands(CLI::App& app, Action& run) {
       int failures = 0;
       for (const examples::Example& e : problems) {
         const bool bicycle = e.name.rfind("bicycle", 0) == 0;
-        if (!args->problem.empty() && e.name != args->problem && !(args->problem == "bicycle" && bicycle)) continue;
+        if (!args->problem.empty() && e.name != args->problem && !(args->problem == "bicycle" && bicycle))
+          continue;
         matched = true;
         for (const Setting& s : settings) {
           if (!args->backend.empty() && args->backend != ToString(s.kind)) continue;
           // The bicycle: collocation for Ipopt and NLopt, single shooting for Ceres.
-          if (bicycle && (e.name.find("shooting") != std::string::npos) != (s.kind == BackendKind::kCeres)) continue;
+          if (bicycle && (e.name.find("shooting") != std::string::npos) != (s.kind == BackendKind::kCeres))
+            continue;
           std::unique_ptr<Solver> solver = MakeSolver(s.kind);
           const Result r = solver->Solve(e.problem, s.options);
-          const bool refused = r.status == SolveStatus::kInvalidInput || r.status == SolveStatus::kUnavailable;
+          const bool refused =
+              r.status == SolveStatus::kInvalidInput || r.status == SolveStatus::kUnavailable;
           const char* verdict = "ok";
           if (refused) {
             verdict = "skipped";

@@ -1,5 +1,6 @@
-// The Ceres backend (see solver.h for the declared behaviour). Every scalar variable is a Ceres parameter block of
-// size 1, so a term on any list of variables maps to one CostFunction; derivatives come from the problem's own AD.
+// The Ceres backend (see solver.h for the declared behaviour). Every scalar variable is a Ceres parameter
+// block of size 1, so a term on any list of variables maps to one CostFunction; derivatives come from the
+// problem's own AD.
 #include <ceres/ceres.h>
 
 #include <algorithm>
@@ -116,7 +117,8 @@ class CeresSolver final : public Solver {
     }
     if (problem.num_constraints() > 0 &&
         options.ceres.constraint_handling == CeresOptions::ConstraintHandling::kReject) {
-      return "Ceres takes only variable bounds, the problem has " + std::to_string(problem.num_constraints()) +
+      return "Ceres takes only variable bounds, the problem has " +
+             std::to_string(problem.num_constraints()) +
              " constraint rows (first: " + problem.ConstraintName(0) +
              ") and ceres.constraint_handling is kReject (kPenalty turns them into penalty residuals)";
     }
@@ -162,7 +164,8 @@ class CeresSolver final : public Solver {
     so.callbacks.push_back(&stop);
     CeresOptions::LinearSolver ls = co.linear_solver;
     if (ls == CeresOptions::LinearSolver::kAuto) {
-      ls = n <= 100 ? CeresOptions::LinearSolver::kDenseQr : CeresOptions::LinearSolver::kSparseNormalCholesky;
+      ls =
+          n <= 100 ? CeresOptions::LinearSolver::kDenseQr : CeresOptions::LinearSolver::kSparseNormalCholesky;
     }
     so.linear_solver_type = ceres::DENSE_QR;
     if (ls == CeresOptions::LinearSolver::kSparseNormalCholesky) {
@@ -206,8 +209,9 @@ class CeresSolver final : public Solver {
         result->status = SolveStatus::kConverged;
         break;
       case ceres::NO_CONVERGENCE:
-        result->status = iterations >= options.max_iterations ? SolveStatus::kIterationLimit
-                                                              : SolveStatus::kTimeLimit;  // Ceres' own time limit
+        result->status = iterations >= options.max_iterations
+                             ? SolveStatus::kIterationLimit
+                             : SolveStatus::kTimeLimit;  // Ceres' own time limit
         break;
       case ceres::USER_SUCCESS:
         result->status = SolveStatus::kTimeLimit;
@@ -225,7 +229,8 @@ class CeresSolver final : public Solver {
     } else if (mu > 0.0 && result->status == SolveStatus::kConverged &&
                problem.EvalViolation(x.data()).worst > options.constraint_tolerance) {
       result->status = SolveStatus::kInfeasible;
-      result->message = "penalty rounds exhausted (mu = " + std::to_string(mu) + ") with constraints still violated";
+      result->message =
+          "penalty rounds exhausted (mu = " + std::to_string(mu) + ") with constraints still violated";
     }
     result->details = details;
   }

@@ -7,7 +7,7 @@
 namespace rewam::solvers::examples {
 namespace {
 
-// ---- classic problems --------------------------------------------------------------------------------------------
+// ---- classic problems -------------------------------------------------------------------------------------
 struct RosenbrockResiduals {
   template <typename T>
   bool operator()(const T* x, T* r) const {
@@ -115,7 +115,7 @@ Eigen::VectorXd Vec(std::initializer_list<double> v) {
   return out;
 }
 
-// ---- the kinematic bicycle ---------------------------------------------------------------------------------------
+// ---- the kinematic bicycle --------------------------------------------------------------------------------
 constexpr double kDt = 0.1;
 constexpr double kWheelBase = 3.089;
 constexpr double kV0 = 8.0;
@@ -260,7 +260,8 @@ struct ShootingLimits {
 void AddControlTerms(Problem& p, const VariableBlock& u, int steps) {
   for (int k = 0; k < steps; ++k) {
     p.AddResidual<2, 2>("effort_" + std::to_string(k), ControlEffort{}, {u.Segment(2 * k, 2)});
-    if (k > 0) p.AddResidual<2, 1>("jerk_" + std::to_string(k), Jerk{}, {u.Element(2 * (k - 1)), u.Element(2 * k)});
+    if (k > 0)
+      p.AddResidual<2, 1>("jerk_" + std::to_string(k), Jerk{}, {u.Element(2 * (k - 1)), u.Element(2 * k)});
   }
 }
 
@@ -316,8 +317,8 @@ Example Hs040() {
   e.problem.AddCost<4>("objective", Hs040Cost{}, {x});
   e.problem.AddConstraint<4, 3>("h", Hs040Constraints{}, {x}, Vec({1.0, 0.0, 0.0}), Vec({1.0, 0.0, 0.0}));
   e.optimal_cost = -0.25;
-  e.optimal_x = Vec({std::pow(2.0, -1.0 / 3.0), std::pow(2.0, -0.5), std::pow(2.0, -11.0 / 12.0),
-                     std::pow(2.0, -0.25)});
+  e.optimal_x = Vec(
+      {std::pow(2.0, -1.0 / 3.0), std::pow(2.0, -0.5), std::pow(2.0, -11.0 / 12.0), std::pow(2.0, -0.25)});
   return e;
 }
 
@@ -385,8 +386,8 @@ Example BicycleCollocation(int steps) {
   auto state = [&](int k) { return s.Segment(5 * (k - 1), 5); };  // k = 1..K
   p.AddConstraint<7, 5>("dynamics_0", FirstStep{}, {u.Segment(0, 2), state(1)}, 0.0, 0.0);
   for (int k = 1; k < steps; ++k) {
-    p.AddConstraint<12, 5>("dynamics_" + std::to_string(k), Step{}, {state(k), u.Segment(2 * k, 2), state(k + 1)},
-                           0.0, 0.0);
+    p.AddConstraint<12, 5>("dynamics_" + std::to_string(k), Step{},
+                           {state(k), u.Segment(2 * k, 2), state(k + 1)}, 0.0, 0.0);
   }
   for (int k = 1; k <= steps; ++k) {
     double y_ref = 0.0;

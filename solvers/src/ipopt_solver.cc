@@ -1,8 +1,8 @@
-// The Ipopt backend: a TNLP adapter that only translates Problem's evaluations (see solver.h for the contract).
+// The Ipopt backend: a TNLP adapter that only translates Problem's evaluations (see solver.h for the
+// contract).
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <mutex>
@@ -15,7 +15,8 @@ namespace {
 using Ipopt::Index;
 using Ipopt::Number;
 
-// MUMPS (and Ipopt's static state around it) is not thread-safe: every Ipopt call in the process holds this lock.
+// MUMPS (and Ipopt's static state around it) is not thread-safe: every Ipopt call in the process holds this
+// lock.
 std::mutex& IpoptMutex() {
   static std::mutex mutex;
   return mutex;
@@ -23,25 +24,44 @@ std::mutex& IpoptMutex() {
 
 const char* StatusName(Ipopt::ApplicationReturnStatus s) {
   switch (s) {
-    case Ipopt::Solve_Succeeded: return "Solve_Succeeded";
-    case Ipopt::Solved_To_Acceptable_Level: return "Solved_To_Acceptable_Level";
-    case Ipopt::Infeasible_Problem_Detected: return "Infeasible_Problem_Detected";
-    case Ipopt::Search_Direction_Becomes_Too_Small: return "Search_Direction_Becomes_Too_Small";
-    case Ipopt::Diverging_Iterates: return "Diverging_Iterates";
-    case Ipopt::User_Requested_Stop: return "User_Requested_Stop";
-    case Ipopt::Feasible_Point_Found: return "Feasible_Point_Found";
-    case Ipopt::Maximum_Iterations_Exceeded: return "Maximum_Iterations_Exceeded";
-    case Ipopt::Restoration_Failed: return "Restoration_Failed";
-    case Ipopt::Error_In_Step_Computation: return "Error_In_Step_Computation";
-    case Ipopt::Maximum_CpuTime_Exceeded: return "Maximum_CpuTime_Exceeded";
-    case Ipopt::Not_Enough_Degrees_Of_Freedom: return "Not_Enough_Degrees_Of_Freedom";
-    case Ipopt::Invalid_Problem_Definition: return "Invalid_Problem_Definition";
-    case Ipopt::Invalid_Option: return "Invalid_Option";
-    case Ipopt::Invalid_Number_Detected: return "Invalid_Number_Detected";
-    case Ipopt::Unrecoverable_Exception: return "Unrecoverable_Exception";
-    case Ipopt::NonIpopt_Exception_Thrown: return "NonIpopt_Exception_Thrown";
-    case Ipopt::Insufficient_Memory: return "Insufficient_Memory";
-    case Ipopt::Internal_Error: return "Internal_Error";
+    case Ipopt::Solve_Succeeded:
+      return "Solve_Succeeded";
+    case Ipopt::Solved_To_Acceptable_Level:
+      return "Solved_To_Acceptable_Level";
+    case Ipopt::Infeasible_Problem_Detected:
+      return "Infeasible_Problem_Detected";
+    case Ipopt::Search_Direction_Becomes_Too_Small:
+      return "Search_Direction_Becomes_Too_Small";
+    case Ipopt::Diverging_Iterates:
+      return "Diverging_Iterates";
+    case Ipopt::User_Requested_Stop:
+      return "User_Requested_Stop";
+    case Ipopt::Feasible_Point_Found:
+      return "Feasible_Point_Found";
+    case Ipopt::Maximum_Iterations_Exceeded:
+      return "Maximum_Iterations_Exceeded";
+    case Ipopt::Restoration_Failed:
+      return "Restoration_Failed";
+    case Ipopt::Error_In_Step_Computation:
+      return "Error_In_Step_Computation";
+    case Ipopt::Maximum_CpuTime_Exceeded:
+      return "Maximum_CpuTime_Exceeded";
+    case Ipopt::Not_Enough_Degrees_Of_Freedom:
+      return "Not_Enough_Degrees_Of_Freedom";
+    case Ipopt::Invalid_Problem_Definition:
+      return "Invalid_Problem_Definition";
+    case Ipopt::Invalid_Option:
+      return "Invalid_Option";
+    case Ipopt::Invalid_Number_Detected:
+      return "Invalid_Number_Detected";
+    case Ipopt::Unrecoverable_Exception:
+      return "Unrecoverable_Exception";
+    case Ipopt::NonIpopt_Exception_Thrown:
+      return "NonIpopt_Exception_Thrown";
+    case Ipopt::Insufficient_Memory:
+      return "Insufficient_Memory";
+    case Ipopt::Internal_Error:
+      return "Internal_Error";
   }
   return "unknown";
 }
@@ -53,7 +73,8 @@ class Nlp final : public Ipopt::TNLP {
   Nlp(const Problem& problem, const double* x0, Clock::time_point deadline, bool exact_hessian)
       : problem_(problem), x0_(x0), deadline_(deadline), exact_hessian_(exact_hessian) {}
 
-  bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag, IndexStyleEnum& index_style) override {
+  bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag,
+                    IndexStyleEnum& index_style) override {
     n = problem_.num_variables();
     m = problem_.num_constraints();
     nnz_jac_g = static_cast<Index>(problem_.jacobian_rows().size());
@@ -107,8 +128,9 @@ class Nlp final : public Ipopt::TNLP {
     }
     return Guard([&] { return problem_.EvalConstraintJacobian(x, nullptr, values); });
   }
-  bool eval_h(Index /*n*/, const Number* x, bool /*new_x*/, Number obj_factor, Index /*m*/, const Number* lambda,
-              bool /*new_lambda*/, Index nele_hess, Index* i_row, Index* j_col, Number* values) override {
+  bool eval_h(Index /*n*/, const Number* x, bool /*new_x*/, Number obj_factor, Index /*m*/,
+              const Number* lambda, bool /*new_lambda*/, Index nele_hess, Index* i_row, Index* j_col,
+              Number* values) override {
     if (values == nullptr) {
       for (Index e = 0; e < nele_hess; ++e) {
         i_row[e] = problem_.hessian_rows()[e];
@@ -119,10 +141,10 @@ class Nlp final : public Ipopt::TNLP {
     return Guard([&] { return problem_.EvalHessian(x, obj_factor, lambda, values); });
   }
 
-  bool intermediate_callback(Ipopt::AlgorithmMode /*mode*/, Index iter, Number /*obj_value*/, Number /*inf_pr*/,
-                             Number /*inf_du*/, Number /*mu*/, Number /*d_norm*/, Number /*regularization_size*/,
-                             Number /*alpha_du*/, Number /*alpha_pr*/, Index /*ls_trials*/,
-                             const Ipopt::IpoptData* /*ip_data*/,
+  bool intermediate_callback(Ipopt::AlgorithmMode /*mode*/, Index iter, Number /*obj_value*/,
+                             Number /*inf_pr*/, Number /*inf_du*/, Number /*mu*/, Number /*d_norm*/,
+                             Number /*regularization_size*/, Number /*alpha_du*/, Number /*alpha_pr*/,
+                             Index /*ls_trials*/, const Ipopt::IpoptData* /*ip_data*/,
                              Ipopt::IpoptCalculatedQuantities* /*ip_cq*/) override {
     iterations_ = iter;
     if (!error_.empty()) return false;
@@ -213,10 +235,12 @@ class IpoptSolver final : public Solver {
     details.lock_wait_seconds = SecondsSince(t_setup);
     const bool console = options.verbosity >= 2;
     const Clock::time_point t_init = Clock::now();
-    // Raw options stay in a reused application's OptionsList: start afresh whenever this or the last solve set any.
+    // Raw options stay in a reused application's OptionsList: start afresh whenever this or the last solve
+    // set any.
     const bool raw = !options.ipopt.string_options.empty() || !options.ipopt.numeric_options.empty() ||
                      !options.ipopt.integer_options.empty();
-    if (!options.ipopt.reuse_application || Ipopt::IsNull(app_) || console != app_console_ || raw || app_raw_) {
+    if (!options.ipopt.reuse_application || Ipopt::IsNull(app_) || console != app_console_ || raw ||
+        app_raw_) {
       app_ = new Ipopt::IpoptApplication(console);
       app_console_ = console;
       app_raw_ = raw;
@@ -292,7 +316,8 @@ class IpoptSolver final : public Solver {
         if (!nlp->error().empty()) result->message += ": " + nlp->error();
         break;
     }
-    if (nlp->deadline_hit() && result->status != SolveStatus::kConverged) result->status = SolveStatus::kTimeLimit;
+    if (nlp->deadline_hit() && result->status != SolveStatus::kConverged)
+      result->status = SolveStatus::kTimeLimit;
     result->details = details;
   }
 
@@ -315,7 +340,8 @@ class IpoptSolver final : public Solver {
     bool ok = num("tol", options.tolerance) && num("constr_viol_tol", options.constraint_tolerance) &&
               num("acceptable_tol", io.acceptable_tolerance) &&
               num("acceptable_constr_viol_tol", options.constraint_tolerance) &&
-              integer("acceptable_iter", io.acceptable_iterations) && integer("max_iter", options.max_iterations) &&
+              integer("acceptable_iter", io.acceptable_iterations) &&
+              integer("max_iter", options.max_iterations) &&
               num("max_cpu_time", std::max(1e-3, std::min(context.RemainingSeconds(), 1e6))) &&
               str("hessian_approximation", exact ? "exact" : "limited-memory") &&
               str("linear_solver", io.linear_solver) && str("mu_strategy", io.mu_strategy) &&

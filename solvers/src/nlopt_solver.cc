@@ -89,10 +89,10 @@ void Constraints(const std::vector<Row>& rows, unsigned m, double* result, unsig
   if (grad == nullptr) return;
   std::fill(grad, grad + static_cast<std::size_t>(m) * n, 0.0);
   const Problem& p = *d->problem;
-  // Scatter the sparse Jacobian into NLopt's dense row-major m x n gradient. `targets` lists, per problem row, the
-  // NLopt rows made from it (a two-sided row gives two inequalities); built once per set of rows.
-  const std::vector<std::vector<int>>& targets = &rows == &d->inequalities ? d->inequality_targets
-                                                                           : d->equality_targets;
+  // Scatter the sparse Jacobian into NLopt's dense row-major m x n gradient. `targets` lists, per problem
+  // row, the NLopt rows made from it (a two-sided row gives two inequalities); built once per set of rows.
+  const std::vector<std::vector<int>>& targets =
+      &rows == &d->inequalities ? d->inequality_targets : d->equality_targets;
   for (std::size_t e = 0; e < d->jac.size(); ++e) {
     for (int i : targets[p.jacobian_rows()[e]]) {
       grad[static_cast<std::size_t>(i) * n + p.jacobian_cols()[e]] += rows[i].sign * d->jac[e];
@@ -106,7 +106,8 @@ std::vector<std::vector<int>> Targets(const std::vector<Row>& rows, int num_cons
   return targets;
 }
 
-void Inequalities(unsigned m, double* result, unsigned n, const double* x, double* grad, void* data) noexcept {
+void Inequalities(unsigned m, double* result, unsigned n, const double* x, double* grad,
+                  void* data) noexcept {
   auto* d = static_cast<CallbackData*>(data);
   try {
     Constraints(d->inequalities, m, result, n, x, grad, d);
@@ -145,8 +146,8 @@ class NloptSolver final : public Solver {
       for (int r = 0; r < problem.num_constraints(); ++r) {
         if (problem.constraint_lower()[r] == problem.constraint_upper()[r]) {
           return "NLopt's MMA takes inequality constraints only, and the problem has " +
-                 std::to_string(problem.num_equalities()) + " equality rows (first: " + problem.ConstraintName(r) +
-                 "); use SLSQP or AUGLAG";
+                 std::to_string(problem.num_equalities()) +
+                 " equality rows (first: " + problem.ConstraintName(r) + "); use SLSQP or AUGLAG";
         }
       }
     }
@@ -195,8 +196,8 @@ class NloptSolver final : public Solver {
     const double constraint_tol = 0.1 * options.constraint_tolerance;
     if (!data.inequalities.empty()) {
       std::vector<double> tol(data.inequalities.size(), constraint_tol);
-      codes.push_back(nlopt_add_inequality_mconstraint(opt.get(), static_cast<unsigned>(data.inequalities.size()),
-                                                       Inequalities, &data, tol.data()));
+      codes.push_back(nlopt_add_inequality_mconstraint(
+          opt.get(), static_cast<unsigned>(data.inequalities.size()), Inequalities, &data, tol.data()));
     }
     if (!data.equalities.empty()) {
       std::vector<double> tol(data.equalities.size(), constraint_tol);

@@ -16,7 +16,9 @@ struct Problem::HessianIndex {
 
 namespace {
 
-std::int64_t Key(int row, int col) { return (static_cast<std::int64_t>(row) << 32) | static_cast<std::uint32_t>(col); }
+std::int64_t Key(int row, int col) {
+  return (static_cast<std::int64_t>(row) << 32) | static_cast<std::uint32_t>(col);
+}
 
 bool AllFinite(const double* v, int n) {
   for (int i = 0; i < n; ++i) {
@@ -72,7 +74,8 @@ Problem& Problem::operator=(const Problem& other) {
   return *this;
 }
 
-VariableBlock Problem::AddVariables(const std::string& name, int size, double lower, double upper, double initial) {
+VariableBlock Problem::AddVariables(const std::string& name, int size, double lower, double upper,
+                                    double initial) {
   if (size < 1) throw Error("variable block '" + name + "': size must be at least 1");
   return AddVariables(name, Eigen::VectorXd::Constant(size, initial), Eigen::VectorXd::Constant(size, lower),
                       Eigen::VectorXd::Constant(size, upper));
@@ -87,7 +90,8 @@ VariableBlock Problem::AddVariables(const std::string& name, const Eigen::Vector
   }
   for (int i = 0; i < size; ++i) {
     if (std::isnan(lower[i]) || std::isnan(upper[i]) || lower[i] > upper[i]) {
-      throw Error("variable block '" + name + "'[" + std::to_string(i) + "]: bounds must satisfy lower <= upper");
+      throw Error("variable block '" + name + "'[" + std::to_string(i) +
+                  "]: bounds must satisfy lower <= upper");
     }
     if (!std::isfinite(initial[i])) {
       throw Error("variable block '" + name + "'[" + std::to_string(i) + "]: initial value must be finite");
@@ -125,7 +129,8 @@ void Problem::SetInitialValues(const VariableBlock& block, const Eigen::VectorXd
 }
 
 int Problem::HessianSlot(int row, int col) {
-  const auto [it, inserted] = hessian_index_->slot_of.emplace(Key(row, col), static_cast<int>(hessian_rows_.size()));
+  const auto [it, inserted] =
+      hessian_index_->slot_of.emplace(Key(row, col), static_cast<int>(hessian_rows_.size()));
   if (inserted) {
     hessian_rows_.push_back(row);
     hessian_cols_.push_back(col);
@@ -133,7 +138,8 @@ int Problem::HessianSlot(int row, int col) {
   return it->second;
 }
 
-int Problem::AddTerm(TermKind kind, const std::string& name, std::unique_ptr<internal::TermEvaluator> evaluator,
+int Problem::AddTerm(TermKind kind, const std::string& name,
+                     std::unique_ptr<internal::TermEvaluator> evaluator,
                      const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower,
                      const Eigen::VectorXd& upper) {
   const std::string what = "term '" + name + "'";
@@ -166,7 +172,8 @@ int Problem::AddTerm(TermKind kind, const std::string& name, std::unique_ptr<int
     for (int k = 0; k < m; ++k) {
       if (std::isnan(lower[k]) || std::isnan(upper[k]) || lower[k] > upper[k] || lower[k] == kInfinity ||
           upper[k] == -kInfinity) {
-        throw Error(what + "[" + std::to_string(k) + "]: bounds must satisfy lower <= upper, finite on one side");
+        throw Error(what + "[" + std::to_string(k) +
+                    "]: bounds must satisfy lower <= upper, finite on one side");
       }
     }
     t.offset = num_constraints();
@@ -191,7 +198,8 @@ int Problem::AddTerm(TermKind kind, const std::string& name, std::unique_ptr<int
     t.hessian_slots.reserve(static_cast<std::size_t>(n) * (n + 1) / 2);
     for (int i = 0; i < n; ++i) {
       for (int j = 0; j <= i; ++j) {
-        t.hessian_slots.push_back(HessianSlot(std::max(t.inputs[i], t.inputs[j]), std::min(t.inputs[i], t.inputs[j])));
+        t.hessian_slots.push_back(
+            HessianSlot(std::max(t.inputs[i], t.inputs[j]), std::min(t.inputs[i], t.inputs[j])));
       }
     }
   }
@@ -205,8 +213,8 @@ int Problem::Append(const Problem& other, const std::string& prefix) {
   const int shift = num_variables();
   for (const BlockInfo& b : other.blocks_) {
     VariableBlock r = b.range;
-    AddVariables(prefix + b.name, other.initial_.segment(r.offset, r.size), other.lower_.segment(r.offset, r.size),
-                 other.upper_.segment(r.offset, r.size));
+    AddVariables(prefix + b.name, other.initial_.segment(r.offset, r.size),
+                 other.lower_.segment(r.offset, r.size), other.upper_.segment(r.offset, r.size));
   }
   for (const Term& t : other.terms_) {
     std::vector<VariableBlock> inputs;
@@ -233,7 +241,8 @@ bool Problem::has_general_costs() const {
 }
 
 bool Problem::has_second_order() const {
-  return std::all_of(terms_.begin(), terms_.end(), [](const Term& t) { return t.evaluator->has_second_order(); });
+  return std::all_of(terms_.begin(), terms_.end(),
+                     [](const Term& t) { return t.evaluator->has_second_order(); });
 }
 
 std::string Problem::VariableName(int index) const {
@@ -314,7 +323,8 @@ bool Problem::EvalConstraintJacobian(const double* x, double* c, double* values)
     double* local = scratch.data();
     double* out = local + t.inputs.size();
     Gather(t, x, local);
-    if (!t.evaluator->Evaluate(local, c != nullptr ? c + t.offset : out, values + t.jacobian_offset, nullptr)) {
+    if (!t.evaluator->Evaluate(local, c != nullptr ? c + t.offset : out, values + t.jacobian_offset,
+                               nullptr)) {
       return false;
     }
   }
@@ -364,7 +374,8 @@ Violation Problem::EvalViolation(const double* x) const {
     }
   };
   for (int i = 0; i < num_variables(); ++i) {
-    const double amount = std::isfinite(x[i]) ? std::max({0.0, lower_[i] - x[i], x[i] - upper_[i]}) : kInfinity;
+    const double amount =
+        std::isfinite(x[i]) ? std::max({0.0, lower_[i] - x[i], x[i] - upper_[i]}) : kInfinity;
     if (amount > 0.0 || std::isnan(amount)) consider(amount, [&] { return VariableName(i); });
   }
   if (num_constraints() > 0) {

@@ -1,9 +1,10 @@
+#include "rewam/solvers/solver.h"
+
 #include <cmath>
 #include <cstdio>
 #include <exception>
 
 #include "rewam/core/error.h"
-#include "rewam/solvers/solver.h"
 #include "solver_internal.h"
 
 namespace rewam::solvers {
@@ -57,7 +58,8 @@ void RequirePositive(double v, const char* field) {
   if (!(v > 0.0)) throw Error(std::string("solver options: ") + field + " must be positive");
 }
 void RequirePositiveFinite(double v, const char* field) {
-  if (!(v > 0.0) || !std::isfinite(v)) throw Error(std::string("solver options: ") + field + " must be positive and finite");
+  if (!(v > 0.0) || !std::isfinite(v))
+    throw Error(std::string("solver options: ") + field + " must be positive and finite");
 }
 
 }  // namespace
@@ -73,7 +75,8 @@ void IpoptOptions::Validate() const {
     if (name.empty()) throw Error("solver options: ipopt.string_options has an empty name");
   }
   for (const auto& [name, value] : numeric_options) {
-    if (name.empty() || std::isnan(value)) throw Error("solver options: ipopt.numeric_options['" + name + "'] invalid");
+    if (name.empty() || std::isnan(value))
+      throw Error("solver options: ipopt.numeric_options['" + name + "'] invalid");
   }
   for (const auto& [name, value] : integer_options) {
     if (name.empty()) throw Error("solver options: ipopt.integer_options has an empty name");
@@ -111,7 +114,8 @@ void SolverOptions::Validate() const {
 
 std::string Result::Brief() const {
   char buf[256];
-  std::snprintf(buf, sizeof(buf), "%s: %s, cost %.9g, worst violation %.3g, %d iterations, set-up %.3f ms, solve %.3f ms",
+  std::snprintf(buf, sizeof(buf),
+                "%s: %s, cost %.9g, worst violation %.3g, %d iterations, set-up %.3f ms, solve %.3f ms",
                 backend.c_str(), ToString(status), cost, max_violation, iterations, 1e3 * setup_seconds,
                 1e3 * solve_seconds);
   std::string s = buf;
@@ -119,7 +123,8 @@ std::string Result::Brief() const {
   return s;
 }
 
-std::optional<std::string> Solver::WhyCannotSolve(const Problem& problem, const SolverOptions& options) const {
+std::optional<std::string> Solver::WhyCannotSolve(const Problem& problem,
+                                                  const SolverOptions& options) const {
   if (problem.num_variables() == 0) return std::string("the problem has no variables");
   return DoWhyCannotSolve(problem, options);
 }
@@ -139,8 +144,8 @@ Result Solver::Solve(const Problem& problem, const Eigen::VectorXd& x0, const So
   context.start = Clock::now();
   context.deadline = Clock::time_point::max();
   if (std::isfinite(options.time_budget_s) && options.time_budget_s < 1e8) {
-    context.deadline =
-        context.start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.time_budget_s));
+    context.deadline = context.start + std::chrono::duration_cast<Clock::duration>(
+                                           std::chrono::duration<double>(options.time_budget_s));
   }
   context.x0 = x0.data();
 
@@ -192,7 +197,8 @@ Result Solver::Solve(const Problem& problem, const Eigen::VectorXd& x0, const So
       result.status = SolveStatus::kNumericalFailure;
     } else if (result.max_violation > options.constraint_tolerance) {
       char buf[160];
-      std::snprintf(buf, sizeof(buf), "backend reported %s but the worst violation is %.3g at %s (tolerance %.3g)",
+      std::snprintf(buf, sizeof(buf),
+                    "backend reported %s but the worst violation is %.3g at %s (tolerance %.3g)",
                     ToString(result.status), result.max_violation, result.worst_violation.c_str(),
                     options.constraint_tolerance);
       result.message = buf + (result.message.empty() ? std::string() : "; " + result.message);

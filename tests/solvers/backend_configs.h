@@ -1,4 +1,5 @@
-// The backend settings every conformance test runs: each backend, and each algorithm / Hessian mode it offers.
+// The backend settings every conformance test runs: each backend, and each algorithm / Hessian mode it
+// offers.
 #pragma once
 
 #include <string>

@@ -1,5 +1,5 @@
-// Every backend on the same problems with known optima (examples.h). A backend that cannot take a problem is skipped
-// with its reason; the infeasible problem must never come back usable.
+// Every backend on the same problems with known optima (examples.h). A backend that cannot take a problem is
+// skipped with its reason; the infeasible problem must never come back usable.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -67,21 +67,24 @@ TEST_P(Conformance, ReachesTheKnownOptimumOrRefusesWithAReason) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllBackends, Conformance, ::testing::ValuesIn(AllCases()),
-                         [](const ::testing::TestParamInfo<Case>& param_info) { return param_info.param.name; });
+                         [](const ::testing::TestParamInfo<Case>& param_info) {
+                           return param_info.param.name;
+                         });
 
-// The 40-step bicycle: collocation (equalities) for Ipopt and NLopt, single shooting for Ceres; both formulations
-// discretise the same optimal-control problem, so their optima must agree.
+// The 40-step bicycle: collocation (equalities) for Ipopt and NLopt, single shooting for Ceres; both
+// formulations discretise the same optimal-control problem, so their optima must agree.
 class Bicycle : public ::testing::TestWithParam<BackendConfig> {};
 
 TEST_P(Bicycle, SolvesTheTrajectoryProblemFeasibly) {
   const BackendConfig& c = GetParam();
   std::unique_ptr<Solver> solver = MakeSolver(c.kind);
   const bool shooting = c.kind == BackendKind::kCeres;
-  // NLopt's SLSQP is dense (O(n^3) per iteration) and needs seconds for 40 steps (see the benchmark): it gets a
-  // 15-step horizon here, everything else the full 40 steps. (Known limitation: AUGLAG + L-BFGS converges on 40
-  // steps but not on 15, where it stalls feasible at cost 37 against the optimum 5.26.)
+  // NLopt's SLSQP is dense (O(n^3) per iteration) and needs seconds for 40 steps (see the benchmark): it gets
+  // a 15-step horizon here, everything else the full 40 steps. (Known limitation: AUGLAG + L-BFGS converges
+  // on 40 steps but not on 15, where it stalls feasible at cost 37 against the optimum 5.26.)
   const int steps = c.label == "nlopt_slsqp" ? 15 : 40;
-  const examples::Example example = shooting ? examples::BicycleShooting() : examples::BicycleCollocation(steps);
+  const examples::Example example =
+      shooting ? examples::BicycleShooting() : examples::BicycleCollocation(steps);
   SolverOptions options = c.options;
   if (std::optional<std::string> why = solver->WhyCannotSolve(example.problem, options)) {
     GTEST_SKIP() << c.label << " cannot solve " << example.name << ": " << *why;
@@ -112,7 +115,9 @@ TEST_P(Bicycle, SolvesTheTrajectoryProblemFeasibly) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllBackends, Bicycle, ::testing::ValuesIn(AllBackendConfigs()),
-                         [](const ::testing::TestParamInfo<BackendConfig>& param_info) { return param_info.param.label; });
+                         [](const ::testing::TestParamInfo<BackendConfig>& param_info) {
+                           return param_info.param.label;
+                         });
 
 }  // namespace
 }  // namespace rewam::solvers

@@ -1,5 +1,8 @@
-// The problem description: set-up errors name the field, sparsity is fixed and banded, derivatives match finite
-// differences for every example problem, stacking is block-diagonal, violations are computed by the problem.
+// The problem description: set-up errors name the field, sparsity is fixed and banded, derivatives match
+// finite differences for every example problem, stacking is block-diagonal, violations are computed by the
+// problem.
+#include "rewam/solvers/problem.h"
+
 #include <gtest/gtest.h>
 
 #include <random>
@@ -7,7 +10,6 @@
 
 #include "rewam/core/error.h"
 #include "rewam/solvers/examples.h"
-#include "rewam/solvers/problem.h"
 
 namespace rewam::solvers {
 namespace {
@@ -73,9 +75,9 @@ TEST(Problem, RejectsBadInputNamingTheField) {
 TEST(Problem, CostGradientAndViolationByHand) {
   Problem p;
   VariableBlock x = p.AddVariables("x", 2, -1.0, 1.0, 0.0);
-  (void)p.AddResidual<1, 1>("r", Square{}, {x.Element(0)});   // 1/2 x0^4
-  (void)p.AddCost<2>("g", Sum2{}, {x});                          // x0 + x1
-  (void)p.AddConstraint<2, 1>("c", Sum2{}, {x}, 0.5, 0.5);      // x0 + x1 = 0.5
+  (void)p.AddResidual<1, 1>("r", Square{}, {x.Element(0)});  // 1/2 x0^4
+  (void)p.AddCost<2>("g", Sum2{}, {x});                      // x0 + x1
+  (void)p.AddConstraint<2, 1>("c", Sum2{}, {x}, 0.5, 0.5);   // x0 + x1 = 0.5
   const double pt[2] = {2.0, 0.25};
   double f = 0.0;
   ASSERT_TRUE(p.EvalCost(pt, &f));

@@ -1,5 +1,6 @@
-// What every backend must do beyond reaching optima: honour deadlines, turn exceptions in callbacks into statuses,
-// give the same result from several threads, explain refusals, and be verified independently of its own word.
+// What every backend must do beyond reaching optima: honour deadlines, turn exceptions in callbacks into
+// statuses, give the same result from several threads, explain refusals, and be verified independently of its
+// own word.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -19,7 +20,8 @@ namespace {
 using testing::AllBackendConfigs;
 using testing::BackendConfig;
 
-// Rosenbrock whose every evaluation takes 2 ms: any backend needs many evaluations, so a 20 ms budget must stop it.
+// Rosenbrock whose every evaluation takes 2 ms: any backend needs many evaluations, so a 20 ms budget must
+// stop it.
 struct SlowRosenbrock {
   template <typename T>
   bool operator()(const T* x, T* r) const {
@@ -90,7 +92,8 @@ TEST_P(Behaviour, AnExceptionInACallbackBecomesAStatus) {
 
 TEST_P(Behaviour, SolvingFromSeveralThreadsGivesTheSameResultAsAlone) {
   const BackendConfig& c = GetParam();
-  // The trajectory problem where it is quick (SLSQP is dense and takes seconds on 40 steps: see the benchmark).
+  // The trajectory problem where it is quick (SLSQP is dense and takes seconds on 40 steps: see the
+  // benchmark).
   examples::Example e = examples::BicycleCollocation(c.label == "ipopt_exact" ? 40 : 12);
   if (c.kind == BackendKind::kCeres) e = examples::BicycleShooting();
   if (c.label == "nlopt_mma") e = examples::Hs035();
@@ -128,7 +131,9 @@ TEST_P(Behaviour, ReusingTheSolverGivesTheSameResult) {
 }
 
 INSTANTIATE_TEST_SUITE_P(AllBackends, Behaviour, ::testing::ValuesIn(AllBackendConfigs()),
-                         [](const ::testing::TestParamInfo<BackendConfig>& param_info) { return param_info.param.label; });
+                         [](const ::testing::TestParamInfo<BackendConfig>& param_info) {
+                           return param_info.param.label;
+                         });
 
 TEST(SolveStacked, MembersComeBackSeparatelyAndVerified) {
   const examples::Example hs071 = examples::Hs071();
@@ -137,7 +142,8 @@ TEST(SolveStacked, MembersComeBackSeparatelyAndVerified) {
   for (const BackendKind kind : {BackendKind::kIpopt, BackendKind::kNlopt}) {
     std::unique_ptr<Solver> solver = MakeSolver(kind);
     if (!solver->available()) continue;
-    const std::vector<const Problem*> members = {&hs071.problem, &hs035.problem, &hs071.problem, &bicycle.problem};
+    const std::vector<const Problem*> members = {&hs071.problem, &hs035.problem, &hs071.problem,
+                                                 &bicycle.problem};
     const std::vector<Result> results = SolveStacked(*solver, members);
     ASSERT_EQ(results.size(), members.size());
     const Result alone = solver->Solve(bicycle.problem, SolverOptions{});

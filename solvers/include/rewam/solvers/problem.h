@@ -6,35 +6,37 @@
 //   subject to   lo_c <= c_c(x_{S_c}) <= up_c        for every constraint block c (equality when lo == up)
 //                lo_x <= x <= up_x                  (variable bounds, +-infinity allowed)
 //
-// x is the concatenation of named variable blocks. Every term (residual block r, general scalar cost g, constraint
-// block c) is a templated functor evaluated on an ordered list S of N distinct variables (its inputs) and returning
-// M outputs; S is fixed when the term is added, so every sparsity pattern is fixed at set-up:
-//   - constraint Jacobian dc/dx: one dense M x N block per constraint term, at its rows and at the columns S;
-//   - Hessian of the Lagrangian  sigma * f + sum_i lambda_i c_i: one dense N x N block per term, stored as the merged
-//     lower triangle (row >= column) of the whole matrix; for a residual term the exact block is
+// x is the concatenation of named variable blocks. Every term (residual block r, general scalar cost g,
+// constraint block c) is a templated functor evaluated on an ordered list S of N distinct variables (its
+// inputs) and returning M outputs; S is fixed when the term is added, so every sparsity pattern is fixed at
+// set-up:
+//   - constraint Jacobian dc/dx: one dense M x N block per constraint term, at its rows and the columns S;
+//   - Hessian of the Lagrangian  sigma * f + sum_i lambda_i c_i: one dense N x N block per term, stored as
+//     the merged lower triangle (row >= column) of the whole matrix; for a residual term the exact block is
 //     J^T J + sum_k r_k Hess(r_k).
-// A trajectory NLP (states and controls per step, dynamics between neighbours) therefore gets a banded pattern.
+// A trajectory NLP (states and controls per step, dynamics between neighbours) therefore gets a banded
+// pattern.
 //
-// A functor has the form (T is double or a forward-mode dual number; return false when x is outside its domain):
+// A functor has the form (T is double or a forward-mode dual number; return false when x is outside its
+// domain):
 //   struct Dynamics { template <typename T> bool operator()(const T* x, T* out) const; };
-// Derivatives come from Eigen's forward-mode AutoDiffScalar with a fixed derivative size N (first order) and the
-// same type nested in itself (second order, exact Hessians; only for N <= kMaxSecondOrderInputs, above which a term
-// has first derivatives only and Ipopt must use a limited-memory Hessian). Use ADL-friendly maths in functors
-// (`using std::sin; sin(x)`), no std:: qualification on calls taking T.
+// Derivatives come from Eigen's forward-mode AutoDiffScalar with a fixed derivative size N (first order) and
+// the same type nested in itself (second order, exact Hessians; only for N <= kMaxSecondOrderInputs, above
+// which a term has first derivatives only and Ipopt must use a limited-memory Hessian). Use ADL-friendly
+// maths in functors (`using std::sin; sin(x)`), no std:: qualification on calls taking T.
 //
-// Problems with the same structure can be stacked into one block-diagonal problem (Append), which is how many small
-// problems are solved in one call. A Problem is not thread-safe to modify; its const evaluation methods are safe to
-// call from several threads at once.
+// Problems with the same structure can be stacked into one block-diagonal problem (Append), which is how many
+// small problems are solved in one call. A Problem is not thread-safe to modify; its const evaluation methods
+// are safe to call from several threads at once.
 #pragma once
 
 #include <Eigen/Core>
-#include <unsupported/Eigen/AutoDiff>
-
 #include <array>
 #include <limits>
 #include <memory>
 #include <string>
 #include <type_traits>
+#include <unsupported/Eigen/AutoDiff>
 #include <utility>
 #include <vector>
 
@@ -64,9 +66,10 @@ class TermEvaluator {
   [[nodiscard]] virtual int num_inputs() const = 0;
   [[nodiscard]] virtual int num_outputs() const = 0;
   [[nodiscard]] virtual bool has_second_order() const = 0;
-  // `jacobian` and `hessians` may be null (not wanted). Returns false if the functor did, or if second order was
-  // asked of a term without it.
-  [[nodiscard]] virtual bool Evaluate(const double* x, double* values, double* jacobian, double* hessians) const = 0;
+  // `jacobian` and `hessians` may be null (not wanted). Returns false if the functor did, or if second order
+  // was asked of a term without it.
+  [[nodiscard]] virtual bool Evaluate(const double* x, double* values, double* jacobian,
+                                      double* hessians) const = 0;
   [[nodiscard]] virtual std::unique_ptr<TermEvaluator> Clone() const = 0;
 };
 
@@ -93,7 +96,8 @@ class AutoDiffTerm final : public TermEvaluator {
     return std::make_unique<AutoDiffTerm>(*this);
   }
 
-  [[nodiscard]] bool Evaluate(const double* x, double* values, double* jacobian, double* hessians) const override {
+  [[nodiscard]] bool Evaluate(const double* x, double* values, double* jacobian,
+                              double* hessians) const override {
     if (hessians != nullptr) {
       if constexpr (N <= kMaxSecondOrderInputs) {
         return EvaluateSecond(x, values, jacobian, hessians);
@@ -125,7 +129,8 @@ class AutoDiffTerm final : public TermEvaluator {
 
   template <int NN = N>
   std::enable_if_t<(NN <= kMaxSecondOrderInputs), bool> EvaluateSecond(const double* x, double* values,
-                                                                       double* jacobian, double* hessians) const {
+                                                                       double* jacobian,
+                                                                       double* hessians) const {
     using Jet2 = Eigen::AutoDiffScalar<Eigen::Matrix<Jet, N, 1>>;
     Scratch<Jet2, N> in;
     Scratch<Jet2, M> out;
@@ -167,15 +172,17 @@ struct Term {
   std::string name;
   std::vector<int> inputs;  // N distinct variable indices, in the functor's order
   int num_outputs = 0;
-  int offset = 0;           // first row in the residual vector (residuals) or constraint vector (constraints)
-  int jacobian_offset = 0;  // first entry of its M x N block in the constraint Jacobian values (constraints only)
+  int offset = 0;  // first row in the residual vector (residuals) or constraint vector (constraints)
+  // First entry of its M x N block in the constraint Jacobian values (constraints only).
+  int jacobian_offset = 0;
   std::vector<int> hessian_slots;  // local lower triangle (i >= j, row-major) -> entry of the Hessian values
   std::unique_ptr<internal::TermEvaluator> evaluator;
 };
 
 struct Violation {
-  double worst = 0.0;  // max over bounds and constraint rows of the distance outside [lo, up]; inf if not finite
-  std::string where;   // "variable 'name'[i]" or "constraint 'name'[k]", empty when worst == 0
+  // Max over bounds and constraint rows of the distance outside [lo, up]; inf if not finite.
+  double worst = 0.0;
+  std::string where;  // "variable 'name'[i]" or "constraint 'name'[k]", empty when worst == 0
 };
 
 class Problem {
@@ -187,48 +194,53 @@ class Problem {
   Problem(const Problem& other);  // deep copy (terms are cloned)
   Problem& operator=(const Problem& other);
 
-  // ---- set-up ----------------------------------------------------------------------------------------------------
-  // Adds `size` variables with common bounds and initial value. Throws rewam::Error (naming the block) on size < 1,
-  // NaN or lower > upper.
+  // ---- set-up ---------------------------------------------------------------------------------------------
+  // Adds `size` variables with common bounds and initial value. Throws rewam::Error (naming the block) on
+  // size < 1, NaN or lower > upper.
   VariableBlock AddVariables(const std::string& name, int size, double lower = -kInfinity,
                              double upper = kInfinity, double initial = 0.0);
-  VariableBlock AddVariables(const std::string& name, const Eigen::VectorXd& initial, const Eigen::VectorXd& lower,
-                             const Eigen::VectorXd& upper);
+  VariableBlock AddVariables(const std::string& name, const Eigen::VectorXd& initial,
+                             const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
   void SetBounds(const VariableBlock& block, double lower, double upper);
   void SetInitialValues(const VariableBlock& block, const Eigen::VectorXd& values);
 
   // cost += 1/2 ||r(x_S)||^2, r with M entries.
   template <int N, int M, typename Functor>
   int AddResidual(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs) {
-    return AddTerm(TermKind::kResidual, name, std::make_unique<internal::AutoDiffTerm<N, M, Functor>>(std::move(f)),
-                   inputs, Eigen::VectorXd(), Eigen::VectorXd());
+    return AddTerm(TermKind::kResidual, name,
+                   std::make_unique<internal::AutoDiffTerm<N, M, Functor>>(std::move(f)), inputs,
+                   Eigen::VectorXd(), Eigen::VectorXd());
   }
   // cost += g(x_S), a general scalar (the functor writes out[0]).
   template <int N, typename Functor>
   int AddCost(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs) {
-    return AddTerm(TermKind::kCost, name, std::make_unique<internal::AutoDiffTerm<N, 1, Functor>>(std::move(f)),
-                   inputs, Eigen::VectorXd(), Eigen::VectorXd());
+    return AddTerm(TermKind::kCost, name,
+                   std::make_unique<internal::AutoDiffTerm<N, 1, Functor>>(std::move(f)), inputs,
+                   Eigen::VectorXd(), Eigen::VectorXd());
   }
-  // lower <= c(x_S) <= upper, c with M rows (bounds of size M, +-inf allowed, lower == upper for an equality).
+  // lower <= c(x_S) <= upper, c with M rows (bounds of size M, +-inf allowed, lower == upper for an
+  // equality).
   template <int N, int M, typename Functor>
   int AddConstraint(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs,
                     const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
     return AddTerm(TermKind::kConstraint, name,
-                   std::make_unique<internal::AutoDiffTerm<N, M, Functor>>(std::move(f)), inputs, lower, upper);
+                   std::make_unique<internal::AutoDiffTerm<N, M, Functor>>(std::move(f)), inputs, lower,
+                   upper);
   }
   // The same bounds for every row.
   template <int N, int M, typename Functor>
-  int AddConstraint(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs, double lower,
-                    double upper) {
+  int AddConstraint(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs,
+                    double lower, double upper) {
     return AddConstraint<N, M>(name, std::move(f), inputs, Eigen::VectorXd::Constant(M, lower),
                                Eigen::VectorXd::Constant(M, upper));
   }
 
-  // Appends a copy of `other` with its variables shifted behind this problem's (block-diagonal stacking: costs add,
-  // constraints are stacked). Returns the offset of `other`'s first variable; term names get `prefix`.
+  // Appends a copy of `other` with its variables shifted behind this problem's (block-diagonal stacking:
+  // costs add, constraints are stacked). Returns the offset of `other`'s first variable; term names get
+  // `prefix`.
   int Append(const Problem& other, const std::string& prefix = "");
 
-  // ---- sizes and structure ---------------------------------------------------------------------------------------
+  // ---- sizes and structure --------------------------------------------------------------------------------
   [[nodiscard]] int num_variables() const { return static_cast<int>(lower_.size()); }
   [[nodiscard]] int num_constraints() const { return static_cast<int>(constraint_lower_.size()); }
   [[nodiscard]] int num_residuals() const { return num_residuals_; }
@@ -252,7 +264,7 @@ class Problem {
   [[nodiscard]] const std::vector<int>& hessian_rows() const { return hessian_rows_; }
   [[nodiscard]] const std::vector<int>& hessian_cols() const { return hessian_cols_; }
 
-  // ---- evaluation (x has num_variables() entries; false if a functor failed or a value is not finite) -----------
+  // ---- evaluation (x has num_variables() entries; false if a functor failed or a value is not finite) -----
   [[nodiscard]] bool EvalCost(const double* x, double* cost) const;
   [[nodiscard]] bool EvalCostGradient(const double* x, double* cost, double* gradient) const;
   [[nodiscard]] bool EvalConstraints(const double* x, double* c) const;
@@ -265,7 +277,8 @@ class Problem {
 
  private:
   int AddTerm(TermKind kind, const std::string& name, std::unique_ptr<internal::TermEvaluator> evaluator,
-              const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower, const Eigen::VectorXd& upper);
+              const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower,
+              const Eigen::VectorXd& upper);
   int HessianSlot(int row, int col);
 
   struct BlockInfo {
@@ -292,7 +305,8 @@ struct DerivativeCheck {
   double hessian_error = 0.0;  // of the Lagrangian with the given sigma, lambda; 0 when not second order
   std::string worst;           // where the largest error was
 };
-[[nodiscard]] DerivativeCheck CheckDerivatives(const Problem& problem, const Eigen::VectorXd& x, double h = 1e-6,
-                                               double sigma = 1.0, const Eigen::VectorXd& lambda = {});
+[[nodiscard]] DerivativeCheck CheckDerivatives(const Problem& problem, const Eigen::VectorXd& x,
+                                               double h = 1e-6, double sigma = 1.0,
+                                               const Eigen::VectorXd& lambda = {});
 
 }  // namespace rewam::solvers

@@ -1,37 +1,38 @@
-// rewam/solvers/solver.h: one interface to several NLP backends, with shared and typed per-backend options and one
-// result type.
+// rewam/solvers/solver.h: one interface to several NLP backends, with shared and typed per-backend options
+// and one result type.
 //
 // Solver::Solve(problem, options) does, for every backend:
 //   1. options.Validate() (rewam::Error naming the field on bad options);
-//   2. capability check: WhyCannotSolve() explains why this backend cannot take the problem (status kUnavailable
-//      when not built, kInvalidInput when the problem has features the backend cannot express);
+//   2. capability check: WhyCannotSolve() explains why this backend cannot take the problem (status
+//      kUnavailable when not built, kInvalidInput when the problem has features the backend cannot express);
 //   3. the backend's own solve, under a wall-clock deadline of options.time_budget_s counted from the call;
-//   4. independent verification: cost and worst constraint violation are recomputed by the problem at the returned
-//      x (Problem::EvalViolation), never taken from the backend. A backend that claims success with a violation above
-//      options.constraint_tolerance gets status kInfeasible and says so in the message.
-// Only kConverged and kAcceptable are usable (Result::usable()); kAcceptable is Ipopt's "solved to acceptable level",
-// NLopt's ROUNDOFF_LIMITED, and a Ceres penalty solve that met the constraint tolerance without its own convergence.
+//   4. independent verification: cost and worst constraint violation are recomputed by the problem at the
+//      returned x (Problem::EvalViolation), never taken from the backend. A backend that claims success with
+//      a violation above options.constraint_tolerance gets status kInfeasible and says so in the message.
+// Only kConverged and kAcceptable are usable (Result::usable()); kAcceptable is Ipopt's "solved to acceptable
+// level", NLopt's ROUNDOFF_LIMITED, and a Ceres penalty solve that met the constraint tolerance without its
+// own convergence.
 //
 // Backends and their declared behaviour:
-//   ipopt  the full NLP; exact sparse Jacobian; exact Hessian of the Lagrangian (second-order AD) or limited memory
-//          (IpoptOptions::hessian). Deadline via the intermediate callback (Ipopt checks max_cpu_time only between
-//          iterations and in CPU time). All Ipopt calls hold one process-wide mutex (MUMPS is not thread-safe), so
-//          Ipopt solves from several threads run one at a time. A Solver keeps its IpoptApplication between solves
-//          (IpoptOptions::reuse_application) to amortise set-up.
+//   ipopt  the full NLP; exact sparse Jacobian; exact Hessian of the Lagrangian (second-order AD) or limited
+//          memory (IpoptOptions::hessian). Deadline via the intermediate callback (Ipopt checks max_cpu_time
+//          only between iterations and in CPU time). All Ipopt calls hold one process-wide mutex (MUMPS is
+//          not thread-safe), so Ipopt solves from several threads run one at a time. A Solver keeps its
+//          IpoptApplication between solves (IpoptOptions::reuse_application) to amortise set-up.
 //   nlopt  SLSQP (equalities and inequalities), AUGLAG around L-BFGS (equalities and inequalities), MMA
-//          (inequalities only). Constraint rows are turned into c - up <= 0, lo - c <= 0, c - b = 0. Deadline via
-//          maxtime and a forced stop from the callbacks. "iterations" counts objective evaluations.
-//   ceres  nonlinear least squares (residual terms only; general scalar costs are refused); variable bounds natively.
-//          Constraints are handled as declared by CeresOptions::constraint_handling: kPenalty adds the residuals
-//          sqrt(mu) * (distance outside [lo, up]) and re-solves with mu multiplied by penalty_growth until the worst
-//          violation is within tolerance or max_penalty_rounds is reached (the result is then verified like any
-//          other); kReject refuses problems with constraints. Deadline via an iteration callback.
-// Thread safety: a Solver object serves one thread at a time; distinct Solver objects may solve concurrently, and
-// the result does not depend on what other threads do.
+//          (inequalities only). Constraint rows are turned into c - up <= 0, lo - c <= 0, c - b = 0. Deadline
+//          via maxtime and a forced stop from the callbacks. "iterations" counts objective evaluations.
+//   ceres  nonlinear least squares (residual terms only; general scalar costs are refused); variable bounds
+//          natively. Constraints are handled as declared by CeresOptions::constraint_handling: kPenalty adds
+//          the residuals sqrt(mu) * (distance outside [lo, up]) and re-solves with mu multiplied by
+//          penalty_growth until the worst violation is within tolerance or max_penalty_rounds is reached (the
+//          result is then verified like any other); kReject refuses problems with constraints. Deadline via
+//          an iteration callback.
+// Thread safety: a Solver object serves one thread at a time; distinct Solver objects may solve concurrently,
+// and the result does not depend on what other threads do.
 #pragma once
 
 #include <Eigen/Core>
-
 #include <memory>
 #include <optional>
 #include <string>
@@ -50,9 +51,9 @@ enum class BackendKind { kIpopt, kNlopt, kCeres };
 [[nodiscard]] BackendKind BackendFromString(std::string_view name);
 
 enum class SolveStatus {
-  kNotSet,            // no solve happened
-  kConverged,         // optimality and feasibility tolerances met
-  kAcceptable,        // a looser, still usable convergence (see above)
+  kNotSet,      // no solve happened
+  kConverged,   // optimality and feasibility tolerances met
+  kAcceptable,  // a looser, still usable convergence (see above)
   kIterationLimit,
   kTimeLimit,
   kInfeasible,        // the backend found no feasible point, or the returned point violates the constraints
@@ -65,18 +66,18 @@ enum class SolveStatus {
   return s == SolveStatus::kConverged || s == SolveStatus::kAcceptable;
 }
 
-// ---- options ---------------------------------------------------------------------------------------------------
+// ---- options ----------------------------------------------------------------------------------------------
 struct IpoptOptions {
   enum class Hessian { kAuto, kExact, kLimitedMemory };
-  Hessian hessian = Hessian::kAuto;        // kAuto: exact when every term has second derivatives
-  std::string linear_solver = "mumps";     // the only one in Debian's build
-  std::string mu_strategy = "monotone";    // or "adaptive"
-  double acceptable_tolerance = 1e-6;      // Ipopt's acceptable_tol
-  int acceptable_iterations = 15;          // Ipopt's acceptable_iter
-  bool reuse_application = true;           // keep one IpoptApplication per Solver (saves ~0.7 ms per solve here);
-                                           // not reused when raw options below are set (they would persist)
-  bool print_timing_statistics = false;    // Ipopt's print_timing_statistics (needs verbosity > 0 to be seen)
-  bool warm_start = false;                 // Ipopt's warm_start_init_point
+  Hessian hessian = Hessian::kAuto;      // kAuto: exact when every term has second derivatives
+  std::string linear_solver = "mumps";   // the only one in Debian's build
+  std::string mu_strategy = "monotone";  // or "adaptive"
+  double acceptable_tolerance = 1e-6;    // Ipopt's acceptable_tol
+  int acceptable_iterations = 15;        // Ipopt's acceptable_iter
+  bool reuse_application = true;  // keep one IpoptApplication per Solver (saves ~0.7 ms per solve here);
+                                  // not reused when raw options below are set (they would persist)
+  bool print_timing_statistics = false;  // Ipopt's print_timing_statistics (seen with verbosity >= 2)
+  bool warm_start = false;               // Ipopt's warm_start_init_point
   // Any other Ipopt option, applied last: name -> value.
   std::vector<std::pair<std::string, std::string>> string_options;
   std::vector<std::pair<std::string, double>> numeric_options;
@@ -87,10 +88,10 @@ struct IpoptOptions {
 struct NloptOptions {
   enum class Algorithm { kSlsqp, kAuglagLbfgs, kMma };
   Algorithm algorithm = Algorithm::kSlsqp;
-  double ftol_rel = 1e-12;         // SLSQP reports ROUNDOFF_LIMITED when no tolerance is set
+  double ftol_rel = 1e-12;  // SLSQP reports ROUNDOFF_LIMITED when no tolerance is set
   double xtol_rel = 1e-10;
-  int lbfgs_storage = 10;          // vectors kept by L-BFGS (AUGLAG's inner solver)
-  double inner_ftol_rel = 1e-12;   // AUGLAG's inner solver
+  int lbfgs_storage = 10;         // vectors kept by L-BFGS (AUGLAG's inner solver)
+  double inner_ftol_rel = 1e-12;  // AUGLAG's inner solver
   void Validate() const;
 };
 
@@ -98,32 +99,35 @@ struct CeresOptions {
   enum class ConstraintHandling { kPenalty, kReject };
   enum class LinearSolver { kAuto, kDenseQr, kSparseNormalCholesky };
   ConstraintHandling constraint_handling = ConstraintHandling::kPenalty;
-  double initial_penalty = 1e2;    // mu of the first round
-  double penalty_growth = 10.0;    // mu multiplier between rounds
+  double initial_penalty = 1e2;  // mu of the first round
+  double penalty_growth = 10.0;  // mu multiplier between rounds
   int max_penalty_rounds = 8;
-  LinearSolver linear_solver = LinearSolver::kAuto;  // kAuto: dense QR up to 100 variables, else sparse Cholesky
+  // kAuto: dense QR up to 100 variables, else sparse normal Cholesky.
+  LinearSolver linear_solver = LinearSolver::kAuto;
   double function_tolerance = 1e-12;
   double parameter_tolerance = 1e-12;
   void Validate() const;
 };
 
 struct SolverOptions {
-  double time_budget_s = kInfinity;     // wall clock for the whole Solve call, set-up included
-  int max_iterations = 3000;            // per backend: Ipopt iterations, NLopt evaluations, Ceres iterations
-  double tolerance = 1e-8;              // optimality (Ipopt tol, Ceres gradient tolerance, NLopt ftol_abs-like)
-  double constraint_tolerance = 1e-6;   // worst violation still counted as feasible (also Ipopt constr_viol_tol)
-  int verbosity = 0;                    // 0 silent, 1 summary, >= 2 the backend's iteration log
-  int threads = 1;                      // Ceres' num_threads; Ipopt and NLopt are single-threaded here
+  double time_budget_s = kInfinity;  // wall clock for the whole Solve call, set-up included
+  int max_iterations = 3000;         // per backend: Ipopt iterations, NLopt evaluations, Ceres iterations
+  // Optimality: Ipopt's tol, Ceres' gradient_tolerance (NLopt stops on nlopt.ftol_rel and nlopt.xtol_rel).
+  double tolerance = 1e-8;
+  // Worst violation still counted as feasible by the verification (also Ipopt's constr_viol_tol).
+  double constraint_tolerance = 1e-6;
+  int verbosity = 0;  // 0 silent, 1 summary, >= 2 the backend's iteration log
+  int threads = 1;    // Ceres' num_threads; Ipopt and NLopt are single-threaded here
   IpoptOptions ipopt;
   NloptOptions nlopt;
   CeresOptions ceres;
   void Validate() const;  // validates the shared fields and every backend's options
 };
 
-// ---- result ----------------------------------------------------------------------------------------------------
+// ---- result -----------------------------------------------------------------------------------------------
 struct IpoptDetails {
-  int application_status = 0;     // Ipopt::ApplicationReturnStatus
-  std::string status_name;        // e.g. "Solve_Succeeded"
+  int application_status = 0;  // Ipopt::ApplicationReturnStatus
+  std::string status_name;     // e.g. "Solve_Succeeded"
   bool exact_hessian = true;
   bool reused_application = false;
   double initialize_seconds = 0;  // IpoptApplication creation and Initialize (0 when reused)
@@ -151,19 +155,19 @@ struct Result {
   SolveStatus status = SolveStatus::kNotSet;
   std::string backend;
   std::string message;
-  Eigen::VectorXd x;             // the returned point (the initial point when nothing ran)
-  double cost = kInfinity;       // recomputed by the problem at x
+  Eigen::VectorXd x;                 // the returned point (the initial point when nothing ran)
+  double cost = kInfinity;           // recomputed by the problem at x
   double max_violation = kInfinity;  // recomputed by the problem at x
-  std::string worst_violation;   // where
+  std::string worst_violation;       // where
   int iterations = 0;
-  double setup_seconds = 0.0;    // problem translation and backend set-up
-  double solve_seconds = 0.0;    // the backend's optimisation
+  double setup_seconds = 0.0;  // problem translation and backend set-up
+  double solve_seconds = 0.0;  // the backend's optimisation
   BackendDetails details;
   [[nodiscard]] bool usable() const { return IsUsable(status); }
   [[nodiscard]] std::string Brief() const;  // one line
 };
 
-// ---- the interface -----------------------------------------------------------------------------------------------
+// ---- the interface ----------------------------------------------------------------------------------------
 class Solver {
  public:
   virtual ~Solver() = default;
@@ -171,7 +175,8 @@ class Solver {
   [[nodiscard]] const char* name() const { return ToString(kind()); }
   [[nodiscard]] virtual bool available() const = 0;  // built into this library
   // nullopt when the backend can take the problem with these options, otherwise the reason.
-  [[nodiscard]] std::optional<std::string> WhyCannotSolve(const Problem& problem, const SolverOptions& options) const;
+  [[nodiscard]] std::optional<std::string> WhyCannotSolve(const Problem& problem,
+                                                          const SolverOptions& options) const;
   // Solves from problem.initial(), or from x0.
   [[nodiscard]] Result Solve(const Problem& problem, const SolverOptions& options = {});
   [[nodiscard]] Result Solve(const Problem& problem, const Eigen::VectorXd& x0, const SolverOptions& options);
@@ -187,13 +192,13 @@ class Solver {
 
 [[nodiscard]] std::unique_ptr<Solver> MakeSolver(BackendKind kind);
 
-// Solves several independent problems as one block-diagonal NLP (Problem::Append) in a single backend call, which
-// shares the backend's fixed per-solve cost among them (Debian's Ipopt pays ~29 MUMPS calls of ~0.2 ms per solve
-// whatever the size: see benchmarks/bench_solvers.cc). Returns one Result per member, in order: its x, and its cost
-// and worst violation recomputed by its own problem; its status is the batch's, downgraded to kInfeasible when its
-// own violation exceeds options.constraint_tolerance; iterations, times and details are the batch's. One hard or
-// infeasible member slows or fails the whole batch (the optimality test is global), so a caller that needs
-// isolation re-solves the members that did not come back usable on their own.
+// Solves several independent problems as one block-diagonal NLP (Problem::Append) in a single backend call,
+// which shares the backend's fixed per-solve cost among them (Debian's Ipopt pays ~29 MUMPS calls of ~0.2 ms
+// per solve whatever the size: see benchmarks/bench_solvers.cc). Returns one Result per member, in order: its
+// x, and its cost and worst violation recomputed by its own problem; its status is the batch's, downgraded to
+// kInfeasible when its own violation exceeds options.constraint_tolerance; iterations, times and details are
+// the batch's. One hard or infeasible member slows or fails the whole batch (the optimality test is global),
+// so a caller that needs isolation re-solves the members that did not come back usable on their own.
 [[nodiscard]] std::vector<Result> SolveStacked(Solver& solver, const std::vector<const Problem*>& problems,
                                                const SolverOptions& options = {});
 
