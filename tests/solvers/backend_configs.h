@@ -2,6 +2,7 @@
 // offers.
 #pragma once
 
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,8 @@ struct BackendConfig {
   BackendKind kind;
   SolverOptions options;
 };
+// For gtest's parameter printing.
+inline void PrintTo(const BackendConfig& c, std::ostream* os) { *os << c.label; }
 
 inline std::vector<BackendConfig> AllBackendConfigs() {
   std::vector<BackendConfig> configs;

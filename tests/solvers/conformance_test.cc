@@ -22,6 +22,8 @@ struct Case {
   std::string name;
 };
 
+void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
+
 std::vector<Case> AllCases() {
   std::vector<Case> cases;
   const std::vector<examples::Example> classic = examples::Classic();
