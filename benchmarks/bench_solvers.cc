@@ -318,7 +318,7 @@ int main(int argc, char** argv) {
   }
   if (only.empty() || only == "bicycle") {
     const examples::Example col = examples::BicycleCollocation(40);
-    const examples::Example shoot = examples::BicycleShooting();
+    const examples::Example shoot = examples::BicycleShooting(40);
     BenchBackends(col, "40-step kinematic bicycle: collocation (Ipopt, NLopt), single shooting (Ceres)",
                   repeats, slow_repeats, &shoot);
   }

@@ -58,7 +58,7 @@ void AddSolverCommands(CLI::App& app, Action& run) {
 
       std::vector<examples::Example> problems = examples::Classic();
       problems.push_back(examples::BicycleCollocation(40));
-      problems.push_back(examples::BicycleShooting());
+      problems.push_back(examples::BicycleShooting(40));
       bool matched = false;
       int failures = 0;
       for (const examples::Example& e : problems) {

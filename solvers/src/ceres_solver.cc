@@ -12,13 +12,24 @@
 namespace rewam::solvers {
 namespace {
 
-// One term as a Ceres cost function: a residual term as is, or a constraint term as the penalty residuals
-// sqrt(mu) * (distance of c outside [lo, up]) (signed for equalities), mu read at every evaluation.
+// Penalty weight and multipliers of the constraint rows, shared by the cost functions and updated between
+// rounds.
+struct Multipliers {
+  double mu = 0.0;
+  std::vector<double> upper;  // per row: of c <= up (or of c = b for an equality row)
+  std::vector<double> lower;  // per row: of c >= lo
+};
+
+// One term as a Ceres cost function: a residual term as is; a constraint term as two residuals per row, the
+// PHR augmented-Lagrangian residuals
+//   sqrt(mu) * max(0, c - up + lambda_up / mu)   and   sqrt(mu) * max(0, lo - c + lambda_lo / mu)
+// (sqrt(mu) * (c - b + lambda / mu) and 0 for an equality row), whose squares add to the augmented Lagrangian
+// of the constraints up to a constant; with all multipliers zero they are the plain quadratic penalty.
 class TermCost final : public ceres::CostFunction {
  public:
-  TermCost(const Problem& problem, const Term& term, const double* mu, std::string* error)
-      : problem_(problem), term_(term), mu_(mu), error_(error) {
-    set_num_residuals(term.num_outputs);
+  TermCost(const Problem& problem, const Term& term, const Multipliers* multipliers, std::string* error)
+      : problem_(problem), term_(term), multipliers_(multipliers), error_(error) {
+    set_num_residuals(multipliers != nullptr ? 2 * term.num_outputs : term.num_outputs);
     mutable_parameter_block_sizes()->assign(term.inputs.size(), 1);
   }
 
@@ -33,7 +44,7 @@ class TermCost final : public ceres::CostFunction {
                                      nullptr)) {
         return false;
       }
-      if (mu_ == nullptr) {
+      if (multipliers_ == nullptr) {
         std::copy(values.begin(), values.end(), residuals);
         if (jacobians != nullptr) {
           for (int i = 0; i < n; ++i) {
@@ -43,26 +54,40 @@ class TermCost final : public ceres::CostFunction {
         }
         return true;
       }
-      const double s = std::sqrt(*mu_);
+      const double mu = multipliers_->mu;
+      const double s = std::sqrt(mu);
       for (int k = 0; k < m; ++k) {
+        const int row = term_.offset + k;
         const double c = values[k];
-        const double lo = problem_.constraint_lower()[term_.offset + k];
-        const double up = problem_.constraint_upper()[term_.offset + k];
-        double d = 0.0, dd = 0.0;
+        const double lo = problem_.constraint_lower()[row];
+        const double up = problem_.constraint_upper()[row];
+        double d_up = 0.0, dd_up = 0.0, d_lo = 0.0, dd_lo = 0.0;
         if (lo == up) {
-          d = c - lo;
-          dd = 1.0;
-        } else if (c > up) {
-          d = c - up;
-          dd = 1.0;
-        } else if (c < lo) {
-          d = lo - c;
-          dd = -1.0;
+          d_up = c - up + multipliers_->upper[row] / mu;
+          dd_up = 1.0;
+        } else {
+          if (std::isfinite(up)) {
+            const double shifted = c - up + multipliers_->upper[row] / mu;
+            if (shifted > 0.0) {
+              d_up = shifted;
+              dd_up = 1.0;
+            }
+          }
+          if (std::isfinite(lo)) {
+            const double shifted = lo - c + multipliers_->lower[row] / mu;
+            if (shifted > 0.0) {
+              d_lo = shifted;
+              dd_lo = -1.0;
+            }
+          }
         }
-        residuals[k] = s * d;
+        residuals[2 * k] = s * d_up;
+        residuals[2 * k + 1] = s * d_lo;
         if (jacobians != nullptr) {
           for (int i = 0; i < n; ++i) {
-            if (jacobians[i] != nullptr) jacobians[i][k] = s * dd * jac[k * n + i];
+            if (jacobians[i] == nullptr) continue;
+            jacobians[i][2 * k] = s * dd_up * jac[k * n + i];
+            jacobians[i][2 * k + 1] = s * dd_lo * jac[k * n + i];
           }
         }
       }
@@ -78,7 +103,7 @@ class TermCost final : public ceres::CostFunction {
  private:
   const Problem& problem_;
   const Term& term_;
-  const double* mu_;
+  const Multipliers* multipliers_;
   std::string* error_;
 };
 
@@ -120,7 +145,8 @@ class CeresSolver final : public Solver {
       return "Ceres takes only variable bounds, the problem has " +
              std::to_string(problem.num_constraints()) +
              " constraint rows (first: " + problem.ConstraintName(0) +
-             ") and ceres.constraint_handling is kReject (kPenalty turns them into penalty residuals)";
+             ") and ceres.constraint_handling is kReject (kAugmentedLagrangian or kPenalty turn them into "
+             "residuals)";
     }
     return std::nullopt;
   }
@@ -134,7 +160,12 @@ class CeresSolver final : public Solver {
     for (int i = 0; i < n; ++i) x[i] = std::clamp(x[i], problem.lower()[i], problem.upper()[i]);
     std::string error;
     bool deadline_hit = false;
-    double mu = problem.num_constraints() > 0 ? co.initial_penalty : 0.0;
+    const bool constrained = problem.num_constraints() > 0;
+    const bool augmented = co.constraint_handling == CeresOptions::ConstraintHandling::kAugmentedLagrangian;
+    Multipliers multipliers;
+    multipliers.mu = co.initial_penalty;
+    multipliers.upper.assign(static_cast<std::size_t>(problem.num_constraints()), 0.0);
+    multipliers.lower.assign(static_cast<std::size_t>(problem.num_constraints()), 0.0);
 
     ceres::Problem::Options problem_options;
     problem_options.enable_fast_removal = false;
@@ -148,8 +179,9 @@ class CeresSolver final : public Solver {
     for (const Term& t : problem.terms()) {
       blocks.clear();
       for (int i : t.inputs) blocks.push_back(&x[i]);
-      cp.AddResidualBlock(new TermCost(problem, t, t.kind == TermKind::kConstraint ? &mu : nullptr, &error),
-                          nullptr, blocks);
+      cp.AddResidualBlock(
+          new TermCost(problem, t, t.kind == TermKind::kConstraint ? &multipliers : nullptr, &error), nullptr,
+          blocks);
     }
 
     StopCallback stop(context.deadline, &error, &deadline_hit);
@@ -184,19 +216,44 @@ class CeresSolver final : public Solver {
     const Clock::time_point t_solve = Clock::now();
     ceres::Solver::Summary summary;
     int iterations = 0;
-    for (int round = 0; round < (mu > 0.0 ? co.max_penalty_rounds : 1); ++round) {
-      so.max_num_iterations = std::max(1, options.max_iterations - iterations);
+    double last_violation = kInfinity;
+    bool round_capped = false;
+    std::vector<double> c(static_cast<std::size_t>(problem.num_constraints()));
+    for (int round = 0; round < (constrained ? co.max_penalty_rounds : 1); ++round) {
+      const int left = options.max_iterations - iterations;
+      so.max_num_iterations = std::max(1, constrained ? std::min(left, co.max_iterations_per_round) : left);
       so.max_solver_time_in_seconds = std::max(1e-3, context.RemainingSeconds());
       ceres::Solve(so, &cp, &summary);
-      iterations += std::max(0, static_cast<int>(summary.iterations.size()) - 1);
+      const int used = std::max(0, static_cast<int>(summary.iterations.size()) - 1);
+      iterations += used;
+      round_capped = summary.termination_type == ceres::NO_CONVERGENCE && used >= so.max_num_iterations;
       details.penalty_rounds = round + 1;
-      details.final_penalty = mu;
+      details.final_penalty = constrained ? multipliers.mu : 0.0;
       if (!error.empty() || deadline_hit || summary.termination_type == ceres::FAILURE ||
           summary.termination_type == ceres::USER_FAILURE || iterations >= options.max_iterations) {
         break;
       }
-      if (mu == 0.0 || problem.EvalViolation(x.data()).worst <= options.constraint_tolerance) break;
-      mu *= co.penalty_growth;
+      if (!constrained) break;
+      const double violation = problem.EvalViolation(x.data()).worst;
+      if (violation <= options.constraint_tolerance) break;
+      if (augmented && problem.EvalConstraints(x.data(), c.data())) {
+        const double mu = multipliers.mu;
+        for (int r = 0; r < problem.num_constraints(); ++r) {
+          const double lo = problem.constraint_lower()[r], up = problem.constraint_upper()[r];
+          if (lo == up) {
+            multipliers.upper[r] += mu * (c[r] - up);
+            continue;
+          }
+          if (std::isfinite(up))
+            multipliers.upper[r] = std::max(0.0, multipliers.upper[r] + mu * (c[r] - up));
+          if (std::isfinite(lo))
+            multipliers.lower[r] = std::max(0.0, multipliers.lower[r] + mu * (lo - c[r]));
+        }
+      }
+      // The weight grows every round for the pure penalty, and only when the violation did not fall by
+      // 4x for the augmented Lagrangian (whose multipliers then do the work).
+      if (!augmented || violation > 0.25 * last_violation) multipliers.mu *= co.penalty_growth;
+      last_violation = violation;
     }
     result->solve_seconds = SecondsSince(t_solve);
     details.termination_type = static_cast<int>(summary.termination_type);
@@ -209,9 +266,13 @@ class CeresSolver final : public Solver {
         result->status = SolveStatus::kConverged;
         break;
       case ceres::NO_CONVERGENCE:
-        result->status = iterations >= options.max_iterations
-                             ? SolveStatus::kIterationLimit
-                             : SolveStatus::kTimeLimit;  // Ceres' own time limit
+        if (round_capped && iterations < options.max_iterations && !context.Expired()) {
+          // The last penalty round stopped at its own cap: usable only if the verification finds it feasible.
+          result->status = SolveStatus::kAcceptable;
+          break;
+        }
+        result->status = iterations >= options.max_iterations ? SolveStatus::kIterationLimit
+                                                              : SolveStatus::kTimeLimit;  // Ceres' own limit
         break;
       case ceres::USER_SUCCESS:
         result->status = SolveStatus::kTimeLimit;
@@ -226,11 +287,11 @@ class CeresSolver final : public Solver {
     } else if (deadline_hit || (result->status == SolveStatus::kTimeLimit && context.Expired())) {
       result->status = SolveStatus::kTimeLimit;
       result->message = "deadline reached after " + std::to_string(iterations) + " iterations";
-    } else if (mu > 0.0 && result->status == SolveStatus::kConverged &&
+    } else if (constrained && result->usable() &&
                problem.EvalViolation(x.data()).worst > options.constraint_tolerance) {
       result->status = SolveStatus::kInfeasible;
-      result->message =
-          "penalty rounds exhausted (mu = " + std::to_string(mu) + ") with constraints still violated";
+      result->message = "penalty rounds exhausted (mu = " + std::to_string(multipliers.mu) +
+                        ") with constraints still violated";
     }
     result->details = details;
   }

@@ -151,9 +151,9 @@ void Rk4(const T* s, const T* u, T* next) {
   for (int i = 0; i < 5; ++i) next[i] = s[i] + kDt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
 }
 
-double Reference(int k, int steps, double* y) {
+double Reference(int k, double lane_change_s, double* y) {
   const double t = k * kDt;
-  const double tau = std::min(1.0, t / (steps * kDt));
+  const double tau = std::min(1.0, t / lane_change_s);
   *y = kLaneOffset * tau * tau * (3.0 - 2.0 * tau);
   return kV0 * t;
 }
@@ -215,23 +215,24 @@ struct Limits {
   }
 };
 
-template <typename T>
-void RollOut(const T* u, T* states /* (K + 1) x 5 */) {
+template <int Steps, typename T>
+void RollOut(const T* u, T* states /* (Steps + 1) x 5 */) {
   states[0] = T(0.0);
   states[1] = T(0.0);
   states[2] = T(0.0);
   states[3] = T(kV0);
   states[4] = T(0.0);
-  for (int k = 0; k < kShootingSteps; ++k) Rk4(states + 5 * k, u + 2 * k, states + 5 * (k + 1));
+  for (int k = 0; k < Steps; ++k) Rk4(states + 5 * k, u + 2 * k, states + 5 * (k + 1));
 }
 
+template <int Steps>
 struct ShootingTracking {
   std::vector<double> x_ref, y_ref;  // k = 1..K
   template <typename T>
   bool operator()(const T* u, T* r) const {
-    std::vector<T> s(5 * (kShootingSteps + 1));
-    RollOut(u, s.data());
-    for (int k = 1; k <= kShootingSteps; ++k) {
+    std::vector<T> s(5 * (Steps + 1));
+    RollOut<Steps>(u, s.data());
+    for (int k = 1; k <= Steps; ++k) {
       r[2 * (k - 1)] = s[5 * k] - x_ref[k - 1];
       r[2 * (k - 1) + 1] = s[5 * k + 1] - y_ref[k - 1];
     }
@@ -239,13 +240,14 @@ struct ShootingTracking {
   }
 };
 // Rows per step k = 1..K: lateral acceleration, yaw rate, steering, speed.
+template <int Steps>
 struct ShootingLimits {
   template <typename T>
   bool operator()(const T* u, T* c) const {
     using std::tan;
-    std::vector<T> s(5 * (kShootingSteps + 1));
-    RollOut(u, s.data());
-    for (int k = 1; k <= kShootingSteps; ++k) {
+    std::vector<T> s(5 * (Steps + 1));
+    RollOut<Steps>(u, s.data());
+    for (int k = 1; k <= Steps; ++k) {
       const T* sk = s.data() + 5 * k;
       const T curvature = tan(sk[4]) / kWheelBase;
       c[4 * (k - 1)] = sk[3] * sk[3] * curvature;
@@ -368,8 +370,9 @@ std::vector<Example> Classic() {
   return all;
 }
 
-Example BicycleCollocation(int steps) {
+Example BicycleCollocation(int steps, double lane_change_s) {
   if (steps < 2) throw Error("BicycleCollocation: steps must be at least 2");
+  if (!(lane_change_s > 0.0)) throw Error("BicycleCollocation: lane_change_s must be positive");
   Example e;
   e.name = "bicycle_collocation_" + std::to_string(steps);
   Problem& p = e.problem;
@@ -391,7 +394,7 @@ Example BicycleCollocation(int steps) {
   }
   for (int k = 1; k <= steps; ++k) {
     double y_ref = 0.0;
-    const double x_ref = Reference(k, steps, &y_ref);
+    const double x_ref = Reference(k, lane_change_s, &y_ref);
     p.AddResidual<2, 2>("tracking_" + std::to_string(k), Tracking{x_ref, y_ref}, {state(k).Segment(0, 2)});
     p.AddConstraint<2, 2>("limits_" + std::to_string(k), Limits{}, {state(k).Segment(3, 2)},
                           Vec({-kLatAccelMax, -kYawRateMax}), Vec({kLatAccelMax, kYawRateMax}));
@@ -400,26 +403,39 @@ Example BicycleCollocation(int steps) {
   return e;
 }
 
-Example BicycleShooting() {
+namespace {
+
+template <int Steps>
+Example MakeShooting(double lane_change_s) {
   Example e;
-  e.name = "bicycle_shooting_" + std::to_string(kShootingSteps);
+  e.name = "bicycle_shooting_" + std::to_string(Steps);
   Problem& p = e.problem;
-  VariableBlock u = AddControls(p, kShootingSteps);
-  ShootingTracking tracking;
-  for (int k = 1; k <= kShootingSteps; ++k) {
+  VariableBlock u = AddControls(p, Steps);
+  ShootingTracking<Steps> tracking;
+  for (int k = 1; k <= Steps; ++k) {
     double y_ref = 0.0;
-    tracking.x_ref.push_back(Reference(k, kShootingSteps, &y_ref));
+    tracking.x_ref.push_back(Reference(k, lane_change_s, &y_ref));
     tracking.y_ref.push_back(y_ref);
   }
-  p.AddResidual<2 * kShootingSteps, 2 * kShootingSteps>("tracking", tracking, {u});
-  Eigen::VectorXd lo(4 * kShootingSteps), up(4 * kShootingSteps);
-  for (int k = 0; k < kShootingSteps; ++k) {
+  p.AddResidual<2 * Steps, 2 * Steps>("tracking", tracking, {u});
+  Eigen::VectorXd lo(4 * Steps), up(4 * Steps);
+  for (int k = 0; k < Steps; ++k) {
     lo.segment<4>(4 * k) << -kLatAccelMax, -kYawRateMax, -kSteerMax, 0.0;
     up.segment<4>(4 * k) << kLatAccelMax, kYawRateMax, kSteerMax, kInfinity;
   }
-  p.AddConstraint<2 * kShootingSteps, 4 * kShootingSteps>("state_limits", ShootingLimits{}, {u}, lo, up);
-  AddControlTerms(p, u, kShootingSteps);
+  p.AddConstraint<2 * Steps, 4 * Steps>("state_limits", ShootingLimits<Steps>{}, {u}, lo, up);
+  AddControlTerms(p, u, Steps);
   return e;
+}
+
+}  // namespace
+
+Example BicycleShooting(int steps, double lane_change_s) {
+  if (!(lane_change_s > 0.0)) throw Error("BicycleShooting: lane_change_s must be positive");
+  // The shooting terms take all controls as inputs, so their size is a compile-time constant.
+  if (steps == 15) return MakeShooting<15>(lane_change_s);
+  if (steps == 40) return MakeShooting<40>(lane_change_s);
+  throw Error("BicycleShooting: steps must be 15 or 40 (compiled sizes), not " + std::to_string(steps));
 }
 
 Eigen::MatrixXd BicycleRollout(const Eigen::MatrixXd& controls) {

@@ -96,6 +96,9 @@ void CeresOptions::Validate() const {
     throw Error("solver options: ceres.penalty_growth must be > 1 and finite");
   }
   if (max_penalty_rounds < 1) throw Error("solver options: ceres.max_penalty_rounds must be >= 1");
+  if (max_iterations_per_round < 1) {
+    throw Error("solver options: ceres.max_iterations_per_round must be >= 1");
+  }
   RequirePositive(function_tolerance, "ceres.function_tolerance");
   RequirePositive(parameter_tolerance, "ceres.parameter_tolerance");
 }

@@ -73,40 +73,84 @@ INSTANTIATE_TEST_SUITE_P(AllBackends, Conformance, ::testing::ValuesIn(AllCases(
                            return param_info.param.name;
                          });
 
-// The 40-step bicycle: collocation (equalities) for Ipopt and NLopt, single shooting for Ceres; both
-// formulations discretise the same optimal-control problem, so their optima must agree.
-class Bicycle : public ::testing::TestWithParam<BackendConfig> {};
+// The kinematic bicycle: collocation (equalities) for Ipopt and NLopt, single shooting for Ceres. Both forms
+// discretise the same optimal-control problem, so their optima must agree with Ipopt's on the collocation
+// form. By default (1.5 s lane change) the lateral-acceleration and yaw-rate limits are active at the
+// optimum.
+struct BicycleCase {
+  std::string name;
+  BackendConfig config;
+  int steps = 40;
+  double lane_change_s = examples::kDefaultLaneChangeSeconds;
+  double relative_tolerance = 1e-3;  // on the cost against the reference optimum
+  bool must_converge = true;         // false: a non-usable status is accepted, a wrong "usable" never is
+};
+
+std::vector<BicycleCase> BicycleCases() {
+  std::vector<BicycleCase> cases;
+  for (const BackendConfig& c : AllBackendConfigs()) {
+    if (c.label == "ipopt_exact" || c.label == "ipopt_lbfgs") {
+      cases.push_back({c.label + "_active_40", c});
+    } else if (c.label == "nlopt_slsqp") {
+      // SLSQP is dense, O(n^3) per iteration: seconds on 40 steps (see the benchmark), so 15 steps here.
+      cases.push_back({c.label + "_active_15", c, 15});
+    } else if (c.label == "nlopt_auglag") {
+      cases.push_back({c.label + "_inactive_40", c, 40, 4.0});
+      // Known limitation: with active limits AUGLAG + L-BFGS stalls near its start (cost 190 against 7.6
+      // after 20000 evaluations). It must then say so, not claim success.
+      BackendConfig capped = c;
+      capped.options.max_iterations = 3000;  // enough to show the stall, cheap enough for the suite
+      cases.push_back({c.label + "_active_40_no_false_success", capped, 40,
+                       examples::kDefaultLaneChangeSeconds, 1e-3, false});
+    } else if (c.label == "nlopt_mma") {
+      cases.push_back({c.label + "_refuses", c, 15});
+    } else if (c.kind == BackendKind::kCeres) {
+      cases.push_back({c.label + "_inactive_40", c, 40, 4.0});
+      // Known limitation: with active limits the augmented-Lagrangian residuals leave Levenberg-Marquardt
+      // ~1.4 % above the optimum (feasible); 2 % is what is asserted.
+      cases.push_back({c.label + "_active_15", c, 15, examples::kDefaultLaneChangeSeconds, 2e-2});
+    }
+  }
+  return cases;
+}
+
+void PrintTo(const BicycleCase& c, std::ostream* os) { *os << c.name; }
+
+class Bicycle : public ::testing::TestWithParam<BicycleCase> {};
 
 TEST_P(Bicycle, SolvesTheTrajectoryProblemFeasibly) {
-  const BackendConfig& c = GetParam();
+  const BicycleCase& bc = GetParam();
+  const BackendConfig& c = bc.config;
   std::unique_ptr<Solver> solver = MakeSolver(c.kind);
   const bool shooting = c.kind == BackendKind::kCeres;
-  // NLopt's SLSQP is dense (O(n^3) per iteration) and needs seconds for 40 steps (see the benchmark): it gets
-  // a 15-step horizon here, everything else the full 40 steps. (Known limitation: AUGLAG + L-BFGS converges
-  // on 40 steps but not on 15, where it stalls feasible at cost 37 against the optimum 5.26.)
-  const int steps = c.label == "nlopt_slsqp" ? 15 : 40;
-  const examples::Example example =
-      shooting ? examples::BicycleShooting() : examples::BicycleCollocation(steps);
-  SolverOptions options = c.options;
+  const examples::Example example = shooting ? examples::BicycleShooting(bc.steps, bc.lane_change_s)
+                                             : examples::BicycleCollocation(bc.steps, bc.lane_change_s);
+  const SolverOptions& options = c.options;
   if (std::optional<std::string> why = solver->WhyCannotSolve(example.problem, options)) {
     GTEST_SKIP() << c.label << " cannot solve " << example.name << ": " << *why;
   }
   const Result r = solver->Solve(example.problem, options);
   SCOPED_TRACE(r.Brief());
-  ASSERT_TRUE(r.usable()) << ToString(r.status) << ": " << r.message;
-  EXPECT_LE(r.max_violation, options.constraint_tolerance);
-
-  // Reference optimum: Ipopt with the exact Hessian on the collocation form.
   const double reference_cost = [&] {
-    const examples::Example col = examples::BicycleCollocation(steps);
+    const examples::Example col = examples::BicycleCollocation(bc.steps, bc.lane_change_s);
     std::unique_ptr<Solver> ipopt = MakeSolver(BackendKind::kIpopt);
     const Result ref = ipopt->Solve(col.problem, SolverOptions{});
     return ref.usable() ? ref.cost : std::nan("");
   }();
+  if (!bc.must_converge) {
+    std::cout << "[   NOTE   ] " << bc.name << ": " << r.Brief() << "\n";
+    if (r.usable() && !std::isnan(reference_cost)) {
+      EXPECT_NEAR(r.cost, reference_cost, bc.relative_tolerance * reference_cost) << "a wrong success";
+    }
+    return;
+  }
+  ASSERT_TRUE(r.usable()) << ToString(r.status) << ": " << r.message;
+  EXPECT_LE(r.max_violation, options.constraint_tolerance);
   if (std::isnan(reference_cost)) GTEST_SKIP() << "no Ipopt reference in this build";
-  EXPECT_NEAR(r.cost, reference_cost, 1e-3 * reference_cost);
+  EXPECT_NEAR(r.cost, reference_cost, bc.relative_tolerance * reference_cost);
   // The control sequence reproduces the states of the collocation solution (dynamic consistency).
   if (!shooting) {
+    const int steps = bc.steps;
     Eigen::MatrixXd controls(steps, 2);
     for (int k = 0; k < steps; ++k) controls.row(k) = r.x.segment<2>(5 * steps + 2 * k).transpose();
     const Eigen::MatrixXd states = examples::BicycleRollout(controls);
@@ -116,9 +160,9 @@ TEST_P(Bicycle, SolvesTheTrajectoryProblemFeasibly) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(AllBackends, Bicycle, ::testing::ValuesIn(AllBackendConfigs()),
-                         [](const ::testing::TestParamInfo<BackendConfig>& param_info) {
-                           return param_info.param.label;
+INSTANTIATE_TEST_SUITE_P(AllBackends, Bicycle, ::testing::ValuesIn(BicycleCases()),
+                         [](const ::testing::TestParamInfo<BicycleCase>& param_info) {
+                           return param_info.param.name;
                          });
 
 }  // namespace

@@ -46,7 +46,7 @@ struct Broken {
 std::vector<examples::Example> AllExamples() {
   std::vector<examples::Example> all = examples::Classic();
   all.push_back(examples::BicycleCollocation(40));
-  all.push_back(examples::BicycleShooting());
+  all.push_back(examples::BicycleShooting(40));
   return all;
 }
 

@@ -95,7 +95,7 @@ TEST_P(Behaviour, SolvingFromSeveralThreadsGivesTheSameResultAsAlone) {
   // The trajectory problem where it is quick (SLSQP is dense and takes seconds on 40 steps: see the
   // benchmark).
   examples::Example e = examples::BicycleCollocation(c.label == "ipopt_exact" ? 40 : 12);
-  if (c.kind == BackendKind::kCeres) e = examples::BicycleShooting();
+  if (c.kind == BackendKind::kCeres) e = examples::BicycleShooting(15, 4.0);  // inactive: quick
   if (c.label == "nlopt_mma") e = examples::Hs035();
   if (c.label == "nlopt_auglag") e = examples::Hs071();  // seconds on the bicycle
   const Result alone = solver_->Solve(e.problem, c.options);
@@ -204,7 +204,8 @@ TEST(Capabilities, RefusalsExplainWhy) {
   if (ipopt->available()) {
     SolverOptions exact;
     exact.ipopt.hessian = IpoptOptions::Hessian::kExact;
-    const std::optional<std::string> why = ipopt->WhyCannotSolve(examples::BicycleShooting().problem, exact);
+    const std::optional<std::string> why =
+        ipopt->WhyCannotSolve(examples::BicycleShooting(40).problem, exact);
     ASSERT_TRUE(why.has_value());
     EXPECT_NE(why->find("kLimitedMemory"), std::string::npos) << *why;
   }

@@ -15,10 +15,11 @@
 //
 // The 40-step kinematic-bicycle problem (refiner.md section 2 in small): dt = 0.1 s, state s = (x, y, h, v,
 // delta) at the rear axle, controls u = (a, delta_dot) held over each step, one RK4 step per interval, wheel
-// base 3.089, s_0 = (0, 0, 0, 8 m/s, 0) fixed. It tracks a 3.5 m lane change y_ref(t) = 3.5 * smoothstep(t /
-// T) at x_ref = 8 t. Cost (residuals): (x_k - x_ref, y_k - y_ref) for k = 1..K, (0.3 a_k, 1.0 delta_dot_k),
-// 0.1 (a_k - a_{k-1}) / dt. Limits: a in [-3.6, 2.1], delta_dot in [-0.5, 0.5], |delta| <= 0.5, v >= 0,
-// |v^2 tan(delta) / L| <= 4.4 (lateral acceleration), |v tan(delta) / L| <= 0.85 (yaw rate).
+// base 3.089, s_0 = (0, 0, 0, 8 m/s, 0) fixed. It tracks a 3.5 m lane change
+// y_ref(t) = 3.5 * smoothstep(min(1, t / T_lc)) at x_ref = 8 t (T_lc = lane_change_s, default 1.5 s). Cost
+// (residuals): (x_k - x_ref, y_k - y_ref) for k = 1..K, (0.3 a_k, 1.0 delta_dot_k), 0.1 (a_k - a_{k-1}) / dt.
+// Limits: a in [-3.6, 2.1], delta_dot in [-0.5, 0.5], |delta| <= 0.5, v >= 0, |v^2 tan(delta) / L| <= 4.4
+// (lateral acceleration), |v tan(delta) / L| <= 0.85 (yaw rate).
 //   BicycleCollocation: variables s_1..s_K and u_0..u_{K-1}; dynamics as equalities s_{k+1} = RK4(s_k, u_k)
 //                       (for Ipopt, SLSQP, AUGLAG); banded Jacobian and Hessian.
 //   BicycleShooting:    variables u only (bounds on them); states rolled out inside the terms; the state
@@ -53,9 +54,13 @@ struct Example {
 // All the classic problems above, in that order.
 [[nodiscard]] std::vector<Example> Classic();
 
-inline constexpr int kShootingSteps = 40;
-[[nodiscard]] Example BicycleCollocation(int steps = 40);
-[[nodiscard]] Example BicycleShooting();  // kShootingSteps steps
+// The lane change takes lane_change_s; the default, 1.5 s, asks for ~9 m/s^2 of lateral acceleration, so the
+// lateral-acceleration and yaw-rate limits are active at the optimum (a lane change over the whole 4 s is
+// not).
+inline constexpr double kDefaultLaneChangeSeconds = 1.5;
+[[nodiscard]] Example BicycleCollocation(int steps = 40, double lane_change_s = kDefaultLaneChangeSeconds);
+// steps is 15 or 40 (the terms' sizes are compiled in); anything else throws rewam::Error.
+[[nodiscard]] Example BicycleShooting(int steps = 40, double lane_change_s = kDefaultLaneChangeSeconds);
 
 // The states (K + 1 rows of x, y, h, v, delta) a control sequence (K rows of a, delta_dot) produces.
 [[nodiscard]] Eigen::MatrixXd BicycleRollout(const Eigen::MatrixXd& controls);

@@ -23,11 +23,13 @@
 //          (inequalities only). Constraint rows are turned into c - up <= 0, lo - c <= 0, c - b = 0. Deadline
 //          via maxtime and a forced stop from the callbacks. "iterations" counts objective evaluations.
 //   ceres  nonlinear least squares (residual terms only; general scalar costs are refused); variable bounds
-//          natively. Constraints are handled as declared by CeresOptions::constraint_handling: kPenalty adds
-//          the residuals sqrt(mu) * (distance outside [lo, up]) and re-solves with mu multiplied by
-//          penalty_growth until the worst violation is within tolerance or max_penalty_rounds is reached (the
-//          result is then verified like any other); kReject refuses problems with constraints. Deadline via
-//          an iteration callback.
+//          natively. Constraints are handled as declared by CeresOptions::constraint_handling:
+//          kAugmentedLagrangian (default) adds per row the residuals sqrt(mu) max(0, c - up + l_up / mu) and
+//          sqrt(mu) max(0, lo - c + l_lo / mu) (signed for equalities), re-solves after a PHR multiplier
+//          update, and multiplies mu by penalty_growth only when the violation did not fall 4x; kPenalty is
+//          the same with the multipliers kept at zero and mu grown every round; both stop when the worst
+//          violation is within tolerance or after max_penalty_rounds (the result is verified like any other);
+//          kReject refuses problems with constraints. Deadline via an iteration callback.
 // Thread safety: a Solver object serves one thread at a time; distinct Solver objects may solve concurrently,
 // and the result does not depend on what other threads do.
 #pragma once
@@ -96,12 +98,13 @@ struct NloptOptions {
 };
 
 struct CeresOptions {
-  enum class ConstraintHandling { kPenalty, kReject };
+  enum class ConstraintHandling { kAugmentedLagrangian, kPenalty, kReject };
   enum class LinearSolver { kAuto, kDenseQr, kSparseNormalCholesky };
-  ConstraintHandling constraint_handling = ConstraintHandling::kPenalty;
+  ConstraintHandling constraint_handling = ConstraintHandling::kAugmentedLagrangian;
   double initial_penalty = 1e2;  // mu of the first round
   double penalty_growth = 10.0;  // mu multiplier between rounds
-  int max_penalty_rounds = 8;
+  int max_penalty_rounds = 20;   // rounds of (solve, update multipliers and/or mu)
+  int max_iterations_per_round = 200;
   // kAuto: dense QR up to 100 variables, else sparse normal Cholesky.
   LinearSolver linear_solver = LinearSolver::kAuto;
   double function_tolerance = 1e-12;
