@@ -185,11 +185,12 @@ void BenchBackends(const examples::Example& e, const char* title, int repeats, i
   Header(title);
   for (const Setting& s : Settings()) {
     std::unique_ptr<Solver> solver = MakeSolver(s.kind);
+    // NLopt, Ipopt with L-BFGS and Ceres take seconds on the bicycle with active limits: fewer repeats.
     const bool slow =
-        (s.kind == BackendKind::kNlopt || s.options.ipopt.hessian == IpoptOptions::Hessian::kLimitedMemory) &&
+        (s.kind != BackendKind::kIpopt || s.options.ipopt.hessian == IpoptOptions::Hessian::kLimitedMemory) &&
         e.problem.num_variables() > 50;
     const examples::Example& used = (s.kind == BackendKind::kCeres && shooting != nullptr) ? *shooting : e;
-    (void)solver->Solve(used.problem, s.options);  // warm-up (page faults, first-touch)
+    if (!slow) (void)solver->Solve(used.problem, s.options);  // warm-up (page faults, first-touch)
     Measure(used.name, s.label, *solver, used.problem, s.options, slow ? slow_repeats : repeats);
   }
 }
@@ -319,7 +320,9 @@ int main(int argc, char** argv) {
   if (only.empty() || only == "bicycle") {
     const examples::Example col = examples::BicycleCollocation(40);
     const examples::Example shoot = examples::BicycleShooting(40);
-    BenchBackends(col, "40-step kinematic bicycle: collocation (Ipopt, NLopt), single shooting (Ceres)",
+    BenchBackends(col,
+                  "40-step kinematic bicycle, 1.5 s lane change (limits active): collocation (Ipopt, NLopt), "
+                  "single shooting (Ceres)",
                   repeats, slow_repeats, &shoot);
   }
   if (only.empty() || only == "ipopt" || only == "ipopt-default")
