@@ -146,7 +146,7 @@ std::vector<Setting> Settings() {
   o.nlopt.algorithm = NloptOptions::Algorithm::kMma;
   s.push_back({"nlopt MMA", BackendKind::kNlopt, o});
   o = SolverOptions{};
-  s.push_back({"ceres (penalties for constraints)", BackendKind::kCeres, o});
+  s.push_back({"ceres (augmented Lagrangian)", BackendKind::kCeres, o});
   return s;
 }
 
