@@ -2,6 +2,7 @@ find_package(CLI11 REQUIRED)
 add_executable(rewam
   main.cc
   cmd_data.cc
+  cmd_solvers.cc
 )
 target_sources(rewam PRIVATE cmd_eval.cc)
 target_include_directories(rewam PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

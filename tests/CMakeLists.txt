@@ -49,3 +49,11 @@ if(REWAM_BUILD_BENCHMARKS)
   target_link_libraries(rewam_bench_harness_tests PRIVATE rewam_bench_harness GTest::gtest_main rewam_warnings)
   gtest_discover_tests(rewam_bench_harness_tests DISCOVERY_TIMEOUT 60)
 endif()
+
+add_executable(rewam_solvers_tests
+  solvers/problem_test.cc
+  solvers/conformance_test.cc
+  solvers/solver_behaviour_test.cc
+)
+target_link_libraries(rewam_solvers_tests PRIVATE rewam::solvers GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_solvers_tests DISCOVERY_TIMEOUT 60)

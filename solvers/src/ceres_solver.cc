@@ -1,0 +1,304 @@
+// The Ceres backend (see solver.h for the declared behaviour). Every scalar variable is a Ceres parameter
+// block of size 1, so a term on any list of variables maps to one CostFunction; derivatives come from the
+// problem's own AD.
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "solver_internal.h"
+
+namespace rewam::solvers {
+namespace {
+
+// Penalty weight and multipliers of the constraint rows, shared by the cost functions and updated between
+// rounds.
+struct Multipliers {
+  double mu = 0.0;
+  std::vector<double> upper;  // per row: of c <= up (or of c = b for an equality row)
+  std::vector<double> lower;  // per row: of c >= lo
+};
+
+// One term as a Ceres cost function: a residual term as is; a constraint term as two residuals per row, the
+// PHR augmented-Lagrangian residuals
+//   sqrt(mu) * max(0, c - up + lambda_up / mu)   and   sqrt(mu) * max(0, lo - c + lambda_lo / mu)
+// (sqrt(mu) * (c - b + lambda / mu) and 0 for an equality row), whose squares add to the augmented Lagrangian
+// of the constraints up to a constant; with all multipliers zero they are the plain quadratic penalty.
+class TermCost final : public ceres::CostFunction {
+ public:
+  TermCost(const Problem& problem, const Term& term, const Multipliers* multipliers, std::string* error)
+      : problem_(problem), term_(term), multipliers_(multipliers), error_(error) {
+    set_num_residuals(multipliers != nullptr ? 2 * term.num_outputs : term.num_outputs);
+    mutable_parameter_block_sizes()->assign(term.inputs.size(), 1);
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    try {
+      const int n = static_cast<int>(term_.inputs.size());
+      const int m = term_.num_outputs;
+      std::vector<double> local(static_cast<std::size_t>(n)), values(static_cast<std::size_t>(m));
+      std::vector<double> jac(jacobians != nullptr ? static_cast<std::size_t>(m) * n : 0);
+      for (int i = 0; i < n; ++i) local[i] = parameters[i][0];
+      if (!term_.evaluator->Evaluate(local.data(), values.data(), jacobians != nullptr ? jac.data() : nullptr,
+                                     nullptr)) {
+        return false;
+      }
+      if (multipliers_ == nullptr) {
+        std::copy(values.begin(), values.end(), residuals);
+        if (jacobians != nullptr) {
+          for (int i = 0; i < n; ++i) {
+            if (jacobians[i] == nullptr) continue;
+            for (int k = 0; k < m; ++k) jacobians[i][k] = jac[k * n + i];
+          }
+        }
+        return true;
+      }
+      const double mu = multipliers_->mu;
+      const double s = std::sqrt(mu);
+      for (int k = 0; k < m; ++k) {
+        const int row = term_.offset + k;
+        const double c = values[k];
+        const double lo = problem_.constraint_lower()[row];
+        const double up = problem_.constraint_upper()[row];
+        double d_up = 0.0, dd_up = 0.0, d_lo = 0.0, dd_lo = 0.0;
+        if (lo == up) {
+          d_up = c - up + multipliers_->upper[row] / mu;
+          dd_up = 1.0;
+        } else {
+          if (std::isfinite(up)) {
+            const double shifted = c - up + multipliers_->upper[row] / mu;
+            if (shifted > 0.0) {
+              d_up = shifted;
+              dd_up = 1.0;
+            }
+          }
+          if (std::isfinite(lo)) {
+            const double shifted = lo - c + multipliers_->lower[row] / mu;
+            if (shifted > 0.0) {
+              d_lo = shifted;
+              dd_lo = -1.0;
+            }
+          }
+        }
+        residuals[2 * k] = s * d_up;
+        residuals[2 * k + 1] = s * d_lo;
+        if (jacobians != nullptr) {
+          for (int i = 0; i < n; ++i) {
+            if (jacobians[i] == nullptr) continue;
+            jacobians[i][2 * k] = s * dd_up * jac[k * n + i];
+            jacobians[i][2 * k + 1] = s * dd_lo * jac[k * n + i];
+          }
+        }
+      }
+      return true;
+    } catch (const std::exception& e) {
+      if (error_->empty()) *error_ = std::string("exception in term '") + term_.name + "': " + e.what();
+    } catch (...) {
+      if (error_->empty()) *error_ = "unknown exception in term '" + term_.name + "'";
+    }
+    return false;
+  }
+
+ private:
+  const Problem& problem_;
+  const Term& term_;
+  const Multipliers* multipliers_;
+  std::string* error_;
+};
+
+class StopCallback final : public ceres::IterationCallback {
+ public:
+  StopCallback(Clock::time_point deadline, const std::string* error, bool* deadline_hit)
+      : deadline_(deadline), error_(error), deadline_hit_(deadline_hit) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& /*summary*/) override {
+    if (!error_->empty()) return ceres::SOLVER_ABORT;
+    if (Clock::now() >= deadline_) {
+      *deadline_hit_ = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  Clock::time_point deadline_;
+  const std::string* error_;
+  bool* deadline_hit_;
+};
+
+class CeresSolver final : public Solver {
+ public:
+  [[nodiscard]] BackendKind kind() const override { return BackendKind::kCeres; }
+  [[nodiscard]] bool available() const override { return true; }
+
+ protected:
+  [[nodiscard]] std::optional<std::string> DoWhyCannotSolve(const Problem& problem,
+                                                            const SolverOptions& options) const override {
+    for (const Term& t : problem.terms()) {
+      if (t.kind == TermKind::kCost) {
+        return "Ceres solves nonlinear least squares, and cost term '" + t.name +
+               "' is a general scalar cost (write it as residuals, or use ipopt or nlopt)";
+      }
+    }
+    if (problem.num_constraints() > 0 &&
+        options.ceres.constraint_handling == CeresOptions::ConstraintHandling::kReject) {
+      return "Ceres takes only variable bounds, the problem has " +
+             std::to_string(problem.num_constraints()) +
+             " constraint rows (first: " + problem.ConstraintName(0) +
+             ") and ceres.constraint_handling is kReject (kAugmentedLagrangian or kPenalty turn them into "
+             "residuals)";
+    }
+    return std::nullopt;
+  }
+
+  void DoSolve(const Problem& problem, const SolverOptions& options, const Context& context,
+               Result* result) override {
+    const Clock::time_point t_setup = Clock::now();
+    const int n = problem.num_variables();
+    const CeresOptions& co = options.ceres;
+    std::vector<double> x(context.x0, context.x0 + n);
+    for (int i = 0; i < n; ++i) x[i] = std::clamp(x[i], problem.lower()[i], problem.upper()[i]);
+    std::string error;
+    bool deadline_hit = false;
+    const bool constrained = problem.num_constraints() > 0;
+    const bool augmented = co.constraint_handling == CeresOptions::ConstraintHandling::kAugmentedLagrangian;
+    Multipliers multipliers;
+    multipliers.mu = co.initial_penalty;
+    multipliers.upper.assign(static_cast<std::size_t>(problem.num_constraints()), 0.0);
+    multipliers.lower.assign(static_cast<std::size_t>(problem.num_constraints()), 0.0);
+
+    ceres::Problem::Options problem_options;
+    problem_options.enable_fast_removal = false;
+    ceres::Problem cp(problem_options);
+    for (int i = 0; i < n; ++i) {
+      cp.AddParameterBlock(&x[i], 1);
+      if (std::isfinite(problem.lower()[i])) cp.SetParameterLowerBound(&x[i], 0, problem.lower()[i]);
+      if (std::isfinite(problem.upper()[i])) cp.SetParameterUpperBound(&x[i], 0, problem.upper()[i]);
+    }
+    std::vector<double*> blocks;
+    for (const Term& t : problem.terms()) {
+      blocks.clear();
+      for (int i : t.inputs) blocks.push_back(&x[i]);
+      cp.AddResidualBlock(
+          new TermCost(problem, t, t.kind == TermKind::kConstraint ? &multipliers : nullptr, &error), nullptr,
+          blocks);
+    }
+
+    StopCallback stop(context.deadline, &error, &deadline_hit);
+    ceres::Solver::Options so;
+    so.minimizer_type = ceres::TRUST_REGION;
+    so.num_threads = options.threads;
+    so.function_tolerance = co.function_tolerance;
+    so.gradient_tolerance = options.tolerance;
+    so.parameter_tolerance = co.parameter_tolerance;
+    so.minimizer_progress_to_stdout = options.verbosity >= 2;
+    so.logging_type = options.verbosity >= 2 ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
+    so.callbacks.push_back(&stop);
+    CeresOptions::LinearSolver ls = co.linear_solver;
+    if (ls == CeresOptions::LinearSolver::kAuto) {
+      ls =
+          n <= 100 ? CeresOptions::LinearSolver::kDenseQr : CeresOptions::LinearSolver::kSparseNormalCholesky;
+    }
+    so.linear_solver_type = ceres::DENSE_QR;
+    if (ls == CeresOptions::LinearSolver::kSparseNormalCholesky) {
+      if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) {
+        so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+        so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+      } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::EIGEN_SPARSE)) {
+        so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+        so.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+      }
+    }
+    CeresDetails details;
+    details.linear_solver = ceres::LinearSolverTypeToString(so.linear_solver_type);
+    result->setup_seconds = SecondsSince(t_setup);
+
+    const Clock::time_point t_solve = Clock::now();
+    ceres::Solver::Summary summary;
+    int iterations = 0;
+    double last_violation = kInfinity;
+    bool round_capped = false;
+    std::vector<double> c(static_cast<std::size_t>(problem.num_constraints()));
+    for (int round = 0; round < (constrained ? co.max_penalty_rounds : 1); ++round) {
+      const int left = options.max_iterations - iterations;
+      so.max_num_iterations = std::max(1, constrained ? std::min(left, co.max_iterations_per_round) : left);
+      so.max_solver_time_in_seconds = std::max(1e-3, context.RemainingSeconds());
+      ceres::Solve(so, &cp, &summary);
+      const int used = std::max(0, static_cast<int>(summary.iterations.size()) - 1);
+      iterations += used;
+      round_capped = summary.termination_type == ceres::NO_CONVERGENCE && used >= so.max_num_iterations;
+      details.penalty_rounds = round + 1;
+      details.final_penalty = constrained ? multipliers.mu : 0.0;
+      if (!error.empty() || deadline_hit || summary.termination_type == ceres::FAILURE ||
+          summary.termination_type == ceres::USER_FAILURE || iterations >= options.max_iterations) {
+        break;
+      }
+      if (!constrained) break;
+      const double violation = problem.EvalViolation(x.data()).worst;
+      if (violation <= options.constraint_tolerance) break;
+      if (augmented && problem.EvalConstraints(x.data(), c.data())) {
+        const double mu = multipliers.mu;
+        for (int r = 0; r < problem.num_constraints(); ++r) {
+          const double lo = problem.constraint_lower()[r], up = problem.constraint_upper()[r];
+          if (lo == up) {
+            multipliers.upper[r] += mu * (c[r] - up);
+            continue;
+          }
+          if (std::isfinite(up))
+            multipliers.upper[r] = std::max(0.0, multipliers.upper[r] + mu * (c[r] - up));
+          if (std::isfinite(lo))
+            multipliers.lower[r] = std::max(0.0, multipliers.lower[r] + mu * (lo - c[r]));
+        }
+      }
+      // The weight grows every round for the pure penalty, and only when the violation did not fall by
+      // 4x for the augmented Lagrangian (whose multipliers then do the work).
+      if (!augmented || violation > 0.25 * last_violation) multipliers.mu *= co.penalty_growth;
+      last_violation = violation;
+    }
+    result->solve_seconds = SecondsSince(t_solve);
+    details.termination_type = static_cast<int>(summary.termination_type);
+    details.brief_report = summary.BriefReport();
+    result->iterations = iterations;
+    result->x = Eigen::Map<const Eigen::VectorXd>(x.data(), n);
+    result->message = summary.message;
+    switch (summary.termination_type) {
+      case ceres::CONVERGENCE:
+        result->status = SolveStatus::kConverged;
+        break;
+      case ceres::NO_CONVERGENCE:
+        if (round_capped && iterations < options.max_iterations && !context.Expired()) {
+          // The last penalty round stopped at its own cap: usable only if the verification finds it feasible.
+          result->status = SolveStatus::kAcceptable;
+          break;
+        }
+        result->status = iterations >= options.max_iterations ? SolveStatus::kIterationLimit
+                                                              : SolveStatus::kTimeLimit;  // Ceres' own limit
+        break;
+      case ceres::USER_SUCCESS:
+        result->status = SolveStatus::kTimeLimit;
+        break;
+      default:
+        result->status = SolveStatus::kNumericalFailure;
+        break;
+    }
+    if (!error.empty()) {
+      result->status = SolveStatus::kNumericalFailure;
+      result->message = error;
+    } else if (deadline_hit || (result->status == SolveStatus::kTimeLimit && context.Expired())) {
+      result->status = SolveStatus::kTimeLimit;
+      result->message = "deadline reached after " + std::to_string(iterations) + " iterations";
+    } else if (constrained && result->usable() &&
+               problem.EvalViolation(x.data()).worst > options.constraint_tolerance) {
+      result->status = SolveStatus::kInfeasible;
+      result->message = "penalty rounds exhausted (mu = " + std::to_string(multipliers.mu) +
+                        ") with constraints still violated";
+    }
+    result->details = details;
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Solver> MakeCeresSolver() { return std::make_unique<CeresSolver>(); }
+
+}  // namespace rewam::solvers
