@@ -1,9 +1,10 @@
 // bench_generate: synthetic scenes generated per second on one core (a reporting program, not a test).
 //
 //   bench_generate [count=10000] [seed=1]
-// Reports, for the default family mix, the wall-clock and CPU time of (a) generation alone (world, simulation,
-// assembly, sanity check, retries) and (b) generation + interaction score + JSON serialisation (what
-// `rewam generate` does, minus the disk). CPU time (std::clock) is given because the machine may be shared.
+// Reports, for the default family mix, the wall-clock and CPU time of (a) generation alone (world,
+// simulation, assembly, sanity check, retries) and (b) generation + interaction score + JSON serialisation
+// (what `rewam generate` does, minus the disk). CPU time (std::clock) is given because the machine may be
+// shared.
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -39,10 +40,11 @@ int main(int argc, char** argv) {
     const double cpu = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
     const auto& st = gen.Stats();
-    std::printf("%-34s %ld scenes: wall %.2f s (%.1f scenes/s), cpu %.2f s (%.1f scenes/s), attempts %lld, "
-                "dropped %lld\n",
-                full ? "generate + score + JSON" : "generate (simulate + sanity)", count, wall, count / wall, cpu,
-                count / cpu, static_cast<long long>(st.attempts), static_cast<long long>(st.TotalDropped()));
+    std::printf(
+        "%-34s %ld scenes: wall %.2f s (%.1f scenes/s), cpu %.2f s (%.1f scenes/s), attempts %lld, "
+        "dropped %lld\n",
+        full ? "generate + score + JSON" : "generate (simulate + sanity)", count, wall, count / wall, cpu,
+        count / cpu, static_cast<long long>(st.attempts), static_cast<long long>(st.TotalDropped()));
     if (full)
       std::printf("%-34s %.1f MB JSON (%.1f kB/scene); %s\n", "", bytes / 1e6, bytes / 1e3 / count,
                   tally.Format().c_str());

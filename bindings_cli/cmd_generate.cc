@@ -31,9 +31,12 @@ struct GenerateArgs {
 
 std::string Seconds(double s) {
   char buf[32];
-  if (s >= 3600) std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
-  else if (s >= 60) std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
-  else std::snprintf(buf, sizeof buf, "%.1fs", s);
+  if (s >= 3600)
+    std::snprintf(buf, sizeof buf, "%dh%02dm", static_cast<int>(s / 3600), static_cast<int>(s / 60) % 60);
+  else if (s >= 60)
+    std::snprintf(buf, sizeof buf, "%dm%02ds", static_cast<int>(s / 60), static_cast<int>(s) % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%.1fs", s);
   return buf;
 }
 
@@ -66,9 +69,9 @@ int RunGenerate(const GenerateArgs& args) {
     if (csv.is_open()) {
       const auto& a = score.strongest;
       const auto tags = scene.provenance.tags.find("first_at_conflicts");
-      csv << scene.id << ',' << scene.provenance.family << ',' << score.score << ',' << ToString(score.group) << ','
-          << a.agent_id << ',' << a.pet << ',' << a.pet_aligned << ',' << a.ttc << ',' << a.min_distance << ','
-          << (tags == scene.provenance.tags.end() ? "" : tags->second) << '\n';
+      csv << scene.id << ',' << scene.provenance.family << ',' << score.score << ',' << ToString(score.group)
+          << ',' << a.agent_id << ',' << a.pet << ',' << a.pet_aligned << ',' << a.ttc << ','
+          << a.min_distance << ',' << (tags == scene.provenance.tags.end() ? "" : tags->second) << '\n';
     }
     out << SceneToJson(scene) << '\n';
     if (!out) throw Error("-o: write to '" + tmp + "' failed");
@@ -81,30 +84,38 @@ int RunGenerate(const GenerateArgs& args) {
       const double rate = static_cast<double>(k + 1) / std::max(elapsed, 1e-9);
       const double eta = static_cast<double>(args.count - k - 1) / rate;
       std::ostringstream line;
-      line << "generate: " << (k + 1) << "/" << args.count << " scenes, " << static_cast<long long>(rate * 10) / 10.0
-           << " scenes/s, dropped " << generator.Stats().TotalDropped() << ", ETA " << Seconds(eta);
-      if (tty) std::cerr << "\r" << line.str() << "\033[K" << (last ? "\n" : "") << std::flush;
-      else std::cerr << line.str() << "\n";
+      line << "generate: " << (k + 1) << "/" << args.count << " scenes, "
+           << static_cast<long long>(rate * 10) / 10.0 << " scenes/s, dropped "
+           << generator.Stats().TotalDropped() << ", ETA " << Seconds(eta);
+      if (tty)
+        std::cerr << "\r" << line.str() << "\033[K" << (last ? "\n" : "") << std::flush;
+      else
+        std::cerr << line.str() << "\n";
     }
   }
   out.close();
   if (!out) throw Error("-o: closing '" + tmp + "' failed");
-  if (std::rename(tmp.c_str(), args.output.c_str()) != 0) throw Error("-o: cannot rename '" + tmp + "' to '" + args.output + "'");
+  if (std::rename(tmp.c_str(), args.output.c_str()) != 0)
+    throw Error("-o: cannot rename '" + tmp + "' to '" + args.output + "'");
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   const GeneratorStats& st = generator.Stats();
   std::cout << "wrote " << st.generated << " scenes to " << args.output << " in " << Seconds(elapsed) << " ("
-            << static_cast<double>(st.generated) / std::max(elapsed, 1e-9) << " scenes/s, seed " << args.seed << ")\n";
+            << static_cast<double>(st.generated) / std::max(elapsed, 1e-9) << " scenes/s, seed " << args.seed
+            << ")\n";
   std::cout << "attempts " << st.attempts << ", dropped " << st.TotalDropped();
   for (int r = 0; r < kNumDropReasons; ++r)
-    std::cout << (r ? ", " : " (") << ToString(static_cast<DropReason>(r)) << " " << st.dropped[static_cast<size_t>(r)];
+    std::cout << (r ? ", " : " (") << ToString(static_cast<DropReason>(r)) << " "
+              << st.dropped[static_cast<size_t>(r)];
   std::cout << ")\n";
   for (SyntheticFamily f : AllSyntheticFamilies()) {
     const size_t i = static_cast<size_t>(f);
-    if (st.per_family[i] == 0 && st.dropped_per_family[i] == std::array<std::int64_t, kNumDropReasons>{}) continue;
+    if (st.per_family[i] == 0 && st.dropped_per_family[i] == std::array<std::int64_t, kNumDropReasons>{})
+      continue;
     std::cout << "  " << ToString(f) << ": " << st.per_family[i] << " scenes, dropped";
     for (int r = 0; r < kNumDropReasons; ++r)
-      std::cout << " " << ToString(static_cast<DropReason>(r)) << " " << st.dropped_per_family[i][static_cast<size_t>(r)];
+      std::cout << " " << ToString(static_cast<DropReason>(r)) << " "
+                << st.dropped_per_family[i][static_cast<size_t>(r)];
     std::cout << "\n";
   }
   if (args.verbose)
@@ -124,11 +135,14 @@ void AddGenerateCommands(CLI::App& app, Action& run) {
       ->capture_default_str();
   cmd->add_option("--count,-n", args->count, "number of scenes")->capture_default_str();
   cmd->add_option("--seed", args->seed, "random seed (same seed, same bytes)")->capture_default_str();
-  cmd->add_option("--first", args->first, "index of the first scene (to split a run into parts)")->capture_default_str();
+  cmd->add_option("--first", args->first, "index of the first scene (to split a run into parts)")
+      ->capture_default_str();
   cmd->add_option("-o,--output", args->output, "output file (.jsonl)")->required();
   cmd->add_flag("--quiet,-q", args->quiet, "no progress line");
-  cmd->add_option("--scores-csv", args->scores_csv, "also write each scene's interaction score and its parts (CSV)");
-  cmd->add_flag("--keep-dropped", args->keep_dropped, "debugging: write the first attempt of every scene, sane or not");
+  cmd->add_option("--scores-csv", args->scores_csv,
+                  "also write each scene's interaction score and its parts (CSV)");
+  cmd->add_flag("--keep-dropped", args->keep_dropped,
+                "debugging: write the first attempt of every scene, sane or not");
   cmd->add_flag("--verbose,-v", args->verbose, "print the first dropped scenes and why");
   cmd->callback([args, &run] { run = [args] { return RunGenerate(*args); }; });
 }

@@ -10,11 +10,16 @@ namespace rewam {
 
 const char* ToString(InteractionGroup group) {
   switch (group) {
-    case InteractionGroup::kNone: return "None";
-    case InteractionGroup::kWeak: return "Weak";
-    case InteractionGroup::kMedium: return "Medium";
-    case InteractionGroup::kStrong: return "Strong";
-    case InteractionGroup::kCritical: return "Critical";
+    case InteractionGroup::kNone:
+      return "None";
+    case InteractionGroup::kWeak:
+      return "Weak";
+    case InteractionGroup::kMedium:
+      return "Medium";
+    case InteractionGroup::kStrong:
+      return "Strong";
+    case InteractionGroup::kCritical:
+      return "Critical";
   }
   return "?";
 }
@@ -146,7 +151,8 @@ AgentInteraction Score(const Scene& scene, const TimedBoxes& ego, const Agent& a
       }
     }
   }
-  r.pet_part = r.pet_aligned ? Ramp(r.pet, kPetAlignedLo, kPetAlignedHi) : Ramp(r.pet, kPetCrossingLo, kPetCrossingHi);
+  r.pet_part =
+      r.pet_aligned ? Ramp(r.pet, kPetAlignedLo, kPetAlignedHi) : Ramp(r.pet, kPetCrossingLo, kPetCrossingHi);
   r.ttc_part = Ramp(r.ttc, kTtcLo, kTtcHi);
   const bool conflict = std::isfinite(r.pet) || std::isfinite(r.ttc);
   r.dist_part = conflict ? Ramp(r.min_distance, 0.0, kDistHi) : 0.0;
@@ -200,8 +206,9 @@ std::string IntensityTally::Format() const {
   const auto shares = Shares();
   for (size_t g = 0; g < shares.size(); ++g) {
     char buf[64];
-    std::snprintf(buf, sizeof buf, "%s%s %.1f%% (%lld)", g ? ", " : "", ToString(static_cast<InteractionGroup>(g)),
-                  100.0 * shares[g], static_cast<long long>(counts_[g]));
+    std::snprintf(buf, sizeof buf, "%s%s %.1f%% (%lld)", g ? ", " : "",
+                  ToString(static_cast<InteractionGroup>(g)), 100.0 * shares[g],
+                  static_cast<long long>(counts_[g]));
     out += buf;
   }
   return out;

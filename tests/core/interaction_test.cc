@@ -1,10 +1,11 @@
 // Tests of the interaction-intensity score (core/include/rewam/core/interaction.h).
+#include "rewam/core/interaction.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 
-#include "rewam/core/interaction.h"
 #include "rewam/core/synthetic.h"
 
 namespace rewam {
@@ -112,7 +113,8 @@ TEST(InteractionTest, DeterministicAndCoversSeveralGroups) {
 Scene Straight(double ego_speed) {
   Scene s;
   s.id = "hand";
-  for (double t : {-1.5, -1.0, -0.5, 0.0}) s.ego.history.push_back({t, {ego_speed * t, 0.0, 0.0}, ego_speed, 0.0, 0.0});
+  for (double t : {-1.5, -1.0, -0.5, 0.0})
+    s.ego.history.push_back({t, {ego_speed * t, 0.0, 0.0}, ego_speed, 0.0, 0.0});
   s.ego.speed = ego_speed;
   for (int k = 1; k <= 50; ++k) {
     const double t = 0.1 * k;
@@ -127,11 +129,15 @@ Agent Track(const std::string& id, Pose2 start, Vec2 velocity) {
   a.length = 4.5;
   a.width = 1.9;
   for (double t : {-1.5, -1.0, -0.5, 0.0})
-    a.history.push_back({t, {start.x + velocity.x() * t, start.y + velocity.y() * t, start.heading}, velocity.x(),
+    a.history.push_back({t,
+                         {start.x + velocity.x() * t, start.y + velocity.y() * t, start.heading},
+                         velocity.x(),
                          velocity.y()});
   for (int k = 1; k <= 50; ++k) {
     const double t = 0.1 * k;
-    a.future.push_back({t, {start.x + velocity.x() * t, start.y + velocity.y() * t, start.heading}, velocity.x(),
+    a.future.push_back({t,
+                        {start.x + velocity.x() * t, start.y + velocity.y() * t, start.heading},
+                        velocity.x(),
                         velocity.y()});
   }
   return a;
@@ -152,7 +158,8 @@ TEST(InteractionTest, StoppedVehicleAheadIsCriticalAndCrossingIsSeen) {
   s.agents.push_back(Track("stopped", {25.0, 0.0, 0.0}, {0.0, 0.0}));
   const InteractionScore r = ScoreInteraction(s);
   EXPECT_EQ(r.strongest.agent_id, "stopped");
-  // Ego front bumper at 4.049 m, agent's back at 25 - 2.25 m: they touch after 1.87 s, seen at the 1.9 s step.
+  // Ego front bumper at 4.049 m, agent's back at 25 - 2.25 m: they touch after 1.87 s, seen at the 1.9 s
+  // step.
   EXPECT_NEAR(r.strongest.ttc, 1.9, 1e-9);
   EXPECT_EQ(r.group, InteractionGroup::kCritical);
 

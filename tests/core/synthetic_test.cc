@@ -1,11 +1,12 @@
 // Tests of the synthetic scene generator (core/include/rewam/core/synthetic.h).
+#include "rewam/core/synthetic.h"
+
 #include <gtest/gtest.h>
 
 #include <set>
 
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
-#include "rewam/core/synthetic.h"
 
 namespace rewam {
 namespace {
@@ -24,7 +25,8 @@ TEST(SyntheticTest, SameSeedGivesIdenticalBytes) {
   GeneratorOptions options;
   options.seed = 42;
   SceneGenerator a(options), b(options);
-  for (int k = 0; k < 12; ++k) EXPECT_EQ(SceneToJson(a.Generate(k)), SceneToJson(b.Generate(k))) << "scene " << k;
+  for (int k = 0; k < 12; ++k)
+    EXPECT_EQ(SceneToJson(a.Generate(k)), SceneToJson(b.Generate(k))) << "scene " << k;
 }
 
 TEST(SyntheticTest, SceneDoesNotDependOnWhatWasGeneratedBefore) {
@@ -109,13 +111,16 @@ TEST_P(FamilyTest, ExpertsAreCollisionFreeAndInTheDrivableArea) {
       }
       for (size_t i = 0; i < boxes.size(); ++i)
         for (size_t j = i + 1; j < boxes.size(); ++j)
-          EXPECT_FALSE(boxes[i].Intersects(boxes[j])) << s.id << " agents " << i << ", " << j << " at t=" << ego[k].t;
+          EXPECT_FALSE(boxes[i].Intersects(boxes[j]))
+              << s.id << " agents " << i << ", " << j << " at t=" << ego[k].t;
     }
   }
 }
 
 INSTANTIATE_TEST_SUITE_P(AllFamilies, FamilyTest, ::testing::ValuesIn(AllSyntheticFamilies()),
-                         [](const ::testing::TestParamInfo<SyntheticFamily>& p) { return std::string(ToString(p.param)); });
+                         [](const ::testing::TestParamInfo<SyntheticFamily>& p) {
+                           return std::string(ToString(p.param));
+                         });
 
 TEST(SyntheticTest, WhoGoesFirstVariesAtTheSameLayout) {
   std::set<std::string> first;
@@ -199,7 +204,8 @@ namespace {
 // The committed sample must be exactly what this build generates (same seed, same bytes across builds).
 // Refresh it with the command in data/synthetic/README.md when the generator changes on purpose.
 TEST(SyntheticTest, CommittedSampleIsReproduced) {
-  const std::vector<Scene> sample = ReadScenes(std::string(REWAM_SOURCE_DIR) + "/data/synthetic/sample.jsonl");
+  const std::vector<Scene> sample =
+      ReadScenes(std::string(REWAM_SOURCE_DIR) + "/data/synthetic/sample.jsonl");
   ASSERT_EQ(sample.size(), 24u);
   size_t k = 0;
   for (SyntheticFamily f : AllSyntheticFamilies()) {

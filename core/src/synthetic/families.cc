@@ -11,7 +11,8 @@ namespace {
 
 constexpr double kT0 = -2.5;  // simulation start: 1 s of warm-up before the history begins
 
-// ---- helpers ----------------------------------------------------------------------------------------------------
+// ---- helpers
+// ----------------------------------------------------------------------------------------------------
 Style RandomStyle(Rng& rng, double v_limit) {
   Style s;
   s.alpha = rng.Unit();
@@ -137,8 +138,8 @@ std::string Tag(double v) {
   return buf;
 }
 
-// Places `count` vehicles on one lane path around [s_lo, s_hi] with bumper gaps of at least `min_gap`, avoiding
-// the occupied intervals already listed.
+// Places `count` vehicles on one lane path around [s_lo, s_hi] with bumper gaps of at least `min_gap`,
+// avoiding the occupied intervals already listed.
 std::vector<double> SpreadOnLane(Rng& rng, int count, double s_lo, double s_hi, double min_gap,
                                  std::vector<double> occupied) {
   std::vector<double> out;
@@ -157,7 +158,8 @@ std::vector<double> SpreadOnLane(Rng& rng, int count, double s_lo, double s_hi, 
   return out;
 }
 
-// ---- car following ----------------------------------------------------------------------------------------------
+// ---- car following
+// ----------------------------------------------------------------------------------------------
 World CarFollowing(Rng& rng) {
   World w;
   const double lw = rng.Uniform(3.2, 3.8), limit = rng.Uniform(9.0, 20.0);
@@ -196,8 +198,10 @@ World CarFollowing(Rng& rng) {
   for (int k = 0; k < n_lead; ++k) {
     Style st = RandomStyle(rng, limit * rng.Uniform(0.6, 1.0));
     const double v = std::min(st.v_desired * 1.05, v_prev * rng.Uniform(0.8, 1.05));
-    const double gap = (k == 0 && rng.Bernoulli(0.5)) ? rng.Uniform(40.0, 90.0) : v * rng.Uniform(0.8, 2.5) + 4.0;
-    Participant& p = AddVehicle(w, "veh_" + std::to_string(id++), same[static_cast<size_t>(ego_lane)], 0, v, st, rng);
+    const double gap =
+        (k == 0 && rng.Bernoulli(0.5)) ? rng.Uniform(40.0, 90.0) : v * rng.Uniform(0.8, 2.5) + 4.0;
+    Participant& p =
+        AddVehicle(w, "veh_" + std::to_string(id++), same[static_cast<size_t>(ego_lane)], 0, v, st, rng);
     p.s = s_prev + 0.5 * (len_prev + p.length) + gap;
     if (k == 0 && rng.Bernoulli(0.75)) {
       p.brake_time = rng.Uniform(-1.5, 3.5);
@@ -216,7 +220,8 @@ World CarFollowing(Rng& rng) {
   for (int k = 0; k < n_follow; ++k) {
     Style st = RandomStyle(rng, limit);
     const double v = v_e * rng.Uniform(0.9, 1.05);
-    Participant& p = AddVehicle(w, "veh_" + std::to_string(id++), same[static_cast<size_t>(ego_lane)], 0, v, st, rng);
+    Participant& p =
+        AddVehicle(w, "veh_" + std::to_string(id++), same[static_cast<size_t>(ego_lane)], 0, v, st, rng);
     p.s = s_prev - 0.5 * (len_prev + p.length) - (v * rng.Uniform(1.0, 2.5) + 4.0);
     s_prev = p.s;
     len_prev = p.length;
@@ -240,7 +245,8 @@ World CarFollowing(Rng& rng) {
   return w;
 }
 
-// ---- narrow road ------------------------------------------------------------------------------------------------
+// ---- narrow road
+// ------------------------------------------------------------------------------------------------
 World NarrowRoad(Rng& rng) {
   World w;
   const double lw = rng.Uniform(3.2, 3.7), limit = rng.Uniform(8.0, 13.0);
@@ -269,15 +275,25 @@ World NarrowRoad(Rng& rng) {
   w.map.lanes.push_back(std::move(lwl));
   const double hn = 0.5 * wn;
   AddArea(w, "road", AreaType::kRoadblock,
-          {{x0, -lw}, {xa - taper, -lw}, {xa, -hn}, {xb, -hn}, {xb + taper, -lw}, {x1, -lw}, {x1, lw},
-           {xb + taper, lw}, {xb, hn}, {xa, hn}, {xa - taper, lw}, {x0, lw}},
+          {{x0, -lw},
+           {xa - taper, -lw},
+           {xa, -hn},
+           {xb, -hn},
+           {xb + taper, -lw},
+           {x1, -lw},
+           {x1, lw},
+           {xb + taper, lw},
+           {xb, hn},
+           {xa, hn},
+           {xa - taper, lw},
+           {x0, lw}},
           {"lane_e", "lane_w"});
   w.tags["narrow_width"] = Tag(wn);
   w.tags["narrow_length"] = Tag(length);
 
   const Style ego_style = RandomStyle(rng, limit);
   const double v_e = ego_style.v_desired * rng.Uniform(0.75, 1.0);
-  const double s_entry_e = xa - x0 - ls;     // where the ego starts to move over into the narrow part
+  const double s_entry_e = xa - x0 - ls;      // where the ego starts to move over into the narrow part
   const double t_e = rng.Uniform(-0.5, 3.0);  // when the ego would get there
   double s_e = PlaceFor(s_entry_e, v_e, t_e);
   // Keep the ego near x = 0 at t = 0 (the map must extend 100 m around it).
@@ -307,12 +323,17 @@ World NarrowRoad(Rng& rng) {
   return w;
 }
 
-// ---- intersections ----------------------------------------------------------------------------------------------
+// ---- intersections
+// ----------------------------------------------------------------------------------------------
 struct Intersection {
   std::array<double, 4> theta{};  // outward directions of the arms, counter-clockwise
   double lw = 3.5, d = 10.0, arm = 200.0, limit = 10.0;
-  [[nodiscard]] Vec2 Out(int k) const { return {std::cos(theta[static_cast<size_t>(k)]), std::sin(theta[static_cast<size_t>(k)])}; }
-  [[nodiscard]] Vec2 Normal(int k) const { return {-std::sin(theta[static_cast<size_t>(k)]), std::cos(theta[static_cast<size_t>(k)])}; }
+  [[nodiscard]] Vec2 Out(int k) const {
+    return {std::cos(theta[static_cast<size_t>(k)]), std::sin(theta[static_cast<size_t>(k)])};
+  }
+  [[nodiscard]] Vec2 Normal(int k) const {
+    return {-std::sin(theta[static_cast<size_t>(k)]), std::cos(theta[static_cast<size_t>(k)])};
+  }
   // Turn from arm k to arm m: left, straight or right.
   [[nodiscard]] Command Turn(int k, int m) const {
     const double delta = WrapAngle(theta[static_cast<size_t>(m)] - (theta[static_cast<size_t>(k)] + kPi));
@@ -350,7 +371,8 @@ Movement MakeMovement(const Intersection& x, int k, int m) {
 
 Intersection RandomIntersection(Rng& rng, World& w) {
   Intersection x;
-  for (int k = 0; k < 4; ++k) x.theta[static_cast<size_t>(k)] = -0.5 * kPi + k * 0.5 * kPi + rng.Uniform(-0.2, 0.2);
+  for (int k = 0; k < 4; ++k)
+    x.theta[static_cast<size_t>(k)] = -0.5 * kPi + k * 0.5 * kPi + rng.Uniform(-0.2, 0.2);
   x.lw = rng.Uniform(3.2, 3.8);
   x.d = x.lw + rng.Uniform(5.0, 10.0);
   x.limit = rng.Uniform(8.0, 13.0);
@@ -363,8 +385,9 @@ Intersection RandomIntersection(Rng& rng, World& w) {
     Path in = Straight({(x.arm * u + 0.5 * x.lw * n).x(), (x.arm * u + 0.5 * x.lw * n).y(),
                         x.theta[static_cast<size_t>(k)] + kPi},
                        x.arm - x.d);
-    Path out = Straight({(x.d * u - 0.5 * x.lw * n).x(), (x.d * u - 0.5 * x.lw * n).y(), x.theta[static_cast<size_t>(k)]},
-                        x.arm - x.d);
+    Path out = Straight(
+        {(x.d * u - 0.5 * x.lw * n).x(), (x.d * u - 0.5 * x.lw * n).y(), x.theta[static_cast<size_t>(k)]},
+        x.arm - x.d);
     const std::string ks = std::to_string(k);
     Lane li = MakeLane("arm" + ks + "_in", in, 0, in.Length(), x.lw, x.limit);
     Lane lo = MakeLane("arm" + ks + "_out", out, 0, out.Length(), x.lw, x.limit);
@@ -377,7 +400,8 @@ Intersection RandomIntersection(Rng& rng, World& w) {
     }
     w.map.lanes.push_back(std::move(li));
     w.map.lanes.push_back(std::move(lo));
-    const Vec2 a = (x.d - 0.5) * u - hw * n, b = x.arm * u - hw * n, c = x.arm * u + hw * n, e = (x.d - 0.5) * u + hw * n;
+    const Vec2 a = (x.d - 0.5) * u - hw * n, b = x.arm * u - hw * n, c = x.arm * u + hw * n,
+               e = (x.d - 0.5) * u + hw * n;
     AddArea(w, "arm" + ks, AreaType::kRoadblock, {a, b, c, e}, {"arm" + ks + "_in", "arm" + ks + "_out"});
     ring.push_back(x.d * u - hw * n);
     ring.push_back(x.d * u + hw * n);
@@ -387,7 +411,8 @@ Intersection RandomIntersection(Rng& rng, World& w) {
     for (int m = 0; m < 4; ++m) {
       if (m == k) continue;
       const Movement mv = MakeMovement(x, k, m);
-      Lane c = MakeLane("conn" + std::to_string(k) + std::to_string(m), mv.path, mv.s_in, mv.s_out, x.lw, x.limit);
+      Lane c =
+          MakeLane("conn" + std::to_string(k) + std::to_string(m), mv.path, mv.s_in, mv.s_out, x.lw, x.limit);
       c.in_intersection = true;
       c.predecessors = {"arm" + std::to_string(k) + "_in"};
       c.successors = {"arm" + std::to_string(m) + "_out"};
@@ -406,8 +431,8 @@ void SetRoute(World& w, int k, int m, const Intersection& x) {
 }
 
 // A vehicle approaching arm k to take movement m, reaching the mouth at time t (relative to t = 0).
-Participant& AddApproach(World& w, Rng& rng, const Intersection& x, const std::string& id, int k, int m, double t,
-                         double priority, bool ego) {
+Participant& AddApproach(World& w, Rng& rng, const Intersection& x, const std::string& id, int k, int m,
+                         double t, double priority, bool ego) {
   Movement mv = MakeMovement(x, k, m);
   const Style st = RandomStyle(rng, x.limit);
   const double v = st.v_desired * rng.Uniform(0.7, 1.0);
@@ -452,8 +477,8 @@ World UnprotectedLeft(Rng& rng) {
   std::vector<size_t> ego_lane = {0};
   if (rng.Bernoulli(0.4)) {  // a follower behind the ego, any movement
     const Command c = static_cast<Command>(rng.UniformInt(0, 2));
-    AddApproach(w, rng, x, "veh_" + std::to_string(id++), ego_arm, x.Exit(ego_arm, c), t_e + rng.Uniform(1.5, 4.0),
-                0.0, false);
+    AddApproach(w, rng, x, "veh_" + std::to_string(id++), ego_arm, x.Exit(ego_arm, c),
+                t_e + rng.Uniform(1.5, 4.0), 0.0, false);
     ego_lane.push_back(w.participants.size() - 1);
   }
   SpaceOut(w, ego_lane);
@@ -481,20 +506,22 @@ World FourWay(Rng& rng) {
     const int arm = arms[static_cast<size_t>(pick)];
     arms.erase(arms.begin() + pick);
     const Command c = static_cast<Command>(rng.Choose({0.3, 0.45, 0.25}));
-    AddApproach(w, rng, x, "veh_" + std::to_string(id++), arm, x.Exit(arm, c), t_e + rng.Uniform(-3.0, 3.0), 0.0,
-                false);
+    AddApproach(w, rng, x, "veh_" + std::to_string(id++), arm, x.Exit(arm, c), t_e + rng.Uniform(-3.0, 3.0),
+                0.0, false);
   }
   std::vector<size_t> ego_lane = {0};
   if (rng.Bernoulli(0.3)) {
     const Command c = static_cast<Command>(rng.UniformInt(0, 2));
-    AddApproach(w, rng, x, "veh_" + std::to_string(id++), 0, x.Exit(0, c), t_e + rng.Uniform(1.5, 4.0), 0.0, false);
+    AddApproach(w, rng, x, "veh_" + std::to_string(id++), 0, x.Exit(0, c), t_e + rng.Uniform(1.5, 4.0), 0.0,
+                false);
     ego_lane.push_back(w.participants.size() - 1);
   }
   SpaceOut(w, ego_lane);
   return w;
 }
 
-// ---- merge ------------------------------------------------------------------------------------------------------
+// ---- merge
+// ------------------------------------------------------------------------------------------------------
 World Merge(Rng& rng) {
   World w;
   const double lw = rng.Uniform(3.3, 3.8), limit = rng.Uniform(11.0, 19.0);
@@ -513,7 +540,8 @@ World Merge(Rng& rng) {
     w.map.lanes.push_back(std::move(l));
   }
   const double l_lc = std::max(40.0, 4.5 * limit) + rng.Uniform(0.0, 20.0);
-  const double x_lc = rng.Uniform(10.0, 50.0);  // where the lane change starts (the ego is near x = 0 at t = 0)
+  const double x_lc =
+      rng.Uniform(10.0, 50.0);  // where the lane change starts (the ego is near x = 0 at t = 0)
   const int target = ramp ? n_main - 1 : 1;
   const double y_from = ramp ? lane_y(n_main) : lane_y(0);
   Path merge_path;
@@ -572,17 +600,19 @@ World Merge(Rng& rng) {
   if (!ramp && rng.Bernoulli(0.5)) {  // traffic behind the lane changer on its own lane
     const Style st = RandomStyle(rng, limit);
     const double v = st.v_desired * rng.Uniform(0.75, 0.95);
-    AddVehicle(w, "veh_" + std::to_string(id++), main[0], PlaceFor(x_lc - x0, v, t_merge + rng.Uniform(2.0, 5.0)), v,
-               st, rng);
+    AddVehicle(w, "veh_" + std::to_string(id++), main[0],
+               PlaceFor(x_lc - x0, v, t_merge + rng.Uniform(2.0, 5.0)), v, st, rng);
   }
-  // Make sure vehicles on the same start lane do not overlap at the start (the merger's lane, the target lane).
+  // Make sure vehicles on the same start lane do not overlap at the start (the merger's lane, the target
+  // lane).
   for (size_t a = 0; a < w.participants.size(); ++a) {
     for (size_t b = a + 1; b < w.participants.size(); ++b) {
       Participant &p = w.participants[a], &q = w.participants[b];
       const Pose2 pa = p.path.PoseAt(p.s), pb = q.path.PoseAt(q.s);
       if (std::abs(pa.y - pb.y) > 1.0) continue;
       const double need = 0.5 * (p.length + q.length) + 6.0;
-      if (std::abs(pa.x - pb.x) < need) q.s -= need - std::abs(pa.x - pb.x) + (pb.x < pa.x ? 0.0 : 2 * std::abs(pa.x - pb.x));
+      if (std::abs(pa.x - pb.x) < need)
+        q.s -= need - std::abs(pa.x - pb.x) + (pb.x < pa.x ? 0.0 : 2 * std::abs(pa.x - pb.x));
     }
   }
   w.route = ego_merges ? std::vector<std::string>{from_lane, to_lane} : std::vector<std::string>{to_lane};
@@ -590,7 +620,8 @@ World Merge(Rng& rng) {
   return w;
 }
 
-// ---- pedestrian crossing ----------------------------------------------------------------------------------------
+// ---- pedestrian crossing
+// ----------------------------------------------------------------------------------------
 World PedestrianCrossing(Rng& rng) {
   World w;
   const double lw = rng.Uniform(3.2, 3.7), limit = rng.Uniform(8.0, 14.0);
@@ -641,8 +672,8 @@ World PedestrianCrossing(Rng& rng) {
   if (rng.Bernoulli(0.6)) {  // oncoming traffic
     const Style st = RandomStyle(rng, limit);
     const double v = st.v_desired * rng.Uniform(0.75, 1.0);
-    AddVehicle(w, "veh_" + std::to_string(id++), west, PlaceFor(x1 - xc - 5.0, v, t_e + rng.Uniform(-3.0, 3.0)), v,
-               st, rng);
+    AddVehicle(w, "veh_" + std::to_string(id++), west,
+               PlaceFor(x1 - xc - 5.0, v, t_e + rng.Uniform(-3.0, 3.0)), v, st, rng);
   }
   if (rng.Bernoulli(0.4)) {  // a follower behind the ego
     const Style st = RandomStyle(rng, limit);
@@ -657,12 +688,18 @@ World PedestrianCrossing(Rng& rng) {
 
 World BuildWorld(SyntheticFamily family, Rng& rng) {
   switch (family) {
-    case SyntheticFamily::kCarFollowing: return CarFollowing(rng);
-    case SyntheticFamily::kNarrowRoad: return NarrowRoad(rng);
-    case SyntheticFamily::kUnprotectedLeft: return UnprotectedLeft(rng);
-    case SyntheticFamily::kFourWay: return FourWay(rng);
-    case SyntheticFamily::kMerge: return Merge(rng);
-    case SyntheticFamily::kPedestrianCrossing: return PedestrianCrossing(rng);
+    case SyntheticFamily::kCarFollowing:
+      return CarFollowing(rng);
+    case SyntheticFamily::kNarrowRoad:
+      return NarrowRoad(rng);
+    case SyntheticFamily::kUnprotectedLeft:
+      return UnprotectedLeft(rng);
+    case SyntheticFamily::kFourWay:
+      return FourWay(rng);
+    case SyntheticFamily::kMerge:
+      return Merge(rng);
+    case SyntheticFamily::kPedestrianCrossing:
+      return PedestrianCrossing(rng);
   }
   throw Error("family: unknown synthetic family");
 }

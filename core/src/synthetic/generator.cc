@@ -14,19 +14,25 @@ namespace rewam {
 
 const char* ToString(SyntheticFamily family) {
   switch (family) {
-    case SyntheticFamily::kCarFollowing: return "car_following";
-    case SyntheticFamily::kNarrowRoad: return "narrow_road";
-    case SyntheticFamily::kUnprotectedLeft: return "unprotected_left";
-    case SyntheticFamily::kFourWay: return "four_way";
-    case SyntheticFamily::kMerge: return "merge";
-    case SyntheticFamily::kPedestrianCrossing: return "pedestrian_crossing";
+    case SyntheticFamily::kCarFollowing:
+      return "car_following";
+    case SyntheticFamily::kNarrowRoad:
+      return "narrow_road";
+    case SyntheticFamily::kUnprotectedLeft:
+      return "unprotected_left";
+    case SyntheticFamily::kFourWay:
+      return "four_way";
+    case SyntheticFamily::kMerge:
+      return "merge";
+    case SyntheticFamily::kPedestrianCrossing:
+      return "pedestrian_crossing";
   }
   return "?";
 }
 
 std::array<SyntheticFamily, kNumSyntheticFamilies> AllSyntheticFamilies() {
-  return {SyntheticFamily::kCarFollowing, SyntheticFamily::kNarrowRoad,  SyntheticFamily::kUnprotectedLeft,
-          SyntheticFamily::kFourWay,      SyntheticFamily::kMerge,       SyntheticFamily::kPedestrianCrossing};
+  return {SyntheticFamily::kCarFollowing, SyntheticFamily::kNarrowRoad, SyntheticFamily::kUnprotectedLeft,
+          SyntheticFamily::kFourWay,      SyntheticFamily::kMerge,      SyntheticFamily::kPedestrianCrossing};
 }
 
 SyntheticFamily ParseSyntheticFamily(const std::string& name, const std::string& what) {
@@ -47,10 +53,14 @@ FamilyMix FamilyMix::Default() {
 
 const char* ToString(DropReason reason) {
   switch (reason) {
-    case DropReason::kCollision: return "collision";
-    case DropReason::kOffDrivableArea: return "off_drivable_area";
-    case DropReason::kComfort: return "comfort";
-    case DropReason::kInvalid: return "invalid";
+    case DropReason::kCollision:
+      return "collision";
+    case DropReason::kOffDrivableArea:
+      return "off_drivable_area";
+    case DropReason::kComfort:
+      return "comfort";
+    case DropReason::kInvalid:
+      return "invalid";
   }
   return "?";
 }
@@ -61,7 +71,8 @@ std::int64_t GeneratorStats::TotalDropped() const {
   return n;
 }
 
-// ---- physical sanity --------------------------------------------------------------------------------------------
+// ---- physical sanity
+// --------------------------------------------------------------------------------------------
 namespace {
 
 struct Track {
@@ -108,8 +119,9 @@ std::string ComfortProblem(const Track& tr) {
     return os.str();
   };
   for (size_t k = 0; k + 1 < n; ++k) {
-    for (const std::string& p : {bad("lon accel", ax[k], -4.05, 2.40, t[k]), bad("lat accel", lat[k], -4.89, 4.89, t[k]),
-                                 bad("yaw rate", yaw[k], -0.95, 0.95, t[k])})
+    for (const std::string& p :
+         {bad("lon accel", ax[k], -4.05, 2.40, t[k]), bad("lat accel", lat[k], -4.89, 4.89, t[k]),
+          bad("yaw rate", yaw[k], -0.95, 0.95, t[k])})
       if (!p.empty()) return p;
     if (k + 2 < n) {
       const double dt = 0.5 * (t[k + 2] - t[k]);
@@ -135,7 +147,8 @@ SanityResult CheckPhysicalSanity(const Scene& scene) {
       ego.speed.push_back(speed);
     };
     for (size_t k = 0; k < scene.ego.history.size(); ++k)
-      add(scene.ego.history[k], k + 1 == scene.ego.history.size() ? scene.ego.speed : scene.ego.history[k].Speed());
+      add(scene.ego.history[k],
+          k + 1 == scene.ego.history.size() ? scene.ego.speed : scene.ego.history[k].Speed());
     for (const auto& s : scene.ego.future) add(s, s.Speed());
     tracks.push_back(std::move(ego));
   }
@@ -156,8 +169,9 @@ SanityResult CheckPhysicalSanity(const Scene& scene) {
   for (size_t i = 0; i < tracks.size(); ++i) {
     for (size_t j = i + 1; j < tracks.size(); ++j) {
       const Track &a = tracks[i], &b = tracks[j];
-      const double reach = 0.5 * (std::hypot(a.boxes.empty() ? 0 : a.boxes[0].length, a.boxes.empty() ? 0 : a.boxes[0].width) +
-                                  std::hypot(b.boxes.empty() ? 0 : b.boxes[0].length, b.boxes.empty() ? 0 : b.boxes[0].width));
+      const double reach =
+          0.5 * (std::hypot(a.boxes.empty() ? 0 : a.boxes[0].length, a.boxes.empty() ? 0 : a.boxes[0].width) +
+                 std::hypot(b.boxes.empty() ? 0 : b.boxes[0].length, b.boxes.empty() ? 0 : b.boxes[0].width));
       size_t l = 0;
       for (size_t k = 0; k < a.t.size(); ++k) {
         while (l < b.t.size() && b.t[l] < a.t[k] - 1e-6) ++l;
@@ -183,7 +197,8 @@ SanityResult CheckPhysicalSanity(const Scene& scene) {
   return {};
 }
 
-// ---- scene assembly ---------------------------------------------------------------------------------------------
+// ---- scene assembly
+// ---------------------------------------------------------------------------------------------
 namespace {
 
 using synthetic::Participant;
@@ -312,8 +327,8 @@ Scene SceneGenerator::Generate(std::int64_t index) {
   }
   const size_t fam = static_cast<size_t>(family);
   char id[96];
-  std::snprintf(id, sizeof id, "syn-%s-%llu-%07lld", ToString(family), static_cast<unsigned long long>(options_.seed),
-                static_cast<long long>(index));
+  std::snprintf(id, sizeof id, "syn-%s-%llu-%07lld", ToString(family),
+                static_cast<unsigned long long>(options_.seed), static_cast<long long>(index));
   for (int attempt = 0; attempt < options_.max_attempts; ++attempt) {
     ++stats_.attempts;
     synthetic::Rng rng(synthetic::MixSeed(scene_seed, static_cast<std::uint64_t>(attempt) + 1));
@@ -353,8 +368,8 @@ Scene SceneGenerator::Generate(std::int64_t index) {
     ++stats_.per_family[fam];
     return scene;
   }
-  throw Error(std::string("generate: scene ") + id + " (" + ToString(family) + "): no physically sane scene in " +
-              std::to_string(options_.max_attempts) + " attempts");
+  throw Error(std::string("generate: scene ") + id + " (" + ToString(family) +
+              "): no physically sane scene in " + std::to_string(options_.max_attempts) + " attempts");
 }
 
 }  // namespace rewam

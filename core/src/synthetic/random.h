@@ -1,6 +1,7 @@
-// Private: the generator's random numbers. std:: distributions are not portable across standard libraries (the
-// same engine gives different numbers with libstdc++ and libc++), so the distributions here are written out by
-// hand on top of std::mt19937_64, whose output sequence the standard fixes. Same seed -> same numbers everywhere.
+// Private: the generator's random numbers. std:: distributions are not portable across standard libraries
+// (the same engine gives different numbers with libstdc++ and libc++), so the distributions here are written
+// out by hand on top of std::mt19937_64, whose output sequence the standard fixes. Same seed -> same numbers
+// everywhere.
 #pragma once
 
 #include <cmath>

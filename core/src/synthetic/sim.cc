@@ -8,7 +8,8 @@
 
 namespace rewam::synthetic {
 
-// ---- Path -------------------------------------------------------------------------------------------------------
+// ---- Path
+// -------------------------------------------------------------------------------------------------------
 void Path::Start(const Pose2& pose) {
   samples_.clear();
   samples_.push_back({0.0, pose.x, pose.y, pose.heading, 0.0});
@@ -71,7 +72,8 @@ void Path::AppendQuintic(const Pose2& end, double tangent_scale) {
     const Vec2 d2 = (-60 * u + 180 * u2 - 120 * u3) * p0 + (-36 * u + 96 * u2 - 60 * u3) * t0 +
                     (-24 * u + 84 * u2 - 60 * u3) * t1 + (60 * u - 180 * u2 + 120 * u3) * p1;
     const double speed = d1.norm();
-    const double curvature = speed > 1e-9 ? (d1.x() * d2.y() - d1.y() * d2.x()) / (speed * speed * speed) : 0.0;
+    const double curvature =
+        speed > 1e-9 ? (d1.x() * d2.y() - d1.y() * d2.x()) / (speed * speed * speed) : 0.0;
     Push(p.x(), p.y(), std::atan2(d1.y(), d1.x()), curvature);
   }
 }
@@ -136,20 +138,21 @@ double CurvatureSpeedCap(double curvature, double dcurvature_ds) {
   return cap;
 }
 
-// ---- Simulation -------------------------------------------------------------------------------------------------
+// ---- Simulation
+// -------------------------------------------------------------------------------------------------
 namespace {
 
-constexpr double kGrid = 1.0;        // pairwise geometry resolution, m
-constexpr double kEnvStep = 0.5;     // curvature envelope resolution, m
-constexpr double kEnvDecel = 1.0;    // deceleration the curvature envelope plans with, m/s^2
-constexpr double kZoneMargin = 0.4;  // boxes are inflated by this on every side for conflict zones, m
-constexpr double kHysteresis = 0.7;  // s, a decision flips only when the other order is better by this
-constexpr double kStopDecel = 2.8;   // m/s^2, a yielder must be able to stop with at most this
+constexpr double kGrid = 1.0;          // pairwise geometry resolution, m
+constexpr double kEnvStep = 0.5;       // curvature envelope resolution, m
+constexpr double kEnvDecel = 1.0;      // deceleration the curvature envelope plans with, m/s^2
+constexpr double kZoneMargin = 0.4;    // boxes are inflated by this on every side for conflict zones, m
+constexpr double kHysteresis = 0.7;    // s, a decision flips only when the other order is better by this
+constexpr double kStopDecel = 2.8;     // m/s^2, a yielder must be able to stop with at most this
 constexpr double kLowSpeedGain = 1.2;  // 1/s, braking limited to kLowSpeedGain * v (smooth stops)
 
 struct Window {
-  double s0 = 0.0;             // arc length of sample 0
-  std::vector<Pose2> poses;    // every kGrid metres
+  double s0 = 0.0;           // arc length of sample 0
+  std::vector<Pose2> poses;  // every kGrid metres
 };
 
 struct Envelope {
@@ -174,7 +177,8 @@ Envelope MakeEnvelope(const Path& path) {
     double kmax = 0.0, dkmax = 0.0;
     for (double o = -2.0; o <= 2.0; o += 0.5) {
       kmax = std::max(kmax, std::abs(path.CurvatureAt(s + o)));
-      dkmax = std::max(dkmax, std::abs(path.CurvatureAt(s + o + 0.25) - path.CurvatureAt(s + o - 0.25)) / 0.5);
+      dkmax =
+          std::max(dkmax, std::abs(path.CurvatureAt(s + o + 0.25) - path.CurvatureAt(s + o - 0.25)) / 0.5);
     }
     env.v[static_cast<size_t>(k)] = CurvatureSpeedCap(kmax, dkmax);
   }
@@ -189,7 +193,8 @@ Envelope MakeEnvelope(const Path& path) {
 // Separating-axis test of two rectangles (hand-written: this runs ~10^5 times per scene, where building
 // Boost.Geometry polygons would dominate; the final sanity check uses rewam::Polygon exactly).
 bool BoxesOverlap(const Pose2& a, double ha_l, double ha_w, const Pose2& b, double hb_l, double hb_w) {
-  const double ca = std::cos(a.heading), sa = std::sin(a.heading), cb = std::cos(b.heading), sb = std::sin(b.heading);
+  const double ca = std::cos(a.heading), sa = std::sin(a.heading), cb = std::cos(b.heading),
+               sb = std::sin(b.heading);
   const std::array<Vec2, 4> axes = {Vec2(ca, sa), Vec2(-sa, ca), Vec2(cb, sb), Vec2(-sb, cb)};
   const Vec2 d(b.x - a.x, b.y - a.y);
   for (int k = 0; k < 4; ++k) {
@@ -268,9 +273,12 @@ class Simulator {
     }
     result.num_zones = static_cast<int>(zones_.size());
     for (const Zone& z : zones_) {
-      const int ego = p_[static_cast<size_t>(z.i)].is_ego ? z.i : p_[static_cast<size_t>(z.j)].is_ego ? z.j : -1;
+      const int ego = p_[static_cast<size_t>(z.i)].is_ego   ? z.i
+                      : p_[static_cast<size_t>(z.j)].is_ego ? z.j
+                                                            : -1;
       if (ego < 0 || z.first < 0) continue;
-      result.ego_conflicts.push_back(p_[static_cast<size_t>(z.first)].is_ego ? "ego" : p_[static_cast<size_t>(z.first)].id);
+      result.ego_conflicts.push_back(
+          p_[static_cast<size_t>(z.first)].is_ego ? "ego" : p_[static_cast<size_t>(z.first)].id);
     }
   }
 
@@ -324,7 +332,7 @@ class Simulator {
     const size_t n = p_.size();
     leader_map_[static_cast<size_t>(i) * n + static_cast<size_t>(j)] = std::move(map_ij);
     leader_map_[static_cast<size_t>(j) * n + static_cast<size_t>(i)] = std::move(map_ji);
-    if (pi.is_static || pj.is_static) return;  // static obstacles are leaders, never zones
+    if (pi.is_static || pj.is_static) return;               // static obstacles are leaders, never zones
     if (first_aligned && (kmin == 0 || lmin == 0)) return;  // same lane from the start: car following
     Zone z;
     z.i = i;
@@ -403,12 +411,14 @@ class Simulator {
       v0 = std::min(v0, q.brake_speed);
       b = q.brake_decel;
     }
-    // The curvature envelope 1.5 s ahead: the free term below tracks v0 with a lag, so it must see curves early.
+    // The curvature envelope 1.5 s ahead: the free term below tracks v0 with a lag, so it must see curves
+    // early.
     v0 = std::min({v0, env_[i].At(q.s), env_[i].At(q.s + 1.5 * q.v + 2.0)});
     const double v = q.v;
     // IDM+ (Schakel, Knoop, van Arem 2010): a = a_max min(1 - (v/v0)^4, 1 - (s*/gap)^2); above v0 a gentle
     // deceleration towards it.
-    double a = v <= v0 ? st.a_max * (1 - std::pow(v / std::max(v0, 1e-3), 4)) : -b * std::min(1.0, (v - v0) / 1.0);
+    double a =
+        v <= v0 ? st.a_max * (1 - std::pow(v / std::max(v0, 1e-3), 4)) : -b * std::min(1.0, (v - v0) / 1.0);
     auto interact = [&](double gap, double dv) {
       if (gap <= 0.05) {
         a = std::min(a, -kInf);

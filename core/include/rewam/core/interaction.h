@@ -1,30 +1,32 @@
-// rewam/core/interaction.h: the interaction-intensity score of a scene (data.md section 4; paper Tables 3, 4).
+// rewam/core/interaction.h: the interaction-intensity score of a scene (data.md section 4; paper Tables 3
+// and 4).
 //
-// Model-independent: only the scene's reference trajectories are used (the ego's logged future, the agents' logged
-// states at 0 <= t <= 5 s) and the current states. For each agent (interpolated linearly at the ego's future
-// times, never extrapolated):
-//   PET   post-encroachment time: the smallest |t_ego - t_agent| over pairs of times at which the ego box and the
-//         agent box overlap (the same space occupied at different times). Boxes are exact (separating axes).
-//         The overlap is "aligned" (following, merging) when the two headings differ by less than 30 degrees
-//         there, else "crossing" (crossing, oncoming, turning across).
-//   TTC   time to collision at t = 0 under constant velocity (both boxes translate with their current velocity),
-//         searched every 0.1 s up to kTtcHorizon; infinity when they do not meet.
+// Model-independent: only the scene's reference trajectories are used (the ego's logged future, the agents'
+// logged states at 0 <= t <= 5 s) and the current states. For each agent (interpolated linearly at the ego's
+// future times, never extrapolated):
+//   PET   post-encroachment time: the smallest |t_ego - t_agent| over pairs of times at which the ego box
+//         and the agent box overlap (the same space occupied at different times). Boxes are exact
+//         (separating axes). The overlap is "aligned" (following, merging) when the two headings differ by
+//         less than 30 degrees there, else "crossing" (crossing, oncoming, turning across).
+//   TTC   time to collision at t = 0 under constant velocity (both boxes translate with their current
+//         velocity), searched every 0.1 s up to kTtcHorizon; infinity when they do not meet.
 //   DMIN  the minimum distance between the two boxes at equal times over the horizon.
 // Parts, each in [0, 1] (ramp = clamp((hi - x) / (hi - lo), 0, 1)):
-//   pet_part  = ramp(PET; lo 0.5 s, hi 3.0 s) for crossing overlaps, ramp(PET; 0.3 s, 2.0 s) for aligned ones
-//               (a follower at 2 s or more does not count);
+//   pet_part  = ramp(PET; lo 0.5 s, hi 3.0 s) for crossing overlaps, ramp(PET; 0.3 s, 2.0 s) for aligned
+//               ones (a follower at 2 s or more does not count);
 //   ttc_part  = ramp(TTC; 1.0 s, 5.0 s);
-//   dist_part = ramp(DMIN; 0 m, 2.0 m), only when the paths conflict (PET or TTC finite), so that parallel and
-//               oncoming traffic passing in its own lane does not count.
-// Agent score = 1 - (1 - pet_part)(1 - ttc_part)(1 - dist_part); scene score = max over agents (the strongest
-// pairwise interaction with the ego; ties to the smallest agent id, so agent order does not matter).
+//   dist_part = ramp(DMIN; 0 m, 2.0 m), only when the paths conflict (PET or TTC finite), so that parallel
+//               and oncoming traffic passing in its own lane does not count.
+// Agent score = 1 - (1 - pet_part)(1 - ttc_part)(1 - dist_part); scene score = max over agents (the
+// strongest pairwise interaction with the ego; ties to the smallest agent id, so agent order does not
+// matter).
 // Groups (fixed): None when the score is 0 (no agent interacts within the horizon), Weak (0, 0.15],
 // Medium (0.15, 0.30], Strong (0.30, 0.50], Critical (0.50, 1]. The cut points were chosen once on synthetic
 // scenes (seed 3, 400 per family) together with FamilyMix::Default() so that the default mix comes near the
-// paper's navtest shares (None 54.5, Weak 15.2, Medium 15.2, Strong 10.6, Critical 4.6 %); they are not tuned
-// per dataset.
-// Everything is relative (distances, time differences), so the score is invariant to a rigid motion of the whole
-// scene and to the order of the agents.
+// paper's navtest shares (None 54.5, Weak 15.2, Medium 15.2, Strong 10.6, Critical 4.6 %); they are not
+// tuned per dataset.
+// Everything is relative (distances, time differences), so the score is invariant to a rigid motion of the
+// whole scene and to the order of the agents.
 #pragma once
 
 #include <array>
@@ -48,7 +50,8 @@ inline constexpr double kAlignedHeading = 0.5235987755982988;  // 30 degrees
 inline constexpr double kTtcLo = 1.0, kTtcHi = 5.0, kTtcHorizon = 6.0, kTtcStep = 0.1;
 inline constexpr double kDistHi = 2.0;
 inline constexpr double kInteractionHorizon = 5.0;
-inline constexpr std::array<double, 4> kGroupUpperBounds = {0.0, 0.15, 0.30, 0.50};  // None, Weak, Medium, Strong
+// Upper bounds (inclusive) of None, Weak, Medium and Strong; above the last is Critical.
+inline constexpr std::array<double, 4> kGroupUpperBounds = {0.0, 0.15, 0.30, 0.50};
 
 [[nodiscard]] InteractionGroup GroupOf(double score);
 
@@ -65,8 +68,8 @@ struct AgentInteraction {
 struct InteractionScore {
   double score = 0.0;
   InteractionGroup group = InteractionGroup::kNone;
-  AgentInteraction strongest;             // the parts of the agent that sets the score (empty id: no agent)
-  std::vector<AgentInteraction> agents;   // one per agent, in the scene's order
+  AgentInteraction strongest;            // the parts of the agent that sets the score (empty id: no agent)
+  std::vector<AgentInteraction> agents;  // one per agent, in the scene's order
 };
 
 // Deterministic; does not require the scene frame convention (works on any rigidly moved copy).
