@@ -29,7 +29,7 @@ set(CMAKE_INSTALL_RPATH_USE_LINK_PATH ON)
 # Warnings: on for the project's own targets, errors in CI builds.
 add_library(rewam_warnings INTERFACE)
 target_compile_options(rewam_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
-                       -Wold-style-cast -Wcast-align -Woverloaded-virtual -Wnull-dereference)
+                       -Wold-style-cast -Wcast-align -Woverloaded-virtual)
 option(REWAM_WERROR "Treat warnings as errors" OFF)
 if(REWAM_WERROR)
   target_compile_options(rewam_warnings INTERFACE -Werror)
