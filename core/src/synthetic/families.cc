@@ -355,13 +355,11 @@ struct Movement {
 Movement MakeMovement(const Intersection& x, int k, int m) {
   Movement mv;
   const Vec2 in_start = x.arm * x.Out(k) + 0.5 * x.lw * x.Normal(k);
-  const Vec2 in_mouth = x.d * x.Out(k) + 0.5 * x.lw * x.Normal(k);
   const Vec2 out_mouth = x.d * x.Out(m) - 0.5 * x.lw * x.Normal(m);
   const double h_in = x.theta[static_cast<size_t>(k)] + kPi, h_out = x.theta[static_cast<size_t>(m)];
   mv.path.Start({in_start.x(), in_start.y(), h_in});
   mv.path.AppendLine(x.arm - x.d);
   mv.s_in = mv.path.Length();
-  (void)in_mouth;
   const bool straight = x.Turn(k, m) == Command::kStraight;
   mv.path.AppendQuintic({out_mouth.x(), out_mouth.y(), h_out}, straight ? 1.0 : 0.9);
   mv.s_out = mv.path.Length();
