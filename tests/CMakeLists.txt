@@ -31,6 +31,18 @@ add_test(NAME install_and_consume
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
 set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600)
 
+# Evaluation (PDMS): issue 4.
+add_executable(rewam_eval_tests core/eval/savgol_test.cc core/eval/simulator_test.cc core/eval/pdms_test.cc
+  core/eval/plans_io_test.cc)
+find_package(nlohmann_json 3.9 REQUIRED)
+target_link_libraries(rewam_eval_tests PRIVATE rewam::core GTest::gtest_main nlohmann_json::nlohmann_json rewam_warnings)
+target_compile_definitions(rewam_eval_tests PRIVATE REWAM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+gtest_discover_tests(rewam_eval_tests DISCOVERY_TIMEOUT 60)
+add_executable(rewam_eval_cli_tests cli/eval_cli_test.cc)
+target_link_libraries(rewam_eval_cli_tests PRIVATE GTest::gtest_main rewam_warnings)
+target_compile_definitions(rewam_eval_cli_tests PRIVATE REWAM_CLI="$<TARGET_FILE:rewam>")
+add_dependencies(rewam_eval_cli_tests rewam)
+gtest_discover_tests(rewam_eval_cli_tests DISCOVERY_TIMEOUT 60)
 # The scenario-benchmark harness (benchmarks/harness).
 if(REWAM_BUILD_BENCHMARKS)
   add_executable(rewam_bench_harness_tests benchmarks/harness_test.cc)
