@@ -5,6 +5,7 @@
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
+#include "rewam/core/eval/comfort.h"
 #include "rewam/core/synthetic.h"
 #include "synthetic/families.h"
 #include "synthetic/random.h"
@@ -134,6 +135,46 @@ std::string ComfortProblem(const Track& tr) {
   return "";
 }
 
+// The ego's expert future must also pass NAVSIM's own comfort metric (eval/comfort.h: Savitzky-Golay filtered,
+// 41 states over 4 s), which a hard braking phase can fail even when every finite difference is in bounds.
+std::string NavsimComfortProblem(const Scene& scene) {
+  const auto& f = scene.ego.future;
+  if (f.size() < 40 || std::abs(f[39].t - 4.0) > 1e-6) return "";
+  std::vector<double> t = {0.0}, v = {scene.ego.speed}, a = {scene.ego.acceleration}, h = {0.0};
+  std::vector<Pose2> poses = {scene.ego.Current().pose};
+  for (size_t k = 0; k < 41 && k < f.size(); ++k) {  // one extra state for the central difference at t = 4
+    t.push_back(f[k].t);
+    v.push_back(f[k].Speed());
+    a.push_back(std::isfinite(f[k].acceleration) ? f[k].acceleration : 0.0);
+    h.push_back(f[k].pose.heading);
+    poses.push_back(f[k].pose);
+  }
+  h = UnwrapAngles(h);
+  std::vector<eval::EgoState> states(41);
+  for (size_t k = 0; k < 41; ++k) {
+    const size_t k0 = k == 0 ? 0 : k - 1, k1 = std::min(k + 1, t.size() - 1);
+    const double yaw_rate = (h[k1] - h[k0]) / (t[k1] - t[k0]);
+    eval::EgoState& s = states[k];
+    s.x = poses[k].x;
+    s.y = poses[k].y;
+    s.heading = poses[k].heading;
+    s.vx = v[k];
+    s.ax = a[k];
+    s.ay = v[k] * yaw_rate;
+    s.yaw_rate = yaw_rate;
+  }
+  const eval::ComfortResult r = eval::EvaluateComfort(states, 0.1, eval::ComfortVersion::kV1);
+  if (r.Comfortable()) return "";
+  for (int c = 0; c < eval::kNumComfortChecks; ++c) {
+    if (r.pass[static_cast<size_t>(c)]) continue;
+    std::ostringstream os;
+    os << "ego NAVSIM comfort " << eval::ToString(static_cast<eval::ComfortCheck>(c)) << " "
+       << r.extreme[static_cast<size_t>(c)];
+    return os.str();
+  }
+  return "ego NAVSIM comfort";
+}
+
 }  // namespace
 
 SanityResult CheckPhysicalSanity(const Scene& scene) {
@@ -194,6 +235,7 @@ SanityResult CheckPhysicalSanity(const Scene& scene) {
     if (!tr.vehicle || tr.is_static) continue;
     if (std::string p = ComfortProblem(tr); !p.empty()) return Fail(DropReason::kComfort, p);
   }
+  if (std::string p = NavsimComfortProblem(scene); !p.empty()) return Fail(DropReason::kComfort, p);
   return {};
 }
 

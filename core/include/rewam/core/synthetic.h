@@ -19,8 +19,9 @@
 // Physical sanity (CheckPhysicalSanity): no two boxes overlap (rewam::Polygon, exact) at any stored time;
 // every corner of every vehicle box lies in the drivable area; every vehicle keeps within the comfort limits
 // of pdms.md section 4 by finite differences on the 10 Hz states (lon accel in (-4.05, 2.40),
-// |lat accel| < 4.89, |jerk| < 8.37, |lon jerk| < 4.13, |yaw rate| < 0.95, |yaw accel| < 1.93). Scenes that
-// fail are dropped, counted by reason, and the generator draws the next attempt.
+// |lat accel| < 4.89, |jerk| < 8.37, |lon jerk| < 4.13, |yaw rate| < 0.95, |yaw accel| < 1.93), and the ego's
+// first 4 s also pass NAVSIM's filtered comfort metric itself (eval/comfort.h, v1.1). Scenes that fail are
+// dropped, counted by reason, and the generator draws the next attempt.
 //
 // Determinism: scene k of seed S is drawn from std::mt19937_64 seeded by SplitMix64(S, k) with hand-written
 // distributions, so it does not depend on how many scenes are generated, on threads or on the standard
