@@ -171,14 +171,20 @@ Envelope MakeEnvelope(const Path& path) {
   Envelope env;
   const int n = static_cast<int>(std::ceil(path.Length() / kEnvStep)) + 1;
   env.v.resize(static_cast<size_t>(n));
+  // Curvature every quarter metre from -2.25 m (all the arc lengths used below are exact multiples of 0.25,
+  // so this table gives the same numbers as calling CurvatureAt at each of them, at a 13th of the cost).
+  constexpr double kQuarter = 0.25;
+  const int lo = -9, hi = 2 * (n - 1) + 9;
+  std::vector<double> c(static_cast<size_t>(hi - lo + 1));
+  for (int m = lo; m <= hi; ++m) c[static_cast<size_t>(m - lo)] = path.CurvatureAt(m * kQuarter);
+  auto at = [&](int m) { return c[static_cast<size_t>(m - lo)]; };
   for (int k = 0; k < n; ++k) {
-    const double s = k * kEnvStep;
     // The worst curvature and curvature change within +-2 m (where the participant is within a step or two).
     double kmax = 0.0, dkmax = 0.0;
-    for (double o = -2.0; o <= 2.0; o += 0.5) {
-      kmax = std::max(kmax, std::abs(path.CurvatureAt(s + o)));
-      dkmax =
-          std::max(dkmax, std::abs(path.CurvatureAt(s + o + 0.25) - path.CurvatureAt(s + o - 0.25)) / 0.5);
+    for (int j = -8; j <= 8; j += 2) {
+      const int m = 2 * k + j;  // s + o in quarter metres, s = k * kEnvStep, o in -2 .. 2 by 0.5
+      kmax = std::max(kmax, std::abs(at(m)));
+      dkmax = std::max(dkmax, std::abs(at(m + 1) - at(m - 1)) / 0.5);
     }
     env.v[static_cast<size_t>(k)] = CurvatureSpeedCap(kmax, dkmax);
   }
