@@ -5,6 +5,7 @@
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
+#include "rewam/core/eval/comfort.h"
 #include "rewam/core/synthetic.h"
 #include "synthetic/families.h"
 #include "synthetic/random.h"
@@ -14,19 +15,25 @@ namespace rewam {
 
 const char* ToString(SyntheticFamily family) {
   switch (family) {
-    case SyntheticFamily::kCarFollowing: return "car_following";
-    case SyntheticFamily::kNarrowRoad: return "narrow_road";
-    case SyntheticFamily::kUnprotectedLeft: return "unprotected_left";
-    case SyntheticFamily::kFourWay: return "four_way";
-    case SyntheticFamily::kMerge: return "merge";
-    case SyntheticFamily::kPedestrianCrossing: return "pedestrian_crossing";
+    case SyntheticFamily::kCarFollowing:
+      return "car_following";
+    case SyntheticFamily::kNarrowRoad:
+      return "narrow_road";
+    case SyntheticFamily::kUnprotectedLeft:
+      return "unprotected_left";
+    case SyntheticFamily::kFourWay:
+      return "four_way";
+    case SyntheticFamily::kMerge:
+      return "merge";
+    case SyntheticFamily::kPedestrianCrossing:
+      return "pedestrian_crossing";
   }
   return "?";
 }
 
 std::array<SyntheticFamily, kNumSyntheticFamilies> AllSyntheticFamilies() {
-  return {SyntheticFamily::kCarFollowing, SyntheticFamily::kNarrowRoad,  SyntheticFamily::kUnprotectedLeft,
-          SyntheticFamily::kFourWay,      SyntheticFamily::kMerge,       SyntheticFamily::kPedestrianCrossing};
+  return {SyntheticFamily::kCarFollowing, SyntheticFamily::kNarrowRoad, SyntheticFamily::kUnprotectedLeft,
+          SyntheticFamily::kFourWay,      SyntheticFamily::kMerge,      SyntheticFamily::kPedestrianCrossing};
 }
 
 SyntheticFamily ParseSyntheticFamily(const std::string& name, const std::string& what) {
@@ -47,10 +54,14 @@ FamilyMix FamilyMix::Default() {
 
 const char* ToString(DropReason reason) {
   switch (reason) {
-    case DropReason::kCollision: return "collision";
-    case DropReason::kOffDrivableArea: return "off_drivable_area";
-    case DropReason::kComfort: return "comfort";
-    case DropReason::kInvalid: return "invalid";
+    case DropReason::kCollision:
+      return "collision";
+    case DropReason::kOffDrivableArea:
+      return "off_drivable_area";
+    case DropReason::kComfort:
+      return "comfort";
+    case DropReason::kInvalid:
+      return "invalid";
   }
   return "?";
 }
@@ -61,7 +72,8 @@ std::int64_t GeneratorStats::TotalDropped() const {
   return n;
 }
 
-// ---- physical sanity --------------------------------------------------------------------------------------------
+// ---- physical sanity
+// --------------------------------------------------------------------------------------------
 namespace {
 
 struct Track {
@@ -108,8 +120,9 @@ std::string ComfortProblem(const Track& tr) {
     return os.str();
   };
   for (size_t k = 0; k + 1 < n; ++k) {
-    for (const std::string& p : {bad("lon accel", ax[k], -4.05, 2.40, t[k]), bad("lat accel", lat[k], -4.89, 4.89, t[k]),
-                                 bad("yaw rate", yaw[k], -0.95, 0.95, t[k])})
+    for (const std::string& p :
+         {bad("lon accel", ax[k], -4.05, 2.40, t[k]), bad("lat accel", lat[k], -4.89, 4.89, t[k]),
+          bad("yaw rate", yaw[k], -0.95, 0.95, t[k])})
       if (!p.empty()) return p;
     if (k + 2 < n) {
       const double dt = 0.5 * (t[k + 2] - t[k]);
@@ -120,6 +133,46 @@ std::string ComfortProblem(const Track& tr) {
     }
   }
   return "";
+}
+
+// The ego's expert future must also pass NAVSIM's own comfort metric (eval/comfort.h: Savitzky-Golay filtered,
+// 41 states over 4 s), which a hard braking phase can fail even when every finite difference is in bounds.
+std::string NavsimComfortProblem(const Scene& scene) {
+  const auto& f = scene.ego.future;
+  if (f.size() < 40 || std::abs(f[39].t - 4.0) > 1e-6) return "";
+  std::vector<double> t = {0.0}, v = {scene.ego.speed}, a = {scene.ego.acceleration}, h = {0.0};
+  std::vector<Pose2> poses = {scene.ego.Current().pose};
+  for (size_t k = 0; k < 41 && k < f.size(); ++k) {  // one extra state for the central difference at t = 4
+    t.push_back(f[k].t);
+    v.push_back(f[k].Speed());
+    a.push_back(std::isfinite(f[k].acceleration) ? f[k].acceleration : 0.0);
+    h.push_back(f[k].pose.heading);
+    poses.push_back(f[k].pose);
+  }
+  h = UnwrapAngles(h);
+  std::vector<eval::EgoState> states(41);
+  for (size_t k = 0; k < 41; ++k) {
+    const size_t k0 = k == 0 ? 0 : k - 1, k1 = std::min(k + 1, t.size() - 1);
+    const double yaw_rate = (h[k1] - h[k0]) / (t[k1] - t[k0]);
+    eval::EgoState& s = states[k];
+    s.x = poses[k].x;
+    s.y = poses[k].y;
+    s.heading = poses[k].heading;
+    s.vx = v[k];
+    s.ax = a[k];
+    s.ay = v[k] * yaw_rate;
+    s.yaw_rate = yaw_rate;
+  }
+  const eval::ComfortResult r = eval::EvaluateComfort(states, 0.1, eval::ComfortVersion::kV1);
+  if (r.Comfortable()) return "";
+  for (int c = 0; c < eval::kNumComfortChecks; ++c) {
+    if (r.pass[static_cast<size_t>(c)]) continue;
+    std::ostringstream os;
+    os << "ego NAVSIM comfort " << eval::ToString(static_cast<eval::ComfortCheck>(c)) << " "
+       << r.extreme[static_cast<size_t>(c)];
+    return os.str();
+  }
+  return "ego NAVSIM comfort";
 }
 
 }  // namespace
@@ -135,7 +188,8 @@ SanityResult CheckPhysicalSanity(const Scene& scene) {
       ego.speed.push_back(speed);
     };
     for (size_t k = 0; k < scene.ego.history.size(); ++k)
-      add(scene.ego.history[k], k + 1 == scene.ego.history.size() ? scene.ego.speed : scene.ego.history[k].Speed());
+      add(scene.ego.history[k],
+          k + 1 == scene.ego.history.size() ? scene.ego.speed : scene.ego.history[k].Speed());
     for (const auto& s : scene.ego.future) add(s, s.Speed());
     tracks.push_back(std::move(ego));
   }
@@ -156,8 +210,9 @@ SanityResult CheckPhysicalSanity(const Scene& scene) {
   for (size_t i = 0; i < tracks.size(); ++i) {
     for (size_t j = i + 1; j < tracks.size(); ++j) {
       const Track &a = tracks[i], &b = tracks[j];
-      const double reach = 0.5 * (std::hypot(a.boxes.empty() ? 0 : a.boxes[0].length, a.boxes.empty() ? 0 : a.boxes[0].width) +
-                                  std::hypot(b.boxes.empty() ? 0 : b.boxes[0].length, b.boxes.empty() ? 0 : b.boxes[0].width));
+      const double reach =
+          0.5 * (std::hypot(a.boxes.empty() ? 0 : a.boxes[0].length, a.boxes.empty() ? 0 : a.boxes[0].width) +
+                 std::hypot(b.boxes.empty() ? 0 : b.boxes[0].length, b.boxes.empty() ? 0 : b.boxes[0].width));
       size_t l = 0;
       for (size_t k = 0; k < a.t.size(); ++k) {
         while (l < b.t.size() && b.t[l] < a.t[k] - 1e-6) ++l;
@@ -180,10 +235,12 @@ SanityResult CheckPhysicalSanity(const Scene& scene) {
     if (!tr.vehicle || tr.is_static) continue;
     if (std::string p = ComfortProblem(tr); !p.empty()) return Fail(DropReason::kComfort, p);
   }
+  if (std::string p = NavsimComfortProblem(scene); !p.empty()) return Fail(DropReason::kComfort, p);
   return {};
 }
 
-// ---- scene assembly ---------------------------------------------------------------------------------------------
+// ---- scene assembly
+// ---------------------------------------------------------------------------------------------
 namespace {
 
 using synthetic::Participant;
@@ -312,8 +369,8 @@ Scene SceneGenerator::Generate(std::int64_t index) {
   }
   const size_t fam = static_cast<size_t>(family);
   char id[96];
-  std::snprintf(id, sizeof id, "syn-%s-%llu-%07lld", ToString(family), static_cast<unsigned long long>(options_.seed),
-                static_cast<long long>(index));
+  std::snprintf(id, sizeof id, "syn-%s-%llu-%07lld", ToString(family),
+                static_cast<unsigned long long>(options_.seed), static_cast<long long>(index));
   for (int attempt = 0; attempt < options_.max_attempts; ++attempt) {
     ++stats_.attempts;
     synthetic::Rng rng(synthetic::MixSeed(scene_seed, static_cast<std::uint64_t>(attempt) + 1));
@@ -353,8 +410,8 @@ Scene SceneGenerator::Generate(std::int64_t index) {
     ++stats_.per_family[fam];
     return scene;
   }
-  throw Error(std::string("generate: scene ") + id + " (" + ToString(family) + "): no physically sane scene in " +
-              std::to_string(options_.max_attempts) + " attempts");
+  throw Error(std::string("generate: scene ") + id + " (" + ToString(family) +
+              "): no physically sane scene in " + std::to_string(options_.max_attempts) + " attempts");
 }
 
 }  // namespace rewam
