@@ -362,7 +362,21 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
     }
   }
   std::vector<Vec2> pts;
-  for (const Lane* l : chain) pts.insert(pts.end(), l->centerline.Points().begin(), l->centerline.Points().end());
+  for (const Lane* l : chain) {
+    const auto& lp = l->centerline.Points();
+    if (pts.empty()) {
+      pts = lp;
+      continue;
+    }
+    // A successor that overlaps its predecessor (a ramp merging into a through lane whose centreline starts far
+    // behind) is entered where the path so far ends: its part before the projection of that end is dropped, so the
+    // path never jumps back. For lanes that continue end to end the projection is their start.
+    const double s0 = l->centerline.Project(pts.back()).s;
+    const auto& ls = l->centerline.ArcLengths();
+    pts.push_back(l->centerline.PointAt(s0));
+    for (size_t k = 0; k < lp.size(); ++k)
+      if (ls[k] > s0) pts.push_back(lp[k]);
+  }
   if (pts.size() < 2) {
     // No map: a straight line along the ego heading.
     pts = {rear.Position() - 10.0 * rear.Direction(), rear.Position() + 300.0 * rear.Direction()};

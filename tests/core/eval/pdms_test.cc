@@ -429,3 +429,23 @@ TEST(SceneEvaluator, HumanFilterForgivesWhatTheHumanFails) {
 
 }  // namespace
 }  // namespace rewam::eval
+
+namespace rewam::eval {
+namespace {
+
+TEST(Centerline, MergingSuccessorIsEnteredWhereTheRampEnds) {
+  // A ramp (y = 0, up to x = 100) whose successor is a through lane (y = 3.7) starting at x = -100.
+  Scene s = rewam::testing::StraightRoad(10.0, 2);
+  s.map.lanes[0].centerline = Polyline({{-100.0, 0.0}, {100.0, 0.0}});
+  s.map.lanes[0].successors = {"lane1"};
+  s.route.lane_ids = {"lane0", "lane1"};
+  const Centerline c = BuildCenterline(s);
+  // Never decreasing in x: no jump back to x = -100 (the step to the through lane is sideways).
+  const auto& p = c.path.Points();
+  for (size_t i = 1; i < p.size(); ++i) EXPECT_GE(p[i].x(), p[i - 1].x()) << i;
+  EXPECT_NEAR(c.path.Length(), 200.0 + 3.7 + 300.0, 1e-9);
+  EXPECT_DOUBLE_EQ(c.speed_limit, 15.0);
+}
+
+}  // namespace
+}  // namespace rewam::eval

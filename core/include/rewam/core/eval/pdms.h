@@ -117,8 +117,10 @@ struct DrivableMap {
 };
 
 // The ego-progress reference path (pdms.md section 5): the centrelines of the starting lane and of its on-route
-// successors (listed successors, else route lanes starting within 1 m of the previous lane's end), concatenated. Without a route: the lane nearest the ego (heading within 90 degrees) followed along its first
-// successors. `speed_limit` is the starting lane's limit (15 m/s when unknown).
+// successors (listed successors, else route lanes starting within 1 m of the previous lane's end), concatenated;
+// each successor is entered at the projection of the path's end on it (so a ramp merging into a through lane does
+// not jump back to that lane's start). Without a route: the lane nearest the ego (heading within 90 degrees)
+// followed along its first successors. `speed_limit` is the starting lane's limit (15 m/s when unknown).
 struct Centerline {
   Polyline path;
   double speed_limit = 15.0;
