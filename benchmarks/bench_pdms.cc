@@ -1,17 +1,18 @@
 // bench_pdms: PDMS scenes scored per second on one core (issue 4; aim: 1,000 scenes in under 10 s).
 //
 //   bench_pdms [SCENES.jsonl] [--n N] [--planner NAME] [--seed S]
-// Without a file, N synthetic scenes (the default family mix, seed S) are generated first (not timed). Timed per
-// scene: the planner, the scoring context (drivable map, log-replay observation, centreline, PDM-Closed with its 15
-// proposals) and the evaluation (simulation and scoring of PDM-Closed and the plan). Single-threaded. Reports wall
-// and process CPU time, since the machine may be shared.
+// Without a file, N synthetic scenes (the default family mix, seed S) are generated first (not timed). Timed
+// per scene: the planner, the scoring context (drivable map, log-replay observation, centreline, PDM-Closed
+// with its 15 proposals) and the evaluation (simulation and scoring of PDM-Closed and the plan).
+// Single-threaded. Reports wall and process CPU time, since the machine may be shared.
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <ctime>
 #include <fstream>
 #include <string>
 #include <thread>
-#include <unistd.h>
 
 #include "rewam/core/error.h"
 #include "rewam/core/eval/pdms.h"
@@ -37,10 +38,14 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 7;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--n" && i + 1 < argc) n = std::stoi(argv[++i]);
-    else if (a == "--planner" && i + 1 < argc) planner_name = argv[++i];
-    else if (a == "--seed" && i + 1 < argc) seed = std::stoull(argv[++i]);
-    else if (!a.empty() && a[0] != '-') file = a;
+    if (a == "--n" && i + 1 < argc)
+      n = std::stoi(argv[++i]);
+    else if (a == "--planner" && i + 1 < argc)
+      planner_name = argv[++i];
+    else if (a == "--seed" && i + 1 < argc)
+      seed = std::stoull(argv[++i]);
+    else if (!a.empty() && a[0] != '-')
+      file = a;
     else {
       std::fprintf(stderr, "usage: bench_pdms [SCENES.jsonl] [--n N] [--planner NAME] [--seed S]\n");
       return 2;
@@ -83,8 +88,8 @@ int main(int argc, char** argv) {
     const double m = static_cast<double>(scenes.size());
     std::printf("scored %zu scenes (%d invalid): wall %.3f s (%.1f scenes/s), cpu %.3f s (%.1f scenes/s)\n",
                 scenes.size(), invalid, wall, m / wall, cpu, m / cpu);
-    std::printf("per scene: %.3f ms cpu; 1,000 scenes: %.2f s cpu; mean PDMS %.4f\n", 1e3 * cpu / m, 1e3 * cpu / m,
-                sum / std::max(1.0, m - invalid));
+    std::printf("per scene: %.3f ms cpu; 1,000 scenes: %.2f s cpu; mean PDMS %.4f\n", 1e3 * cpu / m,
+                1e3 * cpu / m, sum / std::max(1.0, m - invalid));
   } catch (const rewam::Error& e) {
     std::fprintf(stderr, "bench_pdms: error: %s\n", e.what());
     return 1;

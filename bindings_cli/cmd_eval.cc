@@ -2,22 +2,24 @@
 //
 //   rewam eval SCENES.jsonl --planner NAME -o report/ [--extended] [--write-plans plans.jsonl]
 //   rewam eval SCENES.jsonl --plans PLANS.jsonl -o report/
-// Writes report/scenes.csv (every sub-score of every scene, its family and interaction group), report/summary.csv
-// and report/summary.md (means overall, per interaction group and per family), and prints the summary table.
+// Writes report/scenes.csv (every sub-score of every scene, its family and interaction group),
+// report/summary.csv and report/summary.md (means overall, per interaction group and per family), and prints
+// the summary table.
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <map>
-#include <unistd.h>
 
 #include "commands.h"
 #include "rewam/core/error.h"
-#include "rewam/core/interaction.h"
 #include "rewam/core/eval/pdms.h"
 #include "rewam/core/eval/planner.h"
 #include "rewam/core/eval/plans_io.h"
 #include "rewam/core/eval/report.h"
+#include "rewam/core/interaction.h"
 #include "rewam/core/scene_io.h"
 
 namespace rewam::cli {
@@ -33,8 +35,8 @@ struct EvalArgs {
   int limit = 0;
 };
 
-// The interaction group of a scene (rewam/core/interaction.h, from the synthetic-scenes branch); empty when it
-// cannot be computed (for example a scene without a logged ego future).
+// The interaction group of a scene (rewam/core/interaction.h, from the synthetic-scenes branch); empty when
+// it cannot be computed (for example a scene without a logged ego future).
 std::string InteractionGroupOf(const Scene& scene) {
   try {
     return ToString(ScoreInteraction(scene).group);
@@ -47,7 +49,8 @@ int RunEval(const EvalArgs& a) {
   if (a.planner.empty() == a.plans.empty()) throw Error("eval: give exactly one of --planner and --plans");
   std::unique_ptr<eval::Planner> planner;
   std::map<std::string, eval::Plan> plans;
-  if (!a.planner.empty()) planner = eval::MakePlanner(a.planner);
+  if (!a.planner.empty())
+    planner = eval::MakePlanner(a.planner);
   else
     for (auto& r : eval::ReadPlans(a.plans)) plans.emplace(r.scene_id, std::move(r.plan));
 
@@ -81,9 +84,11 @@ int RunEval(const EvalArgs& a) {
     rows.push_back(std::move(row));
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (tty) {
-      std::fprintf(stderr, "\reval: %zu scenes, %.1f scenes/s", rows.size(), rows.size() / std::max(secs, 1e-9));
+      std::fprintf(stderr, "\reval: %zu scenes, %.1f scenes/s", rows.size(),
+                   rows.size() / std::max(secs, 1e-9));
     } else if (rows.size() % 500 == 0) {
-      std::fprintf(stderr, "eval: %zu scenes, %.1f scenes/s\n", rows.size(), rows.size() / std::max(secs, 1e-9));
+      std::fprintf(stderr, "eval: %zu scenes, %.1f scenes/s\n", rows.size(),
+                   rows.size() / std::max(secs, 1e-9));
     }
     return a.limit <= 0 || static_cast<int>(rows.size()) < a.limit;
   });
@@ -96,10 +101,10 @@ int RunEval(const EvalArgs& a) {
   WriteFileAtomically(a.out_dir + "/scenes.csv", eval::ScenesCsv(rows, a.extended));
   WriteFileAtomically(a.out_dir + "/summary.csv", eval::SummaryCsv(summary, a.extended));
   const std::string table = eval::SummaryTable(summary, a.extended);
-  WriteFileAtomically(a.out_dir + "/summary.md", "# rewam eval\n\nscenes: " + a.scenes + "\nplanner: " + name +
-                                                     "\nscore: NAVSIM v1.1 PDMS" +
-                                                     (a.extended ? " and v2 EPDMS" : "") + "\n\n```\n" + table +
-                                                     "```\n");
+  WriteFileAtomically(a.out_dir + "/summary.md", "# rewam eval\n\nscenes: " + a.scenes +
+                                                     "\nplanner: " + name + "\nscore: NAVSIM v1.1 PDMS" +
+                                                     (a.extended ? " and v2 EPDMS" : "") + "\n\n```\n" +
+                                                     table + "```\n");
   if (!a.write_plans.empty()) eval::WritePlans(a.write_plans, written);
   std::cout << "planner: " << name << "  (" << rows.size() << " scenes in " << secs << " s)\n" << table;
   return 0;

@@ -1,5 +1,7 @@
 // End-to-end tests of `rewam eval`: planners and plans files on generated synthetic scenes.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -7,8 +9,6 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <sys/wait.h>
-#include <unistd.h>
 
 namespace {
 
@@ -44,8 +44,8 @@ class EvalCli : public ::testing::Test {
   void SetUp() override {
     // One directory per test and process: ctest runs the tests in parallel.
     dir_ = fs::temp_directory_path() /
-           ("rewam_eval_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-            std::to_string(::getpid()));
+           ("rewam_eval_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) +
+            "_" + std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     scenes_ = (dir_ / "scenes.jsonl").string();
@@ -79,17 +79,18 @@ TEST_F(EvalCli, RefusesBadArguments) {
   const auto unknown = Rewam("eval " + scenes_ + " --planner nope -o " + (dir_ / "x").string());
   EXPECT_EQ(unknown.code, 1);
   EXPECT_NE(unknown.output.find("unknown name 'nope'"), std::string::npos) << unknown.output;
-  std::ofstream(dir_ / "bad.jsonl") << "{\"schema\":\"rewam.plans\",\"version\":1,\"scene_id\":\"a\",\"poses\":[]}\n";
-  const auto bad = Rewam("eval " + scenes_ + " --plans " + (dir_ / "bad.jsonl").string() + " -o " +
-                         (dir_ / "x").string());
+  std::ofstream(dir_ / "bad.jsonl")
+      << "{\"schema\":\"rewam.plans\",\"version\":1,\"scene_id\":\"a\",\"poses\":[]}\n";
+  const auto bad =
+      Rewam("eval " + scenes_ + " --plans " + (dir_ / "bad.jsonl").string() + " -o " + (dir_ / "x").string());
   EXPECT_EQ(bad.code, 1);
   EXPECT_NE(bad.output.find("bad.jsonl:1 (scene 'a').poses"), std::string::npos) << bad.output;
 }
 
 TEST_F(EvalCli, MissingPlansMakeInvalidScenes) {
   std::ofstream(dir_ / "one.jsonl") << "";
-  const auto r = Rewam("eval " + scenes_ + " --plans " + (dir_ / "one.jsonl").string() + " -o " +
-                       (dir_ / "y").string());
+  const auto r =
+      Rewam("eval " + scenes_ + " --plans " + (dir_ / "one.jsonl").string() + " -o " + (dir_ / "y").string());
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("(12 invalid)"), std::string::npos) << r.output;
   EXPECT_NE(Slurp(dir_ / "y" / "scenes.csv").find("no plan for this scene"), std::string::npos);

@@ -14,12 +14,18 @@ namespace rewam::eval {
 
 const char* ToString(ComfortCheck check) {
   switch (check) {
-    case ComfortCheck::kLonAccel: return "lon_accel";
-    case ComfortCheck::kLatAccel: return "lat_accel";
-    case ComfortCheck::kJerk: return "jerk";
-    case ComfortCheck::kLonJerk: return "lon_jerk";
-    case ComfortCheck::kYawRate: return "yaw_rate";
-    case ComfortCheck::kYawAccel: return "yaw_accel";
+    case ComfortCheck::kLonAccel:
+      return "lon_accel";
+    case ComfortCheck::kLatAccel:
+      return "lat_accel";
+    case ComfortCheck::kJerk:
+      return "jerk";
+    case ComfortCheck::kLonJerk:
+      return "lon_jerk";
+    case ComfortCheck::kYawRate:
+      return "yaw_rate";
+    case ComfortCheck::kYawAccel:
+      return "yaw_accel";
   }
   return "?";
 }

@@ -13,7 +13,8 @@ double IdmAcceleration(double v, double v0, double gap, double v_lead, const Idm
   double interaction = 0.0;
   if (std::isfinite(gap)) {
     const double s_star =
-        p.min_gap + std::max(0.0, v * p.headway + v * (v - v_lead) / (2.0 * std::sqrt(p.accel_max * p.decel_max)));
+        p.min_gap +
+        std::max(0.0, v * p.headway + v * (v - v_lead) / (2.0 * std::sqrt(p.accel_max * p.decel_max)));
     const double s = std::max(gap, 1e-3);
     interaction = (s_star / s) * (s_star / s);
   }
@@ -36,8 +37,8 @@ Polyline OffsetPath(const Polyline& path, double offset) {
 
 namespace {
 
-// The forecast boxes on `path`, per frame: the arc length of the box centre, of its nearest corner, and its speed
-// along the path. Computed once per path and shared by the five target speeds.
+// The forecast boxes on `path`, per frame: the arc length of the box centre, of its nearest corner, and its
+// speed along the path. Computed once per path and shared by the five target speeds.
 struct PathObstacle {
   double s_center = 0.0, s_min = 0.0, v_along = 0.0;
 };
@@ -49,7 +50,8 @@ PathObstacles FindPathObstacles(const Polyline& path, const Observation& forecas
     for (const ObservedBox& b : forecast.frames[k]) {
       const auto pc = path.Project(b.center);
       const double radius = (b.corners[0] - b.center).norm();
-      if (pc.distance > radius + half_width) continue;  // no corner can be within half the ego width of the path
+      if (pc.distance > radius + half_width)
+        continue;  // no corner can be within half the ego width of the path
       double s_min = std::numeric_limits<double>::infinity();
       bool near = false, left = false, right = false;
       for (const Vec2& c : b.corners) {
@@ -67,8 +69,8 @@ PathObstacles FindPathObstacles(const Polyline& path, const Observation& forecas
   return out;
 }
 
-std::vector<Pose2> Unroll(const Scene& scene, const Polyline& path, double target_speed, const PathObstacles& obstacles,
-                          const IdmParameters& p) {
+std::vector<Pose2> Unroll(const Scene& scene, const Polyline& path, double target_speed,
+                          const PathObstacles& obstacles, const IdmParameters& p) {
   const VehicleParameters& vehicle = scene.ego.vehicle;
   const Pose2 start = scene.ego.Current().pose;
   std::vector<Pose2> out{start};
@@ -93,8 +95,9 @@ std::vector<Pose2> Unroll(const Scene& scene, const Polyline& path, double targe
   return out;
 }
 
-// The part of `path` from `behind` metres behind to `ahead` metres ahead of the projection of `p` (projections on
-// the whole path are what the scorer needs; the generator only needs the stretch the ego can reach in 4 s).
+// The part of `path` from `behind` metres behind to `ahead` metres ahead of the projection of `p`
+// (projections on the whole path are what the scorer needs; the generator only needs the stretch the ego can
+// reach in 4 s).
 Polyline Crop(const Polyline& path, const Vec2& p, double behind, double ahead) {
   const double s0 = path.Project(p).s;
   const double a = std::max(0.0, s0 - behind), b = std::min(path.Length(), s0 + ahead);

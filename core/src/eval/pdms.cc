@@ -13,12 +13,13 @@
 
 namespace rewam::eval {
 
-// ---- geometry helpers ---------------------------------------------------------------------------------------------
+// ---- geometry helpers
+// ---------------------------------------------------------------------------------------------
 
 namespace {
 
-// Hand-written separating-axis test: the boxes are convex quadrilaterals, for which this is exact, and it is much
-// cheaper than a general polygon intersection (it runs ~10^5 times per scene).
+// Hand-written separating-axis test: the boxes are convex quadrilaterals, for which this is exact, and it is
+// much cheaper than a general polygon intersection (it runs ~10^5 times per scene).
 bool SeparatedAlongEdges(const std::array<Vec2, 4>& a, const std::array<Vec2, 4>& b) {
   for (int i = 0; i < 4; ++i) {
     const Vec2 e = a[(i + 1) % 4] - a[i];
@@ -55,8 +56,10 @@ bool ConvexCovers(const std::array<Vec2, 4>& q, const Vec2& p) {
     const double c = e.x() * d.y() - e.y() * d.x();
     if (c == 0.0) continue;
     const int s = c > 0 ? 1 : -1;
-    if (sign == 0) sign = s;
-    else if (s != sign) return false;
+    if (sign == 0)
+      sign = s;
+    else if (s != sign)
+      return false;
   }
   return true;
 }
@@ -102,7 +105,8 @@ bool BoxesIntersect(const std::array<Vec2, 4>& a, const std::array<Vec2, 4>& b) 
   return !SeparatedAlongEdges(a, b) && !SeparatedAlongEdges(b, a);
 }
 
-// ---- observation --------------------------------------------------------------------------------------------------
+// ---- observation
+// --------------------------------------------------------------------------------------------------
 
 Observation LogReplayObservation(const Scene& scene, int num_frames) {
   Observation obs;
@@ -115,7 +119,8 @@ Observation LogReplayObservation(const Scene& scene, int num_frames) {
       for (const auto& s : *list)
         if (s.t >= -kEps && s.t <= t_end + kEps) states.push_back(s);
     if (states.empty()) continue;
-    std::sort(states.begin(), states.end(), [](const ObjectState& a, const ObjectState& b) { return a.t < b.t; });
+    std::sort(states.begin(), states.end(),
+              [](const ObjectState& a, const ObjectState& b) { return a.t < b.t; });
     std::vector<double> headings;
     for (const auto& s : states) headings.push_back(s.pose.heading);
     headings = UnwrapAngles(headings);
@@ -134,10 +139,10 @@ Observation LogReplayObservation(const Scene& scene, int num_frames) {
         vy = states[0].vy;
       } else {
         if (t < states.front().t - kEps || t > states.back().t + kEps) continue;
-        size_t j = static_cast<size_t>(
-            std::upper_bound(states.begin(), states.end(), t,
-                             [](double v, const ObjectState& s) { return v < s.t; }) -
-            states.begin());
+        size_t j =
+            static_cast<size_t>(std::upper_bound(states.begin(), states.end(), t,
+                                                 [](double v, const ObjectState& s) { return v < s.t; }) -
+                                states.begin());
         j = std::clamp<size_t>(j, 1, states.size() - 1);
         const ObjectState& a = states[j - 1];
         const ObjectState& b = states[j];
@@ -180,7 +185,8 @@ Observation ConstantVelocityObservation(const Scene& scene, int num_frames, doub
   return obs;
 }
 
-// ---- map ----------------------------------------------------------------------------------------------------------
+// ---- map
+// ----------------------------------------------------------------------------------------------------------
 
 // Boost.Geometry's overlay (rescale_policy) trips GCC's -Wmaybe-uninitialized when inlined here.
 #pragma GCC diagnostic push
@@ -188,10 +194,10 @@ Observation ConstantVelocityObservation(const Scene& scene, int num_frames, doub
 
 namespace {
 
-// The drivable area is the union of its polygons (data.md: "drivable area = union of the lanelet polygons"): a
-// corner on the seam between two abutting polygons lies in neither under `contains`, but inside their union.
-// Boost.Geometry computes the union; its outer rings replace the polygons and its holes are kept apart. When the
-// union fails or yields a ring our Polygon rejects, the polygons are kept as they are.
+// The drivable area is the union of its polygons (data.md: "drivable area = union of the lanelet polygons"):
+// a corner on the seam between two abutting polygons lies in neither under `contains`, but inside their
+// union. Boost.Geometry computes the union; its outer rings replace the polygons and its holes are kept
+// apart. When the union fails or yields a ring our Polygon rejects, the polygons are kept as they are.
 void MergeDrivable(DrivableMap& m) {
   if (m.drivable.size() < 2) return;
   namespace bg = boost::geometry;
@@ -257,14 +263,18 @@ DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
 #pragma GCC diagnostic pop
 
 bool DrivableMap::InDrivable(const Vec2& p) const {
-  if (!std::any_of(drivable.begin(), drivable.end(), [&](const Polygon& q) { return q.Contains(p); })) return false;
-  return std::none_of(drivable_holes.begin(), drivable_holes.end(), [&](const Polygon& q) { return q.Covers(p); });
+  if (!std::any_of(drivable.begin(), drivable.end(), [&](const Polygon& q) { return q.Contains(p); }))
+    return false;
+  return std::none_of(drivable_holes.begin(), drivable_holes.end(),
+                      [&](const Polygon& q) { return q.Covers(p); });
 }
 bool DrivableMap::InIntersection(const Vec2& p) const {
-  return std::any_of(intersections.begin(), intersections.end(), [&](const Polygon& q) { return q.Contains(p); });
+  return std::any_of(intersections.begin(), intersections.end(),
+                     [&](const Polygon& q) { return q.Contains(p); });
 }
 
-// ---- centreline ---------------------------------------------------------------------------------------------------
+// ---- centreline
+// ---------------------------------------------------------------------------------------------------
 
 namespace {
 
@@ -302,8 +312,8 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
 
   std::vector<const Lane*> chain;
   if (!route.empty()) {
-    // Starting lane: on-route lanes containing the rear axle, smallest heading error; else containing the centre;
-    // else the nearest to the ego footprint (its centre).
+    // Starting lane: on-route lanes containing the rear axle, smallest heading error; else containing the
+    // centre; else the nearest to the ego footprint (its centre).
     int start = -1;
     double best = std::numeric_limits<double>::infinity();
     std::vector<std::optional<Polygon>> polys;
@@ -324,9 +334,10 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
         if (d < best) best = d, start = static_cast<int>(i);
       }
     }
-    // Follow the route from the starting lane (NAVSIM searches the on-route lane graph): the next lane is an unused
-    // route lane listed as a successor, else (maps without successor lists) an unused route lane starting within
-    // 1 m of the current lane's end. Parallel route lanes of the same roadblock are therefore never chained.
+    // Follow the route from the starting lane (NAVSIM searches the on-route lane graph): the next lane is an
+    // unused route lane listed as a successor, else (maps without successor lists) an unused route lane
+    // starting within 1 m of the current lane's end. Parallel route lanes of the same roadblock are therefore
+    // never chained.
     std::vector<char> used(route.size(), 0);
     size_t i = static_cast<size_t>(start);
     used[i] = 1;
@@ -335,10 +346,12 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
       const Lane* cur = route[i];
       size_t next = route.size();
       for (size_t j = 0; j < route.size() && next == route.size(); ++j)
-        if (!used[j] && std::find(cur->successors.begin(), cur->successors.end(), route[j]->id) != cur->successors.end())
+        if (!used[j] &&
+            std::find(cur->successors.begin(), cur->successors.end(), route[j]->id) != cur->successors.end())
           next = j;
       for (size_t j = 0; j < route.size() && next == route.size(); ++j)
-        if (!used[j] && (route[j]->centerline.Points().front() - cur->centerline.Points().back()).norm() < 1.0)
+        if (!used[j] &&
+            (route[j]->centerline.Points().front() - cur->centerline.Points().back()).norm() < 1.0)
           next = j;
       if (next == route.size()) break;
       i = next;
@@ -355,7 +368,8 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
       if (pr.distance < best) best = pr.distance, best_lane = &l;
     }
     std::set<const Lane*> seen;
-    for (const Lane* l = best_lane; l != nullptr && static_cast<int>(chain.size()) < max_lanes && !seen.count(l);) {
+    for (const Lane* l = best_lane;
+         l != nullptr && static_cast<int>(chain.size()) < max_lanes && !seen.count(l);) {
       seen.insert(l);
       chain.push_back(l);
       l = l->successors.empty() ? nullptr : scene.map.FindLane(l->successors.front());
@@ -368,9 +382,10 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
       pts = lp;
       continue;
     }
-    // A successor that overlaps its predecessor (a ramp merging into a through lane whose centreline starts far
-    // behind) is entered where the path so far ends: its part before the projection of that end is dropped, so the
-    // path never jumps back. For lanes that continue end to end the projection is their start.
+    // A successor that overlaps its predecessor (a ramp merging into a through lane whose centreline starts
+    // far behind) is entered where the path so far ends: its part before the projection of that end is
+    // dropped, so the path never jumps back. For lanes that continue end to end the projection is their
+    // start.
     const double s0 = l->centerline.Project(pts.back()).s;
     const auto& ls = l->centerline.ArcLengths();
     pts.push_back(l->centerline.PointAt(s0));
@@ -387,7 +402,8 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
   return out;
 }
 
-// ---- scoring ------------------------------------------------------------------------------------------------------
+// ---- scoring
+// ------------------------------------------------------------------------------------------------------
 
 namespace {
 
@@ -437,7 +453,8 @@ std::vector<StepGeometry> Geometry(const std::vector<EgoState>& states, const Dr
 
 bool AgentTypeIsAgent(AgentType type) { return type != AgentType::kStaticObject; }
 
-void NoCollision(const std::vector<StepGeometry>& g, const Observation& obs, const PdmsOptions& o, SubScores& r) {
+void NoCollision(const std::vector<StepGeometry>& g, const Observation& obs, const PdmsOptions& o,
+                 SubScores& r) {
   std::vector<char> ignore(obs.tracks.size(), 0);
   for (size_t t = 0; t < g.size() && t < obs.frames.size(); ++t) {
     const StepGeometry& s = g[t];
@@ -447,11 +464,16 @@ void NoCollision(const std::vector<StepGeometry>& g, const Observation& obs, con
         continue;
       const TrackInfo& track = obs.tracks[static_cast<size_t>(b.track)];
       enum { kStoppedEgo, kStoppedTrack, kRear, kFront, kLateral } type;
-      if (s.speed <= o.stopped_speed_collision) type = kStoppedEgo;
-      else if (!AgentTypeIsAgent(track.type) || track.first_speed <= o.stopped_speed_collision) type = kStoppedTrack;
-      else if (IsBehind(RelativeAngle(s.rear, b.center))) type = kRear;
-      else if (SegmentIntersectsBox(s.corners[0], s.corners[3], b.corners)) type = kFront;
-      else type = kLateral;
+      if (s.speed <= o.stopped_speed_collision)
+        type = kStoppedEgo;
+      else if (!AgentTypeIsAgent(track.type) || track.first_speed <= o.stopped_speed_collision)
+        type = kStoppedTrack;
+      else if (IsBehind(RelativeAngle(s.rear, b.center)))
+        type = kRear;
+      else if (SegmentIntersectsBox(s.corners[0], s.corners[3], b.corners))
+        type = kFront;
+      else
+        type = kLateral;
       const bool at_fault = type == kFront || type == kStoppedTrack ||
                             (type == kLateral && (s.multiple_lanes || s.non_drivable));
       if (at_fault) {
@@ -522,12 +544,15 @@ double LaneKeeping(const std::vector<StepGeometry>& g, const Polyline& centerlin
 
 }  // namespace
 
-std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& states, const Observation& obs,
-                                      const DrivableMap& map, const Polyline& centerline, const PdmsOptions& o,
-                                      const std::vector<EgoState>& history, const VehicleParameters& vehicle) {
+std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& states,
+                                      const Observation& obs, const DrivableMap& map,
+                                      const Polyline& centerline, const PdmsOptions& o,
+                                      const std::vector<EgoState>& history,
+                                      const VehicleParameters& vehicle) {
   std::vector<SubScores> out(states.size());
   for (size_t i = 0; i < states.size(); ++i) {
-    if (states[i].size() < 5) throw Error("ScoreProposals: proposal " + std::to_string(i) + " has too few states");
+    if (states[i].size() < 5)
+      throw Error("ScoreProposals: proposal " + std::to_string(i) + " has too few states");
     SubScores& r = out[i];
     const auto g = Geometry(states[i], map, vehicle);
     NoCollision(g, obs, o, r);
@@ -546,7 +571,8 @@ std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& 
       r.lk = LaneKeeping(g, centerline, o);
       std::vector<EgoState> hc = history;
       hc.insert(hc.end(), states[i].begin(), states[i].end());
-      r.hc = EvaluateComfort(hc, kStep, ComfortVersion::kV2, vehicle.RearAxleToCenter()).Comfortable() ? 1.0 : 0.0;
+      r.hc = EvaluateComfort(hc, kStep, ComfortVersion::kV2, vehicle.RearAxleToCenter()).Comfortable() ? 1.0
+                                                                                                       : 0.0;
     }
   }
   // v1.1 aggregation.
@@ -554,8 +580,10 @@ std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& 
   for (const auto& r : out) best = std::max(best, r.progress * r.nc * r.dac);
   for (auto& r : out) {
     const double m = r.nc * r.dac;
-    if (best > o.progress_threshold) r.ep = r.progress * m / best;
-    else r.ep = m == 0.0 ? 0.0 : 1.0;
+    if (best > o.progress_threshold)
+      r.ep = r.progress * m / best;
+    else
+      r.ep = m == 0.0 ? 0.0 : 1.0;
     r.pdms = m * (5.0 * r.ttc + 5.0 * r.ep + 2.0 * r.comfort) / 12.0;
   }
   if (o.extended) {
@@ -563,13 +591,15 @@ std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& 
     for (const auto& r : out) best2 = std::max(best2, r.progress * r.nc * r.dac * r.ddc_v2 * r.tlc);
     for (auto& r : out) {
       r.ep_v2 = best2 > o.progress_threshold ? std::clamp(r.progress / best2, 0.0, 1.0) : 1.0;
-      r.epdms = r.nc * r.dac * r.ddc_v2 * r.tlc * (5.0 * r.ep_v2 + 5.0 * r.ttc_v2 + 2.0 * r.lk + 2.0 * r.hc) / 14.0;
+      r.epdms =
+          r.nc * r.dac * r.ddc_v2 * r.tlc * (5.0 * r.ep_v2 + 5.0 * r.ttc_v2 + 2.0 * r.lk + 2.0 * r.hc) / 14.0;
     }
   }
   return out;
 }
 
-// ---- scene-level pipeline -----------------------------------------------------------------------------------------
+// ---- scene-level pipeline
+// -----------------------------------------------------------------------------------------
 
 EgoState InitialEgoState(const Scene& scene) {
   EgoState s;
@@ -583,8 +613,9 @@ EgoState InitialEgoState(const Scene& scene) {
 }
 
 std::vector<EgoState> HistoryEgoStates(const Scene& scene) {
-  // Interpolate the logged frames at start + 0.1 k (< end), drop the last (pdms.md section 7, HC). Accelerations
-  // are the logged longitudinal ones where known (0 otherwise); lateral acceleration is not logged (0).
+  // Interpolate the logged frames at start + 0.1 k (< end), drop the last (pdms.md section 7, HC).
+  // Accelerations are the logged longitudinal ones where known (0 otherwise); lateral acceleration is not
+  // logged (0).
   const auto& h = scene.ego.history;
   std::vector<EgoState> out;
   if (h.size() < 2) return out;
@@ -616,7 +647,8 @@ std::vector<EgoState> HistoryEgoStates(const Scene& scene) {
 namespace {
 void CheckPoses(const std::vector<Pose2>& poses) {
   if (static_cast<int>(poses.size()) != kNavsimPoses)
-    throw Error("poses: expected " + std::to_string(kNavsimPoses) + " poses, got " + std::to_string(poses.size()));
+    throw Error("poses: expected " + std::to_string(kNavsimPoses) + " poses, got " +
+                std::to_string(poses.size()));
   for (size_t i = 0; i < poses.size(); ++i)
     if (!std::isfinite(poses[i].x) || !std::isfinite(poses[i].y) || !std::isfinite(poses[i].heading))
       throw Error("poses[" + std::to_string(i) + "]: not finite");
@@ -639,7 +671,8 @@ SceneEvaluator::SceneEvaluator(const Scene& scene, const PdmsOptions& options)
       observation_(LogReplayObservation(scene)),
       centerline_(BuildCenterline(scene)) {
   const PdmClosedResult pdm = RunPdmClosed(scene, map_, centerline_, {});
-  // The cached PDM-Closed trajectory (0.1 s states) is re-simulated alongside the agent (pdms.md section 0.5).
+  // The cached PDM-Closed trajectory (0.1 s states) is re-simulated alongside the agent (pdms.md section
+  // 0.5).
   std::vector<Pose2> ref;
   for (const auto& s : pdm.states) ref.push_back(s.Pose());
   pdm_states_ = SimulateProposal(InitialEgoState(scene), ref);
@@ -647,15 +680,16 @@ SceneEvaluator::SceneEvaluator(const Scene& scene, const PdmsOptions& options)
     history_ = HistoryEgoStates(scene);
     if (scene.ego.HasFuture() && scene.ego.future.back().t >= kNavsimInterval * kNavsimPoses - 1e-6) {
       const auto human = SimulatePoses(scene, ToNavsimPoses(scene.ego.FutureTrajectory()));
-      human_ = ScoreProposals({human}, observation_, map_, centerline_.path, options_, {}, scene.ego.vehicle).front();
+      human_ = ScoreProposals({human}, observation_, map_, centerline_.path, options_, {}, scene.ego.vehicle)
+                   .front();
     }
   }
 }
 
 SubScores SceneEvaluator::Evaluate(const std::vector<Pose2>& poses) const {
   const auto agent = SimulatePoses(*scene_, poses);
-  auto scores =
-      ScoreProposals({pdm_states_, agent}, observation_, map_, centerline_.path, options_, history_, scene_->ego.vehicle);
+  auto scores = ScoreProposals({pdm_states_, agent}, observation_, map_, centerline_.path, options_, history_,
+                               scene_->ego.vehicle);
   SubScores r = scores[1];
   if (options_.extended && human_) {
     // Human filter: a sub-metric the human trajectory fails does not count against the agent.
@@ -668,7 +702,8 @@ SubScores SceneEvaluator::Evaluate(const std::vector<Pose2>& poses) const {
     if (h.ep_v2 == 0.0) r.ep_v2 = 1.0;
     if (h.lk == 0.0) r.lk = 1.0;
     if (h.hc == 0.0) r.hc = 1.0;
-    r.epdms = r.nc * r.dac * r.ddc_v2 * r.tlc * (5.0 * r.ep_v2 + 5.0 * r.ttc_v2 + 2.0 * r.lk + 2.0 * r.hc) / 14.0;
+    r.epdms =
+        r.nc * r.dac * r.ddc_v2 * r.tlc * (5.0 * r.ep_v2 + 5.0 * r.ttc_v2 + 2.0 * r.lk + 2.0 * r.hc) / 14.0;
     // v1.1 PDMS is unaffected by the filter; recompute it from the unfiltered values.
     r.nc = scores[1].nc;
     r.dac = scores[1].dac;

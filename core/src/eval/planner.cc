@@ -23,7 +23,8 @@ class ConstantVelocityPlanner final : public Planner {
   std::string Name() const override { return "constant_velocity"; }
   Plan PlanScene(const Scene& scene) const override {
     Plan p;
-    for (int k = 1; k <= kNavsimPoses; ++k) p.poses.push_back({scene.ego.speed * kNavsimInterval * k, 0.0, 0.0});
+    for (int k = 1; k <= kNavsimPoses; ++k)
+      p.poses.push_back({scene.ego.speed * kNavsimInterval * k, 0.0, 0.0});
     return p;
   }
 };
@@ -63,7 +64,9 @@ class PdmClosedPlanner final : public Planner {
 
 }  // namespace
 
-std::vector<std::string> BaselinePlannerNames() { return {"constant_velocity", "idm", "human", "pdm_closed"}; }
+std::vector<std::string> BaselinePlannerNames() {
+  return {"constant_velocity", "idm", "human", "pdm_closed"};
+}
 
 std::unique_ptr<Planner> MakePlanner(const std::string& name) {
   if (name == "constant_velocity") return std::make_unique<ConstantVelocityPlanner>();

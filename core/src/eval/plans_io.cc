@@ -24,7 +24,8 @@ json PosesToJson(const std::vector<Pose2>& poses) {
 std::vector<Pose2> PosesFromJson(const json& j, const std::string& where) {
   if (!j.is_array()) throw Error(where + ": must be an array of [x, y, heading]");
   if (static_cast<int>(j.size()) != kNavsimPoses)
-    throw Error(where + ": expected " + std::to_string(kNavsimPoses) + " poses, got " + std::to_string(j.size()));
+    throw Error(where + ": expected " + std::to_string(kNavsimPoses) + " poses, got " +
+                std::to_string(j.size()));
   std::vector<Pose2> out;
   for (size_t i = 0; i < j.size(); ++i) {
     const std::string at = where + "[" + std::to_string(i) + "]";
@@ -72,8 +73,10 @@ PlanRecord PlanRecordFromJson(const std::string& line, const std::string& where)
     throw Error(where + ": malformed JSON: " + e.what());
   }
   if (!j.is_object()) throw Error(where + ": must be a JSON object");
-  if (!j.contains("schema") || j["schema"] != "rewam.plans") throw Error(where + ".schema: must be \"rewam.plans\"");
-  if (!j.contains("version") || !j["version"].is_number_integer() || j["version"].get<int>() != kPlansSchemaVersion)
+  if (!j.contains("schema") || j["schema"] != "rewam.plans")
+    throw Error(where + ".schema: must be \"rewam.plans\"");
+  if (!j.contains("version") || !j["version"].is_number_integer() ||
+      j["version"].get<int>() != kPlansSchemaVersion)
     throw Error(where + ".version: must be " + std::to_string(kPlansSchemaVersion));
   if (!j.contains("scene_id") || !j["scene_id"].is_string() || j["scene_id"].get<std::string>().empty())
     throw Error(where + ".scene_id: must be a non-empty string");

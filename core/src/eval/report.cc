@@ -42,14 +42,16 @@ SummaryRow Reduce(const std::string& by, const std::string& value, const std::ve
     s.progress += x.progress, s.pdms += x.pdms;
     if (std::isfinite(x.epdms)) {
       extended = true;
-      ddc2 += x.ddc_v2, tlc += x.tlc, ttc2 += x.ttc_v2, ep2 += x.ep_v2, lk += x.lk, hc += x.hc, epdms += x.epdms;
+      ddc2 += x.ddc_v2, tlc += x.tlc, ttc2 += x.ttc_v2, ep2 += x.ep_v2, lk += x.lk, hc += x.hc,
+          epdms += x.epdms;
     }
   }
   s.scenes = static_cast<int>(n);
   if (n > 0) {
     for (double* v : {&s.nc, &s.dac, &s.ddc, &s.ttc, &s.ep, &s.comfort, &s.progress, &s.pdms}) *v /= n;
     if (extended) {
-      s.ddc_v2 = ddc2 / n, s.tlc = tlc / n, s.ttc_v2 = ttc2 / n, s.ep_v2 = ep2 / n, s.lk = lk / n, s.hc = hc / n;
+      s.ddc_v2 = ddc2 / n, s.tlc = tlc / n, s.ttc_v2 = ttc2 / n, s.ep_v2 = ep2 / n, s.lk = lk / n,
+      s.hc = hc / n;
       s.epdms = epdms / n;
     }
   } else {
@@ -76,7 +78,8 @@ std::vector<SummaryRow> Summarize(const std::vector<SceneRow>& rows) {
 
 std::string ScenesCsv(const std::vector<SceneRow>& rows, bool extended) {
   std::ostringstream o;
-  o << "scene_id,family,interaction_group,valid,nc,dac,ddc,ttc,ep,comfort,progress_m,pdms,collision_step,ttc_step";
+  o << "scene_id,family,interaction_group,valid,nc,dac,ddc,ttc,ep,comfort,progress_m,pdms,collision_step,ttc_"
+       "step";
   for (int c = 0; c < kNumComfortChecks; ++c) o << ",c_" << ToString(static_cast<ComfortCheck>(c));
   if (extended) o << ",ddc_v2,tlc,ttc_v2,ep_v2,lk,hc,epdms";
   o << ",error\n";
@@ -85,10 +88,11 @@ std::string ScenesCsv(const std::vector<SceneRow>& rows, bool extended) {
     o << CsvField(r.scene_id) << ',' << CsvField(r.family) << ',' << CsvField(r.interaction_group) << ','
       << (r.valid ? 1 : 0);
     if (r.valid) {
-      o << ',' << Num(s.nc) << ',' << Num(s.dac) << ',' << Num(s.ddc) << ',' << Num(s.ttc) << ',' << Num(s.ep) << ','
-        << Num(s.comfort) << ',' << Num(s.progress) << ',' << Num(s.pdms) << ',' << s.collision_step << ','
-        << s.ttc_step;
-      for (int c = 0; c < kNumComfortChecks; ++c) o << ',' << (s.comfort_detail.pass[static_cast<size_t>(c)] ? 1 : 0);
+      o << ',' << Num(s.nc) << ',' << Num(s.dac) << ',' << Num(s.ddc) << ',' << Num(s.ttc) << ',' << Num(s.ep)
+        << ',' << Num(s.comfort) << ',' << Num(s.progress) << ',' << Num(s.pdms) << ',' << s.collision_step
+        << ',' << s.ttc_step;
+      for (int c = 0; c < kNumComfortChecks; ++c)
+        o << ',' << (s.comfort_detail.pass[static_cast<size_t>(c)] ? 1 : 0);
       if (extended)
         o << ',' << Num(s.ddc_v2) << ',' << Num(s.tlc) << ',' << Num(s.ttc_v2) << ',' << Num(s.ep_v2) << ','
           << Num(s.lk) << ',' << Num(s.hc) << ',' << Num(s.epdms);
@@ -120,15 +124,15 @@ std::string SummaryCsv(const std::vector<SummaryRow>& rows, bool extended) {
 std::string SummaryTable(const std::vector<SummaryRow>& rows, bool extended) {
   std::ostringstream o;
   char buf[256];
-  std::snprintf(buf, sizeof(buf), "%-8s %-22s %6s %6s %6s %6s %6s %6s %6s %6s %7s", "by", "value", "scenes", "share",
-                "NC", "DAC", "DDC", "TTC", "EP", "C", "PDMS");
+  std::snprintf(buf, sizeof(buf), "%-8s %-22s %6s %6s %6s %6s %6s %6s %6s %6s %7s", "by", "value", "scenes",
+                "share", "NC", "DAC", "DDC", "TTC", "EP", "C", "PDMS");
   o << buf;
   if (extended) o << "   LK     HC     EPDMS";
   o << '\n';
   for (const auto& s : rows) {
-    std::snprintf(buf, sizeof(buf), "%-8s %-22s %6d %5.1f%% %6.3f %6.3f %6.3f %6.3f %6.3f %6.3f %7.2f", s.by.c_str(),
-                  s.value.c_str(), s.scenes, 100.0 * s.share, s.nc, s.dac, s.ddc, s.ttc, s.ep, s.comfort,
-                  100.0 * s.pdms);
+    std::snprintf(buf, sizeof(buf), "%-8s %-22s %6d %5.1f%% %6.3f %6.3f %6.3f %6.3f %6.3f %6.3f %7.2f",
+                  s.by.c_str(), s.value.c_str(), s.scenes, 100.0 * s.share, s.nc, s.dac, s.ddc, s.ttc, s.ep,
+                  s.comfort, 100.0 * s.pdms);
     o << buf;
     if (extended) {
       std::snprintf(buf, sizeof(buf), " %6.3f %6.3f %7.2f", s.lk, s.hc, 100.0 * s.epdms);

@@ -9,10 +9,11 @@
 namespace rewam::eval {
 namespace {
 
-// Row vector c (length w) such that c . window_samples = d-th derivative at abscissa `at` of the least-squares
-// polynomial of order p fitted to the samples at abscissae 0..w-1.
+// Row vector c (length w) such that c . window_samples = d-th derivative at abscissa `at` of the
+// least-squares polynomial of order p fitted to the samples at abscissae 0..w-1.
 Eigen::RowVectorXd FitWeights(int w, int p, int d, double at) {
-  // Centre the abscissae on `at` for conditioning: the derivative at 0 of a polynomial in (t - at) is d! * c_d.
+  // Centre the abscissae on `at` for conditioning: the derivative at 0 of a polynomial in (t - at) is d! *
+  // c_d.
   Eigen::MatrixXd v(w, p + 1);
   for (int j = 0; j < w; ++j) {
     const double t = static_cast<double>(j) - at;
@@ -34,10 +35,12 @@ Eigen::RowVectorXd FitWeights(int w, int p, int d, double at) {
 
 Eigen::MatrixXd SavgolMatrix(int n, const SavgolSpec& spec) {
   const int w = spec.window, p = spec.poly_order, d = spec.deriv;
-  if (w < 1 || w > n) throw Error("savgol: window " + std::to_string(w) + " must be in [1, n = " + std::to_string(n) + "]");
+  if (w < 1 || w > n)
+    throw Error("savgol: window " + std::to_string(w) + " must be in [1, n = " + std::to_string(n) + "]");
   if (p < 0 || p >= w) throw Error("savgol: poly_order must be in [0, window)");
   if (d < 0) throw Error("savgol: deriv must be >= 0");
-  if (!(spec.delta > 0.0) || !std::isfinite(spec.delta)) throw Error("savgol: delta must be positive and finite");
+  if (!(spec.delta > 0.0) || !std::isfinite(spec.delta))
+    throw Error("savgol: delta must be positive and finite");
   const double scale = 1.0 / std::pow(spec.delta, d);
   Eigen::MatrixXd s = Eigen::MatrixXd::Zero(n, n);
   const int half = w / 2;

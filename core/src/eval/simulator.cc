@@ -13,9 +13,9 @@ double EgoState::Speed() const { return std::hypot(vx, vy); }
 
 namespace {
 
-// x = pinv(N) b for the symmetric positive semi-definite normal matrix N. NAVSIM uses numpy's pinv; the matrices
-// here are positive definite (the penalties make them so), where pinv is the inverse. Cholesky first, the
-// pseudo-inverse only if it fails.
+// x = pinv(N) b for the symmetric positive semi-definite normal matrix N. NAVSIM uses numpy's pinv; the
+// matrices here are positive definite (the penalties make them so), where pinv is the inverse. Cholesky
+// first, the pseudo-inverse only if it fails.
 Eigen::VectorXd SolveNormal(const Eigen::MatrixXd& n, const Eigen::VectorXd& b) {
   Eigen::LLT<Eigen::MatrixXd> llt(n);
   if (llt.info() == Eigen::Success) return llt.solve(b);
@@ -41,7 +41,8 @@ Eigen::MatrixXd CumulativeNormal(const std::vector<double>& c2, double dt) {
 
 }  // namespace
 
-ReferenceProfiles FitReferenceProfiles(const std::vector<Pose2>& poses, double dt, const TrackerParameters& params) {
+ReferenceProfiles FitReferenceProfiles(const std::vector<Pose2>& poses, double dt,
+                                       const TrackerParameters& params) {
   const int m = static_cast<int>(poses.size()) - 1;
   if (m < 2) throw Error("FitReferenceProfiles: need at least 3 poses");
   // Velocity: rows (cos h_k, sin h_k) * dt * [1, dt 1{j<k}]. A'A depends on the headings only through
@@ -118,13 +119,13 @@ std::array<double, 2> TrackerCommand(const EgoState& state, const std::vector<Po
     return {-params.stopping_proportional_gain * (v - v_ref), 0.0};
   }
   const double b_lon = n_h * dt;
-  const double accel =
-      -(b_lon * params.q_longitudinal * (v - v_ref)) / (b_lon * params.q_longitudinal * b_lon + params.r_longitudinal);
+  const double accel = -(b_lon * params.q_longitudinal * (v - v_ref)) /
+                       (b_lon * params.q_longitudinal * b_lon + params.r_longitudinal);
 
   const Pose2& r = reference[static_cast<size_t>(i)];
   const double dx = state.x - r.x, dy = state.y - r.y;
-  const Eigen::Vector3d x0(-dx * std::sin(r.heading) + dy * std::cos(r.heading), WrapAngle(state.heading - r.heading),
-                           state.steering);
+  const Eigen::Vector3d x0(-dx * std::sin(r.heading) + dy * std::cos(r.heading),
+                           WrapAngle(state.heading - r.heading), state.steering);
   Eigen::Matrix3d a_acc = Eigen::Matrix3d::Identity();
   Eigen::Vector3d b_acc = Eigen::Vector3d::Zero();
   Eigen::Vector3d g_acc = Eigen::Vector3d::Zero();
@@ -169,15 +170,16 @@ EgoState PropagateBicycle(const EgoState& s, double accel_cmd, double steering_r
   return o;
 }
 
-std::vector<EgoState> SimulateProposal(const EgoState& initial, const std::vector<Pose2>& reference, double dt,
-                                       const TrackerParameters& tracker, const BicycleParameters& bicycle) {
+std::vector<EgoState> SimulateProposal(const EgoState& initial, const std::vector<Pose2>& reference,
+                                       double dt, const TrackerParameters& tracker,
+                                       const BicycleParameters& bicycle) {
   const ReferenceProfiles profiles = FitReferenceProfiles(reference, dt, tracker);
   std::vector<EgoState> out;
   out.reserve(reference.size());
   out.push_back(initial);
   for (size_t i = 0; i + 1 < reference.size(); ++i) {
-    const auto cmd = TrackerCommand(out.back(), reference, profiles, static_cast<int>(i), dt, tracker,
-                                    bicycle.wheel_base);
+    const auto cmd =
+        TrackerCommand(out.back(), reference, profiles, static_cast<int>(i), dt, tracker, bicycle.wheel_base);
     out.push_back(PropagateBicycle(out.back(), cmd[0], cmd[1], dt, bicycle));
   }
   return out;

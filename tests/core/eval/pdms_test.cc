@@ -35,7 +35,8 @@ struct Fixture {
   }
 };
 
-// ---- NC ---------------------------------------------------------------------------------------------------------
+// ---- NC
+// ---------------------------------------------------------------------------------------------------------
 
 TEST(NoCollision, HeadOnCollisionIsAtFault) {
   Scene s = StraightRoad(10.0);
@@ -64,8 +65,9 @@ TEST(NoCollision, RearEndedWhileMovingIsNotAtFault) {
   const Fixture f(s);
   const SubScores r = f.Score(ConstantStates(5.0));
   EXPECT_EQ(r.nc, 1.0);  // the first contact is from behind: not at fault, the track is ignored for NC
-  // TTC is NAVSIM's too: the log-replayed follower drives through the ego; the ego box projected 0.9 s ahead then
-  // meets it at frame t + 9, where its centre is already ahead of the ego's rear axle at t (< 30 degrees).
+  // TTC is NAVSIM's too: the log-replayed follower drives through the ego; the ego box projected 0.9 s ahead
+  // then meets it at frame t + 9, where its centre is already ahead of the ego's rear axle at t (< 30
+  // degrees).
   EXPECT_EQ(r.ttc, 0.0);
 }
 
@@ -107,10 +109,12 @@ TEST(NoCollision, LateralContactInsideTheLaneIsNotAtFault) {
 }
 
 TEST(NoCollision, LateralContactAcrossTwoLanesIsAtFault) {
-  // The ego straddles the lane boundary (y = 1.85: corners in both lanes, neither holds all four) and a car in the
-  // left lane, level with it, touches its side: a lateral collision while in MULTIPLE_LANES is at fault.
+  // The ego straddles the lane boundary (y = 1.85: corners in both lanes, neither holds all four) and a car
+  // in the left lane, level with it, touches its side: a lateral collision while in MULTIPLE_LANES is at
+  // fault.
   Scene s = StraightRoad(10.0);
-  AddAgent(s, "alongside", AgentType::kVehicle, 1.461, 3.9, 10.0);  // its right side at y = 2.9, the ego top at 3.0
+  AddAgent(s, "alongside", AgentType::kVehicle, 1.461, 3.9,
+           10.0);  // its right side at y = 2.9, the ego top at 3.0
   const Fixture f(s);
   const SubScores in_lane = f.Score(ConstantStates(10.0, 0.0, 0.0));
   EXPECT_EQ(in_lane.nc, 1.0);
@@ -119,7 +123,8 @@ TEST(NoCollision, LateralContactAcrossTwoLanesIsAtFault) {
   EXPECT_EQ(straddling.collision_step, 0);
 }
 
-// ---- DAC --------------------------------------------------------------------------------------------------------
+// ---- DAC
+// --------------------------------------------------------------------------------------------------------
 
 TEST(DrivableArea, OneCornerOffTheRoadFails) {
   const Fixture f(StraightRoad(10.0));
@@ -154,9 +159,11 @@ TEST(DrivableArea, SeamBetweenAbuttingPolygonsIsInside) {
   EXPECT_FALSE(s.map.areas[0].polygon.Contains({20.0, 0.5}) || s.map.areas[1].polygon.Contains({20.0, 0.5}));
 }
 
-// ---- DDC --------------------------------------------------------------------------------------------------------
+// ---- DDC
+// --------------------------------------------------------------------------------------------------------
 
-// The ego in lane1 (not on the route: oncoming), moving `per_step` metres in each of `steps` steps from step 1.
+// The ego in lane1 (not on the route: oncoming), moving `per_step` metres in each of `steps` steps from
+// step 1.
 std::vector<EgoState> MovesInOncomingLane(double per_step, int steps) {
   auto states = ConstantStates(0.0, 0.0, kLaneWidth);
   double x = 0.0;
@@ -188,7 +195,8 @@ TEST(DrivingDirection, DoesNotEnterTheV11Score) {
   EXPECT_GT(r.pdms, 0.0);
 }
 
-// ---- TTC --------------------------------------------------------------------------------------------------------
+// ---- TTC
+// --------------------------------------------------------------------------------------------------------
 
 TEST(TimeToCollision, ObjectAheadWithinReachFails) {
   // A stopped car whose rear is at x = 50 m: the ego front reaches 44.05 m at 4 s (no collision), but the box
@@ -220,7 +228,8 @@ TEST(TimeToCollision, ObjectBehindPasses) {
   EXPECT_EQ(r.ttc, 1.0);
 }
 
-// ---- EP ---------------------------------------------------------------------------------------------------------
+// ---- EP
+// ---------------------------------------------------------------------------------------------------------
 
 TEST(EgoProgress, NormalisedOnlyAboveFiveMetres) {
   const Fixture f(StraightRoad(0.0));
@@ -244,7 +253,8 @@ TEST(EgoProgress, NoProgressBackwards) {
   EXPECT_EQ(r[1].ep, 0.0);
 }
 
-// ---- Comfort ----------------------------------------------------------------------------------------------------
+// ---- Comfort
+// ----------------------------------------------------------------------------------------------------
 
 std::array<bool, kNumComfortChecks> Passes(const std::vector<EgoState>& states) {
   return EvaluateComfort(states).pass;
@@ -272,8 +282,8 @@ TEST(Comfort, EachBoundBrokenAlone) {
   for (auto& s : lat) s.ay = 5.0;
   EXPECT_EQ(Passes(lat), AllBut(ComfortCheck::kLatAccel));
 
-  // Magnitude jerk alone: |ay| = 2.5 (t - 2)^2 with alternating sign; the global fit of ay is near 0, the fit of
-  // |ay| has slope -10 at t = 0 (> 8.37).
+  // Magnitude jerk alone: |ay| = 2.5 (t - 2)^2 with alternating sign; the global fit of ay is near 0, the fit
+  // of |ay| has slope -10 at t = 0 (> 8.37).
   auto jerk = base;
   for (int k = 0; k < 41; ++k) {
     const double t = 0.1 * k;
@@ -281,7 +291,8 @@ TEST(Comfort, EachBoundBrokenAlone) {
   }
   EXPECT_EQ(Passes(jerk), AllBut(ComfortCheck::kJerk));
 
-  // Longitudinal jerk alone: ax = -3.9 + 1.5 (t - 2)^2, slope -6 at t = 0 (> 4.13); ax stays in (-4.05, 2.40).
+  // Longitudinal jerk alone: ax = -3.9 + 1.5 (t - 2)^2, slope -6 at t = 0 (> 4.13); ax stays in
+  // (-4.05, 2.40).
   auto lj = base;
   for (int k = 0; k < 41; ++k) {
     const double t = 0.1 * k;
@@ -304,7 +315,8 @@ TEST(Comfort, HeadingWrapIsUnwrapped) {
   EXPECT_TRUE(EvaluateComfort(s).Comfortable());
 }
 
-// ---- geometry, observation --------------------------------------------------------------------------------------
+// ---- geometry, observation
+// --------------------------------------------------------------------------------------
 
 TEST(BoxesIntersect, AgreesWithExactPolygons) {
   std::mt19937 rng(7);
@@ -330,7 +342,8 @@ TEST(Observation, InterpolatesAndIsAbsentOutsideTheSeenRange) {
   a.type = AgentType::kVehicle;
   a.length = 4.0;
   a.width = 2.0;
-  a.future = {{1.0, Pose2(10, 0, 0), 2, 0, 0}, {1.5, Pose2(11, 0, 0), 2, 0, 0}, {2.0, Pose2(12, 0, 0), 2, 0, 0}};
+  a.future = {
+      {1.0, Pose2(10, 0, 0), 2, 0, 0}, {1.5, Pose2(11, 0, 0), 2, 0, 0}, {2.0, Pose2(12, 0, 0), 2, 0, 0}};
   s.agents.push_back(a);
   Agent once;
   once.id = "once";
@@ -357,7 +370,8 @@ TEST(Observation, InterpolatesAndIsAbsentOutsideTheSeenRange) {
   for (int k = 0; k < 51; ++k) EXPECT_EQ(count(k, 1), 1) << k;
 }
 
-// ---- the whole pipeline -----------------------------------------------------------------------------------------
+// ---- the whole pipeline
+// -----------------------------------------------------------------------------------------
 
 TEST(SceneEvaluator, HumanScoresNearOneHundred) {
   Scene s = StraightRoad(10.0, 2, 10.0);
@@ -411,9 +425,9 @@ TEST(SceneEvaluator, ExtendedScoreIsComputed) {
 }
 
 TEST(SceneEvaluator, HumanFilterForgivesWhatTheHumanFails) {
-  // The logged human drives 1 m off the centreline for the whole horizon (LK = 0 for it): in EPDMS an agent doing
-  // the same is not penalised for lane keeping, while an agent off the centreline in a scene where the human keeps
-  // its lane is.
+  // The logged human drives 1 m off the centreline for the whole horizon (LK = 0 for it): in EPDMS an agent
+  // doing the same is not penalised for lane keeping, while an agent off the centreline in a scene where the
+  // human keeps its lane is.
   Scene s = StraightRoad(10.0, 2, 10.0);
   for (auto& st : s.ego.future) st.pose.y = std::min(1.0, st.t);
   PdmsOptions o;

@@ -42,10 +42,12 @@ TEST(PlansIo, RoundTripIsLossless) {
 
 TEST(PlansIo, RejectsBadLines) {
   EXPECT_THROW((void)PlanRecordFromJson("{", "l"), Error);
-  EXPECT_THROW((void)PlanRecordFromJson(R"({"schema":"rewam.plans","version":2,"scene_id":"a","poses":[]})", "l"),
-               Error);
+  EXPECT_THROW(
+      (void)PlanRecordFromJson(R"({"schema":"rewam.plans","version":2,"scene_id":"a","poses":[]})", "l"),
+      Error);
   try {
-    (void)PlanRecordFromJson(R"({"schema":"rewam.plans","version":1,"scene_id":"a","poses":[[0,0,0]]})", "f:3");
+    (void)PlanRecordFromJson(R"({"schema":"rewam.plans","version":1,"scene_id":"a","poses":[[0,0,0]]})",
+                             "f:3");
     FAIL();
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("f:3 (scene 'a').poses"), std::string::npos) << e.what();

@@ -27,8 +27,8 @@ TEST(Savgol, MatchesScipyGoldenValues) {
     double scale = 1.0;
     for (double v : want) scale = std::max(scale, std::abs(v));
     for (size_t i = 0; i < got.size(); ++i)
-      EXPECT_NEAR(got[i], want[i], 1e-9 * scale)
-          << "window " << spec.window << " poly " << spec.poly_order << " deriv " << spec.deriv << " at " << i;
+      EXPECT_NEAR(got[i], want[i], 1e-9 * scale) << "window " << spec.window << " poly " << spec.poly_order
+                                                 << " deriv " << spec.deriv << " at " << i;
     windows.insert(spec.window);
   }
   EXPECT_TRUE(windows.count(5) && windows.count(8) && windows.count(41));
@@ -53,7 +53,7 @@ TEST(Savgol, RejectsBadWindows) {
 
 TEST(Savgol, RoundsLikeNumpy) {
   EXPECT_DOUBLE_EQ(RoundDecimals(0.123456785, 8), 0.12345678);  // 12345678.5 in binary is below .5
-  EXPECT_DOUBLE_EQ(RoundDecimals(2.5, 0), 2.0);                  // half to even
+  EXPECT_DOUBLE_EQ(RoundDecimals(2.5, 0), 2.0);                 // half to even
   EXPECT_DOUBLE_EQ(RoundDecimals(-1.234567891, 8), -1.23456789);
 }
 

@@ -36,13 +36,14 @@ TEST(Simulator, TracksStraightConstantSpeedWithinOneCentimetre) {
   const auto states = SimulateProposal(init, ref);
   ASSERT_EQ(states.size(), 41u);
   double worst = 0.0;
-  for (int k = 0; k <= 40; ++k) worst = std::max(worst, std::hypot(states[k].x - ref[k].x, states[k].y - ref[k].y));
+  for (int k = 0; k <= 40; ++k)
+    worst = std::max(worst, std::hypot(states[k].x - ref[k].x, states[k].y - ref[k].y));
   EXPECT_LT(worst, 0.01);
   EXPECT_NEAR(states.back().vx, v, 1e-6);
 }
 
-// Largest distance between the simulated and the reference rear axle on an arc of radius r at speed v, starting on
-// the arc with the matching steering angle (a vehicle already in the turn).
+// Largest distance between the simulated and the reference rear axle on an arc of radius r at speed v,
+// starting on the arc with the matching steering angle (a vehicle already in the turn).
 double ArcTrackingError(double v, double r) {
   const double wheel_base = 3.089;
   std::vector<Pose2> ref;
@@ -56,14 +57,15 @@ double ArcTrackingError(double v, double r) {
   init.yaw_rate = v / r;
   const auto states = SimulateProposal(init, ref);
   double worst = 0.0;
-  for (int k = 0; k <= 40; ++k) worst = std::max(worst, std::hypot(states[k].x - ref[k].x, states[k].y - ref[k].y));
+  for (int k = 0; k <= 40; ++k)
+    worst = std::max(worst, std::hypot(states[k].x - ref[k].x, states[k].y - ref[k].y));
   return worst;
 }
 
 TEST(Simulator, TracksConstantCurvatureWithinAFewCentimetres) {
   // The explicit Euler step uses the heading at the start of the step, so each step drifts outwards by about
-  // v dt * (v dt kappa / 2); NAVSIM's weak lateral weight (q = 1 on the offset) corrects it slowly. The offset
-  // therefore grows with the lateral acceleration v^2 kappa: 4.7 cm at 0.64 m/s^2, 12 cm at 1.6 m/s^2.
+  // v dt * (v dt kappa / 2); NAVSIM's weak lateral weight (q = 1 on the offset) corrects it slowly. The
+  // offset therefore grows with the lateral acceleration v^2 kappa: 4.7 cm at 0.64 m/s^2, 12 cm at 1.6 m/s^2.
   EXPECT_LT(ArcTrackingError(8.0, 100.0), 0.06);
   EXPECT_LT(ArcTrackingError(8.0, 200.0), 0.03);
   EXPECT_LT(ArcTrackingError(8.0, 40.0), 0.15);

@@ -11,10 +11,11 @@ namespace rewam::testing {
 
 inline constexpr double kLaneWidth = 3.7;
 
-// Lanes "lane0" (y = 0, the ego's, on the route), "lane1" (y = 3.7), ... from x = -100 to x = 400, one roadblock
-// area holding them all, speed limit `limit`. The ego drives at `speed` along y = 0 (history and a 5 s future at
-// 10 Hz), its logged future at constant speed.
-inline Scene StraightRoad(double speed, int lanes = 2, double limit = 15.0, const std::string& id = "straight") {
+// Lanes "lane0" (y = 0, the ego's, on the route), "lane1" (y = 3.7), ... from x = -100 to x = 400, one
+// roadblock area holding them all, speed limit `limit`. The ego drives at `speed` along y = 0 (history and a
+// 5 s future at 10 Hz), its logged future at constant speed.
+inline Scene StraightRoad(double speed, int lanes = 2, double limit = 15.0,
+                          const std::string& id = "straight") {
   Scene s;
   s.id = id;
   s.provenance.dataset = "test";

@@ -1,31 +1,37 @@
 // rewam/core/eval/pdms.h: NAVSIM's PDM Score, v1.1 (PDMS) and v2 (EPDMS) (pdms.md sections 0, 1, 2, 7).
 //
 // Pipeline for one scene and one submitted trajectory of 8 poses (ego rear-axle frame at t = 0):
-//   reference = ResampleLikeNavsim(8 poses) (41 states at 0.1 s); states = SimulateProposal(reference) (simulator.h);
-//   the PDM-Closed reference (pdm_closed.h) is simulated alongside, and both are scored together.
-// Per proposal and step t = 0..40, with the ego box (the Pacifica unless the scene records another) at the simulated
-// rear axle:
+//   reference = ResampleLikeNavsim(8 poses) (41 states at 0.1 s); states = SimulateProposal(reference)
+//   (simulator.h); the PDM-Closed reference (pdm_closed.h) is simulated alongside, and both are scored
+//   together.
+// Per proposal and step t = 0..40, with the ego box (the Pacifica unless the scene records another) at the
+// simulated rear axle:
 //   MULTIPLE_LANES(t)    more than one lane polygon contains a corner and no lane polygon contains all four;
 //   NON_DRIVABLE(t)      some corner lies in no drivable polygon (roadblock, intersection, carpark);
 //   ONCOMING(t)          the box centre lies in no on-route lane polygon.
 //   (containment is strict: points on a boundary are outside, as shapely's `contains`).
-// NC   in {0, 0.5, 1}: for each object box intersecting the ego box at frame t (tokens in the ignore set skipped):
-//      ego speed <= 0.05 -> stopped ego; static object or first-seen speed <= 0.05 -> stopped track; object centre
-//      behind (angle from the ego heading > 150 deg) -> rear; front bumper FL-FR hits it -> front; else lateral.
-//      At fault: front, stopped track, or lateral while MULTIPLE_LANES or NON_DRIVABLE -> NC = min(NC, 0 for
-//      vehicles / pedestrians / bicycles, 0.5 for static objects); otherwise the token joins the ignore set.
+// NC   in {0, 0.5, 1}: for each object box intersecting the ego box at frame t (tokens in the ignore set
+// skipped):
+//      ego speed <= 0.05 -> stopped ego; static object or first-seen speed <= 0.05 -> stopped track; object
+//      centre behind (angle from the ego heading > 150 deg) -> rear; front bumper FL-FR hits it -> front;
+//      else lateral. At fault: front, stopped track, or lateral while MULTIPLE_LANES or NON_DRIVABLE -> NC =
+//      min(NC, 0 for vehicles / pedestrians / bicycles, 0.5 for static objects); otherwise the token joins
+//      the ignore set.
 // DAC  in {0, 1}: 0 iff NON_DRIVABLE at any step.
-// DDC  in {0, 0.5, 1}: d_t = |c_t - c_{t-1}| where ONCOMING (v2: and the centre is not in an intersection), else 0;
+// DDC  in {0, 0.5, 1}: d_t = |c_t - c_{t-1}| where ONCOMING (v2: and the centre is not in an intersection),
+// else 0;
 //      P = max_t sum_{k=t-10..t} d_k; DDC = 1 if P < 2, 0.5 if P < 6, else 0.
-// TTC  in {0, 1}: for t = 0..40 (v2: 0..31) and k in {0, 3, 6, 9}: the ego box at t moved by v_t k dt along h_t,
-//      against observation frame t + k; skipped when v_t < 0.005 or the token is in TTC's own ignore set; 0 when the
-//      object is ahead (< 30 deg), or when (MULTIPLE_LANES or NON_DRIVABLE or the rear axle is in an intersection)
-//      and the object is not behind (<= 150 deg); otherwise the token joins the ignore set.
+// TTC  in {0, 1}: for t = 0..40 (v2: 0..31) and k in {0, 3, 6, 9}: the ego box at t moved by v_t k dt along
+// h_t,
+//      against observation frame t + k; skipped when v_t < 0.005 or the token is in TTC's own ignore set; 0
+//      when the object is ahead (< 30 deg), or when (MULTIPLE_LANES or NON_DRIVABLE or the rear axle is in an
+//      intersection) and the object is not behind (<= 150 deg); otherwise the token joins the ignore set.
 // EP   raw_i = max(0, s(c_40) - s(c_0)) with s the arc length of the projection on the centreline.
 //      v1.1: m_i = NC DAC, r_i = raw_i m_i, M = max_i r_i; EP_i = r_i / M if M > 5, else 1 (0 where m_i = 0).
 //      v2:   m_i = NC DAC DDC TLC, M = max_i raw_i m_i; EP_i = clip(raw_i / M, 0, 1) if M > 5, else 1.
 // C    in {0, 1}: all six comfort checks (comfort.h) pass on the 41 states.
-// LK   (v2) in {0, 1}: 0 once the centre is > 0.5 m from the centreline for 20 consecutive steps (intersection
+// LK   (v2) in {0, 1}: 0 once the centre is > 0.5 m from the centreline for 20 consecutive steps
+// (intersection
 //      steps skipped without resetting the count).
 // TLC  (v2) in {0, 1}: red lights; scenes carry no traffic-light state yet, so TLC = 1.
 // HC   (v2): the comfort checks (v2 windows) on the past ego states (interpolated at 0.1 s from the 4 logged
@@ -49,7 +55,7 @@
 
 namespace rewam::eval {
 
-inline constexpr int kNumStates = 41;         // 0..4 s at 0.1 s
+inline constexpr int kNumStates = 41;          // 0..4 s at 0.1 s
 inline constexpr int kNumObservedFrames = 51;  // 0..5 s at 0.1 s
 inline constexpr double kStep = 0.1;
 
@@ -86,20 +92,21 @@ struct Observation {
   std::vector<std::vector<ObservedBox>> frames;  // frames[k] at t = 0.1 k
 };
 
-// pdms.md section 4: agents' logged states in [0, 5] s interpolated linearly to 10 Hz (x, y, unwrapped heading,
-// vx, vy), absent outside their seen time range; a track seen at one instant only appears, unmoved, in every frame.
+// pdms.md section 4: agents' logged states in [0, 5] s interpolated linearly to 10 Hz (x, y, unwrapped
+// heading, vx, vy), absent outside their seen time range; a track seen at one instant only appears, unmoved,
+// in every frame.
 [[nodiscard]] Observation LogReplayObservation(const Scene& scene, int num_frames = kNumObservedFrames);
 // PDM-Closed's forecast: agents present at t = 0 within `radius` of the ego, moved at constant velocity.
 [[nodiscard]] Observation ConstantVelocityObservation(const Scene& scene, int num_frames = kNumObservedFrames,
                                                       double radius = 100.0);
 
 // The map layers of pdms.md section 1.0, built from the scene map around the ego centre.
-// Lane polygons are the lanes' outlines; drivable polygons are the roadblock, intersection and carpark areas. A
-// scene with lanes but no drivable area gets its lane polygons as roadblocks (CommonRoad: drivable area = the
-// union of the lanelets). The drivable polygons are merged into their union, so that a point on the seam of two
-// abutting polygons counts as inside (shapely would put it in neither; with real coordinates this almost never
-// happens, with grid-aligned maps it does). Lanes whose outline is not a valid simple polygon are skipped and
-// counted.
+// Lane polygons are the lanes' outlines; drivable polygons are the roadblock, intersection and carpark areas.
+// A scene with lanes but no drivable area gets its lane polygons as roadblocks (CommonRoad: drivable area =
+// the union of the lanelets). The drivable polygons are merged into their union, so that a point on the seam
+// of two abutting polygons counts as inside (shapely would put it in neither; with real coordinates this
+// almost never happens, with grid-aligned maps it does). Lanes whose outline is not a valid simple polygon
+// are skipped and counted.
 struct DrivableMap {
   struct Layer {
     Polygon polygon;
@@ -116,11 +123,12 @@ struct DrivableMap {
   [[nodiscard]] bool InIntersection(const Vec2& p) const;
 };
 
-// The ego-progress reference path (pdms.md section 5): the centrelines of the starting lane and of its on-route
-// successors (listed successors, else route lanes starting within 1 m of the previous lane's end), concatenated;
-// each successor is entered at the projection of the path's end on it (so a ramp merging into a through lane does
-// not jump back to that lane's start). Without a route: the lane nearest the ego (heading within 90 degrees)
-// followed along its first successors. `speed_limit` is the starting lane's limit (15 m/s when unknown).
+// The ego-progress reference path (pdms.md section 5): the centrelines of the starting lane and of its
+// on-route successors (listed successors, else route lanes starting within 1 m of the previous lane's end),
+// concatenated; each successor is entered at the projection of the path's end on it (so a ramp merging into a
+// through lane does not jump back to that lane's start). Without a route: the lane nearest the ego (heading
+// within 90 degrees) followed along its first successors. `speed_limit` is the starting lane's limit (15 m/s
+// when unknown).
 struct Centerline {
   Polyline path;
   double speed_limit = 15.0;
@@ -139,17 +147,16 @@ struct SubScores {
 };
 
 // Scores proposals together (EP is normalised over them). `states[i]` holds kNumStates simulated states.
-// `history` (v2 only) holds past ego states at 0.1 s before t = 0. `vehicle` gives the ego box: NAVSIM's ego is
-// always the Pacifica (the default); SceneEvaluator passes the scene's ego vehicle, which is the Pacifica unless
-// the scene records another size (CommonRoad egos are recorded vehicles of their own size).
-[[nodiscard]] std::vector<SubScores> ScoreProposals(const std::vector<std::vector<EgoState>>& states,
-                                                    const Observation& observation, const DrivableMap& map,
-                                                    const Polyline& centerline, const PdmsOptions& options = {},
-                                                    const std::vector<EgoState>& history = {},
-                                                    const VehicleParameters& vehicle = VehicleParameters::Pacifica());
+// `history` (v2 only) holds past ego states at 0.1 s before t = 0. `vehicle` gives the ego box: NAVSIM's ego
+// is always the Pacifica (the default); SceneEvaluator passes the scene's ego vehicle, which is the Pacifica
+// unless the scene records another size (CommonRoad egos are recorded vehicles of their own size).
+[[nodiscard]] std::vector<SubScores> ScoreProposals(
+    const std::vector<std::vector<EgoState>>& states, const Observation& observation, const DrivableMap& map,
+    const Polyline& centerline, const PdmsOptions& options = {}, const std::vector<EgoState>& history = {},
+    const VehicleParameters& vehicle = VehicleParameters::Pacifica());
 
-// The logged initial ego state of a scene (vx = speed, vy = 0, ax = acceleration, ay = 0: scenes carry no lateral
-// acceleration).
+// The logged initial ego state of a scene (vx = speed, vy = 0, ax = acceleration, ay = 0: scenes carry no
+// lateral acceleration).
 [[nodiscard]] EgoState InitialEgoState(const Scene& scene);
 // Past ego states for v2's history comfort (pdms.md section 7, HC).
 [[nodiscard]] std::vector<EgoState> HistoryEgoStates(const Scene& scene);
@@ -157,13 +164,13 @@ struct SubScores {
 // 8 poses in the ego frame -> the 41 simulated states.
 [[nodiscard]] std::vector<EgoState> SimulatePoses(const Scene& scene, const std::vector<Pose2>& poses);
 
-// Scoring context for one scene: map, observation, centreline and the PDM-Closed reference built once. The scene
-// must outlive the evaluator. Evaluate is const and may be called from several threads.
+// Scoring context for one scene: map, observation, centreline and the PDM-Closed reference built once. The
+// scene must outlive the evaluator. Evaluate is const and may be called from several threads.
 class SceneEvaluator {
  public:
   explicit SceneEvaluator(const Scene& scene, const PdmsOptions& options = {});
-  // Scores 8 poses (ego rear-axle frame at t = 0). Throws rewam::Error when poses.size() != 8 or a value is not
-  // finite.
+  // Scores 8 poses (ego rear-axle frame at t = 0). Throws rewam::Error when poses.size() != 8 or a value is
+  // not finite.
   [[nodiscard]] SubScores Evaluate(const std::vector<Pose2>& poses) const;
   [[nodiscard]] const std::vector<EgoState>& PdmClosedStates() const { return pdm_states_; }
   [[nodiscard]] const Centerline& GetCenterline() const { return centerline_; }

@@ -1,12 +1,12 @@
-// rewam/core/eval/planner.h: the planner interface every planner (baselines here, ReWAM and the refiner later)
-// implements, and the baseline planners.
+// rewam/core/eval/planner.h: the planner interface every planner (baselines here, ReWAM and the refiner
+// later) implements, and the baseline planners.
 //
-// A planner maps a Scene to NAVSIM's submission: 8 poses (x, y, heading) at t = 0.5..4.0 s in the ego rear-axle
-// frame at t = 0, optionally with further modes (each 8 poses, with an optional score). The first trajectory,
-// `poses`, is the one that is scored.
-// Baselines:
+// A planner maps a Scene to NAVSIM's submission: 8 poses (x, y, heading) at t = 0.5..4.0 s in the ego
+// rear-axle frame at t = 0, optionally with further modes (each 8 poses, with an optional score). The first
+// trajectory, `poses`, is the one that is scored. Baselines:
 //   constant_velocity  x = v t along the current heading (y = 0, heading 0)
-//   idm                IDM (pdm_closed.h) along the route centreline at the lane speed limit, leaders forecast at
+//   idm                IDM (pdm_closed.h) along the route centreline at the lane speed limit, leaders
+//   forecast at
 //                      constant velocity; the unrolled poses, not simulated
 //   human              the logged future (Scene::ego.future); Error when the scene has no 4 s future
 //   pdm_closed         PDM-Closed's chosen proposal (simulated states) at 0.5 s
@@ -27,7 +27,7 @@ struct PlanMode {
 };
 
 struct Plan {
-  std::vector<Pose2> poses;    // the scored trajectory: 8 poses
+  std::vector<Pose2> poses;     // the scored trajectory: 8 poses
   std::vector<PlanMode> modes;  // optional alternatives
 };
 

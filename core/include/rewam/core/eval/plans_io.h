@@ -4,10 +4,10 @@
 // JSON Lines, one object per scene:
 //   {"schema": "rewam.plans", "version": 1, "scene_id": "...", "planner": "...",
 //    "poses": [[x, y, heading] x 8], "modes": [{"poses": [[x, y, heading] x 8], "score": s}, ...]}
-// Poses are NAVSIM's: t = 0.5..4.0 s, ego rear-axle frame at t = 0, metres and radians. "planner" and "modes" are
-// optional ("modes" may be absent or empty; "score" may be null). Reading validates every line: malformed JSON,
-// a wrong schema or version, a pose count other than 8, a non-finite number or a repeated scene id raise
-// rewam::Error naming the file, the line and the field.
+// Poses are NAVSIM's: t = 0.5..4.0 s, ego rear-axle frame at t = 0, metres and radians. "planner" and "modes"
+// are optional ("modes" may be absent or empty; "score" may be null). Reading validates every line: malformed
+// JSON, a wrong schema or version, a pose count other than 8, a non-finite number or a repeated scene id
+// raise rewam::Error naming the file, the line and the field.
 #pragma once
 
 #include <string>

@@ -1,9 +1,9 @@
 // rewam/core/eval/report.h: per-scene score rows and their summaries (what `rewam eval` writes).
 //
-// A summary row is the plain mean over its valid scenes of each sub-score and of the scene scores (PDMS, EPDMS);
-// pdms.md section 2: the product of mean sub-scores is not the PDMS. Invalid scenes (planner or scorer error) are
-// counted and skipped, as NAVSIM's pandas mean(skipna=True) does. Groups: "all", then one row per interaction
-// group ("" = unknown, reported as "unknown") and one per family ("" = "unknown").
+// A summary row is the plain mean over its valid scenes of each sub-score and of the scene scores (PDMS,
+// EPDMS); pdms.md section 2: the product of mean sub-scores is not the PDMS. Invalid scenes (planner or
+// scorer error) are counted and skipped, as NAVSIM's pandas mean(skipna=True) does. Groups: "all", then one
+// row per interaction group ("" = unknown, reported as "unknown") and one per family ("" = "unknown").
 #pragma once
 
 #include <string>

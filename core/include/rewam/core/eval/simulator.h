@@ -1,26 +1,28 @@
-// rewam/core/eval/simulator.h: NAVSIM v1.1's proposal simulation, the batch LQR tracker and the kinematic bicycle
-// model (pdms.md section 3; PDM/simulation/{pdm_simulator,batch_lqr,batch_lqr_utils,batch_kinematic_bicycle}.py).
+// rewam/core/eval/simulator.h: NAVSIM v1.1's proposal simulation, the batch LQR tracker and the kinematic
+// bicycle model (pdms.md section 3;
+// PDM/simulation/{pdm_simulator,batch_lqr,batch_lqr_utils,batch_kinematic_bicycle}.py).
 //
 // State (rear axle, all 11 fields of PDM's StateIndex): x, y, heading, vx, vy, ax, ay, steering angle delta,
 // steering rate, yaw rate, yaw accel.
 // Reference profiles from the 41 reference poses (dt = 0.1, M = 40 displacements):
-//   velocity:  min_x |A x - dxy|^2 + 1e-4 |R x|^2, x = [v0, a_0..a_{M-2}], dxy_k = (v0 + dt sum_{j<k} a_j) dt (cos h_k,
+//   velocity:  min_x |A x - dxy|^2 + 1e-4 |R x|^2, x = [v0, a_0..a_{M-2}], dxy_k = (v0 + dt sum_{j<k} a_j) dt
+//   (cos h_k,
 //              sin h_k), R the first difference of the a_j; v_k = v0 + dt sum_{j<k} a_j.
 //   curvature: min_x |A x - dh|^2 + x' Q x, dh_k = wrap(h_{k+1} - h_k) = v_k dt (k0 + dt sum_{j<k} kd_j),
 //              Q = diag(1e-10, 1e-2, ...); kappa_k = k0 + dt sum_{j<k} kd_j.
-//   Both are x = pinv(A'A + P) A'y as NAVSIM computes them (the normal matrices are positive definite, so pinv is
-//   the inverse; we solve with Cholesky).
+//   Both are x = pinv(A'A + P) A'y as NAVSIM computes them (the normal matrices are positive definite, so
+//   pinv is the inverse; we solve with Cholesky).
 // Tracker at step i (0..39): lateral errors against reference state i, e_lat = -dx sin h_r + dy cos h_r,
-//   e_h = wrap(h - h_r); v_ref = v[min(i + 10, 39)]; kappa window kappa[i..i+9] padded with kappa[min(i+10, 39)].
-//   Stopping (v_ref <= 0.2 and v <= 0.2): a = -0.5 (v - v_ref), delta_dot = 0.
-//   Else a = -(10/11)(v - v_ref); lateral one-step LQR over 10 Euler steps of [e_lat, e_h, delta] with
-//   Phi_k = I + (v_k dt) e_0 e_1' + (v_k dt / L) e_1 e_2', input (0, 0, dt), affine (0, -v_k kappa_k dt, 0),
-//   v_k = v + k a dt; delta_dot = -(B'Q(A x0 + g)) / (B'QB + R) with Q = diag(1, 10, 0), R = 1 and components 1, 2 of
-//   A x0 + g wrapped.
+//   e_h = wrap(h - h_r); v_ref = v[min(i + 10, 39)]; kappa window kappa[i..i+9] padded with kappa[min(i+10,
+//   39)]. Stopping (v_ref <= 0.2 and v <= 0.2): a = -0.5 (v - v_ref), delta_dot = 0. Else a = -(10/11)(v -
+//   v_ref); lateral one-step LQR over 10 Euler steps of [e_lat, e_h, delta] with Phi_k = I + (v_k dt) e_0
+//   e_1' + (v_k dt / L) e_1 e_2', input (0, 0, dt), affine (0, -v_k kappa_k dt, 0), v_k = v + k a dt;
+//   delta_dot = -(B'Q(A x0 + g)) / (B'QB + R) with Q = diag(1, 10, 0), R = 1 and components 1, 2 of A x0 + g
+//   wrapped.
 // Bicycle (dt = 0.1): a' = a + dt/(dt + 0.2)(a_cmd - a); delta_f = delta + dt/(dt + 0.05) dt delta_dot_cmd;
 //   delta_dot' = (delta_f - delta)/dt; x += v cos h dt; y += v sin h dt; h = wrap(h + v tan(delta)/L dt);
-//   v += a' dt; vy = 0; delta = clip(delta + delta_dot' dt, +-pi/3); ax = a', ay = 0; yaw rate = v tan(delta)/L;
-//   yaw accel = (yaw rate - old yaw rate)/dt.
+//   v += a' dt; vy = 0; delta = clip(delta + delta_dot' dt, +-pi/3); ax = a', ay = 0; yaw rate = v
+//   tan(delta)/L; yaw accel = (yaw rate - old yaw rate)/dt.
 #pragma once
 
 #include <array>
@@ -83,8 +85,9 @@ struct ReferenceProfiles {
 
 // Tracks `reference` (num states poses every dt from t = 0; state 0 is replaced by `initial`) and returns
 // reference.size() states: [initial, simulated 1..].
-[[nodiscard]] std::vector<EgoState> SimulateProposal(const EgoState& initial, const std::vector<Pose2>& reference,
-                                                     double dt = 0.1, const TrackerParameters& tracker = {},
+[[nodiscard]] std::vector<EgoState> SimulateProposal(const EgoState& initial,
+                                                     const std::vector<Pose2>& reference, double dt = 0.1,
+                                                     const TrackerParameters& tracker = {},
                                                      const BicycleParameters& bicycle = {});
 
 }  // namespace rewam::eval
