@@ -43,3 +43,9 @@ target_link_libraries(rewam_eval_cli_tests PRIVATE GTest::gtest_main rewam_warni
 target_compile_definitions(rewam_eval_cli_tests PRIVATE REWAM_CLI="$<TARGET_FILE:rewam>")
 add_dependencies(rewam_eval_cli_tests rewam)
 gtest_discover_tests(rewam_eval_cli_tests DISCOVERY_TIMEOUT 60)
+# The scenario-benchmark harness (benchmarks/harness).
+if(REWAM_BUILD_BENCHMARKS)
+  add_executable(rewam_bench_harness_tests benchmarks/harness_test.cc)
+  target_link_libraries(rewam_bench_harness_tests PRIVATE rewam_bench_harness GTest::gtest_main rewam_warnings)
+  gtest_discover_tests(rewam_bench_harness_tests DISCOVERY_TIMEOUT 60)
+endif()

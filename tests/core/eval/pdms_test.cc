@@ -35,8 +35,7 @@ struct Fixture {
   }
 };
 
-// ---- NC
-// ---------------------------------------------------------------------------------------------------------
+// ---- NC --------------------------------------------------------------------------------------------------
 
 TEST(NoCollision, HeadOnCollisionIsAtFault) {
   Scene s = StraightRoad(10.0);
@@ -123,8 +122,7 @@ TEST(NoCollision, LateralContactAcrossTwoLanesIsAtFault) {
   EXPECT_EQ(straddling.collision_step, 0);
 }
 
-// ---- DAC
-// --------------------------------------------------------------------------------------------------------
+// ---- DAC -------------------------------------------------------------------------------------------------
 
 TEST(DrivableArea, OneCornerOffTheRoadFails) {
   const Fixture f(StraightRoad(10.0));
@@ -153,14 +151,15 @@ TEST(DrivableArea, SeamBetweenAbuttingPolygonsIsInside) {
     s.map.areas.push_back(a);
   }
   const DrivableMap map = DrivableMap::FromScene(s);
-  EXPECT_EQ(map.drivable.size(), 1u);
+  EXPECT_EQ(map.drivable.size(), 2u);
   EXPECT_TRUE(map.InDrivable({20.0, 0.5}));
+  EXPECT_TRUE(map.InDrivable({20.0 + 1e-15, 0.5}));  // rounding across the seam
+  EXPECT_FALSE(map.InDrivable({20.0, 1.85 + 1e-6}));
   EXPECT_FALSE(map.InDrivable({20.0, 1.85}));  // the outer boundary stays outside
   EXPECT_FALSE(s.map.areas[0].polygon.Contains({20.0, 0.5}) || s.map.areas[1].polygon.Contains({20.0, 0.5}));
 }
 
-// ---- DDC
-// --------------------------------------------------------------------------------------------------------
+// ---- DDC -------------------------------------------------------------------------------------------------
 
 // The ego in lane1 (not on the route: oncoming), moving `per_step` metres in each of `steps` steps from
 // step 1.
@@ -195,8 +194,7 @@ TEST(DrivingDirection, DoesNotEnterTheV11Score) {
   EXPECT_GT(r.pdms, 0.0);
 }
 
-// ---- TTC
-// --------------------------------------------------------------------------------------------------------
+// ---- TTC -------------------------------------------------------------------------------------------------
 
 TEST(TimeToCollision, ObjectAheadWithinReachFails) {
   // A stopped car whose rear is at x = 50 m: the ego front reaches 44.05 m at 4 s (no collision), but the box
@@ -228,8 +226,7 @@ TEST(TimeToCollision, ObjectBehindPasses) {
   EXPECT_EQ(r.ttc, 1.0);
 }
 
-// ---- EP
-// ---------------------------------------------------------------------------------------------------------
+// ---- EP --------------------------------------------------------------------------------------------------
 
 TEST(EgoProgress, NormalisedOnlyAboveFiveMetres) {
   const Fixture f(StraightRoad(0.0));
@@ -253,8 +250,7 @@ TEST(EgoProgress, NoProgressBackwards) {
   EXPECT_EQ(r[1].ep, 0.0);
 }
 
-// ---- Comfort
-// ----------------------------------------------------------------------------------------------------
+// ---- Comfort ---------------------------------------------------------------------------------------------
 
 std::array<bool, kNumComfortChecks> Passes(const std::vector<EgoState>& states) {
   return EvaluateComfort(states).pass;
@@ -315,8 +311,7 @@ TEST(Comfort, HeadingWrapIsUnwrapped) {
   EXPECT_TRUE(EvaluateComfort(s).Comfortable());
 }
 
-// ---- geometry, observation
-// --------------------------------------------------------------------------------------
+// ---- geometry, observation -------------------------------------------------------------------------------
 
 TEST(BoxesIntersect, AgreesWithExactPolygons) {
   std::mt19937 rng(7);
@@ -370,8 +365,7 @@ TEST(Observation, InterpolatesAndIsAbsentOutsideTheSeenRange) {
   for (int k = 0; k < 51; ++k) EXPECT_EQ(count(k, 1), 1) << k;
 }
 
-// ---- the whole pipeline
-// -----------------------------------------------------------------------------------------
+// ---- the whole pipeline ----------------------------------------------------------------------------------
 
 TEST(SceneEvaluator, HumanScoresNearOneHundred) {
   Scene s = StraightRoad(10.0, 2, 10.0);
