@@ -188,7 +188,15 @@ DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
   DrivableMap m;
   const Vec2 c = scene.ego.vehicle.CenterFromRearAxle(scene.ego.Current().pose).Position();
   const auto near = [&](const Polygon& p) { return p.Contains(c) || p.BoundaryDistance(c) <= radius; };
-  const std::set<std::string> route(scene.route.lane_ids.begin(), scene.route.lane_ids.end());
+  // nuPlan's route is a list of roadblocks and route_lane_ids are all their lanes: a route lane brings along every
+  // lane of the areas that hold it (a lane change inside the route's roadblock is not oncoming traffic).
+  std::set<std::string> route(scene.route.lane_ids.begin(), scene.route.lane_ids.end());
+  for (const MapArea& area : scene.map.areas) {
+    if (std::any_of(area.lane_ids.begin(), area.lane_ids.end(), [&](const std::string& id) {
+          return std::find(scene.route.lane_ids.begin(), scene.route.lane_ids.end(), id) != scene.route.lane_ids.end();
+        }))
+      route.insert(area.lane_ids.begin(), area.lane_ids.end());
+  }
   for (const Lane& lane : scene.map.lanes) {
     Polygon poly;
     try {

@@ -187,6 +187,15 @@ TEST(DrivingDirection, ThresholdsAtTwoAndSixMetres) {
   EXPECT_EQ(f.Score(own).ddc, 1.0);
 }
 
+TEST(DrivingDirection, EveryLaneOfARouteRoadblockIsOnRoute) {
+  // nuPlan's route is a list of roadblocks: when the roadblock says it holds both lanes, driving in lane1 is a lane
+  // change within the route, not oncoming traffic.
+  Scene s = StraightRoad(0.0);
+  s.map.areas[0].lane_ids = {"lane0", "lane1"};
+  const Fixture f(s);
+  EXPECT_EQ(f.Score(MovesInOncomingLane(0.61, 10)).ddc, 1.0);
+}
+
 TEST(DrivingDirection, DoesNotEnterTheV11Score) {
   const Fixture f(StraightRoad(0.0));
   const SubScores r = f.Score(MovesInOncomingLane(0.61, 10));

@@ -8,7 +8,8 @@
 // simulated rear axle:
 //   MULTIPLE_LANES(t)    more than one lane polygon contains a corner and no lane polygon contains all four;
 //   NON_DRIVABLE(t)      some corner lies in no drivable polygon (roadblock, intersection, carpark);
-//   ONCOMING(t)          the box centre lies in no on-route lane polygon.
+//   ONCOMING(t)          the box centre lies in no on-route lane polygon (on-route lanes: the route lanes and every
+//                        lane of an area that holds a route lane, as nuPlan takes all lanes of the route roadblocks).
 //   (containment is strict: points on a boundary are outside, as shapely's `contains`).
 // NC   in {0, 0.5, 1}: for each object box intersecting the ego box at frame t (tokens in the ignore set
 // skipped):
