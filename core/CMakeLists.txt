@@ -22,3 +22,21 @@ target_compile_definitions(rewam_core PRIVATE BOOST_ALLOW_DEPRECATED_HEADERS)
 install(TARGETS rewam_core EXPORT rewamTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# ---- the ReWAM model (libtorch stays private to this library) ------------------------------------------------------
+find_package(Torch REQUIRED)
+add_library(rewam_model
+  src/model/features.cc
+  src/model/config.cc
+  src/model/eval.cc
+  src/model/net.cc
+  src/model/model.cc
+  src/model/train.cc
+)
+add_library(rewam::model ALIAS rewam_model)
+set_target_properties(rewam_model PROPERTIES OUTPUT_NAME rewam_model EXPORT_NAME model)
+target_link_libraries(rewam_model PUBLIC rewam_core
+                                  PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
+                                          $<BUILD_INTERFACE:rewam_warnings>)
+install(TARGETS rewam_model EXPORT rewamTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

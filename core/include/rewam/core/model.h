@@ -1,0 +1,269 @@
+// rewam/core/model.h: the ReWAM level-k generative model (spec rewam-model.md, paper section 2).
+//
+// Participants P = {ego, agent 1..N}, N = ModelConfig::max_agents (<= kMaxModelAgents), slot 0 is the ego, padded
+// slots are masked. Every participant's action is T = 8 poses (x, y, heading) at t = 0.5..4.0 s, expressed in that
+// participant's own frame at t = 0 (its current pose) and normalised per role, step and channel with training-set
+// statistics: x0 = (local - mean) / std. Outputs are mapped back to the scene frame (ego rear axle at t = 0).
+//
+// World model: W_t = f_WM(map, agent histories, command) in R^{L_v x d}, a vectorised transformer encoder over lane
+// chunks, participant histories and a command token, pretrained to forecast every participant's future (no action
+// conditioning) and then frozen. W_t may also be supplied from outside (Plan's world_tokens).
+//
+// Action DiTs (ego theta_e, one shared other theta_o). Block l on the T action tokens H_i of participant i, each step
+// pre-norm, residual and adaLN-Zero modulated by c_i = Emb(r) + MLP(s_t^i):
+//   H += g1 * SelfAttn(mod1(LN H));  H += g2 * CrossAttn(mod2(LN H), W_t);
+//   H += g3 * softmax(Q K(Z^{k-1})^T / sqrt(d_h) + M_i) V(Z^{k-1})   (zero when every key of i is masked);
+//   H += g4 * FFN(mod4(LN H)),
+// M_i masks padded participants and i itself. Strategy encoder: Z_{i<-j} = MLP(tau_j^{k-1} and s_t^j expressed in
+// participant i's frame at t = 0): each querying participant sees the others relative to itself, so the shared Other
+// DiT is invariant to where an agent stands in the scene frame (a pair token per (i, j), P x P per joint mode).
+//
+// Flow matching (paper eqs. 13-17): x_r = (1 - r) x0 + r eps, u = eps - x0, L = ||v(x_r, r | W, s, Z) - u||^2;
+//   L_flow = sum_{k=1..K} alpha_k (lambda_ego L_ego^k + lambda_other L_other^k), alpha_k = k^p / sum_l l^p,
+//   L_other = sum_i m_i L_i / sum_i m_i, plus (an extension, 0 reproduces the paper) lambda_level0 times the same
+//   term at level 0, so that level 0 (cross-agent attention off) is itself a trained non-strategic hypothesis.
+// Sampling integrates dx/dr = v from r = 1 to 0 with fixed Euler or Heun steps; level k's joint mode m reuses mode
+// m's initial noise, so levels differ only through the interaction. Seeds fix every random choice.
+//
+// libtorch stays inside core/src/model/; this header uses only standard and Eigen types (pimpl).
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rewam/core/geometry.h"
+#include "rewam/core/scene.h"
+
+namespace rewam::model {
+
+inline constexpr int kModelFormatVersion = 1;
+inline constexpr int kHistoryFrames = 4;   // t = -1.5, -1.0, -0.5, 0
+inline constexpr int kFutureSteps = 8;     // t = 0.5 .. 4.0
+inline constexpr int kActionDim = 3;       // x, y, heading
+inline constexpr int kHistoryDim = 7;      // per frame: x, y, cos h, sin h, vx, vy, present (scene frame, scaled)
+inline constexpr int kStateDim = 33;       // participant state s_t^i, see ExtractFeatures
+inline constexpr int kLanePointDim = 7;    // x, y, cos h, sin h, on route, in intersection, speed limit
+inline constexpr int kMaxLevels = 5;
+
+enum class Solver { kEuler, kHeun };
+[[nodiscard]] const char* ToString(Solver solver);
+[[nodiscard]] Solver ParseSolver(const std::string& name, const std::string& what = "solver");
+
+struct ModelConfig {
+  int d_model = 64;        // token width d (= d_v of the world tokens)
+  int heads = 4;
+  int dit_blocks = 2;      // blocks per Action DiT
+  int world_blocks = 2;    // world-encoder transformer layers
+  int ffn_mult = 4;
+  int max_agents = kMaxModelAgents;
+  int max_lane_chunks = 32;   // lane tokens; L_v = max_lane_chunks + 1 + max_agents + 1 (command)
+  int lane_points = 8;        // points per lane chunk
+  double lane_chunk_length = 20.0;  // m
+  double map_radius = 60.0;         // m, lane chunks nearer than this
+  double agent_radius = 80.0;       // m, agents nearer than this at t = 0
+  int levels = 4;          // K used by Plan (0..5)
+  int modes = 8;           // M joint modes
+  int flow_steps = 4;      // S at the last level
+  int intermediate_flow_steps = 0;  // S at levels < K; 0 = flow_steps
+  Solver solver = Solver::kEuler;
+
+  // Throws rewam::Error naming the field when a value is out of range.
+  void Validate() const;
+  [[nodiscard]] int NumParticipants() const { return 1 + max_agents; }
+  [[nodiscard]] int NumWorldTokens() const { return max_lane_chunks + NumParticipants() + 1; }
+};
+
+// One scene as model inputs. Rows are participants (0 = ego), padded rows are zero with valid = 0.
+// Inputs use fixed physical scales (positions / 50 m, speeds / 10 m/s, ...); only the actions use data statistics.
+struct SceneFeatures {
+  std::vector<std::string> ids;   // "ego", then agent ids; "" for padded slots
+  Eigen::VectorXf valid;          // P
+  Eigen::MatrixXf history;        // P x (kHistoryFrames * kHistoryDim), scene frame
+  Eigen::MatrixXf state;          // P x kStateDim (own-frame history, speed, size, type, scene pose, command)
+  Eigen::MatrixXf current;        // P x 3: pose at t = 0 in the scene frame (ego rear axle, agent box centre)
+  Eigen::MatrixXf size;           // P x 2: box length, width
+  Eigen::MatrixXf type;           // P x 5: vehicle, pedestrian, bicycle, static, is-ego
+  Eigen::MatrixXf lanes;          // max_lane_chunks x (lane_points * kLanePointDim)
+  Eigen::VectorXf lane_valid;     // max_lane_chunks
+  Eigen::Vector3f command = Eigen::Vector3f::Zero();  // one-hot left, straight, right
+  Eigen::MatrixXf future;         // P x (T * 3): logged future in the participant's own frame (unnormalised)
+  Eigen::MatrixXf future_valid;   // P x T: 1 where the logged future covers the step
+  float ego_rear_axle_to_center = 1.461f;
+};
+
+// Feature extraction (the model's data contract): ego first, then the first config.max_agents agents of
+// scene.agents (nearest first) present at t = 0 within agent_radius; lane centrelines cut into chunks of
+// lane_chunk_length, resampled to lane_points points, the nearest max_lane_chunks within map_radius.
+[[nodiscard]] SceneFeatures ExtractFeatures(const Scene& scene, const ModelConfig& config);
+
+// alpha_k = k^p / sum_{l=1..K} l^p, k = 1..K (paper eq. 17). Throws rewam::Error for K < 1 or non-finite p.
+[[nodiscard]] std::vector<double> LevelWeights(int k_train, double p);
+
+struct PlanOptions {
+  int levels = -1;      // -1: config
+  int modes = -1;
+  int flow_steps = -1;
+  int intermediate_flow_steps = -1;
+  int solver = -1;      // -1: config, else static_cast<int>(Solver)
+  std::uint64_t seed = 0;
+  bool interaction = true;   // false: every level without cross-agent attention (ablation)
+  const Eigen::MatrixXf* world_tokens = nullptr;  // L_v x d from outside instead of the world encoder
+};
+
+struct LevelPrediction {
+  // poses[m][i][t]: mode m, participant i, step t (scene frame; ego rear axle, agents box centre).
+  std::vector<std::vector<std::vector<Pose2>>> poses;
+};
+
+struct PlanResult {
+  std::vector<std::string> ids;
+  std::vector<bool> valid;
+  std::vector<LevelPrediction> levels;   // levels 0..K
+  double world_ms = 0.0;                 // world encoding (and K/V caching)
+  std::vector<double> level_ms;          // per level
+};
+
+// One velocity evaluation of the Action DiTs for a single joint mode (tests, ablations).
+struct VelocityQuery {
+  Eigen::MatrixXf x;             // P x (T*3) normalised noisy actions
+  float r = 0.5f;
+  Eigen::MatrixXf strategy;      // P x (T*3) level k-1 poses in the scene frame (x, y, heading)
+  bool interaction = true;       // false: level 0
+};
+
+// Validation metrics of one level (metres; rates in [0, 1]).
+struct LevelMetrics {
+  int level = 0;
+  int scenes = 0;
+  double ego_ade = 0, ego_fde = 0, ego_min_ade = 0;
+  double agent_ade = 0, agent_fde = 0, agent_min_ade = 0;
+  double collision_rate = 0;      // share of (scene, mode) with two predicted boxes overlapping
+  int agent_count = 0;
+};
+struct EvalReport {
+  std::map<std::string, std::vector<LevelMetrics>> groups;  // "all" and each value of the group tag
+  std::map<std::string, int> group_scenes;
+};
+
+class Model {
+ public:
+  explicit Model(const ModelConfig& config, std::uint64_t seed = 0);
+  ~Model();
+  Model(Model&&) noexcept;
+  Model& operator=(Model&&) noexcept;
+
+  [[nodiscard]] static Model Load(const std::string& path);
+  // Writes the model (config, normalisation statistics, weights, format version) atomically.
+  void Save(const std::string& path) const;
+
+  [[nodiscard]] const ModelConfig& Config() const;
+  [[nodiscard]] PlanResult Plan(const Scene& scene, const PlanOptions& options = {}) const;
+  [[nodiscard]] PlanResult Plan(const SceneFeatures& features, const PlanOptions& options = {}) const;
+  // World tokens of the encoder (L_v x d) for a scene; padded tokens are zero rows.
+  [[nodiscard]] Eigen::MatrixXf WorldTokens(const SceneFeatures& features) const;
+  [[nodiscard]] Eigen::MatrixXf Velocity(const SceneFeatures& features, const VelocityQuery& query) const;
+  // Sets the action normalisation statistics from training scenes (valid steps only).
+  void FitNormalisation(const std::vector<SceneFeatures>& scenes);
+  // Every parameter and buffer, flattened in registration order (for exact comparisons).
+  [[nodiscard]] std::vector<float> FlatParameters() const;
+  [[nodiscard]] std::int64_t ParameterCount() const;
+
+  struct Impl;
+  [[nodiscard]] Impl& impl() const { return *impl_; }
+
+ private:
+  explicit Model(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// Evaluates predictions per level against the logged futures (ADE/FDE over 8 steps, mean over modes; minADE over
+// modes; collision rate between predicted boxes of the same mode). Scenes are grouped by
+// provenance.tags[group_tag] when present.
+[[nodiscard]] EvalReport Evaluate(const Model& model, const std::vector<Scene>& scenes, const PlanOptions& options,
+                                  const std::string& group_tag = "interaction");
+[[nodiscard]] std::string FormatReport(const EvalReport& report);
+
+// ---- training -----------------------------------------------------------------------------------------------
+struct TrainConfig {
+  ModelConfig model;
+  int world_steps = 300;    // stage (a): world encoder pretraining
+  int level1_steps = 300;   // stage (b): K_train = 1
+  int levelk_steps = 300;   // stage (c): K_train = k_train, initialised from (b)
+  int k_train = 3;
+  double p = 1.0;
+  double lambda_ego = 1.0;
+  double lambda_other = 0.5;
+  double lambda_level0 = 0.5;
+  double teacher_forcing = 0.0;  // probability that Z^{k-1} comes from the demonstrations instead of samples
+  int hypothesis_steps = 2;      // Euler steps of the detached level k-1 samples during training
+  int batch_size = 16;
+  double lr = 1e-3;
+  double world_lr = 1e-3;
+  double weight_decay = 1e-4;
+  double grad_clip = 1.0;
+  int warmup_steps = 20;
+  int threads = 2;
+  std::uint64_t seed = 0;
+  int log_every = 10;
+  int checkpoint_every = 100;
+  int val_every = 0;     // 0: only at the end of each stage
+  int val_scenes = 64;   // validation scenes used during training (0 = all)
+  int val_modes = 4;
+  std::string group_tag = "interaction";
+
+  void Validate() const;
+};
+// The JSON config format (docs/model-config.md): {"model": {...ModelConfig fields...}, "train": {...}}; unknown
+// keys are errors.
+[[nodiscard]] TrainConfig ParseTrainConfig(const std::string& json_text, const std::string& where = "config");
+[[nodiscard]] std::string TrainConfigToJson(const TrainConfig& config);
+[[nodiscard]] std::string ModelConfigToJson(const ModelConfig& config);
+[[nodiscard]] ModelConfig ModelConfigFromJson(const std::string& json_text, const std::string& where = "model");
+
+struct TrainProgress {
+  std::string stage;   // "world", "level1", "levelk"
+  int step = 0, total = 0;
+  double loss = 0.0, samples_per_second = 0.0, eta_seconds = 0.0, lr = 0.0;
+};
+
+// Staged training with resumable checkpoints. A checkpoint holds the model file's content plus the stage, step,
+// optimizer state, train config and the training RNG state; resuming continues where it stopped.
+class Trainer {
+ public:
+  Trainer(const TrainConfig& config, std::vector<SceneFeatures> train);
+  ~Trainer();
+  Trainer(Trainer&&) noexcept;
+  Trainer& operator=(Trainer&&) noexcept;
+  [[nodiscard]] static Trainer Resume(const std::string& checkpoint, std::vector<SceneFeatures> train);
+
+  // Runs the remaining schedule. `progress` every log_every steps, `validate` at the end of stages (and every
+  // val_every steps), `checkpoint_path` written every checkpoint_every steps and at stage ends ("" = never).
+  void Run(const std::function<void(const TrainProgress&)>& progress,
+           const std::function<void(const std::string& stage, const Model&)>& validate,
+           const std::string& checkpoint_path);
+  // One optimisation step of `stage` with K_train = k_train; returns the loss (tests).
+  double Step(const std::string& stage, int k_train);
+  void SaveCheckpoint(const std::string& path) const;
+  [[nodiscard]] const Model& model() const;
+  [[nodiscard]] Model& mutable_model();
+  [[nodiscard]] std::string stage() const;
+  [[nodiscard]] int step() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+// at::set_num_threads: the intra-op threads of every model call in this process.
+void SetThreads(int threads);
+
+// Reads an L_v x d tensor written by WriteWorldTokens (a torch-serialized float tensor).
+[[nodiscard]] Eigen::MatrixXf ReadWorldTokens(const std::string& path);
+void WriteWorldTokens(const std::string& path, const Eigen::MatrixXf& tokens);
+
+}  // namespace rewam::model

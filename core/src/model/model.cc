@@ -1,0 +1,261 @@
+// Model: construction, planning (level-k recursion over M joint modes), checkpoints, external world tokens.
+#include <chrono>
+#include <cstdio>
+
+#include "net.h"
+#include "rewam/core/error.h"
+#include "rewam/core/scene_io.h"
+
+namespace rewam::model {
+
+using detail::Batch;
+using detail::Strategy;
+using detail::WorldContext;
+
+namespace {
+
+double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+void SaveArchive(torch::serialize::OutputArchive& archive, const std::string& path) {
+  const std::string tmp = path + ".tmp";
+  try {
+    archive.save_to(tmp);
+  } catch (const c10::Error& e) {
+    throw Error("cannot write '" + path + "': " + e.what_without_backtrace());
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "' to '" + path + "'");
+}
+
+}  // namespace
+
+void SetThreads(int threads) {
+  if (threads < 1) throw Error("threads: must be >= 1");
+  at::set_num_threads(threads);
+}
+
+Model::Model(const ModelConfig& config, std::uint64_t seed) {
+  config.Validate();
+  torch::manual_seed(seed);  // parameter initialisation draws from the global generator
+  impl_ = std::make_unique<Impl>(config);
+}
+Model::Model(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Model::~Model() = default;
+Model::Model(Model&&) noexcept = default;
+Model& Model::operator=(Model&&) noexcept = default;
+
+const ModelConfig& Model::Config() const { return impl_->config; }
+
+void WriteModelArchive(const Model& model, torch::serialize::OutputArchive& archive) {
+  model.impl().net->save(archive);
+  archive.write("rewam_format_version", torch::tensor(static_cast<int64_t>(kModelFormatVersion)));
+  archive.write("rewam_model_config", detail::ConfigBytes(ModelConfigToJson(model.Config())));
+}
+
+Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::string& path) {
+  torch::Tensor version, config_bytes;
+  if (!archive.try_read("rewam_format_version", version) || !archive.try_read("rewam_model_config", config_bytes))
+    throw Error("'" + path + "': not a rewam model (no format version or config)");
+  if (version.item<int64_t>() != kModelFormatVersion)
+    throw Error("'" + path + "': model format version " + std::to_string(version.item<int64_t>()) +
+                " (this build reads " + std::to_string(kModelFormatVersion) + ")");
+  const ModelConfig config = ModelConfigFromJson(detail::BytesToString(config_bytes), path + ": config");
+  Model model(config);
+  try {
+    model.impl().net->load(archive);
+  } catch (const c10::Error& e) {
+    throw Error("'" + path + "': weights do not match the config: " + e.what_without_backtrace());
+  }
+  return model;
+}
+
+Model Model::Load(const std::string& path) {
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path);
+  } catch (const c10::Error& e) {
+    throw Error("cannot read model '" + path + "': " + e.what_without_backtrace());
+  }
+  return ReadModelArchive(archive, path);
+}
+
+void Model::Save(const std::string& path) const {
+  torch::serialize::OutputArchive archive;
+  WriteModelArchive(*this, archive);
+  SaveArchive(archive, path);
+}
+
+std::vector<float> Model::FlatParameters() const {
+  std::vector<float> out;
+  auto add = [&out](const torch::Tensor& t) {
+    auto c = t.detach().contiguous().to(torch::kFloat);
+    out.insert(out.end(), c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+  };
+  for (const auto& p : impl_->net->named_parameters()) add(p.value());
+  for (const auto& b : impl_->net->named_buffers()) add(b.value());
+  return out;
+}
+
+std::int64_t Model::ParameterCount() const {
+  std::int64_t n = 0;
+  for (const auto& p : impl_->net->parameters()) n += p.numel();
+  return n;
+}
+
+void Model::FitNormalisation(const std::vector<SceneFeatures>& scenes) {
+  // Mean and standard deviation per role (ego, other), step and channel over valid steps; std floored at 0.01.
+  double sum[2][kFutureSteps][3] = {}, sq[2][kFutureSteps][3] = {}, n[2][kFutureSteps] = {};
+  for (const SceneFeatures& f : scenes)
+    for (int i = 0; i < f.valid.size(); ++i) {
+      if (f.valid(i) < 0.5f) continue;
+      const int role = i == 0 ? 0 : 1;
+      for (int t = 0; t < kFutureSteps; ++t) {
+        if (f.future_valid(i, t) < 0.5f) continue;
+        n[role][t] += 1;
+        for (int c = 0; c < 3; ++c) {
+          const double v = f.future(i, 3 * t + c);
+          sum[role][t][c] += v;
+          sq[role][t][c] += v * v;
+        }
+      }
+    }
+  auto mean = torch::zeros({2, kFutureSteps, 3}), std = torch::ones({2, kFutureSteps, 3});
+  for (int role = 0; role < 2; ++role)
+    for (int t = 0; t < kFutureSteps; ++t) {
+      if (n[role][t] < 2) continue;
+      for (int c = 0; c < 3; ++c) {
+        const double m = sum[role][t][c] / n[role][t];
+        const double var = std::max(0.0, sq[role][t][c] / n[role][t] - m * m);
+        mean[role][t][c] = m;
+        std[role][t][c] = std::max(0.01, std::sqrt(var));
+      }
+    }
+  torch::NoGradGuard g;
+  impl_->net->action_mean.copy_(mean);
+  impl_->net->action_std.copy_(std);
+}
+
+Eigen::MatrixXf Model::WorldTokens(const SceneFeatures& features) const {
+  c10::InferenceMode guard;
+  impl_->net->eval();
+  const Batch b = detail::MakeBatch({&features}, impl_->config);
+  return detail::ToEigen(impl_->net->world->forward(b).first[0]);
+}
+
+namespace {
+
+WorldContext Context(detail::NetImpl& net, const Batch& b, const Eigen::MatrixXf* external) {
+  if (!external) return net.Encode(b);
+  if (external->cols() != net.config.d_model || external->rows() < 1)
+    throw Error("world_tokens: expected L_v x " + std::to_string(net.config.d_model) + ", got " +
+                std::to_string(external->rows()) + " x " + std::to_string(external->cols()));
+  auto tokens = detail::ToTensor(*external).unsqueeze(0);
+  return net.FromTokens(tokens, torch::ones({1, tokens.size(1)}, torch::kBool));
+}
+
+}  // namespace
+
+Eigen::MatrixXf Model::Velocity(const SceneFeatures& features, const VelocityQuery& q) const {
+  c10::InferenceMode guard;
+  auto& net = *impl_->net;
+  net.eval();
+  const int P = impl_->config.NumParticipants();
+  if (q.x.rows() != P || q.x.cols() != kFutureSteps * 3) throw Error("VelocityQuery.x: expected P x 24");
+  const Batch b = detail::MakeBatch({&features}, impl_->config);
+  const WorldContext w = net.Encode(b);
+  auto x = detail::ToTensor(q.x).view({1, P, kFutureSteps, 3});
+  auto r = torch::full({1, P}, q.r);
+  Strategy s;
+  if (q.interaction) {
+    if (q.strategy.rows() != P || q.strategy.cols() != kFutureSteps * 3)
+      throw Error("VelocityQuery.strategy: expected P x 24");
+    s = net.MakeStrategyFromScene(b, detail::ToTensor(q.strategy).view({1, P, kFutureSteps, 3}));
+  }
+  auto v = net.Velocity(w, b, x, r, q.interaction ? &s : nullptr);
+  return detail::ToEigen(v.view({P, kFutureSteps * 3}));
+}
+
+PlanResult Model::Plan(const Scene& scene, const PlanOptions& options) const {
+  return Plan(ExtractFeatures(scene, impl_->config), options);
+}
+
+PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
+  c10::InferenceMode guard;
+  auto& net = *impl_->net;
+  net.eval();
+  const ModelConfig& c = impl_->config;
+  const int K = o.levels >= 0 ? o.levels : c.levels;
+  const int M = o.modes > 0 ? o.modes : c.modes;
+  const int S_last = o.flow_steps > 0 ? o.flow_steps : c.flow_steps;
+  int S_mid = o.intermediate_flow_steps > 0 ? o.intermediate_flow_steps : c.intermediate_flow_steps;
+  if (S_mid <= 0) S_mid = S_last;
+  const Solver solver = o.solver >= 0 ? static_cast<Solver>(o.solver) : c.solver;
+  if (K > kMaxLevels) throw Error("levels: must be in 0..5");
+  const int P = c.NumParticipants();
+
+  PlanResult result;
+  result.ids = f.ids;
+  for (int i = 0; i < P; ++i) result.valid.push_back(f.valid(i) > 0.5f);
+
+  auto t0 = std::chrono::steady_clock::now();
+  const Batch b = detail::MakeBatch({&f}, c);
+  const WorldContext w = Context(net, b, o.world_tokens);
+  const Batch bg = b.Repeat(M);
+  auto t1 = std::chrono::steady_clock::now();
+  result.world_ms = Ms(t0, t1);
+
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
+  const auto noise = torch::randn({M, P, kFutureSteps, 3}, gen, torch::kFloat);
+  std::vector<torch::Tensor> levels;
+  torch::Tensor x;
+  for (int k = 0; k <= K; ++k) {
+    auto a = std::chrono::steady_clock::now();
+    const int steps = k == K ? S_last : S_mid;
+    if (k == 0 || !o.interaction) {
+      x = net.Sample(w, bg, noise, steps, solver, nullptr);
+    } else {
+      const Strategy s = net.MakeStrategy(bg, x);
+      x = net.Sample(w, bg, noise, steps, solver, &s);
+    }
+    levels.push_back(x);
+    result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
+  }
+  for (const auto& xl : levels) {
+    auto scene = detail::LocalToScene(net.Denormalise(xl), bg.current).contiguous();
+    const float* p = scene.data_ptr<float>();
+    LevelPrediction lp;
+    lp.poses.assign(M, std::vector<std::vector<Pose2>>(P, std::vector<Pose2>(kFutureSteps)));
+    for (int m = 0; m < M; ++m)
+      for (int i = 0; i < P; ++i)
+        for (int t = 0; t < kFutureSteps; ++t) {
+          const float* q = p + ((static_cast<int64_t>(m) * P + i) * kFutureSteps + t) * 3;
+          lp.poses[m][i][t] = Pose2(q[0], q[1], q[2]);
+        }
+    result.levels.push_back(std::move(lp));
+  }
+  return result;
+}
+
+Eigen::MatrixXf ReadWorldTokens(const std::string& path) {
+  torch::Tensor t;
+  try {
+    torch::load(t, path);
+  } catch (const c10::Error& e) {
+    throw Error("cannot read world tokens '" + path + "': " + e.what_without_backtrace());
+  }
+  if (t.dim() != 2) throw Error("world tokens '" + path + "': expected a 2-D tensor L_v x d");
+  return detail::ToEigen(t);
+}
+
+void WriteWorldTokens(const std::string& path, const Eigen::MatrixXf& tokens) {
+  const std::string tmp = path + ".tmp";
+  try {
+    torch::save(detail::ToTensor(tokens), tmp);
+  } catch (const c10::Error& e) {
+    throw Error("cannot write world tokens '" + path + "': " + e.what_without_backtrace());
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "'");
+}
+
+}  // namespace rewam::model

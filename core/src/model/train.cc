@@ -1,0 +1,307 @@
+// Training: world-encoder pretraining (future-world forecast), then conditional flow matching of the Action DiTs
+// over the level-k hierarchy (paper eqs. 13-17), with resumable checkpoints.
+//
+// Level k-1 hypotheses that condition level k are the model's own few-step Euler samples, drawn without gradient
+// (spec section 5 default); with probability teacher_forcing per scene the demonstrated trajectories are used
+// instead (only for participants whose logged future covers all 8 steps).
+#include <chrono>
+#include <cstdio>
+
+#include "net.h"
+#include "rewam/core/error.h"
+
+namespace rewam::model {
+
+using detail::Batch;
+using detail::Strategy;
+using detail::WorldContext;
+
+namespace {
+
+const char* kStages[] = {"world", "level1", "levelk"};
+
+struct FlowTerms {
+  torch::Tensor ego, other;
+};
+
+}  // namespace
+
+struct Trainer::State {
+  State(const TrainConfig& c, Model m) : cfg(c), model(std::move(m)), gen(at::make_generator<at::CPUGeneratorImpl>(c.seed)) {}
+  TrainConfig cfg;
+  Model model;
+  Batch data;
+  int64_t n = 0;
+  std::string stage = "world";
+  int step = 0;
+  std::string opt_stage;
+  std::unique_ptr<torch::optim::AdamW> opt;
+  at::Generator gen;
+
+  detail::NetImpl& net() { return *model.impl().net; }
+
+  int StageSteps(const std::string& s) const {
+    return s == "world" ? cfg.world_steps : s == "level1" ? cfg.level1_steps : s == "levelk" ? cfg.levelk_steps : 0;
+  }
+
+  std::vector<torch::Tensor> StageParameters(const std::string& s) {
+    auto& n_ = net();
+    std::vector<torch::Tensor> p;
+    if (s == "world") {
+      p = n_.world->parameters();
+    } else {
+      for (auto* m : {static_cast<torch::nn::Module*>(n_.ego.get()), static_cast<torch::nn::Module*>(n_.other.get()),
+                      static_cast<torch::nn::Module*>(n_.strategy.get())})
+        for (auto& t : m->parameters()) p.push_back(t);
+    }
+    return p;
+  }
+
+  void EnsureOptimizer(const std::string& s) {
+    if (opt && opt_stage == s) return;
+    const double lr = s == "world" ? cfg.world_lr : cfg.lr;
+    opt = std::make_unique<torch::optim::AdamW>(StageParameters(s),
+                                                torch::optim::AdamWOptions(lr).weight_decay(cfg.weight_decay));
+    opt_stage = s;
+    // The world encoder is frozen outside its own stage.
+    for (auto& t : net().world->parameters()) t.set_requires_grad(s == "world");
+  }
+
+  // Linear warm-up, then cosine decay to 10% over the stage.
+  double LearningRate(const std::string& s, int k) const {
+    const double base = s == "world" ? cfg.world_lr : cfg.lr;
+    const int total = std::max(1, StageSteps(s));
+    if (k < cfg.warmup_steps) return base * (k + 1) / (cfg.warmup_steps + 1);
+    const double f = std::min(1.0, static_cast<double>(k - cfg.warmup_steps) / std::max(1, total - cfg.warmup_steps));
+    return base * (0.1 + 0.9 * 0.5 * (1.0 + std::cos(3.14159265358979323846 * f)));
+  }
+
+  FlowTerms Flow(const WorldContext& w, const Batch& b, const torch::Tensor& x0, const Strategy* s) {
+    auto& n_ = net();
+    const int64_t S = b.Scenes(), P = x0.size(1);
+    auto eps = torch::randn(x0.sizes(), gen, torch::kFloat);
+    auto r = torch::rand({S, P}, gen, torch::kFloat);
+    auto rr = r.view({S, P, 1, 1});
+    auto xr = (1 - rr) * x0 + rr * eps;
+    auto u = eps - x0;
+    auto v = n_.Velocity(w, b, xr, r, s);
+    auto err = (v - u).pow(2).mean(-1);  // [S,P,T]
+    auto fv = b.future_valid;
+    auto li = (err * fv).sum(-1) / fv.sum(-1).clamp_min(1.0);  // [S,P]
+    auto m = b.valid * (fv.sum(-1) > 0).to(torch::kFloat);
+    auto me = m.slice(1, 0, 1), mo = m.slice(1, 1, P);
+    FlowTerms t;
+    t.ego = (li.slice(1, 0, 1) * me).sum() / me.sum().clamp_min(1.0);
+    t.other = (li.slice(1, 1, P) * mo).sum() / mo.sum().clamp_min(1.0);
+    return t;
+  }
+
+  torch::Tensor WorldLoss(const Batch& b) {
+    auto& n_ = net();
+    auto tokens = n_.world->forward(b).first;
+    auto pred = n_.world->Forecast(tokens);
+    auto target = n_.Normalise(b.future);
+    auto mask = b.future_valid * b.valid.unsqueeze(-1);
+    return ((pred - target).pow(2).mean(-1) * mask).sum() / mask.sum().clamp_min(1.0);
+  }
+
+  torch::Tensor ActionLoss(const Batch& b, int k_train) {
+    auto& n_ = net();
+    torch::Tensor tokens, valid;
+    {
+      torch::NoGradGuard g;
+      std::tie(tokens, valid) = n_.world->forward(b);
+    }
+    const WorldContext w = n_.FromTokens(tokens, valid);  // K/V projections of the DiTs keep their gradient
+    const auto fvm = b.future_valid.unsqueeze(-1);
+    const auto x0 = n_.Normalise(b.future) * fvm;
+    const auto alpha = LevelWeights(k_train, cfg.p);
+    auto total = torch::zeros({});
+    auto add = [&](const FlowTerms& t, double weight) {
+      total = total + weight * (cfg.lambda_ego * t.ego + cfg.lambda_other * t.other);
+    };
+    if (cfg.lambda_level0 > 0) add(Flow(w, b, x0, nullptr), cfg.lambda_level0);
+    // Level 0 hypotheses (no interaction), detached.
+    torch::Tensor hyp;
+    {
+      torch::NoGradGuard g;
+      hyp = n_.Sample(w, b, torch::randn(x0.sizes(), gen, torch::kFloat), cfg.hypothesis_steps, Solver::kEuler,
+                      nullptr);
+    }
+    // Demonstrations in the scene frame, for teacher forcing.
+    const auto full = (b.future_valid.sum(-1) >= kFutureSteps - 0.5).to(torch::kFloat).view(
+        {b.Scenes(), -1, 1, 1});
+    const auto demo = detail::LocalToScene(b.future, b.current);
+    for (int k = 1; k <= k_train; ++k) {
+      auto poses = detail::LocalToScene(n_.Denormalise(hyp), b.current).detach();
+      if (cfg.teacher_forcing > 0) {
+        auto use = (torch::rand({b.Scenes(), 1, 1, 1}, gen, torch::kFloat) < cfg.teacher_forcing)
+                       .to(torch::kFloat) * full;
+        poses = use * demo + (1 - use) * poses;
+      }
+      const Strategy s = n_.MakeStrategyFromScene(b, poses);
+      add(Flow(w, b, x0, &s), alpha[k - 1]);
+      if (k < k_train) {
+        torch::NoGradGuard g;
+        hyp = n_.Sample(w, b, torch::randn(x0.sizes(), gen, torch::kFloat), cfg.hypothesis_steps, Solver::kEuler,
+                        &s);
+      }
+    }
+    return total;
+  }
+
+  double Step(const std::string& s, int k_train, int k) {
+    EnsureOptimizer(s);
+    const double lr = LearningRate(s, k);
+    for (auto& g : opt->param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
+    auto& n_ = net();
+    n_.train();
+    auto idx = torch::randint(n, {std::min<int64_t>(cfg.batch_size, n)}, gen, torch::kLong);
+    const Batch b = data.Index(idx);
+    opt->zero_grad();
+    torch::Tensor loss = s == "world" ? WorldLoss(b) : ActionLoss(b, k_train);
+    loss.backward();
+    if (cfg.grad_clip > 0) torch::nn::utils::clip_grad_norm_(StageParameters(s), cfg.grad_clip);
+    opt->step();
+    return loss.item<double>();
+  }
+};
+
+Trainer::Trainer(const TrainConfig& config, std::vector<SceneFeatures> train)
+    : state_(std::make_unique<State>(config, Model(config.model, config.seed))) {
+  config.Validate();
+  if (train.empty()) throw Error("train: no training scenes");
+  at::set_num_threads(config.threads);
+  state_->model.FitNormalisation(train);
+  std::vector<const SceneFeatures*> ptrs;
+  for (const auto& f : train) ptrs.push_back(&f);
+  state_->data = detail::MakeBatch(ptrs, config.model);
+  state_->n = static_cast<int64_t>(train.size());
+  while (state_->stage != "done" && state_->StageSteps(state_->stage) == 0) {
+    state_->stage = state_->stage == "world" ? "level1" : state_->stage == "level1" ? "levelk" : "done";
+  }
+}
+
+Trainer::~Trainer() = default;
+Trainer::Trainer(Trainer&&) noexcept = default;
+Trainer& Trainer::operator=(Trainer&&) noexcept = default;
+
+const Model& Trainer::model() const { return state_->model; }
+Model& Trainer::mutable_model() { return state_->model; }
+std::string Trainer::stage() const { return state_->stage; }
+int Trainer::step() const { return state_->step; }
+
+double Trainer::Step(const std::string& stage, int k_train) { return state_->Step(stage, k_train, state_->step); }
+
+void Trainer::SaveCheckpoint(const std::string& path) const {
+  torch::serialize::OutputArchive archive;
+  WriteModelArchive(state_->model, archive);
+  archive.write("trainer_config", detail::ConfigBytes(TrainConfigToJson(state_->cfg)));
+  archive.write("trainer_stage", detail::ConfigBytes(state_->stage));
+  archive.write("trainer_step", torch::tensor(static_cast<int64_t>(state_->step)));
+  archive.write("trainer_rng", state_->gen.get_state());
+  if (state_->opt) {
+    torch::serialize::OutputArchive opt_archive;
+    state_->opt->save(opt_archive);
+    archive.write("trainer_optimizer", opt_archive);
+    archive.write("trainer_optimizer_stage", detail::ConfigBytes(state_->opt_stage));
+  }
+  const std::string tmp = path + ".tmp";
+  try {
+    archive.save_to(tmp);
+  } catch (const c10::Error& e) {
+    throw Error("cannot write checkpoint '" + path + "': " + e.what_without_backtrace());
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "' to '" + path + "'");
+}
+
+Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> train) {
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(path);
+  } catch (const c10::Error& e) {
+    throw Error("cannot read checkpoint '" + path + "': " + e.what_without_backtrace());
+  }
+  torch::Tensor cfg_bytes, stage, step, rng;
+  if (!archive.try_read("trainer_config", cfg_bytes) || !archive.try_read("trainer_stage", stage) ||
+      !archive.try_read("trainer_step", step) || !archive.try_read("trainer_rng", rng))
+    throw Error("'" + path + "': not a training checkpoint (a model file without trainer state)");
+  const TrainConfig cfg = ParseTrainConfig(detail::BytesToString(cfg_bytes), path + ": trainer_config");
+  Trainer t(cfg, std::move(train));
+  Model loaded = ReadModelArchive(archive, path);
+  {
+    torch::NoGradGuard g;
+    auto dst = t.state_->net().named_parameters();
+    for (const auto& p : loaded.impl().net->named_parameters()) dst[p.key()].copy_(p.value());
+    auto dstb = t.state_->net().named_buffers();
+    for (const auto& p : loaded.impl().net->named_buffers()) dstb[p.key()].copy_(p.value());
+  }
+  t.state_->stage = detail::BytesToString(stage);
+  t.state_->step = static_cast<int>(step.item<int64_t>());
+  t.state_->gen.set_state(rng);
+  torch::Tensor opt_stage;
+  if (archive.try_read("trainer_optimizer_stage", opt_stage)) {
+    const std::string s = detail::BytesToString(opt_stage);
+    t.state_->EnsureOptimizer(s);
+    torch::serialize::InputArchive opt_archive;
+    archive.read("trainer_optimizer", opt_archive);
+    t.state_->opt->load(opt_archive);
+  }
+  return t;
+}
+
+void Trainer::Run(const std::function<void(const TrainProgress&)>& progress,
+                  const std::function<void(const std::string&, const Model&)>& validate,
+                  const std::string& checkpoint_path) {
+  State& st = *state_;
+  auto remaining_total = [&st]() {
+    int r = 0;
+    bool after = false;
+    for (const char* s : kStages) {
+      if (s == st.stage) after = true, r += st.StageSteps(s) - st.step;
+      else if (after) r += st.StageSteps(s);
+    }
+    return r;
+  };
+  while (st.stage != "done") {
+    const std::string s = st.stage;
+    const int total = st.StageSteps(s);
+    const int k_train = s == "levelk" ? st.cfg.k_train : 1;
+    auto start = std::chrono::steady_clock::now();
+    int done_here = 0;
+    double loss_acc = 0.0;
+    int loss_n = 0;
+    while (st.step < total) {
+      loss_acc += st.Step(s, k_train, st.step);
+      ++loss_n;
+      ++st.step;
+      ++done_here;
+      const bool last = st.step == total;
+      if (progress && (st.step % st.cfg.log_every == 0 || last)) {
+        const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        TrainProgress p;
+        p.stage = s;
+        p.step = st.step;
+        p.total = total;
+        p.loss = loss_acc / loss_n;
+        p.lr = st.LearningRate(s, st.step - 1);
+        p.samples_per_second = secs > 0 ? done_here * std::min<double>(st.cfg.batch_size, st.n) / secs : 0.0;
+        p.eta_seconds = done_here > 0 ? secs / done_here * remaining_total() : 0.0;
+        progress(p);
+        loss_acc = 0.0;
+        loss_n = 0;
+      }
+      if (!checkpoint_path.empty() && st.cfg.checkpoint_every > 0 && st.step % st.cfg.checkpoint_every == 0 && !last)
+        SaveCheckpoint(checkpoint_path);
+      if (validate && st.cfg.val_every > 0 && st.step % st.cfg.val_every == 0 && !last) validate(s, st.model);
+    }
+    st.stage = s == "world" ? "level1" : s == "level1" ? "levelk" : "done";
+    st.step = 0;
+    while (st.stage != "done" && st.StageSteps(st.stage) == 0)
+      st.stage = st.stage == "world" ? "level1" : st.stage == "level1" ? "levelk" : "done";
+    if (validate) validate(s, st.model);
+    if (!checkpoint_path.empty()) SaveCheckpoint(checkpoint_path);
+  }
+}
+
+}  // namespace rewam::model
