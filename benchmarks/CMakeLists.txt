@@ -2,3 +2,6 @@
 find_package(benchmark REQUIRED)
 add_executable(bench_geometry micro/bench_geometry.cc)
 target_link_libraries(bench_geometry PRIVATE rewam::core benchmark::benchmark rewam_warnings)
+# ReWAM model latency and training throughput (a reporting program).
+add_executable(bench_model bench_model.cc)
+target_link_libraries(bench_model PRIVATE rewam::model rewam_warnings)

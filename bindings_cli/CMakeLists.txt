@@ -2,7 +2,9 @@ find_package(CLI11 REQUIRED)
 add_executable(rewam
   main.cc
   cmd_data.cc
+  cmd_train.cc
 )
 target_include_directories(rewam PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(rewam PRIVATE rewam::refine CLI11::CLI11 rewam_warnings)
 install(TARGETS rewam RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+target_link_libraries(rewam PRIVATE rewam::model)

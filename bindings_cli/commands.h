@@ -12,5 +12,6 @@ using Action = std::function<int()>;
 
 // Adds subcommands to `app`; `run` receives the action of the one the user chose.
 void AddDataCommands(CLI::App& app, Action& run);  // import, info, render
+void AddTrainCommands(CLI::App& app, Action& run);  // train, model-eval
 
 }  // namespace rewam::cli

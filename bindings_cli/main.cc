@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   rewam::cli::Action run;
   rewam::cli::AddDataCommands(app, run);
+  rewam::cli::AddTrainCommands(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

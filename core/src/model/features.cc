@@ -73,7 +73,6 @@ void FillParticipant(SceneFeatures& f, int row, const std::vector<ObjectState>& 
   state(k++) = static_cast<float>(std::cos(cur.pose.heading));
   state(k++) = static_cast<float>(std::sin(cur.pose.heading));
   for (int i = 0; i < 3; ++i) state(k++) = is_ego ? command(i) : 0.0f;
-  state(k++) = 1.0f;  // present
   if (k != kStateDim) throw Error("model: internal state layout mismatch");
   f.state.row(row) = state;
 }

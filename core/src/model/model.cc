@@ -22,8 +22,8 @@ void SaveArchive(torch::serialize::OutputArchive& archive, const std::string& pa
   const std::string tmp = path + ".tmp";
   try {
     archive.save_to(tmp);
-  } catch (const c10::Error& e) {
-    throw Error("cannot write '" + path + "': " + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw Error("cannot write '" + path + "': " + detail::FirstLine(e.what()));
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "' to '" + path + "'");
 }
@@ -64,8 +64,8 @@ Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::strin
   Model model(config);
   try {
     model.impl().net->load(archive);
-  } catch (const c10::Error& e) {
-    throw Error("'" + path + "': weights do not match the config: " + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw Error("'" + path + "': weights do not match the config: " + detail::FirstLine(e.what()));
   }
   return model;
 }
@@ -74,8 +74,8 @@ Model Model::Load(const std::string& path) {
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(path);
-  } catch (const c10::Error& e) {
-    throw Error("cannot read model '" + path + "': " + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw Error("cannot read model '" + path + "': " + detail::FirstLine(e.what()));
   }
   return ReadModelArchive(archive, path);
 }
@@ -95,6 +95,12 @@ std::vector<float> Model::FlatParameters() const {
   for (const auto& p : impl_->net->named_parameters()) add(p.value());
   for (const auto& b : impl_->net->named_buffers()) add(b.value());
   return out;
+}
+
+void Model::RandomizeParameters(std::uint64_t seed, float scale) {
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);
+  torch::NoGradGuard g;
+  for (auto& p : impl_->net->parameters()) p.copy_(torch::randn(p.sizes(), gen, torch::kFloat) * scale);
 }
 
 std::int64_t Model::ParameterCount() const {
@@ -241,8 +247,8 @@ Eigen::MatrixXf ReadWorldTokens(const std::string& path) {
   torch::Tensor t;
   try {
     torch::load(t, path);
-  } catch (const c10::Error& e) {
-    throw Error("cannot read world tokens '" + path + "': " + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw Error("cannot read world tokens '" + path + "': " + detail::FirstLine(e.what()));
   }
   if (t.dim() != 2) throw Error("world tokens '" + path + "': expected a 2-D tensor L_v x d");
   return detail::ToEigen(t);
@@ -252,8 +258,8 @@ void WriteWorldTokens(const std::string& path, const Eigen::MatrixXf& tokens) {
   const std::string tmp = path + ".tmp";
   try {
     torch::save(detail::ToTensor(tokens), tmp);
-  } catch (const c10::Error& e) {
-    throw Error("cannot write world tokens '" + path + "': " + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw Error("cannot write world tokens '" + path + "': " + detail::FirstLine(e.what()));
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "'");
 }

@@ -196,7 +196,7 @@ torch::Tensor DitBlockImpl::forward(torch::Tensor h, const torch::Tensor& c, con
 }
 
 ActionDitImpl::ActionDitImpl(int d, int heads, int blocks_count, int ffn_mult) : d_(d) {
-  in = register_module("in", nn::Linear(kActionDim, d));
+  in = register_module("input", nn::Linear(kActionDim, d));
   pos = register_parameter("pos", torch::randn({kFutureSteps, d}) * 0.02);
   time_mlp = register_module("time_mlp", Mlp(64, d, d));
   state_mlp = register_module("state_mlp", Mlp(kStateDim, d, d));

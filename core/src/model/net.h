@@ -165,6 +165,8 @@ TORCH_MODULE(Net);
 [[nodiscard]] Eigen::MatrixXf ToEigen(const torch::Tensor& t);  // 2-D float
 [[nodiscard]] torch::Tensor ConfigBytes(const std::string& text);
 [[nodiscard]] std::string BytesToString(const torch::Tensor& t);
+// The first line of an exception message (torch appends backtraces).
+[[nodiscard]] inline std::string FirstLine(const std::string& s) { return s.substr(0, s.find('\n')); }
 
 }  // namespace rewam::model::detail
 

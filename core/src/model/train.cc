@@ -209,8 +209,8 @@ void Trainer::SaveCheckpoint(const std::string& path) const {
   const std::string tmp = path + ".tmp";
   try {
     archive.save_to(tmp);
-  } catch (const c10::Error& e) {
-    throw Error("cannot write checkpoint '" + path + "': " + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw Error("cannot write checkpoint '" + path + "': " + detail::FirstLine(e.what()));
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "' to '" + path + "'");
 }
@@ -219,8 +219,8 @@ Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> trai
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(path);
-  } catch (const c10::Error& e) {
-    throw Error("cannot read checkpoint '" + path + "': " + e.what_without_backtrace());
+  } catch (const std::exception& e) {
+    throw Error("cannot read checkpoint '" + path + "': " + detail::FirstLine(e.what()));
   }
   torch::Tensor cfg_bytes, stage, step, rng;
   if (!archive.try_read("trainer_config", cfg_bytes) || !archive.try_read("trainer_stage", stage) ||

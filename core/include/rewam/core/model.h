@@ -172,6 +172,9 @@ class Model {
   // Every parameter and buffer, flattened in registration order (for exact comparisons).
   [[nodiscard]] std::vector<float> FlatParameters() const;
   [[nodiscard]] std::int64_t ParameterCount() const;
+  // Overwrites every parameter with N(0, scale^2) draws (seeded). A fresh model's adaLN-Zero gates make its
+  // velocity identically zero; tests of masking and sharing need a model whose every path is live.
+  void RandomizeParameters(std::uint64_t seed, float scale = 0.2f);
 
   struct Impl;
   [[nodiscard]] Impl& impl() const { return *impl_; }
