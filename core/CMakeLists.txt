@@ -40,3 +40,7 @@ target_link_libraries(rewam_model PUBLIC rewam_core
                                           $<BUILD_INTERFACE:rewam_warnings>)
 install(TARGETS rewam_model EXPORT rewamTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+# Synthetic interactive scenes and the interaction-intensity score (issue 3).
+target_sources(rewam_core PRIVATE src/synthetic/sim.cc src/synthetic/families.cc src/synthetic/generator.cc
+                                  src/interaction.cc)
+target_include_directories(rewam_core PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

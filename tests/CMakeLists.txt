@@ -16,3 +16,4 @@ add_executable(rewam_model_tests
 )
 target_link_libraries(rewam_model_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_model_tests DISCOVERY_TIMEOUT 60)
+target_sources(rewam_core_tests PRIVATE core/synthetic_test.cc core/interaction_test.cc)  # issue 3
