@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <string>
 #include <vector>
 
@@ -65,6 +66,14 @@ Scene BusyScene(int seed) {
   s.map.lanes.push_back(cross);
   s.route.lane_ids = {"l0"};
   return s;
+}
+
+// CPU time of the whole process (all threads), ms: on a machine shared with other jobs, wall time overstates the
+// cost of a call, so both are reported.
+double CpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
 }
 
 double Median(std::vector<double> v) {
@@ -124,23 +133,26 @@ int main(int argc, char** argv) {
               c.d_model, c.dit_blocks, levels, modes, steps, mid_steps > 0 ? mid_steps : steps, participants,
               c.NumWorldTokens(), threads, static_cast<long long>(model.ParameterCount()));
   for (int w = 0; w < 3; ++w) (void)model.Plan(f, o);  // warm-up
-  std::vector<double> total, world, extraction;
+  std::vector<double> total, world, extraction, cpu;
   std::vector<std::vector<double>> level(levels + 1);
   for (int i = 0; i < calls; ++i) {
     o.seed = static_cast<std::uint64_t>(i);
+    const double c0 = CpuMs();
     const auto a = std::chrono::steady_clock::now();
     const SceneFeatures fi = ExtractFeatures(scene, c);
     const auto b = std::chrono::steady_clock::now();
     const PlanResult r = model.Plan(fi, o);
     const auto e = std::chrono::steady_clock::now();
+    cpu.push_back(CpuMs() - c0);
     extraction.push_back(std::chrono::duration<double, std::milli>(b - a).count());
     total.push_back(std::chrono::duration<double, std::milli>(e - a).count());
     world.push_back(r.world_ms);
     for (int k = 0; k <= levels; ++k) level[k].push_back(r.level_ms[k]);
   }
-  std::printf("planning call (%d calls): median %.1f ms, mean %.1f ms\n", calls, Median(total), Mean(total));
+  std::printf("planning call (%d calls): wall median %.1f ms, mean %.1f ms; process CPU time median %.1f ms\n",
+              calls, Median(total), Mean(total), Median(cpu));
   std::printf("  feature extraction  median %6.2f ms\n", Median(extraction));
-  std::printf("  world encoding+K/V  median %6.2f ms\n", Median(world));
+  std::printf("stage wall times:\n  world encoding+K/V  median %6.2f ms\n", Median(world));
   for (int k = 0; k <= levels; ++k) std::printf("  level %d             median %6.2f ms\n", k, Median(level[k]));
 
   // Training throughput on copies of the scene (the content does not change the cost).

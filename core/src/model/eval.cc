@@ -3,11 +3,14 @@
 //   minADE = the best mode's ADE. Ego: rear axle; agents: box centre; only participants whose logged future covers
 //   all 8 steps count. Collision rate = share of (scene, mode) in which two valid participants' predicted boxes
 //   overlap at some step, ignoring pairs whose boxes already overlap at t = 0 (annotation artefacts).
+// Groups: "all"; the scene's interaction-intensity group (provenance.tags[group_tag] when present, else
+// ScoreInteraction's group from the logged futures, interaction.h); and "family:<name>" when the family is known.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
 
+#include "rewam/core/interaction.h"
 #include "rewam/core/model.h"
 
 namespace rewam::model {
@@ -97,7 +100,8 @@ EvalReport Evaluate(const Model& model, const std::vector<Scene>& scenes, const 
     const PlanResult r = model.Plan(f, options);
     std::vector<std::string> groups{"all"};
     auto it = scene.provenance.tags.find(group_tag);
-    if (it != scene.provenance.tags.end()) groups.push_back(it->second);
+    groups.push_back(it != scene.provenance.tags.end() ? it->second : ToString(ScoreInteraction(scene).group));
+    if (!scene.provenance.family.empty()) groups.push_back("family:" + scene.provenance.family);
     for (const std::string& g : groups) {
       auto& v = acc[g];
       v.resize(r.levels.size());
