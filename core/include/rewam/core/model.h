@@ -185,8 +185,8 @@ class Model {
 };
 
 // Evaluates predictions per level against the logged futures (ADE/FDE over 8 steps, mean over modes; minADE over
-// modes; collision rate between predicted boxes of the same mode). Scenes are grouped by
-// provenance.tags[group_tag] when present.
+// modes; collision rate between predicted boxes of the same mode). Groups: "all"; the interaction-intensity group
+// (provenance.tags[group_tag] when present, else ScoreInteraction's group, interaction.h); "family:<name>".
 [[nodiscard]] EvalReport Evaluate(const Model& model, const std::vector<Scene>& scenes, const PlanOptions& options,
                                   const std::string& group_tag = "interaction");
 [[nodiscard]] std::string FormatReport(const EvalReport& report);
