@@ -147,9 +147,17 @@ torch::Tensor AttentionImpl::Split(const torch::Tensor& x) const {
 
 torch::Tensor AttentionImpl::Attend(const torch::Tensor& qh, const torch::Tensor& kh, const torch::Tensor& vh,
                                     const torch::Tensor& mask_add) {
-  auto scores = torch::matmul(qh, kh.transpose(-2, -1)) * (1.0 / std::sqrt(static_cast<double>(d_ / heads_)));
+  const double scale = 1.0 / std::sqrt(static_cast<double>(d_ / heads_));
+  // Few keys (temporal self-attention over T = 8, cross-agent over P = 11): broadcast products instead of matmul.
+  // A batched matmul of hundreds of 8 x 12 matrices makes one BLAS call per matrix, whose fixed cost dominates
+  // (perf on ATLAS); the broadcast form is a handful of vectorised element-wise kernels.
+  const bool small = kh.size(-2) <= 16;
+  auto scores = small ? (qh.unsqueeze(-2) * kh.unsqueeze(-3)).sum(-1) * scale
+                      : torch::matmul(qh, kh.transpose(-2, -1)) * scale;
   if (mask_add.defined()) scores = scores + mask_add;
-  auto out = torch::matmul(torch::softmax(scores, -1), vh).transpose(-3, -2);  // [..., Nq, h, dh]
+  auto attn = torch::softmax(scores, -1);
+  auto out = (small ? (attn.unsqueeze(-1) * vh.unsqueeze(-3)).sum(-2) : torch::matmul(attn, vh))
+                 .transpose(-3, -2);  // [..., Nq, h, dh]
   std::vector<int64_t> shape(out.sizes().begin(), out.sizes().end() - 2);
   shape.push_back(d_);
   return o->forward(out.reshape(shape));
