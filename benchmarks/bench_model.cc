@@ -130,7 +130,9 @@ int main(int argc, char** argv) {
   o.intermediate_flow_steps = mid_steps;
   std::printf("bench_model: d=%d blocks=%d K=%d M=%d S=%d S_mid=%d participants=%d world_tokens=%d threads=%d "
               "params=%lld\n",
-              c.d_model, c.dit_blocks, levels, modes, steps, mid_steps > 0 ? mid_steps : steps, participants,
+              c.d_model, c.dit_blocks, levels, modes, steps,
+              mid_steps > 0 ? mid_steps : (c.intermediate_flow_steps > 0 ? c.intermediate_flow_steps : steps),
+              participants,
               c.NumWorldTokens(), threads, static_cast<long long>(model.ParameterCount()));
   for (int w = 0; w < 3; ++w) (void)model.Plan(f, o);  // warm-up
   std::vector<double> total, world, extraction, cpu;
