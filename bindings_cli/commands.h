@@ -14,6 +14,7 @@ using Action = std::function<int()>;
 void AddDataCommands(CLI::App& app, Action& run);  // import, info, render
 void AddEvalCommands(CLI::App& app, Action& run);  // eval
 void AddSolverCommands(CLI::App& app, Action& run);  // solvers
+void AddTrainCommands(CLI::App& app, Action& run);  // train, model-eval
 
 }  // namespace rewam::cli
 

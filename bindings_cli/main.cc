@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   rewam::cli::Action run;
   rewam::cli::AddDataCommands(app, run);
   rewam::cli::AddEvalCommands(app, run);
+  rewam::cli::AddTrainCommands(app, run);
   rewam::cli::AddGenerateCommands(app, run);
   rewam::cli::AddSolverCommands(app, run);
   try {

@@ -13,6 +13,13 @@ add_executable(rewam_core_tests
 target_link_libraries(rewam_core_tests PRIVATE rewam::core pugixml::pugixml GTest::gtest_main rewam_warnings)
 target_compile_definitions(rewam_core_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(rewam_core_tests DISCOVERY_TIMEOUT 60)
+
+# The ReWAM model (tiny models, seconds).
+add_executable(rewam_model_tests
+  core/model/model_test.cc
+)
+target_link_libraries(rewam_model_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_model_tests DISCOVERY_TIMEOUT 60)
 target_sources(rewam_core_tests PRIVATE core/synthetic_test.cc core/interaction_test.cc)  # issue 3
 
 add_executable(rewam_cli_tests cli/cli_test.cc)
