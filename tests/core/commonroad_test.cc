@@ -7,6 +7,7 @@
 
 #include "rewam/core/dataset_info.h"
 #include "rewam/core/error.h"
+#include "test_util.h"
 #include "rewam/core/scene_io.h"
 
 namespace rewam {
@@ -18,20 +19,10 @@ const std::string kIntersection = kDir + "ZAM_Fixture-2_1_T-1.xml";
 const std::string kOld = kDir + "ZAM_Fixture-3_1_T-1.xml";
 
 std::string ErrorOf(const std::string& xml) {
-  try {
-    (void)ParseCommonRoad(xml, "bad.xml");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
+  return testing::ErrorMessage([&] { (void)ParseCommonRoad(xml, "bad.xml"); });
 }
 
-std::string Replace(std::string text, const std::string& from, const std::string& to) {
-  const auto at = text.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) text.replace(at, from.size(), to);
-  return text;
-}
+using testing::Replace;
 
 TEST(CommonRoad, Reads2020a) {
   const auto rec = ReadCommonRoad(kFreeway);

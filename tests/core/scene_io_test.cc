@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "rewam/core/error.h"
+#include "test_util.h"
 #include "rewam/core/scene_io.h"
 #include "test_scenes.h"
 
@@ -12,21 +13,10 @@ namespace rewam {
 namespace {
 
 std::string ErrorOf(const std::string& text) {
-  try {
-    (void)SceneFromJson(text, "input.jsonl:1");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
+  return testing::ErrorMessage([&] { (void)SceneFromJson(text, "input.jsonl:1"); });
 }
 
-// Replaces the first occurrence of `from` in `text` (which must be there).
-std::string Replace(std::string text, const std::string& from, const std::string& to) {
-  const auto at = text.find(from);
-  EXPECT_NE(at, std::string::npos) << from;
-  if (at != std::string::npos) text.replace(at, from.size(), to);
-  return text;
-}
+using testing::Replace;
 
 TEST(SceneJson, RoundTripIsLossless) {
   Scene s = testing::MakeStraightRoadScene();
