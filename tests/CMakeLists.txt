@@ -36,3 +36,11 @@ find_package(nlohmann_json 3.9 REQUIRED)
 target_link_libraries(rewam_eval_tests PRIVATE rewam::core GTest::gtest_main nlohmann_json::nlohmann_json rewam_warnings)
 target_compile_definitions(rewam_eval_tests PRIVATE REWAM_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(rewam_eval_tests DISCOVERY_TIMEOUT 60)
+
+add_executable(rewam_solvers_tests
+  solvers/problem_test.cc
+  solvers/conformance_test.cc
+  solvers/solver_behaviour_test.cc
+)
+target_link_libraries(rewam_solvers_tests PRIVATE rewam::solvers GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_solvers_tests DISCOVERY_TIMEOUT 60)
