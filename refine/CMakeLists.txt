@@ -1,11 +1,16 @@
 add_library(rewam_refine
   src/build_info.cc
+  src/drivable_field.cc
+  src/formulation.cc
+  src/refiner.cc
+  src/refine_set.cc
 )
 add_library(rewam::refine ALIAS rewam_refine)
 set_target_properties(rewam_refine PROPERTIES OUTPUT_NAME rewam_refine EXPORT_NAME refine)
 target_include_directories(rewam_refine PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(rewam_refine PUBLIC rewam::solvers PRIVATE $<BUILD_INTERFACE:rewam_warnings>)
+find_package(Threads REQUIRED)
+target_link_libraries(rewam_refine PUBLIC rewam::solvers rewam::core PRIVATE Threads::Threads $<BUILD_INTERFACE:rewam_warnings>)
 target_compile_definitions(rewam_refine PRIVATE REWAM_VERSION_STRING="${PROJECT_VERSION}")
 
 install(TARGETS rewam_refine EXPORT rewamTargets

@@ -44,3 +44,9 @@ add_executable(rewam_solvers_tests
 )
 target_link_libraries(rewam_solvers_tests PRIVATE rewam::solvers GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_solvers_tests DISCOVERY_TIMEOUT 60)
+
+# Refiner (issue 6).
+add_executable(rewam_refine_tests refine/refiner_test.cc)
+target_include_directories(rewam_refine_tests PRIVATE ${PROJECT_SOURCE_DIR}/refine/src)
+target_link_libraries(rewam_refine_tests PRIVATE rewam::refine GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_refine_tests DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,255 @@
+// rewam/refine/refiner.h: the solver-backed trajectory refiner (refiner.md; issue 6).
+//
+// Problem (one trajectory; written once on solvers::Problem and handed to every backend):
+//   grid      dt = 0.1 s, K = 40 steps (4 s); state s_k = (x, y, h, v, delta) at the rear axle, k = 0..K, s_0 fixed
+//             (the initial state); control u_k = (a_k, delta_dot_k) held over [k, k+1] (acceleration and steering
+//             rate; the jerk is the difference of consecutive accelerations, a_{-1} = the initial acceleration).
+//   dynamics  s_{k+1} = RK4(s_k, u_k) of the kinematic bicycle x' = v cos h, y' = v sin h, h' = v tan(delta) / L,
+//             v' = a, delta' = delta_dot; equality constraints (collocation: ipopt, nlopt-slsqp, nlopt-auglag, and
+//             ceres, which turns every constraint into a penalty residual, see "ceres" below).
+//   limits    (m = options.margin, default 0.9, times each bound of refiner.md section 2)
+//             bounds:   a in [-4.05 m, 2.40 m], |delta_dot| <= steering_rate_limit, |delta| <= m max_steering, v >= 0
+//             rows:     |v^2 tan(delta) / L| <= 4.89 m              (lateral acceleration)
+//                       |v tan(delta) / L| <= 0.95 m                (yaw rate)
+//                       |(a_k - a_{k-1}) / dt| <= 4.13 m            (longitudinal jerk)
+//                       |(a tan(delta) + v delta_dot / cos^2(delta)) / L| <= 1.93 m          (yaw acceleration)
+//                       j_lon^2 + j_lat^2 <= (8.37 m)^2, j_lat = (2 v a tan(delta) + v^2 delta_dot / cos^2) / L
+//                       (|d|a|/dt| <= |da/dt|, so this bounds NAVSIM's jerk of the acceleration magnitude)
+//   drivable  depth(corner) >= drivable_margin for the 4 footprint corners at every step, depth from the scene's
+//             DrivableField (drivable_field.h; smooth, built once per scene). When the initial footprint is already
+//             shallower than the margin, the bound is lowered to (initial depth - 0.05 m) so the problem stays posed.
+//   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 for the 3 discs covering the ego box and 3 discs
+//             covering each obstacle box at the same time (radius sqrt((l/6)^2 + (w/2)^2); a pedestrian or a box
+//             with l <= w is one disc of radius max(l, w)/2 repeated), for obstacles within 15 m of the input at
+//             that time and not already overlapping at t = 0. Checked exactly on oriented boxes afterwards.
+//   cost      sum of 1/2 r^2 with residuals (weights in RefineWeights):
+//             position  w_position (p(t_i) - p_in(t_i)) at the input's own timestamps (p(t) linear between steps),
+//             heading   w_heading (h(t_i) - h_in(t_i)) (input headings unwrapped),
+//             progress  w_progress max(0, -(p_K - p_in(4 s)) . dir_in(4 s)) (no shortening to buy comfort),
+//             smoothness w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
+//   initial   the input passed through the kinematic enforcer (below), dynamically consistent and within limits.
+// Backends (by name): "ipopt" (exact sparse Jacobian and Hessian), "nlopt-slsqp", "nlopt-auglag" (L-BFGS inside),
+//   "ceres" (the same collocation problem; solvers/ turns every constraint row, dynamics included, into the penalty
+//   residual sqrt(mu) * distance outside its bounds and raises mu until the tolerance is met: a deviation from the
+//   single-shooting form of refiner.md, kept because it reuses one problem definition), and "smooth", the
+//   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1 s, then
+//   the kinematic enforcer (which clamps to the limits).
+// The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model), and the
+// largest gap between the solver's states and that roll-out is reported as the dynamics violation.
+// Verification (independent of the backend: the backend's controls are re-integrated here), on 41 poses at 0.1 s,
+//   - hard limits against the full bounds (not the margin) plus limit_tolerance. For a model trajectory (refined,
+//     enforced, stopping) on the roll-out's own states and controls, exactly as the problem defines them
+//     (a_k, (a_k - a_{k-1})/dt, v^2 tan(delta)/L, ...); for the input (no model) by finite differences of the poses
+//     (speed at mid-steps along the heading, accel and jerk from its differences, yaw rate from unwrapped headings,
+//     lateral accel = v * yaw rate, jerk = d/dt |(a_lon, a_lat)|);
+//   - NAVSIM comfort (eval/comfort.h, the evaluator's own code) twice: "direct" on the 41 states (ax = lon accel,
+//     ay = 0 as NAVSIM's own bicycle propagation sets it; the lateral limit is the hard-limit check above: NAVSIM's
+//     SG(41, 2) fit of ay overshoots pointwise bounds at the ends), and "metric" as the PDMS does it (the 0.5 s
+//     poses -> ResampleLikeNavsim -> LQR tracker + bicycle -> comfort; ego only). The status uses the direct check
+//     and the hard limits; the metric check is reported because it is what the score sees;
+//   - drivable area by corners (exact: eval::DrivableMap::InDrivable, as DAC), collisions by oriented boxes
+//     (exact: rewam::Polygon::Intersects on the boxes at every 0.1 s step; no FCL needed for exact overlap).
+// Status: "feasible" only when every hard limit, the drivable check and the collision check hold. Otherwise the best
+// of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is returned, flagged, in
+// the lexicographic order (collision steps, off-drivable steps, failed limits, displacement), and never one with
+// more collisions or off-drivable steps than the input (the NC/DAC rule).
+#pragma once
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rewam/core/eval/comfort.h"
+#include "rewam/core/eval/pdms.h"
+#include "rewam/core/scene.h"
+#include "rewam/core/trajectory.h"
+#include "rewam/core/vehicle.h"
+#include "rewam/refine/drivable_field.h"
+#include "rewam/solvers/solver.h"
+
+namespace rewam::refine {
+
+inline constexpr int kSteps = 40;
+inline constexpr double kDt = 0.1;
+
+enum class Backend { kIpopt, kCeres, kNloptSlsqp, kNloptAuglag, kSmooth };
+[[nodiscard]] const char* ToString(Backend backend);
+// "ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag", "smooth"; rewam::Error naming them otherwise.
+[[nodiscard]] Backend ParseBackend(const std::string& name);
+[[nodiscard]] std::vector<std::string> BackendNames();
+
+struct Limits {  // refiner.md section 2 (NAVSIM's comfort bounds)
+  double lon_accel_min = -4.05, lon_accel_max = 2.40;
+  double lat_accel = 4.89;
+  double lon_jerk = 4.13;
+  double jerk = 8.37;
+  double yaw_rate = 0.95;
+  double yaw_accel = 1.93;
+};
+
+struct RefineWeights {
+  double position = 1.0;       // 1/m, per input timestamp
+  double heading = 2.0;        // 1/rad, per input timestamp
+  double progress = 3.0;       // 1/m, final shortfall along the input's final heading
+  double accel = 0.1;          // s^2/m, per step
+  double jerk = 0.1;           // s^3/m, per step
+  double steering_rate = 1.0;  // s/rad, per step
+  double yaw_accel = 0.3;      // s^2/rad, per step
+};
+
+struct RefineOptions {
+  Backend backend = Backend::kIpopt;
+  Limits limits;
+  double margin = 0.9;                // fraction of each bound used as the hard limit in the problem
+  double steering_rate_limit = 0.7;   // rad/s (actuator limit; not a NAVSIM bound)
+  double drivable_margin = 0.1;       // m, corner depth inside the drivable area
+  double clearance_margin = 0.2;      // m, between discs
+  double obstacle_radius = 15.0;      // m, obstacles farther than this from the input at a step are ignored there
+  RefineWeights weights;
+  double time_budget_s = 1.0;         // per trajectory (the backend's deadline)
+  int max_iterations = 300;
+  double limit_tolerance = 1e-3;      // slack on the full bounds in the verification
+  double dynamics_tolerance = 1e-4;   // m or rad, solver states vs roll-out
+  bool metric_comfort = true;         // also run the PDMS pipeline comfort check (ego)
+  solvers::SolverOptions solver;      // passed to the backend (time budget and iterations are overwritten)
+  void Validate() const;              // rewam::Error naming the field
+};
+
+struct InitialState {
+  Pose2 pose;                 // rear axle, scene frame (the ego: identity)
+  double speed = 0.0;
+  double acceleration = 0.0;
+  double steering = 0.0;      // rad
+};
+// The ego's initial state from the scene (speed, acceleration, steering from the yaw rate when known).
+[[nodiscard]] InitialState EgoInitialState(const Scene& scene);
+
+// Another participant's box-centre trajectory to keep clear of.
+struct Obstacle {
+  std::string id;
+  AgentType type = AgentType::kVehicle;
+  double length = 0.0, width = 0.0;
+  Trajectory center;  // box centre, heading
+};
+// The scene's agents (history at t = 0 plus logged future) as obstacles.
+[[nodiscard]] std::vector<Obstacle> SceneObstacles(const Scene& scene);
+
+// Built once per scene: the drivable polygons (as DAC sees them) and their smooth field.
+struct SceneContext {
+  eval::DrivableMap map;
+  DrivableField field;
+  [[nodiscard]] bool HasMap() const { return !map.drivable.empty(); }
+  // radius: map extent around the ego; cell: the field's cell size.
+  [[nodiscard]] static SceneContext FromScene(const Scene& scene, double radius = 70.0, double cell = 0.25);
+};
+
+enum class Check {
+  kLonAccel, kLatAccel, kLonJerk, kJerk, kYawRate, kYawAccel, kSpeed, kDrivable, kCollision, kDynamics
+};
+inline constexpr int kNumChecks = 10;
+[[nodiscard]] const char* ToString(Check check);
+
+struct CheckItem {
+  double worst = 0.0;  // amount outside the bound (0 when it holds; m for drivable = depth shortfall, collision = 1)
+  double time = -1.0;  // s, when the worst happened (-1: never)
+  std::string where;   // e.g. "corner FL", "agent 'a3'"
+  int steps = 0;       // steps at which it fails
+  [[nodiscard]] bool Holds() const { return steps == 0; }
+};
+
+struct Verification {
+  std::array<CheckItem, kNumChecks> items{};
+  eval::ComfortResult comfort_direct;
+  eval::ComfortResult comfort_metric;  // all pass when not computed
+  bool metric_computed = false;
+  [[nodiscard]] const CheckItem& operator[](Check c) const { return items[static_cast<int>(c)]; }
+  [[nodiscard]] CheckItem& operator[](Check c) { return items[static_cast<int>(c)]; }
+  [[nodiscard]] bool LimitsHold() const;  // the comfort/kinematic checks, speed and dynamics
+  [[nodiscard]] bool Feasible() const;    // LimitsHold, drivable and collision
+  [[nodiscard]] int FailedLimits() const;
+  [[nodiscard]] std::string Summary() const;  // one line: failed checks with worst value and time
+};
+
+enum class Source { kRefined, kEnforced, kStopping, kInput };
+[[nodiscard]] const char* ToString(Source source);
+
+// One trajectory to refine.
+struct RefineInput {
+  Trajectory trajectory;  // rear axle (vehicles) or centre (pedestrians), scene frame, times in (0, 4] used
+  InitialState initial;
+  VehicleParameters vehicle;
+  bool point_mass = false;  // pedestrians: no bicycle, no drivable area (see RefineTrajectory)
+  std::vector<Obstacle> obstacles;
+  std::string label = "ego";
+};
+
+struct RefineResult {
+  Source source = Source::kInput;
+  bool feasible = false;   // every hard limit, drivable and collision check holds on the returned trajectory
+  bool fallback = false;   // something other than the refined result was returned
+  std::string reason;      // why (empty when the refined result is feasible)
+  std::string backend;
+  solvers::SolveStatus solve_status = solvers::SolveStatus::kNotSet;
+  std::string solver_message;
+  std::vector<BicycleState> states;      // 41 dense states (the returned trajectory)
+  std::vector<BicycleControl> controls;  // 40
+  Trajectory dense;                      // t = 0..4 s at 0.1 s
+  std::vector<Pose2> resampled;          // at the input's own timestamps (8 NAVSIM poses for NAVSIM input)
+  Verification before, after;
+  double cost = 0.0;
+  std::vector<std::pair<std::string, double>> cost_terms;  // of the returned trajectory
+  int iterations = 0;
+  double seconds = 0.0;
+  double mean_displacement = 0.0, max_displacement = 0.0;  // m, at the input's timestamps
+};
+
+// Refines one trajectory. `context` may be null (no map: the drivable check is skipped). Throws rewam::Error on bad
+// input (fewer than 2 poses in (0, 4], non-finite values, bad options).
+[[nodiscard]] RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context,
+                                            const RefineOptions& options);
+
+// Verification only (the same code the refiner runs on its input and output), on 41 poses at 0.1 s from t = 0.
+// When `controls` (40) is given, `dense` must be their roll-out from `initial` and the limits are evaluated on the
+// model's own quantities (speed, steering, controls: exact, no differencing); otherwise by finite differences.
+[[nodiscard]] Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial,
+                                  const VehicleParameters& vehicle, bool point_mass,
+                                  const std::vector<Obstacle>& obstacles, const SceneContext* context,
+                                  const std::vector<Pose2>& metric_poses, const RefineOptions& options,
+                                  const std::vector<BicycleState>* states = nullptr,
+                                  const std::vector<BicycleControl>* controls = nullptr);
+
+// ---- sets ----------------------------------------------------------------------------------------------------
+struct AgentTrack {
+  Obstacle agent;        // id, type, size, box-centre trajectory (the mode's prediction, t in (0, 4])
+  InitialState initial;  // at t = 0, of the box centre (pedestrians) or rear axle (vehicles; see AgentInitialState)
+};
+// An agent's initial state from its box-centre pose and speed at t = 0.
+[[nodiscard]] InitialState AgentInitialState(const Obstacle& agent, const Pose2& center, double speed);
+
+struct ModeInput {
+  Trajectory ego;                  // rear axle
+  std::vector<AgentTrack> agents;  // the mode's agents
+};
+struct SetOptions {
+  RefineOptions refine;
+  int threads = 1;
+  double time_budget_s = solvers::kInfinity;  // for the whole set: each solve gets min(its budget, what is left)
+  bool refine_agents = true;         // false: agents are obstacles as given
+};
+struct ModeResult {
+  RefineResult ego;
+  std::vector<RefineResult> agents;  // empty when agents are not refined
+};
+struct SetResult {
+  std::vector<ModeResult> modes;
+  double seconds = 0.0;
+};
+// Refines agents of every mode first (in parallel), then the ego of mode m against the refined agents of mode m
+// (and the scene obstacles not among them, `extra_obstacles`). Results are identical for any thread count as long
+// as no deadline is hit (every task uses its own Solver; tasks write to fixed slots).
+[[nodiscard]] SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
+                                  const VehicleParameters& ego_vehicle, const std::vector<Obstacle>& extra_obstacles,
+                                  const SceneContext* context, const SetOptions& options);
+
+}  // namespace rewam::refine

@@ -1,0 +1,210 @@
+#include "rewam/refine/drivable_field.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "rewam/core/error.h"
+
+namespace rewam::refine {
+namespace {
+
+constexpr double kFar = 1e20;
+
+// 1-D squared distance transform of f (Felzenszwalb & Huttenlocher, "Distance Transforms of Sampled Functions").
+void Dt1d(const std::vector<double>& f, std::vector<double>& d, std::vector<int>& v, std::vector<double>& z) {
+  const int n = static_cast<int>(f.size());
+  d.assign(n, 0.0);
+  v.assign(n, 0);
+  z.assign(n + 1, 0.0);
+  int k = 0;
+  v[0] = 0;
+  z[0] = -std::numeric_limits<double>::infinity();
+  z[1] = std::numeric_limits<double>::infinity();
+  for (int q = 1; q < n; ++q) {
+    double s = 0.0;
+    while (true) {
+      const int p = v[k];
+      s = ((f[q] + q * q) - (f[p] + p * p)) / (2.0 * (q - p));
+      if (s <= z[k] && k > 0) {
+        --k;
+      } else {
+        break;
+      }
+    }
+    if (s <= z[k]) {  // k == 0 and the new parabola dominates everywhere
+      v[0] = q;
+      z[0] = -std::numeric_limits<double>::infinity();
+      z[1] = std::numeric_limits<double>::infinity();
+      continue;
+    }
+    ++k;
+    v[k] = q;
+    z[k] = s;
+    z[k + 1] = std::numeric_limits<double>::infinity();
+  }
+  k = 0;
+  for (int q = 0; q < n; ++q) {
+    while (z[k + 1] < q) ++k;
+    const double dq = q - v[k];
+    d[q] = dq * dq + f[v[k]];
+  }
+}
+
+// Squared distance (in cells) from every cell to the nearest cell where `target` is true.
+std::vector<double> SquaredDistance(const std::vector<char>& target, int cols, int rows) {
+  std::vector<double> g(target.size());
+  for (size_t i = 0; i < target.size(); ++i) g[i] = target[i] ? 0.0 : kFar;
+  std::vector<double> f, d, z;
+  std::vector<int> v;
+  f.resize(rows);
+  for (int i = 0; i < cols; ++i) {
+    for (int j = 0; j < rows; ++j) f[j] = g[static_cast<size_t>(j) * cols + i];
+    Dt1d(f, d, v, z);
+    for (int j = 0; j < rows; ++j) g[static_cast<size_t>(j) * cols + i] = d[j];
+  }
+  f.resize(cols);
+  for (int j = 0; j < rows; ++j) {
+    for (int i = 0; i < cols; ++i) f[i] = g[static_cast<size_t>(j) * cols + i];
+    Dt1d(f, d, v, z);
+    for (int i = 0; i < cols; ++i) g[static_cast<size_t>(j) * cols + i] = d[i];
+  }
+  return g;
+}
+
+// Catmull-Rom weights for the 4 taps at -1, 0, 1, 2 for fraction t, and their derivatives.
+void CatmullRom(double t, double w[4], double dw[4], double ddw[4]) {
+  const double t2 = t * t, t3 = t2 * t;
+  w[0] = 0.5 * (-t3 + 2 * t2 - t);
+  w[1] = 0.5 * (3 * t3 - 5 * t2 + 2);
+  w[2] = 0.5 * (-3 * t3 + 4 * t2 + t);
+  w[3] = 0.5 * (t3 - t2);
+  dw[0] = 0.5 * (-3 * t2 + 4 * t - 1);
+  dw[1] = 0.5 * (9 * t2 - 10 * t);
+  dw[2] = 0.5 * (-9 * t2 + 8 * t + 1);
+  dw[3] = 0.5 * (3 * t2 - 2 * t);
+  ddw[0] = 0.5 * (-6 * t + 4);
+  ddw[1] = 0.5 * (18 * t - 10);
+  ddw[2] = 0.5 * (-18 * t + 8);
+  ddw[3] = 0.5 * (6 * t - 2);
+}
+
+}  // namespace
+
+DrivableField DrivableField::Build(const std::vector<Polygon>& polygons, const Eigen::AlignedBox2d& window,
+                                   double cell, double padding) {
+  if (!(cell > 0.0) || !std::isfinite(cell)) throw Error("DrivableField: cell must be positive");
+  if (window.isEmpty()) throw Error("DrivableField: window is empty");
+  if (!(padding >= 0.0)) throw Error("DrivableField: padding must be >= 0");
+  DrivableField field;
+  field.cell_ = cell;
+  const Eigen::Vector2d lo = window.min() - Eigen::Vector2d::Constant(padding);
+  const Eigen::Vector2d hi = window.max() + Eigen::Vector2d::Constant(padding);
+  const double cols_d = std::ceil((hi.x() - lo.x()) / cell) + 1;
+  const double rows_d = std::ceil((hi.y() - lo.y()) / cell) + 1;
+  if (cols_d * rows_d > 4e6) throw Error("DrivableField: window too large for the cell size");
+  field.cols_ = static_cast<int>(cols_d);
+  field.rows_ = static_cast<int>(rows_d);
+  field.origin_ = lo;
+  const int cols = field.cols_, rows = field.rows_;
+
+  // Scan-line rasterisation: for each row, crossings of each polygon's edges with y = row centre; even-odd fill per
+  // polygon, OR over polygons (union).
+  std::vector<char> inside(static_cast<size_t>(cols) * rows, 0);
+  std::vector<double> xs;
+  for (const Polygon& polygon : polygons) {
+    const auto& ring = polygon.Ring();
+    const size_t n = ring.size();
+    if (n < 3) continue;
+    const Eigen::AlignedBox2d b = polygon.Bounds();
+    const int j0 = std::max(0, static_cast<int>(std::floor((b.min().y() - lo.y()) / cell)));
+    const int j1 = std::min(rows - 1, static_cast<int>(std::ceil((b.max().y() - lo.y()) / cell)));
+    for (int j = j0; j <= j1; ++j) {
+      const double y = lo.y() + j * cell;
+      xs.clear();
+      for (size_t e = 0; e < n; ++e) {
+        const Vec2& a = ring[e];
+        const Vec2& c = ring[(e + 1) % n];
+        if (a == c) continue;
+        if ((a.y() <= y && c.y() > y) || (c.y() <= y && a.y() > y)) {
+          xs.push_back(a.x() + (y - a.y()) * (c.x() - a.x()) / (c.y() - a.y()));
+        }
+      }
+      std::sort(xs.begin(), xs.end());
+      for (size_t q = 0; q + 1 < xs.size(); q += 2) {
+        const int i0 = std::max(0, static_cast<int>(std::ceil((xs[q] - lo.x()) / cell)));
+        const int i1 = std::min(cols - 1, static_cast<int>(std::floor((xs[q + 1] - lo.x()) / cell)));
+        for (int i = i0; i <= i1; ++i) inside[static_cast<size_t>(j) * cols + i] = 1;
+      }
+    }
+  }
+  std::vector<char> outside(inside.size());
+  for (size_t i = 0; i < inside.size(); ++i) outside[i] = inside[i] ? 0 : 1;
+  const std::vector<double> to_outside = SquaredDistance(outside, cols, rows);
+  const std::vector<double> to_inside = SquaredDistance(inside, cols, rows);
+  field.values_.resize(inside.size());
+  for (size_t i = 0; i < inside.size(); ++i) {
+    // The boundary lies half a cell between an inside and an outside cell centre.
+    if (inside[i]) {
+      const double d = to_outside[i] >= kFar ? 1e3 : std::sqrt(to_outside[i]);
+      field.values_[i] = (d - 0.5) * cell;
+    } else {
+      const double d = to_inside[i] >= kFar ? 1e3 : std::sqrt(to_inside[i]);
+      field.values_[i] = -(d - 0.5) * cell;
+    }
+  }
+  return field;
+}
+
+double DrivableField::At(int i, int j) const {
+  i = std::clamp(i, 0, cols_ - 1);
+  j = std::clamp(j, 0, rows_ - 1);
+  return values_[static_cast<size_t>(j) * cols_ + i];
+}
+
+double DrivableField::Depth(const Vec2& p, Vec2* gradient, Eigen::Matrix2d* hessian) const {
+  if (hessian != nullptr) hessian->setZero();
+  if (Empty()) {
+    if (gradient != nullptr) *gradient = Vec2::Zero();
+    return -1e3;
+  }
+  // Outside the window: clamp to the border and subtract the distance to it.
+  const double gx_raw = (p.x() - origin_.x()) / cell_;
+  const double gy_raw = (p.y() - origin_.y()) / cell_;
+  const double gx = std::clamp(gx_raw, 0.0, cols_ - 1.0);
+  const double gy = std::clamp(gy_raw, 0.0, rows_ - 1.0);
+  const double ox = (gx_raw - gx) * cell_, oy = (gy_raw - gy) * cell_;
+  const double out = std::hypot(ox, oy);
+  const int i0 = std::min(static_cast<int>(std::floor(gx)), cols_ - 2 < 0 ? 0 : cols_ - 2);
+  const int j0 = std::min(static_cast<int>(std::floor(gy)), rows_ - 2 < 0 ? 0 : rows_ - 2);
+  double wx[4], dwx[4], ddwx[4], wy[4], dwy[4], ddwy[4];
+  CatmullRom(gx - i0, wx, dwx, ddwx);
+  CatmullRom(gy - j0, wy, dwy, ddwy);
+  double v = 0.0, dvx = 0.0, dvy = 0.0, hxx = 0.0, hxy = 0.0, hyy = 0.0;
+  for (int b = 0; b < 4; ++b) {
+    for (int a = 0; a < 4; ++a) {
+      const double f = At(i0 - 1 + a, j0 - 1 + b);
+      v += wx[a] * wy[b] * f;
+      dvx += dwx[a] * wy[b] * f;
+      dvy += wx[a] * dwy[b] * f;
+      hxx += ddwx[a] * wy[b] * f;
+      hxy += dwx[a] * dwy[b] * f;
+      hyy += wx[a] * ddwy[b] * f;
+    }
+  }
+  const bool clamped_x = gx_raw != gx, clamped_y = gy_raw != gy;
+  if (hessian != nullptr && !clamped_x && !clamped_y) {
+    const double c2 = cell_ * cell_;
+    *hessian << hxx / c2, hxy / c2, hxy / c2, hyy / c2;
+  }
+  if (gradient != nullptr) {
+    if (out > 0.0) {
+      *gradient = Vec2(clamped_x ? -ox / out : dvx / cell_, clamped_y ? -oy / out : dvy / cell_);
+    } else {
+      *gradient = Vec2(dvx / cell_, dvy / cell_);
+    }
+  }
+  return v - out;
+}
+
+}  // namespace rewam::refine

@@ -1,0 +1,552 @@
+#include "formulation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <unsupported/Eigen/AutoDiff>
+
+#include "rewam/core/angles.h"
+#include "rewam/core/error.h"
+
+namespace rewam::refine::internal {
+namespace {
+
+using solvers::kInfinity;
+using solvers::VariableBlock;
+
+inline double ValueOf(double x) { return x; }
+template <typename D>
+double ValueOf(const Eigen::AutoDiffScalar<D>& x) {
+  return ValueOf(x.value());
+}
+
+template <typename T>
+void Derivative(const T* s, const T* u, double L, T* d) {
+  using std::cos;
+  using std::sin;
+  using std::tan;
+  d[0] = s[3] * cos(s[2]);
+  d[1] = s[3] * sin(s[2]);
+  d[2] = s[3] * tan(s[4]) / L;
+  d[3] = u[0];
+  d[4] = u[1];
+}
+
+template <typename T>
+void Rk4(const T* s, const T* u, double L, T* next) {
+  T k1[5], k2[5], k3[5], k4[5], tmp[5];
+  Derivative(s, u, L, k1);
+  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * kDt * k1[i];
+  Derivative(tmp, u, L, k2);
+  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * kDt * k2[i];
+  Derivative(tmp, u, L, k3);
+  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + kDt * k3[i];
+  Derivative(tmp, u, L, k4);
+  for (int i = 0; i < 5; ++i) next[i] = s[i] + kDt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+// Yaw acceleration and lateral jerk of state s under control u (continuous time).
+template <typename T>
+void YawAccelLatJerk(const T* s, const T* u, double L, T* yaw_accel, T* lat_jerk) {
+  using std::cos;
+  using std::tan;
+  const T c = cos(s[4]);
+  const T tn = tan(s[4]);
+  *yaw_accel = (u[0] * tn + s[3] * u[1] / (c * c)) / L;
+  *lat_jerk = (2.0 * s[3] * u[0] * tn + s[3] * s[3] * u[1] / (c * c)) / L;
+}
+
+struct DynamicsFirst {  // inputs (u_0, s_1)
+  std::array<double, 5> s0;
+  double L;
+  template <typename T>
+  bool operator()(const T* x, T* c) const {
+    const T s[5] = {T(s0[0]), T(s0[1]), T(s0[2]), T(s0[3]), T(s0[4])};
+    T next[5];
+    Rk4(s, x, L, next);
+    for (int i = 0; i < 5; ++i) c[i] = x[2 + i] - next[i];
+    return true;
+  }
+};
+struct Dynamics {  // inputs (s_k, u_k, s_{k+1})
+  double L;
+  template <typename T>
+  bool operator()(const T* x, T* c) const {
+    T next[5];
+    Rk4(x, x + 5, L, next);
+    for (int i = 0; i < 5; ++i) c[i] = x[7 + i] - next[i];
+    return true;
+  }
+};
+// Rows: lon jerk (a_k - a_{k-1}) / dt, yaw accel, jerk^2 = j_lon^2 + j_lat^2 at (s_k, u_k).
+struct RateLimitsFirst {  // inputs (u_0); s_0 and a_{-1} constant
+  std::array<double, 5> s0;
+  double a_prev, L;
+  template <typename T>
+  bool operator()(const T* u, T* c) const {
+    const T s[5] = {T(s0[0]), T(s0[1]), T(s0[2]), T(s0[3]), T(s0[4])};
+    T ya, jl;
+    YawAccelLatJerk(s, u, L, &ya, &jl);
+    const T jlon = (u[0] - a_prev) / kDt;
+    c[0] = jlon;
+    c[1] = ya;
+    c[2] = jlon * jlon + jl * jl;
+    return true;
+  }
+};
+struct RateLimits {  // inputs (s_k, u_{k-1}, u_k)
+  double L;
+  template <typename T>
+  bool operator()(const T* x, T* c) const {
+    T ya, jl;
+    YawAccelLatJerk(x, x + 7, L, &ya, &jl);
+    const T jlon = (x[7] - x[5]) / kDt;
+    c[0] = jlon;
+    c[1] = ya;
+    c[2] = jlon * jlon + jl * jl;
+    return true;
+  }
+};
+struct StateLimits {  // inputs (v, delta): lateral accel, yaw rate
+  double L;
+  template <typename T>
+  bool operator()(const T* x, T* c) const {
+    using std::tan;
+    const T k = tan(x[1]) / L;
+    c[0] = x[0] * x[0] * k;
+    c[1] = x[0] * k;
+    return true;
+  }
+};
+
+// The smooth field as a T expression: its second-order Taylor polynomial at the point's value, which has the
+// field's exact value, gradient and Hessian there (so first- and second-order duals get exact derivatives).
+template <typename T>
+T FieldDepth(const DrivableField& field, const T& px, const T& py) {
+  const Vec2 p0(ValueOf(px), ValueOf(py));
+  Vec2 g;
+  Eigen::Matrix2d h;
+  const double v = field.Depth(p0, &g, &h);
+  const T dx = px - p0.x(), dy = py - p0.y();
+  return v + g.x() * dx + g.y() * dy + 0.5 * (h(0, 0) * dx * dx + 2.0 * h(0, 1) * dx * dy + h(1, 1) * dy * dy);
+}
+
+struct Corners {  // inputs (x, y, h): depth of FL, RL, RR, FR
+  const DrivableField* field;
+  double front, rear, half_width;
+  template <typename T>
+  bool operator()(const T* s, T* c) const {
+    using std::cos;
+    using std::sin;
+    const T ch = cos(s[2]), sh = sin(s[2]);
+    const double lon[4] = {front, -rear, -rear, front};
+    const double lat[4] = {half_width, half_width, -half_width, -half_width};
+    for (int i = 0; i < 4; ++i) {
+      const T px = s[0] + lon[i] * ch - lat[i] * sh;
+      const T py = s[1] + lon[i] * sh + lat[i] * ch;
+      c[i] = FieldDepth(*field, px, py);
+    }
+    return true;
+  }
+};
+
+struct Clearance {  // inputs (x, y, h) of the ego rear axle: squared distances between the 3 x 3 disc centres
+  std::array<double, 3> ego_offsets;  // along the heading from the rear axle
+  std::array<Vec2, 3> obstacle_centres;
+  template <typename T>
+  bool operator()(const T* s, T* c) const {
+    using std::cos;
+    using std::sin;
+    const T ch = cos(s[2]), sh = sin(s[2]);
+    for (int i = 0; i < 3; ++i) {
+      const T ex = s[0] + ego_offsets[i] * ch;
+      const T ey = s[1] + ego_offsets[i] * sh;
+      for (int j = 0; j < 3; ++j) {
+        const T dx = ex - obstacle_centres[j].x(), dy = ey - obstacle_centres[j].y();
+        c[3 * i + j] = dx * dx + dy * dy;
+      }
+    }
+    return true;
+  }
+};
+
+struct TrackPoint {  // inputs (x, y, h)
+  Pose2 ref;
+  double wp, wh;
+  template <typename T>
+  bool operator()(const T* s, T* r) const {
+    r[0] = wp * (s[0] - ref.x);
+    r[1] = wp * (s[1] - ref.y);
+    r[2] = wh * (s[2] - ref.heading);
+    return true;
+  }
+};
+struct TrackBetween {  // inputs (x, y, h)_k, (x, y, h)_{k+1}: linear in time between the two
+  Pose2 ref;
+  double frac, wp, wh;
+  template <typename T>
+  bool operator()(const T* s, T* r) const {
+    r[0] = wp * ((1.0 - frac) * s[0] + frac * s[3] - ref.x);
+    r[1] = wp * ((1.0 - frac) * s[1] + frac * s[4] - ref.y);
+    r[2] = wh * ((1.0 - frac) * s[2] + frac * s[5] - ref.heading);
+    return true;
+  }
+};
+struct Progress {  // inputs (x, y) of s_K
+  Pose2 ref;
+  double w;
+  template <typename T>
+  bool operator()(const T* s, T* r) const {
+    const T along = (s[0] - ref.x) * std::cos(ref.heading) + (s[1] - ref.y) * std::sin(ref.heading);
+    if (ValueOf(along) < 0.0) {
+      r[0] = w * along;
+    } else {
+      r[0] = 0.0 * along;
+    }
+    return true;
+  }
+};
+struct Effort {  // inputs u_k
+  double wa, ws;
+  template <typename T>
+  bool operator()(const T* u, T* r) const {
+    r[0] = wa * u[0];
+    r[1] = ws * u[1];
+    return true;
+  }
+};
+struct JerkCost {  // inputs a_{k-1}, a_k
+  double w;
+  template <typename T>
+  bool operator()(const T* a, T* r) const {
+    r[0] = w * (a[1] - a[0]) / kDt;
+    return true;
+  }
+};
+struct JerkCostFirst {  // inputs a_0
+  double w, a_prev;
+  template <typename T>
+  bool operator()(const T* a, T* r) const {
+    r[0] = w * (a[0] - a_prev) / kDt;
+    return true;
+  }
+};
+struct YawAccelCost {  // inputs (s_k, u_k)
+  double w, L;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    T ya, jl;
+    YawAccelLatJerk(x, x + 5, L, &ya, &jl);
+    r[0] = w * ya;
+    return true;
+  }
+};
+
+double Clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
+
+}  // namespace
+
+Discs DiscCover(double length, double width, bool point) {
+  Discs d;
+  if (point || length <= width) {
+    d.offsets = {0.0, 0.0, 0.0};
+    d.radius = 0.5 * std::max(length, width);
+    return d;
+  }
+  d.offsets = {-length / 3.0, 0.0, length / 3.0};
+  d.radius = std::hypot(length / 6.0, width / 2.0);
+  return d;
+}
+
+Reference MakeReference(const Trajectory& trajectory, const InitialState& initial) {
+  Reference ref;
+  std::vector<double> headings = {initial.pose.heading};
+  for (const auto& p : trajectory.Points()) {
+    if (p.t <= 1e-9 || p.t > kSteps * kDt + 1e-9) continue;
+    ref.t.push_back(p.t);
+    ref.poses.push_back(p.pose);
+    headings.push_back(p.pose.heading);
+  }
+  if (ref.t.size() < 2) throw Error("refine: trajectory '" + std::string("input") +
+                                    "' needs at least 2 poses in (0, 4] s");
+  const std::vector<double> unwrapped = UnwrapAngles(headings);
+  for (size_t i = 0; i < ref.poses.size(); ++i) ref.poses[i].heading = unwrapped[i + 1];
+  return ref;
+}
+
+std::vector<Pose2> DenseReference(const Reference& ref, const InitialState& initial) {
+  std::vector<double> t = {0.0};
+  std::vector<Pose2> p = {initial.pose};
+  for (size_t i = 0; i < ref.t.size(); ++i) {
+    t.push_back(ref.t[i]);
+    p.push_back(ref.poses[i]);
+  }
+  std::vector<Pose2> dense(kSteps + 1);
+  size_t seg = 0;
+  for (int k = 0; k <= kSteps; ++k) {
+    const double tk = k * kDt;
+    if (tk >= t.back()) {
+      // Beyond the last pose: continue at the last segment's velocity (keeps the plan's progress).
+      const size_t n = t.size();
+      const double dt = t[n - 1] - t[n - 2];
+      const double f = (tk - t[n - 1]) / dt;
+      dense[k] = {p[n - 1].x + f * (p[n - 1].x - p[n - 2].x), p[n - 1].y + f * (p[n - 1].y - p[n - 2].y),
+                  p[n - 1].heading};
+      continue;
+    }
+    while (seg + 1 < t.size() && t[seg + 1] < tk) ++seg;
+    const double f = (tk - t[seg]) / (t[seg + 1] - t[seg]);
+    dense[k] = {p[seg].x + f * (p[seg + 1].x - p[seg].x), p[seg].y + f * (p[seg + 1].y - p[seg].y),
+                p[seg].heading + f * (p[seg + 1].heading - p[seg].heading)};
+  }
+  return dense;
+}
+
+std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector<BicycleControl>& u,
+                                  double wheel_base) {
+  std::vector<BicycleState> states(u.size() + 1);
+  double s[5] = {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering};
+  states[0] = {s[0], s[1], s[2], s[3], s[4]};
+  for (size_t k = 0; k < u.size(); ++k) {
+    const double c[2] = {u[k].acceleration, u[k].steering_rate};
+    double next[5];
+    Rk4(s, c, wheel_base, next);
+    for (int i = 0; i < 5; ++i) s[i] = next[i];
+    states[k + 1] = {s[0], s[1], s[2], s[3], s[4]};
+  }
+  return states;
+}
+
+namespace {
+// Clamp a steering-rate command so yaw acceleration, lateral jerk and steering angle stay in the margin limits.
+double ClampSteeringRate(double delta_dot, const double* s, double a, double L, const RefineOptions& o) {
+  const double m = o.margin;
+  delta_dot = Clamp(delta_dot, -o.steering_rate_limit, o.steering_rate_limit);
+  const double v = std::max(s[3], 0.0);
+  const double c2 = std::cos(s[4]) * std::cos(s[4]);
+  const double tn = std::tan(s[4]);
+  if (v > 1e-3) {
+    // |a tan + v dd / c2| <= ya L  ->  dd in [(-ya L - a tan) c2 / v, (ya L - a tan) c2 / v]
+    const double ya = o.limits.yaw_accel * m * L;
+    double lo = (-ya - a * tn) * c2 / v, hi = (ya - a * tn) * c2 / v;
+    // lateral jerk share: |2 v a tan + v^2 dd / c2| <= 0.8 jerk L
+    const double jl = 0.8 * o.limits.jerk * m * L;
+    lo = std::max(lo, (-jl - 2 * v * a * tn) * c2 / (v * v));
+    hi = std::min(hi, (jl - 2 * v * a * tn) * c2 / (v * v));
+    if (lo > hi) lo = hi = 0.5 * (lo + hi);
+    delta_dot = Clamp(delta_dot, lo, hi);
+  }
+  // steering angle bound (the margin of the vehicle's maximum) and the yaw-rate / lateral-accel bound
+  return delta_dot;
+}
+
+double SteeringBound(double v, double L, const VehicleParameters& vehicle, const RefineOptions& o) {
+  const double m = o.margin;
+  double tmax = std::tan(m * vehicle.max_steering);
+  if (v > 1e-3) tmax = std::min(tmax, o.limits.yaw_rate * m * L / v);
+  if (v > 1e-3) tmax = std::min(tmax, o.limits.lat_accel * m * L / (v * v));
+  return std::atan(tmax);
+}
+
+std::vector<BicycleControl> Track(const std::vector<Pose2>* dense, const InitialState& initial,
+                                  const VehicleParameters& vehicle, const RefineOptions& o) {
+  const double L = vehicle.wheel_base, m = o.margin;
+  std::vector<BicycleControl> u(kSteps);
+  double s[5] = {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering};
+  double a_prev = Clamp(initial.acceleration, o.limits.lon_accel_min * m, o.limits.lon_accel_max * m);
+  const double jmax = o.limits.lon_jerk * m * kDt * 0.95;
+  for (int k = 0; k < kSteps; ++k) {
+    double a_des = 0.0, delta_des = 0.0;
+    if (dense != nullptr) {
+      const auto& d = *dense;
+      const auto speed_at = [&](int i) {
+        i = std::clamp(i, 0, kSteps - 1);
+        return std::hypot(d[i + 1].x - d[i].x, d[i + 1].y - d[i].y) / kDt;
+      };
+      const double v_ref = speed_at(k + 1);
+      const double a_ff = (speed_at(k + 2) - speed_at(k)) / (2 * kDt);
+      a_des = a_ff + 1.5 * (v_ref - s[3]);
+      // Pure pursuit on the reference at a look-ahead of max(4 m, 1 s) ahead of the matching step.
+      const double ld = std::max(4.0, s[3] * 1.0);
+      int target = std::min(k + 1, kSteps);
+      while (target < kSteps && std::hypot(d[target].x - s[0], d[target].y - s[1]) < ld) ++target;
+      const double dx = d[target].x - s[0], dy = d[target].y - s[1];
+      const double dist = std::hypot(dx, dy);
+      if (dist > 0.5 && s[3] > 0.1) {
+        const double alpha = WrapAngle(std::atan2(dy, dx) - s[2]);
+        delta_des = std::atan(2.0 * L * std::sin(alpha) / dist);
+      } else {
+        delta_des = s[4];
+      }
+    } else {
+      a_des = std::max(-3.0, -s[3] / 1.0);
+      delta_des = 0.0;
+    }
+    double a = Clamp(a_des, o.limits.lon_accel_min * m, o.limits.lon_accel_max * m);
+    a = Clamp(a, a_prev - jmax, a_prev + jmax);
+    // never drive backwards: the speed after the step stays >= 0 (a braking command fades out near a stop)
+    if (s[3] + a * kDt < 0.0) a = std::max(-s[3] / kDt, a_prev - jmax);
+    const double bound = SteeringBound(std::max(s[3] + a * kDt, 0.0), L, vehicle, o);
+    delta_des = Clamp(delta_des, -bound, bound);
+    double dd = (delta_des - s[4]) / kDt * 0.6;
+    dd = ClampSteeringRate(dd, s, a, L, o);
+    u[k] = {a, dd};
+    const double c[2] = {a, dd};
+    double next[5];
+    Rk4(s, c, L, next);
+    if (next[3] < 0.0) next[3] = 0.0;  // numerical guard only; a was chosen to avoid it
+    for (int i = 0; i < 5; ++i) s[i] = next[i];
+    a_prev = a;
+  }
+  return u;
+}
+}  // namespace
+
+std::vector<BicycleControl> Enforce(const std::vector<Pose2>& dense, const InitialState& initial,
+                                    const VehicleParameters& vehicle, const RefineOptions& options) {
+  return Track(&dense, initial, vehicle, options);
+}
+
+std::vector<BicycleControl> StoppingProfile(const InitialState& initial, const VehicleParameters& vehicle,
+                                            const RefineOptions& options) {
+  return Track(nullptr, initial, vehicle, options);
+}
+
+Formulation BuildFormulation(const Reference& ref, const InitialState& initial, const VehicleParameters& vehicle,
+                             const std::vector<Obstacle>& obstacles, const DrivableField* field,
+                             const std::vector<BicycleControl>& x0, const RefineOptions& o) {
+  const double L = vehicle.wheel_base, m = o.margin;
+  const Limits& lim = o.limits;
+  Formulation f;
+  solvers::Problem& p = f.problem;
+  const std::vector<BicycleState> guess = RollOut(initial, x0, L);
+  Eigen::VectorXd s_init(5 * kSteps), s_lo(5 * kSteps), s_up(5 * kSteps);
+  const double steer_max = m * vehicle.max_steering;
+  for (int k = 0; k < kSteps; ++k) {
+    const BicycleState& g = guess[k + 1];
+    s_init.segment<5>(5 * k) << g.x, g.y, g.heading, std::max(g.v, 0.0), Clamp(g.steering, -steer_max, steer_max);
+    s_lo.segment<5>(5 * k) << -kInfinity, -kInfinity, -kInfinity, 0.0, -steer_max;
+    s_up.segment<5>(5 * k) << kInfinity, kInfinity, kInfinity, kInfinity, steer_max;
+  }
+  f.states = p.AddVariables("state", s_init, s_lo, s_up);
+  Eigen::VectorXd u_init(2 * kSteps), u_lo(2 * kSteps), u_up(2 * kSteps);
+  for (int k = 0; k < kSteps; ++k) {
+    u_lo.segment<2>(2 * k) << lim.lon_accel_min * m, -o.steering_rate_limit;
+    u_up.segment<2>(2 * k) << lim.lon_accel_max * m, o.steering_rate_limit;
+    u_init.segment<2>(2 * k) << Clamp(x0[k].acceleration, u_lo(2 * k), u_up(2 * k)),
+        Clamp(x0[k].steering_rate, u_lo(2 * k + 1), u_up(2 * k + 1));
+  }
+  f.controls = p.AddVariables("control", u_init, u_lo, u_up);
+  const VariableBlock s = f.states, u = f.controls;
+  const auto state = [&](int k) { return s.Segment(5 * (k - 1), 5); };  // k = 1..K
+  const auto control = [&](int k) { return u.Segment(2 * k, 2); };
+  const std::array<double, 5> s0 = {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed,
+                                    initial.steering};
+  const auto name = [](const char* base, int k) { return std::string(base) + "_" + std::to_string(k); };
+
+  // Dynamics.
+  p.AddConstraint<7, 5>("dynamics_0", DynamicsFirst{s0, L}, {control(0), state(1)}, 0.0, 0.0);
+  for (int k = 1; k < kSteps; ++k) {
+    p.AddConstraint<12, 5>(name("dynamics", k), Dynamics{L}, {state(k), control(k), state(k + 1)}, 0.0, 0.0);
+  }
+  // Rate limits (lon jerk, yaw accel, jerk^2) at control k.
+  const double jerk2 = (lim.jerk * m) * (lim.jerk * m);
+  const Eigen::Vector3d rl_lo(-lim.lon_jerk * m, -lim.yaw_accel * m, -kInfinity);
+  const Eigen::Vector3d rl_up(lim.lon_jerk * m, lim.yaw_accel * m, jerk2);
+  p.AddConstraint<2, 3>("rate_limits_0", RateLimitsFirst{s0, initial.acceleration, L}, {control(0)}, rl_lo, rl_up);
+  for (int k = 1; k < kSteps; ++k) {
+    p.AddConstraint<9, 3>(name("rate_limits", k), RateLimits{L}, {state(k), control(k - 1), control(k)}, rl_lo,
+                          rl_up);
+  }
+  // State limits (lateral accel, yaw rate) at states 1..K.
+  for (int k = 1; k <= kSteps; ++k) {
+    p.AddConstraint<2, 2>(name("state_limits", k), StateLimits{L}, {state(k).Segment(3, 2)},
+                          Eigen::Vector2d(-lim.lat_accel * m, -lim.yaw_rate * m),
+                          Eigen::Vector2d(lim.lat_accel * m, lim.yaw_rate * m));
+  }
+  // Drivable area by corners.
+  if (field != nullptr && !field->Empty()) {
+    const Corners corners{field, vehicle.FrontLength(), vehicle.rear_length, 0.5 * vehicle.width};
+    double c0[4];
+    const double x0s[3] = {s0[0], s0[1], s0[2]};
+    (void)corners(x0s, c0);
+    double lower = o.drivable_margin;
+    for (double c : c0) lower = std::min(lower, c - 0.05);
+    for (int k = 1; k <= kSteps; ++k) {
+      p.AddConstraint<3, 4>(name("drivable", k), corners, {state(k).Segment(0, 3)}, lower, kInfinity);
+    }
+  }
+  // Clearance to obstacles.
+  const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
+  const double ego_centre = vehicle.RearAxleToCenter();
+  const std::array<double, 3> ego_offsets = {ego_centre + ego.offsets[0], ego_centre + ego.offsets[1],
+                                             ego_centre + ego.offsets[2]};
+  const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
+  for (size_t oi = 0; oi < obstacles.size(); ++oi) {
+    const Obstacle& ob = obstacles[oi];
+    if (ob.center.Empty()) continue;
+    const bool point = ob.type == AgentType::kPedestrian;
+    const Discs od = DiscCover(ob.length, ob.width, point);
+    const double need = ego.radius + od.radius + o.clearance_margin;
+    const auto centres_at = [&](double t) {
+      const Pose2 c = ob.center.PoseAt(t);
+      std::array<Vec2, 3> cs;
+      for (int j = 0; j < 3; ++j) cs[j] = c.PointToGlobal(Vec2(od.offsets[j], 0.0));
+      return cs;
+    };
+    const auto min_distance = [&](const double* sk, const std::array<Vec2, 3>& cs) {
+      const Clearance cl{ego_offsets, cs};
+      double d2[9];
+      (void)cl(sk, d2);
+      return std::sqrt(*std::min_element(d2, d2 + 9));
+    };
+    if (ob.center.StartTime() <= 1e-9 && min_distance(s0.data(), centres_at(0.0)) < need) continue;
+    for (int k = 1; k <= kSteps; ++k) {
+      const double t = k * kDt;
+      if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
+      const std::array<Vec2, 3> cs = centres_at(t);
+      const double sk[3] = {dense_ref[k].x, dense_ref[k].y, dense_ref[k].heading};
+      if (min_distance(sk, cs) > o.obstacle_radius) continue;
+      p.AddConstraint<3, 9>(name(("clearance_" + ob.id).c_str(), k), Clearance{ego_offsets, cs},
+                            {state(k).Segment(0, 3)}, need * need, kInfinity);
+    }
+  }
+  // Costs.
+  const RefineWeights& w = o.weights;
+  for (size_t i = 0; i < ref.t.size(); ++i) {
+    const double kf = ref.t[i] / kDt;
+    const int k0 = static_cast<int>(std::floor(kf + 1e-9));
+    const double frac = kf - k0;
+    if (frac < 1e-6 && k0 >= 1) {
+      p.AddResidual<3, 3>(name("position", static_cast<int>(i)), TrackPoint{ref.poses[i], w.position, w.heading},
+                          {state(k0).Segment(0, 3)});
+    } else if (k0 >= 1 && k0 < kSteps) {
+      p.AddResidual<6, 3>(name("position", static_cast<int>(i)),
+                          TrackBetween{ref.poses[i], frac, w.position, w.heading},
+                          {state(k0).Segment(0, 3), state(k0 + 1).Segment(0, 3)});
+    } else {
+      const int k = std::clamp(static_cast<int>(std::lround(kf)), 1, kSteps);
+      p.AddResidual<3, 3>(name("position", static_cast<int>(i)), TrackPoint{ref.poses[i], w.position, w.heading},
+                          {state(k).Segment(0, 3)});
+    }
+    f.cost_groups.push_back("tracking");
+  }
+  p.AddResidual<2, 1>("progress", Progress{dense_ref[kSteps], w.progress}, {state(kSteps).Segment(0, 2)});
+  f.cost_groups.push_back("progress");
+  for (int k = 0; k < kSteps; ++k) {
+    p.AddResidual<2, 2>(name("effort", k), Effort{w.accel, w.steering_rate}, {control(k)});
+    f.cost_groups.push_back("effort");
+    if (k == 0) {
+      p.AddResidual<1, 1>("jerk_0", JerkCostFirst{w.jerk, initial.acceleration}, {u.Element(0)});
+    } else {
+      p.AddResidual<2, 1>(name("jerk", k), JerkCost{w.jerk}, {u.Element(2 * (k - 1)), u.Element(2 * k)});
+    }
+    f.cost_groups.push_back("jerk");
+    if (k >= 1) {
+      p.AddResidual<7, 1>(name("yaw_accel", k), YawAccelCost{w.yaw_accel, L}, {state(k), control(k)});
+      f.cost_groups.push_back("yaw_accel");
+    }
+  }
+  return f;
+}
+
+}  // namespace rewam::refine::internal

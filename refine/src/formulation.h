@@ -1,0 +1,57 @@
+// refine/src/formulation.h (internal): the refinement NLP of refiner.h on solvers::Problem, and the kinematic
+// helpers (roll-out, enforcer, stopping profile) shared by the refiner and the tests.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "rewam/refine/refiner.h"
+#include "rewam/solvers/problem.h"
+
+namespace rewam::refine::internal {
+
+// What the NLP tracks: reference poses at the input's own timestamps in (0, 4].
+struct Reference {
+  std::vector<double> t;
+  std::vector<Pose2> poses;  // headings unwrapped
+};
+[[nodiscard]] Reference MakeReference(const Trajectory& trajectory, const InitialState& initial);
+// The reference on the 0.1 s grid, t = 0..4 (41 poses; linear interpolation, constant after the last pose).
+[[nodiscard]] std::vector<Pose2> DenseReference(const Reference& ref, const InitialState& initial);
+
+struct Formulation {
+  solvers::Problem problem;
+  solvers::VariableBlock states;    // s_1..s_K, 5 each
+  solvers::VariableBlock controls;  // u_0..u_{K-1}, 2 each
+  std::vector<std::string> cost_groups;  // residual-term group names ("position", ...), per term index
+};
+
+// The problem for `ref`, obstacles, map, from `x0_controls` (2K) rolled out as the initial point.
+[[nodiscard]] Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
+                                           const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
+                                           const DrivableField* field, const std::vector<BicycleControl>& x0,
+                                           const RefineOptions& options);
+
+// Roll-out of controls (RK4, the formulation's dynamics): K + 1 states.
+[[nodiscard]] std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector<BicycleControl>& u,
+                                                double wheel_base);
+// Tracks `dense` (41 poses) with a pure-pursuit / speed controller whose commands are clamped to the margin limits
+// (accel, jerk, yaw rate, lateral accel, yaw accel, steering rate): dynamically consistent by construction.
+[[nodiscard]] std::vector<BicycleControl> Enforce(const std::vector<Pose2>& dense, const InitialState& initial,
+                                                  const VehicleParameters& vehicle, const RefineOptions& options);
+// Brakes to a stop (jerk-limited) and straightens the wheels.
+[[nodiscard]] std::vector<BicycleControl> StoppingProfile(const InitialState& initial,
+                                                          const VehicleParameters& vehicle,
+                                                          const RefineOptions& options);
+
+// Disc cover of a box (centres along the length, in the box frame from its centre) and the radius.
+struct Discs {
+  std::array<double, 3> offsets{};
+  double radius = 0.0;
+};
+[[nodiscard]] Discs DiscCover(double length, double width, bool point);
+
+}  // namespace rewam::refine::internal

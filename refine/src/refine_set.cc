@@ -1,0 +1,129 @@
+// Sets of modes x (ego + agents) on a small thread pool. Tasks write to fixed slots and each builds its own Solver,
+// so the results do not depend on the thread count or on scheduling (only a deadline can make them differ).
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <exception>
+#include <functional>
+#include <mutex>
+#include <thread>
+
+#include "rewam/core/error.h"
+#include "rewam/refine/refiner.h"
+
+namespace rewam::refine {
+namespace {
+
+// Runs fn(0..n-1) on `threads` workers (work stealing by an atomic counter). The first exception is rethrown.
+void ParallelFor(int n, int threads, const std::function<void(int)>& fn) {
+  if (threads <= 1 || n <= 1) {
+    for (int i = 0; i < n; ++i) fn(i);
+    return;
+  }
+  std::atomic<int> next{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  const auto worker = [&]() {
+    for (int i = next++; i < n; i = next++) {
+      try {
+        fn(i);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  const int count = std::min(threads, n);
+  for (int t = 0; t < count; ++t) pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+}
+
+// The obstacle a refined result stands for: the same agent on its refined (dense) path, as box centre.
+Obstacle RefinedObstacle(const AgentTrack& track, const RefineResult& r) {
+  Obstacle o = track.agent;
+  if (r.dense.Empty()) return o;
+  std::vector<TrajectoryPoint> pts;
+  const bool point = track.agent.type == AgentType::kPedestrian;
+  const VehicleParameters v = VehicleParameters::FromBox(track.agent.length, track.agent.width);
+  for (const auto& p : r.dense.Points()) pts.push_back({p.t, point ? p.pose : v.CenterFromRearAxle(p.pose)});
+  o.center = Trajectory(std::move(pts), "refined agent " + o.id);
+  return o;
+}
+
+}  // namespace
+
+SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
+                    const VehicleParameters& ego_vehicle, const std::vector<Obstacle>& extra_obstacles,
+                    const SceneContext* context, const SetOptions& options) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point start = Clock::now();
+  if (options.threads < 1) throw Error("set options: threads must be >= 1");
+  if (!(options.time_budget_s > 0.0)) throw Error("set options: time_budget_s must be positive");
+  options.refine.Validate();
+  SetResult out;
+  out.modes.resize(modes.size());
+  const auto budget = [&](double own) {
+    if (!std::isfinite(options.time_budget_s)) return own;
+    const double left = options.time_budget_s - std::chrono::duration<double>(Clock::now() - start).count();
+    return std::max(1e-3, std::min(own, left));
+  };
+
+  // Phase 1: every agent of every mode.
+  std::vector<std::pair<int, int>> agent_tasks;
+  for (size_t m = 0; m < modes.size(); ++m) {
+    out.modes[m].agents.resize(options.refine_agents ? modes[m].agents.size() : 0);
+    if (!options.refine_agents) continue;
+    for (size_t a = 0; a < modes[m].agents.size(); ++a) agent_tasks.emplace_back(static_cast<int>(m), static_cast<int>(a));
+  }
+  ParallelFor(static_cast<int>(agent_tasks.size()), options.threads, [&](int i) {
+    const auto [m, a] = agent_tasks[static_cast<size_t>(i)];
+    const AgentTrack& track = modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)];
+    RefineInput in;
+    in.label = "agent " + track.agent.id;
+    in.initial = track.initial;
+    in.point_mass = track.agent.type == AgentType::kPedestrian;
+    if (in.point_mass) {
+      in.vehicle.length = std::max(track.agent.length, 0.1);
+      in.vehicle.width = std::max(track.agent.width, 0.1);
+      in.trajectory = track.agent.center;
+    } else {
+      in.vehicle = VehicleParameters::FromBox(track.agent.length, track.agent.width);
+      std::vector<TrajectoryPoint> pts;
+      for (const auto& p : track.agent.center.Points()) pts.push_back({p.t, in.vehicle.RearAxleFromCenter(p.pose)});
+      in.trajectory = Trajectory(std::move(pts), in.label);
+    }
+    RefineOptions o = options.refine;
+    o.time_budget_s = budget(o.time_budget_s);
+    o.metric_comfort = false;
+    out.modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)] = RefineTrajectory(in, context, o);
+  });
+
+  // Phase 2: the ego of each mode against that mode's refined agents.
+  ParallelFor(static_cast<int>(modes.size()), options.threads, [&](int m) {
+    const ModeInput& mode = modes[static_cast<size_t>(m)];
+    ModeResult& res = out.modes[static_cast<size_t>(m)];
+    RefineInput in;
+    in.label = "ego mode " + std::to_string(m);
+    in.trajectory = mode.ego;
+    in.initial = ego_initial;
+    in.vehicle = ego_vehicle;
+    for (size_t a = 0; a < mode.agents.size(); ++a) {
+      in.obstacles.push_back(options.refine_agents ? RefinedObstacle(mode.agents[a], res.agents[a])
+                                                   : mode.agents[a].agent);
+    }
+    for (const Obstacle& o : extra_obstacles) {
+      const bool dup = std::any_of(mode.agents.begin(), mode.agents.end(),
+                                   [&](const AgentTrack& t) { return t.agent.id == o.id; });
+      if (!dup) in.obstacles.push_back(o);
+    }
+    RefineOptions o = options.refine;
+    o.time_budget_s = budget(o.time_budget_s);
+    res.ego = RefineTrajectory(in, context, o);
+  });
+  out.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return out;
+}
+
+}  // namespace rewam::refine

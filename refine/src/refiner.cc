@@ -1,0 +1,683 @@
+#include "rewam/refine/refiner.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+#include <tuple>
+
+#include "formulation.h"
+#include "rewam/core/angles.h"
+#include "rewam/core/error.h"
+#include "rewam/core/eval/savgol.h"
+#include "rewam/core/eval/simulator.h"
+
+namespace rewam::refine {
+
+using internal::Reference;
+
+const char* ToString(Backend backend) {
+  switch (backend) {
+    case Backend::kIpopt: return "ipopt";
+    case Backend::kCeres: return "ceres";
+    case Backend::kNloptSlsqp: return "nlopt-slsqp";
+    case Backend::kNloptAuglag: return "nlopt-auglag";
+    case Backend::kSmooth: return "smooth";
+  }
+  return "?";
+}
+
+std::vector<std::string> BackendNames() { return {"ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag", "smooth"}; }
+
+Backend ParseBackend(const std::string& name) {
+  for (Backend b : {Backend::kIpopt, Backend::kCeres, Backend::kNloptSlsqp, Backend::kNloptAuglag, Backend::kSmooth}) {
+    if (name == ToString(b)) return b;
+  }
+  throw Error("solver: unknown backend '" + name + "' (known: ipopt, ceres, nlopt-slsqp, nlopt-auglag, smooth)");
+}
+
+const char* ToString(Check check) {
+  switch (check) {
+    case Check::kLonAccel: return "lon_accel";
+    case Check::kLatAccel: return "lat_accel";
+    case Check::kLonJerk: return "lon_jerk";
+    case Check::kJerk: return "jerk";
+    case Check::kYawRate: return "yaw_rate";
+    case Check::kYawAccel: return "yaw_accel";
+    case Check::kSpeed: return "speed";
+    case Check::kDrivable: return "drivable";
+    case Check::kCollision: return "collision";
+    case Check::kDynamics: return "dynamics";
+  }
+  return "?";
+}
+
+const char* ToString(Source source) {
+  switch (source) {
+    case Source::kRefined: return "refined";
+    case Source::kEnforced: return "enforced";
+    case Source::kStopping: return "stopping";
+    case Source::kInput: return "input";
+  }
+  return "?";
+}
+
+void RefineOptions::Validate() const {
+  const auto positive = [](double v, const char* field) {
+    if (!(v > 0.0) || !std::isfinite(v)) throw Error(std::string("refine options: ") + field + " must be positive");
+  };
+  if (!(margin > 0.0 && margin <= 1.0)) throw Error("refine options: margin must be in (0, 1]");
+  positive(steering_rate_limit, "steering_rate_limit");
+  if (!(drivable_margin >= 0.0)) throw Error("refine options: drivable_margin must be >= 0");
+  if (!(clearance_margin >= 0.0)) throw Error("refine options: clearance_margin must be >= 0");
+  positive(obstacle_radius, "obstacle_radius");
+  if (!(time_budget_s > 0.0)) throw Error("refine options: time_budget_s must be positive");
+  if (max_iterations < 1) throw Error("refine options: max_iterations must be >= 1");
+  positive(limit_tolerance, "limit_tolerance");
+  positive(dynamics_tolerance, "dynamics_tolerance");
+  positive(limits.lon_accel_max, "limits.lon_accel_max");
+  if (!(limits.lon_accel_min < 0.0)) throw Error("refine options: limits.lon_accel_min must be negative");
+  positive(limits.lat_accel, "limits.lat_accel");
+  positive(limits.lon_jerk, "limits.lon_jerk");
+  positive(limits.jerk, "limits.jerk");
+  positive(limits.yaw_rate, "limits.yaw_rate");
+  positive(limits.yaw_accel, "limits.yaw_accel");
+  for (double w : {weights.position, weights.heading, weights.progress, weights.accel, weights.jerk,
+                   weights.steering_rate, weights.yaw_accel}) {
+    if (!(w >= 0.0) || !std::isfinite(w)) throw Error("refine options: weights must be finite and >= 0");
+  }
+  solver.Validate();
+}
+
+InitialState EgoInitialState(const Scene& scene) {
+  InitialState s;
+  s.pose = scene.ego.history.empty() ? Pose2() : scene.ego.Current().pose;
+  s.speed = std::max(0.0, scene.ego.speed);
+  s.acceleration = std::isfinite(scene.ego.acceleration) ? scene.ego.acceleration : 0.0;
+  const double L = scene.ego.vehicle.wheel_base;
+  if (std::isfinite(scene.ego.yaw_rate) && s.speed > 0.5) {
+    s.steering = std::atan(scene.ego.yaw_rate * L / s.speed);
+  }
+  return s;
+}
+
+InitialState AgentInitialState(const Obstacle& agent, const Pose2& center, double speed) {
+  InitialState s;
+  if (agent.type == AgentType::kPedestrian) {
+    s.pose = center;
+  } else {
+    s.pose = VehicleParameters::FromBox(agent.length, agent.width).RearAxleFromCenter(center);
+  }
+  s.speed = std::max(0.0, speed);
+  return s;
+}
+
+std::vector<Obstacle> SceneObstacles(const Scene& scene) {
+  std::vector<Obstacle> out;
+  for (const Agent& a : scene.agents) {
+    std::vector<TrajectoryPoint> pts;
+    for (const auto& h : a.history) {
+      if (std::abs(h.t) < 1e-9) pts.push_back({0.0, h.pose});
+    }
+    for (const auto& f : a.future) {
+      if (f.t > 1e-9 && (pts.empty() || f.t > pts.back().t)) pts.push_back({f.t, f.pose});
+    }
+    if (pts.empty()) continue;
+    Obstacle o;
+    o.id = a.id;
+    o.type = a.type;
+    o.length = a.length;
+    o.width = a.width;
+    // A static object seen only at t = 0 stays where it is for the whole horizon.
+    if (pts.size() == 1) pts.push_back({kSteps * kDt + 1.0, pts.front().pose});
+    o.center = Trajectory(std::move(pts), "agent " + a.id);
+    out.push_back(std::move(o));
+  }
+  return out;
+}
+
+SceneContext SceneContext::FromScene(const Scene& scene, double radius, double cell) {
+  SceneContext c;
+  c.map = eval::DrivableMap::FromScene(scene, radius);
+  if (!c.map.drivable.empty()) {
+    const Vec2 o = scene.ego.history.empty() ? Vec2(0, 0) : scene.ego.Current().pose.Position();
+    Eigen::AlignedBox2d window(o - Vec2(radius, radius), o + Vec2(radius, radius));
+    Eigen::AlignedBox2d bounds;
+    for (const auto& p : c.map.drivable) bounds.extend(p.Bounds());
+    window = window.intersection(bounds);
+    if (!window.isEmpty()) c.field = DrivableField::Build(c.map.drivable, window, cell, 5.0);
+  }
+  return c;
+}
+
+// ---- verification ------------------------------------------------------------------------------------------------
+bool Verification::LimitsHold() const {
+  for (Check c : {Check::kLonAccel, Check::kLatAccel, Check::kLonJerk, Check::kJerk, Check::kYawRate,
+                  Check::kYawAccel, Check::kSpeed, Check::kDynamics}) {
+    if (!(*this)[c].Holds()) return false;
+  }
+  return comfort_direct.Comfortable();
+}
+bool Verification::Feasible() const {
+  return LimitsHold() && (*this)[Check::kDrivable].Holds() && (*this)[Check::kCollision].Holds();
+}
+int Verification::FailedLimits() const {
+  int n = 0;
+  for (Check c : {Check::kLonAccel, Check::kLatAccel, Check::kLonJerk, Check::kJerk, Check::kYawRate,
+                  Check::kYawAccel, Check::kSpeed, Check::kDynamics}) {
+    n += (*this)[c].Holds() ? 0 : 1;
+  }
+  for (bool p : comfort_direct.pass) n += p ? 0 : 1;
+  return n;
+}
+std::string Verification::Summary() const {
+  std::ostringstream os;
+  bool any = false;
+  for (int i = 0; i < kNumChecks; ++i) {
+    if (items[i].Holds()) continue;
+    os << (any ? "; " : "") << ToString(static_cast<Check>(i)) << " worst " << items[i].worst << " at t="
+       << items[i].time << "s";
+    if (!items[i].where.empty()) os << " (" << items[i].where << ")";
+    os << ", " << items[i].steps << " steps";
+    any = true;
+  }
+  for (int i = 0; i < eval::kNumComfortChecks; ++i) {
+    if (comfort_direct.pass[i]) continue;
+    os << (any ? "; " : "") << "comfort " << eval::ToString(static_cast<eval::ComfortCheck>(i)) << " "
+       << comfort_direct.extreme[i];
+    any = true;
+  }
+  if (metric_computed && !comfort_metric.Comfortable()) os << (any ? "; " : "") << "metric comfort fails";
+  if (!any && !(metric_computed && !comfort_metric.Comfortable())) return "all checks hold";
+  return os.str();
+}
+
+namespace {
+
+void Record(CheckItem& item, double excess, double t, const std::string& where = "") {
+  if (!(excess > 0.0)) return;
+  ++item.steps;
+  if (excess > item.worst) {
+    item.worst = excess;
+    item.time = t;
+    item.where = where;
+  }
+}
+
+
+}  // namespace
+
+Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial, const VehicleParameters& vehicle,
+                    bool point_mass, const std::vector<Obstacle>& obstacles, const SceneContext* context,
+                    const std::vector<Pose2>& metric_poses, const RefineOptions& o,
+                    const std::vector<BicycleState>* model_states, const std::vector<BicycleControl>* controls) {
+  if (dense.size() != static_cast<size_t>(kSteps + 1)) throw Error("Verify: dense must hold 41 poses");
+  const bool model = controls != nullptr && model_states != nullptr && controls->size() == static_cast<size_t>(kSteps) &&
+                     model_states->size() == static_cast<size_t>(kSteps + 1);
+  Verification v;
+  const int n = kSteps + 1;
+  const double tol = o.limit_tolerance;
+  const Limits& lim = o.limits;
+  std::vector<double> h(n), x(n), y(n);
+  for (int k = 0; k < n; ++k) {
+    h[k] = dense[k].heading;
+    x[k] = dense[k].x;
+    y[k] = dense[k].y;
+  }
+  h = UnwrapAngles(h);
+  const double L = vehicle.wheel_base;
+  std::vector<double> speed(n), accel(n), lat(n), yaw_rate(n), yaw_accel(n), lon_jerk(n), jerk(n);
+  if (model) {
+    for (int k = 0; k < n; ++k) {
+      const BicycleState& s = (*model_states)[static_cast<size_t>(k)];
+      const BicycleControl& u = (*controls)[static_cast<size_t>(std::min(k, kSteps - 1))];
+      const double a_prev = k == 0 ? initial.acceleration : (*controls)[static_cast<size_t>(std::min(k, kSteps) - 1)].acceleration;
+      const double tn = std::tan(s.steering), c2 = std::cos(s.steering) * std::cos(s.steering);
+      speed[k] = s.v;
+      accel[k] = u.acceleration;
+      yaw_rate[k] = s.v * tn / L;
+      lat[k] = s.v * yaw_rate[k];
+      yaw_accel[k] = (u.acceleration * tn + s.v * u.steering_rate / c2) / L;
+      lon_jerk[k] = k < kSteps ? (u.acceleration - a_prev) / kDt : 0.0;
+      const double j_lat = (2.0 * s.v * u.acceleration * tn + s.v * s.v * u.steering_rate / c2) / L;
+      jerk[k] = std::hypot(lon_jerk[k], j_lat);
+    }
+  } else {
+    // Speed at mid-steps, then everything at the samples by differences (the first sample from the initial state).
+    std::vector<double> mid(n - 1);
+    for (int k = 0; k + 1 < n; ++k) {
+      const double dx = (x[k + 1] - x[k]) / kDt, dy = (y[k + 1] - y[k]) / kDt;
+      const double hm = 0.5 * (h[k] + h[k + 1]);
+      mid[k] = point_mass ? std::hypot(dx, dy) : dx * std::cos(hm) + dy * std::sin(hm);
+    }
+    speed[0] = initial.speed;
+    for (int k = 1; k < n; ++k) speed[k] = k + 1 < n ? 0.5 * (mid[k - 1] + mid[k]) : mid[k - 1];
+    accel[0] = initial.acceleration;
+    for (int k = 1; k < n; ++k) accel[k] = k + 1 < n ? (mid[k] - mid[k - 1]) / kDt : accel[k - 1];
+    yaw_rate[0] = point_mass ? 0.0 : initial.speed * std::tan(initial.steering) / L;
+    for (int k = 1; k < n; ++k) yaw_rate[k] = (h[k] - h[k - 1]) / kDt;
+    for (int k = 0; k < n; ++k) lat[k] = speed[k] * yaw_rate[k];
+    yaw_accel[0] = 0.0;
+    lon_jerk[0] = 0.0;
+    jerk[0] = 0.0;
+    for (int k = 1; k < n; ++k) {
+      yaw_accel[k] = (yaw_rate[k] - yaw_rate[k - 1]) / kDt;
+      lon_jerk[k] = (accel[k] - accel[k - 1]) / kDt;
+      jerk[k] = (std::hypot(accel[k], lat[k]) - std::hypot(accel[k - 1], lat[k - 1])) / kDt;
+    }
+  }
+  for (int k = 0; k < n; ++k) {
+    const double t = k * kDt;
+    if (!point_mass) {
+      Record(v[Check::kLonAccel], std::max(accel[k] - lim.lon_accel_max, lim.lon_accel_min - accel[k]) - tol, t);
+      Record(v[Check::kLatAccel], std::abs(lat[k]) - lim.lat_accel - tol, t);
+      Record(v[Check::kLonJerk], std::abs(lon_jerk[k]) - lim.lon_jerk - tol, t);
+      Record(v[Check::kJerk], std::abs(jerk[k]) - lim.jerk - tol, t);
+      Record(v[Check::kYawRate], std::abs(yaw_rate[k]) - lim.yaw_rate - tol, t);
+      Record(v[Check::kYawAccel], std::abs(yaw_accel[k]) - lim.yaw_accel - tol, t);
+      Record(v[Check::kSpeed], -speed[k] - tol, t);
+    } else {
+      // Pedestrians (point masses): speed below 3 m/s and acceleration magnitude below 3 m/s^2.
+      Record(v[Check::kSpeed], speed[k] - 3.0 - tol, t);
+      if (k >= 1) Record(v[Check::kLonAccel], std::abs(accel[k]) - 3.0 - tol, t);
+    }
+  }
+  // Drivable area by corners (exact containment, as DAC).
+  if (context != nullptr && context->HasMap() && !point_mass) {
+    static const char* kCorner[4] = {"corner FL", "corner RL", "corner RR", "corner FR"};
+    for (int k = 0; k < n; ++k) {
+      const auto corners = vehicle.BoxAt(dense[k]).Corners();
+      double worst = 0.0;
+      int worst_i = -1;
+      for (int i = 0; i < 4; ++i) {
+        if (context->map.InDrivable(corners[i])) continue;
+        const double depth = context->field.Empty() ? 0.0 : context->field.Depth(corners[i]);
+        const double excess = std::max(1e-3, -depth);
+        if (excess > worst) {
+          worst = excess;
+          worst_i = i;
+        }
+      }
+      if (worst_i >= 0) Record(v[Check::kDrivable], worst, k * kDt, kCorner[worst_i]);
+    }
+  }
+  // Collisions by oriented boxes (exact). Obstacles overlapping at t = 0 are skipped (nothing can fix them).
+  const auto box_at = [&](int k) {
+    return point_mass ? OrientedBox{dense[k], vehicle.length, vehicle.width} : vehicle.BoxAt(dense[k]);
+  };
+  for (const Obstacle& ob : obstacles) {
+    if (ob.center.Empty()) continue;
+    const auto ob_box = [&](double t) { return OrientedBox{ob.center.PoseAt(t), ob.length, ob.width}; };
+    if (ob.center.StartTime() <= 1e-9 && eval::BoxesIntersect(box_at(0).Corners(), ob_box(0.0).Corners())) continue;
+    for (int k = 1; k < n; ++k) {
+      const double t = k * kDt;
+      if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
+      if (eval::BoxesIntersect(box_at(k).Corners(), ob_box(t).Corners())) {
+        Record(v[Check::kCollision], 1.0, t, "agent '" + ob.id + "'");
+      }
+    }
+  }
+  // NAVSIM comfort on the states directly.
+  std::vector<eval::EgoState> states(n);
+  for (int k = 0; k < n; ++k) {
+    eval::EgoState& s = states[k];
+    s.x = x[k];
+    s.y = y[k];
+    s.heading = dense[k].heading;
+    s.vx = speed[k];
+    s.ax = accel[k];
+    s.ay = 0.0;
+    s.yaw_rate = yaw_rate[k];
+    s.yaw_accel = yaw_accel[k];
+  }
+  if (!point_mass) {
+    v.comfort_direct = eval::EvaluateComfort(states, kDt);
+  } else {
+    v.comfort_direct.pass.fill(true);
+  }
+  if (!point_mass && o.metric_comfort && metric_poses.size() == static_cast<size_t>(kNavsimPoses)) {
+    eval::EgoState init;
+    init.x = initial.pose.x;
+    init.y = initial.pose.y;
+    init.heading = initial.pose.heading;
+    init.vx = initial.speed;
+    init.ax = initial.acceleration;
+    init.steering = initial.steering;
+    init.yaw_rate = initial.speed * std::tan(initial.steering) / L;
+    const std::vector<Pose2> reference = ResampleLikeNavsim(initial.pose, metric_poses);
+    v.comfort_metric = eval::EvaluateComfort(eval::SimulateProposal(init, reference), kDt);
+    v.metric_computed = true;
+  } else {
+    v.comfort_metric.pass.fill(true);
+  }
+  return v;
+}
+
+// ---- refinement --------------------------------------------------------------------------------------------------
+namespace {
+
+struct Candidate {
+  Source source = Source::kInput;
+  std::vector<BicycleControl> controls;
+  std::vector<BicycleState> states;
+  std::vector<Pose2> dense;
+  Verification verification;
+  double dynamics_gap = 0.0;
+  double mean_displacement = 0.0, max_displacement = 0.0;
+  std::vector<Pose2> resampled;
+};
+
+std::vector<Pose2> PosesOf(const std::vector<BicycleState>& states) {
+  std::vector<Pose2> p;
+  p.reserve(states.size());
+  for (const auto& s : states) p.push_back(s.Pose());
+  return p;
+}
+
+Trajectory DenseTrajectory(const std::vector<Pose2>& dense, const std::vector<BicycleState>* states,
+                           const std::vector<BicycleControl>* controls) {
+  std::vector<TrajectoryPoint> pts;
+  for (size_t k = 0; k < dense.size(); ++k) {
+    TrajectoryPoint p{k * kDt, {dense[k].x, dense[k].y, WrapAngle(dense[k].heading)}};
+    if (states != nullptr && !states->empty()) p.v = (*states)[k].v;
+    if (controls != nullptr && k < controls->size()) p.a = (*controls)[k].acceleration;
+    pts.push_back(p);
+  }
+  return Trajectory(std::move(pts), "refined");
+}
+
+void Displacement(Candidate& c, const Reference& ref) {
+  const Trajectory t = DenseTrajectory(c.dense, nullptr, nullptr);
+  c.resampled.clear();
+  double sum = 0.0, worst = 0.0;
+  for (size_t i = 0; i < ref.t.size(); ++i) {
+    const Pose2 p = t.PoseAt(ref.t[i]);
+    c.resampled.push_back(p);
+    const double d = std::hypot(p.x - ref.poses[i].x, p.y - ref.poses[i].y);
+    sum += d;
+    worst = std::max(worst, d);
+  }
+  c.mean_displacement = sum / static_cast<double>(ref.t.size());
+  c.max_displacement = worst;
+}
+
+std::vector<Pose2> MetricPoses(const std::vector<Pose2>& dense) {
+  std::vector<Pose2> p;
+  for (int i = 1; i <= kNavsimPoses; ++i) {
+    const Pose2& d = dense[static_cast<size_t>(i * 5)];
+    p.push_back({d.x, d.y, WrapAngle(d.heading)});
+  }
+  return p;
+}
+
+// Cost of each residual group ("position", "progress", "effort", "jerk", "yaw_accel") at x.
+std::vector<std::pair<std::string, double>> CostTerms(const solvers::Problem& p, const Eigen::VectorXd& x,
+                                                      double* total) {
+  std::vector<std::pair<std::string, double>> groups;
+  *total = 0.0;
+  std::vector<double> in, out;
+  for (const auto& term : p.terms()) {
+    if (term.kind != solvers::TermKind::kResidual) continue;
+    in.resize(term.inputs.size());
+    out.resize(static_cast<size_t>(term.num_outputs));
+    for (size_t i = 0; i < term.inputs.size(); ++i) in[i] = x[term.inputs[i]];
+    if (!term.evaluator->Evaluate(in.data(), out.data(), nullptr, nullptr)) continue;
+    double c = 0.0;
+    for (double r : out) c += 0.5 * r * r;
+    std::string g = term.name;
+    const size_t us = g.rfind('_');
+    if (us != std::string::npos && us + 1 < g.size() &&
+        std::all_of(g.begin() + static_cast<long>(us) + 1, g.end(), [](char ch) { return ch >= '0' && ch <= '9'; })) {
+      g = g.substr(0, us);
+    }
+    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& e) { return e.first == g; });
+    if (it == groups.end()) {
+      groups.emplace_back(g, c);
+    } else {
+      it->second += c;
+    }
+    *total += c;
+  }
+  return groups;
+}
+
+Eigen::VectorXd PackVariables(const internal::Formulation& f, const std::vector<BicycleState>& states,
+                              const std::vector<BicycleControl>& controls) {
+  Eigen::VectorXd x = f.problem.initial();
+  for (int k = 1; k <= kSteps; ++k) {
+    const BicycleState& s = states[static_cast<size_t>(k)];
+    const int o = f.states.offset + 5 * (k - 1);
+    x[o] = s.x;
+    x[o + 1] = s.y;
+    x[o + 2] = s.heading;
+    x[o + 3] = s.v;
+    x[o + 4] = s.steering;
+  }
+  for (int k = 0; k < kSteps; ++k) {
+    x[f.controls.offset + 2 * k] = controls[static_cast<size_t>(k)].acceleration;
+    x[f.controls.offset + 2 * k + 1] = controls[static_cast<size_t>(k)].steering_rate;
+  }
+  return x;
+}
+
+solvers::SolverOptions BackendOptions(const RefineOptions& o, Backend b, double budget) {
+  solvers::SolverOptions s = o.solver;
+  s.time_budget_s = budget;
+  s.max_iterations = o.max_iterations;
+  if (b == Backend::kNloptSlsqp) s.nlopt.algorithm = solvers::NloptOptions::Algorithm::kSlsqp;
+  if (b == Backend::kNloptAuglag) {
+    s.nlopt.algorithm = solvers::NloptOptions::Algorithm::kAuglagLbfgs;
+    s.max_iterations = o.max_iterations * 50;  // NLopt counts evaluations
+  }
+  if (b == Backend::kNloptSlsqp) s.max_iterations = o.max_iterations * 5;
+  if (b == Backend::kIpopt) {
+    s.tolerance = std::max(s.tolerance, 1e-6);
+    s.ipopt.reuse_application = false;
+  }
+  return s;
+}
+
+// Pedestrians: a point mass. The smoothed input (Savitzky-Golay, window 7, order 2) with the speed clamped to 3 m/s
+// by shrinking each step's displacement; heading along the motion. Not an NLP (documented in refiner.h).
+std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const InitialState& initial) {
+  std::vector<double> x(dense.size()), y(dense.size());
+  for (size_t k = 0; k < dense.size(); ++k) {
+    x[k] = dense[k].x;
+    y[k] = dense[k].y;
+  }
+  const eval::SavgolSpec spec{7, 2, 0, 1.0};
+  x = eval::SavgolFilter(x, spec);
+  y = eval::SavgolFilter(y, spec);
+  std::vector<Pose2> out(dense.size());
+  out[0] = initial.pose;
+  double v_prev = initial.speed;
+  for (size_t k = 1; k < dense.size(); ++k) {
+    double dx = x[k] - x[k - 1], dy = y[k] - y[k - 1];
+    double v = std::hypot(dx, dy) / kDt;
+    const double v_target = std::clamp(v, std::max(0.0, v_prev - 2.5 * kDt), std::min(3.0 * 0.95, v_prev + 2.5 * kDt));
+    const double scale = v > 1e-9 ? v_target / v : 0.0;
+    const double heading = v > 1e-6 ? std::atan2(dy, dx) : out[k - 1].heading;
+    out[k] = {out[k - 1].x + dx * scale, out[k - 1].y + dy * scale, heading};
+    v_prev = v_target;
+  }
+  return out;
+}
+
+}  // namespace
+
+RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context, const RefineOptions& options) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point start = Clock::now();
+  options.Validate();
+  if (!input.point_mass) input.vehicle.Validate(input.label + ".vehicle");
+  const InitialState& init = input.initial;
+  for (double v : {init.pose.x, init.pose.y, init.pose.heading, init.speed, init.acceleration, init.steering}) {
+    if (!std::isfinite(v)) throw Error("refine: " + input.label + ".initial: values must be finite");
+  }
+  const Reference ref = internal::MakeReference(input.trajectory, init);
+  const std::vector<Pose2> dense_ref = internal::DenseReference(ref, init);
+  const std::vector<Pose2> metric_in = MetricPoses(dense_ref);
+  const SceneContext* map_context = input.point_mass ? nullptr : context;
+
+  RefineResult result;
+  result.backend = ToString(options.backend);
+  const auto verify = [&](const std::vector<Pose2>& dense) {
+    return Verify(dense, init, input.vehicle, input.point_mass, input.obstacles, map_context, MetricPoses(dense),
+                  options);
+  };
+  Candidate in;
+  in.source = Source::kInput;
+  in.dense = dense_ref;
+  in.verification = Verify(dense_ref, init, input.vehicle, input.point_mass, input.obstacles, map_context, metric_in,
+                           options);
+  Displacement(in, ref);
+  result.before = in.verification;
+
+  std::vector<Candidate> candidates;
+  if (input.point_mass) {
+    Candidate c;
+    c.source = Source::kRefined;
+    c.dense = PointMassSmooth(dense_ref, init);
+    c.verification = verify(c.dense);
+    Displacement(c, ref);
+    candidates.push_back(std::move(c));
+    result.solve_status = solvers::SolveStatus::kNotSet;
+    result.solver_message = "point mass: smoothed and speed-clamped";
+  } else {
+    const double L = input.vehicle.wheel_base;
+    const auto make = [&](Source source, std::vector<BicycleControl> u) {
+      Candidate c;
+      c.source = source;
+      c.controls = std::move(u);
+      c.states = internal::RollOut(init, c.controls, L);
+      c.dense = PosesOf(c.states);
+      return c;
+    };
+    Candidate enforced = make(Source::kEnforced, internal::Enforce(dense_ref, init, input.vehicle, options));
+    const DrivableField* field = (map_context != nullptr && !map_context->field.Empty()) ? &map_context->field
+                                                                                           : nullptr;
+    internal::Formulation form = internal::BuildFormulation(ref, init, input.vehicle, input.obstacles, field,
+                                                            enforced.controls, options);
+    if (options.backend == Backend::kSmooth) {
+      std::vector<double> x(dense_ref.size()), y(dense_ref.size()), h(dense_ref.size());
+      for (size_t k = 0; k < dense_ref.size(); ++k) {
+        x[k] = dense_ref[k].x;
+        y[k] = dense_ref[k].y;
+        h[k] = dense_ref[k].heading;
+      }
+      const eval::SavgolSpec spec{7, 2, 0, 1.0};
+      x = eval::SavgolFilter(x, spec);
+      y = eval::SavgolFilter(y, spec);
+      h = eval::SavgolFilter(h, spec);
+      std::vector<Pose2> smoothed(dense_ref.size());
+      for (size_t k = 0; k < dense_ref.size(); ++k) smoothed[k] = {x[k], y[k], h[k]};
+      smoothed[0] = init.pose;
+      candidates.push_back(make(Source::kRefined, internal::Enforce(smoothed, init, input.vehicle, options)));
+      result.solve_status = solvers::SolveStatus::kNotSet;
+      result.solver_message = "smooth: Savitzky-Golay(7, 2) + kinematic enforcer (no optimisation)";
+    } else {
+      const solvers::BackendKind kind = options.backend == Backend::kIpopt   ? solvers::BackendKind::kIpopt
+                                        : options.backend == Backend::kCeres ? solvers::BackendKind::kCeres
+                                                                             : solvers::BackendKind::kNlopt;
+      std::unique_ptr<solvers::Solver> solver = solvers::MakeSolver(kind);
+      const double used = std::chrono::duration<double>(Clock::now() - start).count();
+      const solvers::Result r =
+          solver->Solve(form.problem, BackendOptions(options, options.backend, std::max(1e-3, options.time_budget_s - used)));
+      result.solve_status = r.status;
+      result.solver_message = r.Brief();
+      result.iterations = r.iterations;
+      bool finite = r.x.size() == form.problem.num_variables() && r.x.allFinite();
+      if (finite) {
+        std::vector<BicycleControl> u(kSteps);
+        for (int k = 0; k < kSteps; ++k) {
+          u[static_cast<size_t>(k)] = {r.x[form.controls.offset + 2 * k], r.x[form.controls.offset + 2 * k + 1]};
+        }
+        Candidate c = make(Source::kRefined, std::move(u));
+        double gap = 0.0;
+        for (int k = 1; k <= kSteps; ++k) {
+          const BicycleState& s = c.states[static_cast<size_t>(k)];
+          const int o = form.states.offset + 5 * (k - 1);
+          gap = std::max({gap, std::abs(r.x[o] - s.x), std::abs(r.x[o + 1] - s.y), std::abs(r.x[o + 2] - s.heading),
+                          std::abs(r.x[o + 3] - s.v), std::abs(r.x[o + 4] - s.steering)});
+        }
+        c.dynamics_gap = gap;
+        candidates.push_back(std::move(c));
+      }
+    }
+    candidates.push_back(std::move(enforced));
+    candidates.push_back(make(Source::kStopping, internal::StoppingProfile(init, input.vehicle, options)));
+    for (Candidate& c : candidates) {
+      c.verification = Verify(c.dense, init, input.vehicle, false, input.obstacles, map_context, MetricPoses(c.dense),
+                              options, &c.states, &c.controls);
+      Record(c.verification[Check::kDynamics], c.dynamics_gap - options.dynamics_tolerance,
+             kSteps * kDt, "solver states vs roll-out");
+      Displacement(c, ref);
+    }
+    // Cost terms of every candidate are computed below for the returned one.
+    const auto pick = [&](const Candidate& c) {
+      double total = 0.0;
+      result.cost_terms = CostTerms(form.problem, PackVariables(form, c.states, c.controls), &total);
+      result.cost = total;
+    };
+    // Selection below; cost evaluated after.
+    candidates.push_back(in);
+    const auto key = [](const Candidate& c) {
+      const Verification& v = c.verification;
+      return std::make_tuple(v[Check::kCollision].steps, v[Check::kDrivable].steps, v.FailedLimits(),
+                             c.source == Source::kRefined ? 0 : 1, c.mean_displacement);
+    };
+    const int in_coll = in.verification[Check::kCollision].steps;
+    const int in_da = in.verification[Check::kDrivable].steps;
+    const Candidate* best = nullptr;
+    for (const Candidate& c : candidates) {
+      if (c.verification[Check::kCollision].steps > in_coll || c.verification[Check::kDrivable].steps > in_da) continue;
+      if (best == nullptr || key(c) < key(*best)) best = &c;
+    }
+    const Candidate& chosen = *best;
+    if (chosen.source != Source::kInput) pick(chosen);
+    result.source = chosen.source;
+    result.states = chosen.states;
+    result.controls = chosen.controls;
+    result.after = chosen.verification;
+    result.dense = DenseTrajectory(chosen.dense, &chosen.states, &chosen.controls);
+    result.resampled = chosen.resampled;
+    result.mean_displacement = chosen.mean_displacement;
+    result.max_displacement = chosen.max_displacement;
+    result.feasible = chosen.verification.Feasible();
+    // The fallback chain is used whenever the refined result does not verify; `source` says what was returned.
+    result.fallback = chosen.source != Source::kRefined || !result.feasible;
+    if (chosen.source != Source::kRefined) {
+      const Candidate* refined = nullptr;
+      for (const Candidate& c : candidates) {
+        if (c.source == Source::kRefined) refined = &c;
+      }
+      result.reason = std::string("returned ") + ToString(chosen.source) + ": refined " +
+                      (refined == nullptr ? std::string("result missing (") + result.solver_message + ")"
+                                          : "result fails: " + refined->verification.Summary());
+    } else if (!result.feasible) {
+      result.reason = "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
+    }
+    result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    return result;
+  }
+  // Point mass: refined (smoothed) unless it is worse than the input.
+  candidates.push_back(in);
+  const Candidate* best = &candidates.front();
+  const auto worse = [&](const Candidate& c) {
+    return c.verification[Check::kCollision].steps > in.verification[Check::kCollision].steps;
+  };
+  if (worse(*best)) best = &candidates.back();
+  result.source = best->source;
+  result.after = best->verification;
+  result.dense = DenseTrajectory(best->dense, nullptr, nullptr);
+  result.resampled = best->resampled;
+  result.mean_displacement = best->mean_displacement;
+  result.max_displacement = best->max_displacement;
+  result.feasible = best->verification.Feasible();
+  result.fallback = best->source != Source::kRefined;
+  if (result.fallback) result.reason = "returned input: the smoothed point mass collides more";
+  result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return result;
+}
+
+}  // namespace rewam::refine

@@ -1,0 +1,291 @@
+// Refiner behaviour: comfort repair per limit and backend, kerb, agent, impossible corridor, derivatives, threads.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "formulation.h"
+#include "rewam/core/angles.h"
+#include "rewam/core/error.h"
+#include "rewam/refine/drivable_field.h"
+#include "rewam/refine/refiner.h"
+
+namespace rewam::refine {
+namespace {
+
+// Trajectory of 8 NAVSIM poses from a position function of time (heading from the motion direction).
+Trajectory NavsimFrom(const std::function<Vec2(double)>& p, const std::function<double(int)>& jitter = nullptr) {
+  std::vector<TrajectoryPoint> pts;
+  for (int i = 1; i <= 8; ++i) {
+    const double t = 0.5 * i;
+    const Vec2 a = p(t - 0.05), b = p(t + 0.05), c = p(t);
+    const double dh = jitter ? jitter(i) : 0.0;
+    pts.push_back({t, {c.x(), c.y(), std::atan2(b.y() - a.y(), b.x() - a.x()) + dh}});
+  }
+  return Trajectory(std::move(pts));
+}
+
+InitialState Start(double v) {
+  InitialState s;
+  s.speed = v;
+  return s;
+}
+
+SceneContext Corridor(double y_min, double y_max) {
+  SceneContext c;
+  c.map.drivable.push_back(Polygon({{-30, y_min}, {150, y_min}, {150, y_max}, {-30, y_max}}));
+  Eigen::AlignedBox2d b(Vec2(-30, y_min), Vec2(150, y_max));
+  c.field = DrivableField::Build(c.map.drivable, b, 0.25, 5.0);
+  return c;
+}
+
+struct ComfortCase {
+  std::string name;
+  eval::ComfortCheck check;
+  double v0;
+  std::function<Vec2(double)> path;
+  std::function<double(int)> jitter;
+};
+
+std::vector<ComfortCase> ComfortCases() {
+  return {
+      {"lon_accel", eval::ComfortCheck::kLonAccel, 12.0,
+       [](double t) { return Vec2(t < 1.2 ? 12 * t - 0.5 * 10 * t * t : 7.2, 0.0); }, nullptr},
+      {"lat_accel", eval::ComfortCheck::kLatAccel, 15.0,
+       [](double t) { return Vec2(30 * std::sin(15 * t / 30), 30 * (1 - std::cos(15 * t / 30))); }, nullptr},
+      {"jerk", eval::ComfortCheck::kJerk, 10.0,
+       [](double t) { return Vec2(10 * t + ((static_cast<int>(t / 0.5 + 0.5) % 2) ? 1.2 : -1.2), 0.0); }, nullptr},
+      {"lon_jerk", eval::ComfortCheck::kLonJerk, 10.0,
+       [](double t) { return Vec2(10 * t + 1.0 * std::sin(kPi * t), 0.0); }, nullptr},
+      {"yaw_rate", eval::ComfortCheck::kYawRate, 5.0,
+       [](double t) { return Vec2(4 * std::sin(5 * t / 4), 4 * (1 - std::cos(5 * t / 4))); }, nullptr},
+      {"yaw_accel", eval::ComfortCheck::kYawAccel, 10.0,
+       [](double t) { return Vec2(10 * t, 0.0); }, [](int i) { return (i % 2) ? 0.15 : -0.15; }},
+  };
+}
+
+std::string BackendTestName(const ::testing::TestParamInfo<std::string>& param_info) {
+  std::string n = param_info.param;
+  for (char& ch : n) ch = ch == '-' ? '_' : ch;
+  return n;
+}
+
+class ComfortRepair : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(ComfortRepair, EveryLimitBreakingInputComesBackComfortable) {
+  RefineOptions options;
+  options.backend = ParseBackend(GetParam());
+  options.time_budget_s = 20.0;  // no deadline in tests: results must not depend on the machine's speed
+  for (const ComfortCase& c : ComfortCases()) {
+    RefineInput in;
+    in.trajectory = NavsimFrom(c.path, c.jitter);
+    in.initial = Start(c.v0);
+    const RefineResult r = RefineTrajectory(in, nullptr, options);
+    const int ci = static_cast<int>(c.check);
+    // NAVSIM's own check cannot see every limit (its simulation sets ay = 0 and its SG(41, 2) fits are lenient), so
+    // the input breaks the limit in the evaluator's check or in the pointwise hard-limit check.
+    static const Check kHard[6] = {Check::kLonAccel, Check::kLatAccel, Check::kJerk,
+                                   Check::kLonJerk,  Check::kYawRate,  Check::kYawAccel};
+    EXPECT_FALSE(r.before.comfort_metric.pass[ci] && r.before.comfort_direct.pass[ci] && r.before[kHard[ci]].Holds())
+        << c.name << ": the input should break this limit";
+    EXPECT_TRUE(r.after.comfort_direct.Comfortable()) << c.name << ": " << r.after.Summary();
+    EXPECT_TRUE(r.after.comfort_metric.Comfortable())
+        << c.name << ": " << r.after.Summary() << " " << r.after.comfort_metric.extreme[0] << " "
+        << r.after.comfort_metric.extreme[1] << " " << r.after.comfort_metric.extreme[2] << " "
+        << r.after.comfort_metric.extreme[3] << " " << r.after.comfort_metric.extreme[4] << " "
+        << r.after.comfort_metric.extreme[5];
+    EXPECT_TRUE(r.feasible) << c.name << ": " << r.reason << " / " << r.solver_message;
+    EXPECT_EQ(r.resampled.size(), 8u);
+    if (options.backend != Backend::kSmooth) {
+      EXPECT_EQ(r.source, Source::kRefined) << c.name << ": " << r.reason << " / " << r.solver_message;
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, ComfortRepair,
+                         ::testing::Values("ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag", "smooth"),
+                         BackendTestName);
+
+class Geometry : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(Geometry, KerbClippingTrajectoryComesBackInside) {
+  const SceneContext ctx = Corridor(-3.0, 3.5);
+  RefineOptions options;
+  options.backend = ParseBackend(GetParam());
+  options.time_budget_s = 20.0;
+  RefineInput in;
+  in.initial = Start(8.0);
+  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 2.8 * std::min(1.0, t / 3.0)); });
+  const RefineResult r = RefineTrajectory(in, &ctx, options);
+  EXPECT_FALSE(r.before[Check::kDrivable].Holds());
+  EXPECT_TRUE(r.after[Check::kDrivable].Holds()) << r.after.Summary();
+  EXPECT_TRUE(r.feasible) << r.reason;
+  EXPECT_EQ(r.source, Source::kRefined) << r.reason;
+  for (const auto& p : r.dense.Points()) {
+    for (const Vec2& c : in.vehicle.BoxAt(p.pose).Corners()) EXPECT_TRUE(ctx.map.InDrivable(c));
+  }
+}
+
+TEST_P(Geometry, TrajectoryOverlappingAnAgentComesBackClear) {
+  const SceneContext ctx = Corridor(-6.0, 6.0);
+  RefineOptions options;
+  options.backend = ParseBackend(GetParam());
+  options.time_budget_s = 20.0;
+  RefineInput in;
+  in.initial = Start(8.0);
+  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
+  Obstacle parked;
+  parked.id = "parked";
+  parked.length = 4.5;
+  parked.width = 1.9;
+  parked.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
+  in.obstacles.push_back(parked);
+  const RefineResult r = RefineTrajectory(in, &ctx, options);
+  EXPECT_FALSE(r.before[Check::kCollision].Holds());
+  EXPECT_TRUE(r.after[Check::kCollision].Holds()) << r.after.Summary();
+  EXPECT_TRUE(r.feasible) << r.reason;
+  EXPECT_EQ(r.source, Source::kRefined) << r.reason;
+}
+
+TEST_P(Geometry, CorridorNarrowerThanTheCarGivesAFlaggedFallback) {
+  const SceneContext ctx = Corridor(-1.0, 1.0);  // 2.0 m < 2.297 m
+  RefineOptions options;
+  options.backend = ParseBackend(GetParam());
+  options.time_budget_s = 20.0;
+  RefineInput in;
+  in.initial = Start(8.0);
+  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
+  const RefineResult r = RefineTrajectory(in, &ctx, options);
+  EXPECT_FALSE(r.feasible);
+  EXPECT_TRUE(r.fallback);
+  EXPECT_FALSE(r.reason.empty());
+  EXPECT_FALSE(r.after[Check::kDrivable].Holds());
+  // never worse than the input on the drivable area
+  EXPECT_LE(r.after[Check::kDrivable].steps, r.before[Check::kDrivable].steps);
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, Geometry,
+                         ::testing::Values("ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag"),
+                         BackendTestName);
+
+TEST(DrivableFieldTest, MatchesExactSignedDistanceWithinACell) {
+  const Polygon poly({{0, 0}, {20, 0}, {20, 10}, {10, 16}, {0, 10}});
+  const DrivableField f = DrivableField::Build({poly}, poly.Bounds(), 0.2, 4.0);
+  double worst = 0.0;
+  for (double x = -2; x <= 22; x += 0.37) {
+    for (double y = -2; y <= 17; y += 0.41) {
+      worst = std::max(worst, std::abs(f.Depth(Vec2(x, y)) + poly.SignedDistance(Vec2(x, y))));
+    }
+  }
+  EXPECT_LT(worst, 0.2);
+  // gradient of the smooth field matches its own finite differences
+  Vec2 g;
+  const Vec2 p(3.33, 4.71);
+  (void)f.Depth(p, &g);
+  const double h = 1e-5;
+  EXPECT_NEAR(g.x(), (f.Depth(p + Vec2(h, 0)) - f.Depth(p - Vec2(h, 0))) / (2 * h), 1e-5);
+  EXPECT_NEAR(g.y(), (f.Depth(p + Vec2(0, h)) - f.Depth(p - Vec2(0, h))) / (2 * h), 1e-5);
+}
+
+TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
+  const SceneContext ctx = Corridor(-3.0, 3.5);
+  RefineOptions options;
+  InitialState init = Start(8.0);
+  init.acceleration = 0.3;
+  init.steering = 0.02;
+  const auto traj = NavsimFrom([](double t) { return Vec2(8 * t, 2.0 * std::min(1.0, t / 3.0)); });
+  Obstacle other;
+  other.id = "other";
+  other.length = 4.5;
+  other.width = 1.9;
+  other.center = Trajectory({{0.0, {20.0, 3.0, 0.1}}, {5.0, {40.0, 3.0, 0.1}}});
+  const internal::Reference ref = internal::MakeReference(traj, init);
+  VehicleParameters vehicle;
+  const auto u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+  const internal::Formulation f =
+      internal::BuildFormulation(ref, init, vehicle, {other}, &ctx.field, u0, options);
+  bool has_clearance = false, has_drivable = false;
+  for (const auto& t : f.problem.terms()) {
+    has_clearance |= t.name.rfind("clearance", 0) == 0;
+    has_drivable |= t.name.rfind("drivable", 0) == 0;
+  }
+  ASSERT_TRUE(has_clearance);
+  ASSERT_TRUE(has_drivable);
+  Eigen::VectorXd x = f.problem.initial();
+  for (int i = 0; i < x.size(); ++i) x[i] += 0.01 * std::sin(1.7 * i);  // off the roll-out, off grid nodes
+  Eigen::VectorXd lambda(f.problem.num_constraints());
+  for (int i = 0; i < lambda.size(); ++i) lambda[i] = std::cos(0.3 * i);
+  const solvers::DerivativeCheck check = solvers::CheckDerivatives(f.problem, x, 1e-6, 1.0, lambda);
+  EXPECT_LT(check.gradient_error, 1e-5) << check.worst;
+  EXPECT_LT(check.jacobian_error, 1e-5) << check.worst;
+  EXPECT_LT(check.hessian_error, 1e-3) << check.worst;
+}
+
+TEST(RefineSetTest, SameResultForOneAndTwoThreads) {
+  const SceneContext ctx = Corridor(-6.0, 6.0);
+  std::vector<ModeInput> modes;
+  for (int m = 0; m < 3; ++m) {
+    ModeInput mode;
+    const double lateral = 0.8 * (m - 1);
+    mode.ego = NavsimFrom([lateral](double t) { return Vec2(9 * t + 0.4 * std::sin(3 * t), lateral * t / 4); });
+    for (int a = 0; a < 2; ++a) {
+      AgentTrack track;
+      track.agent.id = "a" + std::to_string(a);
+      track.agent.type = a == 0 ? AgentType::kVehicle : AgentType::kPedestrian;
+      track.agent.length = a == 0 ? 4.6 : 0.6;
+      track.agent.width = a == 0 ? 1.9 : 0.6;
+      const double y = a == 0 ? 3.5 : -4.5;
+      const double v = a == 0 ? 7.0 + m : 1.2;
+      std::vector<TrajectoryPoint> pts;
+      for (int i = 1; i <= 8; ++i) {
+        const double t = 0.5 * i;
+        pts.push_back({t, {15.0 + v * t + 0.3 * std::sin(7 * t), y + 0.1 * std::cos(5 * t), 0.0}});
+      }
+      track.agent.center = Trajectory(std::move(pts));
+      track.initial = AgentInitialState(track.agent, Pose2(15.0, y, 0.0), v);
+      mode.agents.push_back(track);
+    }
+    modes.push_back(mode);
+  }
+  SetOptions options;
+  options.refine.time_budget_s = 20.0;
+  options.refine.backend = Backend::kIpopt;
+  options.threads = 1;
+  const SetResult one = RefineSet(modes, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  options.threads = 2;
+  const SetResult two = RefineSet(modes, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  ASSERT_EQ(one.modes.size(), two.modes.size());
+  for (size_t m = 0; m < one.modes.size(); ++m) {
+    const auto same = [](const RefineResult& a, const RefineResult& b) {
+      ASSERT_EQ(a.dense.Size(), b.dense.Size());
+      for (size_t k = 0; k < a.dense.Size(); ++k) {
+        EXPECT_EQ(a.dense[k].pose.x, b.dense[k].pose.x);
+        EXPECT_EQ(a.dense[k].pose.y, b.dense[k].pose.y);
+        EXPECT_EQ(a.dense[k].pose.heading, b.dense[k].pose.heading);
+      }
+      EXPECT_EQ(a.source, b.source);
+      EXPECT_EQ(a.iterations, b.iterations);
+    };
+    same(one.modes[m].ego, two.modes[m].ego);
+    ASSERT_EQ(one.modes[m].agents.size(), 2u);
+    for (size_t a = 0; a < 2; ++a) same(one.modes[m].agents[a], two.modes[m].agents[a]);
+    EXPECT_EQ(one.modes[m].ego.source, Source::kRefined) << one.modes[m].ego.reason;
+  }
+}
+
+TEST(RefineOptionsTest, BadOptionsNameTheField) {
+  RefineOptions o;
+  o.margin = 1.5;
+  try {
+    o.Validate();
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("margin"), std::string::npos);
+  }
+  EXPECT_THROW((void)ParseBackend("gurobi"), Error);
+}
+
+}  // namespace
+}  // namespace rewam::refine
