@@ -14,3 +14,7 @@ if(REWAM_WITH_IPOPT AND REWAM_DMUMPS_INCLUDE)
   target_include_directories(mumps_call_timer SYSTEM PRIVATE ${REWAM_DMUMPS_INCLUDE})
   target_link_libraries(mumps_call_timer PRIVATE ${CMAKE_DL_LIBS} rewam_warnings)
 endif()
+# The refiner (issue 6): a reporting program, see its header.
+add_executable(bench_refine bench_refine.cc)
+target_link_libraries(bench_refine PRIVATE rewam::refine rewam_warnings)
+target_compile_definitions(bench_refine PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

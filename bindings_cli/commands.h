@@ -19,3 +19,7 @@ void AddEvalCommands(CLI::App& app, Action& run);  // eval
 namespace rewam::cli {
 void AddGenerateCommands(CLI::App& app, Action& run);  // generate (cmd_generate.cc)
 }  // namespace rewam::cli
+
+namespace rewam::cli {
+void AddRefineCommands(CLI::App& app, Action& run);  // refine (cmd_refine.cc, issue 6)
+}  // namespace rewam::cli

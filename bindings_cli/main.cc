@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   rewam::cli::AddDataCommands(app, run);
   rewam::cli::AddEvalCommands(app, run);
   rewam::cli::AddGenerateCommands(app, run);
+  rewam::cli::AddRefineCommands(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

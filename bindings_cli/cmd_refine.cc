@@ -1,0 +1,126 @@
+// rewam refine: refine every plan (the scored trajectory and its modes) of a plans file with the solver-backed
+// refiner (refine/refiner.h) and write the refined plans in the same format.
+//
+//   rewam refine SCENES.jsonl --plans PLANS.jsonl --solver ipopt -o refined.jsonl [--report report.csv]
+//        [--threads N] [--time-budget S] [--margin M]
+// Every trajectory of a scene is refined against the scene's logged agents (plans carry no agent predictions), with
+// the scene's drivable area. The report has one row per trajectory: what was returned (refined / enforced /
+// stopping / input), whether it is feasible, the checks that failed before and after, displacement, iterations,
+// time and the reason for a fallback.
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <sstream>
+
+#include "commands.h"
+#include "rewam/core/error.h"
+#include "rewam/core/eval/plans_io.h"
+#include "rewam/core/scene_io.h"
+#include "rewam/refine/refiner.h"
+
+namespace rewam::cli {
+namespace {
+
+struct RefineArgs {
+  std::string scenes, plans, solver = "ipopt", output, report;
+  int threads = 1;
+  double time_budget = 1.0;
+  double margin = 0.9;
+};
+
+std::string Csv(std::string s) {
+  for (char& c : s) {
+    if (c == ',' || c == '\n' || c == '"') c = ' ';
+  }
+  return s;
+}
+
+int RunRefine(const RefineArgs& a) {
+  refine::SetOptions options;
+  options.refine.backend = refine::ParseBackend(a.solver);
+  options.refine.time_budget_s = a.time_budget;
+  options.refine.margin = a.margin;
+  options.threads = a.threads;
+  options.refine_agents = false;
+  options.refine.Validate();
+  std::map<std::string, eval::PlanRecord> plans;
+  for (auto& r : eval::ReadPlans(a.plans)) {
+    const std::string id = r.scene_id;
+    plans.emplace(id, std::move(r));
+  }
+  std::vector<eval::PlanRecord> out;
+  std::ostringstream report;
+  report << "scene_id,mode,source,feasible,fallback,before,after,mean_displacement,max_displacement,iterations,"
+            "seconds,reason\n";
+  int trajectories = 0, feasible = 0, fallbacks = 0, before_ok = 0;
+  const auto start = std::chrono::steady_clock::now();
+  ForEachScene(a.scenes, [&](Scene&& scene) {
+    const auto it = plans.find(scene.id);
+    if (it == plans.end()) return true;
+    const eval::Plan& plan = it->second.plan;
+    const refine::SceneContext context = refine::SceneContext::FromScene(scene);
+    std::vector<refine::ModeInput> modes;
+    const auto add = [&](const std::vector<Pose2>& poses) {
+      refine::ModeInput m;
+      m.ego = Trajectory::FromPoses(poses, kNavsimInterval, kNavsimInterval);
+      modes.push_back(std::move(m));
+    };
+    add(plan.poses);
+    for (const auto& m : plan.modes) add(m.poses);
+    const refine::SetResult result =
+        refine::RefineSet(modes, refine::EgoInitialState(scene), scene.ego.vehicle, refine::SceneObstacles(scene),
+                          &context, options);
+    eval::PlanRecord record = it->second;
+    record.planner = (record.planner.empty() ? std::string("plans") : record.planner) + "+refine-" + a.solver;
+    for (size_t m = 0; m < result.modes.size(); ++m) {
+      const refine::RefineResult& r = result.modes[m].ego;
+      if (m == 0) {
+        record.plan.poses = r.resampled;
+      } else {
+        record.plan.modes[m - 1].poses = r.resampled;
+      }
+      ++trajectories;
+      feasible += r.feasible ? 1 : 0;
+      fallbacks += r.fallback ? 1 : 0;
+      before_ok += r.before.Feasible() ? 1 : 0;
+      report << Csv(scene.id) << ',' << m << ',' << refine::ToString(r.source) << ',' << r.feasible << ','
+             << r.fallback << ',' << Csv(r.before.Summary()) << ',' << Csv(r.after.Summary()) << ','
+             << r.mean_displacement << ',' << r.max_displacement << ',' << r.iterations << ',' << r.seconds << ','
+             << Csv(r.reason) << '\n';
+    }
+    out.push_back(std::move(record));
+    return true;
+  });
+  eval::WritePlans(a.output, out);
+  if (!a.report.empty()) {
+    std::ofstream f(a.report);
+    if (!f) throw Error("refine: cannot write --report " + a.report);
+    f << report.str();
+  }
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::cout << "refine (" << a.solver << "): " << out.size() << " scenes, " << trajectories << " trajectories in "
+            << secs << " s; feasible before " << before_ok << ", after " << feasible << "; fallbacks " << fallbacks
+            << "\n";
+  return 0;
+}
+
+}  // namespace
+
+void AddRefineCommands(CLI::App& app, Action& run) {
+  auto args = std::make_shared<RefineArgs>();
+  CLI::App* cmd = app.add_subcommand("refine", "Refine a plans file's trajectories with the solver-backed refiner");
+  cmd->add_option("scenes", args->scenes, "Scene dataset (JSON Lines)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--plans", args->plans, "Plans file (docs/plans-format.md)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--solver", args->solver, "ipopt, ceres, nlopt-slsqp, nlopt-auglag or smooth");
+  cmd->add_option("-o,--output", args->output, "Refined plans file")->required();
+  cmd->add_option("--report", args->report, "Per-trajectory CSV report");
+  cmd->add_option("--threads", args->threads, "Worker threads");
+  cmd->add_option("--time-budget", args->time_budget, "Seconds per trajectory");
+  cmd->add_option("--margin", args->margin, "Fraction of each comfort bound used as the hard limit");
+  cmd->callback([args, &run] { run = [args] { return RunRefine(*args); }; });
+}
+
+}  // namespace rewam::cli
