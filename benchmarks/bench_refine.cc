@@ -72,7 +72,7 @@ struct Stats {
   std::array<int, refine::kNumChecks> failing{};
   double pdms_before = 0, pdms_after = 0, nc_b = 0, nc_a = 0, dac_b = 0, dac_a = 0, ttc_b = 0, ttc_a = 0, ep_b = 0,
          ep_a = 0, c_b = 0, c_a = 0;
-  int nc_worse = 0, dac_worse = 0;
+  int nc_worse = 0, dac_worse = 0, guarded = 0;
 };
 
 }  // namespace
@@ -170,9 +170,12 @@ int main(int argc, char** argv) {
       in.obstacles = obstacles[items[i].scene];
       const auto w0 = std::chrono::steady_clock::now();
       const double c0 = ThreadCpu();
-      const refine::RefineResult r = refine::RefineTrajectory(in, &contexts[items[i].scene], o);
+      refine::RefineResult r = refine::RefineTrajectory(in, &contexts[items[i].scene], o);
       st.cpu.push_back(1e3 * (ThreadCpu() - c0));
       st.wall.push_back(1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count());
+      // The NC/DAC rule on the metric (not timed: the guard runs the PDMS simulation twice).
+      eval::SubScores a;
+      if (refine::GuardWithMetric(*evaluators[items[i].scene], items[i].input, &r, nullptr, &a)) ++st.guarded;
       st.iterations.push_back(r.iterations);
       st.mean_disp.push_back(r.mean_displacement);
       st.max_disp = std::max(st.max_disp, r.max_displacement);
@@ -181,12 +184,11 @@ int main(int argc, char** argv) {
       st.limits_after += r.after.LimitsHold() ? 1 : 0;
       st.comfort_before += r.before.comfort_metric.Comfortable() ? 1 : 0;
       st.comfort_after += r.after.comfort_metric.Comfortable() ? 1 : 0;
-      st.sources[refine::ToString(r.source)]++;
+      st.sources[refine::ToString(r.source)]++;  // after the metric guard
       for (int c = 0; c < refine::kNumChecks; ++c) {
         st.worst[c] = std::max(st.worst[c], r.after.items[c].worst);
         st.failing[c] += r.after.items[c].Holds() ? 0 : 1;
       }
-      const eval::SubScores a = evaluators[items[i].scene]->Evaluate(r.resampled);
       const eval::SubScores& bf = before[i];
       st.pdms_before += bf.pdms;
       st.pdms_after += a.pdms;
@@ -206,6 +208,7 @@ int main(int argc, char** argv) {
     const double n = std::max(1, st.n);
     std::string sources;
     for (const auto& [k, v] : st.sources) sources += k + ":" + std::to_string(v) + " ";
+    sources += "metric-guarded:" + std::to_string(st.guarded);
     std::printf("%-13s %5d %8.2f %8.2f %8.2f %8.2f %6.0f %6.1f %8.3f %8.3f %7.1f %7.1f %6.3f %6.3f %6.3f %6.3f %6.3f "
                 "%6.3f  %s\n",
                 b.c_str(), st.n, Quantile(st.wall, 0.5), Quantile(st.wall, 0.95), Quantile(st.cpu, 0.5),

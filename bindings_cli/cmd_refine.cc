@@ -4,7 +4,8 @@
 //   rewam refine SCENES.jsonl --plans PLANS.jsonl --solver ipopt -o refined.jsonl [--report report.csv]
 //        [--threads N] [--time-budget S] [--margin M]
 // Every trajectory of a scene is refined against the scene's logged agents (plans carry no agent predictions), with
-// the scene's drivable area. The report has one row per trajectory: what was returned (refined / enforced /
+// the scene's drivable area; a refined plan with a lower NC or DAC than its input (scored by the PDMS evaluator) is
+// replaced by the input (flagged). The report has one row per trajectory: what was returned (refined / enforced /
 // stopping / input), whether it is feasible, the checks that failed before and after, displacement, iterations,
 // time and the reason for a fallback.
 #include <chrono>
@@ -17,6 +18,7 @@
 
 #include "commands.h"
 #include "rewam/core/error.h"
+#include "rewam/core/eval/pdms.h"
 #include "rewam/core/eval/plans_io.h"
 #include "rewam/core/scene_io.h"
 #include "rewam/refine/refiner.h"
@@ -70,13 +72,16 @@ int RunRefine(const RefineArgs& a) {
     };
     add(plan.poses);
     for (const auto& m : plan.modes) add(m.poses);
-    const refine::SetResult result =
+    refine::SetResult result =
         refine::RefineSet(modes, refine::EgoInitialState(scene), scene.ego.vehicle, refine::SceneObstacles(scene),
                           &context, options);
     eval::PlanRecord record = it->second;
     record.planner = (record.planner.empty() ? std::string("plans") : record.planner) + "+refine-" + a.solver;
+    const eval::SceneEvaluator evaluator(scene);
     for (size_t m = 0; m < result.modes.size(); ++m) {
-      const refine::RefineResult& r = result.modes[m].ego;
+      refine::RefineResult& r = result.modes[m].ego;
+      // The NC/DAC rule on the metric itself (refiner.h GuardWithMetric).
+      (void)refine::GuardWithMetric(evaluator, m == 0 ? plan.poses : plan.modes[m - 1].poses, &r);
       if (m == 0) {
         record.plan.poses = r.resampled;
       } else {

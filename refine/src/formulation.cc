@@ -6,6 +6,7 @@
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
+#include "rewam/core/eval/savgol.h"
 
 namespace rewam::refine::internal {
 namespace {
@@ -241,6 +242,25 @@ struct YawAccelCost {  // inputs (s_k, u_k)
   }
 };
 
+// z_k - z_{k-1} - c a_k = 0 (inputs z_{k-1}, a_k, z_k) and z_0 - c a_0 = 0 (inputs a_0, z_0): a running linear
+// combination, so that a 40-term linear constraint keeps a banded, second-order-friendly structure.
+struct ChainStep {
+  double c;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    r[0] = x[2] - x[0] - c * x[1];
+    return true;
+  }
+};
+struct ChainFirst {
+  double c;
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    r[0] = x[1] - c * x[0];
+    return true;
+  }
+};
+
 double Clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
 
 }  // namespace
@@ -462,6 +482,33 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial, 
     p.AddConstraint<2, 2>(name("state_limits", k), StateLimits{L}, {state(k).Segment(3, 2)},
                           Eigen::Vector2d(-lim.lat_accel * m, -lim.yaw_rate * m),
                           Eigen::Vector2d(lim.lat_accel * m, lim.yaw_rate * m));
+  }
+  // NAVSIM's longitudinal-acceleration check fits one quadratic to all 41 samples (SG(41, 2), comfort.h), which can
+  // overshoot pointwise bounds at the ends: bound the fitted values at t = 0, 2 and 4 s too. The samples are
+  // (a_0, ..., a_39, a_39) as the verification reads them.
+  {
+    const Eigen::MatrixXd S = eval::SavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
+    for (int row : {0, kSteps / 2, kSteps}) {
+      std::vector<double> c(kSteps);
+      for (int k = 0; k < kSteps; ++k) c[static_cast<size_t>(k)] = S(row, k);
+      c[kSteps - 1] += S(row, kSteps);
+      Eigen::VectorXd z0(kSteps), zlo = Eigen::VectorXd::Constant(kSteps, -kInfinity),
+                                  zup = Eigen::VectorXd::Constant(kSteps, kInfinity);
+      double acc = 0.0;
+      for (int k = 0; k < kSteps; ++k) {
+        acc += c[static_cast<size_t>(k)] * u_init(2 * k);
+        z0(k) = acc;
+      }
+      zlo(kSteps - 1) = lim.lon_accel_min * m;
+      zup(kSteps - 1) = lim.lon_accel_max * m;
+      const VariableBlock z = p.AddVariables(name("sg_accel_fit", row), z0, zlo, zup);
+      p.AddConstraint<2, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), 0),
+                            ChainFirst{c[0]}, {u.Element(0), z.Element(0)}, 0.0, 0.0);
+      for (int k = 1; k < kSteps; ++k) {
+        p.AddConstraint<3, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), k), ChainStep{c[static_cast<size_t>(k)]},
+                              {z.Element(k - 1), u.Element(2 * k), z.Element(k)}, 0.0, 0.0);
+      }
+    }
   }
   // Drivable area by corners.
   if (field != nullptr && !field->Empty()) {

@@ -658,6 +658,23 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       result.reason = "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep (tight
+    // turns): re-solve with a tighter margin (x 0.85, down to 0.6) while time is left, and keep the better result.
+    const double left = options.time_budget_s - result.seconds;
+    if (result.source == Source::kRefined && result.feasible && result.after.metric_computed &&
+        !result.after.comfort_metric.Comfortable() && options.margin * 0.85 >= 0.6 && left > 0.0) {
+      RefineOptions tighter = options;
+      tighter.margin = options.margin * 0.85;
+      tighter.time_budget_s = left;
+      RefineResult retry = RefineTrajectory(input, context, tighter);
+      if (retry.source == Source::kRefined && retry.feasible && retry.after.comfort_metric.Comfortable()) {
+        retry.solver_message = "margin " + std::to_string(tighter.margin) + " (metric comfort failed at " +
+                               std::to_string(options.margin) + "): " + retry.solver_message;
+        retry.iterations += result.iterations;
+        retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+        return retry;
+      }
+    }
     return result;
   }
   // Point mass: refined (smoothed) unless it is worse than the input.
@@ -678,6 +695,34 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   if (result.fallback) result.reason = "returned input: the smoothed point mass collides more";
   result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   return result;
+}
+
+bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Pose2>& input, RefineResult* r,
+                     eval::SubScores* before, eval::SubScores* after) {
+  if (r == nullptr) throw Error("GuardWithMetric: result is null");
+  if (input.size() != static_cast<size_t>(kNavsimPoses) || r->resampled.size() != input.size()) {
+    throw Error("GuardWithMetric: input and result must be 8 NAVSIM poses");
+  }
+  const eval::SubScores b = evaluator.Evaluate(input);
+  eval::SubScores a = evaluator.Evaluate(r->resampled);
+  bool replaced = false;
+  if (a.nc < b.nc || a.dac < b.dac) {
+    std::ostringstream os;
+    os << "metric guard: refined NC " << a.nc << " DAC " << a.dac << " worse than the input's NC " << b.nc << " DAC "
+       << b.dac << "; returned input";
+    r->reason = os.str() + (r->reason.empty() ? "" : " (" + r->reason + ")");
+    r->source = Source::kInput;
+    r->fallback = true;
+    r->feasible = r->before.Feasible();
+    r->after = r->before;
+    r->resampled = input;
+    r->mean_displacement = r->max_displacement = 0.0;
+    a = b;
+    replaced = true;
+  }
+  if (before != nullptr) *before = b;
+  if (after != nullptr) *after = a;
+  return replaced;
 }
 
 }  // namespace rewam::refine

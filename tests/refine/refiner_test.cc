@@ -59,8 +59,8 @@ std::vector<ComfortCase> ComfortCases() {
        [](double t) { return Vec2(10 * t + ((static_cast<int>(t / 0.5 + 0.5) % 2) ? 1.2 : -1.2), 0.0); }, nullptr},
       {"lon_jerk", eval::ComfortCheck::kLonJerk, 10.0,
        [](double t) { return Vec2(10 * t + 1.0 * std::sin(kPi * t), 0.0); }, nullptr},
-      {"yaw_rate", eval::ComfortCheck::kYawRate, 5.0,
-       [](double t) { return Vec2(4 * std::sin(5 * t / 4), 4 * (1 - std::cos(5 * t / 4))); }, nullptr},
+      {"yaw_rate", eval::ComfortCheck::kYawRate, 7.0,
+       [](double t) { return Vec2(6.5 * std::sin(7 * t / 6.5), 6.5 * (1 - std::cos(7 * t / 6.5))); }, nullptr},
       {"yaw_accel", eval::ComfortCheck::kYawAccel, 10.0,
        [](double t) { return Vec2(10 * t, 0.0); }, [](int i) { return (i % 2) ? 0.15 : -0.15; }},
   };

@@ -18,6 +18,8 @@
 //   drivable  depth(corner) >= drivable_margin for the 4 footprint corners at every step, depth from the scene's
 //             DrivableField (drivable_field.h; smooth, built once per scene). When the initial footprint is already
 //             shallower than the margin, the bound is lowered to (initial depth - 0.05 m) so the problem stays posed.
+//   accel fit NAVSIM fits one quadratic to the 41 longitudinal accelerations (SG(41, 2)); its values at t = 0, 2, 4 s
+//             are bounded like a (three running-sum chains of auxiliary variables keep the problem banded).
 //   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 for the 3 discs covering the ego box and 3 discs
 //             covering each obstacle box at the same time (radius sqrt((l/6)^2 + (w/2)^2); a pedestrian or a box
 //             with l <= w is one disc of radius max(l, w)/2 repeated), for obstacles within 15 m of the input at
@@ -218,6 +220,13 @@ struct RefineResult {
                                   const std::vector<Pose2>& metric_poses, const RefineOptions& options,
                                   const std::vector<BicycleState>* states = nullptr,
                                   const std::vector<BicycleControl>* controls = nullptr);
+
+// The NC/DAC rule on the metric itself: scores `input` (8 NAVSIM poses) and r->resampled with the scene's PDMS
+// evaluator (LQR tracking + bicycle, as the score sees them); when the refined plan has a lower NC or DAC, the input
+// is returned instead (source kInput, fallback, reason "metric guard: ..."). Returns true when it replaced it.
+// `before` / `after` receive the sub-scores of the input and of what is finally returned (may be null).
+bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Pose2>& input, RefineResult* r,
+                     eval::SubScores* before = nullptr, eval::SubScores* after = nullptr);
 
 // ---- sets ----------------------------------------------------------------------------------------------------
 struct AgentTrack {
