@@ -263,6 +263,131 @@ struct ChainFirst {
 
 double Clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
 
+// ---- single shooting (Ceres): the states are rolled out from the controls inside every term -------------------
+constexpr int kU = 2 * kSteps;
+
+struct ShootingSetup {
+  std::array<double, 5> s0;
+  double L;
+  double a_prev;
+};
+
+template <typename T>
+std::vector<T> ShootingRollOut(const ShootingSetup& z, const T* u) {
+  std::vector<T> s(5 * (kSteps + 1));
+  for (int i = 0; i < 5; ++i) s[static_cast<size_t>(i)] = T(z.s0[static_cast<size_t>(i)]);
+  for (int k = 0; k < kSteps; ++k) Rk4(s.data() + 5 * k, u + 2 * k, z.L, s.data() + 5 * (k + 1));
+  return s;
+}
+
+constexpr int kTrackRows = 3 * kSteps;  // up to 40 input timestamps, unused rows are 0
+constexpr int kShootResiduals = kTrackRows + 1 + 2 * kSteps + kSteps + kSteps;
+struct ShootingCost {
+  ShootingSetup z;
+  std::vector<int> k0;
+  std::vector<double> frac;
+  std::vector<Pose2> ref;
+  Pose2 end;
+  RefineWeights w;
+  template <typename T>
+  bool operator()(const T* u, T* r) const {
+    const std::vector<T> s = ShootingRollOut(z, u);
+    int row = 0;
+    for (size_t i = 0; i < static_cast<size_t>(kSteps); ++i) {
+      if (i < ref.size()) {
+        const int a = k0[i], b = std::min(k0[i] + 1, kSteps);
+        const double f = frac[i];
+        for (int j = 0; j < 3; ++j) {
+          const T v = (1.0 - f) * s[static_cast<size_t>(5 * a + j)] + f * s[static_cast<size_t>(5 * b + j)];
+          const double target = j == 0 ? ref[i].x : j == 1 ? ref[i].y : ref[i].heading;
+          r[row++] = (j < 2 ? w.position : w.heading) * (v - target);
+        }
+      } else {
+        for (int j = 0; j < 3; ++j) r[row++] = 0.0 * u[0];
+      }
+    }
+    const T along = (s[5 * kSteps] - end.x) * std::cos(end.heading) + (s[5 * kSteps + 1] - end.y) * std::sin(end.heading);
+    r[row++] = ValueOf(along) < 0.0 ? T(w.progress * along) : T(0.0 * along);
+    for (int k = 0; k < kSteps; ++k) {
+      r[row++] = w.accel * u[2 * k];
+      r[row++] = w.steering_rate * u[2 * k + 1];
+    }
+    for (int k = 0; k < kSteps; ++k) {
+      r[row++] = w.jerk * (k == 0 ? T((u[0] - z.a_prev) / kDt) : T((u[2 * k] - u[2 * k - 2]) / kDt));
+    }
+    for (int k = 0; k < kSteps; ++k) {
+      T ya, jl;
+      YawAccelLatJerk(s.data() + 5 * k, u + 2 * k, z.L, &ya, &jl);
+      r[row++] = w.yaw_accel * ya;
+    }
+    return true;
+  }
+};
+
+constexpr int kShootLimitRows = 7 * kSteps + 3;
+// Rows per step: lat accel, yaw rate, v, steering (states 1..K); lon jerk, yaw accel, jerk^2 (controls 0..K-1);
+// then the three SG(41, 2) accel-fit values.
+struct ShootingLimits {
+  ShootingSetup z;
+  std::array<std::vector<double>, 3> sg;
+  template <typename T>
+  bool operator()(const T* u, T* c) const {
+    using std::tan;
+    const std::vector<T> s = ShootingRollOut(z, u);
+    int row = 0;
+    for (int k = 1; k <= kSteps; ++k) {
+      const T* sk = s.data() + 5 * k;
+      const T kappa = tan(sk[4]) / z.L;
+      c[row++] = sk[3] * sk[3] * kappa;
+      c[row++] = sk[3] * kappa;
+      c[row++] = sk[3];
+      c[row++] = sk[4];
+    }
+    for (int k = 0; k < kSteps; ++k) {
+      T ya, jl;
+      YawAccelLatJerk(s.data() + 5 * k, u + 2 * k, z.L, &ya, &jl);
+      const T jlon = k == 0 ? T((u[0] - z.a_prev) / kDt) : T((u[2 * k] - u[2 * k - 2]) / kDt);
+      c[row++] = jlon;
+      c[row++] = ya;
+      c[row++] = jlon * jlon + jl * jl;
+    }
+    for (int q = 0; q < 3; ++q) {
+      T acc = 0.0 * u[0];
+      for (int k = 0; k < kSteps; ++k) acc += sg[static_cast<size_t>(q)][static_cast<size_t>(k)] * u[2 * k];
+      c[row++] = acc;
+    }
+    return true;
+  }
+};
+
+struct ShootingCorners {
+  ShootingSetup z;
+  Corners corners;
+  template <typename T>
+  bool operator()(const T* u, T* c) const {
+    const std::vector<T> s = ShootingRollOut(z, u);
+    for (int k = 1; k <= kSteps; ++k) {
+      if (!corners(s.data() + 5 * k, c + 4 * (k - 1))) return false;
+    }
+    return true;
+  }
+};
+
+struct ShootingClearance {
+  ShootingSetup z;
+  std::array<double, 3> ego_offsets;
+  std::vector<std::array<Vec2, 3>> centres;  // per step 1..K
+  template <typename T>
+  bool operator()(const T* u, T* c) const {
+    const std::vector<T> s = ShootingRollOut(z, u);
+    for (int k = 1; k <= kSteps; ++k) {
+      const Clearance cl{ego_offsets, centres[static_cast<size_t>(k - 1)]};
+      if (!cl(s.data() + 5 * k, c + 9 * (k - 1))) return false;
+    }
+    return true;
+  }
+};
+
 }  // namespace
 
 Discs DiscCover(double length, double width, bool point) {
@@ -592,6 +717,124 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial, 
       p.AddResidual<7, 1>(name("yaw_accel", k), YawAccelCost{w.yaw_accel, L}, {state(k), control(k)});
       f.cost_groups.push_back("yaw_accel");
     }
+  }
+  return f;
+}
+
+Formulation BuildShootingFormulation(const Reference& ref, const InitialState& initial,
+                                     const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
+                                     const DrivableField* field, const std::vector<BicycleControl>& x0,
+                                     const RefineOptions& o) {
+  const double L = vehicle.wheel_base, m = o.margin;
+  const Limits& lim = o.limits;
+  Formulation f;
+  f.shooting = true;
+  solvers::Problem& p = f.problem;
+  Eigen::VectorXd u_init(kU), u_lo(kU), u_up(kU);
+  for (int k = 0; k < kSteps; ++k) {
+    u_lo.segment<2>(2 * k) << lim.lon_accel_min * m, -o.steering_rate_limit;
+    u_up.segment<2>(2 * k) << lim.lon_accel_max * m, o.steering_rate_limit;
+    u_init.segment<2>(2 * k) << Clamp(x0[static_cast<size_t>(k)].acceleration, u_lo(2 * k), u_up(2 * k)),
+        Clamp(x0[static_cast<size_t>(k)].steering_rate, u_lo(2 * k + 1), u_up(2 * k + 1));
+  }
+  f.controls = p.AddVariables("control", u_init, u_lo, u_up);
+  const ShootingSetup z{{initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering},
+                        L,
+                        initial.acceleration};
+  ShootingCost cost;
+  cost.z = z;
+  cost.w = o.weights;
+  for (size_t i = 0; i < ref.t.size() && i < static_cast<size_t>(kSteps); ++i) {
+    const double kf = ref.t[i] / kDt;
+    int k0 = static_cast<int>(std::floor(kf + 1e-9));
+    double frac = kf - k0;
+    if (k0 >= kSteps) {
+      k0 = kSteps;
+      frac = 0.0;
+    }
+    cost.k0.push_back(k0);
+    cost.frac.push_back(frac);
+    cost.ref.push_back(ref.poses[i]);
+  }
+  const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
+  cost.end = dense_ref[kSteps];
+  p.AddResidual<kU, kShootResiduals>("shooting_cost", cost, {f.controls});
+  ShootingLimits limits;
+  limits.z = z;
+  const Eigen::MatrixXd S = eval::SavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
+  const int rows[3] = {0, kSteps / 2, kSteps};
+  for (int q = 0; q < 3; ++q) {
+    limits.sg[static_cast<size_t>(q)].resize(kSteps);
+    for (int k = 0; k < kSteps; ++k) limits.sg[static_cast<size_t>(q)][static_cast<size_t>(k)] = S(rows[q], k);
+    limits.sg[static_cast<size_t>(q)][kSteps - 1] += S(rows[q], kSteps);
+  }
+  Eigen::VectorXd lo(kShootLimitRows), up(kShootLimitRows);
+  int row = 0;
+  const double steer_max = m * vehicle.max_steering;
+  for (int k = 1; k <= kSteps; ++k) {
+    lo.segment<4>(row) << -lim.lat_accel * m, -lim.yaw_rate * m, 0.0, -steer_max;
+    up.segment<4>(row) << lim.lat_accel * m, lim.yaw_rate * m, kInfinity, steer_max;
+    row += 4;
+  }
+  for (int k = 0; k < kSteps; ++k) {
+    lo.segment<3>(row) << -lim.lon_jerk * m, -lim.yaw_accel * m, -kInfinity;
+    up.segment<3>(row) << lim.lon_jerk * m, lim.yaw_accel * m, (lim.jerk * m) * (lim.jerk * m);
+    row += 3;
+  }
+  for (int q = 0; q < 3; ++q) {
+    lo(row) = lim.lon_accel_min * m;
+    up(row) = lim.lon_accel_max * m;
+    ++row;
+  }
+  p.AddConstraint<kU, kShootLimitRows>("shooting_limits", limits, {f.controls}, lo, up);
+  if (field != nullptr && !field->Empty()) {
+    const Corners corners{field, vehicle.FrontLength(), vehicle.rear_length, 0.5 * vehicle.width};
+    double c0[4];
+    const double x0s[3] = {z.s0[0], z.s0[1], z.s0[2]};
+    (void)corners(x0s, c0);
+    double lower = o.drivable_margin;
+    for (double c : c0) lower = std::min(lower, c - 0.05);
+    p.AddConstraint<kU, 4 * kSteps>("shooting_drivable", ShootingCorners{z, corners}, {f.controls}, lower,
+                                      kInfinity);
+  }
+  const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
+  const double ego_centre = vehicle.RearAxleToCenter();
+  const std::array<double, 3> ego_offsets = {ego_centre + ego.offsets[0], ego_centre + ego.offsets[1],
+                                             ego_centre + ego.offsets[2]};
+  for (const Obstacle& ob : obstacles) {
+    if (ob.center.Empty()) continue;
+    const Discs od = DiscCover(ob.length, ob.width, ob.type == AgentType::kPedestrian);
+    const double need = ego.radius + od.radius + o.clearance_margin;
+    const auto centres_at = [&](double t) {
+      const Pose2 c = ob.center.PoseAt(t);
+      std::array<Vec2, 3> cs;
+      for (int j = 0; j < 3; ++j) cs[static_cast<size_t>(j)] = c.PointToGlobal(Vec2(od.offsets[static_cast<size_t>(j)], 0.0));
+      return cs;
+    };
+    const auto min_distance = [&](const double* sk, const std::array<Vec2, 3>& cs) {
+      const Clearance cl{ego_offsets, cs};
+      double d2[9];
+      (void)cl(sk, d2);
+      return std::sqrt(*std::min_element(d2, d2 + 9));
+    };
+    if (ob.center.StartTime() <= 1e-9 && min_distance(z.s0.data(), centres_at(0.0)) < need) continue;
+    ShootingClearance term{z, ego_offsets, {}};
+    Eigen::VectorXd clo = Eigen::VectorXd::Constant(9 * kSteps, -kInfinity);
+    bool any = false;
+    for (int k = 1; k <= kSteps; ++k) {
+      const double t = k * kDt;
+      const std::array<Vec2, 3> cs = centres_at(t);
+      term.centres.push_back(cs);
+      if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
+      const double sk[3] = {dense_ref[static_cast<size_t>(k)].x, dense_ref[static_cast<size_t>(k)].y,
+                            dense_ref[static_cast<size_t>(k)].heading};
+      if (min_distance(sk, cs) > o.obstacle_radius) continue;
+      clo.segment<9>(9 * (k - 1)).setConstant(need * need);
+      any = true;
+    }
+    if (!any) continue;
+    p.AddConstraint<kU, 9 * kSteps>("shooting_clearance_" + ob.id, std::move(term), {f.controls}, clo,
+                                      Eigen::VectorXd::Constant(9 * kSteps, kInfinity));
   }
   return f;
 }

@@ -27,6 +27,7 @@ struct Formulation {
   solvers::VariableBlock states;    // s_1..s_K, 5 each
   solvers::VariableBlock controls;  // u_0..u_{K-1}, 2 each
   std::vector<std::string> cost_groups;  // residual-term group names ("position", ...), per term index
+  bool shooting = false;                  // single shooting: controls only (states is empty)
 };
 
 // The problem for `ref`, obstacles, map, from `x0_controls` (2K) rolled out as the initial point.
@@ -34,6 +35,15 @@ struct Formulation {
                                            const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
                                            const DrivableField* field, const std::vector<BicycleControl>& x0,
                                            const RefineOptions& options);
+
+// Single shooting (Ceres): variables are the 2K controls with their bounds; the states are rolled out inside the
+// terms (one residual term for every cost, one constraint term each for the limits, the drivable corners and every
+// obstacle); the same limits, margins and weights as BuildFormulation.
+[[nodiscard]] Formulation BuildShootingFormulation(const Reference& ref, const InitialState& initial,
+                                                   const VehicleParameters& vehicle,
+                                                   const std::vector<Obstacle>& obstacles, const DrivableField* field,
+                                                   const std::vector<BicycleControl>& x0,
+                                                   const RefineOptions& options);
 
 // Roll-out of controls (RK4, the formulation's dynamics): K + 1 states.
 [[nodiscard]] std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector<BicycleControl>& u,

@@ -444,7 +444,7 @@ std::vector<std::pair<std::string, double>> CostTerms(const solvers::Problem& p,
 Eigen::VectorXd PackVariables(const internal::Formulation& f, const std::vector<BicycleState>& states,
                               const std::vector<BicycleControl>& controls) {
   Eigen::VectorXd x = f.problem.initial();
-  for (int k = 1; k <= kSteps; ++k) {
+  for (int k = 1; k <= kSteps && !f.shooting; ++k) {
     const BicycleState& s = states[static_cast<size_t>(k)];
     const int o = f.states.offset + 5 * (k - 1);
     x[o] = s.x;
@@ -556,8 +556,12 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     Candidate enforced = make(Source::kEnforced, internal::Enforce(dense_ref, init, input.vehicle, options));
     const DrivableField* field = (map_context != nullptr && !map_context->field.Empty()) ? &map_context->field
                                                                                            : nullptr;
-    internal::Formulation form = internal::BuildFormulation(ref, init, input.vehicle, input.obstacles, field,
-                                                            enforced.controls, options);
+    internal::Formulation form =
+        options.backend == Backend::kCeres
+            ? internal::BuildShootingFormulation(ref, init, input.vehicle, input.obstacles, field, enforced.controls,
+                                                 options)
+            : internal::BuildFormulation(ref, init, input.vehicle, input.obstacles, field, enforced.controls,
+                                         options);
     if (options.backend == Backend::kSmooth) {
       std::vector<double> x(dense_ref.size()), y(dense_ref.size()), h(dense_ref.size());
       for (size_t k = 0; k < dense_ref.size(); ++k) {
@@ -594,7 +598,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
         }
         Candidate c = make(Source::kRefined, std::move(u));
         double gap = 0.0;
-        for (int k = 1; k <= kSteps; ++k) {
+        for (int k = 1; k <= kSteps && !form.shooting; ++k) {
           const BicycleState& s = c.states[static_cast<size_t>(k)];
           const int o = form.states.offset + 5 * (k - 1);
           gap = std::max({gap, std::abs(r.x[o] - s.x), std::abs(r.x[o + 1] - s.y), std::abs(r.x[o + 2] - s.heading),
