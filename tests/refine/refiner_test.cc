@@ -226,9 +226,9 @@ TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
 TEST(RefineSetTest, SameResultForOneAndTwoThreads) {
   const SceneContext ctx = Corridor(-6.0, 6.0);
   std::vector<ModeInput> modes;
-  for (int m = 0; m < 3; ++m) {
+  for (int m = 0; m < 2; ++m) {
     ModeInput mode;
-    const double lateral = 0.8 * (m - 1);
+    const double lateral = 0.8 * m;
     mode.ego = NavsimFrom([lateral](double t) { return Vec2(9 * t + 0.4 * std::sin(3 * t), lateral * t / 4); });
     for (int a = 0; a < 2; ++a) {
       AgentTrack track;

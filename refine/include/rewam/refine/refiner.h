@@ -5,8 +5,8 @@
 //             (the initial state); control u_k = (a_k, delta_dot_k) held over [k, k+1] (acceleration and steering
 //             rate; the jerk is the difference of consecutive accelerations, a_{-1} = the initial acceleration).
 //   dynamics  s_{k+1} = RK4(s_k, u_k) of the kinematic bicycle x' = v cos h, y' = v sin h, h' = v tan(delta) / L,
-//             v' = a, delta' = delta_dot; equality constraints (collocation: ipopt, nlopt-slsqp, nlopt-auglag, and
-//             ceres, which turns every constraint into a penalty residual, see "ceres" below).
+//             v' = a, delta' = delta_dot; equality constraints (collocation: ipopt, nlopt-slsqp, nlopt-auglag), or
+//             single shooting (ceres: the controls are the only variables, states rolled out inside the terms).
 //   limits    (m = options.margin, default 0.9, times each bound of refiner.md section 2)
 //             bounds:   a in [-4.05 m, 2.40 m], |delta_dot| <= steering_rate_limit, |delta| <= m max_steering, v >= 0
 //             rows:     |v^2 tan(delta) / L| <= 4.89 m              (lateral acceleration)
@@ -31,9 +31,9 @@
 //             smoothness w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
 //   initial   the input passed through the kinematic enforcer (below), dynamically consistent and within limits.
 // Backends (by name): "ipopt" (exact sparse Jacobian and Hessian), "nlopt-slsqp", "nlopt-auglag" (L-BFGS inside),
-//   "ceres" (the same collocation problem; solvers/ turns every constraint row, dynamics included, into the penalty
-//   residual sqrt(mu) * distance outside its bounds and raises mu until the tolerance is met: a deviation from the
-//   single-shooting form of refiner.md, kept because it reuses one problem definition), and "smooth", the
+//   "ceres" (single shooting over the 80 controls with their bounds; every limit, corner and clearance row is a
+//   penalty residual sqrt(mu) * distance outside its bounds, mu raised by solvers/ until the tolerance is met; the
+//   terms have 80 inputs, so first derivatives only, which Gauss-Newton needs), and "smooth", the
 //   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1 s, then
 //   the kinematic enforcer (which clamps to the limits).
 // The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model), and the
@@ -54,7 +54,13 @@
 // Status: "feasible" only when every hard limit, the drivable check and the collision check hold. Otherwise the best
 // of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is returned, flagged, in
 // the lexicographic order (collision steps, off-drivable steps, failed limits, displacement), and never one with
-// more collisions or off-drivable steps than the input (the NC/DAC rule).
+// more collisions or off-drivable steps than the input (the NC/DAC rule). When the refined result verifies but the
+// metric-pipeline comfort still fails (tight turns: the LQR tracker of the 0.5 s poses overshoots the yaw rate), it is
+// re-solved with margin x 0.85 (down to 0.6) while the time budget lasts. GuardWithMetric applies the NC/DAC rule on
+// the PDMS itself (the LQR-simulated plan), which the CLI and the benchmark do for every ego plan.
+// Pedestrians (point_mass) are not an NLP here: Savitzky-Golay smoothing of the positions, speed clamped to 2.85 m/s
+// and its change to 2.5 m/s^2 per step, heading along the motion; checked for speed, acceleration and collisions.
+// Usable solver statuses: only the verification decides; the backend's status is reported (solve_status).
 #pragma once
 
 #include <array>
