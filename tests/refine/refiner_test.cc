@@ -223,6 +223,33 @@ TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
   EXPECT_LT(check.hessian_error, 1e-3) << check.worst;
 }
 
+TEST(FormulationTest, ShootingDerivativesMatchFiniteDifferences) {
+  const SceneContext ctx = Corridor(-3.0, 3.5);
+  RefineOptions options;
+  InitialState init = Start(8.0);
+  init.acceleration = -0.2;
+  init.steering = -0.01;
+  const auto traj = NavsimFrom([](double t) { return Vec2(8 * t, 2.0 * std::min(1.0, t / 3.0)); });
+  Obstacle other;
+  other.id = "other";
+  other.length = 4.5;
+  other.width = 1.9;
+  other.center = Trajectory({{0.0, {20.0, 3.0, 0.1}}, {5.0, {40.0, 3.0, 0.1}}});
+  const internal::Reference ref = internal::MakeReference(traj, init);
+  VehicleParameters vehicle;
+  const auto u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+  const internal::Formulation f =
+      internal::BuildShootingFormulation(ref, init, vehicle, {other}, &ctx.field, u0, options);
+  ASSERT_TRUE(f.shooting);
+  ASSERT_EQ(f.problem.num_variables(), 2 * kSteps);
+  ASSERT_EQ(f.problem.terms().size(), 4u);  // cost, limits, drivable, clearance
+  Eigen::VectorXd x = f.problem.initial();
+  for (int i = 0; i < x.size(); ++i) x[i] += 0.01 * std::sin(1.3 * i);
+  const solvers::DerivativeCheck check = solvers::CheckDerivatives(f.problem, x, 1e-6);
+  EXPECT_LT(check.gradient_error, 1e-5) << check.worst;
+  EXPECT_LT(check.jacobian_error, 1e-5) << check.worst;
+}
+
 TEST(RefineSetTest, SameResultForOneAndTwoThreads) {
   const SceneContext ctx = Corridor(-6.0, 6.0);
   std::vector<ModeInput> modes;

@@ -1,0 +1,64 @@
+// End-to-end test of `rewam refine`: generate scenes, write the human plans, refine them, read the result back.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <sys/wait.h>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct RunResult {
+  int code = -1;
+  std::string output;
+};
+
+RunResult Rewam(const std::string& args) {
+  RunResult r;
+  const std::string cmd = std::string(REWAM_CLI) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
+  return r;
+}
+
+int Lines(const std::string& path) {
+  std::ifstream f(path);
+  int n = 0;
+  std::string line;
+  while (std::getline(f, line)) n += line.empty() ? 0 : 1;
+  return n;
+}
+
+TEST(RefineCli, RefinesAPlansFileAndReportsEveryTrajectory) {
+  const fs::path dir = fs::temp_directory_path() / "rewam_refine_cli";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string scenes = (dir / "s.jsonl").string(), plans = (dir / "p.jsonl").string();
+  const std::string out = (dir / "r.jsonl").string(), report = (dir / "r.csv").string();
+  ASSERT_EQ(Rewam("generate -n 3 --seed 5 -q -o " + scenes).code, 0);
+  const RunResult ev = Rewam("eval " + scenes + " --planner constant_velocity -o " + (dir / "ev").string() +
+                             " --write-plans " + plans);
+  ASSERT_EQ(ev.code, 0) << ev.output;
+  const RunResult r = Rewam("refine " + scenes + " --plans " + plans + " --solver smooth -o " + out + " --report " +
+                            report);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("3 scenes"), std::string::npos) << r.output;
+  EXPECT_EQ(Lines(out), 3);
+  EXPECT_EQ(Lines(report), 4);  // header + one trajectory per scene
+  const RunResult again = Rewam("eval " + scenes + " --plans " + out + " -o " + (dir / "ev2").string());
+  EXPECT_EQ(again.code, 0) << again.output;
+  const RunResult bad = Rewam("refine " + scenes + " --plans " + plans + " --solver gurobi -o " + out);
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.output.find("unknown backend 'gurobi'"), std::string::npos) << bad.output;
+}
+
+}  // namespace
