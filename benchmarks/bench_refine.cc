@@ -1,18 +1,18 @@
 // bench_refine: the refiner on inputs that look like generative samples (refiner.md section 6; issue 6).
 //
-// Inputs: the expert (logged) ego trajectories of synthetic scenes (SceneGenerator, seed --seed) and of the CommonRoad
-// fixture scenes (data/commonroad-fixtures/*.xml cut with the default CutOptions), as NAVSIM's 8 poses at 0.5 s,
-// perturbed with a seeded std::mt19937_64 (documented perturbation, per pose i = 1..8):
+// Inputs: the expert (logged) ego trajectories of synthetic scenes (SceneGenerator, seed --seed) and of the
+// CommonRoad fixture scenes (data/commonroad-fixtures/*.xml cut with the default CutOptions), as NAVSIM's 8
+// poses at 0.5 s, perturbed with a seeded std::mt19937_64 (documented perturbation, per pose i = 1..8):
 //   position noise   x, y += N(0, sigma_pos = 0.3 m)
-//   speed wobble     along-track offset += sum_{j <= i} w_j * 0.5 s, w_j ~ N(0, 1.0 m/s) (a random-walk progress error)
-//   heading jitter   heading += N(0, 0.05 rad)
-// Per backend (and the unrefined input, "none"): time per trajectory (wall and thread CPU: the machine is shared),
-// iterations, share feasible (all hard limits + drivable + collision), returned source, worst violation per check
-// (max over trajectories), displacement from the input, NAVSIM comfort (metric pipeline) pass rate before/after,
-// PDMS and sub-scores (eval::SceneEvaluator) before/after.
-// Sets (--sets S scenes): 8 modes (8 perturbation draws of the ego) x (ego + up to 10 nearest agents, each agent's
-// logged future perturbed the same way), RefineSet with one thread; time per set.
-// Usage: bench_refine [--scenes N] [--sets S] [--seed K] [--budget SECONDS] [--backends a,b,...] [--data DIR]
+//   speed wobble     along-track offset += sum_{j <= i} w_j * 0.5 s, w_j ~ N(0, 1.0 m/s) (a random-walk
+//   progress error) heading jitter   heading += N(0, 0.05 rad)
+// Per backend (and the unrefined input, "none"): time per trajectory (wall and thread CPU: the machine is
+// shared), iterations, share feasible (all hard limits + drivable + collision), returned source, worst
+// violation per check (max over trajectories), displacement from the input, NAVSIM comfort (metric pipeline)
+// pass rate before/after, PDMS and sub-scores (eval::SceneEvaluator) before/after. Sets (--sets S scenes): 8
+// modes (8 perturbation draws of the ego) x (ego + up to 10 nearest agents, each agent's logged future
+// perturbed the same way), RefineSet with one thread; time per set. Usage: bench_refine [--scenes N] [--sets
+// S] [--seed K] [--budget SECONDS] [--backends a,b,...] [--data DIR]
 #include <time.h>
 
 #include <algorithm>
@@ -70,8 +70,8 @@ struct Stats {
   std::map<std::string, int> sources;
   std::array<double, refine::kNumChecks> worst{};
   std::array<int, refine::kNumChecks> failing{};
-  double pdms_before = 0, pdms_after = 0, nc_b = 0, nc_a = 0, dac_b = 0, dac_a = 0, ttc_b = 0, ttc_a = 0, ep_b = 0,
-         ep_a = 0, c_b = 0, c_a = 0;
+  double pdms_before = 0, pdms_after = 0, nc_b = 0, nc_a = 0, dac_b = 0, dac_a = 0, ttc_b = 0, ttc_a = 0,
+         ep_b = 0, ep_a = 0, c_b = 0, c_a = 0;
   int nc_worse = 0, dac_worse = 0, guarded = 0;
 };
 
@@ -85,11 +85,16 @@ int main(int argc, char** argv) {
   std::vector<std::string> backends = {"smooth", "ipopt", "ceres", "nlopt-auglag", "nlopt-slsqp"};
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i], v = argv[i + 1];
-    if (a == "--scenes") num_scenes = std::stoi(v);
-    else if (a == "--sets") num_sets = std::stoi(v);
-    else if (a == "--seed") seed = std::stoull(v);
-    else if (a == "--budget") budget = std::stod(v);
-    else if (a == "--data") data = v;
+    if (a == "--scenes")
+      num_scenes = std::stoi(v);
+    else if (a == "--sets")
+      num_sets = std::stoi(v);
+    else if (a == "--seed")
+      seed = std::stoull(v);
+    else if (a == "--budget")
+      budget = std::stod(v);
+    else if (a == "--data")
+      data = v;
     else if (a == "--backends") {
       backends.clear();
       std::stringstream ss(v);
@@ -132,9 +137,10 @@ int main(int argc, char** argv) {
     if (!sc.ego.HasFuture() || sc.ego.future.back().t < 4.0 - 1e-6) continue;
     items.push_back({s, Perturb(ToNavsimPoses(sc.ego.FutureTrajectory()), rng)});
   }
-  std::printf("trajectories: %zu (expert futures, perturbed: pos 0.3 m, speed wobble 1.0 m/s random walk, heading "
-              "0.05 rad)\n",
-              items.size());
+  std::printf(
+      "trajectories: %zu (expert futures, perturbed: pos 0.3 m, speed wobble 1.0 m/s random walk, heading "
+      "0.05 rad)\n",
+      items.size());
   std::vector<refine::SceneContext> contexts;
   std::vector<std::unique_ptr<eval::SceneEvaluator>> evaluators;
   std::vector<std::vector<refine::Obstacle>> obstacles;
@@ -151,9 +157,9 @@ int main(int argc, char** argv) {
   for (size_t i = 0; i < items.size(); ++i) before[i] = evaluators[items[i].scene]->Evaluate(items[i].input);
 
   std::printf("\n== single ego trajectories (one thread, budget %.2f s) ==\n", budget);
-  std::printf("%-13s %5s %8s %8s %8s %8s %6s %6s %8s %8s %7s %7s %6s %6s %6s %6s %6s %6s  sources\n", "backend", "n",
-              "wall_med", "wall_p95", "cpu_med", "cpu_p95", "iters", "feas%", "disp_mu", "disp_max", "comfB%",
-              "comfA%", "PDMSb", "PDMSa", "NCb/a", "", "DACb/a", "");
+  std::printf("%-13s %5s %8s %8s %8s %8s %6s %6s %8s %8s %7s %7s %6s %6s %6s %6s %6s %6s  sources\n",
+              "backend", "n", "wall_med", "wall_p95", "cpu_med", "cpu_p95", "iters", "feas%", "disp_mu",
+              "disp_max", "comfB%", "comfA%", "PDMSb", "PDMSa", "NCb/a", "", "DACb/a", "");
   std::map<std::string, Stats> all;
   for (const std::string& name : std::vector<std::string>{"none"}) (void)name;
   for (const std::string& b : backends) {
@@ -209,29 +215,33 @@ int main(int argc, char** argv) {
     std::string sources;
     for (const auto& [k, v] : st.sources) sources += k + ":" + std::to_string(v) + " ";
     sources += "metric-guarded:" + std::to_string(st.guarded);
-    std::printf("%-13s %5d %8.2f %8.2f %8.2f %8.2f %6.0f %6.1f %8.3f %8.3f %7.1f %7.1f %6.3f %6.3f %6.3f %6.3f %6.3f "
-                "%6.3f  %s\n",
-                b.c_str(), st.n, Quantile(st.wall, 0.5), Quantile(st.wall, 0.95), Quantile(st.cpu, 0.5),
-                Quantile(st.cpu, 0.95), Quantile(st.iterations, 0.5), 100.0 * st.feasible / n,
-                Quantile(st.mean_disp, 0.5), st.max_disp, 100.0 * st.comfort_before / n, 100.0 * st.comfort_after / n,
-                st.pdms_before / n, st.pdms_after / n, st.nc_b / n, st.nc_a / n, st.dac_b / n, st.dac_a / n,
-                sources.c_str());
+    std::printf(
+        "%-13s %5d %8.2f %8.2f %8.2f %8.2f %6.0f %6.1f %8.3f %8.3f %7.1f %7.1f %6.3f %6.3f %6.3f %6.3f %6.3f "
+        "%6.3f  %s\n",
+        b.c_str(), st.n, Quantile(st.wall, 0.5), Quantile(st.wall, 0.95), Quantile(st.cpu, 0.5),
+        Quantile(st.cpu, 0.95), Quantile(st.iterations, 0.5), 100.0 * st.feasible / n,
+        Quantile(st.mean_disp, 0.5), st.max_disp, 100.0 * st.comfort_before / n, 100.0 * st.comfort_after / n,
+        st.pdms_before / n, st.pdms_after / n, st.nc_b / n, st.nc_a / n, st.dac_b / n, st.dac_a / n,
+        sources.c_str());
     all[b] = st;
   }
   std::printf("\nsub-scores before -> after (means) and where refinement made NC / DAC worse (must be 0):\n");
-  std::printf("%-13s %13s %13s %13s %13s %13s %13s  %s  %s\n", "backend", "NC", "DAC", "TTC", "EP", "C", "PDMS",
-              "NC_worse", "DAC_worse");
+  std::printf("%-13s %13s %13s %13s %13s %13s %13s  %s  %s\n", "backend", "NC", "DAC", "TTC", "EP", "C",
+              "PDMS", "NC_worse", "DAC_worse");
   for (const auto& b : backends) {
     const Stats& st = all[b];
     const double n = std::max(1, st.n);
-    std::printf("%-13s %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f  %8d  %9d\n",
-                b.c_str(), st.nc_b / n, st.nc_a / n, st.dac_b / n, st.dac_a / n, st.ttc_b / n, st.ttc_a / n,
-                st.ep_b / n, st.ep_a / n, st.c_b / n, st.c_a / n, st.pdms_before / n, st.pdms_after / n, st.nc_worse,
-                st.dac_worse);
+    std::printf(
+        "%-13s %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f  %8d  %9d\n",
+        b.c_str(), st.nc_b / n, st.nc_a / n, st.dac_b / n, st.dac_a / n, st.ttc_b / n, st.ttc_a / n,
+        st.ep_b / n, st.ep_a / n, st.c_b / n, st.c_a / n, st.pdms_before / n, st.pdms_after / n, st.nc_worse,
+        st.dac_worse);
   }
-  std::printf("\nworst violation after refinement per check (max over trajectories; failing trajectories):\n%-13s",
-              "backend");
-  for (int c = 0; c < refine::kNumChecks; ++c) std::printf(" %15s", refine::ToString(static_cast<refine::Check>(c)));
+  std::printf(
+      "\nworst violation after refinement per check (max over trajectories; failing trajectories):\n%-13s",
+      "backend");
+  for (int c = 0; c < refine::kNumChecks; ++c)
+    std::printf(" %15s", refine::ToString(static_cast<refine::Check>(c)));
   std::printf("\n");
   for (const auto& b : backends) {
     const Stats& st = all[b];
@@ -242,9 +252,10 @@ int main(int argc, char** argv) {
 
   // Sets.
   if (num_sets > 0) {
-    std::printf("\n== sets: 8 modes x (ego + up to 10 agents), one thread, budget %.2f s per trajectory ==\n", budget);
-    std::printf("%-13s %4s %12s %10s %10s %10s %8s %8s\n", "backend", "sets", "participants", "wall_med", "wall_p95",
-                "cpu_med", "ego_feas%", "agt_feas%");
+    std::printf("\n== sets: 8 modes x (ego + up to 10 agents), one thread, budget %.2f s per trajectory ==\n",
+                budget);
+    std::printf("%-13s %4s %12s %10s %10s %10s %8s %8s\n", "backend", "sets", "participants", "wall_med",
+                "wall_p95", "cpu_med", "ego_feas%", "agt_feas%");
     for (const auto& b : backends) {
       std::vector<double> wall, cpu;
       int ego_ok = 0, ego_n = 0, agent_ok = 0, agent_n = 0, participants = 0;

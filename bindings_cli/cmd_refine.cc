@@ -1,13 +1,13 @@
-// rewam refine: refine every plan (the scored trajectory and its modes) of a plans file with the solver-backed
-// refiner (refine/refiner.h) and write the refined plans in the same format.
+// rewam refine: refine every plan (the scored trajectory and its modes) of a plans file with the
+// solver-backed refiner (refine/refiner.h) and write the refined plans in the same format.
 //
 //   rewam refine SCENES.jsonl --plans PLANS.jsonl --solver ipopt -o refined.jsonl [--report report.csv]
 //        [--threads N] [--time-budget S] [--margin M]
-// Every trajectory of a scene is refined against the scene's logged agents (plans carry no agent predictions), with
-// the scene's drivable area; a refined plan with a lower NC or DAC than its input (scored by the PDMS evaluator) is
-// replaced by the input (flagged). The report has one row per trajectory: what was returned (refined / enforced /
-// stopping / input), whether it is feasible, the checks that failed before and after, displacement, iterations,
-// time and the reason for a fallback.
+// Every trajectory of a scene is refined against the scene's logged agents (plans carry no agent
+// predictions), with the scene's drivable area; a refined plan with a lower NC or DAC than its input (scored
+// by the PDMS evaluator) is replaced by the input (flagged). The report has one row per trajectory: what was
+// returned (refined / enforced / stopping / input), whether it is feasible, the checks that failed before and
+// after, displacement, iterations, time and the reason for a fallback.
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -55,8 +55,9 @@ int RunRefine(const RefineArgs& a) {
   }
   std::vector<eval::PlanRecord> out;
   std::ostringstream report;
-  report << "scene_id,mode,source,feasible,fallback,before,after,mean_displacement,max_displacement,iterations,"
-            "seconds,reason\n";
+  report
+      << "scene_id,mode,source,feasible,fallback,before,after,mean_displacement,max_displacement,iterations,"
+         "seconds,reason\n";
   int trajectories = 0, feasible = 0, fallbacks = 0, before_ok = 0;
   const auto start = std::chrono::steady_clock::now();
   ForEachScene(a.scenes, [&](Scene&& scene) {
@@ -72,9 +73,8 @@ int RunRefine(const RefineArgs& a) {
     };
     add(plan.poses);
     for (const auto& m : plan.modes) add(m.poses);
-    refine::SetResult result =
-        refine::RefineSet(modes, refine::EgoInitialState(scene), scene.ego.vehicle, refine::SceneObstacles(scene),
-                          &context, options);
+    refine::SetResult result = refine::RefineSet(modes, refine::EgoInitialState(scene), scene.ego.vehicle,
+                                                 refine::SceneObstacles(scene), &context, options);
     eval::PlanRecord record = it->second;
     record.planner = (record.planner.empty() ? std::string("plans") : record.planner) + "+refine-" + a.solver;
     const eval::SceneEvaluator evaluator(scene);
@@ -93,8 +93,8 @@ int RunRefine(const RefineArgs& a) {
       before_ok += r.before.Feasible() ? 1 : 0;
       report << Csv(scene.id) << ',' << m << ',' << refine::ToString(r.source) << ',' << r.feasible << ','
              << r.fallback << ',' << Csv(r.before.Summary()) << ',' << Csv(r.after.Summary()) << ','
-             << r.mean_displacement << ',' << r.max_displacement << ',' << r.iterations << ',' << r.seconds << ','
-             << Csv(r.reason) << '\n';
+             << r.mean_displacement << ',' << r.max_displacement << ',' << r.iterations << ',' << r.seconds
+             << ',' << Csv(r.reason) << '\n';
     }
     out.push_back(std::move(record));
     return true;
@@ -106,9 +106,9 @@ int RunRefine(const RefineArgs& a) {
     f << report.str();
   }
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::cout << "refine (" << a.solver << "): " << out.size() << " scenes, " << trajectories << " trajectories in "
-            << secs << " s; feasible before " << before_ok << ", after " << feasible << "; fallbacks " << fallbacks
-            << "\n";
+  std::cout << "refine (" << a.solver << "): " << out.size() << " scenes, " << trajectories
+            << " trajectories in " << secs << " s; feasible before " << before_ok << ", after " << feasible
+            << "; fallbacks " << fallbacks << "\n";
   return 0;
 }
 
@@ -116,9 +116,12 @@ int RunRefine(const RefineArgs& a) {
 
 void AddRefineCommands(CLI::App& app, Action& run) {
   auto args = std::make_shared<RefineArgs>();
-  CLI::App* cmd = app.add_subcommand("refine", "Refine a plans file's trajectories with the solver-backed refiner");
+  CLI::App* cmd =
+      app.add_subcommand("refine", "Refine a plans file's trajectories with the solver-backed refiner");
   cmd->add_option("scenes", args->scenes, "Scene dataset (JSON Lines)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--plans", args->plans, "Plans file (docs/plans-format.md)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--plans", args->plans, "Plans file (docs/plans-format.md)")
+      ->required()
+      ->check(CLI::ExistingFile);
   cmd->add_option("--solver", args->solver, "ipopt, ceres, nlopt-slsqp, nlopt-auglag or smooth");
   cmd->add_option("-o,--output", args->output, "Refined plans file")->required();
   cmd->add_option("--report", args->report, "Per-trajectory CSV report");

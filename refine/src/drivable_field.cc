@@ -11,7 +11,8 @@ namespace {
 
 constexpr double kFar = 1e20;
 
-// 1-D squared distance transform of f (Felzenszwalb & Huttenlocher, "Distance Transforms of Sampled Functions").
+// 1-D squared distance transform of f (Felzenszwalb & Huttenlocher, "Distance Transforms of Sampled
+// Functions").
 void Dt1d(const std::vector<double>& f, std::vector<double>& d, std::vector<int>& v, std::vector<double>& z) {
   const int n = static_cast<int>(f.size());
   d.assign(n, 0.0);
@@ -108,8 +109,8 @@ DrivableField DrivableField::Build(const std::vector<Polygon>& polygons, const E
   field.origin_ = lo;
   const int cols = field.cols_, rows = field.rows_;
 
-  // Scan-line rasterisation: for each row, crossings of each polygon's edges with y = row centre; even-odd fill per
-  // polygon, OR over polygons (union).
+  // Scan-line rasterisation: for each row, crossings of each polygon's edges with y = row centre; even-odd
+  // fill per polygon, OR over polygons (union).
   std::vector<char> inside(static_cast<size_t>(cols) * rows, 0);
   std::vector<double> xs;
   for (const Polygon& polygon : polygons) {

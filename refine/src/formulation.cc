@@ -128,7 +128,8 @@ T FieldDepth(const DrivableField& field, const T& px, const T& py) {
   Eigen::Matrix2d h;
   const double v = field.Depth(p0, &g, &h);
   const T dx = px - p0.x(), dy = py - p0.y();
-  return v + g.x() * dx + g.y() * dy + 0.5 * (h(0, 0) * dx * dx + 2.0 * h(0, 1) * dx * dy + h(1, 1) * dy * dy);
+  return v + g.x() * dx + g.y() * dy +
+         0.5 * (h(0, 0) * dx * dx + 2.0 * h(0, 1) * dx * dy + h(1, 1) * dy * dy);
 }
 
 struct Corners {  // inputs (x, y, h): depth of FL, RL, RR, FR
@@ -242,8 +243,8 @@ struct YawAccelCost {  // inputs (s_k, u_k)
   }
 };
 
-// z_k - z_{k-1} - c a_k = 0 (inputs z_{k-1}, a_k, z_k) and z_0 - c a_0 = 0 (inputs a_0, z_0): a running linear
-// combination, so that a 40-term linear constraint keeps a banded, second-order-friendly structure.
+// z_k - z_{k-1} - c a_k = 0 (inputs z_{k-1}, a_k, z_k) and z_0 - c a_0 = 0 (inputs a_0, z_0): a running
+// linear combination, so that a 40-term linear constraint keeps a banded, second-order-friendly structure.
 struct ChainStep {
   double c;
   template <typename T>
@@ -263,7 +264,8 @@ struct ChainFirst {
 
 double Clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
 
-// ---- single shooting (Ceres): the states are rolled out from the controls inside every term -------------------
+// ---- single shooting (Ceres): the states are rolled out from the controls inside every term
+// -------------------
 constexpr int kU = 2 * kSteps;
 
 struct ShootingSetup {
@@ -306,7 +308,8 @@ struct ShootingCost {
         for (int j = 0; j < 3; ++j) r[row++] = 0.0 * u[0];
       }
     }
-    const T along = (s[5 * kSteps] - end.x) * std::cos(end.heading) + (s[5 * kSteps + 1] - end.y) * std::sin(end.heading);
+    const T along =
+        (s[5 * kSteps] - end.x) * std::cos(end.heading) + (s[5 * kSteps + 1] - end.y) * std::sin(end.heading);
     r[row++] = ValueOf(along) < 0.0 ? T(w.progress * along) : T(0.0 * along);
     for (int k = 0; k < kSteps; ++k) {
       r[row++] = w.accel * u[2 * k];
@@ -325,8 +328,8 @@ struct ShootingCost {
 };
 
 constexpr int kShootLimitRows = 7 * kSteps + 3;
-// Rows per step: lat accel, yaw rate, v, steering (states 1..K); lon jerk, yaw accel, jerk^2 (controls 0..K-1);
-// then the three SG(41, 2) accel-fit values.
+// Rows per step: lat accel, yaw rate, v, steering (states 1..K); lon jerk, yaw accel, jerk^2 (controls
+// 0..K-1); then the three SG(41, 2) accel-fit values.
 struct ShootingLimits {
   ShootingSetup z;
   std::array<std::vector<double>, 3> sg;
@@ -411,8 +414,8 @@ Reference MakeReference(const Trajectory& trajectory, const InitialState& initia
     ref.poses.push_back(p.pose);
     headings.push_back(p.pose.heading);
   }
-  if (ref.t.size() < 2) throw Error("refine: trajectory '" + std::string("input") +
-                                    "' needs at least 2 poses in (0, 4] s");
+  if (ref.t.size() < 2)
+    throw Error("refine: trajectory '" + std::string("input") + "' needs at least 2 poses in (0, 4] s");
   const std::vector<double> unwrapped = UnwrapAngles(headings);
   for (size_t i = 0; i < ref.poses.size(); ++i) ref.poses[i].heading = unwrapped[i + 1];
   return ref;
@@ -462,7 +465,8 @@ std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector
 }
 
 namespace {
-// Clamp a steering-rate command so yaw acceleration, lateral jerk and steering angle stay in the margin limits.
+// Clamp a steering-rate command so yaw acceleration, lateral jerk and steering angle stay in the margin
+// limits.
 double ClampSteeringRate(double delta_dot, const double* s, double a, double L, const RefineOptions& o) {
   const double m = o.margin;
   delta_dot = Clamp(delta_dot, -o.steering_rate_limit, o.steering_rate_limit);
@@ -556,9 +560,10 @@ std::vector<BicycleControl> StoppingProfile(const InitialState& initial, const V
   return Track(nullptr, initial, vehicle, options);
 }
 
-Formulation BuildFormulation(const Reference& ref, const InitialState& initial, const VehicleParameters& vehicle,
-                             const std::vector<Obstacle>& obstacles, const DrivableField* field,
-                             const std::vector<BicycleControl>& x0, const RefineOptions& o) {
+Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
+                             const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
+                             const DrivableField* field, const std::vector<BicycleControl>& x0,
+                             const RefineOptions& o) {
   const double L = vehicle.wheel_base, m = o.margin;
   const Limits& lim = o.limits;
   Formulation f;
@@ -568,7 +573,8 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial, 
   const double steer_max = m * vehicle.max_steering;
   for (int k = 0; k < kSteps; ++k) {
     const BicycleState& g = guess[k + 1];
-    s_init.segment<5>(5 * k) << g.x, g.y, g.heading, std::max(g.v, 0.0), Clamp(g.steering, -steer_max, steer_max);
+    s_init.segment<5>(5 * k) << g.x, g.y, g.heading, std::max(g.v, 0.0),
+        Clamp(g.steering, -steer_max, steer_max);
     s_lo.segment<5>(5 * k) << -kInfinity, -kInfinity, -kInfinity, 0.0, -steer_max;
     s_up.segment<5>(5 * k) << kInfinity, kInfinity, kInfinity, kInfinity, steer_max;
   }
@@ -597,10 +603,11 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial, 
   const double jerk2 = (lim.jerk * m) * (lim.jerk * m);
   const Eigen::Vector3d rl_lo(-lim.lon_jerk * m, -lim.yaw_accel * m, -kInfinity);
   const Eigen::Vector3d rl_up(lim.lon_jerk * m, lim.yaw_accel * m, jerk2);
-  p.AddConstraint<2, 3>("rate_limits_0", RateLimitsFirst{s0, initial.acceleration, L}, {control(0)}, rl_lo, rl_up);
+  p.AddConstraint<2, 3>("rate_limits_0", RateLimitsFirst{s0, initial.acceleration, L}, {control(0)}, rl_lo,
+                        rl_up);
   for (int k = 1; k < kSteps; ++k) {
-    p.AddConstraint<9, 3>(name("rate_limits", k), RateLimits{L}, {state(k), control(k - 1), control(k)}, rl_lo,
-                          rl_up);
+    p.AddConstraint<9, 3>(name("rate_limits", k), RateLimits{L}, {state(k), control(k - 1), control(k)},
+                          rl_lo, rl_up);
   }
   // State limits (lateral accel, yaw rate) at states 1..K.
   for (int k = 1; k <= kSteps; ++k) {
@@ -608,9 +615,9 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial, 
                           Eigen::Vector2d(-lim.lat_accel * m, -lim.yaw_rate * m),
                           Eigen::Vector2d(lim.lat_accel * m, lim.yaw_rate * m));
   }
-  // NAVSIM's longitudinal-acceleration check fits one quadratic to all 41 samples (SG(41, 2), comfort.h), which can
-  // overshoot pointwise bounds at the ends: bound the fitted values at t = 0, 2 and 4 s too. The samples are
-  // (a_0, ..., a_39, a_39) as the verification reads them.
+  // NAVSIM's longitudinal-acceleration check fits one quadratic to all 41 samples (SG(41, 2), comfort.h),
+  // which can overshoot pointwise bounds at the ends: bound the fitted values at t = 0, 2 and 4 s too. The
+  // samples are (a_0, ..., a_39, a_39) as the verification reads them.
   {
     const Eigen::MatrixXd S = eval::SavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
     for (int row : {0, kSteps / 2, kSteps}) {
@@ -627,10 +634,11 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial, 
       zlo(kSteps - 1) = lim.lon_accel_min * m;
       zup(kSteps - 1) = lim.lon_accel_max * m;
       const VariableBlock z = p.AddVariables(name("sg_accel_fit", row), z0, zlo, zup);
-      p.AddConstraint<2, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), 0),
-                            ChainFirst{c[0]}, {u.Element(0), z.Element(0)}, 0.0, 0.0);
+      p.AddConstraint<2, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), 0), ChainFirst{c[0]},
+                            {u.Element(0), z.Element(0)}, 0.0, 0.0);
       for (int k = 1; k < kSteps; ++k) {
-        p.AddConstraint<3, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), k), ChainStep{c[static_cast<size_t>(k)]},
+        p.AddConstraint<3, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), k),
+                              ChainStep{c[static_cast<size_t>(k)]},
                               {z.Element(k - 1), u.Element(2 * k), z.Element(k)}, 0.0, 0.0);
       }
     }
@@ -689,16 +697,16 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial, 
     const int k0 = static_cast<int>(std::floor(kf + 1e-9));
     const double frac = kf - k0;
     if (frac < 1e-6 && k0 >= 1) {
-      p.AddResidual<3, 3>(name("position", static_cast<int>(i)), TrackPoint{ref.poses[i], w.position, w.heading},
-                          {state(k0).Segment(0, 3)});
+      p.AddResidual<3, 3>(name("position", static_cast<int>(i)),
+                          TrackPoint{ref.poses[i], w.position, w.heading}, {state(k0).Segment(0, 3)});
     } else if (k0 >= 1 && k0 < kSteps) {
       p.AddResidual<6, 3>(name("position", static_cast<int>(i)),
                           TrackBetween{ref.poses[i], frac, w.position, w.heading},
                           {state(k0).Segment(0, 3), state(k0 + 1).Segment(0, 3)});
     } else {
       const int k = std::clamp(static_cast<int>(std::lround(kf)), 1, kSteps);
-      p.AddResidual<3, 3>(name("position", static_cast<int>(i)), TrackPoint{ref.poses[i], w.position, w.heading},
-                          {state(k).Segment(0, 3)});
+      p.AddResidual<3, 3>(name("position", static_cast<int>(i)),
+                          TrackPoint{ref.poses[i], w.position, w.heading}, {state(k).Segment(0, 3)});
     }
     f.cost_groups.push_back("tracking");
   }
@@ -738,9 +746,10 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
         Clamp(x0[static_cast<size_t>(k)].steering_rate, u_lo(2 * k + 1), u_up(2 * k + 1));
   }
   f.controls = p.AddVariables("control", u_init, u_lo, u_up);
-  const ShootingSetup z{{initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering},
-                        L,
-                        initial.acceleration};
+  const ShootingSetup z{
+      {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering},
+      L,
+      initial.acceleration};
   ShootingCost cost;
   cost.z = z;
   cost.w = o.weights;
@@ -765,7 +774,8 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
   const int rows[3] = {0, kSteps / 2, kSteps};
   for (int q = 0; q < 3; ++q) {
     limits.sg[static_cast<size_t>(q)].resize(kSteps);
-    for (int k = 0; k < kSteps; ++k) limits.sg[static_cast<size_t>(q)][static_cast<size_t>(k)] = S(rows[q], k);
+    for (int k = 0; k < kSteps; ++k)
+      limits.sg[static_cast<size_t>(q)][static_cast<size_t>(k)] = S(rows[q], k);
     limits.sg[static_cast<size_t>(q)][kSteps - 1] += S(rows[q], kSteps);
   }
   Eigen::VectorXd lo(kShootLimitRows), up(kShootLimitRows);
@@ -795,7 +805,7 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
     double lower = o.drivable_margin;
     for (double c : c0) lower = std::min(lower, c - 0.05);
     p.AddConstraint<kU, 4 * kSteps>("shooting_drivable", ShootingCorners{z, corners}, {f.controls}, lower,
-                                      kInfinity);
+                                    kInfinity);
   }
   const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
   const double ego_centre = vehicle.RearAxleToCenter();
@@ -808,7 +818,8 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
     const auto centres_at = [&](double t) {
       const Pose2 c = ob.center.PoseAt(t);
       std::array<Vec2, 3> cs;
-      for (int j = 0; j < 3; ++j) cs[static_cast<size_t>(j)] = c.PointToGlobal(Vec2(od.offsets[static_cast<size_t>(j)], 0.0));
+      for (int j = 0; j < 3; ++j)
+        cs[static_cast<size_t>(j)] = c.PointToGlobal(Vec2(od.offsets[static_cast<size_t>(j)], 0.0));
       return cs;
     };
     const auto min_distance = [&](const double* sk, const std::array<Vec2, 3>& cs) {
@@ -834,7 +845,7 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
     }
     if (!any) continue;
     p.AddConstraint<kU, 9 * kSteps>("shooting_clearance_" + ob.id, std::move(term), {f.controls}, clo,
-                                      Eigen::VectorXd::Constant(9 * kSteps, kInfinity));
+                                    Eigen::VectorXd::Constant(9 * kSteps, kInfinity));
   }
   return f;
 }

@@ -3,7 +3,6 @@
 #pragma once
 
 #include <Eigen/Core>
-
 #include <array>
 #include <string>
 #include <vector>
@@ -24,34 +23,39 @@ struct Reference {
 
 struct Formulation {
   solvers::Problem problem;
-  solvers::VariableBlock states;    // s_1..s_K, 5 each
-  solvers::VariableBlock controls;  // u_0..u_{K-1}, 2 each
+  solvers::VariableBlock states;         // s_1..s_K, 5 each
+  solvers::VariableBlock controls;       // u_0..u_{K-1}, 2 each
   std::vector<std::string> cost_groups;  // residual-term group names ("position", ...), per term index
-  bool shooting = false;                  // single shooting: controls only (states is empty)
+  bool shooting = false;                 // single shooting: controls only (states is empty)
 };
 
 // The problem for `ref`, obstacles, map, from `x0_controls` (2K) rolled out as the initial point.
 [[nodiscard]] Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
-                                           const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
-                                           const DrivableField* field, const std::vector<BicycleControl>& x0,
+                                           const VehicleParameters& vehicle,
+                                           const std::vector<Obstacle>& obstacles, const DrivableField* field,
+                                           const std::vector<BicycleControl>& x0,
                                            const RefineOptions& options);
 
-// Single shooting (Ceres): variables are the 2K controls with their bounds; the states are rolled out inside the
-// terms (one residual term for every cost, one constraint term each for the limits, the drivable corners and every
-// obstacle); the same limits, margins and weights as BuildFormulation.
+// Single shooting (Ceres): variables are the 2K controls with their bounds; the states are rolled out inside
+// the terms (one residual term for every cost, one constraint term each for the limits, the drivable corners
+// and every obstacle); the same limits, margins and weights as BuildFormulation.
 [[nodiscard]] Formulation BuildShootingFormulation(const Reference& ref, const InitialState& initial,
                                                    const VehicleParameters& vehicle,
-                                                   const std::vector<Obstacle>& obstacles, const DrivableField* field,
+                                                   const std::vector<Obstacle>& obstacles,
+                                                   const DrivableField* field,
                                                    const std::vector<BicycleControl>& x0,
                                                    const RefineOptions& options);
 
 // Roll-out of controls (RK4, the formulation's dynamics): K + 1 states.
-[[nodiscard]] std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector<BicycleControl>& u,
-                                                double wheel_base);
-// Tracks `dense` (41 poses) with a pure-pursuit / speed controller whose commands are clamped to the margin limits
-// (accel, jerk, yaw rate, lateral accel, yaw accel, steering rate): dynamically consistent by construction.
-[[nodiscard]] std::vector<BicycleControl> Enforce(const std::vector<Pose2>& dense, const InitialState& initial,
-                                                  const VehicleParameters& vehicle, const RefineOptions& options);
+[[nodiscard]] std::vector<BicycleState> RollOut(const InitialState& initial,
+                                                const std::vector<BicycleControl>& u, double wheel_base);
+// Tracks `dense` (41 poses) with a pure-pursuit / speed controller whose commands are clamped to the margin
+// limits (accel, jerk, yaw rate, lateral accel, yaw accel, steering rate): dynamically consistent by
+// construction.
+[[nodiscard]] std::vector<BicycleControl> Enforce(const std::vector<Pose2>& dense,
+                                                  const InitialState& initial,
+                                                  const VehicleParameters& vehicle,
+                                                  const RefineOptions& options);
 // Brakes to a stop (jerk-limited) and straightens the wheels.
 [[nodiscard]] std::vector<BicycleControl> StoppingProfile(const InitialState& initial,
                                                           const VehicleParameters& vehicle,

@@ -1,5 +1,6 @@
-// Sets of modes x (ego + agents) on a small thread pool. Tasks write to fixed slots and each builds its own Solver,
-// so the results do not depend on the thread count or on scheduling (only a deadline can make them differ).
+// Sets of modes x (ego + agents) on a small thread pool. Tasks write to fixed slots and each builds its own
+// Solver, so the results do not depend on the thread count or on scheduling (only a deadline can make them
+// differ).
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -75,7 +76,8 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
   for (size_t m = 0; m < modes.size(); ++m) {
     out.modes[m].agents.resize(options.refine_agents ? modes[m].agents.size() : 0);
     if (!options.refine_agents) continue;
-    for (size_t a = 0; a < modes[m].agents.size(); ++a) agent_tasks.emplace_back(static_cast<int>(m), static_cast<int>(a));
+    for (size_t a = 0; a < modes[m].agents.size(); ++a)
+      agent_tasks.emplace_back(static_cast<int>(m), static_cast<int>(a));
   }
   ParallelFor(static_cast<int>(agent_tasks.size()), options.threads, [&](int i) {
     const auto [m, a] = agent_tasks[static_cast<size_t>(i)];
@@ -91,7 +93,8 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
     } else {
       in.vehicle = VehicleParameters::FromBox(track.agent.length, track.agent.width);
       std::vector<TrajectoryPoint> pts;
-      for (const auto& p : track.agent.center.Points()) pts.push_back({p.t, in.vehicle.RearAxleFromCenter(p.pose)});
+      for (const auto& p : track.agent.center.Points())
+        pts.push_back({p.t, in.vehicle.RearAxleFromCenter(p.pose)});
       in.trajectory = Trajectory(std::move(pts), in.label);
     }
     RefineOptions o = options.refine;

@@ -18,53 +18,77 @@ using internal::Reference;
 
 const char* ToString(Backend backend) {
   switch (backend) {
-    case Backend::kIpopt: return "ipopt";
-    case Backend::kCeres: return "ceres";
-    case Backend::kNloptSlsqp: return "nlopt-slsqp";
-    case Backend::kNloptAuglag: return "nlopt-auglag";
-    case Backend::kSmooth: return "smooth";
+    case Backend::kIpopt:
+      return "ipopt";
+    case Backend::kCeres:
+      return "ceres";
+    case Backend::kNloptSlsqp:
+      return "nlopt-slsqp";
+    case Backend::kNloptAuglag:
+      return "nlopt-auglag";
+    case Backend::kSmooth:
+      return "smooth";
   }
   return "?";
 }
 
-std::vector<std::string> BackendNames() { return {"ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag", "smooth"}; }
+std::vector<std::string> BackendNames() {
+  return {"ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag", "smooth"};
+}
 
 Backend ParseBackend(const std::string& name) {
-  for (Backend b : {Backend::kIpopt, Backend::kCeres, Backend::kNloptSlsqp, Backend::kNloptAuglag, Backend::kSmooth}) {
+  for (Backend b :
+       {Backend::kIpopt, Backend::kCeres, Backend::kNloptSlsqp, Backend::kNloptAuglag, Backend::kSmooth}) {
     if (name == ToString(b)) return b;
   }
-  throw Error("solver: unknown backend '" + name + "' (known: ipopt, ceres, nlopt-slsqp, nlopt-auglag, smooth)");
+  throw Error("solver: unknown backend '" + name +
+              "' (known: ipopt, ceres, nlopt-slsqp, nlopt-auglag, smooth)");
 }
 
 const char* ToString(Check check) {
   switch (check) {
-    case Check::kLonAccel: return "lon_accel";
-    case Check::kLatAccel: return "lat_accel";
-    case Check::kLonJerk: return "lon_jerk";
-    case Check::kJerk: return "jerk";
-    case Check::kYawRate: return "yaw_rate";
-    case Check::kYawAccel: return "yaw_accel";
-    case Check::kSpeed: return "speed";
-    case Check::kDrivable: return "drivable";
-    case Check::kCollision: return "collision";
-    case Check::kDynamics: return "dynamics";
+    case Check::kLonAccel:
+      return "lon_accel";
+    case Check::kLatAccel:
+      return "lat_accel";
+    case Check::kLonJerk:
+      return "lon_jerk";
+    case Check::kJerk:
+      return "jerk";
+    case Check::kYawRate:
+      return "yaw_rate";
+    case Check::kYawAccel:
+      return "yaw_accel";
+    case Check::kSpeed:
+      return "speed";
+    case Check::kDrivable:
+      return "drivable";
+    case Check::kCollision:
+      return "collision";
+    case Check::kDynamics:
+      return "dynamics";
   }
   return "?";
 }
 
 const char* ToString(Source source) {
   switch (source) {
-    case Source::kRefined: return "refined";
-    case Source::kEnforced: return "enforced";
-    case Source::kStopping: return "stopping";
-    case Source::kInput: return "input";
+    case Source::kRefined:
+      return "refined";
+    case Source::kEnforced:
+      return "enforced";
+    case Source::kStopping:
+      return "stopping";
+    case Source::kInput:
+      return "input";
   }
   return "?";
 }
 
 void RefineOptions::Validate() const {
   const auto positive = [](double v, const char* field) {
-    if (!(v > 0.0) || !std::isfinite(v)) throw Error(std::string("refine options: ") + field + " must be positive");
+    if (!(v > 0.0) || !std::isfinite(v))
+      throw Error(std::string("refine options: ") + field + " must be positive");
   };
   if (!(margin > 0.0 && margin <= 1.0)) throw Error("refine options: margin must be in (0, 1]");
   positive(steering_rate_limit, "steering_rate_limit");
@@ -150,7 +174,8 @@ SceneContext SceneContext::FromScene(const Scene& scene, double radius, double c
   return c;
 }
 
-// ---- verification ------------------------------------------------------------------------------------------------
+// ---- verification
+// ------------------------------------------------------------------------------------------------
 bool Verification::LimitsHold() const {
   for (Check c : {Check::kLonAccel, Check::kLatAccel, Check::kLonJerk, Check::kJerk, Check::kYawRate,
                   Check::kYawAccel, Check::kSpeed, Check::kDynamics}) {
@@ -175,8 +200,8 @@ std::string Verification::Summary() const {
   bool any = false;
   for (int i = 0; i < kNumChecks; ++i) {
     if (items[i].Holds()) continue;
-    os << (any ? "; " : "") << ToString(static_cast<Check>(i)) << " worst " << items[i].worst << " at t="
-       << items[i].time << "s";
+    os << (any ? "; " : "") << ToString(static_cast<Check>(i)) << " worst " << items[i].worst
+       << " at t=" << items[i].time << "s";
     if (!items[i].where.empty()) os << " (" << items[i].where << ")";
     os << ", " << items[i].steps << " steps";
     any = true;
@@ -204,15 +229,16 @@ void Record(CheckItem& item, double excess, double t, const std::string& where =
   }
 }
 
-
 }  // namespace
 
-Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial, const VehicleParameters& vehicle,
-                    bool point_mass, const std::vector<Obstacle>& obstacles, const SceneContext* context,
-                    const std::vector<Pose2>& metric_poses, const RefineOptions& o,
-                    const std::vector<BicycleState>* model_states, const std::vector<BicycleControl>* controls) {
+Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial,
+                    const VehicleParameters& vehicle, bool point_mass, const std::vector<Obstacle>& obstacles,
+                    const SceneContext* context, const std::vector<Pose2>& metric_poses,
+                    const RefineOptions& o, const std::vector<BicycleState>* model_states,
+                    const std::vector<BicycleControl>* controls) {
   if (dense.size() != static_cast<size_t>(kSteps + 1)) throw Error("Verify: dense must hold 41 poses");
-  const bool model = controls != nullptr && model_states != nullptr && controls->size() == static_cast<size_t>(kSteps) &&
+  const bool model = controls != nullptr && model_states != nullptr &&
+                     controls->size() == static_cast<size_t>(kSteps) &&
                      model_states->size() == static_cast<size_t>(kSteps + 1);
   Verification v;
   const int n = kSteps + 1;
@@ -231,7 +257,8 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     for (int k = 0; k < n; ++k) {
       const BicycleState& s = (*model_states)[static_cast<size_t>(k)];
       const BicycleControl& u = (*controls)[static_cast<size_t>(std::min(k, kSteps - 1))];
-      const double a_prev = k == 0 ? initial.acceleration : (*controls)[static_cast<size_t>(std::min(k, kSteps) - 1)].acceleration;
+      const double a_prev = k == 0 ? initial.acceleration
+                                   : (*controls)[static_cast<size_t>(std::min(k, kSteps) - 1)].acceleration;
       const double tn = std::tan(s.steering), c2 = std::cos(s.steering) * std::cos(s.steering);
       speed[k] = s.v;
       accel[k] = u.acceleration;
@@ -243,7 +270,8 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       jerk[k] = std::hypot(lon_jerk[k], j_lat);
     }
   } else {
-    // Speed at mid-steps, then everything at the samples by differences (the first sample from the initial state).
+    // Speed at mid-steps, then everything at the samples by differences (the first sample from the initial
+    // state).
     std::vector<double> mid(n - 1);
     for (int k = 0; k + 1 < n; ++k) {
       const double dx = (x[k + 1] - x[k]) / kDt, dy = (y[k + 1] - y[k]) / kDt;
@@ -269,7 +297,8 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
   for (int k = 0; k < n; ++k) {
     const double t = k * kDt;
     if (!point_mass) {
-      Record(v[Check::kLonAccel], std::max(accel[k] - lim.lon_accel_max, lim.lon_accel_min - accel[k]) - tol, t);
+      Record(v[Check::kLonAccel], std::max(accel[k] - lim.lon_accel_max, lim.lon_accel_min - accel[k]) - tol,
+             t);
       Record(v[Check::kLatAccel], std::abs(lat[k]) - lim.lat_accel - tol, t);
       Record(v[Check::kLonJerk], std::abs(lon_jerk[k]) - lim.lon_jerk - tol, t);
       Record(v[Check::kJerk], std::abs(jerk[k]) - lim.jerk - tol, t);
@@ -308,7 +337,8 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
   for (const Obstacle& ob : obstacles) {
     if (ob.center.Empty()) continue;
     const auto ob_box = [&](double t) { return OrientedBox{ob.center.PoseAt(t), ob.length, ob.width}; };
-    if (ob.center.StartTime() <= 1e-9 && eval::BoxesIntersect(box_at(0).Corners(), ob_box(0.0).Corners())) continue;
+    if (ob.center.StartTime() <= 1e-9 && eval::BoxesIntersect(box_at(0).Corners(), ob_box(0.0).Corners()))
+      continue;
     for (int k = 1; k < n; ++k) {
       const double t = k * kDt;
       if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
@@ -353,7 +383,8 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
   return v;
 }
 
-// ---- refinement --------------------------------------------------------------------------------------------------
+// ---- refinement
+// --------------------------------------------------------------------------------------------------
 namespace {
 
 struct Candidate {
@@ -427,7 +458,8 @@ std::vector<std::pair<std::string, double>> CostTerms(const solvers::Problem& p,
     std::string g = term.name;
     const size_t us = g.rfind('_');
     if (us != std::string::npos && us + 1 < g.size() &&
-        std::all_of(g.begin() + static_cast<long>(us) + 1, g.end(), [](char ch) { return ch >= '0' && ch <= '9'; })) {
+        std::all_of(g.begin() + static_cast<long>(us) + 1, g.end(),
+                    [](char ch) { return ch >= '0' && ch <= '9'; })) {
       g = g.substr(0, us);
     }
     auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& e) { return e.first == g; });
@@ -477,8 +509,9 @@ solvers::SolverOptions BackendOptions(const RefineOptions& o, Backend b, double 
   return s;
 }
 
-// Pedestrians: a point mass. The smoothed input (Savitzky-Golay, window 7, order 2) with the speed clamped to 3 m/s
-// by shrinking each step's displacement; heading along the motion. Not an NLP (documented in refiner.h).
+// Pedestrians: a point mass. The smoothed input (Savitzky-Golay, window 7, order 2) with the speed clamped to
+// 3 m/s by shrinking each step's displacement; heading along the motion. Not an NLP (documented in
+// refiner.h).
 std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const InitialState& initial) {
   std::vector<double> x(dense.size()), y(dense.size());
   for (size_t k = 0; k < dense.size(); ++k) {
@@ -494,7 +527,8 @@ std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const Initia
   for (size_t k = 1; k < dense.size(); ++k) {
     double dx = x[k] - x[k - 1], dy = y[k] - y[k - 1];
     double v = std::hypot(dx, dy) / kDt;
-    const double v_target = std::clamp(v, std::max(0.0, v_prev - 2.5 * kDt), std::min(3.0 * 0.95, v_prev + 2.5 * kDt));
+    const double v_target =
+        std::clamp(v, std::max(0.0, v_prev - 2.5 * kDt), std::min(3.0 * 0.95, v_prev + 2.5 * kDt));
     const double scale = v > 1e-9 ? v_target / v : 0.0;
     const double heading = v > 1e-6 ? std::atan2(dy, dx) : out[k - 1].heading;
     out[k] = {out[k - 1].x + dx * scale, out[k - 1].y + dy * scale, heading};
@@ -505,13 +539,15 @@ std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const Initia
 
 }  // namespace
 
-RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context, const RefineOptions& options) {
+RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context,
+                              const RefineOptions& options) {
   using Clock = std::chrono::steady_clock;
   const Clock::time_point start = Clock::now();
   options.Validate();
   if (!input.point_mass) input.vehicle.Validate(input.label + ".vehicle");
   const InitialState& init = input.initial;
-  for (double v : {init.pose.x, init.pose.y, init.pose.heading, init.speed, init.acceleration, init.steering}) {
+  for (double v :
+       {init.pose.x, init.pose.y, init.pose.heading, init.speed, init.acceleration, init.steering}) {
     if (!std::isfinite(v)) throw Error("refine: " + input.label + ".initial: values must be finite");
   }
   const Reference ref = internal::MakeReference(input.trajectory, init);
@@ -522,14 +558,14 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   RefineResult result;
   result.backend = ToString(options.backend);
   const auto verify = [&](const std::vector<Pose2>& dense) {
-    return Verify(dense, init, input.vehicle, input.point_mass, input.obstacles, map_context, MetricPoses(dense),
-                  options);
+    return Verify(dense, init, input.vehicle, input.point_mass, input.obstacles, map_context,
+                  MetricPoses(dense), options);
   };
   Candidate in;
   in.source = Source::kInput;
   in.dense = dense_ref;
-  in.verification = Verify(dense_ref, init, input.vehicle, input.point_mass, input.obstacles, map_context, metric_in,
-                           options);
+  in.verification = Verify(dense_ref, init, input.vehicle, input.point_mass, input.obstacles, map_context,
+                           metric_in, options);
   Displacement(in, ref);
   result.before = in.verification;
 
@@ -554,12 +590,12 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       return c;
     };
     Candidate enforced = make(Source::kEnforced, internal::Enforce(dense_ref, init, input.vehicle, options));
-    const DrivableField* field = (map_context != nullptr && !map_context->field.Empty()) ? &map_context->field
-                                                                                           : nullptr;
+    const DrivableField* field =
+        (map_context != nullptr && !map_context->field.Empty()) ? &map_context->field : nullptr;
     internal::Formulation form =
         options.backend == Backend::kCeres
-            ? internal::BuildShootingFormulation(ref, init, input.vehicle, input.obstacles, field, enforced.controls,
-                                                 options)
+            ? internal::BuildShootingFormulation(ref, init, input.vehicle, input.obstacles, field,
+                                                 enforced.controls, options)
             : internal::BuildFormulation(ref, init, input.vehicle, input.obstacles, field, enforced.controls,
                                          options);
     if (options.backend == Backend::kSmooth) {
@@ -585,8 +621,9 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
                                                                              : solvers::BackendKind::kNlopt;
       std::unique_ptr<solvers::Solver> solver = solvers::MakeSolver(kind);
       const double used = std::chrono::duration<double>(Clock::now() - start).count();
-      const solvers::Result r =
-          solver->Solve(form.problem, BackendOptions(options, options.backend, std::max(1e-3, options.time_budget_s - used)));
+      const solvers::Result r = solver->Solve(
+          form.problem,
+          BackendOptions(options, options.backend, std::max(1e-3, options.time_budget_s - used)));
       result.solve_status = r.status;
       result.solver_message = r.Brief();
       result.iterations = r.iterations;
@@ -594,15 +631,17 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       if (finite) {
         std::vector<BicycleControl> u(kSteps);
         for (int k = 0; k < kSteps; ++k) {
-          u[static_cast<size_t>(k)] = {r.x[form.controls.offset + 2 * k], r.x[form.controls.offset + 2 * k + 1]};
+          u[static_cast<size_t>(k)] = {r.x[form.controls.offset + 2 * k],
+                                       r.x[form.controls.offset + 2 * k + 1]};
         }
         Candidate c = make(Source::kRefined, std::move(u));
         double gap = 0.0;
         for (int k = 1; k <= kSteps && !form.shooting; ++k) {
           const BicycleState& s = c.states[static_cast<size_t>(k)];
           const int o = form.states.offset + 5 * (k - 1);
-          gap = std::max({gap, std::abs(r.x[o] - s.x), std::abs(r.x[o + 1] - s.y), std::abs(r.x[o + 2] - s.heading),
-                          std::abs(r.x[o + 3] - s.v), std::abs(r.x[o + 4] - s.steering)});
+          gap = std::max({gap, std::abs(r.x[o] - s.x), std::abs(r.x[o + 1] - s.y),
+                          std::abs(r.x[o + 2] - s.heading), std::abs(r.x[o + 3] - s.v),
+                          std::abs(r.x[o + 4] - s.steering)});
         }
         c.dynamics_gap = gap;
         candidates.push_back(std::move(c));
@@ -611,10 +650,10 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     candidates.push_back(std::move(enforced));
     candidates.push_back(make(Source::kStopping, internal::StoppingProfile(init, input.vehicle, options)));
     for (Candidate& c : candidates) {
-      c.verification = Verify(c.dense, init, input.vehicle, false, input.obstacles, map_context, MetricPoses(c.dense),
-                              options, &c.states, &c.controls);
-      Record(c.verification[Check::kDynamics], c.dynamics_gap - options.dynamics_tolerance,
-             kSteps * kDt, "solver states vs roll-out");
+      c.verification = Verify(c.dense, init, input.vehicle, false, input.obstacles, map_context,
+                              MetricPoses(c.dense), options, &c.states, &c.controls);
+      Record(c.verification[Check::kDynamics], c.dynamics_gap - options.dynamics_tolerance, kSteps * kDt,
+             "solver states vs roll-out");
       Displacement(c, ref);
     }
     // Cost terms of every candidate are computed below for the returned one.
@@ -634,7 +673,8 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     const int in_da = in.verification[Check::kDrivable].steps;
     const Candidate* best = nullptr;
     for (const Candidate& c : candidates) {
-      if (c.verification[Check::kCollision].steps > in_coll || c.verification[Check::kDrivable].steps > in_da) continue;
+      if (c.verification[Check::kCollision].steps > in_coll || c.verification[Check::kDrivable].steps > in_da)
+        continue;
       if (best == nullptr || key(c) < key(*best)) best = &c;
     }
     const Candidate& chosen = *best;
@@ -648,7 +688,8 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     result.mean_displacement = chosen.mean_displacement;
     result.max_displacement = chosen.max_displacement;
     result.feasible = chosen.verification.Feasible();
-    // The fallback chain is used whenever the refined result does not verify; `source` says what was returned.
+    // The fallback chain is used whenever the refined result does not verify; `source` says what was
+    // returned.
     result.fallback = chosen.source != Source::kRefined || !result.feasible;
     if (chosen.source != Source::kRefined) {
       const Candidate* refined = nullptr;
@@ -659,11 +700,13 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
                       (refined == nullptr ? std::string("result missing (") + result.solver_message + ")"
                                           : "result fails: " + refined->verification.Summary());
     } else if (!result.feasible) {
-      result.reason = "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
+      result.reason =
+          "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep (tight
-    // turns): re-solve with a tighter margin (x 0.85, down to 0.6) while time is left, and keep the better result.
+    // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep
+    // (tight turns): re-solve with a tighter margin (x 0.85, down to 0.6) while time is left, and keep the
+    // better result.
     const double left = options.time_budget_s - result.seconds;
     if (result.source == Source::kRefined && result.feasible && result.after.metric_computed &&
         !result.after.comfort_metric.Comfortable() && options.margin * 0.85 >= 0.6 && left > 0.0) {
@@ -712,8 +755,8 @@ bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Po
   bool replaced = false;
   if (a.nc < b.nc || a.dac < b.dac) {
     std::ostringstream os;
-    os << "metric guard: refined NC " << a.nc << " DAC " << a.dac << " worse than the input's NC " << b.nc << " DAC "
-       << b.dac << "; returned input";
+    os << "metric guard: refined NC " << a.nc << " DAC " << a.dac << " worse than the input's NC " << b.nc
+       << " DAC " << b.dac << "; returned input";
     r->reason = os.str() + (r->reason.empty() ? "" : " (" + r->reason + ")");
     r->source = Source::kInput;
     r->fallback = true;

@@ -1,12 +1,13 @@
-// End-to-end test of `rewam refine`: generate scenes, write the human plans, refine them, read the result back.
+// End-to-end test of `rewam refine`: generate scenes, write the human plans, refine them, read the result
+// back.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
-#include <sys/wait.h>
 
 namespace {
 
@@ -48,8 +49,8 @@ TEST(RefineCli, RefinesAPlansFileAndReportsEveryTrajectory) {
   const RunResult ev = Rewam("eval " + scenes + " --planner constant_velocity -o " + (dir / "ev").string() +
                              " --write-plans " + plans);
   ASSERT_EQ(ev.code, 0) << ev.output;
-  const RunResult r = Rewam("refine " + scenes + " --plans " + plans + " --solver smooth -o " + out + " --report " +
-                            report);
+  const RunResult r =
+      Rewam("refine " + scenes + " --plans " + plans + " --solver smooth -o " + out + " --report " + report);
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("3 scenes"), std::string::npos) << r.output;
   EXPECT_EQ(Lines(out), 3);

@@ -1,4 +1,7 @@
-// Refiner behaviour: comfort repair per limit and backend, kerb, agent, impossible corridor, derivatives, threads.
+// Refiner behaviour: comfort repair per limit and backend, kerb, agent, impossible corridor, derivatives,
+// threads.
+#include "rewam/refine/refiner.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,13 +13,13 @@
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
 #include "rewam/refine/drivable_field.h"
-#include "rewam/refine/refiner.h"
 
 namespace rewam::refine {
 namespace {
 
 // Trajectory of 8 NAVSIM poses from a position function of time (heading from the motion direction).
-Trajectory NavsimFrom(const std::function<Vec2(double)>& p, const std::function<double(int)>& jitter = nullptr) {
+Trajectory NavsimFrom(const std::function<Vec2(double)>& p,
+                      const std::function<double(int)>& jitter = nullptr) {
   std::vector<TrajectoryPoint> pts;
   for (int i = 1; i <= 8; ++i) {
     const double t = 0.5 * i;
@@ -56,13 +59,15 @@ std::vector<ComfortCase> ComfortCases() {
       {"lat_accel", eval::ComfortCheck::kLatAccel, 15.0,
        [](double t) { return Vec2(30 * std::sin(15 * t / 30), 30 * (1 - std::cos(15 * t / 30))); }, nullptr},
       {"jerk", eval::ComfortCheck::kJerk, 10.0,
-       [](double t) { return Vec2(10 * t + ((static_cast<int>(t / 0.5 + 0.5) % 2) ? 1.2 : -1.2), 0.0); }, nullptr},
+       [](double t) { return Vec2(10 * t + ((static_cast<int>(t / 0.5 + 0.5) % 2) ? 1.2 : -1.2), 0.0); },
+       nullptr},
       {"lon_jerk", eval::ComfortCheck::kLonJerk, 10.0,
        [](double t) { return Vec2(10 * t + 1.0 * std::sin(kPi * t), 0.0); }, nullptr},
       {"yaw_rate", eval::ComfortCheck::kYawRate, 7.0,
-       [](double t) { return Vec2(6.5 * std::sin(7 * t / 6.5), 6.5 * (1 - std::cos(7 * t / 6.5))); }, nullptr},
-      {"yaw_accel", eval::ComfortCheck::kYawAccel, 10.0,
-       [](double t) { return Vec2(10 * t, 0.0); }, [](int i) { return (i % 2) ? 0.15 : -0.15; }},
+       [](double t) { return Vec2(6.5 * std::sin(7 * t / 6.5), 6.5 * (1 - std::cos(7 * t / 6.5))); },
+       nullptr},
+      {"yaw_accel", eval::ComfortCheck::kYawAccel, 10.0, [](double t) { return Vec2(10 * t, 0.0); },
+       [](int i) { return (i % 2) ? 0.15 : -0.15; }},
   };
 }
 
@@ -84,11 +89,12 @@ TEST_P(ComfortRepair, EveryLimitBreakingInputComesBackComfortable) {
     in.initial = Start(c.v0);
     const RefineResult r = RefineTrajectory(in, nullptr, options);
     const int ci = static_cast<int>(c.check);
-    // NAVSIM's own check cannot see every limit (its simulation sets ay = 0 and its SG(41, 2) fits are lenient), so
-    // the input breaks the limit in the evaluator's check or in the pointwise hard-limit check.
+    // NAVSIM's own check cannot see every limit (its simulation sets ay = 0 and its SG(41, 2) fits are
+    // lenient), so the input breaks the limit in the evaluator's check or in the pointwise hard-limit check.
     static const Check kHard[6] = {Check::kLonAccel, Check::kLatAccel, Check::kJerk,
                                    Check::kLonJerk,  Check::kYawRate,  Check::kYawAccel};
-    EXPECT_FALSE(r.before.comfort_metric.pass[ci] && r.before.comfort_direct.pass[ci] && r.before[kHard[ci]].Holds())
+    EXPECT_FALSE(r.before.comfort_metric.pass[ci] && r.before.comfort_direct.pass[ci] &&
+                 r.before[kHard[ci]].Holds())
         << c.name << ": the input should break this limit";
     EXPECT_TRUE(r.after.comfort_direct.Comfortable()) << c.name << ": " << r.after.Summary();
     EXPECT_TRUE(r.after.comfort_metric.Comfortable())
@@ -167,8 +173,7 @@ TEST_P(Geometry, CorridorNarrowerThanTheCarGivesAFlaggedFallback) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, Geometry,
-                         ::testing::Values("ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag"),
-                         BackendTestName);
+                         ::testing::Values("ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag"), BackendTestName);
 
 TEST(DrivableFieldTest, MatchesExactSignedDistanceWithinACell) {
   const Polygon poly({{0, 0}, {20, 0}, {20, 10}, {10, 16}, {0, 10}});
@@ -256,7 +261,8 @@ TEST(RefineSetTest, SameResultForOneAndTwoThreads) {
   for (int m = 0; m < 2; ++m) {
     ModeInput mode;
     const double lateral = 0.8 * m;
-    mode.ego = NavsimFrom([lateral](double t) { return Vec2(9 * t + 0.4 * std::sin(3 * t), lateral * t / 4); });
+    mode.ego =
+        NavsimFrom([lateral](double t) { return Vec2(9 * t + 0.4 * std::sin(3 * t), lateral * t / 4); });
     for (int a = 0; a < 2; ++a) {
       AgentTrack track;
       track.agent.id = "a" + std::to_string(a);

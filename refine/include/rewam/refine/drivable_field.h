@@ -2,20 +2,24 @@
 //
 // Construction (hand-written: no installed C++ library offers a Euclidean distance transform; OpenCV is not a
 // project dependency):
-//   1. a grid of cell size h over a window, each cell centre marked inside/outside the union of the drivable polygons
-//      by even-odd scan-line rasterisation (exact for the union: a cell is inside when any polygon contains it);
-//   2. the exact squared Euclidean distance transform (Felzenszwalb & Huttenlocher 2012, separable lower envelope of
+//   1. a grid of cell size h over a window, each cell centre marked inside/outside the union of the drivable
+//   polygons
+//      by even-odd scan-line rasterisation (exact for the union: a cell is inside when any polygon contains
+//      it);
+//   2. the exact squared Euclidean distance transform (Felzenszwalb & Huttenlocher 2012, separable lower
+//   envelope of
 //      parabolas) of the inside cells and of the outside cells;
-//   3. d(cell) = dist_to_outside - dist_to_inside - h/2 sign corrections (d > 0 inside, d < 0 outside, so d is the
+//   3. d(cell) = dist_to_outside - dist_to_inside - h/2 sign corrections (d > 0 inside, d < 0 outside, so d
+//   is the
 //      "depth" inside the drivable area: d = -SignedDistance of geometry.h, up to the grid resolution).
-// Evaluation: Catmull-Rom bicubic convolution over the 4 x 4 neighbouring cells, which is C1 (continuous value and
-// gradient) and reproduces linear fields exactly; outside the window the nearest border value is used minus the
-// distance to the window (so the field keeps decreasing away from the window). Error versus the exact distance is
-// of the order of the cell size (default 0.2 m) near corners of the boundary, far less along straight edges.
+// Evaluation: Catmull-Rom bicubic convolution over the 4 x 4 neighbouring cells, which is C1 (continuous
+// value and gradient) and reproduces linear fields exactly; outside the window the nearest border value is
+// used minus the distance to the window (so the field keeps decreasing away from the window). Error versus
+// the exact distance is of the order of the cell size (default 0.2 m) near corners of the boundary, far less
+// along straight edges.
 #pragma once
 
 #include <Eigen/Core>
-
 #include <vector>
 
 #include "rewam/core/geometry.h"
@@ -27,8 +31,9 @@ class DrivableField {
   DrivableField() = default;
   // Field of the union of `polygons` over `window` (grown by `padding` metres) at cell size `cell`. Throws
   // rewam::Error when cell <= 0, the window is empty or would exceed 4e6 cells.
-  [[nodiscard]] static DrivableField Build(const std::vector<Polygon>& polygons, const Eigen::AlignedBox2d& window,
-                                           double cell = 0.2, double padding = 10.0);
+  [[nodiscard]] static DrivableField Build(const std::vector<Polygon>& polygons,
+                                           const Eigen::AlignedBox2d& window, double cell = 0.2,
+                                           double padding = 10.0);
 
   [[nodiscard]] bool Empty() const { return values_.empty(); }
   [[nodiscard]] double cell() const { return cell_; }
@@ -38,7 +43,8 @@ class DrivableField {
   // Raw grid value of cell (i = column, j = row), clamped to the grid.
   [[nodiscard]] double At(int i, int j) const;
   // Smooth depth d(p) (> 0 inside) and its gradient.
-  [[nodiscard]] double Depth(const Vec2& p, Vec2* gradient = nullptr, Eigen::Matrix2d* hessian = nullptr) const;
+  [[nodiscard]] double Depth(const Vec2& p, Vec2* gradient = nullptr,
+                             Eigen::Matrix2d* hessian = nullptr) const;
 
  private:
   double cell_ = 0.2;

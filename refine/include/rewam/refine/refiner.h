@@ -1,66 +1,83 @@
 // rewam/refine/refiner.h: the solver-backed trajectory refiner (refiner.md; issue 6).
 //
 // Problem (one trajectory; written once on solvers::Problem and handed to every backend):
-//   grid      dt = 0.1 s, K = 40 steps (4 s); state s_k = (x, y, h, v, delta) at the rear axle, k = 0..K, s_0 fixed
-//             (the initial state); control u_k = (a_k, delta_dot_k) held over [k, k+1] (acceleration and steering
-//             rate; the jerk is the difference of consecutive accelerations, a_{-1} = the initial acceleration).
-//   dynamics  s_{k+1} = RK4(s_k, u_k) of the kinematic bicycle x' = v cos h, y' = v sin h, h' = v tan(delta) / L,
-//             v' = a, delta' = delta_dot; equality constraints (collocation: ipopt, nlopt-slsqp, nlopt-auglag), or
-//             single shooting (ceres: the controls are the only variables, states rolled out inside the terms).
+//   grid      dt = 0.1 s, K = 40 steps (4 s); state s_k = (x, y, h, v, delta) at the rear axle, k = 0..K, s_0
+//   fixed
+//             (the initial state); control u_k = (a_k, delta_dot_k) held over [k, k+1] (acceleration and
+//             steering rate; the jerk is the difference of consecutive accelerations, a_{-1} = the initial
+//             acceleration).
+//   dynamics  s_{k+1} = RK4(s_k, u_k) of the kinematic bicycle x' = v cos h, y' = v sin h, h' = v tan(delta)
+//   / L,
+//             v' = a, delta' = delta_dot; equality constraints (collocation: ipopt, nlopt-slsqp,
+//             nlopt-auglag), or single shooting (ceres: the controls are the only variables, states rolled
+//             out inside the terms).
 //   limits    (m = options.margin, default 0.9, times each bound of refiner.md section 2)
-//             bounds:   a in [-4.05 m, 2.40 m], |delta_dot| <= steering_rate_limit, |delta| <= m max_steering, v >= 0
-//             rows:     |v^2 tan(delta) / L| <= 4.89 m              (lateral acceleration)
+//             bounds:   a in [-4.05 m, 2.40 m], |delta_dot| <= steering_rate_limit, |delta| <= m
+//             max_steering, v >= 0 rows:     |v^2 tan(delta) / L| <= 4.89 m              (lateral
+//             acceleration)
 //                       |v tan(delta) / L| <= 0.95 m                (yaw rate)
 //                       |(a_k - a_{k-1}) / dt| <= 4.13 m            (longitudinal jerk)
-//                       |(a tan(delta) + v delta_dot / cos^2(delta)) / L| <= 1.93 m          (yaw acceleration)
-//                       j_lon^2 + j_lat^2 <= (8.37 m)^2, j_lat = (2 v a tan(delta) + v^2 delta_dot / cos^2) / L
+//                       |(a tan(delta) + v delta_dot / cos^2(delta)) / L| <= 1.93 m          (yaw
+//                       acceleration) j_lon^2 + j_lat^2 <= (8.37 m)^2, j_lat = (2 v a tan(delta) + v^2
+//                       delta_dot / cos^2) / L
 //                       (|d|a|/dt| <= |da/dt|, so this bounds NAVSIM's jerk of the acceleration magnitude)
-//   drivable  depth(corner) >= drivable_margin for the 4 footprint corners at every step, depth from the scene's
-//             DrivableField (drivable_field.h; smooth, built once per scene). When the initial footprint is already
-//             shallower than the margin, the bound is lowered to (initial depth - 0.05 m) so the problem stays posed.
-//   accel fit NAVSIM fits one quadratic to the 41 longitudinal accelerations (SG(41, 2)); its values at t = 0, 2, 4 s
+//   drivable  depth(corner) >= drivable_margin for the 4 footprint corners at every step, depth from the
+//   scene's
+//             DrivableField (drivable_field.h; smooth, built once per scene). When the initial footprint is
+//             already shallower than the margin, the bound is lowered to (initial depth - 0.05 m) so the
+//             problem stays posed.
+//   accel fit NAVSIM fits one quadratic to the 41 longitudinal accelerations (SG(41, 2)); its values at t =
+//   0, 2, 4 s
 //             are bounded like a (three running-sum chains of auxiliary variables keep the problem banded).
-//   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 for the 3 discs covering the ego box and 3 discs
-//             covering each obstacle box at the same time (radius sqrt((l/6)^2 + (w/2)^2); a pedestrian or a box
-//             with l <= w is one disc of radius max(l, w)/2 repeated), for obstacles within 15 m of the input at
-//             that time and not already overlapping at t = 0. Checked exactly on oriented boxes afterwards.
+//   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 for the 3 discs covering the ego box and 3
+//   discs
+//             covering each obstacle box at the same time (radius sqrt((l/6)^2 + (w/2)^2); a pedestrian or a
+//             box with l <= w is one disc of radius max(l, w)/2 repeated), for obstacles within 15 m of the
+//             input at that time and not already overlapping at t = 0. Checked exactly on oriented boxes
+//             afterwards.
 //   cost      sum of 1/2 r^2 with residuals (weights in RefineWeights):
-//             position  w_position (p(t_i) - p_in(t_i)) at the input's own timestamps (p(t) linear between steps),
-//             heading   w_heading (h(t_i) - h_in(t_i)) (input headings unwrapped),
-//             progress  w_progress max(0, -(p_K - p_in(4 s)) . dir_in(4 s)) (no shortening to buy comfort),
-//             smoothness w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
-//   initial   the input passed through the kinematic enforcer (below), dynamically consistent and within limits.
-// Backends (by name): "ipopt" (exact sparse Jacobian and Hessian), "nlopt-slsqp", "nlopt-auglag" (L-BFGS inside),
-//   "ceres" (single shooting over the 80 controls with their bounds; every limit, corner and clearance row is a
-//   penalty residual sqrt(mu) * distance outside its bounds, mu raised by solvers/ until the tolerance is met; the
-//   terms have 80 inputs, so first derivatives only, which Gauss-Newton needs), and "smooth", the
-//   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1 s, then
-//   the kinematic enforcer (which clamps to the limits).
-// The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model), and the
-// largest gap between the solver's states and that roll-out is reported as the dynamics violation.
-// Verification (independent of the backend: the backend's controls are re-integrated here), on 41 poses at 0.1 s,
-//   - hard limits against the full bounds (not the margin) plus limit_tolerance. For a model trajectory (refined,
+//             position  w_position (p(t_i) - p_in(t_i)) at the input's own timestamps (p(t) linear between
+//             steps), heading   w_heading (h(t_i) - h_in(t_i)) (input headings unwrapped), progress
+//             w_progress max(0, -(p_K - p_in(4 s)) . dir_in(4 s)) (no shortening to buy comfort), smoothness
+//             w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
+//   initial   the input passed through the kinematic enforcer (below), dynamically consistent and within
+//   limits.
+// Backends (by name): "ipopt" (exact sparse Jacobian and Hessian), "nlopt-slsqp", "nlopt-auglag" (L-BFGS
+// inside),
+//   "ceres" (single shooting over the 80 controls with their bounds; every limit, corner and clearance row is
+//   a penalty residual sqrt(mu) * distance outside its bounds, mu raised by solvers/ until the tolerance is
+//   met; the terms have 80 inputs, so first derivatives only, which Gauss-Newton needs), and "smooth", the
+//   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1
+//   s, then the kinematic enforcer (which clamps to the limits).
+// The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model),
+// and the largest gap between the solver's states and that roll-out is reported as the dynamics violation.
+// Verification (independent of the backend: the backend's controls are re-integrated here), on 41 poses at
+// 0.1 s,
+//   - hard limits against the full bounds (not the margin) plus limit_tolerance. For a model trajectory
+//   (refined,
 //     enforced, stopping) on the roll-out's own states and controls, exactly as the problem defines them
-//     (a_k, (a_k - a_{k-1})/dt, v^2 tan(delta)/L, ...); for the input (no model) by finite differences of the poses
-//     (speed at mid-steps along the heading, accel and jerk from its differences, yaw rate from unwrapped headings,
-//     lateral accel = v * yaw rate, jerk = d/dt |(a_lon, a_lat)|);
-//   - NAVSIM comfort (eval/comfort.h, the evaluator's own code) twice: "direct" on the 41 states (ax = lon accel,
-//     ay = 0 as NAVSIM's own bicycle propagation sets it; the lateral limit is the hard-limit check above: NAVSIM's
-//     SG(41, 2) fit of ay overshoots pointwise bounds at the ends), and "metric" as the PDMS does it (the 0.5 s
-//     poses -> ResampleLikeNavsim -> LQR tracker + bicycle -> comfort; ego only). The status uses the direct check
-//     and the hard limits; the metric check is reported because it is what the score sees;
+//     (a_k, (a_k - a_{k-1})/dt, v^2 tan(delta)/L, ...); for the input (no model) by finite differences of the
+//     poses (speed at mid-steps along the heading, accel and jerk from its differences, yaw rate from
+//     unwrapped headings, lateral accel = v * yaw rate, jerk = d/dt |(a_lon, a_lat)|);
+//   - NAVSIM comfort (eval/comfort.h, the evaluator's own code) twice: "direct" on the 41 states (ax = lon
+//   accel,
+//     ay = 0 as NAVSIM's own bicycle propagation sets it; the lateral limit is the hard-limit check above:
+//     NAVSIM's SG(41, 2) fit of ay overshoots pointwise bounds at the ends), and "metric" as the PDMS does it
+//     (the 0.5 s poses -> ResampleLikeNavsim -> LQR tracker + bicycle -> comfort; ego only). The status uses
+//     the direct check and the hard limits; the metric check is reported because it is what the score sees;
 //   - drivable area by corners (exact: eval::DrivableMap::InDrivable, as DAC), collisions by oriented boxes
 //     (exact: rewam::Polygon::Intersects on the boxes at every 0.1 s step; no FCL needed for exact overlap).
-// Status: "feasible" only when every hard limit, the drivable check and the collision check hold. Otherwise the best
-// of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is returned, flagged, in
-// the lexicographic order (collision steps, off-drivable steps, failed limits, displacement), and never one with
-// more collisions or off-drivable steps than the input (the NC/DAC rule). When the refined result verifies but the
-// metric-pipeline comfort still fails (tight turns: the LQR tracker of the 0.5 s poses overshoots the yaw rate), it is
-// re-solved with margin x 0.85 (down to 0.6) while the time budget lasts. GuardWithMetric applies the NC/DAC rule on
-// the PDMS itself (the LQR-simulated plan), which the CLI and the benchmark do for every ego plan.
-// Pedestrians (point_mass) are not an NLP here: Savitzky-Golay smoothing of the positions, speed clamped to 2.85 m/s
-// and its change to 2.5 m/s^2 per step, heading along the motion; checked for speed, acceleration and collisions.
-// Usable solver statuses: only the verification decides; the backend's status is reported (solve_status).
+// Status: "feasible" only when every hard limit, the drivable check and the collision check hold. Otherwise
+// the best of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is
+// returned, flagged, in the lexicographic order (collision steps, off-drivable steps, failed limits,
+// displacement), and never one with more collisions or off-drivable steps than the input (the NC/DAC rule).
+// When the refined result verifies but the metric-pipeline comfort still fails (tight turns: the LQR tracker
+// of the 0.5 s poses overshoots the yaw rate), it is re-solved with margin x 0.85 (down to 0.6) while the
+// time budget lasts. GuardWithMetric applies the NC/DAC rule on the PDMS itself (the LQR-simulated plan),
+// which the CLI and the benchmark do for every ego plan. Pedestrians (point_mass) are not an NLP here:
+// Savitzky-Golay smoothing of the positions, speed clamped to 2.85 m/s and its change to 2.5 m/s^2 per step,
+// heading along the motion; checked for speed, acceleration and collisions. Usable solver statuses: only the
+// verification decides; the backend's status is reported (solve_status).
 #pragma once
 
 #include <array>
@@ -109,26 +126,26 @@ struct RefineWeights {
 struct RefineOptions {
   Backend backend = Backend::kIpopt;
   Limits limits;
-  double margin = 0.9;                // fraction of each bound used as the hard limit in the problem
-  double steering_rate_limit = 0.7;   // rad/s (actuator limit; not a NAVSIM bound)
-  double drivable_margin = 0.1;       // m, corner depth inside the drivable area
-  double clearance_margin = 0.2;      // m, between discs
-  double obstacle_radius = 15.0;      // m, obstacles farther than this from the input at a step are ignored there
+  double margin = 0.9;               // fraction of each bound used as the hard limit in the problem
+  double steering_rate_limit = 0.7;  // rad/s (actuator limit; not a NAVSIM bound)
+  double drivable_margin = 0.1;      // m, corner depth inside the drivable area
+  double clearance_margin = 0.2;     // m, between discs
+  double obstacle_radius = 15.0;  // m, obstacles farther than this from the input at a step are ignored there
   RefineWeights weights;
-  double time_budget_s = 1.0;         // per trajectory (the backend's deadline)
+  double time_budget_s = 1.0;  // per trajectory (the backend's deadline)
   int max_iterations = 300;
-  double limit_tolerance = 1e-3;      // slack on the full bounds in the verification
-  double dynamics_tolerance = 1e-4;   // m or rad, solver states vs roll-out
-  bool metric_comfort = true;         // also run the PDMS pipeline comfort check (ego)
-  solvers::SolverOptions solver;      // passed to the backend (time budget and iterations are overwritten)
-  void Validate() const;              // rewam::Error naming the field
+  double limit_tolerance = 1e-3;     // slack on the full bounds in the verification
+  double dynamics_tolerance = 1e-4;  // m or rad, solver states vs roll-out
+  bool metric_comfort = true;        // also run the PDMS pipeline comfort check (ego)
+  solvers::SolverOptions solver;     // passed to the backend (time budget and iterations are overwritten)
+  void Validate() const;             // rewam::Error naming the field
 };
 
 struct InitialState {
-  Pose2 pose;                 // rear axle, scene frame (the ego: identity)
+  Pose2 pose;  // rear axle, scene frame (the ego: identity)
   double speed = 0.0;
   double acceleration = 0.0;
-  double steering = 0.0;      // rad
+  double steering = 0.0;  // rad
 };
 // The ego's initial state from the scene (speed, acceleration, steering from the yaw rate when known).
 [[nodiscard]] InitialState EgoInitialState(const Scene& scene);
@@ -153,13 +170,23 @@ struct SceneContext {
 };
 
 enum class Check {
-  kLonAccel, kLatAccel, kLonJerk, kJerk, kYawRate, kYawAccel, kSpeed, kDrivable, kCollision, kDynamics
+  kLonAccel,
+  kLatAccel,
+  kLonJerk,
+  kJerk,
+  kYawRate,
+  kYawAccel,
+  kSpeed,
+  kDrivable,
+  kCollision,
+  kDynamics
 };
 inline constexpr int kNumChecks = 10;
 [[nodiscard]] const char* ToString(Check check);
 
 struct CheckItem {
-  double worst = 0.0;  // amount outside the bound (0 when it holds; m for drivable = depth shortfall, collision = 1)
+  double worst =
+      0.0;  // amount outside the bound (0 when it holds; m for drivable = depth shortfall, collision = 1)
   double time = -1.0;  // s, when the worst happened (-1: never)
   std::string where;   // e.g. "corner FL", "agent 'a3'"
   int steps = 0;       // steps at which it fails
@@ -194,9 +221,9 @@ struct RefineInput {
 
 struct RefineResult {
   Source source = Source::kInput;
-  bool feasible = false;   // every hard limit, drivable and collision check holds on the returned trajectory
-  bool fallback = false;   // something other than the refined result was returned
-  std::string reason;      // why (empty when the refined result is feasible)
+  bool feasible = false;  // every hard limit, drivable and collision check holds on the returned trajectory
+  bool fallback = false;  // something other than the refined result was returned
+  std::string reason;     // why (empty when the refined result is feasible)
   std::string backend;
   solvers::SolveStatus solve_status = solvers::SolveStatus::kNotSet;
   std::string solver_message;
@@ -212,14 +239,15 @@ struct RefineResult {
   double mean_displacement = 0.0, max_displacement = 0.0;  // m, at the input's timestamps
 };
 
-// Refines one trajectory. `context` may be null (no map: the drivable check is skipped). Throws rewam::Error on bad
-// input (fewer than 2 poses in (0, 4], non-finite values, bad options).
+// Refines one trajectory. `context` may be null (no map: the drivable check is skipped). Throws rewam::Error
+// on bad input (fewer than 2 poses in (0, 4], non-finite values, bad options).
 [[nodiscard]] RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context,
                                             const RefineOptions& options);
 
-// Verification only (the same code the refiner runs on its input and output), on 41 poses at 0.1 s from t = 0.
-// When `controls` (40) is given, `dense` must be their roll-out from `initial` and the limits are evaluated on the
-// model's own quantities (speed, steering, controls: exact, no differencing); otherwise by finite differences.
+// Verification only (the same code the refiner runs on its input and output), on 41 poses at 0.1 s from t =
+// 0. When `controls` (40) is given, `dense` must be their roll-out from `initial` and the limits are
+// evaluated on the model's own quantities (speed, steering, controls: exact, no differencing); otherwise by
+// finite differences.
 [[nodiscard]] Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial,
                                   const VehicleParameters& vehicle, bool point_mass,
                                   const std::vector<Obstacle>& obstacles, const SceneContext* context,
@@ -227,17 +255,20 @@ struct RefineResult {
                                   const std::vector<BicycleState>* states = nullptr,
                                   const std::vector<BicycleControl>* controls = nullptr);
 
-// The NC/DAC rule on the metric itself: scores `input` (8 NAVSIM poses) and r->resampled with the scene's PDMS
-// evaluator (LQR tracking + bicycle, as the score sees them); when the refined plan has a lower NC or DAC, the input
-// is returned instead (source kInput, fallback, reason "metric guard: ..."). Returns true when it replaced it.
-// `before` / `after` receive the sub-scores of the input and of what is finally returned (may be null).
+// The NC/DAC rule on the metric itself: scores `input` (8 NAVSIM poses) and r->resampled with the scene's
+// PDMS evaluator (LQR tracking + bicycle, as the score sees them); when the refined plan has a lower NC or
+// DAC, the input is returned instead (source kInput, fallback, reason "metric guard: ..."). Returns true when
+// it replaced it. `before` / `after` receive the sub-scores of the input and of what is finally returned (may
+// be null).
 bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Pose2>& input, RefineResult* r,
                      eval::SubScores* before = nullptr, eval::SubScores* after = nullptr);
 
-// ---- sets ----------------------------------------------------------------------------------------------------
+// ---- sets
+// ----------------------------------------------------------------------------------------------------
 struct AgentTrack {
-  Obstacle agent;        // id, type, size, box-centre trajectory (the mode's prediction, t in (0, 4])
-  InitialState initial;  // at t = 0, of the box centre (pedestrians) or rear axle (vehicles; see AgentInitialState)
+  Obstacle agent;  // id, type, size, box-centre trajectory (the mode's prediction, t in (0, 4])
+  InitialState
+      initial;  // at t = 0, of the box centre (pedestrians) or rear axle (vehicles; see AgentInitialState)
 };
 // An agent's initial state from its box-centre pose and speed at t = 0.
 [[nodiscard]] InitialState AgentInitialState(const Obstacle& agent, const Pose2& center, double speed);
@@ -249,8 +280,9 @@ struct ModeInput {
 struct SetOptions {
   RefineOptions refine;
   int threads = 1;
-  double time_budget_s = solvers::kInfinity;  // for the whole set: each solve gets min(its budget, what is left)
-  bool refine_agents = true;         // false: agents are obstacles as given
+  double time_budget_s =
+      solvers::kInfinity;     // for the whole set: each solve gets min(its budget, what is left)
+  bool refine_agents = true;  // false: agents are obstacles as given
 };
 struct ModeResult {
   RefineResult ego;
@@ -260,11 +292,12 @@ struct SetResult {
   std::vector<ModeResult> modes;
   double seconds = 0.0;
 };
-// Refines agents of every mode first (in parallel), then the ego of mode m against the refined agents of mode m
-// (and the scene obstacles not among them, `extra_obstacles`). Results are identical for any thread count as long
-// as no deadline is hit (every task uses its own Solver; tasks write to fixed slots).
+// Refines agents of every mode first (in parallel), then the ego of mode m against the refined agents of mode
+// m (and the scene obstacles not among them, `extra_obstacles`). Results are identical for any thread count
+// as long as no deadline is hit (every task uses its own Solver; tasks write to fixed slots).
 [[nodiscard]] SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
-                                  const VehicleParameters& ego_vehicle, const std::vector<Obstacle>& extra_obstacles,
-                                  const SceneContext* context, const SetOptions& options);
+                                  const VehicleParameters& ego_vehicle,
+                                  const std::vector<Obstacle>& extra_obstacles, const SceneContext* context,
+                                  const SetOptions& options);
 
 }  // namespace rewam::refine
