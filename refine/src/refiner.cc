@@ -652,8 +652,19 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     for (Candidate& c : candidates) {
       c.verification = Verify(c.dense, init, input.vehicle, false, input.obstacles, map_context,
                               MetricPoses(c.dense), options, &c.states, &c.controls);
-      Record(c.verification[Check::kDynamics], c.dynamics_gap - options.dynamics_tolerance, kSteps * kDt,
-             "solver states vs roll-out");
+      // Dynamic consistency of the trajectory that would be returned: its poses re-integrated from its controls
+      // here (independently of how they were made). The backend's own states are not returned; their gap to the
+      // roll-out only says how far the solver was from converged, and is reported in solver_message.
+      const std::vector<BicycleState> again = internal::RollOut(init, c.controls, L);
+      for (size_t k = 0; k < again.size(); ++k) {
+        const double d = std::max({std::abs(again[k].x - c.dense[k].x), std::abs(again[k].y - c.dense[k].y),
+                                   std::abs(again[k].heading - c.dense[k].heading)});
+        Record(c.verification[Check::kDynamics], d - options.dynamics_tolerance, static_cast<double>(k) * kDt,
+               "poses vs re-integrated controls");
+      }
+      if (c.source == Source::kRefined && c.dynamics_gap > options.dynamics_tolerance) {
+        result.solver_message += "; solver states vs roll-out gap " + std::to_string(c.dynamics_gap);
+      }
       Displacement(c, ref);
     }
     // Cost terms of every candidate are computed below for the returned one.

@@ -49,8 +49,10 @@
 //   met; the terms have 80 inputs, so first derivatives only, which Gauss-Newton needs), and "smooth", the
 //   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1
 //   s, then the kinematic enforcer (which clamps to the limits).
-// The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model),
-// and the largest gap between the solver's states and that roll-out is reported as the dynamics violation.
+// The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model); the
+// dynamics check re-integrates the returned controls and compares them with the returned poses, and the largest gap
+// between the solver's own states and the roll-out (non-convergence of a collocation solve) is reported in
+// solver_message: the roll-out, not the solver's states, is what every other check verifies.
 // Verification (independent of the backend: the backend's controls are re-integrated here), on 41 poses at
 // 0.1 s,
 //   - hard limits against the full bounds (not the margin) plus limit_tolerance. For a model trajectory
