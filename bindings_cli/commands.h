@@ -21,3 +21,7 @@ void AddTrainCommands(CLI::App& app, Action& run);  // train, model-eval
 namespace rewam::cli {
 void AddGenerateCommands(CLI::App& app, Action& run);  // generate (cmd_generate.cc)
 }  // namespace rewam::cli
+
+namespace rewam::cli {
+void AddRefineCommands(CLI::App& app, Action& run);  // refine (cmd_refine.cc, issue 6)
+}  // namespace rewam::cli

@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   rewam::cli::AddTrainCommands(app, run);
   rewam::cli::AddGenerateCommands(app, run);
   rewam::cli::AddSolverCommands(app, run);
+  rewam::cli::AddRefineCommands(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

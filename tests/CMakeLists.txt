@@ -64,3 +64,14 @@ add_executable(rewam_solvers_tests
 )
 target_link_libraries(rewam_solvers_tests PRIVATE rewam::solvers GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_solvers_tests DISCOVERY_TIMEOUT 60)
+
+# Refiner (issue 6).
+add_executable(rewam_refine_tests refine/refiner_test.cc)
+target_include_directories(rewam_refine_tests PRIVATE ${PROJECT_SOURCE_DIR}/refine/src)
+target_link_libraries(rewam_refine_tests PRIVATE rewam::refine GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_refine_tests DISCOVERY_TIMEOUT 60)
+add_executable(rewam_refine_cli_tests cli/refine_cli_test.cc)
+target_link_libraries(rewam_refine_cli_tests PRIVATE GTest::gtest_main rewam_warnings)
+target_compile_definitions(rewam_refine_cli_tests PRIVATE REWAM_CLI="$<TARGET_FILE:rewam>")
+add_dependencies(rewam_refine_cli_tests rewam)
+gtest_discover_tests(rewam_refine_cli_tests DISCOVERY_TIMEOUT 60)
