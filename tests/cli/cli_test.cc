@@ -1,6 +1,8 @@
 // End-to-end tests of the `rewam` program: exit codes and messages for good and bad input.
 #include <gtest/gtest.h>
 
+#include "run_rewam.h"
+
 #include <array>
 #include <cstdio>
 #include <filesystem>
@@ -10,26 +12,10 @@
 namespace {
 
 namespace fs = std::filesystem;
-const std::string kRewam = REWAM_CLI;
 const std::string kData = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures/";
 
-struct RunResult {
-  int code = -1;
-  std::string output;  // stdout and stderr
-};
-
-RunResult Rewam(const std::string& args) {
-  RunResult r;
-  const std::string cmd = kRewam + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
-  return r;
-}
+using rewam::testing::Rewam;
+using rewam::testing::RunResult;
 
 class Cli : public ::testing::Test {
  protected:

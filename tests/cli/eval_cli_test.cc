@@ -1,5 +1,7 @@
 // End-to-end tests of `rewam eval`: planners and plans files on generated synthetic scenes.
 #include <gtest/gtest.h>
+
+#include "run_rewam.h"
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -13,24 +15,9 @@
 namespace {
 
 namespace fs = std::filesystem;
-const std::string kRewam = REWAM_CLI;
 
-struct RunResult {
-  int code = -1;
-  std::string output;
-};
-
-RunResult Rewam(const std::string& args) {
-  RunResult r;
-  FILE* p = popen((kRewam + " " + args + " 2>&1").c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
-  return r;
-}
+using rewam::testing::Rewam;
+using rewam::testing::RunResult;
 
 std::string Slurp(const fs::path& p) {
   std::ifstream in(p);

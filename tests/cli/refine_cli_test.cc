@@ -1,6 +1,8 @@
 // End-to-end test of `rewam refine`: generate scenes, write the human plans, refine them, read the result
 // back.
 #include <gtest/gtest.h>
+
+#include "run_rewam.h"
 #include <sys/wait.h>
 
 #include <array>
@@ -13,23 +15,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct RunResult {
-  int code = -1;
-  std::string output;
-};
-
-RunResult Rewam(const std::string& args) {
-  RunResult r;
-  const std::string cmd = std::string(REWAM_CLI) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.output.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128;
-  return r;
-}
+using rewam::testing::Rewam;
+using rewam::testing::RunResult;
 
 int Lines(const std::string& path) {
   std::ifstream f(path);
