@@ -6,6 +6,7 @@
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
+#include "rewam/core/vehicle.h"
 #include "rewam/core/eval/savgol.h"
 
 namespace rewam::refine::internal {
@@ -21,28 +22,8 @@ double ValueOf(const Eigen::AutoDiffScalar<D>& x) {
 }
 
 template <typename T>
-void Derivative(const T* s, const T* u, double L, T* d) {
-  using std::cos;
-  using std::sin;
-  using std::tan;
-  d[0] = s[3] * cos(s[2]);
-  d[1] = s[3] * sin(s[2]);
-  d[2] = s[3] * tan(s[4]) / L;
-  d[3] = u[0];
-  d[4] = u[1];
-}
-
-template <typename T>
 void Rk4(const T* s, const T* u, double L, T* next) {
-  T k1[5], k2[5], k3[5], k4[5], tmp[5];
-  Derivative(s, u, L, k1);
-  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * kDt * k1[i];
-  Derivative(tmp, u, L, k2);
-  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * kDt * k2[i];
-  Derivative(tmp, u, L, k3);
-  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + kDt * k3[i];
-  Derivative(tmp, u, L, k4);
-  for (int i = 0; i < 5; ++i) next[i] = s[i] + kDt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+  KinematicBicycleRk4(s, u, L, kDt, next);
 }
 
 // Yaw acceleration and lateral jerk of state s under control u (continuous time).

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "rewam/core/error.h"
+#include "rewam/core/vehicle.h"
 
 namespace rewam::solvers::examples {
 namespace {
@@ -125,30 +126,10 @@ constexpr double kSteerRateMax = 0.5, kSteerMax = 0.5;
 constexpr double kLatAccelMax = 4.4, kYawRateMax = 0.85;
 constexpr double kWeightAccel = 0.3, kWeightSteerRate = 1.0, kWeightJerk = 0.1;
 
-template <typename T>
-void Derivative(const T* s, const T* u, T* ds) {
-  using std::cos;
-  using std::sin;
-  using std::tan;
-  ds[0] = s[3] * cos(s[2]);
-  ds[1] = s[3] * sin(s[2]);
-  ds[2] = s[3] * tan(s[4]) / kWheelBase;
-  ds[3] = u[0];
-  ds[4] = u[1];
-}
-
 // One classical RK4 step of length dt with the control held.
 template <typename T>
 void Rk4(const T* s, const T* u, T* next) {
-  T k1[5], k2[5], k3[5], k4[5], tmp[5];
-  Derivative(s, u, k1);
-  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * kDt * k1[i];
-  Derivative(tmp, u, k2);
-  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * kDt * k2[i];
-  Derivative(tmp, u, k3);
-  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + kDt * k3[i];
-  Derivative(tmp, u, k4);
-  for (int i = 0; i < 5; ++i) next[i] = s[i] + kDt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+  KinematicBicycleRk4(s, u, kWheelBase, kDt, next);
 }
 
 double Reference(int k, double lane_change_s, double* y) {

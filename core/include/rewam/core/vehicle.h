@@ -9,6 +9,8 @@
 // StepRk4 the classical fourth-order Runge-Kutta step.
 #pragma once
 
+#include <cmath>
+
 #include "rewam/core/geometry.h"
 
 namespace rewam {
@@ -44,6 +46,35 @@ struct BicycleControl {
 };
 
 [[nodiscard]] BicycleState BicycleDerivative(const BicycleState& s, const BicycleControl& u, double wheel_base);
+
+// The same model on raw arrays, templated so that optimisation problems can evaluate it on automatic-differentiation
+// scalars: s = (x, y, heading, v, steering), u = (acceleration, steering rate). Maths through ADL (`using std::cos`),
+// so Eigen's AutoDiffScalar and ceres::Jet work.
+template <typename T>
+void KinematicBicycleDerivative(const T* s, const T* u, double wheel_base, T* d) {
+  using std::cos;
+  using std::sin;
+  using std::tan;
+  d[0] = s[3] * cos(s[2]);
+  d[1] = s[3] * sin(s[2]);
+  d[2] = s[3] * tan(s[4]) / wheel_base;
+  d[3] = u[0];
+  d[4] = u[1];
+}
+
+// One classical RK4 step of length dt with the control held (heading not wrapped).
+template <typename T>
+void KinematicBicycleRk4(const T* s, const T* u, double wheel_base, double dt, T* next) {
+  T k1[5], k2[5], k3[5], k4[5], tmp[5];
+  KinematicBicycleDerivative(s, u, wheel_base, k1);
+  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * dt * k1[i];
+  KinematicBicycleDerivative(tmp, u, wheel_base, k2);
+  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + 0.5 * dt * k2[i];
+  KinematicBicycleDerivative(tmp, u, wheel_base, k3);
+  for (int i = 0; i < 5; ++i) tmp[i] = s[i] + dt * k3[i];
+  KinematicBicycleDerivative(tmp, u, wheel_base, k4);
+  for (int i = 0; i < 5; ++i) next[i] = s[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
 [[nodiscard]] BicycleState StepEuler(const BicycleState& s, const BicycleControl& u, double wheel_base, double dt);
 [[nodiscard]] BicycleState StepRk4(const BicycleState& s, const BicycleControl& u, double wheel_base, double dt);
 
