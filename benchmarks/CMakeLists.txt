@@ -38,3 +38,7 @@ endif()
 add_executable(bench_refine bench_refine.cc)
 target_link_libraries(bench_refine PRIVATE rewam::refine rewam_warnings)
 target_compile_definitions(bench_refine PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Hot paths per scene (issue 9): drivable field, PDMS context and scoring, model forward (Google Benchmark).
+add_executable(bench_hotpaths micro/bench_hotpaths.cc)
+target_link_libraries(bench_hotpaths PRIVATE rewam::refine rewam::model benchmark::benchmark rewam_warnings)
+target_compile_definitions(bench_hotpaths PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
