@@ -25,3 +25,7 @@ void AddGenerateCommands(CLI::App& app, Action& run);  // generate (cmd_generate
 namespace rewam::cli {
 void AddRefineCommands(CLI::App& app, Action& run);  // refine (cmd_refine.cc, issue 6)
 }  // namespace rewam::cli
+
+namespace rewam::cli {
+void AddPlanCommands(CLI::App& app, Action& run);  // plan (cmd_plan.cc, issue 8)
+}  // namespace rewam::cli

@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   rewam::cli::AddGenerateCommands(app, run);
   rewam::cli::AddSolverCommands(app, run);
   rewam::cli::AddRefineCommands(app, run);
+  rewam::cli::AddPlanCommands(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -4,13 +4,14 @@ add_library(rewam_refine
   src/formulation.cc
   src/refiner.cc
   src/refine_set.cc
+  src/planner.cc
 )
 add_library(rewam::refine ALIAS rewam_refine)
 set_target_properties(rewam_refine PROPERTIES OUTPUT_NAME rewam_refine EXPORT_NAME refine)
 target_include_directories(rewam_refine PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 find_package(Threads REQUIRED)
-target_link_libraries(rewam_refine PUBLIC rewam::solvers rewam::core PRIVATE Threads::Threads $<BUILD_INTERFACE:rewam_warnings>)
+target_link_libraries(rewam_refine PUBLIC rewam::solvers rewam::core rewam::model PRIVATE Threads::Threads $<BUILD_INTERFACE:rewam_warnings>)
 target_compile_definitions(rewam_refine PRIVATE REWAM_VERSION_STRING="${PROJECT_VERSION}")
 
 install(TARGETS rewam_refine EXPORT rewamTargets

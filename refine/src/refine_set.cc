@@ -41,6 +41,8 @@ void ParallelFor(int n, int threads, const std::function<void(int)>& fn) {
   if (error) std::rethrow_exception(error);
 }
 
+}  // namespace
+
 // The obstacle a refined result stands for: the same agent on its refined (dense) path, as box centre.
 Obstacle RefinedObstacle(const AgentTrack& track, const RefineResult& r) {
   Obstacle o = track.agent;
@@ -52,8 +54,6 @@ Obstacle RefinedObstacle(const AgentTrack& track, const RefineResult& r) {
   o.center = Trajectory(std::move(pts), "refined agent " + o.id);
   return o;
 }
-
-}  // namespace
 
 SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
                     const VehicleParameters& ego_vehicle, const std::vector<Obstacle>& extra_obstacles,

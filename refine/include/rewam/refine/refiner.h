@@ -275,6 +275,10 @@ struct AgentTrack {
 // An agent's initial state from its box-centre pose and speed at t = 0.
 [[nodiscard]] InitialState AgentInitialState(const Obstacle& agent, const Pose2& center, double speed);
 
+// The obstacle a refined agent stands for: the same agent on its refined (dense, 0.1 s) path as box centre; the
+// agent as given when `refined` has no trajectory.
+[[nodiscard]] Obstacle RefinedObstacle(const AgentTrack& track, const RefineResult& refined);
+
 struct ModeInput {
   Trajectory ego;                  // rear axle
   std::vector<AgentTrack> agents;  // the mode's agents

@@ -1,0 +1,145 @@
+// rewam/refine/planner.h: plan-and-refine, the ReWAM planner end to end (issue 8; docs/planning.md).
+//
+// One call Plan(scene):
+//   1. present   the scene as known at t = 0: every logged future (the ego's and the agents') is dropped, so nothing
+//                downstream can see it (PresentScene). Agents present at t = 0 that the model does not take (beyond
+//                max_agents or agent_radius) are forecast at constant velocity from their t = 0 state.
+//   2. features  model::ExtractFeatures of the present scene.
+//   3. model     level-k sampling (model::Model::Plan): M joint modes of the ego and up to max_agents agents, for
+//                levels 0..K. The last level's modes are the candidates (ego) and the worlds (agents).
+//   4. refine    refine::RefineSet on the last level: every mode's agents, then its ego against them and the
+//                constant-velocity agents (solver "none": the raw samples are kept). GuardWithMetric then applies
+//                the NC/DAC rule to each refined ego plan, scored in its own mode's predicted world.
+//   5. select    every candidate ego plan is scored with the PDMS scorer (eval/pdms.h, ScoreProposals) in every
+//                mode's predicted world (a scene copy whose agents' futures are that mode's trajectories); the
+//                scores are aggregated over the worlds (SelectionRule below) and the best candidate is chosen, ties
+//                broken by model order.
+// Thread safety: Plan is const and may be called concurrently on different scenes (it relies on Model::Plan being
+// safe to call concurrently, see model.h). Each call uses its own refiner solvers.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rewam/core/eval/pdms.h"
+#include "rewam/core/model.h"
+#include "rewam/core/scene.h"
+#include "rewam/refine/refiner.h"
+
+namespace rewam::refine {
+
+// The refiner backend plan-and-refine uses unless told otherwise: the one place to change it. Ipopt is today's
+// fastest optimising backend on the 40-step bicycle problem (bench_solvers, bench_refine).
+inline constexpr const char* kDefaultPlanSolver = "ipopt";
+// The solver name that keeps the raw samples.
+inline constexpr const char* kNoRefinement = "none";
+
+enum class Aggregation {
+  kWorstCaseNc,  // NC_i = min over worlds; TTC_i = mean; score = NC DAC (5 TTC + 5 EP + 2 C) / 12 (the default)
+  kExpected      // score = mean over worlds of the PDMS in that world
+};
+[[nodiscard]] const char* ToString(Aggregation aggregation);
+[[nodiscard]] Aggregation ParseAggregation(const std::string& name);
+
+struct SelectionOptions {
+  Aggregation aggregation = Aggregation::kWorstCaseNc;
+  eval::PdmsOptions pdms;  // the scorer's constants (v1.1 PDMS)
+};
+
+struct PlannerOptions {
+  int levels = -1;      // K in 0..kMaxLevels; -1: the model's config
+  int modes = -1;       // M >= 1; -1: the model's config
+  int flow_steps = -1;  // >= 1; -1: the model's config
+  std::uint64_t seed = 0;
+  std::string solver = kDefaultPlanSolver;  // a refiner backend name (refiner.h BackendNames) or "none"
+  int threads = 1;                          // refinement worker threads (per call)
+  bool refine_agents = true;                // false: agents stay as sampled (obstacles for the ego's refinement)
+  RefineOptions refine;                     // backend is set from `solver`
+  double time_budget_s = solvers::kInfinity;  // refinement budget of one call (whole set)
+  SelectionOptions selection;
+  // Throws rewam::Error naming the option (levels out of range, unknown solver, ...).
+  void Validate() const;
+};
+
+// Wall and CPU time of one stage, milliseconds. CPU time is the process's (all threads), so it is meaningful when
+// one scene is planned at a time.
+struct StageTime {
+  double wall_ms = 0.0;
+  double cpu_ms = 0.0;
+};
+struct PlannerTiming {
+  StageTime features, model, refine, select, total;
+  double world_ms = 0.0;          // inside model: world encoding (wall)
+  std::vector<double> level_ms;   // inside model: each level 0..K (wall)
+};
+
+// One candidate's score in one predicted world (the world of mode `world`).
+struct WorldScore {
+  int world = 0;
+  eval::SubScores scores;
+};
+struct CandidateScore {
+  int mode = 0;
+  double score = 0.0;          // what the rule ranks by
+  double expected_pdms = 0.0;  // mean over worlds of the PDMS in that world
+  double worst_nc = 1.0;
+  double mean_ttc = 1.0;
+  double dac = 1.0, ddc = 1.0, ep = 1.0, comfort = 1.0;  // world-independent (own mode's world)
+  double progress_m = 0.0;
+  std::vector<WorldScore> worlds;
+};
+
+struct PlannerResult {
+  std::string scene_id;
+  int levels = 0, modes = 0;
+  std::string solver;
+  std::vector<std::string> ids;  // participants: "ego", then agent ids ("" for padded slots)
+  std::vector<bool> valid;
+  std::vector<model::LevelPrediction> raw;  // levels 0..K, poses[m][i][t] (scene frame)
+  // Refinement of the last level (empty when solver is "none"): refined[m].ego, refined[m].agents[a] for the a-th
+  // valid agent participant (agent_slots[a] is its participant index).
+  std::vector<ModeResult> refined;
+  std::vector<int> agent_slots;
+  std::vector<bool> guarded;  // per mode: GuardWithMetric replaced the refined ego plan by the raw one
+  // The candidates (8 NAVSIM poses each, ego rear axle, scene frame): refined ego plans, or raw ones.
+  std::vector<std::vector<Pose2>> candidates;
+  // The agents' trajectories of each world (box centre, scene frame, t = 0 .. 4 s): worlds[m][a] for agent_slots[a].
+  std::vector<std::vector<Trajectory>> worlds;
+  std::vector<CandidateScore> scores;
+  int chosen = 0;
+  std::vector<Pose2> plan;  // candidates[chosen]
+  std::string reason;       // why it was chosen, one line
+  PlannerTiming timing;
+};
+
+// The scene as known at t = 0: futures removed (ego and agents). Throws rewam::Error naming the scene when the ego
+// has no state at t = 0 (no history).
+[[nodiscard]] Scene PresentScene(const Scene& scene);
+
+// The present scene with every agent present at t = 0 given a future to 5 s at 0.1 s: the trajectory in
+// `predictions` (by agent id; box centre, from t = 0, extended at constant velocity beyond its end) or constant
+// velocity from its t = 0 state. This is the "world" a candidate is scored in.
+[[nodiscard]] Scene PredictedWorld(const Scene& present, const std::vector<std::pair<std::string, Trajectory>>& predictions);
+
+class Planner {
+ public:
+  // Loads the model file (model::Model::Load's errors reach the caller unchanged).
+  explicit Planner(const std::string& model_path, PlannerOptions options = {});
+  Planner(model::Model model, PlannerOptions options = {});
+  ~Planner();
+  Planner(Planner&&) noexcept;
+  Planner& operator=(Planner&&) noexcept;
+
+  [[nodiscard]] const PlannerOptions& Options() const;
+  [[nodiscard]] const model::Model& GetModel() const;
+  // Plans one scene using only what is known at t = 0. Throws rewam::Error on bad input.
+  [[nodiscard]] PlannerResult Plan(const Scene& scene) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace rewam::refine

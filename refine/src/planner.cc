@@ -1,0 +1,351 @@
+// Plan-and-refine (planner.h; docs/planning.md).
+#include "rewam/refine/planner.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <map>
+#include <sstream>
+
+#include "rewam/core/error.h"
+
+namespace rewam::refine {
+namespace {
+
+constexpr double kWorldHorizon = 5.0;  // s, the log-replay observation's span
+constexpr double kWorldStep = 0.1;
+
+double CpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
+class StageTimer {
+ public:
+  StageTimer() : wall_(std::chrono::steady_clock::now()), cpu_(CpuMs()) {}
+  [[nodiscard]] StageTime Elapsed() const {
+    return {std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - wall_).count(),
+            CpuMs() - cpu_};
+  }
+
+ private:
+  std::chrono::steady_clock::time_point wall_;
+  double cpu_;
+};
+
+// A box-centre trajectory from t = 0 sampled every kWorldStep to kWorldHorizon (constant velocity after its end),
+// with velocities by differences.
+std::vector<ObjectState> FutureStates(const Trajectory& from_zero) {
+  const auto& pts = from_zero.Points();
+  Vec2 v_end(0, 0);
+  if (pts.size() >= 2) {
+    const auto& a = pts[pts.size() - 2];
+    const auto& b = pts.back();
+    v_end = (b.pose.Position() - a.pose.Position()) / (b.t - a.t);
+  }
+  const int n = static_cast<int>(std::lround(kWorldHorizon / kWorldStep));
+  std::vector<Pose2> poses;
+  for (int k = 0; k <= n; ++k) {
+    const double t = kWorldStep * k;
+    if (t <= from_zero.EndTime() + 1e-9) {
+      poses.push_back(from_zero.PoseAt(t));
+    } else {
+      const Pose2& e = pts.back().pose;
+      const Vec2 p = e.Position() + v_end * (t - from_zero.EndTime());
+      poses.emplace_back(p.x(), p.y(), e.heading);
+    }
+  }
+  std::vector<ObjectState> out;
+  for (int k = 1; k <= n; ++k) {
+    const int lo = k - 1, hi = std::min(k + 1, n);
+    const Vec2 v = (poses[static_cast<size_t>(hi)].Position() - poses[static_cast<size_t>(lo)].Position()) /
+                   (kWorldStep * (hi - lo));
+    ObjectState s;
+    s.t = kWorldStep * k;
+    s.pose = poses[static_cast<size_t>(k)];
+    s.vx = v.x();
+    s.vy = v.y();
+    out.push_back(s);
+  }
+  return out;
+}
+
+Trajectory ConstantVelocity(const ObjectState& s) {
+  std::vector<TrajectoryPoint> pts{{0.0, s.pose}};
+  pts.push_back({kWorldHorizon, Pose2(s.pose.x + s.vx * kWorldHorizon, s.pose.y + s.vy * kWorldHorizon, s.pose.heading)});
+  return Trajectory(std::move(pts), "constant-velocity forecast");
+}
+
+// An agent's sampled poses (8 at 0.5 s) after its pose at t = 0, as a box-centre trajectory.
+Trajectory AgentTrajectory(const Pose2& at_zero, const std::vector<Pose2>& poses) {
+  std::vector<TrajectoryPoint> pts{{0.0, at_zero}};
+  for (size_t t = 0; t < poses.size(); ++t) pts.push_back({kNavsimInterval * static_cast<double>(t + 1), poses[t]});
+  return Trajectory(std::move(pts), "agent prediction");
+}
+
+std::string Num(double v, int digits = 3) {
+  std::ostringstream s;
+  s.precision(digits);
+  s << std::fixed << v;
+  return s.str();
+}
+
+}  // namespace
+
+const char* ToString(Aggregation aggregation) {
+  return aggregation == Aggregation::kExpected ? "expected" : "worst_nc";
+}
+
+Aggregation ParseAggregation(const std::string& name) {
+  if (name == "worst_nc") return Aggregation::kWorstCaseNc;
+  if (name == "expected") return Aggregation::kExpected;
+  throw Error("selection: unknown aggregation '" + name + "' (known: worst_nc, expected)");
+}
+
+void PlannerOptions::Validate() const {
+  if (levels < -1 || levels > model::kMaxLevels)
+    throw Error("planner options: levels must be in 0.." + std::to_string(model::kMaxLevels) + " (got " +
+                std::to_string(levels) + ")");
+  if (modes == 0 || modes < -1 || modes > 256)
+    throw Error("planner options: modes must be in 1..256 (got " + std::to_string(modes) + ")");
+  if (flow_steps == 0 || flow_steps < -1 || flow_steps > 1000)
+    throw Error("planner options: flow steps must be in 1..1000 (got " + std::to_string(flow_steps) + ")");
+  if (threads < 1) throw Error("planner options: threads must be >= 1 (got " + std::to_string(threads) + ")");
+  if (!(time_budget_s > 0.0)) throw Error("planner options: the refinement time budget must be positive");
+  if (solver != kNoRefinement) {
+    try {
+      (void)ParseBackend(solver);
+    } catch (const Error&) {
+      std::string names;
+      for (const auto& n : BackendNames()) names += n + ", ";
+      throw Error("planner options: unknown solver '" + solver + "' (known: " + names + kNoRefinement + ")");
+    }
+  }
+  refine.Validate();
+}
+
+Scene PresentScene(const Scene& scene) {
+  if (scene.ego.history.empty())
+    throw Error("scene '" + scene.id + "': ego.history: empty; the planner needs the ego's history up to t = 0");
+  if (std::abs(scene.ego.history.back().t) > 1e-9)
+    throw Error("scene '" + scene.id + "': ego.history: the last frame is at t = " +
+                std::to_string(scene.ego.history.back().t) + ", not t = 0");
+  Scene s = scene;
+  s.ego.future.clear();
+  for (Agent& a : s.agents) a.future.clear();
+  return s;
+}
+
+Scene PredictedWorld(const Scene& present, const std::vector<std::pair<std::string, Trajectory>>& predictions) {
+  Scene s = present;
+  s.ego.future.clear();
+  for (Agent& a : s.agents) {
+    a.future.clear();
+    if (!a.PresentAtZero()) continue;
+    const auto it = std::find_if(predictions.begin(), predictions.end(),
+                                 [&](const auto& p) { return p.first == a.id; });
+    a.future = FutureStates(it != predictions.end() ? it->second : ConstantVelocity(a.history.back()));
+  }
+  return s;
+}
+
+struct Planner::Impl {
+  model::Model model;
+  PlannerOptions options;
+  Impl(model::Model m, PlannerOptions o) : model(std::move(m)), options(std::move(o)) {}
+};
+
+Planner::Planner(const std::string& model_path, PlannerOptions options) {
+  options.Validate();
+  impl_ = std::make_unique<Impl>(model::Model::Load(model_path), std::move(options));
+}
+
+Planner::Planner(model::Model model, PlannerOptions options) {
+  options.Validate();
+  impl_ = std::make_unique<Impl>(std::move(model), std::move(options));
+}
+
+Planner::~Planner() = default;
+Planner::Planner(Planner&&) noexcept = default;
+Planner& Planner::operator=(Planner&&) noexcept = default;
+
+const PlannerOptions& Planner::Options() const { return impl_->options; }
+const model::Model& Planner::GetModel() const { return impl_->model; }
+
+PlannerResult Planner::Plan(const Scene& scene) const {
+  const PlannerOptions& opt = impl_->options;
+  const StageTimer total;
+  PlannerResult r;
+  r.scene_id = scene.id;
+  r.solver = opt.solver;
+
+  // 1-2. Only what is known at t = 0.
+  StageTimer stage;
+  const Scene present = PresentScene(scene);
+  const model::SceneFeatures features = model::ExtractFeatures(present, impl_->model.Config());
+  r.timing.features = stage.Elapsed();
+
+  // 3. Level-k sampling.
+  stage = StageTimer();
+  model::PlanOptions po;
+  po.levels = opt.levels;
+  po.modes = opt.modes;
+  po.flow_steps = opt.flow_steps;
+  po.seed = opt.seed;
+  model::PlanResult pr = impl_->model.Plan(features, po);
+  r.timing.model = stage.Elapsed();
+  r.timing.world_ms = pr.world_ms;
+  r.timing.level_ms = pr.level_ms;
+  if (pr.levels.empty() || pr.levels.back().poses.empty()) throw Error("planner: the model returned no modes");
+  r.ids = pr.ids;
+  r.valid = pr.valid;
+  r.levels = static_cast<int>(pr.levels.size()) - 1;
+  const auto& last = pr.levels.back().poses;
+  const int M = static_cast<int>(last.size());
+  r.modes = M;
+
+  // Participants -> agents of the scene.
+  std::vector<const Agent*> agents;
+  for (size_t i = 1; i < r.ids.size(); ++i) {
+    if (!r.valid[i]) continue;
+    const auto it = std::find_if(present.agents.begin(), present.agents.end(),
+                                 [&](const Agent& a) { return a.id == r.ids[i]; });
+    if (it == present.agents.end() || !it->PresentAtZero())
+      throw Error("planner: scene '" + scene.id + "': model participant '" + r.ids[i] + "' is not an agent at t = 0");
+    r.agent_slots.push_back(static_cast<int>(i));
+    agents.push_back(&*it);
+  }
+  const size_t A = agents.size();
+  std::vector<ModeInput> inputs(static_cast<size_t>(M));
+  for (int m = 0; m < M; ++m) {
+    ModeInput& in = inputs[static_cast<size_t>(m)];
+    in.ego = Trajectory::FromPoses(last[static_cast<size_t>(m)][0], kNavsimInterval, kNavsimInterval);
+    for (size_t a = 0; a < A; ++a) {
+      const ObjectState& s0 = agents[a]->history.back();
+      AgentTrack track;
+      track.agent.id = agents[a]->id;
+      track.agent.type = agents[a]->type;
+      track.agent.length = agents[a]->length;
+      track.agent.width = agents[a]->width;
+      track.agent.center =
+          AgentTrajectory(s0.pose, last[static_cast<size_t>(m)][static_cast<size_t>(r.agent_slots[a])]);
+      track.initial = AgentInitialState(track.agent, s0.pose, s0.Speed());
+      in.agents.push_back(std::move(track));
+    }
+  }
+  r.raw = std::move(pr.levels);
+
+  // 4. Refinement of the last level.
+  stage = StageTimer();
+  const eval::SceneEvaluator present_eval(present, opt.selection.pdms);
+  r.candidates.resize(static_cast<size_t>(M));
+  r.worlds.assign(static_cast<size_t>(M), {});
+  r.guarded.assign(static_cast<size_t>(M), false);
+  for (int m = 0; m < M; ++m) {
+    r.candidates[static_cast<size_t>(m)] = inputs[static_cast<size_t>(m)].ego.Poses();
+    for (const AgentTrack& t : inputs[static_cast<size_t>(m)].agents) r.worlds[static_cast<size_t>(m)].push_back(t.agent.center);
+  }
+  const auto world_scene = [&](int m) {
+    std::vector<std::pair<std::string, Trajectory>> predictions;
+    for (size_t a = 0; a < A; ++a) predictions.emplace_back(agents[a]->id, r.worlds[static_cast<size_t>(m)][a]);
+    return PredictedWorld(present, predictions);
+  };
+  if (opt.solver != kNoRefinement) {
+    const SceneContext context = SceneContext::FromScene(present);
+    SetOptions so;
+    so.refine = opt.refine;
+    so.refine.backend = ParseBackend(opt.solver);
+    so.threads = opt.threads;
+    so.time_budget_s = opt.time_budget_s;
+    so.refine_agents = opt.refine_agents;
+    // Agents the model does not take: constant velocity from t = 0 (RefineSet skips those among a mode's agents).
+    const std::vector<Obstacle> others = SceneObstacles(PredictedWorld(present, {}));
+    SetResult set = RefineSet(inputs, EgoInitialState(present), present.ego.vehicle, others,
+                              context.HasMap() ? &context : nullptr, so);
+    for (int m = 0; m < M; ++m) {
+      ModeResult& mr = set.modes[static_cast<size_t>(m)];
+      if (opt.refine_agents) {
+        for (size_t a = 0; a < A; ++a)
+          r.worlds[static_cast<size_t>(m)][a] =
+              RefinedObstacle(inputs[static_cast<size_t>(m)].agents[a], mr.agents[a]).center;
+      }
+      // The NC/DAC rule on the metric, in this mode's own predicted world.
+      const Scene world = world_scene(m);
+      const eval::SceneEvaluator evaluator(world, opt.selection.pdms);
+      r.guarded[static_cast<size_t>(m)] =
+          GuardWithMetric(evaluator, r.candidates[static_cast<size_t>(m)], &mr.ego);
+      r.candidates[static_cast<size_t>(m)] = mr.ego.resampled;
+    }
+    r.refined = std::move(set.modes);
+  }
+  r.timing.refine = stage.Elapsed();
+
+  // 5. Selection: every candidate in every mode's world, scored together (EP normalised over them and PDM-Closed).
+  stage = StageTimer();
+  std::vector<std::vector<eval::EgoState>> proposals{present_eval.PdmClosedStates()};
+  for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c));
+  r.scores.resize(static_cast<size_t>(M));
+  for (int w = 0; w < M; ++w) {
+    const Scene world = world_scene(w);
+    const eval::Observation observation = eval::LogReplayObservation(world);
+    const std::vector<eval::SubScores> s =
+        eval::ScoreProposals(proposals, observation, present_eval.Map(), present_eval.GetCenterline().path,
+                             opt.selection.pdms, {}, present.ego.vehicle);
+    for (int i = 0; i < M; ++i) r.scores[static_cast<size_t>(i)].worlds.push_back({w, s[static_cast<size_t>(i) + 1]});
+  }
+  for (int i = 0; i < M; ++i) {
+    CandidateScore& c = r.scores[static_cast<size_t>(i)];
+    c.mode = i;
+    double ttc = 0, ep = 0, pdms = 0, nc = 1;
+    for (const WorldScore& ws : c.worlds) {
+      nc = std::min(nc, ws.scores.nc);
+      ttc += ws.scores.ttc;
+      ep += ws.scores.ep;
+      pdms += ws.scores.pdms;
+    }
+    const double n = static_cast<double>(c.worlds.size());
+    const eval::SubScores& own = c.worlds[static_cast<size_t>(i)].scores;
+    c.worst_nc = nc;
+    c.mean_ttc = ttc / n;
+    c.ep = ep / n;
+    c.expected_pdms = pdms / n;
+    c.dac = own.dac;
+    c.ddc = own.ddc;
+    c.comfort = own.comfort;
+    c.progress_m = own.progress;
+    c.score = opt.selection.aggregation == Aggregation::kExpected
+                  ? c.expected_pdms
+                  : c.worst_nc * c.dac * (5.0 * c.mean_ttc + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
+  }
+  std::vector<int> order(static_cast<size_t>(M));
+  for (int i = 0; i < M; ++i) order[static_cast<size_t>(i)] = i;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    const CandidateScore& x = r.scores[static_cast<size_t>(a)];
+    const CandidateScore& y = r.scores[static_cast<size_t>(b)];
+    if (x.score != y.score) return x.score > y.score;
+    return x.expected_pdms > y.expected_pdms;
+  });
+  r.chosen = order.front();
+  r.plan = r.candidates[static_cast<size_t>(r.chosen)];
+  const CandidateScore& best = r.scores[static_cast<size_t>(r.chosen)];
+  std::ostringstream why;
+  why << "mode " << r.chosen << " of " << M << " by " << ToString(opt.selection.aggregation) << ": score "
+      << Num(best.score) << " (worst-case NC " << Num(best.worst_nc, 2) << ", DAC " << Num(best.dac, 0)
+      << ", mean TTC " << Num(best.mean_ttc, 2) << ", EP " << Num(best.ep, 2) << ", C " << Num(best.comfort, 0)
+      << ", expected PDMS " << Num(best.expected_pdms) << ")";
+  if (M > 1) {
+    const CandidateScore& next = r.scores[static_cast<size_t>(order[1])];
+    why << "; runner-up mode " << next.mode << " " << Num(next.score);
+    if (next.score == best.score) why << (next.expected_pdms == best.expected_pdms ? " (tie: model order)" : " (tie: expected PDMS)");
+  }
+  if (opt.solver != kNoRefinement && r.guarded[static_cast<size_t>(r.chosen)])
+    why << "; the raw sample was kept (metric guard)";
+  r.reason = why.str();
+  r.timing.select = stage.Elapsed();
+  r.timing.total = total.Elapsed();
+  return r;
+}
+
+}  // namespace rewam::refine
