@@ -75,3 +75,7 @@ target_link_libraries(rewam_refine_cli_tests PRIVATE GTest::gtest_main rewam_war
 target_compile_definitions(rewam_refine_cli_tests PRIVATE REWAM_CLI="$<TARGET_FILE:rewam>")
 add_dependencies(rewam_refine_cli_tests rewam)
 gtest_discover_tests(rewam_refine_cli_tests DISCOVERY_TIMEOUT 60)
+# Plan-and-refine (issue 8).
+add_executable(rewam_planner_tests refine/planner_test.cc)
+target_link_libraries(rewam_planner_tests PRIVATE rewam::refine GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_planner_tests DISCOVERY_TIMEOUT 60)

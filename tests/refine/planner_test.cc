@@ -1,0 +1,217 @@
+// The plan-and-refine Planner (refine/planner.h) on a tiny model with live random weights and generated scenes.
+#include "rewam/refine/planner.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <future>
+#include <string>
+#include <vector>
+
+#include "rewam/core/error.h"
+#include "rewam/core/synthetic.h"
+
+namespace rewam::refine {
+namespace {
+
+model::ModelConfig TinyConfig() {
+  model::ModelConfig c;
+  c.d_model = 16;
+  c.heads = 2;
+  c.dit_blocks = 1;
+  c.world_blocks = 1;
+  c.ffn_mult = 2;
+  c.max_agents = 1;  // most agents are left to constant velocity: their logged futures must not be used either
+  c.max_lane_chunks = 6;
+  c.lane_points = 4;
+  c.levels = 2;
+  c.modes = 3;
+  c.flow_steps = 2;
+  return c;
+}
+
+std::vector<Scene> Scenes(int n, std::uint64_t seed = 17) {
+  GeneratorOptions o;
+  o.seed = seed;
+  SceneGenerator g(o);
+  std::vector<Scene> out;
+  for (int i = 0; i < n; ++i) out.push_back(g.Generate(i));
+  return out;
+}
+
+// A model whose every path is live, with action statistics fitted to generated scenes (so samples look like
+// trajectories rather than noise around zero).
+model::Model TinyModel() {
+  model::Model m(TinyConfig(), 3);
+  m.RandomizeParameters(5, 0.05f);
+  std::vector<model::SceneFeatures> f;
+  for (const Scene& s : Scenes(8, 99)) f.push_back(model::ExtractFeatures(s, TinyConfig()));
+  m.FitNormalisation(f);
+  return m;
+}
+
+PlannerOptions Options(const std::string& solver) {
+  PlannerOptions o;
+  o.solver = solver;
+  o.refine.time_budget_s = 0.5;
+  return o;
+}
+
+void ExpectPoses(const std::vector<Pose2>& a, const std::vector<Pose2>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t t = 0; t < a.size(); ++t) {
+    EXPECT_EQ(a[t].x, b[t].x) << "step " << t;
+    EXPECT_EQ(a[t].y, b[t].y) << "step " << t;
+    EXPECT_EQ(a[t].heading, b[t].heading) << "step " << t;
+  }
+}
+
+void ExpectSame(const PlannerResult& a, const PlannerResult& b) {
+  ASSERT_EQ(a.candidates.size(), b.candidates.size());
+  for (size_t m = 0; m < a.candidates.size(); ++m)
+    for (size_t t = 0; t < a.candidates[m].size(); ++t) {
+      EXPECT_EQ(a.candidates[m][t].x, b.candidates[m][t].x) << "mode " << m << " step " << t;
+      EXPECT_EQ(a.candidates[m][t].y, b.candidates[m][t].y) << "mode " << m << " step " << t;
+      EXPECT_EQ(a.candidates[m][t].heading, b.candidates[m][t].heading) << "mode " << m << " step " << t;
+    }
+  EXPECT_EQ(a.chosen, b.chosen);
+  ASSERT_EQ(a.scores.size(), b.scores.size());
+  for (size_t m = 0; m < a.scores.size(); ++m) {
+    EXPECT_EQ(a.scores[m].score, b.scores[m].score);
+    EXPECT_EQ(a.scores[m].expected_pdms, b.scores[m].expected_pdms);
+  }
+  EXPECT_EQ(a.reason, b.reason);
+}
+
+// Changes everything the scene knows about t > 0: the ego's logged future is bent sideways, and every agent's logged
+// future is moved onto the ego's logged path (so a planner that looked at it would see collisions everywhere).
+Scene WithOtherFutures(Scene s) {
+  const std::vector<ObjectState> ego_future = s.ego.future;
+  for (auto& f : s.ego.future) f.pose.y += 0.3 * f.t * f.t;
+  for (Agent& a : s.agents) {
+    a.future.clear();
+    for (const auto& f : ego_future) {
+      ObjectState g = f;
+      g.pose = s.ego.vehicle.CenterFromRearAxle(f.pose);
+      a.future.push_back(g);
+    }
+  }
+  return s;
+}
+
+Scene WithoutFutures(Scene s) {
+  s.ego.future.clear();
+  for (Agent& a : s.agents) a.future.clear();
+  return s;
+}
+
+TEST(Planner, OutputDoesNotDependOnTheLoggedFuture) {
+  for (const std::string solver : {"none", "smooth"}) {
+    const Planner planner(TinyModel(), Options(solver));
+    for (const Scene& scene : Scenes(3)) {
+      SCOPED_TRACE(solver + " " + scene.id);
+      ASSERT_TRUE(scene.ego.HasFuture());
+      const PlannerResult base = planner.Plan(scene);
+      ExpectSame(base, planner.Plan(WithoutFutures(scene)));
+      ExpectSame(base, planner.Plan(WithOtherFutures(scene)));
+    }
+  }
+}
+
+TEST(Planner, ResultHoldsEveryStageAndChoosesTheBestScore) {
+  const Planner planner(TinyModel(), Options("smooth"));
+  const Scene scene = Scenes(1).front();
+  const PlannerResult r = planner.Plan(scene);
+  EXPECT_EQ(r.levels, 2);
+  EXPECT_EQ(r.modes, 3);
+  ASSERT_EQ(r.raw.size(), 3u);  // levels 0..2
+  for (const auto& level : r.raw) ASSERT_EQ(level.poses.size(), 3u);
+  ASSERT_EQ(r.refined.size(), 3u);
+  ASSERT_EQ(r.candidates.size(), 3u);
+  ASSERT_EQ(r.worlds.size(), 3u);
+  for (const auto& w : r.worlds) EXPECT_EQ(w.size(), r.agent_slots.size());
+  for (size_t m = 0; m < 3; ++m) {
+    EXPECT_EQ(r.refined[m].agents.size(), r.agent_slots.size());
+    EXPECT_EQ(r.candidates[m].size(), 8u);
+    ExpectPoses(r.candidates[m], r.refined[m].ego.resampled);
+    ASSERT_EQ(r.scores[m].worlds.size(), 3u);
+  }
+  for (const auto& c : r.scores) {
+    EXPECT_LE(c.score, r.scores[static_cast<size_t>(r.chosen)].score);
+    double worst = 1.0;
+    for (const auto& w : c.worlds) worst = std::min(worst, w.scores.nc);
+    EXPECT_EQ(c.worst_nc, worst);
+  }
+  ExpectPoses(r.plan, r.candidates[static_cast<size_t>(r.chosen)]);
+  EXPECT_NE(r.reason.find("mode " + std::to_string(r.chosen) + " of 3"), std::string::npos) << r.reason;
+  EXPECT_EQ(r.timing.level_ms.size(), 3u);
+  EXPECT_GT(r.timing.total.wall_ms, 0.0);
+  EXPECT_GE(r.timing.total.wall_ms + 1e-6, r.timing.model.wall_ms + r.timing.refine.wall_ms);
+}
+
+TEST(Planner, SolverNoneKeepsTheRawSamples) {
+  const Planner planner(TinyModel(), Options("none"));
+  const PlannerResult r = planner.Plan(Scenes(1).front());
+  EXPECT_TRUE(r.refined.empty());
+  for (size_t m = 0; m < r.candidates.size(); ++m) ExpectPoses(r.candidates[m], r.raw.back().poses[m][0]);
+}
+
+TEST(Planner, ConcurrentScenesGiveTheSequentialResults) {
+  const Planner planner(TinyModel(), Options("smooth"));
+  const std::vector<Scene> scenes = Scenes(4);
+  std::vector<PlannerResult> sequential;
+  for (const Scene& s : scenes) sequential.push_back(planner.Plan(s));
+  std::vector<std::future<PlannerResult>> jobs;
+  for (const Scene& s : scenes) jobs.push_back(std::async(std::launch::async, [&] { return planner.Plan(s); }));
+  for (size_t i = 0; i < scenes.size(); ++i) ExpectSame(sequential[i], jobs[i].get());
+}
+
+TEST(Planner, BadInputNamesWhatIsWrong) {
+  const auto message = [](const std::function<void()>& f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  PlannerOptions o = Options("lbfgs");
+  EXPECT_NE(message([&] { o.Validate(); }).find("unknown solver 'lbfgs'"), std::string::npos);
+  EXPECT_NE(message([&] { o.Validate(); }).find("none"), std::string::npos);
+  o = Options("none");
+  o.levels = 6;
+  EXPECT_NE(message([&] { o.Validate(); }).find("levels must be in 0..5"), std::string::npos);
+  o.levels = 2;
+  o.modes = 0;
+  EXPECT_NE(message([&] { o.Validate(); }).find("modes"), std::string::npos);
+  EXPECT_NE(message([&] { Planner p("/nonexistent/model.pt"); }).find("/nonexistent/model.pt"), std::string::npos);
+  Scene s = Scenes(1).front();
+  s.ego.history.clear();
+  const Planner planner(TinyModel(), Options("none"));
+  EXPECT_NE(message([&] { (void)planner.Plan(s); }).find("ego.history"), std::string::npos);
+}
+
+TEST(PredictedWorld, PredictionsAndConstantVelocityTo5Seconds) {
+  const Scene present = PresentScene(Scenes(1).front());
+  ASSERT_FALSE(present.agents.empty());
+  const Agent& a0 = present.agents.front();
+  ASSERT_TRUE(a0.PresentAtZero());
+  const Pose2 p0 = a0.history.back().pose;
+  // A straight prediction at 4 m/s along x, to 4 s.
+  const Trajectory pred({{0.0, p0}, {4.0, Pose2(p0.x + 16.0, p0.y, p0.heading)}});
+  const Scene w = PredictedWorld(present, {{a0.id, pred}});
+  ASSERT_EQ(w.agents.front().future.size(), 50u);
+  EXPECT_NEAR(w.agents.front().future[19].pose.x, p0.x + 8.0, 1e-9);  // t = 2 s
+  EXPECT_NEAR(w.agents.front().future.back().pose.x, p0.x + 20.0, 1e-9);  // extended at 4 m/s to 5 s
+  EXPECT_NEAR(w.agents.front().future[30].vx, 4.0, 1e-9);
+  EXPECT_FALSE(w.ego.HasFuture());
+  for (size_t i = 1; i < w.agents.size(); ++i) {
+    if (!w.agents[i].PresentAtZero()) continue;
+    const ObjectState& s = w.agents[i].history.back();
+    EXPECT_NEAR(w.agents[i].future.back().pose.x, s.pose.x + 5.0 * s.vx, 1e-9);
+    EXPECT_NEAR(w.agents[i].future.back().pose.y, s.pose.y + 5.0 * s.vy, 1e-9);
+  }
+}
+
+}  // namespace
+}  // namespace rewam::refine
