@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <filesystem>
 #include <map>
 #include <sstream>
 
@@ -159,6 +160,9 @@ struct Planner::Impl {
 
 Planner::Planner(const std::string& model_path, PlannerOptions options) {
   options.Validate();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(model_path, ec))
+    throw Error("model file '" + model_path + "' does not exist or is not a file");
   impl_ = std::make_unique<Impl>(model::Model::Load(model_path), std::move(options));
 }
 

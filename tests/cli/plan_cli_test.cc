@@ -1,0 +1,139 @@
+// End-to-end tests of `rewam plan`: a tiny model trained in a few steps by `rewam train`, generated scenes, the plans
+// scored by `rewam eval`, details and pictures; bad input gets a clear error, exit code 1 and no output.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "run_rewam.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using rewam::testing::Rewam;
+using rewam::testing::RunResult;
+
+int Lines(const fs::path& path) {
+  std::ifstream f(path);
+  int n = 0;
+  std::string line;
+  while (std::getline(f, line)) n += line.empty() ? 0 : 1;
+  return n;
+}
+
+std::string Read(const fs::path& path) {
+  std::ifstream f(path);
+  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+}
+
+class PlanCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = fs::temp_directory_path() / ("rewam_plan_cli_" + std::to_string(::getpid()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    std::ofstream(dir_ / "tiny.json")
+        << R"({"model": {"d_model": 16, "heads": 2, "dit_blocks": 1, "world_blocks": 1, "ffn_mult": 2,
+                        "max_agents": 2, "max_lane_chunks": 6, "lane_points": 4, "levels": 2, "modes": 2,
+                        "flow_steps": 2},
+              "train": {"world_steps": 2, "level1_steps": 2, "levelk_steps": 2, "k_train": 2, "batch_size": 4,
+                        "threads": 1, "log_every": 100, "checkpoint_every": 100, "val_scenes": 4,
+                        "val_modes": 2}})";
+    ASSERT_EQ(Rewam("generate --family all --count 4 --seed 5 -o " + (dir_ / "scenes.jsonl").string()).code, 0);
+    const RunResult t = Rewam("train --config " + (dir_ / "tiny.json").string() + " --train " +
+                              (dir_ / "scenes.jsonl").string() + " -o " + (dir_ / "tiny.pt").string());
+    ASSERT_EQ(t.code, 0) << t.output;
+  }
+  static void TearDownTestSuite() { fs::remove_all(dir_); }
+
+  static std::string Path(const std::string& name) { return (dir_ / name).string(); }
+  // Runs `rewam plan` with bad input and checks: exit code 1, the message, and no output file.
+  static void ExpectRejected(const std::string& args, const std::string& message) {
+    const fs::path out = dir_ / "rejected.jsonl";
+    fs::remove(out);
+    const RunResult r = Rewam("plan " + args + " -o " + out.string() + " --details " + Path("rejected-d.jsonl"));
+    EXPECT_EQ(r.code, 1) << r.output;
+    EXPECT_NE(r.output.find("rewam: error: "), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find(message), std::string::npos) << r.output;
+    EXPECT_FALSE(fs::exists(out));
+    EXPECT_FALSE(fs::exists(Path("rejected-d.jsonl")));
+  }
+  static fs::path dir_;
+};
+fs::path PlanCli::dir_;
+
+TEST_F(PlanCli, PlansAreScoredByEvalWithDetailsAndPictures) {
+  const RunResult r = Rewam("plan " + Path("scenes.jsonl") + " --model " + Path("tiny.pt") +
+                            " --solver smooth --levels 1 --modes 3 --seed 4 -o " + Path("plans.jsonl") +
+                            " --details " + Path("details.jsonl") + " --pictures " + Path("pictures"));
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(Lines(dir_ / "plans.jsonl"), 4);
+  EXPECT_EQ(Lines(dir_ / "details.jsonl"), 4);
+  const std::string plans = Read(dir_ / "plans.jsonl");
+  EXPECT_NE(plans.find("\"planner\":\"rewam-K1-M3-smooth\""), std::string::npos) << plans.substr(0, 300);
+  const std::string details = Read(dir_ / "details.jsonl");
+  for (const char* key : {"\"schema\":\"rewam.plan_details\"", "\"raw\"", "\"refined\"", "\"worlds\"",
+                          "\"candidates\"", "\"scores\"", "\"chosen\"", "\"reason\"", "\"timing_ms\"",
+                          "\"solve_status\"", "\"after\""})
+    EXPECT_NE(details.find(key), std::string::npos) << key;
+  EXPECT_TRUE(fs::exists(dir_ / "pictures" / "index.html"));
+  int svgs = 0;
+  for (const auto& e : fs::directory_iterator(dir_ / "pictures")) svgs += e.path().extension() == ".svg";
+  EXPECT_EQ(svgs, 4);
+  const RunResult e = Rewam("eval " + Path("scenes.jsonl") + " --plans " + Path("plans.jsonl") + " -o " +
+                            Path("report"));
+  ASSERT_EQ(e.code, 0) << e.output;
+  const std::string summary = Read(dir_ / "report" / "summary.csv");
+  EXPECT_NE(summary.find("all"), std::string::npos) << summary;
+  EXPECT_EQ(Read(dir_ / "report" / "scenes.csv").find("no plan for this scene"), std::string::npos);
+}
+
+TEST_F(PlanCli, SameSeedSamePlans) {
+  for (const char* name : {"a.jsonl", "b.jsonl"})
+    ASSERT_EQ(Rewam("plan " + Path("scenes.jsonl") + " --model " + Path("tiny.pt") + " --solver none --seed 9 -o " +
+                    Path(name))
+                  .code,
+              0);
+  EXPECT_EQ(Read(dir_ / "a.jsonl"), Read(dir_ / "b.jsonl"));
+}
+
+TEST_F(PlanCli, MissingOrUnreadableModel) {
+  ExpectRejected(Path("scenes.jsonl") + " --model " + Path("no-such-model.pt"),
+                 "model file '" + Path("no-such-model.pt") + "' does not exist");
+  // Not a model at all, and a truncated model file: Model::Load's messages reach the user.
+  ExpectRejected(Path("scenes.jsonl") + " --model " + Path("scenes.jsonl"), "cannot read model '" + Path("scenes.jsonl"));
+  {
+    const std::string model = Read(dir_ / "tiny.pt");
+    std::ofstream(dir_ / "truncated.pt", std::ios::binary) << model.substr(0, model.size() / 2);
+  }
+  ExpectRejected(Path("scenes.jsonl") + " --model " + Path("truncated.pt"), "cannot read model '" + Path("truncated.pt"));
+}
+
+TEST_F(PlanCli, BadOptions) {
+  const std::string base = Path("scenes.jsonl") + " --model " + Path("tiny.pt");
+  ExpectRejected(base + " --solver lbfgs", "unknown solver 'lbfgs' (known: ipopt, ceres");
+  ExpectRejected(base + " --levels 6", "levels must be in 0..5 (got 6)");
+  ExpectRejected(base + " --levels -2", "levels must be in 0..5 (got -2)");
+  ExpectRejected(base + " --modes 0", "modes must be in 1..256");
+  ExpectRejected(base + " --aggregation best", "unknown aggregation 'best'");
+}
+
+TEST_F(PlanCli, SceneWithoutEgoHistory) {
+  // The first scene with its ego history removed (the reader's validation names the scene and the field).
+  std::string line;
+  {
+    std::ifstream f(dir_ / "scenes.jsonl");
+    std::getline(f, line);
+  }
+  const size_t ego = line.find("\"ego\":{");
+  ASSERT_NE(ego, std::string::npos);
+  const size_t at = line.find("\"history\":[[", ego);  // an array of [t, x, y, heading, ...] rows
+  ASSERT_NE(at, std::string::npos);
+  const size_t end = line.find("]]", at);
+  ASSERT_NE(end, std::string::npos);
+  std::ofstream(dir_ / "nohistory.jsonl") << line.substr(0, at) << "\"history\":[]" << line.substr(end + 2) << "\n";
+  ExpectRejected(Path("nohistory.jsonl") + " --model " + Path("tiny.pt"), "ego.history");
+}
+
+}  // namespace
