@@ -16,3 +16,20 @@ if(NOT LAST_OUTPUT MATCHES "rewam [0-9.]+: [0-9]+ scenes")
   message(FATAL_ERROR "unexpected consumer output: ${LAST_OUTPUT}")
 endif()
 message(STATUS "${LAST_OUTPUT}")
+
+# The README's plan-and-refine example against the installed package, with a tiny model trained in a few steps by
+# the installed `rewam` program.
+file(WRITE ${WORK_DIR}/tiny.json [=[
+{"model": {"d_model": 16, "heads": 2, "dit_blocks": 1, "world_blocks": 1, "ffn_mult": 2, "max_agents": 2,
+           "max_lane_chunks": 6, "lane_points": 4, "levels": 2, "modes": 2, "flow_steps": 2},
+ "train": {"world_steps": 2, "level1_steps": 2, "levelk_steps": 2, "k_train": 2, "batch_size": 4,
+           "threads": 1, "log_every": 100, "checkpoint_every": 100, "val_scenes": 4, "val_modes": 2}}
+]=])
+run(${WORK_DIR}/prefix/bin/rewam generate --family car_following --count 2 --seed 1 -o ${WORK_DIR}/scenes.jsonl)
+run(${WORK_DIR}/prefix/bin/rewam train --config ${WORK_DIR}/tiny.json --train ${WORK_DIR}/scenes.jsonl
+    -o ${WORK_DIR}/tiny.pt)
+run(${WORK_DIR}/build/plan_example ${WORK_DIR}/tiny.pt ${WORK_DIR}/scenes.jsonl)
+if(NOT LAST_OUTPUT MATCHES "syn-car_following-1-0000000: mode [0-9]+ of 2, end \\(")
+  message(FATAL_ERROR "unexpected plan_example output: ${LAST_OUTPUT}")
+endif()
+message(STATUS "${LAST_OUTPUT}")
