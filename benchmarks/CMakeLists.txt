@@ -38,3 +38,7 @@ endif()
 add_executable(bench_refine bench_refine.cc)
 target_link_libraries(bench_refine PRIVATE rewam::refine rewam_warnings)
 target_compile_definitions(bench_refine PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Plan-and-refine (issue 8): time per scene of the Planner and of each stage (a reporting program).
+add_executable(bench_plan bench_plan.cc)
+target_link_libraries(bench_plan PRIVATE rewam::refine rewam_warnings)
+target_compile_definitions(bench_plan PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

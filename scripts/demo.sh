@@ -1,14 +1,26 @@
 #!/usr/bin/env bash
-# The main job on bundled data (until plan-and-refine lands): set up; import the bundled CommonRoad recordings into
-# scenes; summarise them and the bundled synthetic sample; score the baseline planners (logged human, constant
-# velocity, IDM, PDM-Closed) with the PDM Score on both; render pictures. Everything goes to out/demo/
-# (open out/demo/index.html).
+# The main job on bundled data: set up; import the bundled CommonRoad recordings into scenes; summarise them and the
+# bundled synthetic sample; score the baseline planners (logged human, constant velocity, IDM, PDM-Closed) with the
+# PDM Score on both; run ReWAM plan-and-refine with the shipped model (models/rewam-small.pt) on a spread of scenes
+# of both sets, raw (--solver none) and refined (the default solver), score the plans with `rewam eval` and draw
+# the plans. Everything goes to out/demo/ (open out/demo/index.html).
+#
+# Environment: REWAM_MODEL (default models/rewam-small.pt), REWAM_BUILD_DIR (build), REWAM_DEMO_OUT (out/demo),
+# DEMO_MODES (4), DEMO_THREADS (2), DEMO_EVERY_COMMONROAD (25: every 25th fixture scene), DEMO_EVERY_SYNTHETIC (2).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="${REWAM_BUILD_DIR:-$here/build}"
 out="${REWAM_DEMO_OUT:-$here/out/demo}"
+model="${REWAM_MODEL:-$here/models/rewam-small.pt}"
+modes="${DEMO_MODES:-4}"
+threads="${DEMO_THREADS:-2}"
 "$here/scripts/setup.sh"
 rewam="$build_dir/bindings_cli/rewam"
+export LD_LIBRARY_PATH="/usr/lib/x86_64-linux-gnu/openblas-serial${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+if [[ ! -f "$model" ]]; then
+  echo "demo: no model at $model (the shipped model is models/rewam-small.pt; set REWAM_MODEL to use another)" >&2
+  exit 1
+fi
 mkdir -p "$out"
 "$rewam" import commonroad "$here"/data/commonroad-fixtures/*.xml -o "$out/commonroad.jsonl"
 cp "$here/data/synthetic/sample.jsonl" "$out/synthetic.jsonl"
@@ -18,18 +30,60 @@ cp "$here/data/synthetic/sample.jsonl" "$out/synthetic.jsonl"
     echo
     for planner in human constant_velocity idm pdm_closed; do
       "$rewam" eval "$out/$set.jsonl" --planner "$planner" -o "$out/eval/$set-$planner" > /dev/null
-      printf '%-11s %-18s %s\n' "$set" "$planner" "$(grep -E '^all ' "$out/eval/$set-$planner/summary.md")"
+      printf '%-11s %-22s %s\n' "$set" "$planner" "$(grep -E '^all ' "$out/eval/$set-$planner/summary.md")"
     done
     echo
   done
 } | tee "$out/summary.txt"
 "$rewam" render "$out/commonroad.jsonl" --first 4 -o "$out/pictures/commonroad"
 "$rewam" render "$out/synthetic.jsonl" --first 12 -o "$out/pictures/synthetic"
+
+# ReWAM plan-and-refine on a spread of the scenes (every N-th), raw and refined; the same scenes for the baselines.
+awk -v n="${DEMO_EVERY_COMMONROAD:-25}" '(NR - 1) % n == 0' "$out/commonroad.jsonl" > "$out/plan-commonroad.jsonl"
+awk -v n="${DEMO_EVERY_SYNTHETIC:-2}" '(NR - 1) % n == 0' "$out/synthetic.jsonl" > "$out/plan-synthetic.jsonl"
+mkdir -p "$out/plans"
+{
+  echo "ReWAM plan-and-refine, model $(basename "$model"), $modes modes (the model's levels); PDMS of the plans"
+  for set in commonroad synthetic; do
+    scenes="$out/plan-$set.jsonl"
+    echo
+    echo "$set: $(grep -c . "$scenes") scenes"
+    for planner in human pdm_closed; do
+      "$rewam" eval "$scenes" --planner "$planner" -o "$out/eval/plan-$set-$planner" > /dev/null
+      printf '%-11s %-22s %s\n' "$set" "$planner" "$(grep -E '^all ' "$out/eval/plan-$set-$planner/summary.md")"
+    done
+    for solver in none default; do
+      opt=(); [[ $solver == none ]] && opt=(--solver none)
+      name="rewam-$set-$solver"
+      start=$(date +%s.%N)
+      "$rewam" plan "$scenes" --model "$model" --modes "$modes" --threads "$threads" "${opt[@]}" \
+        -o "$out/plans/$name.jsonl" --details "$out/plans/$name.details.jsonl" \
+        --pictures "$out/pictures/$name" > "$out/plans/$name.log" 2>&1 ||
+        { cat "$out/plans/$name.log" >&2; exit 1; }
+      secs=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.0f", b - a }')
+      "$rewam" eval "$scenes" --plans "$out/plans/$name.jsonl" -o "$out/eval/$name" > /dev/null
+      label="rewam (${solver/default/refined})"
+      printf '%-11s %-22s %s   (%s s)\n' "$set" "$label" "$(grep -E '^all ' "$out/eval/$name/summary.md")" "$secs"
+    done
+  done
+} | tee "$out/plan-summary.txt"
+
 {
   echo '<!doctype html><meta charset="utf-8"><title>rewam demo</title><body style="font-family:sans-serif">'
-  echo '<h1>rewam: bundled data, baseline planners, PDM Score</h1><pre>'
+  echo '<h1>rewam: ReWAM plan-and-refine on the bundled data, with the PDM Score</h1>'
+  echo '<h2>Plan-and-refine</h2><pre>'
+  sed 's/&/\&amp;/g; s/</\&lt;/g' "$out/plan-summary.txt"
+  echo '</pre><p>Plans and pictures: '
+  for set in commonroad synthetic; do
+    for solver in none default; do
+      name="rewam-$set-$solver"
+      echo "<a href=\"pictures/$name/index.html\">$set, ${solver/default/refined}</a> (<a href=\"plans/$name.jsonl\">plans</a>, <a href=\"plans/$name.details.jsonl\">details</a>, <a href=\"eval/$name/summary.md\">scores</a>) |"
+    done
+  done
+  echo '</p><h2>Data and baseline planners</h2><pre>'
   sed 's/&/\&amp;/g; s/</\&lt;/g' "$out/summary.txt"
   echo '</pre><p><a href="pictures/commonroad/index.html">CommonRoad fixture scenes</a> |'
   echo '<a href="pictures/synthetic/index.html">synthetic scenes</a></p></body>'
-} > "$out/index.html"
+} > "$out/index.html.tmp"
+mv "$out/index.html.tmp" "$out/index.html"
 echo "demo: open $out/index.html"

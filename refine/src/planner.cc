@@ -243,7 +243,6 @@ PlannerResult Planner::Plan(const Scene& scene) const {
 
   // 4. Refinement of the last level.
   stage = StageTimer();
-  const eval::SceneEvaluator present_eval(present, opt.selection.pdms);
   r.candidates.resize(static_cast<size_t>(M));
   r.worlds.assign(static_cast<size_t>(M), {});
   r.guarded.assign(static_cast<size_t>(M), false);
@@ -288,6 +287,8 @@ PlannerResult Planner::Plan(const Scene& scene) const {
 
   // 5. Selection: every candidate in every mode's world, scored together (EP normalised over them and PDM-Closed).
   stage = StageTimer();
+  // Map, centreline and the PDM-Closed reference (constant-velocity forecast) need only t = 0.
+  const eval::SceneEvaluator present_eval(present, opt.selection.pdms);
   std::vector<std::vector<eval::EgoState>> proposals{present_eval.PdmClosedStates()};
   for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c));
   r.scores.resize(static_cast<size_t>(M));
