@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "stats.h"
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
 #include "rewam/refine/planner.h"
@@ -24,14 +25,7 @@ using namespace rewam;
 
 namespace {
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
+using bench::Quantile;
 
 std::string LoadAverage() {
   std::ifstream f("/proc/loadavg");

@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "stats.h"
 #include "rewam/core/commonroad.h"
 #include "rewam/core/eval/pdms.h"
 #include "rewam/core/synthetic.h"
@@ -41,14 +42,7 @@ double ThreadCpu() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
+using bench::Quantile;
 
 std::vector<Pose2> Perturb(const std::vector<Pose2>& poses, std::mt19937_64& rng) {
   std::normal_distribution<double> pos(0.0, 0.3), wobble(0.0, 1.0), jitter(0.0, 0.05);

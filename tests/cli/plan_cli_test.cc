@@ -12,15 +12,8 @@ namespace {
 
 namespace fs = std::filesystem;
 using rewam::testing::Rewam;
+using rewam::testing::Lines;
 using rewam::testing::RunResult;
-
-int Lines(const fs::path& path) {
-  std::ifstream f(path);
-  int n = 0;
-  std::string line;
-  while (std::getline(f, line)) n += line.empty() ? 0 : 1;
-  return n;
-}
 
 std::string Read(const fs::path& path) {
   std::ifstream f(path);
@@ -68,8 +61,8 @@ TEST_F(PlanCli, PlansAreScoredByEvalWithDetailsAndPictures) {
                             " --solver smooth --levels 1 --modes 3 --seed 4 -o " + Path("plans.jsonl") +
                             " --details " + Path("details.jsonl") + " --pictures " + Path("pictures"));
   ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_EQ(Lines(dir_ / "plans.jsonl"), 4);
-  EXPECT_EQ(Lines(dir_ / "details.jsonl"), 4);
+  EXPECT_EQ(Lines((dir_ / "plans.jsonl").string()), 4);
+  EXPECT_EQ(Lines((dir_ / "details.jsonl").string()), 4);
   const std::string plans = Read(dir_ / "plans.jsonl");
   EXPECT_NE(plans.find("\"planner\":\"rewam-K1-M3-smooth\""), std::string::npos) << plans.substr(0, 300);
   const std::string details = Read(dir_ / "details.jsonl");

@@ -16,15 +16,8 @@ namespace {
 namespace fs = std::filesystem;
 
 using rewam::testing::Rewam;
+using rewam::testing::Lines;
 using rewam::testing::RunResult;
-
-int Lines(const std::string& path) {
-  std::ifstream f(path);
-  int n = 0;
-  std::string line;
-  while (std::getline(f, line)) n += line.empty() ? 0 : 1;
-  return n;
-}
 
 TEST(RefineCli, RefinesAPlansFileAndReportsEveryTrajectory) {
   const fs::path dir = fs::temp_directory_path() / "rewam_refine_cli";

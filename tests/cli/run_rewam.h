@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdio>
+#include <fstream>
 #include <string>
 
 namespace rewam::testing {
@@ -25,6 +26,15 @@ inline RunResult Rewam(const std::string& args) {
   const int status = pclose(p);
   r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
   return r;
+}
+
+// Non-empty lines of a text file (0 when it cannot be read).
+inline int Lines(const std::string& path) {
+  std::ifstream f(path);
+  int n = 0;
+  std::string line;
+  while (std::getline(f, line)) n += line.empty() ? 0 : 1;
+  return n;
 }
 
 }  // namespace rewam::testing
