@@ -106,6 +106,7 @@ json DetailsJson(const refine::PlannerResult& r, const refine::PlannerOptions& o
     }
     json ego = RefineJson(r.refined[m].ego);
     ego["guarded"] = static_cast<bool>(r.guarded[m]);
+    ego["kept_raw"] = static_cast<bool>(r.kept_raw[m]);
     refined.push_back({{"mode", m}, {"ego", ego}, {"agents", agents}});
   }
   d["refined"] = refined;

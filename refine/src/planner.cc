@@ -289,20 +289,28 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   stage = StageTimer();
   // Map, centreline and the PDM-Closed reference (constant-velocity forecast) need only t = 0.
   const eval::SceneEvaluator present_eval(present, opt.selection.pdms);
+  // Proposals: the M candidates, then the raw sample of every mode whose refinement returned something else although
+  // the raw sample itself verified feasible (limits, drivable area, collisions with the mode's refined agents).
+  std::vector<int> alternates;  // mode of each extra proposal
+  for (int m = 0; m < M && !r.refined.empty(); ++m) {
+    const RefineResult& e = r.refined[static_cast<size_t>(m)].ego;
+    if (e.before.Feasible() && e.source != Source::kInput) alternates.push_back(m);
+  }
   std::vector<std::vector<eval::EgoState>> proposals{present_eval.PdmClosedStates()};
   for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c));
-  r.scores.resize(static_cast<size_t>(M));
+  for (int m : alternates) proposals.push_back(eval::SimulatePoses(present, inputs[static_cast<size_t>(m)].ego.Poses()));
+  std::vector<CandidateScore> all(proposals.size() - 1);
   for (int w = 0; w < M; ++w) {
     const Scene world = world_scene(w);
     const eval::Observation observation = eval::LogReplayObservation(world);
     const std::vector<eval::SubScores> s =
         eval::ScoreProposals(proposals, observation, present_eval.Map(), present_eval.GetCenterline().path,
                              opt.selection.pdms, {}, present.ego.vehicle);
-    for (int i = 0; i < M; ++i) r.scores[static_cast<size_t>(i)].worlds.push_back({w, s[static_cast<size_t>(i) + 1]});
+    for (size_t i = 0; i < all.size(); ++i) all[i].worlds.push_back({w, s[i + 1]});
   }
-  for (int i = 0; i < M; ++i) {
-    CandidateScore& c = r.scores[static_cast<size_t>(i)];
-    c.mode = i;
+  for (size_t i = 0; i < all.size(); ++i) {
+    CandidateScore& c = all[i];
+    c.mode = i < static_cast<size_t>(M) ? static_cast<int>(i) : alternates[i - static_cast<size_t>(M)];
     double ttc = 0, ep = 0, pdms = 0, nc = 1;
     for (const WorldScore& ws : c.worlds) {
       nc = std::min(nc, ws.scores.nc);
@@ -311,7 +319,7 @@ PlannerResult Planner::Plan(const Scene& scene) const {
       pdms += ws.scores.pdms;
     }
     const double n = static_cast<double>(c.worlds.size());
-    const eval::SubScores& own = c.worlds[static_cast<size_t>(i)].scores;
+    const eval::SubScores& own = c.worlds[static_cast<size_t>(c.mode)].scores;
     c.worst_nc = nc;
     c.mean_ttc = ttc / n;
     c.ep = ep / n;
@@ -323,6 +331,17 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     c.score = opt.selection.aggregation == Aggregation::kExpected
                   ? c.expected_pdms
                   : c.worst_nc * c.dac * (5.0 * c.mean_ttc + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
+  }
+  r.scores.assign(all.begin(), all.begin() + M);
+  r.kept_raw.assign(static_cast<size_t>(M), false);
+  for (size_t j = 0; j < alternates.size(); ++j) {
+    const size_t m = static_cast<size_t>(alternates[j]);
+    const CandidateScore& raw = all[static_cast<size_t>(M) + j];
+    if (raw.score > r.scores[m].score) {  // the feasible raw sample scores higher than its refinement
+      r.scores[m] = raw;
+      r.candidates[m] = inputs[m].ego.Poses();
+      r.kept_raw[m] = true;
+    }
   }
   std::vector<int> order(static_cast<size_t>(M));
   for (int i = 0; i < M; ++i) order[static_cast<size_t>(i)] = i;
@@ -347,6 +366,8 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   }
   if (opt.solver != kNoRefinement && r.guarded[static_cast<size_t>(r.chosen)])
     why << "; the raw sample was kept (metric guard)";
+  if (!r.kept_raw.empty() && r.kept_raw[static_cast<size_t>(r.chosen)])
+    why << "; the raw sample was kept (feasible and scored higher than its refinement)";
   r.reason = why.str();
   r.timing.select = stage.Elapsed();
   r.timing.total = total.Elapsed();

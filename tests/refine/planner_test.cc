@@ -133,7 +133,12 @@ TEST(Planner, ResultHoldsEveryStageAndChoosesTheBestScore) {
   for (size_t m = 0; m < 3; ++m) {
     EXPECT_EQ(r.refined[m].agents.size(), r.agent_slots.size());
     EXPECT_EQ(r.candidates[m].size(), 8u);
-    ExpectPoses(r.candidates[m], r.refined[m].ego.resampled);
+    if (r.kept_raw[m]) {  // only a feasible raw sample may stand in for its refinement
+      EXPECT_TRUE(r.refined[m].ego.before.Feasible());
+      ExpectPoses(r.candidates[m], r.raw.back().poses[m][0]);
+    } else {
+      ExpectPoses(r.candidates[m], r.refined[m].ego.resampled);
+    }
     ASSERT_EQ(r.scores[m].worlds.size(), 3u);
   }
   for (const auto& c : r.scores) {

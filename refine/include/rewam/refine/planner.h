@@ -10,6 +10,8 @@
 //   4. refine    refine::RefineSet on the last level: every mode's agents, then its ego against them and the
 //                constant-velocity agents (solver "none": the raw samples are kept). GuardWithMetric then applies
 //                the NC/DAC rule to each refined ego plan, scored in its own mode's predicted world.
+//                When the raw sample itself verified feasible and scores higher (step 5) than its refinement, the
+//                raw sample stays the candidate (kept_raw): refinement never makes a feasible plan worse.
 //   5. select    every candidate ego plan is scored with the PDMS scorer (eval/pdms.h, ScoreProposals) in every
 //                mode's predicted world (a scene copy whose agents' futures are that mode's trajectories); the
 //                scores are aggregated over the worlds (SelectionRule below) and the best candidate is chosen, ties
@@ -103,6 +105,9 @@ struct PlannerResult {
   std::vector<ModeResult> refined;
   std::vector<int> agent_slots;
   std::vector<bool> guarded;  // per mode: GuardWithMetric replaced the refined ego plan by the raw one
+  // Per mode: the raw sample verified feasible (refined[m].ego.before) and scored higher in the selection than what
+  // the refinement returned, so the raw sample is the candidate (empty when solver is "none").
+  std::vector<bool> kept_raw;
   // The candidates (8 NAVSIM poses each, ego rear axle, scene frame): refined ego plans, or raw ones.
   std::vector<std::vector<Pose2>> candidates;
   // The agents' trajectories of each world (box centre, scene frame, t = 0 .. 4 s): worlds[m][a] for agent_slots[a].
