@@ -99,6 +99,22 @@ const char* ToString(Aggregation aggregation) {
   return aggregation == Aggregation::kExpected ? "expected" : "worst_nc";
 }
 
+const char* ToString(KeepRaw keep) {
+  switch (keep) {
+    case KeepRaw::kNever: return "never";
+    case KeepRaw::kFeasible: return "feasible";
+    case KeepRaw::kMetric: break;
+  }
+  return "metric";
+}
+
+KeepRaw ParseKeepRaw(const std::string& name) {
+  if (name == "never") return KeepRaw::kNever;
+  if (name == "feasible") return KeepRaw::kFeasible;
+  if (name == "metric") return KeepRaw::kMetric;
+  throw Error("selection: unknown keep-raw rule '" + name + "' (known: never, feasible, metric)");
+}
+
 Aggregation ParseAggregation(const std::string& name) {
   if (name == "worst_nc") return Aggregation::kWorstCaseNc;
   if (name == "expected") return Aggregation::kExpected;
@@ -289,12 +305,13 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   stage = StageTimer();
   // Map, centreline and the PDM-Closed reference (constant-velocity forecast) need only t = 0.
   const eval::SceneEvaluator present_eval(present, opt.selection.pdms);
-  // Proposals: the M candidates, then the raw sample of every mode whose refinement returned something else although
-  // the raw sample itself verified feasible (limits, drivable area, collisions with the mode's refined agents).
+  // Proposals: the M candidates, then the raw sample of every mode whose refinement returned something else (see
+  // KeepRaw for when it may replace its refinement).
   std::vector<int> alternates;  // mode of each extra proposal
-  for (int m = 0; m < M && !r.refined.empty(); ++m) {
+  const KeepRaw keep = opt.selection.keep_raw;
+  for (int m = 0; m < M && !r.refined.empty() && keep != KeepRaw::kNever; ++m) {
     const RefineResult& e = r.refined[static_cast<size_t>(m)].ego;
-    if (e.before.Feasible() && e.source != Source::kInput) alternates.push_back(m);
+    if (e.source != Source::kInput && (keep == KeepRaw::kMetric || e.before.Feasible())) alternates.push_back(m);
   }
   std::vector<std::vector<eval::EgoState>> proposals{present_eval.PdmClosedStates()};
   for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c));
@@ -337,7 +354,9 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   for (size_t j = 0; j < alternates.size(); ++j) {
     const size_t m = static_cast<size_t>(alternates[j]);
     const CandidateScore& raw = all[static_cast<size_t>(M) + j];
-    if (raw.score > r.scores[m].score) {  // the feasible raw sample scores higher than its refinement
+    // kMetric: as the score sees it, the raw sample is comfortable, drivable and at fault in no predicted world.
+    const bool usable = keep == KeepRaw::kFeasible || (raw.comfort == 1.0 && raw.dac == 1.0 && raw.worst_nc == 1.0);
+    if (usable && raw.score > r.scores[m].score) {  // and it scores higher than its refinement
       r.scores[m] = raw;
       r.candidates[m] = inputs[m].ego.Poses();
       r.kept_raw[m] = true;
@@ -367,7 +386,7 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   if (opt.solver != kNoRefinement && r.guarded[static_cast<size_t>(r.chosen)])
     why << "; the raw sample was kept (metric guard)";
   if (!r.kept_raw.empty() && r.kept_raw[static_cast<size_t>(r.chosen)])
-    why << "; the raw sample was kept (feasible and scored higher than its refinement)";
+    why << "; the raw sample was kept (" << ToString(keep) << ": it scored higher than its refinement)";
   r.reason = why.str();
   r.timing.select = stage.Elapsed();
   r.timing.total = total.Elapsed();

@@ -110,6 +110,7 @@ TEST_F(PlanCli, BadOptions) {
   ExpectRejected(base + " --levels -2", "levels must be in 0..5 (got -2)");
   ExpectRejected(base + " --modes 0", "modes must be in 1..256");
   ExpectRejected(base + " --aggregation best", "unknown aggregation 'best'");
+  ExpectRejected(base + " --keep-raw always", "unknown keep-raw rule 'always' (known: never, feasible, metric)");
 }
 
 TEST_F(PlanCli, SceneWithoutEgoHistory) {

@@ -133,8 +133,10 @@ TEST(Planner, ResultHoldsEveryStageAndChoosesTheBestScore) {
   for (size_t m = 0; m < 3; ++m) {
     EXPECT_EQ(r.refined[m].agents.size(), r.agent_slots.size());
     EXPECT_EQ(r.candidates[m].size(), 8u);
-    if (r.kept_raw[m]) {  // only a feasible raw sample may stand in for its refinement
-      EXPECT_TRUE(r.refined[m].ego.before.Feasible());
+    if (r.kept_raw[m]) {  // only a usable raw sample (KeepRaw::kMetric) may stand in for its refinement
+      EXPECT_EQ(r.scores[m].comfort, 1.0);
+      EXPECT_EQ(r.scores[m].dac, 1.0);
+      EXPECT_EQ(r.scores[m].worst_nc, 1.0);
       ExpectPoses(r.candidates[m], r.raw.back().poses[m][0]);
     } else {
       ExpectPoses(r.candidates[m], r.refined[m].ego.resampled);
@@ -152,6 +154,21 @@ TEST(Planner, ResultHoldsEveryStageAndChoosesTheBestScore) {
   EXPECT_EQ(r.timing.level_ms.size(), 3u);
   EXPECT_GT(r.timing.total.wall_ms, 0.0);
   EXPECT_GE(r.timing.total.wall_ms + 1e-6, r.timing.model.wall_ms + r.timing.refine.wall_ms);
+}
+
+TEST(Planner, KeepRawNeverReturnsWhatTheRefinerReturned) {
+  PlannerOptions o = Options("smooth");
+  o.selection.keep_raw = KeepRaw::kNever;
+  const Planner planner(TinyModel(), o);
+  for (const Scene& scene : Scenes(3)) {
+    const PlannerResult r = planner.Plan(scene);
+    for (size_t m = 0; m < r.candidates.size(); ++m) {
+      EXPECT_FALSE(r.kept_raw[m]);
+      ExpectPoses(r.candidates[m], r.refined[m].ego.resampled);
+    }
+  }
+  EXPECT_EQ(ParseKeepRaw("metric"), KeepRaw::kMetric);
+  EXPECT_THROW((void)ParseKeepRaw("always"), Error);
 }
 
 TEST(Planner, SolverNoneKeepsTheRawSamples) {

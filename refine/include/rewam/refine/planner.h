@@ -10,8 +10,8 @@
 //   4. refine    refine::RefineSet on the last level: every mode's agents, then its ego against them and the
 //                constant-velocity agents (solver "none": the raw samples are kept). GuardWithMetric then applies
 //                the NC/DAC rule to each refined ego plan, scored in its own mode's predicted world.
-//                When the raw sample itself verified feasible and scores higher (step 5) than its refinement, the
-//                raw sample stays the candidate (kept_raw): refinement never makes a feasible plan worse.
+//                When the raw sample is usable (KeepRaw) and scores higher (step 5) than its refinement, the raw
+//                sample stays the candidate (kept_raw): refinement never makes a usable plan worse.
 //   5. select    every candidate ego plan is scored with the PDMS scorer (eval/pdms.h, ScoreProposals) in every
 //                mode's predicted world (a scene copy whose agents' futures are that mode's trajectories); the
 //                scores are aggregated over the worlds (SelectionRule below) and the best candidate is chosen, ties
@@ -45,8 +45,19 @@ enum class Aggregation {
 [[nodiscard]] const char* ToString(Aggregation aggregation);
 [[nodiscard]] Aggregation ParseAggregation(const std::string& name);
 
+// When a mode's raw sample replaces its refinement as the candidate: always only when it scores higher in the
+// selection, and
+enum class KeepRaw {
+  kNever,     // never: the candidates are what the refiner returned
+  kFeasible,  // the raw sample passed the refiner's own verification (refined[m].ego.before.Feasible())
+  kMetric     // as the score sees it (LQR-tracked, like NAVSIM): comfort 1, DAC 1 and NC 1 in every world (default)
+};
+[[nodiscard]] const char* ToString(KeepRaw keep);
+[[nodiscard]] KeepRaw ParseKeepRaw(const std::string& name);
+
 struct SelectionOptions {
   Aggregation aggregation = Aggregation::kWorstCaseNc;
+  KeepRaw keep_raw = KeepRaw::kMetric;
   eval::PdmsOptions pdms;  // the scorer's constants (v1.1 PDMS)
 };
 
@@ -105,7 +116,7 @@ struct PlannerResult {
   std::vector<ModeResult> refined;
   std::vector<int> agent_slots;
   std::vector<bool> guarded;  // per mode: GuardWithMetric replaced the refined ego plan by the raw one
-  // Per mode: the raw sample verified feasible (refined[m].ego.before) and scored higher in the selection than what
+  // Per mode: the raw sample was usable (SelectionOptions::keep_raw) and scored higher in the selection than what
   // the refinement returned, so the raw sample is the candidate (empty when solver is "none").
   std::vector<bool> kept_raw;
   // The candidates (8 NAVSIM poses each, ego rear axle, scene frame): refined ego plans, or raw ones.
