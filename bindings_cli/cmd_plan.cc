@@ -5,6 +5,8 @@
 // plans.jsonl is a plans file (docs/plans-format.md): the chosen plan as "poses", the other candidates as "modes"
 // with their selection scores. The details file (docs/planning.md) records everything per scene. Every scene is
 // planned before anything is written, and every file is written atomically: a bad scene or model leaves no output.
+#include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -171,6 +173,7 @@ std::string PictureSvg(const Scene& scene, const refine::PlannerResult& r) {
   pic.limits = ProfileLimits{limits.lon_accel_min, limits.lon_accel_max, limits.lon_jerk};
   std::ostringstream title;
   title << scene.id << ": mode " << r.chosen << " of " << r.modes << ", K = " << r.levels << ", solver " << r.solver;
+  if (!r.kept_raw.empty() && r.kept_raw[static_cast<size_t>(r.chosen)]) title << " (plan: the raw sample)";
   pic.title = title.str();
   return RenderPlanSvg(pic);
 }
@@ -234,6 +237,10 @@ int RunPlan(const PlanArgs& a) {
                                              (eg.feasible ? ", feasible" : ", not feasible") +
                                              (eg.reason.empty() ? "" : ": " + eg.reason)});
         e.facts.push_back({"verification after", eg.after.Summary()});
+        e.facts.push_back({"plan", r.kept_raw[static_cast<size_t>(r.chosen)]
+                                       ? "the raw sample (usable and scored higher than its refinement)"
+                                   : r.guarded[static_cast<size_t>(r.chosen)] ? "the raw sample (metric guard)"
+                                                                              : "the refinement"});
       }
       entries.push_back(std::move(e));
     }

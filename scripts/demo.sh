@@ -44,6 +44,8 @@ awk -v n="${DEMO_EVERY_SYNTHETIC:-3}" '(NR - 1) % n == 0' "$out/synthetic.jsonl"
 mkdir -p "$out/plans"
 {
   echo "ReWAM plan-and-refine, model $(basename "$model"), $modes modes (the model's levels); PDMS of the plans"
+  printf '%-11s %-22s %-8s %-22s %6s %6s  %5s  %5s  %5s  %5s  %5s  %5s  %6s\n' set planner by value scenes share \
+    NC DAC DDC TTC EP C PDMS
   for set in commonroad synthetic; do
     scenes="$out/plan-$set.jsonl"
     echo
