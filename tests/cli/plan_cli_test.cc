@@ -130,4 +130,17 @@ TEST_F(PlanCli, SceneWithoutEgoHistory) {
   ExpectRejected(Path("nohistory.jsonl") + " --model " + Path("tiny.pt"), "ego.history");
 }
 
+TEST_F(PlanCli, ABadSceneAfterGoodOnesLeavesNoOutput) {
+  // Everything is planned before anything is written: the good first scene must not reach a half-written file.
+  std::string first;
+  {
+    std::ifstream f(dir_ / "scenes.jsonl");
+    std::getline(f, first);
+  }
+  std::ofstream(dir_ / "mixed.jsonl") << first << "\n{\"schema\": \"rewam.scene\", \"version\": 1, \"id\": \"broken\"}\n";
+  ExpectRejected(Path("mixed.jsonl") + " --model " + Path("tiny.pt") + " --solver none --pictures " + Path("mixed-pics"),
+                 "mixed.jsonl:2");
+  EXPECT_FALSE(fs::exists(dir_ / "mixed-pics"));
+}
+
 }  // namespace
