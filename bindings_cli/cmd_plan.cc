@@ -199,6 +199,7 @@ int RunPlan(const PlanArgs& a) {
   o.selection.aggregation = refine::ParseAggregation(a.aggregation);
   o.selection.keep_raw = refine::ParseKeepRaw(a.keep_raw);
   o.Validate();  // options first: a typo is reported before the model is loaded
+  model::SetThreads(1);  // one torch intra-op thread; --threads is for the refinement
   const refine::Planner planner(a.model, o);
 
   std::vector<eval::PlanRecord> records;
