@@ -44,5 +44,5 @@ target_link_libraries(bench_hotpaths PRIVATE rewam::refine rewam::model benchmar
 target_compile_definitions(bench_hotpaths PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # Plan-and-refine (issue 8): time per scene of the Planner and of each stage (a reporting program).
 add_executable(bench_plan bench_plan.cc)
-target_link_libraries(bench_plan PRIVATE rewam::refine rewam_warnings)
+target_link_libraries(bench_plan PRIVATE rewam::refine rewam_bench_harness rewam_warnings)
 target_compile_definitions(bench_plan PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "stats.h"
+#include "harness.h"
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
 #include "rewam/refine/planner.h"
@@ -25,7 +25,8 @@ using namespace rewam;
 
 namespace {
 
-using bench::Quantile;
+// Quantile q in [0, 1], by the harness's NumPy-default percentile.
+double Quantile(const std::vector<double>& v, double q) { return bench::Percentile(v, 100.0 * q); }
 
 std::string LoadAverage() {
   std::ifstream f("/proc/loadavg");
