@@ -2,6 +2,7 @@
 #include <chrono>
 #include <cstdio>
 
+#include "fast.h"
 #include "net.h"
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
@@ -144,18 +145,22 @@ void Model::FitNormalisation(const std::vector<SceneFeatures>& scenes) {
 
 Eigen::MatrixXf Model::WorldTokens(const SceneFeatures& features) const {
   c10::InferenceMode guard;
-  impl_->net->eval();
   const Batch b = detail::MakeBatch({&features}, impl_->config);
   return detail::ToEigen(impl_->net->world->forward(b).first[0]);
 }
 
 namespace {
 
+void CheckWorldTokens(const detail::NetImpl& net, const Eigen::MatrixXf& external) {
+  if (external.cols() != net.config.d_model || external.rows() < 1)
+    throw Error("world_tokens: expected L_v x " + std::to_string(net.config.d_model) + ", got " +
+                std::to_string(external.rows()) + " x " + std::to_string(external.cols()));
+  if (!external.allFinite()) throw Error("world_tokens: not finite");
+}
+
 WorldContext Context(detail::NetImpl& net, const Batch& b, const Eigen::MatrixXf* external) {
   if (!external) return net.Encode(b);
-  if (external->cols() != net.config.d_model || external->rows() < 1)
-    throw Error("world_tokens: expected L_v x " + std::to_string(net.config.d_model) + ", got " +
-                std::to_string(external->rows()) + " x " + std::to_string(external->cols()));
+  CheckWorldTokens(net, *external);
   auto tokens = detail::ToTensor(*external).unsqueeze(0);
   return net.FromTokens(tokens, torch::ones({1, tokens.size(1)}, torch::kBool));
 }
@@ -165,7 +170,6 @@ WorldContext Context(detail::NetImpl& net, const Batch& b, const Eigen::MatrixXf
 Eigen::MatrixXf Model::Velocity(const SceneFeatures& features, const VelocityQuery& q) const {
   c10::InferenceMode guard;
   auto& net = *impl_->net;
-  net.eval();
   const int P = impl_->config.NumParticipants();
   if (q.x.rows() != P || q.x.cols() != kFutureSteps * 3) throw Error("VelocityQuery.x: expected P x 24");
   const Batch b = detail::MakeBatch({&features}, impl_->config);
@@ -189,7 +193,6 @@ PlanResult Model::Plan(const Scene& scene, const PlanOptions& options) const {
 PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   c10::InferenceMode guard;
   auto& net = *impl_->net;
-  net.eval();
   const ModelConfig& c = impl_->config;
   const int K = o.levels >= 0 ? o.levels : c.levels;
   const int M = o.modes > 0 ? o.modes : c.modes;
@@ -198,6 +201,8 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   if (S_mid <= 0) S_mid = S_last;
   const Solver solver = o.solver >= 0 ? static_cast<Solver>(o.solver) : c.solver;
   if (K > kMaxLevels) throw Error("levels: must be in 0..5");
+  if (!(o.truncate_at == 0.0 || (o.truncate_at > 0.0 && o.truncate_at < 1.0)))
+    throw Error("truncate_at: must be 0 (off) or in (0, 1), got " + std::to_string(o.truncate_at));
   const int P = c.NumParticipants();
 
   PlanResult result;
@@ -206,26 +211,59 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
 
   auto t0 = std::chrono::steady_clock::now();
   const Batch b = detail::MakeBatch({&f}, c);
-  const WorldContext w = Context(net, b, o.world_tokens);
   const Batch bg = b.Repeat(M);
-  auto t1 = std::chrono::steady_clock::now();
-  result.world_ms = Ms(t0, t1);
-
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
   const auto noise = torch::randn({M, P, kFutureSteps, 3}, gen, torch::kFloat);
-  std::vector<torch::Tensor> levels;
-  torch::Tensor x;
-  for (int k = 0; k <= K; ++k) {
-    auto a = std::chrono::steady_clock::now();
-    const int steps = k == K ? S_last : S_mid;
-    if (k == 0 || !o.interaction) {
-      x = net.Sample(w, bg, noise, steps, solver, nullptr);
-    } else {
-      const Strategy s = net.MakeStrategy(bg, x);
-      x = net.Sample(w, bg, noise, steps, solver, &s);
+  const double r0 = o.truncate_at;
+  // Level k's start: mode m's noise at r = 1, or (truncated, k >= 1) level k-1's sample re-noised at r0.
+  auto start = [&](int k, const torch::Tensor& prev, const torch::Tensor& eps) {
+    return k >= 1 && r0 > 0 ? std::make_pair((1 - r0) * prev + r0 * eps, r0) : std::make_pair(eps, 1.0);
+  };
+  std::vector<torch::Tensor> levels;  // [M,P,T,3] per level
+  if (o.reference_path) {
+    const WorldContext w = Context(net, b, o.world_tokens);
+    result.world_ms = Ms(t0, std::chrono::steady_clock::now());
+    torch::Tensor x;
+    for (int k = 0; k <= K; ++k) {
+      auto a = std::chrono::steady_clock::now();
+      const int steps = k == K ? S_last : S_mid;
+      const auto [x_start, r_start] = start(k, x, noise);
+      if (k == 0 || !o.interaction) {
+        x = net.Sample(w, bg, x_start, steps, solver, nullptr, r_start);
+      } else {
+        const Strategy s = net.MakeStrategy(bg, x);
+        x = net.Sample(w, bg, x_start, steps, solver, &s, r_start);
+      }
+      levels.push_back(x);
+      result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
     }
-    levels.push_back(x);
-    result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
+  } else {
+    torch::Tensor tokens, valid;
+    if (o.world_tokens) {
+      CheckWorldTokens(net, *o.world_tokens);
+      tokens = detail::ToTensor(*o.world_tokens).unsqueeze(0);
+      valid = torch::ones({1, tokens.size(1)}, torch::kBool);
+    } else {
+      std::tie(tokens, valid) = net.world->forward(b);
+    }
+    detail::FastDits dits(net, tokens, valid, b.state[0], M);
+    result.world_ms = Ms(t0, std::chrono::steady_clock::now());
+    // Participant-major [P,M,T,3] inside the fast path; levels are kept mode-major for the output.
+    const auto eps = noise.permute({1, 0, 2, 3}).contiguous();
+    torch::Tensor x;
+    for (int k = 0; k <= K; ++k) {
+      auto a = std::chrono::steady_clock::now();
+      const int steps = k == K ? S_last : S_mid;
+      const auto [x_start, r_start] = start(k, x, eps);
+      if (k == 0 || !o.interaction) {
+        x = dits.Sample(x_start, r_start, steps, solver, nullptr);
+      } else {
+        const auto level = dits.PrepareLevel(net.MakeStrategy(bg, x.permute({1, 0, 2, 3})));
+        x = dits.Sample(x_start, r_start, steps, solver, &level);
+      }
+      levels.push_back(x.permute({1, 0, 2, 3}));
+      result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
+    }
   }
   for (const auto& xl : levels) {
     auto scene = detail::LocalToScene(net.Denormalise(xl), bg.current).contiguous();

@@ -31,14 +31,6 @@ torch::Tensor MaskAdd(const torch::Tensor& visible) {
   return torch::where(visible, torch::zeros({}, torch::kFloat), torch::full({}, kMaskedLogit, torch::kFloat));
 }
 
-// Sinusoidal embedding of the flow time r in [0, 1] (64 channels), as DiT's timestep embedding.
-torch::Tensor TimeFeatures(const torch::Tensor& r) {
-  const int64_t half = 32;
-  auto freqs = torch::exp(-std::log(10000.0) * torch::arange(half, torch::kFloat) / half);
-  auto args = r.unsqueeze(-1) * 1000.0 * freqs;
-  return torch::cat({torch::sin(args), torch::cos(args)}, -1);
-}
-
 torch::Tensor FromEigen(const Eigen::MatrixXf& m, std::vector<int64_t> shape) {
   Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rm = m;
   auto t = torch::from_blob(rm.data(), {static_cast<int64_t>(rm.size())}, torch::kFloat).clone();
@@ -48,6 +40,13 @@ torch::Tensor FromEigen(const Eigen::MatrixXf& m, std::vector<int64_t> shape) {
 }  // namespace
 
 // ---- helpers ---------------------------------------------------------------------------------------------------
+torch::Tensor TimeFeatures(const torch::Tensor& r) {
+  const int64_t half = 32;
+  auto freqs = torch::exp(-std::log(10000.0) * torch::arange(half, torch::kFloat) / half);
+  auto args = r.unsqueeze(-1) * 1000.0 * freqs;
+  return torch::cat({torch::sin(args), torch::cos(args)}, -1);
+}
+
 torch::Tensor ToTensor(const Eigen::MatrixXf& m) { return FromEigen(m, {m.rows(), m.cols()}); }
 
 Eigen::MatrixXf ToEigen(const torch::Tensor& t) {
@@ -368,12 +367,12 @@ torch::Tensor NetImpl::Velocity(const WorldContext& w, const Batch& bg, const to
 }
 
 torch::Tensor NetImpl::Sample(const WorldContext& w, const Batch& bg, const torch::Tensor& noise, int steps,
-                              Solver solver, const Strategy* s) {
+                              Solver solver, const Strategy* s, double r_start) {
   auto x = noise;
-  const double dt = 1.0 / steps;
+  const double dt = r_start / steps;
   const auto shape = std::vector<int64_t>{noise.size(0), noise.size(1)};
   for (int i = 0; i < steps; ++i) {
-    const double r = 1.0 - i * dt;
+    const double r = r_start - i * dt;
     auto v = Velocity(w, bg, x, torch::full(shape, r), s);
     if (solver == Solver::kHeun) {
       auto xp = x - dt * v;

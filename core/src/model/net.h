@@ -151,14 +151,16 @@ struct NetImpl : torch::nn::Module {
   // Velocity of every participant: x [G,P,T,3], r [G,P]; bg is the batch repeated to G rows; s may be null.
   torch::Tensor Velocity(const WorldContext& w, const Batch& bg, const torch::Tensor& x, const torch::Tensor& r,
                          const Strategy* s);
-  // Integrates from `noise` (r = 1) to r = 0 with `steps` fixed steps.
+  // Integrates from `noise` at r = r_start (1: pure noise) to r = 0 with `steps` fixed steps.
   torch::Tensor Sample(const WorldContext& w, const Batch& bg, const torch::Tensor& noise, int steps, Solver solver,
-                       const Strategy* s);
+                       const Strategy* s, double r_start = 1.0);
   [[nodiscard]] Strategy MakeStrategy(const Batch& bg, const torch::Tensor& x_norm);
   [[nodiscard]] Strategy MakeStrategyFromScene(const Batch& bg, const torch::Tensor& scene_poses);
 };
 TORCH_MODULE(Net);
 
+// Sinusoidal embedding of the flow time r in [0, 1] (64 channels), as DiT's timestep embedding: [...] -> [..., 64].
+[[nodiscard]] torch::Tensor TimeFeatures(const torch::Tensor& r);
 // Own-frame poses [G,P,T,3] -> scene frame, given current poses [G,P,3].
 [[nodiscard]] torch::Tensor LocalToScene(const torch::Tensor& local, const torch::Tensor& current);
 [[nodiscard]] torch::Tensor ToTensor(const Eigen::MatrixXf& m);
@@ -172,7 +174,8 @@ TORCH_MODULE(Net);
 
 namespace rewam::model {
 struct Model::Impl {
-  explicit Impl(const ModelConfig& c) : config(c), net(c) {}
+  // The net is put in eval mode once here; Plan and the other const methods never change the module state.
+  explicit Impl(const ModelConfig& c) : config(c), net(c) { net->eval(); }
   ModelConfig config;
   detail::Net net;
 };

@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <numeric>
 #include <random>
+#include <thread>
 
 #include "rewam/core/error.h"
 #include "rewam/core/model.h"
@@ -246,6 +247,122 @@ TEST_F(LiveModel, ExternalWorldTokensMatchTheEncoder) {
   Eigen::MatrixXf wrong = Eigen::MatrixXf::Zero(3, 7);
   o.world_tokens = &wrong;
   EXPECT_THROW((void)model_.Plan(f, o), Error);
+}
+
+// Largest difference between two plans over every level, mode, participant and step (x, y and heading).
+double PlanDifference(const PlanResult& a, const PlanResult& b) {
+  double worst = 0;
+  EXPECT_EQ(a.levels.size(), b.levels.size());
+  for (size_t k = 0; k < std::min(a.levels.size(), b.levels.size()); ++k)
+    for (size_t m = 0; m < a.levels[k].poses.size(); ++m)
+      for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
+        for (int t = 0; t < kFutureSteps; ++t) {
+          const Pose2 &p = a.levels[k].poses[m][i][t], &q = b.levels[k].poses[m][i][t];
+          worst = std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
+        }
+  return worst;
+}
+
+double LevelDifference(const PlanResult& a, int k, int l) {
+  double worst = 0;
+  for (size_t m = 0; m < a.levels[k].poses.size(); ++m)
+    for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
+      for (int t = 0; t < kFutureSteps; ++t)
+        worst = std::max(worst, std::abs(a.levels[k].poses[m][i][t].x - a.levels[l].poses[m][i][t].x));
+  return worst;
+}
+
+TEST_F(LiveModel, FastPathMatchesTheReferencePath) {
+  std::vector<SceneFeatures> fs{ExtractFeatures(ThreeAgentScene(), model_.Config())};
+  model_.FitNormalisation(fs);  // non-trivial normalisation statistics
+  const SceneFeatures alone = ExtractFeatures(MakeScene("alone", 6.0, {}), model_.Config());
+  const SceneFeatures full = ExtractFeatures(
+      MakeScene("full", 7.0, {{12, 0, 0, 6}, {-10, 3.5, 0, 9}, {25, 3.5, 3.14159, 7}, {-20, 0, 0, 8}}),
+      model_.Config());
+  const Eigen::MatrixXf world = Random(5, 16, 21);
+  struct Case {
+    const char* name;
+    const SceneFeatures* f;
+    int levels, modes, steps, mid;
+    int solver;
+    bool interaction;
+    double truncate;
+    const Eigen::MatrixXf* world;
+  };
+  const std::vector<Case> cases{
+      {"padded slot, euler", &fs[0], 3, 3, 2, 0, -1, true, 0.0, nullptr},
+      {"all slots valid, heun, fewer mid steps", &full, 3, 2, 3, 1, static_cast<int>(Solver::kHeun), true, 0.0,
+       nullptr},
+      {"no agents (all-masked rows)", &alone, 2, 2, 2, 0, -1, true, 0.0, nullptr},
+      {"no interaction", &fs[0], 2, 3, 2, 0, -1, false, 0.0, nullptr},
+      {"truncated schedule", &fs[0], 3, 3, 2, 1, -1, true, 0.5, nullptr},
+      {"external world tokens", &fs[0], 2, 2, 2, 0, -1, true, 0.0, &world},
+      {"one mode, level 0 only", &full, 0, 1, 4, 0, -1, true, 0.0, nullptr},
+  };
+  for (const Case& c : cases) {
+    PlanOptions o;
+    o.levels = c.levels;
+    o.modes = c.modes;
+    o.flow_steps = c.steps;
+    o.intermediate_flow_steps = c.mid;
+    o.solver = c.solver;
+    o.interaction = c.interaction;
+    o.truncate_at = c.truncate;
+    o.world_tokens = c.world;
+    o.seed = 17;
+    const PlanResult fast = model_.Plan(*c.f, o);
+    o.reference_path = true;
+    const PlanResult ref = model_.Plan(*c.f, o);
+    ASSERT_EQ(fast.levels.size(), static_cast<size_t>(c.levels + 1)) << c.name;
+    EXPECT_LT(PlanDifference(fast, ref), 1e-4) << c.name;
+    EXPECT_GT(std::abs(fast.levels[0].poses[0][0][7].x), 1e-2) << c.name;  // the model moves things
+    if (c.levels >= 2 && c.interaction && c.f != &alone) {
+      EXPECT_GT(LevelDifference(fast, c.levels, 0), 1e-3) << c.name;  // the interaction is live
+    }
+  }
+}
+
+TEST_F(LiveModel, TruncatedScheduleKeepsLevelZeroAndChangesTheRest) {
+  const SceneFeatures f = ExtractFeatures(ThreeAgentScene(), model_.Config());
+  PlanOptions o;
+  o.seed = 5;
+  const PlanResult full = model_.Plan(f, o);
+  o.truncate_at = 0.5;
+  const PlanResult cut = model_.Plan(f, o);
+  ASSERT_EQ(cut.levels.size(), full.levels.size());
+  EXPECT_EQ(cut.levels[0].poses[1][2][7].x, full.levels[0].poses[1][2][7].x);  // level 0 starts from noise
+  EXPECT_GT(std::abs(cut.levels[2].poses[1][2][7].x - full.levels[2].poses[1][2][7].x), 1e-4);
+  for (double bad : {1.0, -0.1, 1.5, std::nan("")}) {
+    o.truncate_at = bad;
+    EXPECT_THROW((void)model_.Plan(f, o), Error) << bad;
+  }
+}
+
+TEST_F(LiveModel, ConcurrentPlansOnOneModelMatchSerialPlans) {
+  const std::vector<SceneFeatures> scenes{
+      ExtractFeatures(ThreeAgentScene(), model_.Config()),
+      ExtractFeatures(MakeScene("two", 5.0, {{8, 3.5, 0, 5}, {-6, 0, 0, 7}}), model_.Config())};
+  auto options = [](int job) {
+    PlanOptions o;
+    o.seed = 100 + job;
+    o.truncate_at = job % 3 == 2 ? 0.5 : 0.0;
+    o.solver = job % 2 ? static_cast<int>(Solver::kHeun) : -1;
+    return o;
+  };
+  const int jobs = 8;
+  std::vector<PlanResult> serial;
+  for (int j = 0; j < jobs; ++j) serial.push_back(model_.Plan(scenes[j % 2], options(j)));
+  std::vector<PlanResult> parallel(jobs);
+  const Model& shared = model_;
+  auto worker = [&](int first) {
+    for (int round = 0; round < 3; ++round)
+      for (int j = first; j < jobs; j += 2) parallel[j] = shared.Plan(scenes[j % 2], options(j));
+  };
+  std::thread a(worker, 0), b(worker, 1);
+  a.join();
+  b.join();
+  for (int j = 0; j < jobs; ++j) EXPECT_EQ(PlanDifference(parallel[j], serial[j]), 0.0) << "job " << j;
+  EXPECT_GT(PlanDifference(serial[0], serial[2]), 1e-3);  // different seeds, so the comparison is not vacuous
 }
 
 TEST(TrainConfigJson, RoundTripAndUnknownKeys) {

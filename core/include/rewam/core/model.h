@@ -113,6 +113,13 @@ struct PlanOptions {
   std::uint64_t seed = 0;
   bool interaction = true;   // false: every level without cross-agent attention (ablation)
   const Eigen::MatrixXf* world_tokens = nullptr;  // L_v x d from outside instead of the world encoder
+  // Truncated schedule (off at 0): every level k >= 1 starts from level k-1's sample re-noised at flow time r0,
+  // x = (1 - r0) x^(k-1) + r0 eps_m (eps_m: mode m's initial noise), and integrates r0 -> 0 with that level's steps
+  // (so its step size is r0 / steps). Level 0 always starts from noise at r = 1. Must be 0 or in (0, 1).
+  double truncate_at = 0.0;
+  // true: evaluate the DiTs op by op as in training (net.cc) instead of the fused inference path (fast.h); the two
+  // agree to about 1e-5 (tests), the reference path is 3-5x slower. For tests and benchmarks.
+  bool reference_path = false;
 };
 
 struct LevelPrediction {
@@ -124,8 +131,8 @@ struct PlanResult {
   std::vector<std::string> ids;
   std::vector<bool> valid;
   std::vector<LevelPrediction> levels;   // levels 0..K
-  double world_ms = 0.0;                 // world encoding (and K/V caching)
-  std::vector<double> level_ms;          // per level
+  double world_ms = 0.0;                 // world encoding and the per-call weight folding (fast path) or K/V cache
+  std::vector<double> level_ms;          // per level (strategy tokens and their folding included)
 };
 
 // One velocity evaluation of the Action DiTs for a single joint mode (tests, ablations).
@@ -162,6 +169,10 @@ class Model {
   void Save(const std::string& path) const;
 
   [[nodiscard]] const ModelConfig& Config() const;
+  // Thread safety: Plan, WorldTokens, Velocity, Config, FlatParameters, ParameterCount and Save only read the model
+  // and may run concurrently from any number of threads on one Model (every per-call tensor is local to the call;
+  // the intra-op thread count is the process-wide SetThreads). Load, the constructor, FitNormalisation,
+  // RandomizeParameters, a Trainer step and moving the Model write it and must not overlap any other call.
   [[nodiscard]] PlanResult Plan(const Scene& scene, const PlanOptions& options = {}) const;
   [[nodiscard]] PlanResult Plan(const SceneFeatures& features, const PlanOptions& options = {}) const;
   // World tokens of the encoder (L_v x d) for a scene; padded tokens are zero rows.

@@ -1,0 +1,214 @@
+// The inference-only fast evaluation of the Action DiTs (see fast.h for what is folded and why). Every tensor here
+// is derived from the net's parameters at the start of the call, so a model that is being trained or re-loaded is
+// always evaluated with its current weights.
+#include "fast.h"
+
+#include <cmath>
+
+namespace rewam::model::detail {
+namespace {
+
+namespace nn = torch::nn;
+
+FastDits::Lin Of(const nn::LinearImpl& l) { return {l.weight.t(), l.bias}; }
+FastDits::Lin Of(nn::Sequential& s, size_t i) { return Of(*s->ptr(i)->as<nn::LinearImpl>()); }
+
+torch::Tensor Linear2d(const torch::Tensor& x, const nn::LinearImpl& l) { return torch::addmm(l.bias, x, l.weight.t()); }
+
+// K [n, Lk, h, dh], W [h, dh, d] -> [n, h * Lk, d]: row (head, key) is K[key, head, :] W[head] (keys folded with a
+// per-head projection, so that attention scores or outputs become one matrix product).
+torch::Tensor HeadFold(const torch::Tensor& k, const torch::Tensor& w) {
+  const int64_t n = k.size(0), lk = k.size(1), h = k.size(2), dh = k.size(3), d = w.size(2);
+  auto kk = k.permute({2, 0, 1, 3}).reshape({h, n * lk, dh});
+  return torch::bmm(kk, w).view({h, n, lk, d}).permute({1, 0, 2, 3}).reshape({n, h * lk, d});
+}
+
+// K [n, Lk, h, dh], b [h, dh] -> [n, h, Lk]: K[key, head, :] . b[head].
+torch::Tensor HeadBias(const torch::Tensor& k, const torch::Tensor& b) {
+  return (k * b).sum(-1).permute({0, 2, 1});
+}
+
+}  // namespace
+
+FastDits::FastDits(NetImpl& net, const torch::Tensor& world_tokens, const torch::Tensor& world_valid,
+                   const torch::Tensor& state, int modes)
+    : net_(net) {
+  const ModelConfig& c = net.config;
+  P_ = c.NumParticipants();
+  G_ = modes;
+  T_ = kFutureSteps;
+  d_ = c.d_model;
+  h_ = c.heads;
+  dh_ = d_ / h_;
+  R_ = P_ * G_ * T_;
+  const double scale = 1.0 / std::sqrt(static_cast<double>(dh_));
+  head_mask_ = torch::zeros({h_, 1, d_});
+  for (int64_t i = 0; i < h_; ++i) head_mask_[i].narrow(-1, i * dh_, dh_).fill_(1.0f);
+
+  // Padded world tokens have exactly zero attention weight (exp of -1e9 underflows), so only valid keys are kept.
+  const auto idx = world_valid.reshape({-1}).nonzero().reshape({-1});
+  const auto tokens = world_tokens[0].index_select(0, idx);  // [Lv, d]
+  ActionDitImpl* dits[2] = {net.ego.get(), net.other.get()};
+  auto pick = [](RoleLin& r, int role) -> Lin& { return role == 0 ? r.ego : r.other; };
+  const int blocks = c.dit_blocks;
+  qkv_.resize(blocks);
+  self_o_.resize(blocks);
+  world_scores_.resize(blocks);
+  world_out_.resize(blocks);
+  ffn1_.resize(blocks);
+  ffn2_.resize(blocks);
+  ada_.resize(blocks);
+  agent_ego_.resize(blocks);
+  agent_other_.resize(blocks);
+  agent_attn_ego_.resize(blocks);
+  agent_attn_other_.resize(blocks);
+  for (int b = 0; b < blocks; ++b)
+    for (int role = 0; role < 2; ++role) {
+      auto* blk = dits[role]->blocks->ptr(b)->as<DitBlockImpl>();
+      const auto& sa = *blk->self_attn;
+      pick(qkv_[b], role) = {torch::cat({sa.q->weight * scale, sa.k->weight, sa.v->weight}, 0).t(),
+                             torch::cat({sa.q->bias * scale, sa.k->bias, sa.v->bias})};
+      pick(self_o_[b], role) = Of(*sa.o);
+      const auto& wa = *blk->world_attn;
+      const auto wk = Linear2d(tokens, *wa.k).view({1, -1, h_, dh_});
+      const auto wv = Linear2d(tokens, *wa.v).view({1, -1, h_, dh_});
+      const auto wq_heads = (wa.q->weight * scale).view({h_, dh_, d_});
+      const auto wo_heads = wa.o->weight.t().contiguous().view({h_, dh_, d_});
+      pick(world_scores_[b], role) = {HeadFold(wk, wq_heads)[0].t(),
+                                      HeadBias(wk, (wa.q->bias * scale).view({h_, dh_})).reshape({-1})};
+      pick(world_out_[b], role) = {HeadFold(wv, wo_heads)[0], wa.o->bias};
+      const auto& ag = *blk->agent_attn;
+      (role == 0 ? agent_ego_ : agent_other_)[b] = {(ag.q->weight * scale).view({h_, dh_, d_}),
+                                                     (ag.q->bias * scale).view({h_, dh_}),
+                                                     ag.o->weight.t().contiguous().view({h_, dh_, d_}), ag.o->bias};
+      (role == 0 ? agent_attn_ego_ : agent_attn_other_)[b] = &ag;
+      pick(ffn1_[b], role) = Of(blk->ffn, 0);
+      pick(ffn2_[b], role) = Of(blk->ffn, 2);
+      pick(ada_[b], role) = Of(*blk->ada);
+    }
+  for (int role = 0; role < 2; ++role) {
+    ActionDitImpl& dit = *dits[role];
+    const int64_t rows = role == 0 ? G_ : (P_ - 1) * G_;  // (participant, mode) pairs of the role
+    // The input projection's bias carries the learned position embedding of each of the T rows.
+    pick(input_, role) = {dit.in->weight.t(), (dit.in->bias + dit.pos).repeat({rows, 1})};
+    pick(final_ada_, role) = Of(*dit.final_ada);
+    pick(out_, role) = Of(*dit.out);
+  }
+  RoleLin s1{Of(net.ego->state_mlp, 0), Of(net.other->state_mlp, 0)};
+  RoleLin s2{Of(net.ego->state_mlp, 2), Of(net.other->state_mlp, 2)};
+  state_emb_ = Apply(torch::silu(Apply(state, s1, 1)), s2, 1);
+}
+
+torch::Tensor FastDits::Apply(const torch::Tensor& x, const RoleLin& l, int64_t ego_rows) const {
+  const int64_t rows = x.size(0);
+  auto out = torch::empty({rows, l.ego.w_t.size(1)}, x.options());
+  auto part = [&](const Lin& w, int64_t first, int64_t n) {
+    auto o = out.narrow(0, first, n);
+    torch::addmm_out(o, w.b, x.narrow(0, first, n), w.w_t);
+  };
+  part(l.ego, 0, ego_rows);
+  part(l.other, ego_rows, rows - ego_rows);
+  return out;
+}
+
+const FastDits::Cond& FastDits::Conditioning(double r) {
+  for (const Cond& c : conds_)
+    if (c.r == r) return c;
+  Cond c;
+  c.r = r;
+  const auto tf = TimeFeatures(torch::full({1}, r));
+  const auto te = net_.ego->time_mlp->forward(tf), to = net_.other->time_mlp->forward(tf);  // [1, d]
+  const auto cond = torch::silu(torch::cat({te + state_emb_.narrow(0, 0, 1), to + state_emb_.narrow(0, 1, P_ - 1)}));
+  for (const RoleLin& ada : ada_) {
+    const auto m = Apply(cond, ada, 1).view({P_, 1, 1, 12 * d_}).chunk(12, -1);
+    for (int i = 0; i < 4; ++i) {
+      c.shift.push_back(m[3 * i]);
+      c.scale1p.push_back(1 + m[3 * i + 1]);
+      c.gate.push_back(m[3 * i + 2]);
+    }
+  }
+  const auto f = Apply(cond, final_ada_, 1).view({P_, 1, 1, 2 * d_}).chunk(2, -1);
+  c.final_shift = f[0];
+  c.final_scale1p = 1 + f[1];
+  conds_.push_back(std::move(c));
+  return conds_.back();
+}
+
+FastDits::Level FastDits::PrepareLevel(const Strategy& s) const {
+  const int64_t B = P_ * G_, ego_b = G_;
+  // Query-participant-major: rows (i, g, j).
+  const auto z = s.z.permute({1, 0, 2, 3}).contiguous().view({B * P_, d_});
+  const auto mask = s.mask_add.view({G_, P_, P_}).permute({1, 0, 2}).reshape({B, 1, P_});
+  const auto any = s.any.view({G_, P_}).t().reshape({B, 1, 1});
+  Level out;
+  for (size_t b = 0; b < agent_ego_.size(); ++b) {
+    const AttentionImpl &ae = *agent_attn_ego_[b], &ao = *agent_attn_other_[b];
+    const auto k = Apply(z, RoleLin{Of(*ae.k), Of(*ao.k)}, ego_b * P_).view({B, P_, h_, dh_});
+    const auto v = Apply(z, RoleLin{Of(*ae.v), Of(*ao.v)}, ego_b * P_).view({B, P_, h_, dh_});
+    const AgentHead &he = agent_ego_[b], &ho = agent_other_[b];
+    const auto ke = k.narrow(0, 0, ego_b), ko = k.narrow(0, ego_b, B - ego_b);
+    const auto ve = v.narrow(0, 0, ego_b), vo = v.narrow(0, ego_b, B - ego_b);
+    out.a.push_back(torch::cat({HeadFold(ke, he.wq_heads), HeadFold(ko, ho.wq_heads)}));
+    out.bias.push_back((torch::cat({HeadBias(ke, he.bq), HeadBias(ko, ho.bq)}) + mask).reshape({B, 1, h_ * P_}));
+    // A participant without a visible key gets nothing from this step: its folded values and bias are zero.
+    out.vo.push_back(torch::cat({HeadFold(ve, he.wo_heads), HeadFold(vo, ho.wo_heads)}) * any);
+    out.bo.push_back(torch::cat({he.bo.expand({ego_b, 1, d_}), ho.bo.expand({B - ego_b, 1, d_})}) * any);
+  }
+  return out;
+}
+
+torch::Tensor FastDits::Velocity(const torch::Tensor& x, const Cond& c, const Level* level) const {
+  const int64_t ego = G_ * T_, B = P_ * G_;
+  const std::vector<int64_t> shape{P_, G_, T_, d_};
+  auto ln = [this](const torch::Tensor& t) { return torch::layer_norm(t, {d_}, {}, {}, 1e-6); };
+  auto h = Apply(x.reshape({R_, kActionDim}), input_, ego).view(shape);
+  for (size_t b = 0; b < qkv_.size(); ++b) {
+    const size_t i = 4 * b;
+    // 1. temporal self-attention: per head scores through a head-masked copy of the queries (one batched product).
+    auto y = torch::addcmul(c.shift[i], ln(h), c.scale1p[i]);
+    const auto qkv = Apply(y.view({R_, d_}), qkv_[b], ego).view({B, T_, 3, d_});
+    const auto q = qkv.select(2, 0), k = qkv.select(2, 1), v = qkv.select(2, 2);  // [B, T, d]
+    const auto qe = (q.unsqueeze(1) * head_mask_).view({B, h_ * T_, d_});
+    const auto att = torch::softmax(torch::bmm(qe, k.transpose(1, 2)), -1)  // [B, h T, T]
+                         .view({B, h_, T_, T_}).transpose(1, 2).reshape({B, T_, h_ * T_});
+    const auto vh = (v.unsqueeze(1) * head_mask_).view({B, h_ * T_, d_});
+    h = torch::addcmul(h, Apply(torch::bmm(att, vh).view({R_, d_}), self_o_[b], ego).view(shape), c.gate[i]);
+    // 2. cross-attention to the (valid) world tokens, keys and values folded into the two products.
+    y = torch::addcmul(c.shift[i + 1], ln(h), c.scale1p[i + 1]);
+    const auto ws = Apply(y.view({R_, d_}), world_scores_[b], ego);
+    const auto wa = torch::softmax(ws.view({R_, h_, -1}), -1).view({R_, -1});
+    h = torch::addcmul(h, Apply(wa, world_out_[b], ego).view(shape), c.gate[i + 1]);
+    // 3. masked cross-agent attention to this level's strategy tokens.
+    if (level) {
+      y = torch::addcmul(c.shift[i + 2], ln(h), c.scale1p[i + 2]).view({B, T_, d_});
+      const auto as = torch::baddbmm(level->bias[b], y, level->a[b].transpose(1, 2));  // [B, T, h P]
+      const auto aa = torch::softmax(as.view({B, T_, h_, P_}), -1).view({B, T_, h_ * P_});
+      h = torch::addcmul(h, torch::baddbmm(level->bo[b], aa, level->vo[b]).view(shape), c.gate[i + 2]);
+    }
+    // 4. feed-forward.
+    y = torch::addcmul(c.shift[i + 3], ln(h), c.scale1p[i + 3]);
+    const auto f = torch::gelu(Apply(y.view({R_, d_}), ffn1_[b], ego));
+    h = torch::addcmul(h, Apply(f, ffn2_[b], ego).view(shape), c.gate[i + 3]);
+  }
+  const auto y = torch::addcmul(c.final_shift, ln(h), c.final_scale1p);
+  return Apply(y.view({R_, d_}), out_, ego).view({P_, G_, T_, kActionDim});
+}
+
+torch::Tensor FastDits::Sample(torch::Tensor x, double r_start, int steps, Solver solver, const Level* level) {
+  // The same arithmetic as NetImpl::Sample.
+  const double dt = r_start / steps;
+  for (int i = 0; i < steps; ++i) {
+    const double r = r_start - i * dt;
+    auto v = Velocity(x, Conditioning(r), level);
+    if (solver == Solver::kHeun) {
+      auto xp = x - dt * v;
+      auto v2 = Velocity(xp, Conditioning(r - dt), level);
+      x = x - dt * 0.5 * (v + v2);
+    } else {
+      x = x - dt * v;
+    }
+  }
+  return x;
+}
+
+}  // namespace rewam::model::detail

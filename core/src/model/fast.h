@@ -1,0 +1,77 @@
+// Internal: the inference-only fast evaluation of the two Action DiTs for one planning call (Model::Plan).
+//
+// It computes exactly the maths of ActionDitImpl / DitBlockImpl (net.cc, the reference path, still used by
+// training, Model::Velocity and PlanOptions::reference_path) with fewer, larger libtorch operators:
+// - participant-major token layout [P, G, T, d]: the ego's rows come first and are contiguous, so every
+//   element-wise step, layer norm, softmax and the cross-agent attention run once for both DiT stacks, and each
+//   linear layer is two matrix products (ego rows, other rows) written into one output;
+// - fused Q/K/V weights of the self-attention (scale folded into Q);
+// - world cross-attention folded per call into two products: scores = x (K W_q)^T + K b_q and out =
+//   softmax(scores) (V W_o^T) + b_o, over the valid world tokens only (padded keys have exactly zero weight);
+// - cross-agent attention: the strategy tokens' keys and values, folded with W_q and W_o the same way, once per
+//   level instead of once per flow step; the all-masked guard folded into the folded values;
+// - adaLN-Zero modulations, which depend only on the flow time r and the participant state, once per distinct r
+//   and per participant instead of per mode.
+// All of it lives in one FastDits object per call: nothing shared is written, so concurrent calls are safe.
+#pragma once
+
+#include <vector>
+
+#include "net.h"
+
+namespace rewam::model::detail {
+
+class FastDits {
+ public:
+  // World tokens [1, L, d] and their validity [1, L] (bool); participant states [P, kStateDim]; `modes` joint
+  // modes G. The net must outlive this object and stay unchanged while it is used.
+  FastDits(NetImpl& net, const torch::Tensor& world_tokens, const torch::Tensor& world_valid,
+           const torch::Tensor& state, int modes);
+
+  // Per-level precomputation of the cross-agent attention from a Strategy of G-major tensors.
+  struct Level;
+  [[nodiscard]] Level PrepareLevel(const Strategy& s) const;
+
+  // Integrates x [P,G,T,3] (participant-major, contiguous) from r = r_start to 0 with `steps` fixed steps.
+  [[nodiscard]] torch::Tensor Sample(torch::Tensor x, double r_start, int steps, Solver solver,
+                                     const Level* level);
+
+  struct Lin {
+    torch::Tensor w_t, b;  // [in, out] (possibly a transposed view), [out] (or [rows, out])
+  };
+  struct RoleLin {
+    Lin ego, other;
+  };
+  struct AgentHead {                 // cross-agent attention weights of one block and role
+    torch::Tensor wq_heads, bq;      // [h, dh, d] scaled, [h, dh] scaled
+    torch::Tensor wo_heads, bo;      // [h, dh, d] (W_o^T by head), [d]
+  };
+  struct Level {
+    // Per block: folded keys A [B, h*P, d], score bias [B, 1, h*P], folded values VO [B, h*P, d], output bias
+    // [B, 1, d] (B = P*G query rows, participant-major; VO and bias zero for a participant with no visible key).
+    std::vector<torch::Tensor> a, bias, vo, bo;
+  };
+
+ private:
+  struct Cond {  // adaLN modulations of one flow time: per block 4 x (shift, 1 + scale, gate), each [P,1,1,d]
+    double r = 0;
+    std::vector<torch::Tensor> shift, scale1p, gate;  // index 4 * block + step
+    torch::Tensor final_shift, final_scale1p;
+  };
+  const Cond& Conditioning(double r);
+  [[nodiscard]] torch::Tensor Velocity(const torch::Tensor& x, const Cond& c, const Level* level) const;
+  // x [R, in] (participant-major rows, the first `ego_rows` are the ego's) -> [R, out].
+  [[nodiscard]] torch::Tensor Apply(const torch::Tensor& x, const RoleLin& l, int64_t ego_rows) const;
+
+  NetImpl& net_;
+  int64_t P_, G_, T_, d_, h_, dh_, R_;
+  std::vector<RoleLin> qkv_, self_o_, world_scores_, world_out_, ffn1_, ffn2_, ada_;
+  std::vector<AgentHead> agent_ego_, agent_other_;
+  std::vector<const AttentionImpl*> agent_attn_ego_, agent_attn_other_;
+  RoleLin input_, final_ada_, out_;
+  torch::Tensor state_emb_;   // [P, d] state MLP output (ego row from the ego DiT)
+  torch::Tensor head_mask_;   // [h, 1, d]
+  std::vector<Cond> conds_;
+};
+
+}  // namespace rewam::model::detail
