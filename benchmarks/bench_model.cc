@@ -1,11 +1,14 @@
 // bench_model: latency of one ReWAM planning call and training throughput (a reporting program, not a test).
 //
 //   bench_model [--threads N] [--d D] [--blocks B] [--levels K] [--modes M] [--steps S] [--mid-steps S']
-//               [--calls C] [--model FILE]
+//               [--calls C] [--model FILE] [--truncate R0] [--path fast|reference|both] [--train 0|1]
 // Defaults: the spec's planning call, K = 4, M = 8, 11 participants (ego + 10 agents), 4 flow steps, d = 64,
-// 2 blocks per DiT, Euler. Prints the median and mean of C calls per stage (world encoding, each level) and the
-// training samples/s of the level-1 and level-K stages. Weights are random (timing does not depend on them) unless
-// --model is given.
+// 2 blocks per DiT, Euler, the fast inference path. Prints the median and p95 of C calls, wall and CPU time, of the
+// whole call and per stage (world encoding and per-call preparation, each level); --path both interleaves the fast
+// and the reference path call by call (same load for both). Then, unless --train 0, the training samples/s of the
+// world, level-1 and level-K stages. Weights are random (timing does not depend on them) unless --model is given.
+// BLAS: run with LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-serial and, on CPUs newer than OpenBLAS
+// 0.3.21 knows, OPENBLAS_CORETYPE=SkylakeX (docs/model-results.md).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -76,21 +79,28 @@ double CpuMs() {
   return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
 }
 
-double Median(std::vector<double> v) {
+// Nearest-rank quantile (q = 0.5: median, 0.95: p95).
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
+  const size_t i = static_cast<size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
+  return v[std::min(i, v.size() - 1)];
 }
-double Mean(const std::vector<double>& v) {
-  double s = 0;
-  for (double x : v) s += x;
-  return v.empty() ? 0.0 : s / v.size();
-}
+
+struct Samples {
+  std::vector<double> wall, cpu;
+  void Print(const char* what) const {
+    std::printf("  %-22s wall median %7.2f p95 %7.2f ms | CPU median %7.2f p95 %7.2f ms\n", what,
+                Quantile(wall, 0.5), Quantile(wall, 0.95), Quantile(cpu, 0.5), Quantile(cpu, 0.95));
+  }
+};
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  int threads = 1, d = 64, blocks = 2, levels = 4, modes = 8, steps = 4, mid_steps = 0, calls = 30;
-  std::string model_path;
+  int threads = 1, d = 64, blocks = 2, levels = 4, modes = 8, steps = 4, mid_steps = 0, calls = 30, do_train = 1;
+  double truncate = 0.0;
+  std::string model_path, path = "fast";
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i];
     const int v = std::atoi(argv[i + 1]);
@@ -102,11 +112,18 @@ int main(int argc, char** argv) {
     else if (k == "--steps") steps = v;
     else if (k == "--mid-steps") mid_steps = v;
     else if (k == "--calls") calls = v;
+    else if (k == "--train") do_train = v;
+    else if (k == "--truncate") truncate = std::atof(argv[i + 1]);
+    else if (k == "--path") path = argv[i + 1];
     else if (k == "--model") model_path = argv[i + 1];
     else {
       std::fprintf(stderr, "unknown option %s\n", k.c_str());
       return 2;
     }
+  }
+  if (path != "fast" && path != "reference" && path != "both") {
+    std::fprintf(stderr, "--path: fast, reference or both\n");
+    return 2;
   }
   SetThreads(threads);
   ModelConfig c;
@@ -121,41 +138,66 @@ int main(int argc, char** argv) {
   c = model.Config();
   const Scene scene = BusyScene(0);
   const SceneFeatures f = ExtractFeatures(scene, c);
-  int participants = 0;
+  int participants = 0, world_valid = 0;
   for (int i = 0; i < f.valid.size(); ++i) participants += f.valid(i) > 0.5f;
+  for (int i = 0; i < f.lane_valid.size(); ++i) world_valid += f.lane_valid(i) > 0.5f;
+  world_valid += participants + 1;
   PlanOptions o;
   o.levels = levels;
   o.modes = modes;
   o.flow_steps = steps;
   o.intermediate_flow_steps = mid_steps;
-  std::printf("bench_model: d=%d blocks=%d K=%d M=%d S=%d S_mid=%d participants=%d world_tokens=%d threads=%d "
-              "params=%lld\n",
+  o.truncate_at = truncate;
+  std::printf("bench_model: d=%d blocks=%d K=%d M=%d S=%d S_mid=%d truncate_at=%.2f participants=%d "
+              "world_tokens=%d (valid %d) threads=%d params=%lld\n",
               c.d_model, c.dit_blocks, levels, modes, steps,
               mid_steps > 0 ? mid_steps : (c.intermediate_flow_steps > 0 ? c.intermediate_flow_steps : steps),
-              participants,
-              c.NumWorldTokens(), threads, static_cast<long long>(model.ParameterCount()));
-  for (int w = 0; w < 3; ++w) (void)model.Plan(f, o);  // warm-up
-  std::vector<double> total, world, extraction, cpu;
-  std::vector<std::vector<double>> level(levels + 1);
-  for (int i = 0; i < calls; ++i) {
-    o.seed = static_cast<std::uint64_t>(i);
-    const double c0 = CpuMs();
-    const auto a = std::chrono::steady_clock::now();
-    const SceneFeatures fi = ExtractFeatures(scene, c);
-    const auto b = std::chrono::steady_clock::now();
-    const PlanResult r = model.Plan(fi, o);
-    const auto e = std::chrono::steady_clock::now();
-    cpu.push_back(CpuMs() - c0);
-    extraction.push_back(std::chrono::duration<double, std::milli>(b - a).count());
-    total.push_back(std::chrono::duration<double, std::milli>(e - a).count());
-    world.push_back(r.world_ms);
-    for (int k = 0; k <= levels; ++k) level[k].push_back(r.level_ms[k]);
+              truncate, participants, c.NumWorldTokens(), world_valid, threads,
+              static_cast<long long>(model.ParameterCount()));
+  std::vector<bool> paths;  // reference_path values, interleaved call by call when both
+  if (path != "reference") paths.push_back(false);
+  if (path != "fast") paths.push_back(true);
+  for (bool ref : paths) {
+    o.reference_path = ref;
+    for (int w = 0; w < 3; ++w) (void)model.Plan(f, o);  // warm-up
   }
-  std::printf("planning call (%d calls): wall median %.1f ms, mean %.1f ms; process CPU time median %.1f ms\n",
-              calls, Median(total), Mean(total), Median(cpu));
-  std::printf("  feature extraction  median %6.2f ms\n", Median(extraction));
-  std::printf("stage wall times:\n  world encoding+K/V  median %6.2f ms\n", Median(world));
-  for (int k = 0; k <= levels; ++k) std::printf("  level %d             median %6.2f ms\n", k, Median(level[k]));
+  struct PathSamples {
+    Samples total, extraction, world;
+    std::vector<Samples> level;
+  };
+  std::vector<PathSamples> ps(paths.size());
+  for (auto& p : ps) p.level.resize(levels + 1);
+  for (int i = 0; i < calls; ++i)
+    for (size_t j = 0; j < paths.size(); ++j) {
+      o.seed = static_cast<std::uint64_t>(i);
+      o.reference_path = paths[j];
+      PathSamples& p = ps[j];
+      const double c0 = CpuMs();
+      const auto a = std::chrono::steady_clock::now();
+      const SceneFeatures fi = ExtractFeatures(scene, c);
+      const double c1 = CpuMs();
+      const auto b = std::chrono::steady_clock::now();
+      const PlanResult r = model.Plan(fi, o);
+      const auto e = std::chrono::steady_clock::now();
+      p.total.cpu.push_back(CpuMs() - c0);
+      p.total.wall.push_back(std::chrono::duration<double, std::milli>(e - a).count());
+      p.extraction.cpu.push_back(c1 - c0);
+      p.extraction.wall.push_back(std::chrono::duration<double, std::milli>(b - a).count());
+      p.world.wall.push_back(r.world_ms);
+      p.world.cpu.push_back(r.world_cpu_ms);
+      for (int k = 0; k <= levels; ++k) {
+        p.level[k].wall.push_back(r.level_ms[k]);
+        p.level[k].cpu.push_back(r.level_cpu_ms[k]);
+      }
+    }
+  for (size_t j = 0; j < paths.size(); ++j) {
+    std::printf("%s path, planning call (%d calls, features + Plan):\n", paths[j] ? "reference" : "fast", calls);
+    ps[j].total.Print("whole call");
+    ps[j].extraction.Print("feature extraction");
+    ps[j].world.Print("world encoding+prep");
+    for (int k = 0; k <= levels; ++k) ps[j].level[k].Print(("level " + std::to_string(k)).c_str());
+  }
+  if (!do_train) return 0;
 
   // Training throughput on copies of the scene (the content does not change the cost).
   TrainConfig t;

@@ -3,7 +3,9 @@
 // always evaluated with its current weights.
 #include "fast.h"
 
+#include <Eigen/Core>
 #include <cmath>
+#include <unsupported/Eigen/SpecialFunctions>
 
 namespace rewam::model::detail {
 namespace {
@@ -28,6 +30,110 @@ torch::Tensor HeadBias(const torch::Tensor& k, const torch::Tensor& b) {
   return (k * b).sum(-1).permute({0, 2, 1});
 }
 
+using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using ConstMap = Eigen::Map<const RowMat, 0, Eigen::OuterStride<>>;
+
+// out[i] = a[i] op(b[i]) (+ bias[i], broadcast over rows) for a [B, n, k] and b [B, k, m] (or [B, m, k] with
+// transpose_b), bias [B, 1, m]; the last dimension of every input must be dense. libtorch 1.13's CPU bmm without MKL
+// is a loop of one addmm_ per matrix with several view operators each, which for ~90 matrices of 8 x 32 costs more
+// than the arithmetic by far; Eigen's small products on the same memory do not have that per-matrix cost.
+torch::Tensor SmallBmm(const torch::Tensor& a, const torch::Tensor& b, bool transpose_b,
+                       const torch::Tensor& bias = {}) {
+  TORCH_CHECK(a.dim() == 3 && b.dim() == 3 && a.stride(2) == 1 && b.stride(2) == 1, "SmallBmm: dense rows");
+  const int64_t B = a.size(0), n = a.size(1), k = a.size(2), m = transpose_b ? b.size(1) : b.size(2);
+  auto out = torch::empty({B, n, m}, a.options());
+  float* po = out.data_ptr<float>();
+  const float* pa = a.data_ptr<float>();
+  const float* pb = b.data_ptr<float>();
+  const float* pbias = bias.defined() ? bias.data_ptr<float>() : nullptr;
+  if (pbias) TORCH_CHECK(bias.is_contiguous() && bias.numel() == B * m, "SmallBmm: bias [B, 1, m]");
+  for (int64_t i = 0; i < B; ++i) {
+    const ConstMap ma(pa + i * a.stride(0), n, k, Eigen::OuterStride<>(a.stride(1)));
+    Eigen::Map<RowMat> mo(po + i * n * m, n, m);
+    if (transpose_b) {
+      const ConstMap mb(pb + i * b.stride(0), m, k, Eigen::OuterStride<>(b.stride(1)));
+      mo.noalias() = ma * mb.transpose();
+    } else {
+      const ConstMap mb(pb + i * b.stride(0), k, m, Eigen::OuterStride<>(b.stride(1)));
+      mo.noalias() = ma * mb;
+    }
+    if (pbias) mo.rowwise() += Eigen::Map<const Eigen::RowVectorXf>(pbias + i * m, m);
+  }
+  return out;
+}
+
+// Row-wise kernels on dense float memory. libtorch 1.13's softmax, layer norm and GELU cost 3-10 ns per element
+// on these shapes (short rows of 8 to 44; the profile of one call put softmax first); Eigen's vectorised
+// expressions on the same rows cost a fraction of that.
+
+// softmax over the last dimension of a contiguous tensor, in place (the exponential is libtorch's vectorised one
+// over the whole buffer; the row maxima and sums are Eigen's).
+void SoftmaxLastDim(torch::Tensor& t) {
+  TORCH_CHECK(t.is_contiguous(), "SoftmaxLastDim: contiguous");
+  const int64_t n = t.size(-1), rows = t.numel() / n;
+  Eigen::Map<RowMat> s(t.data_ptr<float>(), rows, n);
+  for (int64_t r = 0; r < rows; ++r) s.row(r).array() -= s.row(r).maxCoeff();
+  t.exp_();
+  for (int64_t r = 0; r < rows; ++r) s.row(r) /= s.row(r).sum();
+}
+
+// Multi-head self-attention over the T tokens of each of B sequences: qkv [B, T, 3 d] (queries pre-scaled) ->
+// [B, T, d], heads in channel blocks of dh, as AttentionImpl::Attend without a mask.
+torch::Tensor SelfAttention(const torch::Tensor& qkv, int64_t heads) {
+  TORCH_CHECK(qkv.is_contiguous() && qkv.dim() == 3, "SelfAttention: qkv [B, T, 3 d]");
+  const int64_t B = qkv.size(0), T = qkv.size(1), d = qkv.size(2) / 3, dh = d / heads;
+  auto scores = torch::empty({B, heads, T, T}, qkv.options());
+  const float* p = qkv.data_ptr<float>();
+  float* ps = scores.data_ptr<float>();
+  const Eigen::OuterStride<> ld(3 * d);
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t h = 0; h < heads; ++h) {
+      const float* base = p + b * T * 3 * d + h * dh;
+      const ConstMap q(base, T, dh, ld), k(base + d, T, dh, ld);
+      Eigen::Map<RowMat>(ps + (b * heads + h) * T * T, T, T).noalias() = q.lazyProduct(k.transpose());
+    }
+  SoftmaxLastDim(scores);
+  auto out = torch::empty({B, T, d}, qkv.options());
+  float* po = out.data_ptr<float>();
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t h = 0; h < heads; ++h) {
+      const ConstMap v(p + b * T * 3 * d + 2 * d + h * dh, T, dh, ld);
+      const Eigen::Map<const RowMat> a(ps + (b * heads + h) * T * T, T, T);
+      Eigen::Map<RowMat, 0, Eigen::OuterStride<>>(po + b * T * d + h * dh, T, dh, Eigen::OuterStride<>(d))
+          .noalias() = a.lazyProduct(v);
+    }
+  return out;
+}
+
+// adaLN: LayerNorm(h) (no affine, eps 1e-6) * scale1p[p] + shift[p] for h [P, ..., d] contiguous, where the
+// modulations [P, 1, 1, d] may be strided views (chunks of one [P, 12 d] product) with a dense last dimension.
+torch::Tensor NormModulate(const torch::Tensor& h, const torch::Tensor& shift, const torch::Tensor& scale1p) {
+  TORCH_CHECK(h.is_contiguous() && shift.stride(-1) == 1 && scale1p.stride(-1) == 1, "NormModulate: layout");
+  const int64_t P = h.size(0), d = h.size(-1), per = h.numel() / (P * d);
+  auto out = torch::empty_like(h);
+  const Eigen::Map<const RowMat> x(h.data_ptr<float>(), P * per, d);
+  Eigen::Map<RowMat> y(out.data_ptr<float>(), P * per, d);
+  for (int64_t p = 0; p < P; ++p) {
+    const Eigen::Map<const Eigen::RowVectorXf> sh(shift.data_ptr<float>() + p * shift.stride(0), d);
+    const Eigen::Map<const Eigen::RowVectorXf> sc(scale1p.data_ptr<float>() + p * scale1p.stride(0), d);
+    for (int64_t r = p * per; r < (p + 1) * per; ++r) {
+      const auto row = x.row(r).array();
+      const float mean = row.mean();
+      const auto centred = row - mean;
+      const float rstd = 1.0f / std::sqrt(centred.square().mean() + 1e-6f);
+      y.row(r).array() = centred * (rstd * sc.array()) + sh.array();
+    }
+  }
+  return out;
+}
+
+// Exact GELU, x Phi(x) = 0.5 x (1 + erf(x / sqrt 2)), in place (Eigen's vectorised erf).
+void GeluInPlace(torch::Tensor& t) {
+  TORCH_CHECK(t.is_contiguous(), "GeluInPlace: contiguous");
+  Eigen::Map<Eigen::ArrayXf> a(t.data_ptr<float>(), t.numel());
+  a = 0.5f * a * (1.0f + (a * static_cast<float>(M_SQRT1_2)).erf());
+}
+
 }  // namespace
 
 FastDits::FastDits(NetImpl& net, const torch::Tensor& world_tokens, const torch::Tensor& world_valid,
@@ -42,8 +148,6 @@ FastDits::FastDits(NetImpl& net, const torch::Tensor& world_tokens, const torch:
   dh_ = d_ / h_;
   R_ = P_ * G_ * T_;
   const double scale = 1.0 / std::sqrt(static_cast<double>(dh_));
-  head_mask_ = torch::zeros({h_, 1, d_});
-  for (int64_t i = 0; i < h_; ++i) head_mask_[i].narrow(-1, i * dh_, dh_).fill_(1.0f);
 
   // Padded world tokens have exactly zero attention weight (exp of -1e9 underflows), so only valid keys are kept.
   const auto idx = world_valid.reshape({-1}).nonzero().reshape({-1});
@@ -160,37 +264,33 @@ FastDits::Level FastDits::PrepareLevel(const Strategy& s) const {
 torch::Tensor FastDits::Velocity(const torch::Tensor& x, const Cond& c, const Level* level) const {
   const int64_t ego = G_ * T_, B = P_ * G_;
   const std::vector<int64_t> shape{P_, G_, T_, d_};
-  auto ln = [this](const torch::Tensor& t) { return torch::layer_norm(t, {d_}, {}, {}, 1e-6); };
   auto h = Apply(x.reshape({R_, kActionDim}), input_, ego).view(shape);
   for (size_t b = 0; b < qkv_.size(); ++b) {
     const size_t i = 4 * b;
-    // 1. temporal self-attention: per head scores through a head-masked copy of the queries (one batched product).
-    auto y = torch::addcmul(c.shift[i], ln(h), c.scale1p[i]);
-    const auto qkv = Apply(y.view({R_, d_}), qkv_[b], ego).view({B, T_, 3, d_});
-    const auto q = qkv.select(2, 0), k = qkv.select(2, 1), v = qkv.select(2, 2);  // [B, T, d]
-    const auto qe = (q.unsqueeze(1) * head_mask_).view({B, h_ * T_, d_});
-    const auto att = torch::softmax(torch::bmm(qe, k.transpose(1, 2)), -1)  // [B, h T, T]
-                         .view({B, h_, T_, T_}).transpose(1, 2).reshape({B, T_, h_ * T_});
-    const auto vh = (v.unsqueeze(1) * head_mask_).view({B, h_ * T_, d_});
-    h = torch::addcmul(h, Apply(torch::bmm(att, vh).view({R_, d_}), self_o_[b], ego).view(shape), c.gate[i]);
+    // 1. temporal self-attention.
+    auto y = NormModulate(h, c.shift[i], c.scale1p[i]);
+    const auto qkv = Apply(y.view({R_, d_}), qkv_[b], ego).view({B, T_, 3 * d_});
+    h = torch::addcmul(h, Apply(SelfAttention(qkv, h_).view({R_, d_}), self_o_[b], ego).view(shape), c.gate[i]);
     // 2. cross-attention to the (valid) world tokens, keys and values folded into the two products.
-    y = torch::addcmul(c.shift[i + 1], ln(h), c.scale1p[i + 1]);
-    const auto ws = Apply(y.view({R_, d_}), world_scores_[b], ego);
-    const auto wa = torch::softmax(ws.view({R_, h_, -1}), -1).view({R_, -1});
-    h = torch::addcmul(h, Apply(wa, world_out_[b], ego).view(shape), c.gate[i + 1]);
+    y = NormModulate(h, c.shift[i + 1], c.scale1p[i + 1]);
+    auto ws = Apply(y.view({R_, d_}), world_scores_[b], ego);  // [R, h Lv]
+    SoftmaxLastDim(ws = ws.view({R_ * h_, -1}));
+    h = torch::addcmul(h, Apply(ws.view({R_, -1}), world_out_[b], ego).view(shape), c.gate[i + 1]);
     // 3. masked cross-agent attention to this level's strategy tokens.
     if (level) {
-      y = torch::addcmul(c.shift[i + 2], ln(h), c.scale1p[i + 2]).view({B, T_, d_});
-      const auto as = torch::baddbmm(level->bias[b], y, level->a[b].transpose(1, 2));  // [B, T, h P]
-      const auto aa = torch::softmax(as.view({B, T_, h_, P_}), -1).view({B, T_, h_ * P_});
-      h = torch::addcmul(h, torch::baddbmm(level->bo[b], aa, level->vo[b]).view(shape), c.gate[i + 2]);
+      y = NormModulate(h, c.shift[i + 2], c.scale1p[i + 2]).view({B, T_, d_});
+      auto as = SmallBmm(y, level->a[b], true, level->bias[b]).view({B, T_, h_, P_});
+      SoftmaxLastDim(as);
+      h = torch::addcmul(h, SmallBmm(as.view({B, T_, h_ * P_}), level->vo[b], false, level->bo[b]).view(shape),
+                         c.gate[i + 2]);
     }
     // 4. feed-forward.
-    y = torch::addcmul(c.shift[i + 3], ln(h), c.scale1p[i + 3]);
-    const auto f = torch::gelu(Apply(y.view({R_, d_}), ffn1_[b], ego));
+    y = NormModulate(h, c.shift[i + 3], c.scale1p[i + 3]);
+    auto f = Apply(y.view({R_, d_}), ffn1_[b], ego);
+    GeluInPlace(f);
     h = torch::addcmul(h, Apply(f, ffn2_[b], ego).view(shape), c.gate[i + 3]);
   }
-  const auto y = torch::addcmul(c.final_shift, ln(h), c.final_scale1p);
+  const auto y = NormModulate(h, c.final_shift, c.final_scale1p);
   return Apply(y.view({R_, d_}), out_, ego).view({P_, G_, T_, kActionDim});
 }
 

@@ -70,7 +70,6 @@ class FastDits {
   std::vector<const AttentionImpl*> agent_attn_ego_, agent_attn_other_;
   RoleLin input_, final_ada_, out_;
   torch::Tensor state_emb_;   // [P, d] state MLP output (ego row from the ego DiT)
-  torch::Tensor head_mask_;   // [h, 1, d]
   std::vector<Cond> conds_;
 };
 

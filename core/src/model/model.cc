@@ -1,6 +1,7 @@
 // Model: construction, planning (level-k recursion over M joint modes), checkpoints, external world tokens.
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 
 #include "fast.h"
 #include "net.h"
@@ -17,6 +18,13 @@ namespace {
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// CPU time of the calling thread (ms): on a shared machine wall time also counts other processes' time slices.
+double ThreadCpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
 }
 
 void SaveArchive(torch::serialize::OutputArchive& archive, const std::string& path) {
@@ -210,6 +218,7 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   for (int i = 0; i < P; ++i) result.valid.push_back(f.valid(i) > 0.5f);
 
   auto t0 = std::chrono::steady_clock::now();
+  const double c0 = ThreadCpuMs();
   const Batch b = detail::MakeBatch({&f}, c);
   const Batch bg = b.Repeat(M);
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
@@ -223,9 +232,11 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   if (o.reference_path) {
     const WorldContext w = Context(net, b, o.world_tokens);
     result.world_ms = Ms(t0, std::chrono::steady_clock::now());
+    result.world_cpu_ms = ThreadCpuMs() - c0;
     torch::Tensor x;
     for (int k = 0; k <= K; ++k) {
       auto a = std::chrono::steady_clock::now();
+      const double ca = ThreadCpuMs();
       const int steps = k == K ? S_last : S_mid;
       const auto [x_start, r_start] = start(k, x, noise);
       if (k == 0 || !o.interaction) {
@@ -236,6 +247,7 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
       }
       levels.push_back(x);
       result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
+      result.level_cpu_ms.push_back(ThreadCpuMs() - ca);
     }
   } else {
     torch::Tensor tokens, valid;
@@ -248,11 +260,13 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
     }
     detail::FastDits dits(net, tokens, valid, b.state[0], M);
     result.world_ms = Ms(t0, std::chrono::steady_clock::now());
+    result.world_cpu_ms = ThreadCpuMs() - c0;
     // Participant-major [P,M,T,3] inside the fast path; levels are kept mode-major for the output.
     const auto eps = noise.permute({1, 0, 2, 3}).contiguous();
     torch::Tensor x;
     for (int k = 0; k <= K; ++k) {
       auto a = std::chrono::steady_clock::now();
+      const double ca = ThreadCpuMs();
       const int steps = k == K ? S_last : S_mid;
       const auto [x_start, r_start] = start(k, x, eps);
       if (k == 0 || !o.interaction) {
@@ -263,6 +277,7 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
       }
       levels.push_back(x.permute({1, 0, 2, 3}));
       result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
+      result.level_cpu_ms.push_back(ThreadCpuMs() - ca);
     }
   }
   for (const auto& xl : levels) {

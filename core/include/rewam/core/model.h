@@ -133,6 +133,8 @@ struct PlanResult {
   std::vector<LevelPrediction> levels;   // levels 0..K
   double world_ms = 0.0;                 // world encoding and the per-call weight folding (fast path) or K/V cache
   std::vector<double> level_ms;          // per level (strategy tokens and their folding included)
+  double world_cpu_ms = 0.0;             // the same stages in CPU time of the calling thread
+  std::vector<double> level_cpu_ms;
 };
 
 // One velocity evaluation of the Action DiTs for a single joint mode (tests, ablations).
