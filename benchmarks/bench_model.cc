@@ -190,6 +190,22 @@ int main(int argc, char** argv) {
         p.level[k].cpu.push_back(r.level_cpu_ms[k]);
       }
     }
+  if (paths.size() == 2) {  // the two paths on the same call: largest pose difference over levels, modes, steps
+    o.seed = 7;
+    o.reference_path = false;
+    const PlanResult a = model.Plan(f, o);
+    o.reference_path = true;
+    const PlanResult b = model.Plan(f, o);
+    double worst = 0;
+    for (size_t k = 0; k < a.levels.size(); ++k)
+      for (size_t m = 0; m < a.levels[k].poses.size(); ++m)
+        for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
+          for (size_t t = 0; t < a.levels[k].poses[m][i].size(); ++t) {
+            const Pose2 &p = a.levels[k].poses[m][i][t], &q = b.levels[k].poses[m][i][t];
+            worst = std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
+          }
+    std::printf("fast vs reference path: largest pose difference %.3g (m / rad)\n", worst);
+  }
   for (size_t j = 0; j < paths.size(); ++j) {
     std::printf("%s path, planning call (%d calls, features + Plan):\n", paths[j] ? "reference" : "fast", calls);
     ps[j].total.Print("whole call");

@@ -53,6 +53,7 @@ struct EvalArgs {
   int modes = -1, levels = -1, flow_steps = -1, intermediate_steps = -1, threads = 2, limit = 0;
   std::uint64_t seed = 0;
   bool no_interaction = false;
+  double truncate_at = 0.0;
   std::string solver;
 };
 
@@ -111,6 +112,7 @@ int RunEval(const EvalArgs& a) {
   o.intermediate_flow_steps = a.intermediate_steps;
   o.seed = a.seed;
   o.interaction = !a.no_interaction;
+  o.truncate_at = a.truncate_at;
   if (!a.solver.empty()) o.solver = static_cast<int>(model::ParseSolver(a.solver, "--solver"));
   std::cout << model::FormatReport(model::Evaluate(m, scenes, o, a.group_tag));
   return 0;
@@ -148,6 +150,8 @@ void AddTrainCommands(CLI::App& app, Action& run) {
   ev->add_option("--group-tag", eargs->group_tag, "provenance tag that names a scene's group");
   ev->add_option("--threads", eargs->threads, "torch threads");
   ev->add_flag("--no-interaction", eargs->no_interaction, "every level without cross-agent attention");
+  ev->add_option("--truncate-at", eargs->truncate_at,
+                 "truncated schedule: levels >= 1 start from the previous level re-noised at this flow time (0 = off)");
   ev->callback([eargs, &run]() { run = [eargs]() { return RunEval(*eargs); }; });
 }
 
