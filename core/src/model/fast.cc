@@ -33,33 +33,11 @@ torch::Tensor HeadBias(const torch::Tensor& k, const torch::Tensor& b) {
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using ConstMap = Eigen::Map<const RowMat, 0, Eigen::OuterStride<>>;
 
-// out[i] = a[i] op(b[i]) (+ bias[i], broadcast over rows) for a [B, n, k] and b [B, k, m] (or [B, m, k] with
-// transpose_b), bias [B, 1, m]; the last dimension of every input must be dense. libtorch 1.13's CPU bmm without MKL
-// is a loop of one addmm_ per matrix with several view operators each, which for ~90 matrices of 8 x 32 costs more
-// than the arithmetic by far; Eigen's small products on the same memory do not have that per-matrix cost.
-torch::Tensor SmallBmm(const torch::Tensor& a, const torch::Tensor& b, bool transpose_b,
-                       const torch::Tensor& bias = {}) {
-  TORCH_CHECK(a.dim() == 3 && b.dim() == 3 && a.stride(2) == 1 && b.stride(2) == 1, "SmallBmm: dense rows");
-  const int64_t B = a.size(0), n = a.size(1), k = a.size(2), m = transpose_b ? b.size(1) : b.size(2);
-  auto out = torch::empty({B, n, m}, a.options());
-  float* po = out.data_ptr<float>();
-  const float* pa = a.data_ptr<float>();
-  const float* pb = b.data_ptr<float>();
-  const float* pbias = bias.defined() ? bias.data_ptr<float>() : nullptr;
-  if (pbias) TORCH_CHECK(bias.is_contiguous() && bias.numel() == B * m, "SmallBmm: bias [B, 1, m]");
-  for (int64_t i = 0; i < B; ++i) {
-    const ConstMap ma(pa + i * a.stride(0), n, k, Eigen::OuterStride<>(a.stride(1)));
-    Eigen::Map<RowMat> mo(po + i * n * m, n, m);
-    if (transpose_b) {
-      const ConstMap mb(pb + i * b.stride(0), m, k, Eigen::OuterStride<>(b.stride(1)));
-      mo.noalias() = ma * mb.transpose();
-    } else {
-      const ConstMap mb(pb + i * b.stride(0), k, m, Eigen::OuterStride<>(b.stride(1)));
-      mo.noalias() = ma * mb;
-    }
-    if (pbias) mo.rowwise() += Eigen::Map<const Eigen::RowVectorXf>(pbias + i * m, m);
-  }
-  return out;
+// Reuses `t` as a float buffer of `shape` (allocates it the first time). The fast path's temporaries are a few
+// hundred kB each; allocating them afresh every step made glibc return and re-fault their pages (about 10,000
+// page faults per planning call, perf stat).
+void Workspace(torch::Tensor& t, const std::vector<int64_t>& shape) {
+  if (!t.defined() || t.sizes() != c10::IntArrayRef(shape)) t = torch::empty(shape, torch::kFloat);
 }
 
 // Row-wise kernels on dense float memory. libtorch 1.13's softmax, layer norm and GELU cost 3-10 ns per element
@@ -77,40 +55,47 @@ void SoftmaxLastDim(torch::Tensor& t) {
   for (int64_t r = 0; r < rows; ++r) s.row(r) /= s.row(r).sum();
 }
 
-// Multi-head self-attention over the T tokens of each of B sequences: qkv [B, T, 3 d] (queries pre-scaled) ->
-// [B, T, d], heads in channel blocks of dh, as AttentionImpl::Attend without a mask.
-torch::Tensor SelfAttention(const torch::Tensor& qkv, int64_t heads) {
-  TORCH_CHECK(qkv.is_contiguous() && qkv.dim() == 3, "SelfAttention: qkv [B, T, 3 d]");
-  const int64_t B = qkv.size(0), T = qkv.size(1), d = qkv.size(2) / 3, dh = d / heads;
-  auto scores = torch::empty({B, heads, T, T}, qkv.options());
-  const float* p = qkv.data_ptr<float>();
+// Multi-head attention of B independent small sets: q [B, Nq, d] (pre-scaled), k, v [B, Nk, d] (dense last
+// dimension, any row and batch strides, e.g. views of one fused QKV product), additive mask [B, Nk] (contiguous) or
+// undefined -> [B, Nq, d], heads in channel blocks of dh, as AttentionImpl::Attend before its output projection.
+// `scores` and `out` are workspaces, (re)allocated when undefined or of another size.
+torch::Tensor& MultiHeadAttention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
+                                  const torch::Tensor& mask, int64_t heads, torch::Tensor& scores,
+                                  torch::Tensor& out) {
+  TORCH_CHECK(q.stride(2) == 1 && k.stride(2) == 1 && v.stride(2) == 1, "MultiHeadAttention: dense rows");
+  const int64_t B = q.size(0), nq = q.size(1), d = q.size(2), nk = k.size(1), dh = d / heads;
+  Workspace(scores, {B, heads, nq, nk});
   float* ps = scores.data_ptr<float>();
-  const Eigen::OuterStride<> ld(3 * d);
+  const float *pq = q.data_ptr<float>(), *pk = k.data_ptr<float>(), *pv = v.data_ptr<float>();
+  const float* pm = mask.defined() ? mask.data_ptr<float>() : nullptr;
   for (int64_t b = 0; b < B; ++b)
     for (int64_t h = 0; h < heads; ++h) {
-      const float* base = p + b * T * 3 * d + h * dh;
-      const ConstMap q(base, T, dh, ld), k(base + d, T, dh, ld);
-      Eigen::Map<RowMat>(ps + (b * heads + h) * T * T, T, T).noalias() = q.lazyProduct(k.transpose());
+      const ConstMap qh(pq + b * q.stride(0) + h * dh, nq, dh, Eigen::OuterStride<>(q.stride(1)));
+      const ConstMap kh(pk + b * k.stride(0) + h * dh, nk, dh, Eigen::OuterStride<>(k.stride(1)));
+      Eigen::Map<RowMat> sh(ps + (b * heads + h) * nq * nk, nq, nk);
+      sh.noalias() = qh.lazyProduct(kh.transpose());
+      if (pm) sh.rowwise() += Eigen::Map<const Eigen::RowVectorXf>(pm + b * nk, nk);
     }
   SoftmaxLastDim(scores);
-  auto out = torch::empty({B, T, d}, qkv.options());
+  Workspace(out, {B, nq, d});
   float* po = out.data_ptr<float>();
   for (int64_t b = 0; b < B; ++b)
     for (int64_t h = 0; h < heads; ++h) {
-      const ConstMap v(p + b * T * 3 * d + 2 * d + h * dh, T, dh, ld);
-      const Eigen::Map<const RowMat> a(ps + (b * heads + h) * T * T, T, T);
-      Eigen::Map<RowMat, 0, Eigen::OuterStride<>>(po + b * T * d + h * dh, T, dh, Eigen::OuterStride<>(d))
-          .noalias() = a.lazyProduct(v);
+      const ConstMap vh(pv + b * v.stride(0) + h * dh, nk, dh, Eigen::OuterStride<>(v.stride(1)));
+      const Eigen::Map<const RowMat> a(ps + (b * heads + h) * nq * nk, nq, nk);
+      Eigen::Map<RowMat, 0, Eigen::OuterStride<>>(po + b * nq * d + h * dh, nq, dh, Eigen::OuterStride<>(d))
+          .noalias() = a.lazyProduct(vh);
     }
   return out;
 }
 
 // adaLN: LayerNorm(h) (no affine, eps 1e-6) * scale1p[p] + shift[p] for h [P, ..., d] contiguous, where the
 // modulations [P, 1, 1, d] may be strided views (chunks of one [P, 12 d] product) with a dense last dimension.
-torch::Tensor NormModulate(const torch::Tensor& h, const torch::Tensor& shift, const torch::Tensor& scale1p) {
+torch::Tensor& NormModulate(const torch::Tensor& h, const torch::Tensor& shift, const torch::Tensor& scale1p,
+                            torch::Tensor& out) {
   TORCH_CHECK(h.is_contiguous() && shift.stride(-1) == 1 && scale1p.stride(-1) == 1, "NormModulate: layout");
   const int64_t P = h.size(0), d = h.size(-1), per = h.numel() / (P * d);
-  auto out = torch::empty_like(h);
+  Workspace(out, h.sizes().vec());
   const Eigen::Map<const RowMat> x(h.data_ptr<float>(), P * per, d);
   Eigen::Map<RowMat> y(out.data_ptr<float>(), P * per, d);
   for (int64_t p = 0; p < P; ++p) {
@@ -162,10 +147,10 @@ FastDits::FastDits(NetImpl& net, const torch::Tensor& world_tokens, const torch:
   ffn1_.resize(blocks);
   ffn2_.resize(blocks);
   ada_.resize(blocks);
-  agent_ego_.resize(blocks);
-  agent_other_.resize(blocks);
-  agent_attn_ego_.resize(blocks);
-  agent_attn_other_.resize(blocks);
+  agent_q_.resize(blocks);
+  agent_k_.resize(blocks);
+  agent_v_.resize(blocks);
+  agent_o_.resize(blocks);
   for (int b = 0; b < blocks; ++b)
     for (int role = 0; role < 2; ++role) {
       auto* blk = dits[role]->blocks->ptr(b)->as<DitBlockImpl>();
@@ -182,10 +167,10 @@ FastDits::FastDits(NetImpl& net, const torch::Tensor& world_tokens, const torch:
                                       HeadBias(wk, (wa.q->bias * scale).view({h_, dh_})).reshape({-1})};
       pick(world_out_[b], role) = {HeadFold(wv, wo_heads)[0], wa.o->bias};
       const auto& ag = *blk->agent_attn;
-      (role == 0 ? agent_ego_ : agent_other_)[b] = {(ag.q->weight * scale).view({h_, dh_, d_}),
-                                                     (ag.q->bias * scale).view({h_, dh_}),
-                                                     ag.o->weight.t().contiguous().view({h_, dh_, d_}), ag.o->bias};
-      (role == 0 ? agent_attn_ego_ : agent_attn_other_)[b] = &ag;
+      pick(agent_q_[b], role) = {(ag.q->weight * scale).t(), ag.q->bias * scale};
+      pick(agent_k_[b], role) = Of(*ag.k);
+      pick(agent_v_[b], role) = Of(*ag.v);
+      pick(agent_o_[b], role) = Of(*ag.o);
       pick(ffn1_[b], role) = Of(blk->ffn, 0);
       pick(ffn2_[b], role) = Of(blk->ffn, 2);
       pick(ada_[b], role) = Of(*blk->ada);
@@ -203,9 +188,11 @@ FastDits::FastDits(NetImpl& net, const torch::Tensor& world_tokens, const torch:
   state_emb_ = Apply(torch::silu(Apply(state, s1, 1)), s2, 1);
 }
 
-torch::Tensor FastDits::Apply(const torch::Tensor& x, const RoleLin& l, int64_t ego_rows) const {
+torch::Tensor FastDits::Apply(const torch::Tensor& x, const RoleLin& l, int64_t ego_rows, torch::Tensor* buffer) const {
   const int64_t rows = x.size(0);
-  auto out = torch::empty({rows, l.ego.w_t.size(1)}, x.options());
+  torch::Tensor local;
+  torch::Tensor& out = buffer ? *buffer : local;
+  Workspace(out, {rows, l.ego.w_t.size(1)});
   auto part = [&](const Lin& w, int64_t first, int64_t n) {
     auto o = out.narrow(0, first, n);
     torch::addmm_out(o, w.b, x.narrow(0, first, n), w.w_t);
@@ -239,59 +226,55 @@ const FastDits::Cond& FastDits::Conditioning(double r) {
 }
 
 FastDits::Level FastDits::PrepareLevel(const Strategy& s) const {
-  const int64_t B = P_ * G_, ego_b = G_;
+  const int64_t B = P_ * G_, ego_rows = G_ * P_;
   // Query-participant-major: rows (i, g, j).
   const auto z = s.z.permute({1, 0, 2, 3}).contiguous().view({B * P_, d_});
-  const auto mask = s.mask_add.view({G_, P_, P_}).permute({1, 0, 2}).reshape({B, 1, P_});
-  const auto any = s.any.view({G_, P_}).t().reshape({B, 1, 1});
   Level out;
-  for (size_t b = 0; b < agent_ego_.size(); ++b) {
-    const AttentionImpl &ae = *agent_attn_ego_[b], &ao = *agent_attn_other_[b];
-    const auto k = Apply(z, RoleLin{Of(*ae.k), Of(*ao.k)}, ego_b * P_).view({B, P_, h_, dh_});
-    const auto v = Apply(z, RoleLin{Of(*ae.v), Of(*ao.v)}, ego_b * P_).view({B, P_, h_, dh_});
-    const AgentHead &he = agent_ego_[b], &ho = agent_other_[b];
-    const auto ke = k.narrow(0, 0, ego_b), ko = k.narrow(0, ego_b, B - ego_b);
-    const auto ve = v.narrow(0, 0, ego_b), vo = v.narrow(0, ego_b, B - ego_b);
-    out.a.push_back(torch::cat({HeadFold(ke, he.wq_heads), HeadFold(ko, ho.wq_heads)}));
-    out.bias.push_back((torch::cat({HeadBias(ke, he.bq), HeadBias(ko, ho.bq)}) + mask).reshape({B, 1, h_ * P_}));
-    // A participant without a visible key gets nothing from this step: its folded values and bias are zero.
-    out.vo.push_back(torch::cat({HeadFold(ve, he.wo_heads), HeadFold(vo, ho.wo_heads)}) * any);
-    out.bo.push_back(torch::cat({he.bo.expand({ego_b, 1, d_}), ho.bo.expand({B - ego_b, 1, d_})}) * any);
+  out.mask = s.mask_add.view({G_, P_, P_}).permute({1, 0, 2}).contiguous().view({B, P_});
+  out.any = s.any.view({G_, P_}).t().contiguous().view({P_, G_, 1, 1});
+  for (size_t b = 0; b < agent_k_.size(); ++b) {
+    out.k.push_back(Apply(z, agent_k_[b], ego_rows).view({B, P_, d_}));
+    out.v.push_back(Apply(z, agent_v_[b], ego_rows).view({B, P_, d_}));
   }
   return out;
 }
 
-torch::Tensor FastDits::Velocity(const torch::Tensor& x, const Cond& c, const Level* level) const {
+torch::Tensor FastDits::Velocity(const torch::Tensor& x, const Cond& c, const Level* level) {
   const int64_t ego = G_ * T_, B = P_ * G_;
   const std::vector<int64_t> shape{P_, G_, T_, d_};
-  auto h = Apply(x.reshape({R_, kActionDim}), input_, ego).view(shape);
+  Buffers& w = buffers_;
+  auto h = Apply(x.reshape({R_, kActionDim}), input_, ego, &w.h).view(shape);  // updated in place below
   for (size_t b = 0; b < qkv_.size(); ++b) {
     const size_t i = 4 * b;
     // 1. temporal self-attention.
-    auto y = NormModulate(h, c.shift[i], c.scale1p[i]);
-    const auto qkv = Apply(y.view({R_, d_}), qkv_[b], ego).view({B, T_, 3 * d_});
-    h = torch::addcmul(h, Apply(SelfAttention(qkv, h_).view({R_, d_}), self_o_[b], ego).view(shape), c.gate[i]);
+    auto y = NormModulate(h, c.shift[i], c.scale1p[i], w.y).view({R_, d_});
+    const auto qkv = Apply(y, qkv_[b], ego, &w.wide).view({B, T_, 3 * d_});
+    auto& sa = MultiHeadAttention(qkv.narrow(2, 0, d_), qkv.narrow(2, d_, d_), qkv.narrow(2, 2 * d_, d_), {}, h_,
+                                  w.scores, w.attended);
+    h.addcmul_(Apply(sa.view({R_, d_}), self_o_[b], ego, &w.out).view(shape), c.gate[i]);
     // 2. cross-attention to the (valid) world tokens, keys and values folded into the two products.
-    y = NormModulate(h, c.shift[i + 1], c.scale1p[i + 1]);
-    auto ws = Apply(y.view({R_, d_}), world_scores_[b], ego);  // [R, h Lv]
-    SoftmaxLastDim(ws = ws.view({R_ * h_, -1}));
-    h = torch::addcmul(h, Apply(ws.view({R_, -1}), world_out_[b], ego).view(shape), c.gate[i + 1]);
-    // 3. masked cross-agent attention to this level's strategy tokens.
+    y = NormModulate(h, c.shift[i + 1], c.scale1p[i + 1], w.y).view({R_, d_});
+    auto ws = Apply(y, world_scores_[b], ego, &w.wide);  // [R, h Lv]
+    auto ws_rows = ws.view({R_ * h_, -1});
+    SoftmaxLastDim(ws_rows);
+    h.addcmul_(Apply(ws, world_out_[b], ego, &w.out).view(shape), c.gate[i + 1]);
+    // 3. masked cross-agent attention to this level's strategy tokens (keys and values computed once per level);
+    //    a participant without a visible key gets nothing from this step.
     if (level) {
-      y = NormModulate(h, c.shift[i + 2], c.scale1p[i + 2]).view({B, T_, d_});
-      auto as = SmallBmm(y, level->a[b], true, level->bias[b]).view({B, T_, h_, P_});
-      SoftmaxLastDim(as);
-      h = torch::addcmul(h, SmallBmm(as.view({B, T_, h_ * P_}), level->vo[b], false, level->bo[b]).view(shape),
-                         c.gate[i + 2]);
+      y = NormModulate(h, c.shift[i + 2], c.scale1p[i + 2], w.y).view({R_, d_});
+      const auto q = Apply(y, agent_q_[b], ego, &w.out).view({B, T_, d_});
+      auto& o = MultiHeadAttention(q, level->k[b], level->v[b], level->mask, h_, w.scores, w.attended);
+      auto ao = Apply(o.view({R_, d_}), agent_o_[b], ego, &w.out2);
+      h.addcmul_(ao.view(shape).mul_(level->any), c.gate[i + 2]);
     }
     // 4. feed-forward.
-    y = NormModulate(h, c.shift[i + 3], c.scale1p[i + 3]);
-    auto f = Apply(y.view({R_, d_}), ffn1_[b], ego);
+    y = NormModulate(h, c.shift[i + 3], c.scale1p[i + 3], w.y).view({R_, d_});
+    auto f = Apply(y, ffn1_[b], ego, &w.wide);
     GeluInPlace(f);
-    h = torch::addcmul(h, Apply(f, ffn2_[b], ego).view(shape), c.gate[i + 3]);
+    h.addcmul_(Apply(f, ffn2_[b], ego, &w.out).view(shape), c.gate[i + 3]);
   }
-  const auto y = NormModulate(h, c.final_shift, c.final_scale1p);
-  return Apply(y.view({R_, d_}), out_, ego).view({P_, G_, T_, kActionDim});
+  const auto y = NormModulate(h, c.final_shift, c.final_scale1p, w.y).view({R_, d_});
+  return Apply(y, out_, ego).view({P_, G_, T_, kActionDim});
 }
 
 torch::Tensor FastDits::Sample(torch::Tensor x, double r_start, int steps, Solver solver, const Level* level) {

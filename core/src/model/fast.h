@@ -8,8 +8,11 @@
 // - fused Q/K/V weights of the self-attention (scale folded into Q);
 // - world cross-attention folded per call into two products: scores = x (K W_q)^T + K b_q and out =
 //   softmax(scores) (V W_o^T) + b_o, over the valid world tokens only (padded keys have exactly zero weight);
-// - cross-agent attention: the strategy tokens' keys and values, folded with W_q and W_o the same way, once per
-//   level instead of once per flow step; the all-masked guard folded into the folded values;
+// - cross-agent attention: the strategy tokens' keys and values once per level instead of once per flow step;
+// - the small per-sequence attentions (self-attention over T = 8, cross-agent over P) and the short-row softmax,
+//   layer norm and GELU in Eigen on the tensors' memory: libtorch 1.13's CPU bmm without MKL runs one addmm_ (with
+//   several view operators) per matrix, and its softmax / layer norm / GELU cost 3-10 ns per element on rows this
+//   short (profile in docs/model-results.md);
 // - adaLN-Zero modulations, which depend only on the flow time r and the participant state, once per distinct r
 //   and per participant instead of per mode.
 // All of it lives in one FastDits object per call: nothing shared is written, so concurrent calls are safe.
@@ -42,14 +45,11 @@ class FastDits {
   struct RoleLin {
     Lin ego, other;
   };
-  struct AgentHead {                 // cross-agent attention weights of one block and role
-    torch::Tensor wq_heads, bq;      // [h, dh, d] scaled, [h, dh] scaled
-    torch::Tensor wo_heads, bo;      // [h, dh, d] (W_o^T by head), [d]
-  };
   struct Level {
-    // Per block: folded keys A [B, h*P, d], score bias [B, 1, h*P], folded values VO [B, h*P, d], output bias
-    // [B, 1, d] (B = P*G query rows, participant-major; VO and bias zero for a participant with no visible key).
-    std::vector<torch::Tensor> a, bias, vo, bo;
+    // Per block: the strategy tokens' keys and values [B, P, d] (B = P * G query rows, participant-major); the
+    // additive cross-agent mask [B, P]; 1 for a participant with at least one visible key, else 0 [P, G, 1, 1].
+    std::vector<torch::Tensor> k, v;
+    torch::Tensor mask, any;
   };
 
  private:
@@ -59,15 +59,20 @@ class FastDits {
     torch::Tensor final_shift, final_scale1p;
   };
   const Cond& Conditioning(double r);
-  [[nodiscard]] torch::Tensor Velocity(const torch::Tensor& x, const Cond& c, const Level* level) const;
-  // x [R, in] (participant-major rows, the first `ego_rows` are the ego's) -> [R, out].
-  [[nodiscard]] torch::Tensor Apply(const torch::Tensor& x, const RoleLin& l, int64_t ego_rows) const;
+  [[nodiscard]] torch::Tensor Velocity(const torch::Tensor& x, const Cond& c, const Level* level);
+  // x [R, in] (participant-major rows, the first `ego_rows` are the ego's) -> [R, out], written into *buffer when
+  // given (reused across steps).
+  [[nodiscard]] torch::Tensor Apply(const torch::Tensor& x, const RoleLin& l, int64_t ego_rows,
+                                    torch::Tensor* buffer = nullptr) const;
+  struct Buffers {  // temporaries of one velocity evaluation, reused by every step of the call
+    torch::Tensor h, y, wide, out, out2, scores, attended;
+  };
+  Buffers buffers_;
 
   NetImpl& net_;
   int64_t P_, G_, T_, d_, h_, dh_, R_;
-  std::vector<RoleLin> qkv_, self_o_, world_scores_, world_out_, ffn1_, ffn2_, ada_;
-  std::vector<AgentHead> agent_ego_, agent_other_;
-  std::vector<const AttentionImpl*> agent_attn_ego_, agent_attn_other_;
+  std::vector<RoleLin> qkv_, self_o_, world_scores_, world_out_, agent_q_, agent_k_, agent_v_, agent_o_, ffn1_, ffn2_,
+      ada_;
   RoleLin input_, final_ada_, out_;
   torch::Tensor state_emb_;   // [P, d] state MLP output (ego row from the ego DiT)
   std::vector<Cond> conds_;
