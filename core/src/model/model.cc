@@ -2,6 +2,7 @@
 #include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <optional>
 
 #include "fast.h"
 #include "net.h"
@@ -229,26 +230,12 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
     return k >= 1 && r0 > 0 ? std::make_pair((1 - r0) * prev + r0 * eps, r0) : std::make_pair(eps, 1.0);
   };
   std::vector<torch::Tensor> levels;  // [M,P,T,3] per level
+  // The reference path keeps the training modules' mode-major layout; the fast path is participant-major inside.
+  std::optional<WorldContext> w;
+  std::optional<detail::FastDits> dits;
+  torch::Tensor eps = noise;
   if (o.reference_path) {
-    const WorldContext w = Context(net, b, o.world_tokens);
-    result.world_ms = Ms(t0, std::chrono::steady_clock::now());
-    result.world_cpu_ms = ThreadCpuMs() - c0;
-    torch::Tensor x;
-    for (int k = 0; k <= K; ++k) {
-      auto a = std::chrono::steady_clock::now();
-      const double ca = ThreadCpuMs();
-      const int steps = k == K ? S_last : S_mid;
-      const auto [x_start, r_start] = start(k, x, noise);
-      if (k == 0 || !o.interaction) {
-        x = net.Sample(w, bg, x_start, steps, solver, nullptr, r_start);
-      } else {
-        const Strategy s = net.MakeStrategy(bg, x);
-        x = net.Sample(w, bg, x_start, steps, solver, &s, r_start);
-      }
-      levels.push_back(x);
-      result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
-      result.level_cpu_ms.push_back(ThreadCpuMs() - ca);
-    }
+    w = Context(net, b, o.world_tokens);
   } else {
     torch::Tensor tokens, valid;
     if (o.world_tokens) {
@@ -258,27 +245,31 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
     } else {
       std::tie(tokens, valid) = net.world->forward(b);
     }
-    detail::FastDits dits(net, tokens, valid, b.state[0], M);
-    result.world_ms = Ms(t0, std::chrono::steady_clock::now());
-    result.world_cpu_ms = ThreadCpuMs() - c0;
-    // Participant-major [P,M,T,3] inside the fast path; levels are kept mode-major for the output.
-    const auto eps = noise.permute({1, 0, 2, 3}).contiguous();
-    torch::Tensor x;
-    for (int k = 0; k <= K; ++k) {
-      auto a = std::chrono::steady_clock::now();
-      const double ca = ThreadCpuMs();
-      const int steps = k == K ? S_last : S_mid;
-      const auto [x_start, r_start] = start(k, x, eps);
-      if (k == 0 || !o.interaction) {
-        x = dits.Sample(x_start, r_start, steps, solver, nullptr);
-      } else {
-        const auto level = dits.PrepareLevel(net.MakeStrategy(bg, x.permute({1, 0, 2, 3})));
-        x = dits.Sample(x_start, r_start, steps, solver, &level);
-      }
-      levels.push_back(x.permute({1, 0, 2, 3}));
-      result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
-      result.level_cpu_ms.push_back(ThreadCpuMs() - ca);
+    dits.emplace(net, tokens, valid, b.state[0], M);
+    eps = noise.permute({1, 0, 2, 3}).contiguous();
+  }
+  result.world_ms = Ms(t0, std::chrono::steady_clock::now());
+  result.world_cpu_ms = ThreadCpuMs() - c0;
+  auto mode_major = [&](const torch::Tensor& t) { return o.reference_path ? t : t.permute({1, 0, 2, 3}); };
+  torch::Tensor x;
+  for (int k = 0; k <= K; ++k) {
+    auto a = std::chrono::steady_clock::now();
+    const double ca = ThreadCpuMs();
+    const int steps = k == K ? S_last : S_mid;
+    const auto [x_start, r_start] = start(k, x, eps);
+    const bool interact = k > 0 && o.interaction;
+    std::optional<Strategy> s;
+    if (interact) s = net.MakeStrategy(bg, mode_major(x));
+    if (o.reference_path) {
+      x = net.Sample(*w, bg, x_start, steps, solver, s ? &*s : nullptr, r_start);
+    } else {
+      std::optional<detail::FastDits::Level> level;
+      if (s) level = dits->PrepareLevel(*s);
+      x = dits->Sample(x_start, r_start, steps, solver, level ? &*level : nullptr);
     }
+    levels.push_back(mode_major(x));
+    result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
+    result.level_cpu_ms.push_back(ThreadCpuMs() - ca);
   }
   for (const auto& xl : levels) {
     auto scene = detail::LocalToScene(net.Denormalise(xl), bg.current).contiguous();
