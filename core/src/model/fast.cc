@@ -15,7 +15,9 @@ namespace nn = torch::nn;
 FastDits::Lin Of(const nn::LinearImpl& l) { return {l.weight.t(), l.bias}; }
 FastDits::Lin Of(nn::Sequential& s, size_t i) { return Of(*s->ptr(i)->as<nn::LinearImpl>()); }
 
-torch::Tensor Linear2d(const torch::Tensor& x, const nn::LinearImpl& l) { return torch::addmm(l.bias, x, l.weight.t()); }
+torch::Tensor Linear2d(const torch::Tensor& x, const nn::LinearImpl& l) {
+  return torch::addmm(l.bias, x, l.weight.t());
+}
 
 // K [n, Lk, h, dh], W [h, dh, d] -> [n, h * Lk, d]: row (head, key) is K[key, head, :] W[head] (keys folded with a
 // per-head projection, so that attention scores or outputs become one matrix product).
@@ -41,8 +43,7 @@ void Workspace(torch::Tensor& t, const std::vector<int64_t>& shape) {
 }
 
 // Row-wise kernels on dense float memory. libtorch 1.13's softmax, layer norm and GELU cost 3-10 ns per element
-// on these shapes (short rows of 8 to 44; the profile of one call put softmax first); Eigen's vectorised
-// expressions on the same rows cost a fraction of that.
+// on these shapes (short rows of 8 to 44; the profile of one call put softmax first).
 
 // softmax over the last dimension of a contiguous tensor, in place (the exponential is libtorch's vectorised one
 // over the whole buffer; the row maxima and sums are Eigen's).
@@ -250,7 +251,7 @@ torch::Tensor FastDits::Velocity(const torch::Tensor& x, const Cond& c, const Le
     auto y = NormModulate(h, c.shift[i], c.scale1p[i], w.y).view({R_, d_});
     const auto qkv = Apply(y, qkv_[b], ego, &w.wide).view({B, T_, 3 * d_});
     auto& sa = MultiHeadAttention(qkv.narrow(2, 0, d_), qkv.narrow(2, d_, d_), qkv.narrow(2, 2 * d_, d_), {}, h_,
-                                  w.scores, w.attended);
+                                  w.self_scores, w.attended);
     h.addcmul_(Apply(sa.view({R_, d_}), self_o_[b], ego, &w.out).view(shape), c.gate[i]);
     // 2. cross-attention to the (valid) world tokens, keys and values folded into the two products.
     y = NormModulate(h, c.shift[i + 1], c.scale1p[i + 1], w.y).view({R_, d_});
@@ -263,7 +264,7 @@ torch::Tensor FastDits::Velocity(const torch::Tensor& x, const Cond& c, const Le
     if (level) {
       y = NormModulate(h, c.shift[i + 2], c.scale1p[i + 2], w.y).view({R_, d_});
       const auto q = Apply(y, agent_q_[b], ego, &w.out).view({B, T_, d_});
-      auto& o = MultiHeadAttention(q, level->k[b], level->v[b], level->mask, h_, w.scores, w.attended);
+      auto& o = MultiHeadAttention(q, level->k[b], level->v[b], level->mask, h_, w.agent_scores, w.attended);
       auto ao = Apply(o.view({R_, d_}), agent_o_[b], ego, &w.out2);
       h.addcmul_(ao.view(shape).mul_(level->any), c.gate[i + 2]);
     }

@@ -1,7 +1,7 @@
 // Internal: the inference-only fast evaluation of the two Action DiTs for one planning call (Model::Plan).
 //
-// It computes exactly the maths of ActionDitImpl / DitBlockImpl (net.cc, the reference path, still used by
-// training, Model::Velocity and PlanOptions::reference_path) with fewer, larger libtorch operators:
+// It computes the maths of ActionDitImpl / DitBlockImpl (net.cc: the reference path, still used by training,
+// Model::Velocity and PlanOptions::reference_path) to float rounding (about 1e-5), with fewer, larger operators:
 // - participant-major token layout [P, G, T, d]: the ego's rows come first and are contiguous, so every
 //   element-wise step, layer norm, softmax and the cross-agent attention run once for both DiT stacks, and each
 //   linear layer is two matrix products (ego rows, other rows) written into one output;
@@ -65,7 +65,7 @@ class FastDits {
   [[nodiscard]] torch::Tensor Apply(const torch::Tensor& x, const RoleLin& l, int64_t ego_rows,
                                     torch::Tensor* buffer = nullptr) const;
   struct Buffers {  // temporaries of one velocity evaluation, reused by every step of the call
-    torch::Tensor h, y, wide, out, out2, scores, attended;
+    torch::Tensor h, y, wide, out, out2, self_scores, agent_scores, attended;
   };
   Buffers buffers_;
 
