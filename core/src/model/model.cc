@@ -1,7 +1,10 @@
 // Model: construction, planning (level-k recursion over M joint modes), checkpoints, external world tokens.
 #include <chrono>
 #include <cstdio>
+#include <ctime>
+#include <optional>
 
+#include "fast.h"
 #include "net.h"
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
@@ -16,6 +19,13 @@ namespace {
 
 double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+// CPU time of the calling thread (ms): on a shared machine wall time also counts other processes' time slices.
+double ThreadCpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
 }
 
 void SaveArchive(torch::serialize::OutputArchive& archive, const std::string& path) {
@@ -144,18 +154,22 @@ void Model::FitNormalisation(const std::vector<SceneFeatures>& scenes) {
 
 Eigen::MatrixXf Model::WorldTokens(const SceneFeatures& features) const {
   c10::InferenceMode guard;
-  impl_->net->eval();
   const Batch b = detail::MakeBatch({&features}, impl_->config);
   return detail::ToEigen(impl_->net->world->forward(b).first[0]);
 }
 
 namespace {
 
+void CheckWorldTokens(const detail::NetImpl& net, const Eigen::MatrixXf& external) {
+  if (external.cols() != net.config.d_model || external.rows() < 1)
+    throw Error("world_tokens: expected L_v x " + std::to_string(net.config.d_model) + ", got " +
+                std::to_string(external.rows()) + " x " + std::to_string(external.cols()));
+  if (!external.allFinite()) throw Error("world_tokens: not finite");
+}
+
 WorldContext Context(detail::NetImpl& net, const Batch& b, const Eigen::MatrixXf* external) {
   if (!external) return net.Encode(b);
-  if (external->cols() != net.config.d_model || external->rows() < 1)
-    throw Error("world_tokens: expected L_v x " + std::to_string(net.config.d_model) + ", got " +
-                std::to_string(external->rows()) + " x " + std::to_string(external->cols()));
+  CheckWorldTokens(net, *external);
   auto tokens = detail::ToTensor(*external).unsqueeze(0);
   return net.FromTokens(tokens, torch::ones({1, tokens.size(1)}, torch::kBool));
 }
@@ -165,7 +179,6 @@ WorldContext Context(detail::NetImpl& net, const Batch& b, const Eigen::MatrixXf
 Eigen::MatrixXf Model::Velocity(const SceneFeatures& features, const VelocityQuery& q) const {
   c10::InferenceMode guard;
   auto& net = *impl_->net;
-  net.eval();
   const int P = impl_->config.NumParticipants();
   if (q.x.rows() != P || q.x.cols() != kFutureSteps * 3) throw Error("VelocityQuery.x: expected P x 24");
   const Batch b = detail::MakeBatch({&features}, impl_->config);
@@ -189,7 +202,6 @@ PlanResult Model::Plan(const Scene& scene, const PlanOptions& options) const {
 PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   c10::InferenceMode guard;
   auto& net = *impl_->net;
-  net.eval();
   const ModelConfig& c = impl_->config;
   const int K = o.levels >= 0 ? o.levels : c.levels;
   const int M = o.modes > 0 ? o.modes : c.modes;
@@ -198,6 +210,8 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   if (S_mid <= 0) S_mid = S_last;
   const Solver solver = o.solver >= 0 ? static_cast<Solver>(o.solver) : c.solver;
   if (K > kMaxLevels) throw Error("levels: must be in 0..5");
+  if (!(o.truncate_at == 0.0 || (o.truncate_at > 0.0 && o.truncate_at < 1.0)))
+    throw Error("truncate_at: must be 0 (off) or in (0, 1), got " + std::to_string(o.truncate_at));
   const int P = c.NumParticipants();
 
   PlanResult result;
@@ -205,27 +219,57 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   for (int i = 0; i < P; ++i) result.valid.push_back(f.valid(i) > 0.5f);
 
   auto t0 = std::chrono::steady_clock::now();
+  const double c0 = ThreadCpuMs();
   const Batch b = detail::MakeBatch({&f}, c);
-  const WorldContext w = Context(net, b, o.world_tokens);
   const Batch bg = b.Repeat(M);
-  auto t1 = std::chrono::steady_clock::now();
-  result.world_ms = Ms(t0, t1);
-
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
   const auto noise = torch::randn({M, P, kFutureSteps, 3}, gen, torch::kFloat);
-  std::vector<torch::Tensor> levels;
+  const double r0 = o.truncate_at;
+  // Level k's start: mode m's noise at r = 1, or (truncated, k >= 1) level k-1's sample re-noised at r0.
+  auto start = [&](int k, const torch::Tensor& prev, const torch::Tensor& eps) {
+    return k >= 1 && r0 > 0 ? std::make_pair((1 - r0) * prev + r0 * eps, r0) : std::make_pair(eps, 1.0);
+  };
+  std::vector<torch::Tensor> levels;  // [M,P,T,3] per level
+  // The reference path keeps the training modules' mode-major layout; the fast path is participant-major inside.
+  std::optional<WorldContext> w;
+  std::optional<detail::FastDits> dits;
+  torch::Tensor eps = noise;
+  if (o.reference_path) {
+    w = Context(net, b, o.world_tokens);
+  } else {
+    torch::Tensor tokens, valid;
+    if (o.world_tokens) {
+      CheckWorldTokens(net, *o.world_tokens);
+      tokens = detail::ToTensor(*o.world_tokens).unsqueeze(0);
+      valid = torch::ones({1, tokens.size(1)}, torch::kBool);
+    } else {
+      std::tie(tokens, valid) = net.world->forward(b);
+    }
+    dits.emplace(net, tokens, valid, b.state[0], M);
+    eps = noise.permute({1, 0, 2, 3}).contiguous();
+  }
+  result.world_ms = Ms(t0, std::chrono::steady_clock::now());
+  result.world_cpu_ms = ThreadCpuMs() - c0;
+  auto mode_major = [&](const torch::Tensor& t) { return o.reference_path ? t : t.permute({1, 0, 2, 3}); };
   torch::Tensor x;
   for (int k = 0; k <= K; ++k) {
     auto a = std::chrono::steady_clock::now();
+    const double ca = ThreadCpuMs();
     const int steps = k == K ? S_last : S_mid;
-    if (k == 0 || !o.interaction) {
-      x = net.Sample(w, bg, noise, steps, solver, nullptr);
+    const auto [x_start, r_start] = start(k, x, eps);
+    const bool interact = k > 0 && o.interaction;
+    std::optional<Strategy> s;
+    if (interact) s = net.MakeStrategy(bg, mode_major(x));
+    if (o.reference_path) {
+      x = net.Sample(*w, bg, x_start, steps, solver, s ? &*s : nullptr, r_start);
     } else {
-      const Strategy s = net.MakeStrategy(bg, x);
-      x = net.Sample(w, bg, noise, steps, solver, &s);
+      std::optional<detail::FastDits::Level> level;
+      if (s) level = dits->PrepareLevel(*s);
+      x = dits->Sample(x_start, r_start, steps, solver, level ? &*level : nullptr);
     }
-    levels.push_back(x);
+    levels.push_back(mode_major(x));
     result.level_ms.push_back(Ms(a, std::chrono::steady_clock::now()));
+    result.level_cpu_ms.push_back(ThreadCpuMs() - ca);
   }
   for (const auto& xl : levels) {
     auto scene = detail::LocalToScene(net.Denormalise(xl), bg.current).contiguous();
