@@ -16,7 +16,7 @@ modes="${DEMO_MODES:-4}"
 threads="${DEMO_THREADS:-2}"
 "$here/scripts/setup.sh"
 rewam="$build_dir/bindings_cli/rewam"
-export LD_LIBRARY_PATH="/usr/lib/x86_64-linux-gnu/openblas-serial${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+source "$here/scripts/blas_env.sh"
 if [[ ! -f "$model" ]]; then
   echo "demo: no model at $model (the shipped model is models/rewam-small.pt; set REWAM_MODEL to use another)" >&2
   exit 1

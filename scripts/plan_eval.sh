@@ -21,7 +21,7 @@ plan_opts=(--threads "${THREADS:-1}" --seed "${SEED:-0}")
 [[ -n "${MODES:-}" ]] && plan_opts+=(--modes "$MODES")
 # shellcheck disable=SC2206
 [[ -n "${EXTRA:-}" ]] && plan_opts+=(${EXTRA})
-export LD_LIBRARY_PATH="/usr/lib/x86_64-linux-gnu/openblas-serial${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+source "$here/scripts/blas_env.sh"
 
 mkdir -p "$out"
 subset="$out/scenes.jsonl"
