@@ -28,7 +28,7 @@ using nlohmann::json;
 
 struct PlanArgs {
   std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures;
-  std::string aggregation = "worst_nc", keep_raw = "metric";
+  std::string aggregation = "worst_nc", keep_raw = "metric", worlds = "predicted";
   int levels = -1, modes = -1, flow_steps = -1, threads = 1, max_scenes = -1;
   std::uint64_t seed = 0;
   bool no_refine_agents = false;
@@ -83,6 +83,7 @@ json DetailsJson(const refine::PlannerResult& r, const refine::PlannerOptions& o
   d["refine_agents"] = o.refine_agents;
   d["aggregation"] = refine::ToString(o.selection.aggregation);
   d["keep_raw"] = refine::ToString(o.selection.keep_raw);
+  d["worlds"] = o.selection.predicted_worlds ? "predicted" : "constant_velocity";
   json participants = json::array();
   for (size_t i = 0; i < r.ids.size(); ++i)
     if (r.valid[i]) participants.push_back({{"slot", i}, {"id", r.ids[i]}});
@@ -198,6 +199,9 @@ int RunPlan(const PlanArgs& a) {
   o.refine.time_budget_s = a.time_budget;
   o.selection.aggregation = refine::ParseAggregation(a.aggregation);
   o.selection.keep_raw = refine::ParseKeepRaw(a.keep_raw);
+  if (a.worlds != "predicted" && a.worlds != "constant_velocity")
+    throw Error("--worlds: expected predicted or constant_velocity, got '" + a.worlds + "'");
+  o.selection.predicted_worlds = a.worlds == "predicted";
   o.Validate();  // options first: a typo is reported before the model is loaded
   model::SetThreads(1);  // one torch intra-op thread; --threads is for the refinement
   const refine::Planner planner(a.model, o);
@@ -287,6 +291,9 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_flag("--no-refine-agents", args->no_refine_agents, "Keep the agents' samples unrefined");
   cmd->add_option("--time-budget", args->time_budget, "Refinement seconds per trajectory");
   cmd->add_option("--aggregation", args->aggregation, "Selection over the predicted worlds: worst_nc or expected");
+  cmd->add_option("--worlds", args->worlds,
+                  "Agents the ego is refined against and scored in: predicted (the model's samples) or "
+                  "constant_velocity (the ego-only ablation)");
   cmd->add_option("--keep-raw", args->keep_raw,
                   "When a raw sample that scores higher replaces its refinement: never, feasible (the refiner's "
                   "verification) or metric (comfortable, drivable, no at-fault collision as the score sees it)");

@@ -5,6 +5,7 @@
 #
 #   scripts/plan_eval.sh SCENES.jsonl MODEL.pt [OUT_DIR]
 # Environment: LEVELS ("1 2 3 4 5"), SOLVER (the planner's default, ipopt), MODES (the model's), THREADS (1),
+# VARIANTS (default "none SOLVER": the refinement settings to run),
 # SEED (0), EVERY (take every N-th scene of SCENES, 1 = all), EXTRA (more `rewam plan` options),
 # REWAM_BUILD_DIR (build).
 set -euo pipefail
@@ -31,9 +32,9 @@ count=$(grep -c . "$subset")
 [[ -n "$solver" ]] || { echo "plan_eval: cannot tell the default solver; set SOLVER" >&2; exit 1; }
 
 rows="$out/rows.tsv"
-: > "$rows"
+touch "$rows"  # rows of earlier runs into the same OUT_DIR are kept unless re-run below
 for k in $levels; do
-  for refine in none "$solver"; do
+  for refine in ${VARIANTS:-none $solver}; do
     name="K$k-$refine"
     start=$(date +%s.%N)
     "$rewam" plan "$subset" --model "$model" --levels "$k" --solver "$refine" "${plan_opts[@]}" \
@@ -41,6 +42,7 @@ for k in $levels; do
     secs=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
     "$rewam" eval "$subset" --plans "$out/$name.plans.jsonl" -o "$out/$name.report" > /dev/null
     # summary.csv: by,value,scenes,invalid,share,nc,dac,ddc,ttc,ep,comfort,progress_m,pdms
+    awk -F'\t' -v k="$k" -v r="$refine" '!($1 == k && $2 == r)' "$rows" > "$rows.tmp" && mv "$rows.tmp" "$rows"
     awk -F, -v k="$k" -v r="$refine" -v s="$secs" -v n="$count" \
       'NR > 1 && ($1 == "all" || $1 == "group") {
          printf "%s\t%s\t%s\t%s\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.2f\t%.1f\n", k, r, $2, $3, $6, $7, $8, $9, $10, $11, 100 * $13, s / n

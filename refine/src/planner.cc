@@ -266,8 +266,10 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     r.candidates[static_cast<size_t>(m)] = inputs[static_cast<size_t>(m)].ego.Poses();
     for (const AgentTrack& t : inputs[static_cast<size_t>(m)].agents) r.worlds[static_cast<size_t>(m)].push_back(t.agent.center);
   }
+  const bool predicted = opt.selection.predicted_worlds;
   const auto world_scene = [&](int m) {
     std::vector<std::pair<std::string, Trajectory>> predictions;
+    if (!predicted) return PredictedWorld(present, predictions);  // every agent at constant velocity
     for (size_t a = 0; a < A; ++a) predictions.emplace_back(agents[a]->id, r.worlds[static_cast<size_t>(m)][a]);
     return PredictedWorld(present, predictions);
   };
@@ -281,11 +283,16 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     so.refine_agents = opt.refine_agents;
     // Agents the model does not take: constant velocity from t = 0 (RefineSet skips those among a mode's agents).
     const std::vector<Obstacle> others = SceneObstacles(PredictedWorld(present, {}));
-    SetResult set = RefineSet(inputs, EgoInitialState(present), present.ego.vehicle, others,
+    std::vector<ModeInput> ego_only;  // the ego-only ablation: no sampled agents, all at constant velocity
+    if (!predicted) {
+      ego_only = inputs;
+      for (ModeInput& in : ego_only) in.agents.clear();
+    }
+    SetResult set = RefineSet(predicted ? inputs : ego_only, EgoInitialState(present), present.ego.vehicle, others,
                               context.HasMap() ? &context : nullptr, so);
     for (int m = 0; m < M; ++m) {
       ModeResult& mr = set.modes[static_cast<size_t>(m)];
-      if (opt.refine_agents) {
+      if (opt.refine_agents && predicted) {
         for (size_t a = 0; a < A; ++a)
           r.worlds[static_cast<size_t>(m)][a] =
               RefinedObstacle(inputs[static_cast<size_t>(m)].agents[a], mr.agents[a]).center;

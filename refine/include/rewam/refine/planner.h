@@ -58,6 +58,11 @@ enum class KeepRaw {
 struct SelectionOptions {
   Aggregation aggregation = Aggregation::kWorstCaseNc;
   KeepRaw keep_raw = KeepRaw::kMetric;
+  // false: the "ego-only" ablation. The model's agent samples are not used at all: the ego is refined against, and
+  // every candidate scored in, one world where every agent keeps its t = 0 velocity (the candidates still come from
+  // the model's ego samples at the chosen level; level 0 makes the ego's own samples independent of the agents'
+  // strategies as well).
+  bool predicted_worlds = true;
   eval::PdmsOptions pdms;  // the scorer's constants (v1.1 PDMS)
 };
 
