@@ -1,7 +1,10 @@
 #include "formulation.h"
 
 #include <algorithm>
+#include <atomic>
+#include <cstdint>
 #include <cmath>
+#include <Eigen/QR>
 #include <unsupported/Eigen/AutoDiff>
 
 #include "rewam/core/angles.h"
@@ -247,13 +250,35 @@ double Clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), 
 
 // ---- single shooting (Ceres): the states are rolled out from the controls inside every term
 // -------------------
-constexpr int kU = 2 * kSteps;
-
 struct ShootingSetup {
   std::array<double, 5> s0;
   double L;
   double a_prev;
+  int ratio = 1;  // steps per control knot (1: the controls themselves are the variables)
+  int num_theta = 2 * kSteps;
+  std::uint64_t id = 0;  // unique per formulation (copies of its terms share it): the roll-out cache key
 };
+
+std::uint64_t NextShootingId() {
+  static std::atomic<std::uint64_t> next{1};
+  return next++;
+}
+
+// The 2K controls from the knot variables: linear interpolation in time between knots `ratio` steps apart
+// (u_k = (1 - f) theta_j + f theta_{j+1}, j = k / ratio, f = (k % ratio) / ratio); a copy when ratio is 1.
+template <typename T>
+std::vector<T> KnotControls(const ShootingSetup& z, const T* theta) {
+  std::vector<T> u(2 * kSteps);
+  for (int k = 0; k < kSteps; ++k) {
+    const int j = k / z.ratio;
+    const double f = static_cast<double>(k % z.ratio) / z.ratio;
+    for (int i = 0; i < 2; ++i) {
+      u[static_cast<size_t>(2 * k + i)] =
+          f == 0.0 ? theta[2 * j + i] : T((1.0 - f) * theta[2 * j + i] + f * theta[2 * j + 2 + i]);
+    }
+  }
+  return u;
+}
 
 template <typename T>
 std::vector<T> ShootingRollOut(const ShootingSetup& z, const T* u) {
@@ -261,6 +286,32 @@ std::vector<T> ShootingRollOut(const ShootingSetup& z, const T* u) {
   for (int i = 0; i < 5; ++i) s[static_cast<size_t>(i)] = T(z.s0[static_cast<size_t>(i)]);
   for (int k = 0; k < kSteps; ++k) Rk4(s.data() + 5 * k, u + 2 * k, z.L, s.data() + 5 * (k + 1));
   return s;
+}
+
+// The controls and states of one evaluation point. Every shooting term of a formulation rolls out the same
+// variables, and backends evaluate them one after another at the same point, so the last roll-out is kept per
+// thread and per scalar type, keyed by the formulation's id and the variables' values. (For dual numbers the key
+// is their value part: AutoDiffTerm always seeds the N inputs with the unit vectors, so equal values mean equal
+// duals.) One roll-out per evaluation instead of one per term (3 + obstacles).
+template <typename T>
+struct RolledOut {
+  std::uint64_t id = 0;
+  std::vector<double> key;
+  std::vector<T> u, s;
+};
+template <typename T>
+const RolledOut<T>& RollOutKnots(const ShootingSetup& z, const T* theta) {
+  thread_local RolledOut<T> cache;
+  bool hit = cache.id == z.id && z.id != 0 && cache.key.size() == static_cast<size_t>(z.num_theta);
+  for (int i = 0; hit && i < z.num_theta; ++i) hit = cache.key[static_cast<size_t>(i)] == ValueOf(theta[i]);
+  if (hit) return cache;
+  cache.id = 0;  // invalid while being filled (an exception leaves no half-written entry behind)
+  cache.key.resize(static_cast<size_t>(z.num_theta));
+  for (int i = 0; i < z.num_theta; ++i) cache.key[static_cast<size_t>(i)] = ValueOf(theta[i]);
+  cache.u = KnotControls(z, theta);
+  cache.s = ShootingRollOut(z, cache.u.data());
+  cache.id = z.id;
+  return cache;
 }
 
 constexpr int kTrackRows = 3 * kSteps;  // up to 40 input timestamps, unused rows are 0
@@ -273,8 +324,10 @@ struct ShootingCost {
   Pose2 end;
   RefineWeights w;
   template <typename T>
-  bool operator()(const T* u, T* r) const {
-    const std::vector<T> s = ShootingRollOut(z, u);
+  bool operator()(const T* theta, T* r) const {
+    const RolledOut<T>& ro = RollOutKnots(z, theta);
+    const T* u = ro.u.data();
+    const std::vector<T>& s = ro.s;
     int row = 0;
     for (size_t i = 0; i < static_cast<size_t>(kSteps); ++i) {
       if (i < ref.size()) {
@@ -315,9 +368,11 @@ struct ShootingLimits {
   ShootingSetup z;
   std::array<std::vector<double>, 3> sg;
   template <typename T>
-  bool operator()(const T* u, T* c) const {
+  bool operator()(const T* theta, T* c) const {
     using std::tan;
-    const std::vector<T> s = ShootingRollOut(z, u);
+    const RolledOut<T>& ro = RollOutKnots(z, theta);
+    const T* u = ro.u.data();
+    const std::vector<T>& s = ro.s;
     int row = 0;
     for (int k = 1; k <= kSteps; ++k) {
       const T* sk = s.data() + 5 * k;
@@ -348,8 +403,9 @@ struct ShootingCorners {
   ShootingSetup z;
   Corners corners;
   template <typename T>
-  bool operator()(const T* u, T* c) const {
-    const std::vector<T> s = ShootingRollOut(z, u);
+  bool operator()(const T* theta, T* c) const {
+    const RolledOut<T>& ro = RollOutKnots(z, theta);
+    const std::vector<T>& s = ro.s;
     for (int k = 1; k <= kSteps; ++k) {
       if (!corners(s.data() + 5 * k, c + 4 * (k - 1))) return false;
     }
@@ -362,8 +418,9 @@ struct ShootingClearance {
   std::array<double, 3> ego_offsets;
   std::vector<std::array<Vec2, 3>> centres;  // per step 1..K
   template <typename T>
-  bool operator()(const T* u, T* c) const {
-    const std::vector<T> s = ShootingRollOut(z, u);
+  bool operator()(const T* theta, T* c) const {
+    const RolledOut<T>& ro = RollOutKnots(z, theta);
+    const std::vector<T>& s = ro.s;
     for (int k = 1; k <= kSteps; ++k) {
       const Clearance cl{ego_offsets, centres[static_cast<size_t>(k - 1)]};
       if (!cl(s.data() + 5 * k, c + 9 * (k - 1))) return false;
@@ -710,27 +767,83 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   return f;
 }
 
-Formulation BuildShootingFormulation(const Reference& ref, const InitialState& initial,
-                                     const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
-                                     const DrivableField* field, const std::vector<BicycleControl>& x0,
-                                     const RefineOptions& o) {
+int KnotRatio(double interval) {
+  const int ratio = static_cast<int>(std::lround(interval / kDt));
+  if (!(ratio == 1 || ratio == 5) || std::abs(ratio * kDt - interval) > 1e-9) {
+    throw Error("refine options: shooting_knot_interval must be 0.1 or 0.5 s");
+  }
+  return ratio;
+}
+
+namespace {
+// Row k of the interpolation matrix P (u = P theta per channel): the weights of knots j and j + 1.
+Eigen::MatrixXd KnotMatrix(int ratio) {
+  const int knots = ratio == 1 ? kSteps : kSteps / ratio + 1;
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(kSteps, knots);
+  for (int k = 0; k < kSteps; ++k) {
+    const int j = k / ratio;
+    const double f = static_cast<double>(k % ratio) / ratio;
+    P(k, j) += 1.0 - f;
+    if (f > 0.0) P(k, j + 1) += f;
+  }
+  return P;
+}
+}  // namespace
+
+Eigen::VectorXd FitKnots(const std::vector<BicycleControl>& u, int ratio) {
+  if (u.size() != static_cast<size_t>(kSteps)) throw Error("FitKnots: needs 40 controls");
+  const Eigen::MatrixXd P = KnotMatrix(ratio);
+  Eigen::MatrixXd U(kSteps, 2);
+  for (int k = 0; k < kSteps; ++k) U.row(k) << u[static_cast<size_t>(k)].acceleration, u[static_cast<size_t>(k)].steering_rate;
+  const Eigen::MatrixXd theta = P.colPivHouseholderQr().solve(U);  // least squares (exact when ratio is 1)
+  Eigen::VectorXd x(2 * P.cols());
+  for (int j = 0; j < P.cols(); ++j) x.segment<2>(2 * j) = theta.row(j).transpose();
+  return x;
+}
+
+std::vector<BicycleControl> SolutionControls(const Formulation& f, const Eigen::VectorXd& x) {
+  const int ratio = f.shooting ? f.knot_ratio : 1;
+  const Eigen::MatrixXd P = KnotMatrix(ratio);
+  if (f.controls.size != 2 * P.cols() || x.size() < f.controls.offset + f.controls.size) {
+    throw Error("SolutionControls: x does not match the formulation");
+  }
+  std::vector<BicycleControl> u(kSteps);
+  for (int k = 0; k < kSteps; ++k) {
+    double a = 0.0, d = 0.0;
+    for (int j = 0; j < P.cols(); ++j) {
+      if (P(k, j) == 0.0) continue;
+      a += P(k, j) * x[f.controls.offset + 2 * j];
+      d += P(k, j) * x[f.controls.offset + 2 * j + 1];
+    }
+    u[static_cast<size_t>(k)] = {a, d};
+  }
+  return u;
+}
+
+template <int kN>
+Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial, const VehicleParameters& vehicle,
+                              const std::vector<Obstacle>& obstacles, const DrivableField* field,
+                              const std::vector<BicycleControl>& x0, const RefineOptions& o, int ratio) {
   const double L = vehicle.wheel_base, m = o.margin;
   const Limits& lim = o.limits;
   Formulation f;
   f.shooting = true;
+  f.knot_ratio = ratio;
   solvers::Problem& p = f.problem;
-  Eigen::VectorXd u_init(kU), u_lo(kU), u_up(kU);
-  for (int k = 0; k < kSteps; ++k) {
-    u_lo.segment<2>(2 * k) << lim.lon_accel_min * m, -o.steering_rate_limit;
-    u_up.segment<2>(2 * k) << lim.lon_accel_max * m, o.steering_rate_limit;
-    u_init.segment<2>(2 * k) << Clamp(x0[static_cast<size_t>(k)].acceleration, u_lo(2 * k), u_up(2 * k)),
-        Clamp(x0[static_cast<size_t>(k)].steering_rate, u_lo(2 * k + 1), u_up(2 * k + 1));
+  const Eigen::VectorXd u_init = FitKnots(x0, ratio);
+  Eigen::VectorXd u_lo(kN), u_up(kN);
+  for (int j = 0; j < kN / 2; ++j) {
+    u_lo.segment<2>(2 * j) << lim.lon_accel_min * m, -o.steering_rate_limit;
+    u_up.segment<2>(2 * j) << lim.lon_accel_max * m, o.steering_rate_limit;
   }
-  f.controls = p.AddVariables("control", u_init, u_lo, u_up);
+  f.controls = p.AddVariables("control", u_init.cwiseMax(u_lo).cwiseMin(u_up), u_lo, u_up);
   const ShootingSetup z{
       {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering},
       L,
-      initial.acceleration};
+      initial.acceleration,
+      ratio,
+      kN,
+      NextShootingId()};
   ShootingCost cost;
   cost.z = z;
   cost.w = o.weights;
@@ -748,7 +861,7 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
   }
   const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
   cost.end = dense_ref[kSteps];
-  p.AddResidual<kU, kShootResiduals>("shooting_cost", cost, {f.controls});
+  p.AddResidual<kN, kShootResiduals>("shooting_cost", cost, {f.controls});
   ShootingLimits limits;
   limits.z = z;
   const Eigen::MatrixXd S = eval::SavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
@@ -777,7 +890,7 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
     up(row) = lim.lon_accel_max * m;
     ++row;
   }
-  p.AddConstraint<kU, kShootLimitRows>("shooting_limits", limits, {f.controls}, lo, up);
+  p.AddConstraint<kN, kShootLimitRows>("shooting_limits", limits, {f.controls}, lo, up);
   if (field != nullptr && !field->Empty()) {
     const Corners corners{field, vehicle.FrontLength(), vehicle.rear_length, 0.5 * vehicle.width};
     double c0[4];
@@ -785,7 +898,7 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
     (void)corners(x0s, c0);
     double lower = o.drivable_margin;
     for (double c : c0) lower = std::min(lower, c - 0.05);
-    p.AddConstraint<kU, 4 * kSteps>("shooting_drivable", ShootingCorners{z, corners}, {f.controls}, lower,
+    p.AddConstraint<kN, 4 * kSteps>("shooting_drivable", ShootingCorners{z, corners}, {f.controls}, lower,
                                     kInfinity);
   }
   const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
@@ -825,10 +938,20 @@ Formulation BuildShootingFormulation(const Reference& ref, const InitialState& i
       any = true;
     }
     if (!any) continue;
-    p.AddConstraint<kU, 9 * kSteps>("shooting_clearance_" + ob.id, std::move(term), {f.controls}, clo,
+    p.AddConstraint<kN, 9 * kSteps>("shooting_clearance_" + ob.id, std::move(term), {f.controls}, clo,
                                     Eigen::VectorXd::Constant(9 * kSteps, kInfinity));
   }
   return f;
+}
+
+Formulation BuildShootingFormulation(const Reference& ref, const InitialState& initial,
+                                     const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
+                                     const DrivableField* field, const std::vector<BicycleControl>& x0,
+                                     const RefineOptions& o) {
+  const int ratio = KnotRatio(o.shooting_knot_interval);
+  if (ratio == 1) return BuildShootingImpl<2 * kSteps>(ref, initial, vehicle, obstacles, field, x0, o, 1);
+  if (ratio == 5) return BuildShootingImpl<2 * (kSteps / 5 + 1)>(ref, initial, vehicle, obstacles, field, x0, o, 5);
+  throw Error("refine options: shooting_knot_interval must be 0.1 or 0.5 s");
 }
 
 }  // namespace rewam::refine::internal

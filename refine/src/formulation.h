@@ -27,7 +27,15 @@ struct Formulation {
   solvers::VariableBlock controls;       // u_0..u_{K-1}, 2 each
   std::vector<std::string> cost_groups;  // residual-term group names ("position", ...), per term index
   bool shooting = false;                 // single shooting: controls only (states is empty)
+  int knot_ratio = 1;  // shooting: steps per control knot (controls linear in time between knots)
 };
+
+// Steps per knot for RefineOptions::shooting_knot_interval (0.1 s -> 1, 0.5 s -> 5); rewam::Error otherwise.
+[[nodiscard]] int KnotRatio(double interval);
+// Least-squares knot values (2 per knot: acceleration, steering rate) of 40 controls; exact for ratio 1.
+[[nodiscard]] Eigen::VectorXd FitKnots(const std::vector<BicycleControl>& u, int ratio);
+// The 40 controls a solution x of the formulation stands for (knots interpolated for shooting).
+[[nodiscard]] std::vector<BicycleControl> SolutionControls(const Formulation& f, const Eigen::VectorXd& x);
 
 // The problem for `ref`, obstacles, map, from `x0_controls` (2K) rolled out as the initial point.
 [[nodiscard]] Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
@@ -36,7 +44,9 @@ struct Formulation {
                                            const std::vector<BicycleControl>& x0,
                                            const RefineOptions& options);
 
-// Single shooting (Ceres): variables are the 2K controls with their bounds; the states are rolled out inside
+// Single shooting (Ceres): variables are the controls at knots options.shooting_knot_interval apart (0.5 s: 9
+// knots, 18 variables; 0.1 s: the 2K controls), linear in time between knots, with their bounds (a convex
+// combination of in-bound knots is in bounds); the states are rolled out inside
 // the terms (one residual term for every cost, one constraint term each for the limits, the drivable corners
 // and every obstacle); the same limits, margins and weights as BuildFormulation.
 [[nodiscard]] Formulation BuildShootingFormulation(const Reference& ref, const InitialState& initial,

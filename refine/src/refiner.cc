@@ -85,6 +85,22 @@ const char* ToString(Source source) {
   return "?";
 }
 
+solvers::SolverOptions RefinerSolverDefaults() {
+  solvers::SolverOptions s;
+  s.tolerance = 1e-6;
+  s.constraint_tolerance = 1e-4;
+  s.ipopt.acceptable_tolerance = 1e-3;
+  s.ipopt.acceptable_iterations = 3;
+  s.ipopt.integer_options = {{"mumps_scaling", 0}, {"mumps_permuting_scaling", 0}};
+  s.ceres.initial_penalty = 1e3;
+  s.ceres.function_tolerance = 1e-4;
+  s.ceres.penalty_rows_per_residual = 4;
+  s.ceres.parameter_tolerance = 1e-8;
+  s.ceres.max_iterations_per_round = 50;
+  s.ceres.linear_solver = solvers::CeresOptions::LinearSolver::kDenseNormalCholesky;
+  return s;
+}
+
 void RefineOptions::Validate() const {
   const auto positive = [](double v, const char* field) {
     if (!(v > 0.0) || !std::isfinite(v))
@@ -99,6 +115,7 @@ void RefineOptions::Validate() const {
   if (max_iterations < 1) throw Error("refine options: max_iterations must be >= 1");
   positive(limit_tolerance, "limit_tolerance");
   positive(dynamics_tolerance, "dynamics_tolerance");
+  (void)internal::KnotRatio(shooting_knot_interval);  // names the field on anything but 0.1 or 0.5
   positive(limits.lon_accel_max, "limits.lon_accel_max");
   if (!(limits.lon_accel_min < 0.0)) throw Error("refine options: limits.lon_accel_min must be negative");
   positive(limits.lat_accel, "limits.lat_accel");
@@ -485,6 +502,11 @@ Eigen::VectorXd PackVariables(const internal::Formulation& f, const std::vector<
     x[o + 3] = s.v;
     x[o + 4] = s.steering;
   }
+  if (f.shooting && f.knot_ratio != 1) {
+    // Knots: the least-squares fit (exact for the refined result, whose controls come from knots).
+    x.segment(f.controls.offset, f.controls.size) = internal::FitKnots(controls, f.knot_ratio);
+    return x;
+  }
   for (int k = 0; k < kSteps; ++k) {
     x[f.controls.offset + 2 * k] = controls[static_cast<size_t>(k)].acceleration;
     x[f.controls.offset + 2 * k + 1] = controls[static_cast<size_t>(k)].steering_rate;
@@ -502,10 +524,10 @@ solvers::SolverOptions BackendOptions(const RefineOptions& o, Backend b, double 
     s.max_iterations = o.max_iterations * 50;  // NLopt counts evaluations
   }
   if (b == Backend::kNloptSlsqp) s.max_iterations = o.max_iterations * 5;
-  if (b == Backend::kIpopt) {
-    s.tolerance = std::max(s.tolerance, 1e-6);
-    s.ipopt.reuse_application = false;
-  }
+  // NLopt's collocation states must match the roll-out closely (a looser tolerance breaks the metric comfort).
+  if (b == Backend::kNloptSlsqp || b == Backend::kNloptAuglag)
+    s.constraint_tolerance = std::min(s.constraint_tolerance, 1e-6);
+  if (b == Backend::kIpopt) s.ipopt.reuse_application = false;
   return s;
 }
 
@@ -629,12 +651,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       result.iterations = r.iterations;
       bool finite = r.x.size() == form.problem.num_variables() && r.x.allFinite();
       if (finite) {
-        std::vector<BicycleControl> u(kSteps);
-        for (int k = 0; k < kSteps; ++k) {
-          u[static_cast<size_t>(k)] = {r.x[form.controls.offset + 2 * k],
-                                       r.x[form.controls.offset + 2 * k + 1]};
-        }
-        Candidate c = make(Source::kRefined, std::move(u));
+        Candidate c = make(Source::kRefined, internal::SolutionControls(form, r.x));
         double gap = 0.0;
         for (int k = 1; k <= kSteps && !form.shooting; ++k) {
           const BicycleState& s = c.states[static_cast<size_t>(k)];

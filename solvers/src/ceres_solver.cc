@@ -20,25 +20,37 @@ struct Multipliers {
   std::vector<double> lower;  // per row: of c >= lo
 };
 
-// One term as a Ceres cost function: a residual term as is; a constraint term as two residuals per row, the
-// PHR augmented-Lagrangian residuals
-//   sqrt(mu) * max(0, c - up + lambda_up / mu)   and   sqrt(mu) * max(0, lo - c + lambda_lo / mu)
-// (sqrt(mu) * (c - b + lambda / mu) and 0 for an equality row), whose squares add to the augmented Lagrangian
-// of the constraints up to a constant; with all multipliers zero they are the plain quadratic penalty.
+// One term as a Ceres cost function: a residual term as is; a constraint term as one residual per group of g
+// rows (CeresOptions::penalty_rows_per_residual), the PHR augmented-Lagrangian residual
+//   sqrt(mu) * sqrt(sum over the group's rows of d_up^2 + d_lo^2),
+//   d_up = max(0, c - up + lambda_up / mu),  d_lo = max(0, lo - c + lambda_lo / mu)
+// (d = c - b + lambda / mu for an equality row), whose square adds to the augmented Lagrangian of the constraints
+// up to a constant; with all multipliers zero it is the plain quadratic penalty. With one violated row the residual
+// is that row's signed d (smooth). One residual per row (not one per bound) halves the rows Ceres stores, checks
+// and factorises; groups cut them further.
 class TermCost final : public ceres::CostFunction {
  public:
-  TermCost(const Problem& problem, const Term& term, const Multipliers* multipliers, std::string* error)
-      : problem_(problem), term_(term), multipliers_(multipliers), error_(error) {
-    set_num_residuals(multipliers != nullptr ? 2 * term.num_outputs : term.num_outputs);
+  TermCost(const Problem& problem, const Term& term, const Multipliers* multipliers, int group, std::string* error)
+      : problem_(problem), term_(term), multipliers_(multipliers), group_(multipliers != nullptr ? group : 1),
+        error_(error) {
+    set_num_residuals((term.num_outputs + group_ - 1) / group_);
     mutable_parameter_block_sizes()->assign(term.inputs.size(), 1);
+    const int n = static_cast<int>(term.inputs.size());
+    local_.resize(static_cast<std::size_t>(n));
+    values_.resize(static_cast<std::size_t>(term.num_outputs));
+    jac_.resize(static_cast<std::size_t>(term.num_outputs) * n);
+    coef_.resize(static_cast<std::size_t>(term.num_outputs));
   }
 
   bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
     try {
       const int n = static_cast<int>(term_.inputs.size());
       const int m = term_.num_outputs;
-      std::vector<double> local(static_cast<std::size_t>(n)), values(static_cast<std::size_t>(m));
-      std::vector<double> jac(jacobians != nullptr ? static_cast<std::size_t>(m) * n : 0);
+      // Scratch reused between calls: each TermCost belongs to one residual block, which Ceres evaluates
+      // once per program evaluation (by one thread, whatever num_threads is).
+      std::vector<double>& local = local_;
+      std::vector<double>& values = values_;
+      std::vector<double>& jac = jac_;
       for (int i = 0; i < n; ++i) local[i] = parameters[i][0];
       if (!term_.evaluator->Evaluate(local.data(), values.data(), jacobians != nullptr ? jac.data() : nullptr,
                                      nullptr)) {
@@ -56,39 +68,52 @@ class TermCost final : public ceres::CostFunction {
       }
       const double mu = multipliers_->mu;
       const double s = std::sqrt(mu);
-      for (int k = 0; k < m; ++k) {
-        const int row = term_.offset + k;
-        const double c = values[k];
-        const double lo = problem_.constraint_lower()[row];
-        const double up = problem_.constraint_upper()[row];
-        double d_up = 0.0, dd_up = 0.0, d_lo = 0.0, dd_lo = 0.0;
-        if (lo == up) {
-          d_up = c - up + multipliers_->upper[row] / mu;
-          dd_up = 1.0;
-        } else {
-          if (std::isfinite(up)) {
-            const double shifted = c - up + multipliers_->upper[row] / mu;
-            if (shifted > 0.0) {
-              d_up = shifted;
-              dd_up = 1.0;
-            }
+      const int residuals_out = num_residuals();
+      for (int g = 0; g < residuals_out; ++g) {
+        // Rows [first, last): r^2 = sum of the rows' squared shifted violations; dr = sum coef_k dc_k / r with
+        // coef_k = d_up - d_lo (or the signed equality violation). One violated row (always the case with one
+        // row per residual) gives r = coef_k, dr = dc_k: smooth, and signed for equalities.
+        double sum2 = 0.0;
+        int violated = 0, only = -1;
+        const int first = g * group_, last = std::min(m, first + group_);
+        for (int k = first; k < last; ++k) {
+          const int row = term_.offset + k;
+          const double c = values[k];
+          const double lo = problem_.constraint_lower()[row];
+          const double up = problem_.constraint_upper()[row];
+          double coef = 0.0, sq = 0.0;
+          if (lo == up) {
+            coef = c - up + multipliers_->upper[row] / mu;
+            sq = coef * coef;
+          } else {
+            double d_up = 0.0, d_lo = 0.0;
+            if (std::isfinite(up)) d_up = std::max(0.0, c - up + multipliers_->upper[row] / mu);
+            if (std::isfinite(lo)) d_lo = std::max(0.0, lo - c + multipliers_->lower[row] / mu);
+            coef = d_up - d_lo;
+            sq = d_up * d_up + d_lo * d_lo;
           }
-          if (std::isfinite(lo)) {
-            const double shifted = lo - c + multipliers_->lower[row] / mu;
-            if (shifted > 0.0) {
-              d_lo = shifted;
-              dd_lo = -1.0;
-            }
+          coef_[static_cast<std::size_t>(k)] = coef;
+          if (sq > 0.0) {
+            sum2 += sq;
+            ++violated;
+            only = k;
           }
         }
-        residuals[2 * k] = s * d_up;
-        residuals[2 * k + 1] = s * d_lo;
-        if (jacobians != nullptr) {
-          for (int i = 0; i < n; ++i) {
-            if (jacobians[i] == nullptr) continue;
-            jacobians[i][2 * k] = s * dd_up * jac[k * n + i];
-            jacobians[i][2 * k + 1] = s * dd_lo * jac[k * n + i];
+        const bool single = violated == 1 && sum2 == coef_[static_cast<std::size_t>(only)] *
+                                                           coef_[static_cast<std::size_t>(only)];
+        const double r = single ? coef_[static_cast<std::size_t>(only)] : std::sqrt(sum2);
+        residuals[g] = s * r;
+        if (jacobians == nullptr) continue;
+        for (int i = 0; i < n; ++i) {
+          if (jacobians[i] == nullptr) continue;
+          double dr = 0.0;
+          if (single) {
+            dr = jac[only * n + i];
+          } else if (r > 0.0) {
+            for (int k = first; k < last; ++k) dr += coef_[static_cast<std::size_t>(k)] * jac[k * n + i];
+            dr /= r;
           }
+          jacobians[i][g] = s * dr;
         }
       }
       return true;
@@ -104,7 +129,9 @@ class TermCost final : public ceres::CostFunction {
   const Problem& problem_;
   const Term& term_;
   const Multipliers* multipliers_;
+  int group_;
   std::string* error_;
+  mutable std::vector<double> local_, values_, jac_, coef_;
 };
 
 class StopCallback final : public ceres::IterationCallback {
@@ -180,7 +207,8 @@ class CeresSolver final : public Solver {
       blocks.clear();
       for (int i : t.inputs) blocks.push_back(&x[i]);
       cp.AddResidualBlock(
-          new TermCost(problem, t, t.kind == TermKind::kConstraint ? &multipliers : nullptr, &error), nullptr,
+          new TermCost(problem, t, t.kind == TermKind::kConstraint ? &multipliers : nullptr,
+                       co.penalty_rows_per_residual, &error), nullptr,
           blocks);
     }
 
@@ -199,7 +227,8 @@ class CeresSolver final : public Solver {
       ls =
           n <= 100 ? CeresOptions::LinearSolver::kDenseQr : CeresOptions::LinearSolver::kSparseNormalCholesky;
     }
-    so.linear_solver_type = ceres::DENSE_QR;
+    so.linear_solver_type =
+        ls == CeresOptions::LinearSolver::kDenseNormalCholesky ? ceres::DENSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
     if (ls == CeresOptions::LinearSolver::kSparseNormalCholesky) {
       if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) {
         so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;

@@ -99,6 +99,9 @@ void CeresOptions::Validate() const {
   if (max_iterations_per_round < 1) {
     throw Error("solver options: ceres.max_iterations_per_round must be >= 1");
   }
+  if (penalty_rows_per_residual < 1) {
+    throw Error("solver options: ceres.penalty_rows_per_residual must be >= 1");
+  }
   RequirePositive(function_tolerance, "ceres.function_tolerance");
   RequirePositive(parameter_tolerance, "ceres.parameter_tolerance");
 }

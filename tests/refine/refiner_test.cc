@@ -243,9 +243,12 @@ TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
   EXPECT_LT(check.hessian_error, 1e-3) << check.worst;
 }
 
-TEST(FormulationTest, ShootingDerivativesMatchFiniteDifferences) {
+class ShootingDerivatives : public ::testing::TestWithParam<double> {};
+
+TEST_P(ShootingDerivatives, MatchFiniteDifferences) {
   const SceneContext ctx = Corridor(-3.0, 3.5);
   RefineOptions options;
+  options.shooting_knot_interval = GetParam();
   InitialState init = Start(8.0);
   init.acceleration = -0.2;
   init.steering = -0.01;
@@ -261,13 +264,36 @@ TEST(FormulationTest, ShootingDerivativesMatchFiniteDifferences) {
   const internal::Formulation f =
       internal::BuildShootingFormulation(ref, init, vehicle, {other}, &ctx.field, u0, options);
   ASSERT_TRUE(f.shooting);
-  ASSERT_EQ(f.problem.num_variables(), 2 * kSteps);
+  // 0.1 s: the 80 controls; 0.5 s: 9 knots of (acceleration, steering rate).
+  ASSERT_EQ(f.problem.num_variables(), GetParam() < 0.2 ? 2 * kSteps : 18);
   ASSERT_EQ(f.problem.terms().size(), 4u);  // cost, limits, drivable, clearance
   Eigen::VectorXd x = f.problem.initial();
   for (int i = 0; i < x.size(); ++i) x[i] += 0.01 * std::sin(1.3 * i);
   const solvers::DerivativeCheck check = solvers::CheckDerivatives(f.problem, x, 1e-6);
   EXPECT_LT(check.gradient_error, 1e-5) << check.worst;
   EXPECT_LT(check.jacobian_error, 1e-5) << check.worst;
+  // The knots stand for the controls they interpolate: the solution's 40 controls are linear between knots,
+  // and fitting knots to them gives the knots back.
+  const std::vector<BicycleControl> u = internal::SolutionControls(f, x);
+  ASSERT_EQ(u.size(), static_cast<size_t>(kSteps));
+  const Eigen::VectorXd back = internal::FitKnots(u, f.knot_ratio);
+  EXPECT_LT((back - x).cwiseAbs().maxCoeff(), 1e-9);
+  if (f.knot_ratio == 5) {
+    EXPECT_NEAR(u[2].acceleration, 0.6 * x[0] + 0.4 * x[2], 1e-12);  // step 2: 2/5 of the way to knot 1
+    EXPECT_NEAR(u[5].steering_rate, x[3], 1e-12);                    // step 5 is knot 1
+  }
+}
+INSTANTIATE_TEST_SUITE_P(KnotIntervals, ShootingDerivatives, ::testing::Values(0.1, 0.5));
+
+TEST(RefineOptionsTest, ShootingKnotIntervalIsChecked) {
+  RefineOptions options;
+  options.shooting_knot_interval = 0.3;
+  try {
+    options.Validate();
+    FAIL() << "0.3 s accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("shooting_knot_interval"), std::string::npos) << e.what();
+  }
 }
 
 TEST(RefineSetTest, SameResultForOneAndTwoThreads) {

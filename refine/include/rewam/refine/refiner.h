@@ -125,6 +125,16 @@ struct RefineWeights {
   double yaw_accel = 0.3;      // s^2/rad, per step
 };
 
+// The backend settings the refiner uses by default (RefineOptions::solver), sized to what the verification needs:
+// it checks the full bounds while the problem uses margin x bounds, so a violation of the problem's rows of 1e-4
+// is harmless. tol 1e-6, constraint tolerance 1e-4 (NLopt: min(that, 1e-6), its collocation states must match
+// the roll-out). Ipopt: acceptable level 1e-3 for 3 iterations, MUMPS scaling off (mumps_scaling 0,
+// mumps_permuting_scaling 0: about 20% less time here; the problem is well scaled). Ceres: augmented Lagrangian
+// from mu = 1e3, 4 constraint rows per penalty residual, function tolerance 1e-4, parameter tolerance 1e-8, 50
+// iterations per round, dense normal Cholesky (few variables, many rows). Measured in
+// benchmarks/results/refine-*.md.
+[[nodiscard]] solvers::SolverOptions RefinerSolverDefaults();
+
 struct RefineOptions {
   Backend backend = Backend::kIpopt;
   Limits limits;
@@ -139,7 +149,11 @@ struct RefineOptions {
   double limit_tolerance = 1e-3;     // slack on the full bounds in the verification
   double dynamics_tolerance = 1e-4;  // m or rad, solver states vs roll-out
   bool metric_comfort = true;        // also run the PDMS pipeline comfort check (ego)
-  solvers::SolverOptions solver;     // passed to the backend (time budget and iterations are overwritten)
+  // ceres (single shooting): the controls are knots this far apart, linear in time between them (0.5 s: 18
+  // variables, the fast default; 0.1 s: all 80 controls free). The states and every limit stay at 0.1 s.
+  double shooting_knot_interval = 0.5;
+  // Passed to the backend (time budget and iterations are overwritten).
+  solvers::SolverOptions solver = RefinerSolverDefaults();
   void Validate() const;             // rewam::Error naming the field
 };
 

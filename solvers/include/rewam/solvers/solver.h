@@ -24,8 +24,8 @@
 //          via maxtime and a forced stop from the callbacks. "iterations" counts objective evaluations.
 //   ceres  nonlinear least squares (residual terms only; general scalar costs are refused); variable bounds
 //          natively. Constraints are handled as declared by CeresOptions::constraint_handling:
-//          kAugmentedLagrangian (default) adds per row the residuals sqrt(mu) max(0, c - up + l_up / mu) and
-//          sqrt(mu) max(0, lo - c + l_lo / mu) (signed for equalities), re-solves after a PHR multiplier
+//          kAugmentedLagrangian (default) adds per row one residual sqrt(mu) hypot(d_up, d_lo), d_up =
+//          max(0, c - up + l_up / mu), d_lo = max(0, lo - c + l_lo / mu) (signed for equalities), re-solves after a PHR multiplier
 //          update, and multiplies mu by penalty_growth only when the violation did not fall 4x; kPenalty is
 //          the same with the multipliers kept at zero and mu grown every round; both stop when the worst
 //          violation is within tolerance or after max_penalty_rounds (the result is verified like any other);
@@ -99,13 +99,18 @@ struct NloptOptions {
 
 struct CeresOptions {
   enum class ConstraintHandling { kAugmentedLagrangian, kPenalty, kReject };
-  enum class LinearSolver { kAuto, kDenseQr, kSparseNormalCholesky };
+  enum class LinearSolver { kAuto, kDenseQr, kDenseNormalCholesky, kSparseNormalCholesky };
   ConstraintHandling constraint_handling = ConstraintHandling::kAugmentedLagrangian;
   double initial_penalty = 1e2;  // mu of the first round
   double penalty_growth = 10.0;  // mu multiplier between rounds
   int max_penalty_rounds = 20;   // rounds of (solve, update multipliers and/or mu)
   int max_iterations_per_round = 200;
-  // kAuto: dense QR up to 100 variables, else sparse normal Cholesky.
+  // Constraint rows combined into one penalty residual: sqrt(mu) * sqrt(sum of the g rows' d^2), the same cost
+  // and gradient with g times fewer rows (Gauss-Newton then sees one curvature direction per group while
+  // several of its rows are violated at once). 1: one residual per row.
+  int penalty_rows_per_residual = 1;
+  // kAuto: dense QR up to 100 variables, else sparse normal Cholesky. kDenseNormalCholesky forms J^T J densely:
+  // the cheapest for few variables and many residual rows (the refiner's knot shooting: 18 x ~1000).
   LinearSolver linear_solver = LinearSolver::kAuto;
   double function_tolerance = 1e-12;
   double parameter_tolerance = 1e-12;
