@@ -36,5 +36,5 @@ if(REWAM_WITH_IPOPT AND REWAM_DMUMPS_INCLUDE)
 endif()
 # The refiner (issue 6): a reporting program, see its header.
 add_executable(bench_refine bench_refine.cc)
-target_link_libraries(bench_refine PRIVATE rewam::refine rewam_warnings)
+target_link_libraries(bench_refine PRIVATE rewam::refine rewam_bench_harness rewam_warnings)
 target_compile_definitions(bench_refine PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

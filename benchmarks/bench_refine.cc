@@ -1,37 +1,55 @@
-// bench_refine: the refiner on inputs that look like generative samples (refiner.md section 6; issue 6).
+// bench_refine: the refiner and solver comparison report (refiner.md section 6; issues 6 and 9).
 //
-// Inputs: the expert (logged) ego trajectories of synthetic scenes (SceneGenerator, seed --seed) and of the
-// CommonRoad fixture scenes (data/commonroad-fixtures/*.xml cut with the default CutOptions), as NAVSIM's 8
-// poses at 0.5 s, perturbed with a seeded std::mt19937_64 (documented perturbation, per pose i = 1..8):
-//   position noise   x, y += N(0, sigma_pos = 0.3 m)
-//   speed wobble     along-track offset += sum_{j <= i} w_j * 0.5 s, w_j ~ N(0, 1.0 m/s) (a random-walk
-//   progress error) heading jitter   heading += N(0, 0.05 rad)
-// Per backend (and the unrefined input, "none"): time per trajectory (wall and thread CPU: the machine is
-// shared), iterations, share feasible (all hard limits + drivable + collision), returned source, worst
-// violation per check (max over trajectories), displacement from the input, NAVSIM comfort (metric pipeline)
-// pass rate before/after, PDMS and sub-scores (eval::SceneEvaluator) before/after. Sets (--sets S scenes): 8
-// modes (8 perturbation draws of the ego) x (ego + up to 10 nearest agents, each agent's logged future
-// perturbed the same way), RefineSet with one thread; time per set. Usage: bench_refine [--scenes N] [--sets
-// S] [--seed K] [--budget SECONDS] [--backends a,b,...] [--data DIR]
+// One command writes the report (see benchmarks/README.md):
+//   build/benchmarks/bench_refine --test /work/splits/test.jsonl --out benchmarks/results
+// It writes refine-<UTC date>.md (the report), .csv (one row per run) and .svg (time per trajectory).
+//
+// Inputs: expert (logged) ego futures as NAVSIM's 8 poses at 0.5 s, perturbed with a seeded std::mt19937_64
+// like a generative sample (per pose i = 1..8):
+//   position noise   x, y += N(0, 0.3 m)
+//   speed wobble     along-track offset += sum_{j <= i} w_j * 0.5 s, w_j ~ N(0, 1.0 m/s) (random-walk progress)
+//   heading jitter   heading += N(0, 0.05 rad)
+// from two datasets: "test" = the first --test-scenes scenes of the synthetic test split (--test FILE; default
+// 200 of 2000), and "fixtures" = the bundled CommonRoad fixture recordings cut into scenes (the same scenes as
+// `rewam import commonroad data/commonroad-fixtures/*.xml`; synthetic stand-ins for the missing NGSIM data, NOT
+// real traffic). Slow backends (ipopt, ipopt-lbfgs, nlopt-*) run on the first --slow-limit trajectories of each
+// dataset (default 40) and --slow-sets sets (default 1); every figure says its n.
+//
+// Per backend ("none" = the input unrefined; "ipopt-lbfgs" = Ipopt with the limited-memory Hessian): share of
+// outputs passing all hard limits + drivable + collision, the returned source, PDMS and sub-scores before and
+// after (the metric guard applied, as the CLI does), mean and worst displacement from the input, iterations,
+// worst violation per check, failing checks before and after, thread CPU and wall time per trajectory (median,
+// p95). Sets: --sets per dataset, 8 modes (8 perturbation draws of the ego) x (ego + up to 10 nearest moving
+// agents, each agent's logged future perturbed alike), RefineSet on one thread; time per set.
+// Every trajectory and every set runs as an isolated case (benchmarks/harness: fork, time limit), so a crash
+// or a hang becomes a recorded status.
+// Usage: bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
+//                     [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
 #include <time.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "harness.h"
 #include "rewam/core/commonroad.h"
+#include "rewam/core/error.h"
 #include "rewam/core/eval/pdms.h"
-#include "rewam/core/synthetic.h"
+#include "rewam/core/scene_io.h"
 #include "rewam/refine/refiner.h"
 
 using namespace rewam;
+namespace bench = rewam::bench;
 
 namespace {
 
@@ -41,13 +59,12 @@ double ThreadCpu() {
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double pos = q * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+std::string LoadAverage() {
+  double l[3] = {0, 0, 0};
+  if (getloadavg(l, 3) != 3) return "unknown";
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.2f %.2f %.2f", l[0], l[1], l[2]);
+  return buf;
 }
 
 std::vector<Pose2> Perturb(const std::vector<Pose2>& poses, std::mt19937_64& rng) {
@@ -63,256 +80,525 @@ std::vector<Pose2> Perturb(const std::vector<Pose2>& poses, std::mt19937_64& rng
   return out;
 }
 
-struct Stats {
-  std::vector<double> wall, cpu, iterations, mean_disp;
-  double max_disp = 0.0;
-  int n = 0, feasible = 0, comfort_before = 0, comfort_after = 0, limits_after = 0;
-  std::map<std::string, int> sources;
-  std::array<double, refine::kNumChecks> worst{};
-  std::array<int, refine::kNumChecks> failing{};
-  double pdms_before = 0, pdms_after = 0, nc_b = 0, nc_a = 0, dac_b = 0, dac_a = 0, ttc_b = 0, ttc_a = 0,
-         ep_b = 0, ep_a = 0, c_b = 0, c_a = 0;
-  int nc_worse = 0, dac_worse = 0, guarded = 0;
+bool HasFullFuture(const Scene& s) { return s.ego.HasFuture() && s.ego.future.back().t >= 4.0 - 1e-6; }
+
+struct BackendSetting {
+  std::string label;
+  refine::Backend backend = refine::Backend::kSmooth;
+  bool limited_memory = false;
+  bool none = false;
+  bool slow = false;
 };
 
-}  // namespace
+BackendSetting ParseSetting(const std::string& name) {
+  BackendSetting s;
+  s.label = name;
+  if (name == "none") {
+    s.none = true;
+    return s;
+  }
+  if (name == "ipopt-lbfgs") {
+    s.backend = refine::Backend::kIpopt;
+    s.limited_memory = true;
+  } else {
+    s.backend = refine::ParseBackend(name);
+  }
+  s.slow = s.backend == refine::Backend::kIpopt || s.backend == refine::Backend::kNloptSlsqp ||
+           s.backend == refine::Backend::kNloptAuglag;
+  return s;
+}
 
-int main(int argc, char** argv) {
-  int num_scenes = 30, num_sets = 3;
-  std::uint64_t seed = 7;
-  double budget = 1.0;
-  std::string data = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures";
-  std::vector<std::string> backends = {"smooth", "ipopt", "ceres", "nlopt-auglag", "nlopt-slsqp"};
-  for (int i = 1; i + 1 < argc; i += 2) {
-    const std::string a = argv[i], v = argv[i + 1];
-    if (a == "--scenes")
-      num_scenes = std::stoi(v);
-    else if (a == "--sets")
-      num_sets = std::stoi(v);
-    else if (a == "--seed")
-      seed = std::stoull(v);
-    else if (a == "--budget")
-      budget = std::stod(v);
-    else if (a == "--data")
-      data = v;
-    else if (a == "--backends") {
-      backends.clear();
-      std::stringstream ss(v);
-      std::string b;
-      while (std::getline(ss, b, ',')) backends.push_back(b);
-    }
-  }
-  // Scenes: synthetic, then CommonRoad fixtures.
+refine::RefineOptions OptionsFor(const BackendSetting& s, double budget) {
+  refine::RefineOptions o;
+  o.backend = s.none ? refine::Backend::kSmooth : s.backend;
+  o.time_budget_s = budget;
+  if (s.limited_memory) o.solver.ipopt.hessian = solvers::IpoptOptions::Hessian::kLimitedMemory;
+  return o;
+}
+
+struct Dataset {
+  std::string name;
   std::vector<Scene> scenes;
-  {
-    GeneratorOptions g;
-    g.seed = seed;
-    SceneGenerator gen(g);
-    for (int i = 0; i < num_scenes; ++i) scenes.push_back(gen.Generate(i));
-    int cr = 0;
-    if (std::filesystem::exists(data)) {
-      std::vector<std::string> files;
-      for (const auto& e : std::filesystem::directory_iterator(data)) {
-        if (e.path().extension() == ".xml") files.push_back(e.path().string());
-      }
-      std::sort(files.begin(), files.end());
-      for (const auto& f : files) {
-        for (auto& s : CutScenes(ReadCommonRoad(f))) {
-          scenes.push_back(std::move(s));
-          ++cr;
-        }
-      }
-    }
-    std::printf("scenes: %d synthetic (seed %llu) + %d CommonRoad fixture scenes\n", num_scenes,
-                static_cast<unsigned long long>(seed), cr);
-  }
+  std::vector<refine::SceneContext> contexts;
+  std::vector<std::vector<refine::Obstacle>> obstacles;
+  std::vector<std::unique_ptr<eval::SceneEvaluator>> evaluators;
   struct Item {
     size_t scene;
     std::vector<Pose2> input;
   };
   std::vector<Item> items;
+};
+
+void Prepare(Dataset& d, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
-  for (size_t s = 0; s < scenes.size(); ++s) {
-    const Scene& sc = scenes[s];
-    if (!sc.ego.HasFuture() || sc.ego.future.back().t < 4.0 - 1e-6) continue;
-    items.push_back({s, Perturb(ToNavsimPoses(sc.ego.FutureTrajectory()), rng)});
+  for (size_t s = 0; s < d.scenes.size(); ++s) {
+    d.contexts.push_back(refine::SceneContext::FromScene(d.scenes[s]));
+    d.obstacles.push_back(refine::SceneObstacles(d.scenes[s]));
+    d.evaluators.push_back(std::make_unique<eval::SceneEvaluator>(d.scenes[s]));
+    if (HasFullFuture(d.scenes[s]))
+      d.items.push_back({s, Perturb(ToNavsimPoses(d.scenes[s].ego.FutureTrajectory()), rng)});
   }
-  std::printf(
-      "trajectories: %zu (expert futures, perturbed: pos 0.3 m, speed wobble 1.0 m/s random walk, heading "
-      "0.05 rad)\n",
-      items.size());
-  std::vector<refine::SceneContext> contexts;
-  std::vector<std::unique_ptr<eval::SceneEvaluator>> evaluators;
-  std::vector<std::vector<refine::Obstacle>> obstacles;
-  const double t_ctx = ThreadCpu();
-  for (const Scene& sc : scenes) {
-    contexts.push_back(refine::SceneContext::FromScene(sc));
-    obstacles.push_back(refine::SceneObstacles(sc));
+}
+
+const char* kSub[6] = {"nc", "dac", "ttc", "ep", "c", "pdms"};
+double SubScore(const eval::SubScores& s, int i) {
+  const double v[6] = {s.nc, s.dac, s.ttc, s.ep, s.comfort, s.pdms};
+  return v[i];
+}
+
+std::string CheckName(int c) { return refine::ToString(static_cast<refine::Check>(c)); }
+
+bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setting, double budget) {
+  const Dataset::Item& item = d.items[i];
+  const Scene& sc = d.scenes[item.scene];
+  refine::RefineInput in;
+  in.trajectory = Trajectory::FromPoses(item.input, 0.5, 0.5);
+  in.initial = refine::EgoInitialState(sc);
+  in.vehicle = sc.ego.vehicle;
+  in.obstacles = d.obstacles[item.scene];
+  const refine::RefineOptions o = OptionsFor(setting, budget);
+  const auto w0 = std::chrono::steady_clock::now();
+  const double c0 = ThreadCpu();
+  refine::RefineResult r = refine::RefineTrajectory(in, &d.contexts[item.scene], o);
+  const double cpu = 1e3 * (ThreadCpu() - c0);
+  const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+  eval::SubScores before, after;
+  bool guarded = false;
+  if (setting.none) {
+    before = after = d.evaluators[item.scene]->Evaluate(item.input);
+    r.after = r.before;
+    r.feasible = r.before.Feasible();
+    r.source = refine::Source::kInput;
+    r.iterations = 0;
+    r.mean_displacement = r.max_displacement = 0.0;
+  } else {
+    // The NC/DAC rule on the metric (the CLI does the same; not timed: it runs the PDMS simulation twice).
+    guarded = refine::GuardWithMetric(*d.evaluators[item.scene], item.input, &r, &before, &after);
   }
-  std::printf("scene context (map + drivable field) build: %.1f ms CPU per scene\n",
-              1e3 * (ThreadCpu() - t_ctx) / static_cast<double>(scenes.size()));
-  for (const Scene& sc : scenes) evaluators.push_back(std::make_unique<eval::SceneEvaluator>(sc));
+  bench::Row row;
+  row["dataset"] = d.name;
+  row["backend"] = setting.label;
+  row["scene"] = sc.id;
+  row["cpu_ms"] = setting.none ? 0.0 : cpu;
+  row["wall_ms"] = setting.none ? 0.0 : wall;
+  row["iterations"] = static_cast<long long>(r.iterations);
+  row["feasible"] = r.feasible;
+  row["limits_ok"] = r.after.LimitsHold();
+  row["source"] = std::string(refine::ToString(r.source));
+  row["guarded"] = guarded;
+  row["disp_mean"] = r.mean_displacement;
+  row["disp_max"] = r.max_displacement;
+  row["metric_comfort_before"] = r.before.comfort_metric.Comfortable();
+  row["metric_comfort_after"] = r.after.comfort_metric.Comfortable();
+  for (int k = 0; k < 6; ++k) {
+    row[std::string(kSub[k]) + "_before"] = SubScore(before, k);
+    row[std::string(kSub[k]) + "_after"] = SubScore(after, k);
+  }
+  for (int c = 0; c < refine::kNumChecks; ++c) {
+    row["worst_" + CheckName(c)] = r.after.items[static_cast<size_t>(c)].worst;
+    row["fail_" + CheckName(c)] = !r.after.items[static_cast<size_t>(c)].Holds();
+    row["fail_before_" + CheckName(c)] = !r.before.items[static_cast<size_t>(c)].Holds();
+  }
+  row["fail_comfort_direct"] = !r.after.comfort_direct.Comfortable();
+  row["fail_before_comfort_direct"] = !r.before.comfort_direct.Comfortable();
+  return row;
+}
 
-  std::vector<eval::SubScores> before(items.size());
-  for (size_t i = 0; i < items.size(); ++i) before[i] = evaluators[items[i].scene]->Evaluate(items[i].input);
-
-  std::printf("\n== single ego trajectories (one thread, budget %.2f s) ==\n", budget);
-  std::printf("%-13s %5s %8s %8s %8s %8s %6s %6s %8s %8s %7s %7s %6s %6s %6s %6s %6s %6s  sources\n",
-              "backend", "n", "wall_med", "wall_p95", "cpu_med", "cpu_p95", "iters", "feas%", "disp_mu",
-              "disp_max", "comfB%", "comfA%", "PDMSb", "PDMSa", "NCb/a", "", "DACb/a", "");
-  std::map<std::string, Stats> all;
-  for (const std::string& name : std::vector<std::string>{"none"}) (void)name;
-  for (const std::string& b : backends) {
-    Stats st;
-    refine::RefineOptions o;
-    o.backend = refine::ParseBackend(b);
-    o.time_budget_s = budget;
-    for (size_t i = 0; i < items.size(); ++i) {
-      const Scene& sc = scenes[items[i].scene];
-      refine::RefineInput in;
-      in.trajectory = Trajectory::FromPoses(items[i].input, 0.5, 0.5);
-      in.initial = refine::EgoInitialState(sc);
-      in.vehicle = sc.ego.vehicle;
-      in.obstacles = obstacles[items[i].scene];
-      const auto w0 = std::chrono::steady_clock::now();
-      const double c0 = ThreadCpu();
-      refine::RefineResult r = refine::RefineTrajectory(in, &contexts[items[i].scene], o);
-      st.cpu.push_back(1e3 * (ThreadCpu() - c0));
-      st.wall.push_back(1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count());
-      // The NC/DAC rule on the metric (not timed: the guard runs the PDMS simulation twice).
-      eval::SubScores a;
-      if (refine::GuardWithMetric(*evaluators[items[i].scene], items[i].input, &r, nullptr, &a)) ++st.guarded;
-      st.iterations.push_back(r.iterations);
-      st.mean_disp.push_back(r.mean_displacement);
-      st.max_disp = std::max(st.max_disp, r.max_displacement);
-      ++st.n;
-      st.feasible += r.feasible ? 1 : 0;
-      st.limits_after += r.after.LimitsHold() ? 1 : 0;
-      st.comfort_before += r.before.comfort_metric.Comfortable() ? 1 : 0;
-      st.comfort_after += r.after.comfort_metric.Comfortable() ? 1 : 0;
-      st.sources[refine::ToString(r.source)]++;  // after the metric guard
-      for (int c = 0; c < refine::kNumChecks; ++c) {
-        st.worst[c] = std::max(st.worst[c], r.after.items[c].worst);
-        st.failing[c] += r.after.items[c].Holds() ? 0 : 1;
-      }
-      const eval::SubScores& bf = before[i];
-      st.pdms_before += bf.pdms;
-      st.pdms_after += a.pdms;
-      st.nc_b += bf.nc;
-      st.nc_a += a.nc;
-      st.dac_b += bf.dac;
-      st.dac_a += a.dac;
-      st.ttc_b += bf.ttc;
-      st.ttc_a += a.ttc;
-      st.ep_b += bf.ep;
-      st.ep_a += a.ep;
-      st.c_b += bf.comfort;
-      st.c_a += a.comfort;
-      st.nc_worse += a.nc < bf.nc ? 1 : 0;
-      st.dac_worse += a.dac < bf.dac ? 1 : 0;
+// 8 modes x (ego + up to 10 nearest moving agents) of scene `s`.
+std::vector<refine::ModeInput> MakeModes(const Dataset& d, size_t s, std::mt19937_64& rng) {
+  const Scene& sc = d.scenes[s];
+  std::vector<const refine::Obstacle*> movers;
+  for (const refine::Obstacle& o : d.obstacles[s]) {
+    if (o.center.EndTime() < 4.0 - 1e-6 || o.center.StartTime() > 1e-9) continue;
+    if (o.type == AgentType::kStaticObject) continue;
+    movers.push_back(&o);
+  }
+  const Vec2 ego = sc.ego.Current().pose.Position();
+  std::sort(movers.begin(), movers.end(), [&](const refine::Obstacle* a, const refine::Obstacle* b) {
+    return (a->center.PoseAt(0.0).Position() - ego).norm() < (b->center.PoseAt(0.0).Position() - ego).norm();
+  });
+  if (movers.size() > 10) movers.resize(10);
+  const auto expert = ToNavsimPoses(sc.ego.FutureTrajectory());
+  std::vector<refine::ModeInput> modes;
+  for (int m = 0; m < 8; ++m) {
+    refine::ModeInput mode;
+    mode.ego = Trajectory::FromPoses(Perturb(expert, rng), 0.5, 0.5);
+    for (const refine::Obstacle* o : movers) {
+      std::vector<Pose2> poses;
+      for (int i = 1; i <= 8; ++i) poses.push_back(o->center.PoseAt(0.5 * i));
+      refine::AgentTrack t;
+      t.agent = *o;
+      t.agent.center = Trajectory::FromPoses(Perturb(poses, rng), 0.5, 0.5);
+      const Pose2 c0 = o->center.PoseAt(0.0), c1 = o->center.PoseAt(0.1);
+      t.initial = refine::AgentInitialState(*o, c0, std::hypot(c1.x - c0.x, c1.y - c0.y) / 0.1);
+      mode.agents.push_back(t);
     }
-    const double n = std::max(1, st.n);
-    std::string sources;
-    for (const auto& [k, v] : st.sources) sources += k + ":" + std::to_string(v) + " ";
-    sources += "metric-guarded:" + std::to_string(st.guarded);
-    std::printf(
-        "%-13s %5d %8.2f %8.2f %8.2f %8.2f %6.0f %6.1f %8.3f %8.3f %7.1f %7.1f %6.3f %6.3f %6.3f %6.3f %6.3f "
-        "%6.3f  %s\n",
-        b.c_str(), st.n, Quantile(st.wall, 0.5), Quantile(st.wall, 0.95), Quantile(st.cpu, 0.5),
-        Quantile(st.cpu, 0.95), Quantile(st.iterations, 0.5), 100.0 * st.feasible / n,
-        Quantile(st.mean_disp, 0.5), st.max_disp, 100.0 * st.comfort_before / n, 100.0 * st.comfort_after / n,
-        st.pdms_before / n, st.pdms_after / n, st.nc_b / n, st.nc_a / n, st.dac_b / n, st.dac_a / n,
-        sources.c_str());
-    all[b] = st;
+    modes.push_back(std::move(mode));
   }
-  std::printf("\nsub-scores before -> after (means) and where refinement made NC / DAC worse (must be 0):\n");
-  std::printf("%-13s %13s %13s %13s %13s %13s %13s  %s  %s\n", "backend", "NC", "DAC", "TTC", "EP", "C",
-              "PDMS", "NC_worse", "DAC_worse");
-  for (const auto& b : backends) {
-    const Stats& st = all[b];
-    const double n = std::max(1, st.n);
-    std::printf(
-        "%-13s %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f %6.3f->%5.3f  %8d  %9d\n",
-        b.c_str(), st.nc_b / n, st.nc_a / n, st.dac_b / n, st.dac_a / n, st.ttc_b / n, st.ttc_a / n,
-        st.ep_b / n, st.ep_a / n, st.c_b / n, st.c_a / n, st.pdms_before / n, st.pdms_after / n, st.nc_worse,
-        st.dac_worse);
-  }
-  std::printf(
-      "\nworst violation after refinement per check (max over trajectories; failing trajectories):\n%-13s",
-      "backend");
-  for (int c = 0; c < refine::kNumChecks; ++c)
-    std::printf(" %15s", refine::ToString(static_cast<refine::Check>(c)));
-  std::printf("\n");
-  for (const auto& b : backends) {
-    const Stats& st = all[b];
-    std::printf("%-13s", b.c_str());
-    for (int c = 0; c < refine::kNumChecks; ++c) std::printf(" %9.3g (%3d)", st.worst[c], st.failing[c]);
-    std::printf("\n");
-  }
+  return modes;
+}
 
-  // Sets.
-  if (num_sets > 0) {
-    std::printf("\n== sets: 8 modes x (ego + up to 10 agents), one thread, budget %.2f s per trajectory ==\n",
-                budget);
-    std::printf("%-13s %4s %12s %10s %10s %10s %8s %8s\n", "backend", "sets", "participants", "wall_med",
-                "wall_p95", "cpu_med", "ego_feas%", "agt_feas%");
-    for (const auto& b : backends) {
-      std::vector<double> wall, cpu;
-      int ego_ok = 0, ego_n = 0, agent_ok = 0, agent_n = 0, participants = 0;
-      std::mt19937_64 srng(seed + 1);
-      int done = 0;
-      for (size_t s = 0; s < scenes.size() && done < num_sets; ++s) {
-        const Scene& sc = scenes[s];
-        if (!sc.ego.HasFuture() || sc.ego.future.back().t < 4.0 - 1e-6) continue;
-        const auto& obs = obstacles[s];
-        std::vector<refine::ModeInput> modes;
-        const auto expert = ToNavsimPoses(sc.ego.FutureTrajectory());
-        for (int m = 0; m < 8; ++m) {
-          refine::ModeInput mode;
-          mode.ego = Trajectory::FromPoses(Perturb(expert, srng), 0.5, 0.5);
-          int count = 0;
-          for (const refine::Obstacle& o : obs) {
-            if (count >= 10 || o.center.EndTime() < 4.0 - 1e-6 || o.center.StartTime() > 1e-9) continue;
-            if (o.type == AgentType::kStaticObject) continue;
-            std::vector<Pose2> poses;
-            for (int i = 1; i <= 8; ++i) poses.push_back(o.center.PoseAt(0.5 * i));
-            refine::AgentTrack t;
-            t.agent = o;
-            t.agent.center = Trajectory::FromPoses(Perturb(poses, srng), 0.5, 0.5);
-            const Pose2 c0 = o.center.PoseAt(0.0);
-            const Pose2 c1 = o.center.PoseAt(0.1);
-            t.initial = refine::AgentInitialState(o, c0, std::hypot(c1.x - c0.x, c1.y - c0.y) / 0.1);
-            mode.agents.push_back(t);
-            ++count;
-          }
-          modes.push_back(std::move(mode));
-        }
-        refine::SetOptions so;
-        so.refine.backend = refine::ParseBackend(b);
-        so.refine.time_budget_s = budget;
-        so.threads = 1;
-        const auto w0 = std::chrono::steady_clock::now();
-        const double c0 = ThreadCpu();
-        const refine::SetResult r =
-            refine::RefineSet(modes, refine::EgoInitialState(sc), sc.ego.vehicle, obs, &contexts[s], so);
-        cpu.push_back(1e3 * (ThreadCpu() - c0));
-        wall.push_back(1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count());
-        participants = 0;
-        for (const auto& m : r.modes) {
-          ego_ok += m.ego.feasible ? 1 : 0;
-          ++ego_n;
-          for (const auto& a : m.agents) {
-            agent_ok += a.feasible ? 1 : 0;
-            ++agent_n;
-          }
-          participants = std::max(participants, 1 + static_cast<int>(m.agents.size()));
-        }
-        ++done;
-      }
-      std::printf("%-13s %4d %12d %10.1f %10.1f %10.1f %8.1f %8.1f\n", b.c_str(), done, participants,
-                  Quantile(wall, 0.5), Quantile(wall, 0.95), Quantile(cpu, 0.5),
-                  100.0 * ego_ok / std::max(1, ego_n), 100.0 * agent_ok / std::max(1, agent_n));
+bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, double budget, std::uint64_t seed) {
+  std::mt19937_64 rng(seed + s);
+  const std::vector<refine::ModeInput> modes = MakeModes(d, s, rng);
+  refine::SetOptions so;
+  so.refine = OptionsFor(setting, budget);
+  so.threads = 1;
+  const Scene& sc = d.scenes[s];
+  const auto w0 = std::chrono::steady_clock::now();
+  const double c0 = ThreadCpu();
+  const refine::SetResult r =
+      refine::RefineSet(modes, refine::EgoInitialState(sc), sc.ego.vehicle, d.obstacles[s], &d.contexts[s], so);
+  const double cpu = 1e3 * (ThreadCpu() - c0);
+  const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+  long long ego_ok = 0, agents = 0, agent_ok = 0;
+  for (const auto& m : r.modes) {
+    ego_ok += m.ego.feasible ? 1 : 0;
+    for (const auto& a : m.agents) {
+      ++agents;
+      agent_ok += a.feasible ? 1 : 0;
     }
+  }
+  bench::Row row;
+  row["dataset"] = d.name;
+  row["backend"] = setting.label;
+  row["scene"] = sc.id;
+  row["set_cpu_ms"] = cpu;
+  row["set_wall_ms"] = wall;
+  row["participants"] = static_cast<long long>(r.modes.size()) + agents;
+  row["ego_feasible"] = ego_ok;
+  row["agents_feasible"] = agent_ok;
+  row["agents"] = agents;
+  return row;
+}
+
+std::string Fmt(double v, int prec = 2) {
+  if (std::isnan(v)) return "-";
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", prec, v);
+  return buf;
+}
+std::string Sci(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.3g", v);
+  return buf;
+}
+
+struct Group {
+  std::vector<const bench::Row*> rows;
+  int failed_runs = 0;
+};
+
+double Num(const bench::Row& r, const std::string& k) {
+  const auto it = r.find(k);
+  if (it == r.end()) return std::nan("");
+  if (const double* d = std::get_if<double>(&it->second)) return *d;
+  if (const long long* i = std::get_if<long long>(&it->second)) return static_cast<double>(*i);
+  if (const bool* b = std::get_if<bool>(&it->second)) return *b ? 1.0 : 0.0;
+  return std::nan("");
+}
+std::string Text(const bench::Row& r, const std::string& k) {
+  const auto it = r.find(k);
+  if (it == r.end()) return "";
+  if (const std::string* s = std::get_if<std::string>(&it->second)) return *s;
+  return "";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string test_file = "/work/splits/test.jsonl";
+  std::string fixtures = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures";
+  std::string out_dir = std::string(REWAM_SOURCE_DIR) + "/benchmarks/results";
+  int test_scenes = 200, num_sets = 3, slow_limit = 40, slow_sets = 1;
+  std::uint64_t seed = 7;
+  double budget = 1.0;
+  bool isolate = true;
+  std::vector<std::string> backends = {"none",  "smooth",      "ceres",       "ipopt",
+                                       "ipopt-lbfgs", "nlopt-slsqp", "nlopt-auglag"};
+  try {
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      if (a == "--no-isolate") {
+        isolate = false;
+        continue;
+      }
+      if (i + 1 >= argc) throw Error("bench_refine: " + a + " needs a value");
+      const std::string v = argv[++i];
+      if (a == "--test") test_file = v;
+      else if (a == "--test-scenes") test_scenes = std::stoi(v);
+      else if (a == "--fixtures") fixtures = v;
+      else if (a == "--sets") num_sets = std::stoi(v);
+      else if (a == "--slow-limit") slow_limit = std::stoi(v);
+      else if (a == "--slow-sets") slow_sets = std::stoi(v);
+      else if (a == "--seed") seed = std::stoull(v);
+      else if (a == "--budget") budget = std::stod(v);
+      else if (a == "--out") out_dir = v;
+      else if (a == "--backends") {
+        backends.clear();
+        std::stringstream ss(v);
+        std::string b;
+        while (std::getline(ss, b, ',')) backends.push_back(b);
+      } else {
+        throw Error("bench_refine: unknown option " + a);
+      }
+    }
+    std::vector<BackendSetting> settings;
+    for (const auto& b : backends) settings.push_back(ParseSetting(b));
+
+    std::vector<Dataset> datasets(2);
+    datasets[0].name = "test";
+    if (test_scenes > 0 && std::filesystem::exists(test_file)) {
+      std::vector<Scene> all = ReadScenes(test_file);
+      if (static_cast<int>(all.size()) > test_scenes) all.resize(static_cast<size_t>(test_scenes));
+      datasets[0].scenes = std::move(all);
+    } else if (test_scenes > 0) {
+      std::fprintf(stderr, "bench_refine: %s not found: the test dataset is skipped\n", test_file.c_str());
+    }
+    datasets[1].name = "fixtures";
+    if (std::filesystem::exists(fixtures)) {
+      std::vector<std::string> files;
+      for (const auto& e : std::filesystem::directory_iterator(fixtures))
+        if (e.path().extension() == ".xml") files.push_back(e.path().string());
+      std::sort(files.begin(), files.end());
+      for (const auto& f : files)
+        for (auto& s : CutScenes(ReadCommonRoad(f))) datasets[1].scenes.push_back(std::move(s));
+    }
+    for (Dataset& d : datasets) Prepare(d, seed);
+
+    std::vector<bench::Column> columns = {
+        {"dataset", bench::ColumnType::kText, ""},     {"backend", bench::ColumnType::kText, ""},
+        {"scene", bench::ColumnType::kText, ""},       {"cpu_ms", bench::ColumnType::kReal, "ms"},
+        {"wall_ms", bench::ColumnType::kReal, "ms"},   {"iterations", bench::ColumnType::kInteger, ""},
+        {"feasible", bench::ColumnType::kBool, ""},    {"limits_ok", bench::ColumnType::kBool, ""},
+        {"source", bench::ColumnType::kText, ""},      {"guarded", bench::ColumnType::kBool, ""},
+        {"disp_mean", bench::ColumnType::kReal, "m"},  {"disp_max", bench::ColumnType::kReal, "m"},
+        {"metric_comfort_before", bench::ColumnType::kBool, ""},
+        {"metric_comfort_after", bench::ColumnType::kBool, ""},
+        {"fail_comfort_direct", bench::ColumnType::kBool, ""},
+        {"fail_before_comfort_direct", bench::ColumnType::kBool, ""},
+        {"set_cpu_ms", bench::ColumnType::kReal, "ms"}, {"set_wall_ms", bench::ColumnType::kReal, "ms"},
+        {"participants", bench::ColumnType::kInteger, ""}, {"ego_feasible", bench::ColumnType::kInteger, ""},
+        {"agents_feasible", bench::ColumnType::kInteger, ""}, {"agents", bench::ColumnType::kInteger, ""}};
+    for (int k = 0; k < 6; ++k) {
+      columns.push_back({std::string(kSub[k]) + "_before", bench::ColumnType::kReal, ""});
+      columns.push_back({std::string(kSub[k]) + "_after", bench::ColumnType::kReal, ""});
+    }
+    for (int c = 0; c < refine::kNumChecks; ++c) {
+      columns.push_back({"worst_" + CheckName(c), bench::ColumnType::kReal, ""});
+      columns.push_back({"fail_" + CheckName(c), bench::ColumnType::kBool, ""});
+      columns.push_back({"fail_before_" + CheckName(c), bench::ColumnType::kBool, ""});
+    }
+    bench::Log log("refine", columns);
+    const std::string load_start = LoadAverage();
+    log.SetMeta("seed", std::to_string(seed));
+    log.SetMeta("budget_s", Fmt(budget, 3));
+    log.SetMeta("threads", "1 (one trajectory or set at a time, RefineSet threads = 1)");
+    log.SetMeta("load_average_start", load_start);
+    log.SetMeta("test_split", test_file + " (first " + std::to_string(datasets[0].scenes.size()) + " scenes)");
+    log.SetMeta("fixtures", fixtures + " (" + std::to_string(datasets[1].scenes.size()) +
+                                " scenes; synthetic CommonRoad stand-ins, not real NGSIM traffic)");
+
+    bench::RunOptions ro;
+    ro.isolate = isolate;
+    ro.timeout_seconds = 60.0;
+    // Results by (dataset, backend) for the report (also kept in the log).
+    std::map<std::pair<std::string, std::string>, Group> traj, sets;
+    std::vector<bench::RunResult> keep;
+    keep.reserve(100000);
+    for (const Dataset& d : datasets) {
+      for (const BackendSetting& s : settings) {
+        const size_t n = s.slow ? std::min(d.items.size(), static_cast<size_t>(std::max(0, slow_limit)))
+                                : d.items.size();
+        std::fprintf(stderr, "%s / %s: %zu trajectories\n", d.name.c_str(), s.label.c_str(), n);
+        for (size_t i = 0; i < n; ++i) {
+          bench::RunResult r = bench::RunCase([&] { return RunTrajectory(d, i, s, budget); }, ro);
+          log.Add(d.name + "/" + s.label + "/" + std::to_string(i), r);
+          keep.push_back(std::move(r));
+        }
+        if (s.none) continue;
+        int done = 0;
+        const int set_count = s.slow ? std::min(num_sets, slow_sets) : num_sets;
+        for (size_t sc = 0; sc < d.scenes.size() && done < set_count; ++sc) {
+          if (!HasFullFuture(d.scenes[sc])) continue;
+          bench::RunResult r = bench::RunCase([&] { return RunSet(d, sc, s, budget, seed); }, ro);
+          log.Add(d.name + "/" + s.label + "/set" + std::to_string(done), r);
+          keep.push_back(std::move(r));
+          ++done;
+        }
+      }
+    }
+    for (const bench::RunResult& r : keep) {
+      const std::string ds = Text(r.row, "dataset"), be = Text(r.row, "backend");
+      const bool is_set = r.row.count("set_cpu_ms") > 0;
+      Group& g = (is_set ? sets : traj)[{ds, be}];
+      if (r.status != bench::RunStatus::kOk) {
+        ++g.failed_runs;
+        continue;
+      }
+      g.rows.push_back(&r.row);
+    }
+    for (const bench::RunResult& r : keep) {
+      if (r.status == bench::RunStatus::kOk) continue;
+      // Rows of failed runs are empty: count them under the case's own name (printed below).
+      std::fprintf(stderr, "run failed (%s): %s\n", bench::ToString(r.status), r.message.c_str());
+    }
+    log.SetMeta("load_average_end", LoadAverage());
+
+    // ---- the report ----
+    std::ostringstream md;
+    md << "# Refiner and solver comparison (bench_refine)\n\n";
+    md << "Command: `build/benchmarks/bench_refine --test " << test_file << " --test-scenes " << test_scenes
+       << " --sets " << num_sets << " --slow-limit " << slow_limit << " --slow-sets " << slow_sets << " --seed " << seed << " --budget " << budget
+       << "`\n\n";
+    md << "Machine: shared 2-core Xeon VM (other jobs were running: see the load averages; thread CPU time is\n"
+          "the figure to compare, wall time includes waiting for a core). One thread.\n\n";
+    md << log.MetaMarkdown() << "\n";
+    md << "Inputs: expert ego futures perturbed like generative samples (position noise N(0, 0.3 m), speed wobble\n"
+          "as a random walk of N(0, 1 m/s) x 0.5 s along the track, heading jitter N(0, 0.05 rad), at the 8 poses\n"
+          "0.5 s apart). `test` = synthetic test split subset; `fixtures` = the bundled CommonRoad fixture\n"
+          "scenes (synthetic stand-ins for the NGSIM recordings we do not have: not real traffic). `none` = the\n"
+          "input itself. Slow backends ran on the first " << slow_limit << " trajectories and " << slow_sets
+       << " set(s) of each dataset (n says).\n"
+          "Feasible = every hard limit (full bounds), drivable area by corners and collisions by boxes hold.\n\n";
+    std::vector<std::string> svg_labels;
+    std::vector<bench::Stats> svg_stats;
+    for (const Dataset& d : datasets) {
+      if (d.items.empty()) continue;
+      md << "## " << d.name << ": single ego trajectories\n\n";
+      md << "| backend | n | feasible % | limits % | CPU med ms | CPU p95 ms | wall med ms | wall p95 ms | iters med "
+            "| disp mean m | disp worst m | sources | runs failed |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      for (const BackendSetting& s : settings) {
+        const Group& g = traj[{d.name, s.label}];
+        const double n = static_cast<double>(g.rows.size());
+        std::vector<double> cpu, wall, it, dm;
+        double feas = 0, lim = 0, worst_disp = 0;
+        std::map<std::string, int> src;
+        for (const bench::Row* r : g.rows) {
+          cpu.push_back(Num(*r, "cpu_ms"));
+          wall.push_back(Num(*r, "wall_ms"));
+          it.push_back(Num(*r, "iterations"));
+          dm.push_back(Num(*r, "disp_mean"));
+          feas += Num(*r, "feasible");
+          lim += Num(*r, "limits_ok");
+          worst_disp = std::max(worst_disp, Num(*r, "disp_max"));
+          src[Text(*r, "source") + (Num(*r, "guarded") > 0 ? "(guard)" : "")]++;
+        }
+        std::string sources;
+        for (const auto& [k, v] : src) sources += k + ":" + std::to_string(v) + " ";
+        double mean_disp = 0;
+        for (double v : dm) mean_disp += v / std::max(1.0, n);
+        md << "| " << s.label << " | " << g.rows.size() << " | " << Fmt(100 * feas / std::max(1.0, n), 1) << " | "
+           << Fmt(100 * lim / std::max(1.0, n), 1) << " | " << Fmt(bench::Percentile(cpu, 50)) << " | "
+           << Fmt(bench::Percentile(cpu, 95)) << " | " << Fmt(bench::Percentile(wall, 50)) << " | "
+           << Fmt(bench::Percentile(wall, 95)) << " | " << Fmt(bench::Percentile(it, 50), 0) << " | "
+           << Fmt(mean_disp, 3) << " | " << Fmt(worst_disp, 2) << " | " << sources << "| " << g.failed_runs
+           << " |\n";
+        if (!s.none) {
+          svg_labels.push_back(d.name + " " + s.label);
+          svg_stats.push_back(bench::Summarize(cpu));
+        }
+      }
+      md << "\nPDMS and sub-scores, mean before -> after (after the metric guard); NC/DAC worse must be 0:\n\n";
+      md << "| backend | NC | DAC | TTC | EP | C | PDMS | NC worse | DAC worse |\n|---|---|---|---|---|---|---|---|---|\n";
+      for (const BackendSetting& s : settings) {
+        const Group& g = traj[{d.name, s.label}];
+        const double n = std::max<double>(1.0, static_cast<double>(g.rows.size()));
+        md << "| " << s.label;
+        for (int k = 0; k < 6; ++k) {
+          double b = 0, a = 0;
+          for (const bench::Row* r : g.rows) {
+            b += Num(*r, std::string(kSub[k]) + "_before") / n;
+            a += Num(*r, std::string(kSub[k]) + "_after") / n;
+          }
+          md << " | " << Fmt(b, 3) << " -> " << Fmt(a, 3);
+        }
+        int ncw = 0, dacw = 0;
+        for (const bench::Row* r : g.rows) {
+          ncw += Num(*r, "nc_after") < Num(*r, "nc_before") ? 1 : 0;
+          dacw += Num(*r, "dac_after") < Num(*r, "dac_before") ? 1 : 0;
+        }
+        md << " | " << ncw << " | " << dacw << " |\n";
+      }
+      md << "\nWorst violation after refinement per check (max over trajectories; units of the check: m/s^2, "
+            "m/s^3, rad/s, rad/s^2, m/s, m (drivable depth shortfall), 1 (collision), m (dynamics)) and, in "
+            "brackets, the number of failing trajectories after / before:\n\n| backend |";
+      for (int c = 0; c < refine::kNumChecks; ++c) md << " " << CheckName(c) << " |";
+      md << " NAVSIM comfort (direct) |\n|---|";
+      for (int c = 0; c <= refine::kNumChecks; ++c) md << "---|";
+      md << "\n";
+      for (const BackendSetting& s : settings) {
+        const Group& g = traj[{d.name, s.label}];
+        md << "| " << s.label << " |";
+        for (int c = 0; c < refine::kNumChecks; ++c) {
+          double worst = 0;
+          int fail = 0, fail_b = 0;
+          for (const bench::Row* r : g.rows) {
+            worst = std::max(worst, Num(*r, "worst_" + CheckName(c)));
+            fail += Num(*r, "fail_" + CheckName(c)) > 0 ? 1 : 0;
+            fail_b += Num(*r, "fail_before_" + CheckName(c)) > 0 ? 1 : 0;
+          }
+          md << " " << Sci(worst) << " (" << fail << "/" << fail_b << ") |";
+        }
+        int fail = 0, fail_b = 0;
+        for (const bench::Row* r : g.rows) {
+          fail += Num(*r, "fail_comfort_direct") > 0 ? 1 : 0;
+          fail_b += Num(*r, "fail_before_comfort_direct") > 0 ? 1 : 0;
+        }
+        md << " (" << fail << "/" << fail_b << ") |\n";
+      }
+      md << "\n";
+      if (num_sets > 0) {
+        md << "## " << d.name << ": sets (8 modes x (ego + up to 10 agents), RefineSet, one thread)\n\n";
+        md << "| backend | sets | participants | CPU med ms | CPU p95 ms | wall med ms | wall p95 ms | ego feasible % "
+              "| agents feasible % | runs failed |\n|---|---|---|---|---|---|---|---|---|---|\n";
+        for (const BackendSetting& s : settings) {
+          if (s.none) continue;
+          const Group& g = sets[{d.name, s.label}];
+          std::vector<double> cpu, wall;
+          double ego = 0, egos = 0, ag = 0, ags = 0, part = 0;
+          for (const bench::Row* r : g.rows) {
+            cpu.push_back(Num(*r, "set_cpu_ms"));
+            wall.push_back(Num(*r, "set_wall_ms"));
+            ego += Num(*r, "ego_feasible");
+            egos += 8;
+            ag += Num(*r, "agents_feasible");
+            ags += Num(*r, "agents");
+            part = std::max(part, Num(*r, "participants"));
+          }
+          md << "| " << s.label << " | " << g.rows.size() << " | " << Fmt(part, 0) << " | "
+             << Fmt(bench::Percentile(cpu, 50), 1) << " | " << Fmt(bench::Percentile(cpu, 95), 1) << " | "
+             << Fmt(bench::Percentile(wall, 50), 1) << " | " << Fmt(bench::Percentile(wall, 95), 1) << " | "
+             << Fmt(100 * ego / std::max(1.0, egos), 1) << " | " << Fmt(100 * ag / std::max(1.0, ags), 1) << " | "
+             << g.failed_runs << " |\n";
+        }
+        md << "\n";
+      }
+    }
+    md << "Load average at the start: " << load_start << "; at the end: " << LoadAverage() << ".\n";
+
+    std::filesystem::create_directories(out_dir);
+    const std::time_t now = std::time(nullptr);
+    char date[32];
+    std::strftime(date, sizeof(date), "%Y-%m-%d", std::gmtime(&now));
+    const std::string base = out_dir + "/refine-" + date;
+    const auto write = [](const std::string& path, const std::string& text) {
+      const std::string tmp = path + ".tmp";
+      {
+        std::ofstream f(tmp);
+        f << text;
+        if (!f) throw Error(path + ": cannot write");
+      }
+      std::filesystem::rename(tmp, path);
+    };
+    write(base + ".md", md.str());
+    write(base + ".csv", log.ToCsv());
+    write(base + ".svg", bench::SvgBarChart("thread CPU time per ego trajectory", "ms", svg_labels, svg_stats));
+    std::printf("%s", md.str().c_str());
+    std::printf("wrote %s.{md,csv,svg}\n", base.c_str());
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_refine: error: %s\n", e.what());
+    return 1;
   }
   return 0;
 }

@@ -179,6 +179,18 @@ std::vector<Obstacle> SceneObstacles(const Scene& scene) {
 
 SceneContext SceneContext::FromScene(const Scene& scene, double radius, double cell) {
   SceneContext c;
+  if (!(radius > 0.0)) {
+    const Vec2 ego = scene.ego.history.empty() ? Vec2(0, 0) : scene.ego.Current().pose.Position();
+    const double horizon = kSteps * kDt;
+    double reach = std::max(0.0, scene.ego.speed) * horizon + 25.0;
+    for (const Agent& a : scene.agents) {
+      if (!a.PresentAtZero() || a.type == AgentType::kStaticObject) continue;
+      const double d = (a.history.back().pose.Position() - ego).norm();
+      if (d > 60.0) continue;
+      reach = std::max(reach, d + std::max(0.0, a.history.back().Speed()) * horizon + 25.0);
+    }
+    radius = std::clamp(reach, 40.0, 200.0);
+  }
   c.map = eval::DrivableMap::FromScene(scene, radius);
   if (!c.map.drivable.empty()) {
     const Vec2 o = scene.ego.history.empty() ? Vec2(0, 0) : scene.ego.Current().pose.Position();

@@ -181,8 +181,11 @@ struct SceneContext {
   eval::DrivableMap map;
   DrivableField field;
   [[nodiscard]] bool HasMap() const { return !map.drivable.empty(); }
-  // radius: map extent around the ego; cell: the field's cell size.
-  [[nodiscard]] static SceneContext FromScene(const Scene& scene, double radius = 70.0, double cell = 0.25);
+  // radius: map extent around the ego (the polygons within it and the field's window); <= 0 (the default):
+  // what the horizon can reach, the largest of (distance from the ego + 4 s x speed + 25 m) over the ego and
+  // the moving agents within 60 m of it, in [40, 200] m (a fixed 70 m let a freeway ego leave the field's
+  // window, which then read as off-road, within 4 s). cell: the field's cell size.
+  [[nodiscard]] static SceneContext FromScene(const Scene& scene, double radius = 0.0, double cell = 0.25);
 };
 
 enum class Check {
