@@ -11,6 +11,7 @@
 
 #include "formulation.h"
 #include "rewam/core/angles.h"
+#include "rewam/core/commonroad.h"
 #include "rewam/core/error.h"
 #include "rewam/refine/drivable_field.h"
 
@@ -296,7 +297,9 @@ TEST(RefineOptionsTest, ShootingKnotIntervalIsChecked) {
   }
 }
 
-TEST(RefineSetTest, SameResultForOneAndTwoThreads) {
+class RefineSetThreads : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(RefineSetThreads, SameResultForOneAndTwoThreads) {
   const SceneContext ctx = Corridor(-6.0, 6.0);
   std::vector<ModeInput> modes;
   for (int m = 0; m < 2; ++m) {
@@ -325,7 +328,7 @@ TEST(RefineSetTest, SameResultForOneAndTwoThreads) {
   }
   SetOptions options;
   options.refine.time_budget_s = 20.0;
-  options.refine.backend = Backend::kIpopt;
+  options.refine.backend = ParseBackend(GetParam());
   options.threads = 1;
   const SetResult one = RefineSet(modes, Start(9.0), VehicleParameters(), {}, &ctx, options);
   options.threads = 2;
@@ -347,6 +350,61 @@ TEST(RefineSetTest, SameResultForOneAndTwoThreads) {
     for (size_t a = 0; a < 2; ++a) same(one.modes[m].agents[a], two.modes[m].agents[a]);
     EXPECT_EQ(one.modes[m].ego.source, Source::kRefined) << one.modes[m].ego.reason;
   }
+}
+
+
+// ceres also exercises the per-thread roll-out cache of the shooting terms.
+INSTANTIATE_TEST_SUITE_P(Backends, RefineSetThreads, ::testing::Values("ipopt", "ceres"), BackendTestName);
+
+// Shooting terms of different formulations keep apart in the roll-out cache (keyed by formulation, not by the
+// variables' values alone), also when a problem is copied or stacked.
+TEST(FormulationTest, ShootingTermsOfDifferentProblemsDoNotShareRollOuts) {
+  RefineOptions options;
+  const InitialState init = Start(8.0);
+  VehicleParameters vehicle;
+  const auto make = [&](double lateral) {
+    const auto traj = NavsimFrom([lateral](double t) { return Vec2(8 * t, lateral * t / 4); });
+    const internal::Reference ref = internal::MakeReference(traj, init);
+    const auto u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+    return internal::BuildShootingFormulation(ref, init, vehicle, {}, nullptr, u0, options);
+  };
+  const internal::Formulation a = make(0.0), b = make(3.0);
+  const Eigen::VectorXd x = a.problem.initial();
+  double ca = 0, cb = 0, ca2 = 0;
+  ASSERT_TRUE(a.problem.EvalCost(x.data(), &ca));
+  ASSERT_TRUE(b.problem.EvalCost(x.data(), &cb));  // the same point, another reference
+  ASSERT_TRUE(a.problem.EvalCost(x.data(), &ca2));
+  EXPECT_GT(std::abs(ca - cb), 1.0);
+  EXPECT_EQ(ca, ca2);
+  solvers::Problem stacked = a.problem;
+  stacked.Append(b.problem, "b/");
+  Eigen::VectorXd xx(2 * x.size());
+  xx << x, x;
+  double cs = 0;
+  ASSERT_TRUE(stacked.EvalCost(xx.data(), &cs));
+  EXPECT_NEAR(cs, ca + cb, 1e-9 * (1 + std::abs(cs)));
+}
+
+// The scene's field covers what a freeway ego reaches in 4 s: the logged future at t = 4 s, inside the map's
+// polygons, is inside the field too (a fixed 70 m window read it as off-road).
+TEST(SceneContextTest, FieldCoversTheHorizonOfAFastEgo) {
+  const auto scenes =
+      CutScenes(ReadCommonRoad(std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures/ZAM_Fixture-1_1_T-1.xml"));
+  int checked = 0;
+  for (const Scene& sc : scenes) {
+    if (sc.ego.speed < 25.0 || !sc.ego.HasFuture() || sc.ego.future.back().t < 4.0 - 1e-6) continue;
+    const SceneContext ctx = SceneContext::FromScene(sc);
+    const Pose2 end = sc.ego.FutureTrajectory().PoseAt(4.0);
+    const Vec2 centre = sc.ego.vehicle.CenterFromRearAxle(end).Position();
+    const Vec2 d = centre - sc.ego.Current().pose.Position();
+    if (d.cwiseAbs().maxCoeff() < 80.0) continue;  // outside the old window (70 m + 5 m padding)
+    if (!ctx.map.InDrivable(centre)) continue;
+    EXPECT_GT(ctx.field.Depth(centre), 0.0) << sc.id;
+    // The point the test is about: a 70 m window reads the same point as off-road.
+    EXPECT_LT(SceneContext::FromScene(sc, 70.0).field.Depth(centre), 0.0) << sc.id;
+    if (++checked >= 3) break;
+  }
+  EXPECT_GT(checked, 0) << "no fast fixture scene found";
 }
 
 TEST(RefineOptionsTest, BadOptionsNameTheField) {
