@@ -401,10 +401,12 @@ int main(int argc, char** argv) {
 
     bench::RunOptions ro;
     ro.isolate = isolate;
-    ro.timeout_seconds = 60.0;
+    ro.timeout_seconds = 60.0;  // per trajectory; a set gets 88 x the budget + 60 s (RunSet below)
     // Results by (dataset, backend) for the report (also kept in the log).
     std::map<std::pair<std::string, std::string>, Group> traj, sets;
     std::vector<bench::RunResult> keep;
+    std::vector<std::pair<std::string, std::string>> keep_group;  // (dataset, backend) of each run
+    std::vector<bool> keep_is_set;
     keep.reserve(100000);
     for (const Dataset& d : datasets) {
       for (const BackendSetting& s : settings) {
@@ -415,23 +417,29 @@ int main(int argc, char** argv) {
           bench::RunResult r = bench::RunCase([&] { return RunTrajectory(d, i, s, budget); }, ro);
           log.Add(d.name + "/" + s.label + "/" + std::to_string(i), r);
           keep.push_back(std::move(r));
+          keep_group.emplace_back(d.name, s.label);
+          keep_is_set.push_back(false);
         }
         if (s.none) continue;
         int done = 0;
         const int set_count = s.slow ? std::min(num_sets, slow_sets) : num_sets;
         for (size_t sc = 0; sc < d.scenes.size() && done < set_count; ++sc) {
           if (!HasFullFuture(d.scenes[sc])) continue;
-          bench::RunResult r = bench::RunCase([&] { return RunSet(d, sc, s, budget, seed); }, ro);
+          bench::RunOptions set_ro = ro;
+          set_ro.timeout_seconds = 88.0 * budget + 60.0;
+          bench::RunResult r = bench::RunCase([&] { return RunSet(d, sc, s, budget, seed); }, set_ro);
           log.Add(d.name + "/" + s.label + "/set" + std::to_string(done), r);
           keep.push_back(std::move(r));
+          keep_group.emplace_back(d.name, s.label);
+          keep_is_set.push_back(true);
           ++done;
         }
       }
     }
-    for (const bench::RunResult& r : keep) {
-      const std::string ds = Text(r.row, "dataset"), be = Text(r.row, "backend");
-      const bool is_set = r.row.count("set_cpu_ms") > 0;
-      Group& g = (is_set ? sets : traj)[{ds, be}];
+    for (size_t k = 0; k < keep.size(); ++k) {
+      const bench::RunResult& r = keep[k];
+      // A failed run has no row: it is counted under the case it was (dataset, backend, set or trajectory).
+      Group& g = (keep_is_set[k] ? sets : traj)[keep_group[k]];
       if (r.status != bench::RunStatus::kOk) {
         ++g.failed_runs;
         continue;
