@@ -44,9 +44,12 @@
 //   limits.
 // Backends (by name): "ipopt" (exact sparse Jacobian and Hessian), "nlopt-slsqp", "nlopt-auglag" (L-BFGS
 // inside),
-//   "ceres" (single shooting over the 80 controls with their bounds; every limit, corner and clearance row is
-//   a penalty residual sqrt(mu) * distance outside its bounds, mu raised by solvers/ until the tolerance is
-//   met; the terms have 80 inputs, so first derivatives only, which Gauss-Newton needs), and "smooth", the
+//   "ceres" (single shooting: the variables are the controls at knots shooting_knot_interval apart, 0.5 s by
+//   default = 9 knots x (a, delta_dot) = 18 variables, the controls linear in time between knots (a move-
+//   blocking restriction of the 0.1 s controls; 0.1 s frees all 80), with their bounds; states, limits,
+//   corners and clearance stay at every 0.1 s step; every limit, corner and clearance row enters an augmented-
+//   Lagrangian penalty residual (4 rows per residual, solvers/ CeresOptions), mu raised by solvers/ until the
+//   tolerance is met; one roll-out per evaluation is shared by the terms), and "smooth", the
 //   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1
 //   s, then the kinematic enforcer (which clamps to the limits).
 // The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model); the
