@@ -44,9 +44,12 @@
 //   limits.
 // Backends (by name): "ipopt" (exact sparse Jacobian and Hessian), "nlopt-slsqp", "nlopt-auglag" (L-BFGS
 // inside),
-//   "ceres" (single shooting over the 80 controls with their bounds; every limit, corner and clearance row is
-//   a penalty residual sqrt(mu) * distance outside its bounds, mu raised by solvers/ until the tolerance is
-//   met; the terms have 80 inputs, so first derivatives only, which Gauss-Newton needs), and "smooth", the
+//   "ceres" (single shooting: the variables are the controls at knots shooting_knot_interval apart, 0.5 s by
+//   default = 9 knots x (a, delta_dot) = 18 variables, the controls linear in time between knots (a move-
+//   blocking restriction of the 0.1 s controls; 0.1 s frees all 80), with their bounds; states, limits,
+//   corners and clearance stay at every 0.1 s step; every limit, corner and clearance row enters an augmented-
+//   Lagrangian penalty residual (4 rows per residual, solvers/ CeresOptions), mu raised by solvers/ until the
+//   tolerance is met; one roll-out per evaluation is shared by the terms), and "smooth", the
 //   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1
 //   s, then the kinematic enforcer (which clamps to the limits).
 // The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model); the
@@ -125,6 +128,16 @@ struct RefineWeights {
   double yaw_accel = 0.3;      // s^2/rad, per step
 };
 
+// The backend settings the refiner uses by default (RefineOptions::solver), sized to what the verification needs:
+// it checks the full bounds while the problem uses margin x bounds, so a violation of the problem's rows of 1e-4
+// is harmless. tol 1e-6, constraint tolerance 1e-4 (NLopt: min(that, 1e-6), its collocation states must match
+// the roll-out). Ipopt: acceptable level 1e-3 for 3 iterations, MUMPS scaling off (mumps_scaling 0,
+// mumps_permuting_scaling 0: about 20% less time here; the problem is well scaled). Ceres: augmented Lagrangian
+// from mu = 1e3, 4 constraint rows per penalty residual, function tolerance 1e-4, parameter tolerance 1e-8, 50
+// iterations per round, dense normal Cholesky (few variables, many rows). Measured in
+// benchmarks/results/refine-*.md.
+[[nodiscard]] solvers::SolverOptions RefinerSolverDefaults();
+
 struct RefineOptions {
   Backend backend = Backend::kIpopt;
   Limits limits;
@@ -139,7 +152,11 @@ struct RefineOptions {
   double limit_tolerance = 1e-3;     // slack on the full bounds in the verification
   double dynamics_tolerance = 1e-4;  // m or rad, solver states vs roll-out
   bool metric_comfort = true;        // also run the PDMS pipeline comfort check (ego)
-  solvers::SolverOptions solver;     // passed to the backend (time budget and iterations are overwritten)
+  // ceres (single shooting): the controls are knots this far apart, linear in time between them (0.5 s: 18
+  // variables, the fast default; 0.1 s: all 80 controls free). The states and every limit stay at 0.1 s.
+  double shooting_knot_interval = 0.5;
+  // Passed to the backend (time budget and iterations are overwritten).
+  solvers::SolverOptions solver = RefinerSolverDefaults();
   void Validate() const;             // rewam::Error naming the field
 };
 
@@ -167,8 +184,11 @@ struct SceneContext {
   eval::DrivableMap map;
   DrivableField field;
   [[nodiscard]] bool HasMap() const { return !map.drivable.empty(); }
-  // radius: map extent around the ego; cell: the field's cell size.
-  [[nodiscard]] static SceneContext FromScene(const Scene& scene, double radius = 70.0, double cell = 0.25);
+  // radius: map extent around the ego (the polygons within it and the field's window); <= 0 (the default):
+  // what the horizon can reach, the largest of (distance from the ego + 4 s x speed + 25 m) over the ego and
+  // the moving agents within 60 m of it, in [40, 200] m (a fixed 70 m let a freeway ego leave the field's
+  // window, which then read as off-road, within 4 s). cell: the field's cell size.
+  [[nodiscard]] static SceneContext FromScene(const Scene& scene, double radius = 0.0, double cell = 0.25);
 };
 
 enum class Check {
