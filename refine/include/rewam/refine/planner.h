@@ -32,9 +32,11 @@
 
 namespace rewam::refine {
 
-// The refiner backend plan-and-refine uses unless told otherwise: the one place to change it. Ipopt is today's
-// fastest optimising backend on the 40-step bicycle problem (bench_solvers, bench_refine).
-inline constexpr const char* kDefaultPlanSolver = "ipopt";
+// The refiner backend plan-and-refine uses unless told otherwise: the one place to change it. Ceres (single
+// shooting over 0.5 s control knots) is today's fastest optimising backend and the most reliable one on perturbed
+// expert trajectories: 5.5-6.6 ms CPU median per ego trajectory, 99.0-99.5% feasible, where Ipopt takes 450-660 ms
+// (benchmarks/results/refine-2026-12-14.md).
+inline constexpr const char* kDefaultPlanSolver = "ceres";
 // The solver name that keeps the raw samples.
 inline constexpr const char* kNoRefinement = "none";
 
