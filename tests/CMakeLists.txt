@@ -20,6 +20,11 @@ add_executable(rewam_model_tests
 )
 target_link_libraries(rewam_model_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_model_tests DISCOVERY_TIMEOUT 60)
+# Forging a checkpoint of another format version needs libtorch's archive API: the one test that sees torch headers.
+find_package(Torch REQUIRED)
+add_executable(rewam_model_format_tests core/model/model_format_test.cc)
+target_link_libraries(rewam_model_format_tests PRIVATE rewam::model ${TORCH_LIBRARIES} GTest::gtest_main)
+gtest_discover_tests(rewam_model_format_tests DISCOVERY_TIMEOUT 60)
 target_sources(rewam_core_tests PRIVATE core/synthetic_test.cc core/interaction_test.cc)  # issue 3
 
 add_executable(rewam_cli_tests cli/cli_test.cc)
