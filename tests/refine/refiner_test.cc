@@ -83,7 +83,9 @@ class ComfortRepair : public ::testing::TestWithParam<std::string> {};
 TEST_P(ComfortRepair, EveryLimitBreakingInputComesBackComfortable) {
   RefineOptions options;
   options.backend = ParseBackend(GetParam());
-  options.time_budget_s = 20.0;  // no deadline in tests: results must not depend on the machine's speed
+  // No deadline in tests: results must not depend on the machine's speed (SLSQP needs ~15 s per case on a
+  // loaded 2-core machine, so 20 s was a deadline there and made the margin re-solve depend on the load).
+  options.time_budget_s = 300.0;
   for (const ComfortCase& c : ComfortCases()) {
     RefineInput in;
     in.trajectory = NavsimFrom(c.path, c.jitter);
