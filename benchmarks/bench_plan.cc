@@ -4,7 +4,7 @@
 //
 //   bench_plan --model MODEL.pt [--scenes SCENES.jsonl] [--n N] [--solver NAME|none] [--levels K] [--modes M]
 //              [--threads T] [--no-refine-agents] [--seed S]
-// Defaults: the Planner's defaults (the model's K and M, solver ipopt, agents refined, 1 thread) on the first N = 12
+// Defaults: the Planner's defaults (the model's K and M, kDefaultPlanSolver, agents refined, 1 thread) on the first N = 12
 // scenes of data/synthetic/sample.jsonl. Run with LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-serial.
 #include <unistd.h>
 
