@@ -6,13 +6,14 @@
 # the plans. Everything goes to out/demo/ (open out/demo/index.html).
 #
 # Environment: REWAM_MODEL (default models/rewam-small.pt), REWAM_BUILD_DIR (build), REWAM_DEMO_OUT (out/demo),
-# DEMO_MODES (4), DEMO_THREADS (2), DEMO_EVERY_COMMONROAD (40: every 40th fixture scene), DEMO_EVERY_SYNTHETIC (3).
+# DEMO_MODES (8, the model's), DEMO_THREADS (2), DEMO_EVERY_COMMONROAD (10: every 10th fixture scene),
+# DEMO_EVERY_SYNTHETIC (1: every sample scene).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="${REWAM_BUILD_DIR:-$here/build}"
 out="${REWAM_DEMO_OUT:-$here/out/demo}"
 model="${REWAM_MODEL:-$here/models/rewam-small.pt}"
-modes="${DEMO_MODES:-4}"
+modes="${DEMO_MODES:-8}"
 threads="${DEMO_THREADS:-2}"
 "$here/scripts/setup.sh"
 rewam="$build_dir/bindings_cli/rewam"
@@ -39,8 +40,8 @@ cp "$here/data/synthetic/sample.jsonl" "$out/synthetic.jsonl"
 "$rewam" render "$out/synthetic.jsonl" --first 12 -o "$out/pictures/synthetic"
 
 # ReWAM plan-and-refine on a spread of the scenes (every N-th), raw and refined; the same scenes for the baselines.
-awk -v n="${DEMO_EVERY_COMMONROAD:-40}" '(NR - 1) % n == 0' "$out/commonroad.jsonl" > "$out/plan-commonroad.jsonl"
-awk -v n="${DEMO_EVERY_SYNTHETIC:-3}" '(NR - 1) % n == 0' "$out/synthetic.jsonl" > "$out/plan-synthetic.jsonl"
+awk -v n="${DEMO_EVERY_COMMONROAD:-10}" '(NR - 1) % n == 0' "$out/commonroad.jsonl" > "$out/plan-commonroad.jsonl"
+awk -v n="${DEMO_EVERY_SYNTHETIC:-1}" '(NR - 1) % n == 0' "$out/synthetic.jsonl" > "$out/plan-synthetic.jsonl"
 mkdir -p "$out/plans"
 {
   echo "ReWAM plan-and-refine, model $(basename "$model"), $modes modes (the model's levels); PDMS of the plans"
