@@ -83,7 +83,9 @@ json DetailsJson(const refine::PlannerResult& r, const refine::PlannerOptions& o
   d["refine_agents"] = o.refine_agents;
   d["aggregation"] = refine::ToString(o.selection.aggregation);
   d["keep_raw"] = refine::ToString(o.selection.keep_raw);
-  d["worlds"] = o.selection.predicted_worlds ? "predicted" : "constant_velocity";
+  d["worlds"] = !o.selection.predicted_worlds         ? "constant_velocity"
+               : o.selection.constant_velocity_world ? "predicted+constant_velocity"
+                                                     : "predicted";
   json participants = json::array();
   for (size_t i = 0; i < r.ids.size(); ++i)
     if (r.valid[i]) participants.push_back({{"slot", i}, {"id", r.ids[i]}});
@@ -199,9 +201,11 @@ int RunPlan(const PlanArgs& a) {
   o.refine.time_budget_s = a.time_budget;
   o.selection.aggregation = refine::ParseAggregation(a.aggregation);
   o.selection.keep_raw = refine::ParseKeepRaw(a.keep_raw);
-  if (a.worlds != "predicted" && a.worlds != "constant_velocity")
-    throw Error("--worlds: expected predicted or constant_velocity, got '" + a.worlds + "'");
-  o.selection.predicted_worlds = a.worlds == "predicted";
+  if (a.worlds != "predicted" && a.worlds != "constant_velocity" && a.worlds != "predicted+constant_velocity")
+    throw Error("--worlds: expected predicted, predicted+constant_velocity or constant_velocity, got '" + a.worlds +
+                "'");
+  o.selection.predicted_worlds = a.worlds != "constant_velocity";
+  o.selection.constant_velocity_world = a.worlds == "predicted+constant_velocity";
   o.Validate();  // options first: a typo is reported before the model is loaded
   model::SetThreads(1);  // one torch intra-op thread; --threads is for the refinement
   const refine::Planner planner(a.model, o);
@@ -292,8 +296,9 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_option("--time-budget", args->time_budget, "Refinement seconds per trajectory");
   cmd->add_option("--aggregation", args->aggregation, "Selection over the predicted worlds: worst_nc or expected");
   cmd->add_option("--worlds", args->worlds,
-                  "Agents the ego is refined against and scored in: predicted (the model's samples) or "
-                  "constant_velocity (the ego-only ablation)");
+                  "Agents the ego is refined against and scored in: predicted (the model's samples), "
+                  "predicted+constant_velocity (also scored in a constant-velocity world) or constant_velocity "
+                  "(the ego-only ablation)");
   cmd->add_option("--keep-raw", args->keep_raw,
                   "When a raw sample that scores higher replaces its refinement: never, feasible (the refiner's "
                   "verification) or metric (comfortable, drivable, no at-fault collision as the score sees it)");

@@ -324,8 +324,9 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c));
   for (int m : alternates) proposals.push_back(eval::SimulatePoses(present, inputs[static_cast<size_t>(m)].ego.Poses()));
   std::vector<CandidateScore> all(proposals.size() - 1);
-  for (int w = 0; w < M; ++w) {
-    const Scene world = world_scene(w);
+  const int worlds = M + (opt.selection.constant_velocity_world ? 1 : 0);
+  for (int w = 0; w < worlds; ++w) {
+    const Scene world = w < M ? world_scene(w) : PredictedWorld(present, {});
     const eval::Observation observation = eval::LogReplayObservation(world);
     const std::vector<eval::SubScores> s =
         eval::ScoreProposals(proposals, observation, present_eval.Map(), present_eval.GetCenterline().path,

@@ -178,6 +178,40 @@ TEST(Planner, SolverNoneKeepsTheRawSamples) {
   for (size_t m = 0; m < r.candidates.size(); ++m) ExpectPoses(r.candidates[m], r.raw.back().poses[m][0]);
 }
 
+// The extra constant-velocity world: one more world per candidate, scored exactly as the scorer scores the candidate
+// against every agent kept at its t = 0 velocity; it counts in the worst-case NC. The ego-only ablation refines
+// against no sampled agent and scores every candidate in that same world only.
+TEST(Planner, ConstantVelocityWorldIsScoredLikeThePdmScorerDoes) {
+  PlannerOptions o = Options("none");
+  o.selection.constant_velocity_world = true;
+  const Planner planner(TinyModel(), o);
+  for (const Scene& scene : Scenes(3)) {
+    const PlannerResult r = planner.Plan(scene);
+    const Scene present = PresentScene(scene);
+    const Scene cv = PredictedWorld(present, {});
+    const eval::SceneEvaluator present_eval(present);
+    std::vector<std::vector<eval::EgoState>> proposals{present_eval.PdmClosedStates()};
+    for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c));
+    const auto expected = eval::ScoreProposals(proposals, eval::LogReplayObservation(cv), present_eval.Map(),
+                                               present_eval.GetCenterline().path, eval::PdmsOptions{}, {},
+                                               present.ego.vehicle);
+    for (size_t m = 0; m < r.scores.size(); ++m) {
+      const CandidateScore& c = r.scores[m];
+      ASSERT_EQ(c.worlds.size(), r.candidates.size() + 1) << "mode " << m;
+      EXPECT_EQ(c.worlds.back().world, static_cast<int>(r.candidates.size()));
+      EXPECT_EQ(c.worlds.back().scores.nc, expected[m + 1].nc) << "mode " << m;
+      EXPECT_EQ(c.worlds.back().scores.pdms, expected[m + 1].pdms) << "mode " << m;
+      EXPECT_LE(c.worst_nc, c.worlds.back().scores.nc);
+    }
+  }
+  PlannerOptions ego_only = Options("smooth");
+  ego_only.selection.predicted_worlds = false;
+  const PlannerResult e = Planner(TinyModel(), ego_only).Plan(Scenes(1).front());
+  for (const ModeResult& m : e.refined) EXPECT_TRUE(m.agents.empty());
+  for (const CandidateScore& c : e.scores)
+    for (const WorldScore& w : c.worlds) EXPECT_EQ(w.scores.nc, c.worlds.front().scores.nc);  // one world, M times
+}
+
 TEST(Planner, ConcurrentScenesGiveTheSequentialResults) {
   const Planner planner(TinyModel(), Options("smooth"));
   const std::vector<Scene> scenes = Scenes(4);

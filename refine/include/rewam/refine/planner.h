@@ -65,6 +65,10 @@ struct SelectionOptions {
   // the model's ego samples at the chosen level; level 0 makes the ego's own samples independent of the agents'
   // strategies as well).
   bool predicted_worlds = true;
+  // true: every candidate is also scored in one more world, every agent at its t = 0 velocity (PDM-Closed's
+  // forecast), which then counts in the worst-case NC and the means like the predicted worlds: a hedge against
+  // predictions that are wrong in a way the modes share.
+  bool constant_velocity_world = false;
   eval::PdmsOptions pdms;  // the scorer's constants (v1.1 PDMS)
 };
 
