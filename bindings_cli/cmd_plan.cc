@@ -29,6 +29,7 @@ using nlohmann::json;
 struct PlanArgs {
   std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures;
   std::string aggregation = "worst_nc", keep_raw = "metric", worlds = "predicted";
+  bool ego_clearance = false;
   int levels = -1, modes = -1, flow_steps = -1, threads = 1, max_scenes = -1;
   std::uint64_t seed = 0;
   bool no_refine_agents = false;
@@ -81,6 +82,7 @@ json DetailsJson(const refine::PlannerResult& r, const refine::PlannerOptions& o
   d["solver"] = r.solver;
   d["seed"] = o.seed;
   d["refine_agents"] = o.refine_agents;
+  d["ego_clearance"] = o.ego_clearance;
   d["aggregation"] = refine::ToString(o.selection.aggregation);
   d["keep_raw"] = refine::ToString(o.selection.keep_raw);
   d["worlds"] = !o.selection.predicted_worlds         ? "constant_velocity"
@@ -206,6 +208,7 @@ int RunPlan(const PlanArgs& a) {
                 "'");
   o.selection.predicted_worlds = a.worlds != "constant_velocity";
   o.selection.constant_velocity_world = a.worlds == "predicted+constant_velocity";
+  o.ego_clearance = a.ego_clearance;
   o.Validate();  // options first: a typo is reported before the model is loaded
   model::SetThreads(1);  // one torch intra-op thread; --threads is for the refinement
   const refine::Planner planner(a.model, o);
@@ -295,6 +298,8 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_flag("--no-refine-agents", args->no_refine_agents, "Keep the agents' samples unrefined");
   cmd->add_option("--time-budget", args->time_budget, "Refinement seconds per trajectory");
   cmd->add_option("--aggregation", args->aggregation, "Selection over the predicted worlds: worst_nc or expected");
+  cmd->add_flag("--ego-clearance", args->ego_clearance,
+               "Also keep the refined ego clear of its mode's refined agents (default: limits and drivable area only)");
   cmd->add_option("--worlds", args->worlds,
                   "Agents the ego is refined against and scored in: predicted (the model's samples), "
                   "predicted+constant_velocity (also scored in a constant-velocity world) or constant_velocity "

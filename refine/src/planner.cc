@@ -283,6 +283,7 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     so.refine_agents = opt.refine_agents;
     // Agents the model does not take: constant velocity from t = 0 (RefineSet skips those among a mode's agents).
     const std::vector<Obstacle> others = SceneObstacles(PredictedWorld(present, {}));
+    so.ego_clearance = opt.ego_clearance;
     std::vector<ModeInput> ego_only;  // the ego-only ablation: no sampled agents, all at constant velocity
     if (!predicted) {
       ego_only = inputs;

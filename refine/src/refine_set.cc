@@ -112,11 +112,11 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
     in.trajectory = mode.ego;
     in.initial = ego_initial;
     in.vehicle = ego_vehicle;
-    for (size_t a = 0; a < mode.agents.size(); ++a) {
+    for (size_t a = 0; a < mode.agents.size() && options.ego_clearance; ++a) {
       in.obstacles.push_back(options.refine_agents ? RefinedObstacle(mode.agents[a], res.agents[a])
                                                    : mode.agents[a].agent);
     }
-    for (const Obstacle& o : extra_obstacles) {
+    for (const Obstacle& o : options.ego_clearance ? extra_obstacles : std::vector<Obstacle>{}) {
       const bool dup = std::any_of(mode.agents.begin(), mode.agents.end(),
                                    [&](const AgentTrack& t) { return t.agent.id == o.id; });
       if (!dup) in.obstacles.push_back(o);

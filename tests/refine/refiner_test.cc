@@ -299,6 +299,42 @@ TEST(RefineOptionsTest, ShootingKnotIntervalIsChecked) {
   }
 }
 
+// Without ego clearance the agents are still refined, and each mode's ego is exactly the refinement of its trajectory
+// with no obstacles at all (even when it drives through an agent).
+TEST(RefineSet, WithoutEgoClearanceTheEgoIgnoresEveryAgent) {
+  const SceneContext ctx = Corridor(-6.0, 6.0);
+  ModeInput mode;
+  mode.ego = NavsimFrom([](double t) { return Vec2(9 * t, 0.0); });
+  AgentTrack track;
+  track.agent.id = "slow";
+  track.agent.length = 4.6;
+  track.agent.width = 1.9;
+  std::vector<TrajectoryPoint> pts;
+  for (int i = 1; i <= 8; ++i) pts.push_back({0.5 * i, {12.0 + 2.0 * 0.5 * i, 0.0, 0.0}});  // in the ego's way
+  track.agent.center = Trajectory(std::move(pts));
+  track.initial = AgentInitialState(track.agent, Pose2(12.0, 0.0, 0.0), 2.0);
+  mode.agents.push_back(track);
+  SetOptions options;
+  options.refine.backend = Backend::kSmooth;
+  options.ego_clearance = false;
+  const SetResult set = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  ASSERT_EQ(set.modes.size(), 1u);
+  EXPECT_EQ(set.modes[0].agents.size(), 1u);  // the agent is still refined
+  RefineInput alone;
+  alone.trajectory = mode.ego;
+  alone.initial = Start(9.0);
+  alone.label = "ego mode 0";
+  const RefineResult expected = RefineTrajectory(alone, &ctx, options.refine);
+  ASSERT_EQ(set.modes[0].ego.dense.Size(), expected.dense.Size());
+  for (size_t k = 0; k < expected.dense.Size(); ++k) {
+    EXPECT_EQ(set.modes[0].ego.dense[k].pose.x, expected.dense[k].pose.x) << k;
+    EXPECT_EQ(set.modes[0].ego.dense[k].pose.y, expected.dense[k].pose.y) << k;
+  }
+  options.ego_clearance = true;  // with clearance the same ego is flagged or moved: it would hit the agent
+  const SetResult cleared = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  EXPECT_TRUE(cleared.modes[0].ego.fallback || !cleared.modes[0].ego.before[Check::kCollision].Holds());
+}
+
 class RefineSetThreads : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(RefineSetThreads, SameResultForOneAndTwoThreads) {

@@ -80,6 +80,12 @@ struct PlannerOptions {
   std::string solver = kDefaultPlanSolver;  // a refiner backend name (refiner.h BackendNames) or "none"
   int threads = 1;                          // refinement worker threads (per call)
   bool refine_agents = true;                // false: agents stay as sampled (obstacles for the ego's refinement)
+  // false (the default): every mode's agents are refined, but the ego only for the hard limits and the drivable
+  // area, with no clearance rows to any agent (SetOptions::ego_clearance): collisions are left to the model and the
+  // selection. true: the ego is also kept clear of its mode's refined agents. Measured on 250 synthetic test scenes
+  // (K = 4, Ceres; docs/planning.md): PDMS 89.50 without, 88.89 with clearance, raw 89.10; clearing the ego of
+  // predicted agents that are wrong moved it into the logged ones in critical scenes.
+  bool ego_clearance = false;
   RefineOptions refine;                     // backend is set from `solver`
   double time_budget_s = solvers::kInfinity;  // refinement budget of one call (whole set)
   SelectionOptions selection;

@@ -309,6 +309,9 @@ struct SetOptions {
   double time_budget_s =
       solvers::kInfinity;     // for the whole set: each solve gets min(its budget, what is left)
   bool refine_agents = true;  // false: agents are obstacles as given
+  // false: each mode's ego is refined for the hard limits and the drivable area only, with no clearance rows and no
+  // collision check against any agent (the planner then leaves collisions to the model and its selection).
+  bool ego_clearance = true;
 };
 struct ModeResult {
   RefineResult ego;
