@@ -212,23 +212,32 @@ TEST(DrivableFieldTest, MatchesExactSignedDistanceWithinACell) {
   EXPECT_NEAR(g.y(), (f.Depth(p + Vec2(0, h)) - f.Depth(p - Vec2(0, h))) / (2 * h), 1e-5);
 }
 
+// The derivative checks' problem: a lane change at 8 m/s in a corridor, next to a slower car in the target lane.
+struct DerivativeCase {
+  SceneContext ctx = Corridor(-3.0, 3.5);
+  Obstacle other;
+  internal::Reference ref;
+  VehicleParameters vehicle;
+  std::vector<BicycleControl> u0;
+  DerivativeCase(const InitialState& init, const RefineOptions& options) {
+    other.id = "other";
+    other.length = 4.5;
+    other.width = 1.9;
+    other.center = Trajectory({{0.0, {20.0, 3.0, 0.1}}, {5.0, {40.0, 3.0, 0.1}}});
+    ref = internal::MakeReference(
+        NavsimFrom([](double t) { return Vec2(8 * t, 2.0 * std::min(1.0, t / 3.0)); }), init);
+    u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+  }
+};
+
 TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
-  const SceneContext ctx = Corridor(-3.0, 3.5);
   RefineOptions options;
   InitialState init = Start(8.0);
   init.acceleration = 0.3;
   init.steering = 0.02;
-  const auto traj = NavsimFrom([](double t) { return Vec2(8 * t, 2.0 * std::min(1.0, t / 3.0)); });
-  Obstacle other;
-  other.id = "other";
-  other.length = 4.5;
-  other.width = 1.9;
-  other.center = Trajectory({{0.0, {20.0, 3.0, 0.1}}, {5.0, {40.0, 3.0, 0.1}}});
-  const internal::Reference ref = internal::MakeReference(traj, init);
-  VehicleParameters vehicle;
-  const auto u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+  const DerivativeCase c(init, options);
   const internal::Formulation f =
-      internal::BuildFormulation(ref, init, vehicle, {other}, &ctx.field, u0, options);
+      internal::BuildFormulation(c.ref, init, c.vehicle, {c.other}, &c.ctx.field, c.u0, options);
   bool has_clearance = false, has_drivable = false;
   for (const auto& t : f.problem.terms()) {
     has_clearance |= t.name.rfind("clearance", 0) == 0;
@@ -249,23 +258,14 @@ TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
 class ShootingDerivatives : public ::testing::TestWithParam<double> {};
 
 TEST_P(ShootingDerivatives, MatchFiniteDifferences) {
-  const SceneContext ctx = Corridor(-3.0, 3.5);
   RefineOptions options;
   options.shooting_knot_interval = GetParam();
   InitialState init = Start(8.0);
   init.acceleration = -0.2;
   init.steering = -0.01;
-  const auto traj = NavsimFrom([](double t) { return Vec2(8 * t, 2.0 * std::min(1.0, t / 3.0)); });
-  Obstacle other;
-  other.id = "other";
-  other.length = 4.5;
-  other.width = 1.9;
-  other.center = Trajectory({{0.0, {20.0, 3.0, 0.1}}, {5.0, {40.0, 3.0, 0.1}}});
-  const internal::Reference ref = internal::MakeReference(traj, init);
-  VehicleParameters vehicle;
-  const auto u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+  const DerivativeCase c(init, options);
   const internal::Formulation f =
-      internal::BuildShootingFormulation(ref, init, vehicle, {other}, &ctx.field, u0, options);
+      internal::BuildShootingFormulation(c.ref, init, c.vehicle, {c.other}, &c.ctx.field, c.u0, options);
   ASSERT_TRUE(f.shooting);
   // 0.1 s: the 80 controls; 0.5 s: 9 knots of (acceleration, steering rate).
   ASSERT_EQ(f.problem.num_variables(), GetParam() < 0.2 ? 2 * kSteps : 18);
