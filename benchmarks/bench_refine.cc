@@ -12,10 +12,12 @@
 // from two datasets: "test" = the first --test-scenes scenes of the synthetic test split (--test FILE; default
 // 200 of 2000), and "fixtures" = the bundled CommonRoad fixture recordings cut into scenes (the same scenes as
 // `rewam import commonroad data/commonroad-fixtures/*.xml`; synthetic stand-ins for the missing NGSIM data, NOT
-// real traffic). Slow backends (ipopt, ipopt-lbfgs, nlopt-*) run on the first --slow-limit trajectories of each
-// dataset (default 40) and --slow-sets sets (default 1); every figure says its n.
+// real traffic). Slow backends (ipopt-exact, ipopt-lbfgs, ipopt-mumps, nlopt-*) run on the first --slow-limit
+// trajectories of each dataset (default 40) and --slow-sets sets (default 1); every figure says its n.
 //
-// Per backend ("none" = the input unrefined; "ipopt-lbfgs" = Ipopt with the limited-memory Hessian): share of
+// Per backend ("none" = the input unrefined; "ipopt" = the refiner's Ipopt: Gauss-Newton Hessian, Eigen LDL^T;
+// "ipopt-exact" / "ipopt-lbfgs" = the exact / limited-memory Hessian; "ipopt-mumps" = Gauss-Newton with
+// MUMPS, the linear solver of Debian's Ipopt): share of
 // outputs passing all hard limits + drivable + collision, the returned source, PDMS and sub-scores before and
 // after (the metric guard applied, as the CLI does), mean and worst displacement from the input, iterations,
 // worst violation per check, failing checks before and after, thread CPU and wall time per trajectory (median,
@@ -36,6 +38,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <string>
@@ -85,7 +88,9 @@ bool HasFullFuture(const Scene& s) { return s.ego.HasFuture() && s.ego.future.ba
 struct BackendSetting {
   std::string label;
   refine::Backend backend = refine::Backend::kSmooth;
-  bool limited_memory = false;
+  // Ipopt variants of the refiner's default (Gauss-Newton Hessian, Eigen LDL^T): another Hessian, MUMPS.
+  std::optional<solvers::IpoptOptions::Hessian> hessian;
+  std::string linear_solver;  // empty: the default
   bool none = false;
   bool slow = false;
 };
@@ -97,14 +102,22 @@ BackendSetting ParseSetting(const std::string& name) {
     s.none = true;
     return s;
   }
+  using Hessian = solvers::IpoptOptions::Hessian;
   if (name == "ipopt-lbfgs") {
     s.backend = refine::Backend::kIpopt;
-    s.limited_memory = true;
+    s.hessian = Hessian::kLimitedMemory;
+  } else if (name == "ipopt-exact") {
+    s.backend = refine::Backend::kIpopt;
+    s.hessian = Hessian::kExact;
+  } else if (name == "ipopt-mumps") {
+    s.backend = refine::Backend::kIpopt;
+    s.linear_solver = "mumps";
   } else {
     s.backend = refine::ParseBackend(name);
   }
-  s.slow = s.backend == refine::Backend::kIpopt || s.backend == refine::Backend::kNloptSlsqp ||
-           s.backend == refine::Backend::kNloptAuglag;
+  // Slow: the Ipopt variants (seconds per set) and NLopt (dense SLSQP, AUGLAG's many evaluations).
+  s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt") ||
+           s.backend == refine::Backend::kNloptSlsqp || s.backend == refine::Backend::kNloptAuglag;
   return s;
 }
 
@@ -112,7 +125,8 @@ refine::RefineOptions OptionsFor(const BackendSetting& s, double budget) {
   refine::RefineOptions o;
   o.backend = s.none ? refine::Backend::kSmooth : s.backend;
   o.time_budget_s = budget;
-  if (s.limited_memory) o.solver.ipopt.hessian = solvers::IpoptOptions::Hessian::kLimitedMemory;
+  if (s.hessian) o.solver.ipopt.hessian = *s.hessian;
+  if (!s.linear_solver.empty()) o.solver.ipopt.linear_solver = s.linear_solver;
   return o;
 }
 
@@ -314,8 +328,8 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 7;
   double budget = 1.0;
   bool isolate = true;
-  std::vector<std::string> backends = {"none",  "smooth",      "ceres",       "ipopt",
-                                       "ipopt-lbfgs", "nlopt-slsqp", "nlopt-auglag"};
+  std::vector<std::string> backends = {"none",        "smooth",      "ceres",       "ipopt",       "ipopt-exact",
+                                       "ipopt-lbfgs", "ipopt-mumps", "nlopt-slsqp", "nlopt-auglag"};
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];

@@ -23,7 +23,22 @@ if(REWAM_WITH_IPOPT)
   # Ipopt's headers are not warning-clean under our flags: include them as system headers.
   get_target_property(_ipopt_inc PkgConfig::IPOPT INTERFACE_INCLUDE_DIRECTORIES)
   target_include_directories(rewam_solvers SYSTEM PRIVATE ${_ipopt_inc})
-  target_link_libraries(rewam_solvers PRIVATE $<BUILD_INTERFACE:PkgConfig::IPOPT>)
+  target_link_libraries(rewam_solvers PRIVATE $<BUILD_INTERFACE:PkgConfig::IPOPT> ${CMAKE_DL_LIBS})
+  # Eigen's sparse LDL^T in Ipopt's Pardiso slot (ipopt_eigen_ldlt.cc says why): a module Ipopt's loader
+  # dlopens, found next to librewam_solvers (same output and install directory).
+  add_library(rewam_ipopt_eigen_ldlt MODULE src/ipopt_eigen_ldlt.cc)
+  target_link_libraries(rewam_ipopt_eigen_ldlt PRIVATE Eigen3::Eigen $<BUILD_INTERFACE:rewam_warnings>)
+  # Ipopt 3.11 always dlopens "libpardiso.so" by that name; once this module is loaded by its full path, the
+  # dynamic loader answers that name with it because it carries the same SONAME.
+  target_link_options(rewam_ipopt_eigen_ldlt PRIVATE "LINKER:-soname,libpardiso.so")
+  set_target_properties(rewam_ipopt_eigen_ldlt PROPERTIES
+    LIBRARY_OUTPUT_DIRECTORY $<TARGET_FILE_DIR:rewam_solvers> CXX_VISIBILITY_PRESET hidden)
+  add_dependencies(rewam_solvers rewam_ipopt_eigen_ldlt)
+  target_compile_definitions(rewam_solvers PRIVATE
+    REWAM_IPOPT_LDLT_NAME="$<TARGET_FILE_NAME:rewam_ipopt_eigen_ldlt>"
+    REWAM_IPOPT_LDLT_BUILD_PATH="$<TARGET_FILE:rewam_ipopt_eigen_ldlt>"
+    REWAM_IPOPT_LDLT_INSTALL_PATH="${CMAKE_INSTALL_FULL_LIBDIR}/$<TARGET_FILE_NAME:rewam_ipopt_eigen_ldlt>")
+  install(TARGETS rewam_ipopt_eigen_ldlt LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 endif()
 if(REWAM_WITH_NLOPT)
   find_package(NLopt REQUIRED)

@@ -69,6 +69,15 @@ add_executable(rewam_solvers_tests
 )
 target_link_libraries(rewam_solvers_tests PRIVATE rewam::solvers GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_solvers_tests DISCOVERY_TIMEOUT 60)
+if(TARGET rewam_ipopt_eigen_ldlt)
+  add_executable(rewam_ipopt_eigen_ldlt_tests solvers/ipopt_eigen_ldlt_test.cc)
+  target_link_libraries(rewam_ipopt_eigen_ldlt_tests PRIVATE GTest::gtest_main Eigen3::Eigen ${CMAKE_DL_LIBS}
+                                                             rewam_warnings)
+  target_compile_definitions(rewam_ipopt_eigen_ldlt_tests PRIVATE
+    REWAM_IPOPT_LDLT_MODULE="$<TARGET_FILE:rewam_ipopt_eigen_ldlt>")
+  add_dependencies(rewam_ipopt_eigen_ldlt_tests rewam_ipopt_eigen_ldlt)
+  gtest_discover_tests(rewam_ipopt_eigen_ldlt_tests DISCOVERY_TIMEOUT 60)
+endif()
 
 # Refiner (issue 6).
 add_executable(rewam_refine_tests refine/refiner_test.cc)

@@ -91,7 +91,9 @@ solvers::SolverOptions RefinerSolverDefaults() {
   s.constraint_tolerance = 1e-4;
   s.ipopt.acceptable_tolerance = 1e-3;
   s.ipopt.acceptable_iterations = 3;
-  s.ipopt.integer_options = {{"mumps_scaling", 0}, {"mumps_permuting_scaling", 0}};
+  // Gauss-Newton: with the exact Hessian Ipopt needed 60-190 iterations and repeated inertia corrections on
+  // most trajectories, with Gauss-Newton 12-50 (docs/solvers.md).
+  s.ipopt.hessian = solvers::IpoptOptions::Hessian::kGaussNewton;
   s.ceres.initial_penalty = 1e3;
   s.ceres.function_tolerance = 1e-4;
   s.ceres.penalty_rows_per_residual = 4;

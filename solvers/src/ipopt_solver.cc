@@ -1,11 +1,18 @@
 // The Ipopt backend: a TNLP adapter that only translates Problem's evaluations (see solver.h for the
 // contract).
 #include <IpIpoptApplication.hpp>
+#include <IpIpoptCalculatedQuantities.hpp>
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
+#include <PardisoLoader.h>
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <mutex>
+#include <string>
+#include <vector>
 
 #include "solver_internal.h"
 
@@ -15,11 +22,83 @@ namespace {
 using Ipopt::Index;
 using Ipopt::Number;
 
-// MUMPS (and Ipopt's static state around it) is not thread-safe: every Ipopt call in the process holds this
-// lock.
+// MUMPS is not thread-safe: every Ipopt call that may use it holds this process-wide lock. Solves with the
+// Eigen LDL^T (a separate factorization per Ipopt application) run concurrently.
 std::mutex& IpoptMutex() {
   static std::mutex mutex;
   return mutex;
+}
+
+// The Eigen LDL^T shim (ipopt_eigen_ldlt.cc), loaded once into Ipopt's Pardiso slot. It is looked up next to
+// this library (build tree and installed package alike), then at the build and install paths CMake recorded.
+struct EigenLdlt {
+  bool loaded = false;
+  std::string path;   // the library loaded, or every path tried
+  std::string error;  // why it is not available
+};
+const EigenLdlt& LoadEigenLdlt() {
+  static const EigenLdlt state = [] {
+    EigenLdlt s;
+    std::vector<std::string> candidates;
+    Dl_info info{};
+    if (dladdr(reinterpret_cast<void*>(&LoadEigenLdlt), &info) != 0 && info.dli_fname != nullptr) {
+      std::string self = info.dli_fname;
+      const size_t slash = self.rfind('/');
+      candidates.push_back((slash == std::string::npos ? std::string(".") : self.substr(0, slash)) + "/" +
+                           REWAM_IPOPT_LDLT_NAME);
+    }
+    candidates.emplace_back(REWAM_IPOPT_LDLT_BUILD_PATH);
+    candidates.emplace_back(REWAM_IPOPT_LDLT_INSTALL_PATH);
+    if (LSL_isPardisoLoaded() != 0) {
+      s.error = "another Pardiso library is already loaded into Ipopt";
+      return s;
+    }
+    for (const std::string& c : candidates) {
+      // Ipopt 3.11 itself dlopens "libpardiso.so" when it builds a Pardiso solver; the module's SONAME is that
+      // name, so keeping it loaded (never closed) makes the loader hand back this module.
+      if (dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL) == nullptr) {
+        const char* why = dlerror();
+        s.error += (s.error.empty() ? "" : "; ") + c + ": " + (why != nullptr ? why : "dlopen failed");
+        continue;
+      }
+      char message[512] = {0};
+      if (LSL_loadPardisoLib(c.c_str(), message, sizeof(message) - 1) == 0) {
+        s.loaded = true;
+        s.path = c;
+        s.error.clear();
+        return s;
+      }
+      s.error += (s.error.empty() ? "" : "; ") + c + ": " + message;
+    }
+    return s;
+  }();
+  return state;
+}
+
+// The Ipopt linear_solver value and whether it needs the MUMPS lock, for IpoptOptions::linear_solver.
+struct LinearSolverChoice {
+  std::string ipopt_name;
+  bool eigen_ldlt = false;
+  std::string error;  // set when the choice cannot be honoured
+};
+LinearSolverChoice ChooseLinearSolver(const std::string& requested) {
+  LinearSolverChoice c;
+  if (requested == "eigen-ldlt" || requested == "auto") {
+    const EigenLdlt& l = LoadEigenLdlt();
+    if (l.loaded) {
+      c.ipopt_name = "pardiso";
+      c.eigen_ldlt = true;
+      return c;
+    }
+    if (requested == "eigen-ldlt") {
+      c.error = "ipopt.linear_solver 'eigen-ldlt' is unavailable: " + l.error;
+      return c;
+    }
+    c.ipopt_name = "mumps";  // auto without the shim
+    return c;
+  }
+  c.ipopt_name = requested;
+  return c;
 }
 
 const char* StatusName(Ipopt::ApplicationReturnStatus s) {
@@ -70,15 +149,18 @@ const char* StatusName(Ipopt::ApplicationReturnStatus s) {
 // Fortran (MUMPS) frames, and an exception must become a status, never unwind through them.
 class Nlp final : public Ipopt::TNLP {
  public:
-  Nlp(const Problem& problem, const double* x0, Clock::time_point deadline, bool exact_hessian)
-      : problem_(problem), x0_(x0), deadline_(deadline), exact_hessian_(exact_hessian) {}
+  // hessian: kExact or kGaussNewton (Ipopt gets our Hessian values) or kLimitedMemory (none).
+  Nlp(const Problem& problem, const double* x0, Clock::time_point deadline, IpoptOptions::Hessian hessian)
+      : problem_(problem), x0_(x0), deadline_(deadline), hessian_(hessian) {}
 
   bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag,
                     IndexStyleEnum& index_style) override {
     n = problem_.num_variables();
     m = problem_.num_constraints();
     nnz_jac_g = static_cast<Index>(problem_.jacobian_rows().size());
-    nnz_h_lag = exact_hessian_ ? static_cast<Index>(problem_.hessian_rows().size()) : 0;
+    nnz_h_lag = hessian_ != IpoptOptions::Hessian::kLimitedMemory
+                    ? static_cast<Index>(problem_.hessian_rows().size())
+                    : 0;
     index_style = C_STYLE;
     return true;
   }
@@ -138,6 +220,9 @@ class Nlp final : public Ipopt::TNLP {
       }
       return true;
     }
+    if (hessian_ == IpoptOptions::Hessian::kGaussNewton) {
+      return Guard([&] { return problem_.EvalGaussNewtonHessian(x, obj_factor, values); });
+    }
     return Guard([&] { return problem_.EvalHessian(x, obj_factor, lambda, values); });
   }
 
@@ -158,8 +243,15 @@ class Nlp final : public Ipopt::TNLP {
   void finalize_solution(Ipopt::SolverReturn /*status*/, Index n, const Number* x, const Number* /*z_l*/,
                          const Number* /*z_u*/, Index /*m*/, const Number* /*g*/, const Number* /*lambda*/,
                          Number /*obj_value*/, const Ipopt::IpoptData* /*ip_data*/,
-                         Ipopt::IpoptCalculatedQuantities* /*ip_cq*/) override {
+                         Ipopt::IpoptCalculatedQuantities* ip_cq) override {
     if (x != nullptr) x_final_ = Eigen::Map<const Eigen::VectorXd>(x, n);
+    if (ip_cq != nullptr) {
+      try {
+        final_nlp_error_ = ip_cq->unscaled_curr_nlp_error();
+      } catch (...) {
+        final_nlp_error_ = std::numeric_limits<double>::infinity();
+      }
+    }
   }
 
   [[nodiscard]] const Eigen::VectorXd& x_final() const { return x_final_; }
@@ -168,6 +260,8 @@ class Nlp final : public Ipopt::TNLP {
   [[nodiscard]] int iterations() const { return iterations_; }
   [[nodiscard]] double callback_seconds() const { return callback_seconds_; }
   [[nodiscard]] int evaluations() const { return evaluations_; }
+  // Ipopt's unscaled optimality error at the returned point (inf when Ipopt did not say).
+  [[nodiscard]] double final_nlp_error() const { return final_nlp_error_; }
 
  private:
   template <typename F>
@@ -189,20 +283,21 @@ class Nlp final : public Ipopt::TNLP {
   const Problem& problem_;
   const double* x0_;
   Clock::time_point deadline_;
-  bool exact_hessian_;
+  IpoptOptions::Hessian hessian_;
   Eigen::VectorXd x_final_;
   std::string error_;
   bool deadline_hit_ = false;
   int iterations_ = 0;
   int evaluations_ = 0;
   double callback_seconds_ = 0.0;
+  double final_nlp_error_ = std::numeric_limits<double>::infinity();
 };
 
 class IpoptSolver final : public Solver {
  public:
   ~IpoptSolver() override {
     std::lock_guard<std::mutex> lock(IpoptMutex());
-    app_ = nullptr;  // releases MUMPS under the lock
+    app_ = nullptr;  // releases the linear solver (MUMPS) under the lock
   }
   [[nodiscard]] BackendKind kind() const override { return BackendKind::kIpopt; }
   [[nodiscard]] bool available() const override { return true; }
@@ -210,6 +305,14 @@ class IpoptSolver final : public Solver {
  protected:
   [[nodiscard]] std::optional<std::string> DoWhyCannotSolve(const Problem& problem,
                                                             const SolverOptions& options) const override {
+    if (options.ipopt.hessian == IpoptOptions::Hessian::kGaussNewton) {
+      for (const Term& t : problem.terms()) {
+        if (t.kind == TermKind::kCost) {
+          return "Gauss-Newton Hessian requested but term '" + t.name +
+                 "' is a general cost (Gauss-Newton needs a least-squares cost); use kExact or kLimitedMemory";
+        }
+      }
+    }
     if (options.ipopt.hessian == IpoptOptions::Hessian::kExact && !problem.has_second_order()) {
       for (const Term& t : problem.terms()) {
         if (!t.evaluator->has_second_order()) {
@@ -225,14 +328,30 @@ class IpoptSolver final : public Solver {
   void DoSolve(const Problem& problem, const SolverOptions& options, const Context& context,
                Result* result) override {
     const Clock::time_point t_setup = Clock::now();
-    const bool exact = options.ipopt.hessian == IpoptOptions::Hessian::kExact ||
-                       (options.ipopt.hessian == IpoptOptions::Hessian::kAuto && problem.has_second_order());
-    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, exact);
+    IpoptOptions::Hessian hessian = options.ipopt.hessian;
+    if (hessian == IpoptOptions::Hessian::kAuto) {
+      hessian = problem.has_second_order() ? IpoptOptions::Hessian::kExact : IpoptOptions::Hessian::kLimitedMemory;
+    }
+    const bool exact = hessian != IpoptOptions::Hessian::kLimitedMemory;  // Ipopt is given Hessian values
+    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, hessian);
     IpoptDetails details;
-    details.exact_hessian = exact;
+    details.exact_hessian = hessian == IpoptOptions::Hessian::kExact;
+    details.gauss_newton = hessian == IpoptOptions::Hessian::kGaussNewton;
+    const LinearSolverChoice linear = ChooseLinearSolver(options.ipopt.linear_solver);
+    if (!linear.error.empty()) {
+      result->status = SolveStatus::kInvalidInput;
+      result->message = linear.error;
+      return;
+    }
+    details.linear_solver = linear.eigen_ldlt ? "eigen-ldlt" : linear.ipopt_name;
 
-    std::unique_lock<std::mutex> lock(IpoptMutex());
-    details.lock_wait_seconds = SecondsSince(t_setup);
+    // MUMPS needs the process-wide lock; so does releasing an application that last used it.
+    std::unique_lock<std::mutex> lock(IpoptMutex(), std::defer_lock);
+    if (!linear.eigen_ldlt || app_uses_mumps_) {
+      const Clock::time_point t_lock = Clock::now();
+      lock.lock();
+      details.lock_wait_seconds = SecondsSince(t_lock);
+    }
     const bool console = options.verbosity >= 2;
     const Clock::time_point t_init = Clock::now();
     // Raw options stay in a reused application's OptionsList: start afresh whenever this or the last solve
@@ -240,12 +359,15 @@ class IpoptSolver final : public Solver {
     const bool raw = !options.ipopt.string_options.empty() || !options.ipopt.numeric_options.empty() ||
                      !options.ipopt.integer_options.empty();
     if (!options.ipopt.reuse_application || Ipopt::IsNull(app_) || console != app_console_ || raw ||
-        app_raw_) {
+        app_raw_ || linear.ipopt_name != app_linear_) {
       app_ = new Ipopt::IpoptApplication(console);
+      app_linear_ = linear.ipopt_name;
       app_console_ = console;
       app_raw_ = raw;
       app_->Options()->SetStringValue("sb", "yes");
       app_->Options()->SetIntegerValue("print_level", console ? 5 : 0);
+      if (lock.owns_lock() && linear.eigen_ldlt) lock.unlock();  // the old application is released
+      app_uses_mumps_ = !linear.eigen_ldlt;
       if (app_->Initialize("") != Ipopt::Solve_Succeeded) {
         result->status = SolveStatus::kNumericalFailure;
         result->message = "IpoptApplication::Initialize failed";
@@ -257,7 +379,7 @@ class IpoptSolver final : public Solver {
       details.reused_application = true;
     }
     std::string bad_option;
-    if (!SetOptions(options, exact, context, &bad_option)) {
+    if (!SetOptions(options, exact, linear.ipopt_name, context, &bad_option)) {
       result->status = SolveStatus::kInvalidInput;
       result->message = "Ipopt rejected option '" + bad_option + "'";
       app_ = nullptr;  // do not keep half-set options
@@ -270,7 +392,7 @@ class IpoptSolver final : public Solver {
     details.optimize_seconds = SecondsSince(t_solve);
     int iterations = nlp->iterations();
     if (Ipopt::IsValid(app_->Statistics())) iterations = app_->Statistics()->IterationCount();
-    lock.unlock();
+    if (lock.owns_lock()) lock.unlock();
     result->solve_seconds = details.optimize_seconds;
 
     details.application_status = static_cast<int>(status);
@@ -297,6 +419,17 @@ class IpoptSolver final : public Solver {
       case Ipopt::Maximum_CpuTime_Exceeded:
         result->status = SolveStatus::kTimeLimit;
         break;
+      case Ipopt::Search_Direction_Becomes_Too_Small:
+        // Ipopt stops when the step is too small to change x; the point is only usable when it meets Ipopt's own
+        // acceptable criteria (the violation is checked by Solver::Solve against constraint_tolerance).
+        if (nlp->final_nlp_error() <= options.ipopt.acceptable_tolerance) {
+          result->status = SolveStatus::kAcceptable;
+          result->message += " (optimality error " + std::to_string(nlp->final_nlp_error()) +
+                             " <= acceptable_tolerance)";
+        } else {
+          result->status = SolveStatus::kNumericalFailure;
+        }
+        break;
       case Ipopt::User_Requested_Stop:
         if (!nlp->error().empty()) {
           result->status = SolveStatus::kNumericalFailure;
@@ -322,7 +455,8 @@ class IpoptSolver final : public Solver {
   }
 
  private:
-  bool SetOptions(const SolverOptions& options, bool exact, const Context& context, std::string* bad) {
+  bool SetOptions(const SolverOptions& options, bool exact, const std::string& linear_solver,
+                  const Context& context, std::string* bad) {
     Ipopt::SmartPtr<Ipopt::OptionsList> o = app_->Options();
     auto str = [&](const char* name, const std::string& value) {
       if (!o->SetStringValue(name, value)) *bad = name;
@@ -344,7 +478,7 @@ class IpoptSolver final : public Solver {
               integer("max_iter", options.max_iterations) &&
               num("max_cpu_time", std::max(1e-3, std::min(context.RemainingSeconds(), 1e6))) &&
               str("hessian_approximation", exact ? "exact" : "limited-memory") &&
-              str("linear_solver", io.linear_solver) && str("mu_strategy", io.mu_strategy) &&
+              str("linear_solver", linear_solver) && str("mu_strategy", io.mu_strategy) &&
               integer("print_level", options.verbosity >= 2 ? 5 : 0) &&
               str("print_timing_statistics", io.print_timing_statistics ? "yes" : "no") &&
               str("warm_start_init_point", io.warm_start ? "yes" : "no");
@@ -357,6 +491,8 @@ class IpoptSolver final : public Solver {
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app_;
   bool app_console_ = false;
   bool app_raw_ = false;  // the application carries raw options from IpoptOptions::*_options
+  bool app_uses_mumps_ = false;  // the application may hold MUMPS state (released under the lock)
+  std::string app_linear_;       // the linear_solver the application was made for
 };
 
 }  // namespace

@@ -365,6 +365,31 @@ bool Problem::EvalHessian(const double* x, double sigma, const double* lambda, d
   return AllFinite(values, static_cast<int>(hessian_rows_.size()));
 }
 
+bool Problem::EvalGaussNewtonHessian(const double* x, double sigma, double* values) const {
+  std::fill(values, values + hessian_rows_.size(), 0.0);
+  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  for (const Term& t : terms_) {
+    if (t.kind == TermKind::kConstraint) continue;  // constraint curvature is left out
+    if (t.kind == TermKind::kCost) return false;     // not a least-squares problem
+    const int n = static_cast<int>(t.inputs.size());
+    const int m = t.num_outputs;
+    double* local = scratch.data();
+    double* out = local + n;
+    double* jac = out + m;
+    Gather(t, x, local);
+    if (!t.evaluator->Evaluate(local, out, jac, nullptr)) return false;
+    int slot = 0;
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j <= i; ++j, ++slot) {
+        double h = 0.0;
+        for (int k = 0; k < m; ++k) h += jac[k * n + i] * jac[k * n + j];
+        values[t.hessian_slots[slot]] += sigma * h;
+      }
+    }
+  }
+  return AllFinite(values, static_cast<int>(hessian_rows_.size()));
+}
+
 Violation Problem::EvalViolation(const double* x) const {
   Violation v;
   auto consider = [&v](double amount, auto&& where) {

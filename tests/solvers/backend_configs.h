@@ -31,6 +31,17 @@ inline std::vector<BackendConfig> AllBackendConfigs() {
     configs.push_back(c);
   }
   {
+    BackendConfig c{"ipopt_gauss_newton", BackendKind::kIpopt, {}};
+    c.options.ipopt.hessian = IpoptOptions::Hessian::kGaussNewton;
+    configs.push_back(c);
+  }
+  {  // the default linear solver is the Eigen LDL^T; MUMPS stays tested
+    BackendConfig c{"ipopt_exact_mumps", BackendKind::kIpopt, {}};
+    c.options.ipopt.hessian = IpoptOptions::Hessian::kExact;
+    c.options.ipopt.linear_solver = "mumps";
+    configs.push_back(c);
+  }
+  {
     BackendConfig c{"nlopt_slsqp", BackendKind::kNlopt, {}};
     c.options.nlopt.algorithm = NloptOptions::Algorithm::kSlsqp;
     configs.push_back(c);

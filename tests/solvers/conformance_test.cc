@@ -89,7 +89,7 @@ struct BicycleCase {
 std::vector<BicycleCase> BicycleCases() {
   std::vector<BicycleCase> cases;
   for (const BackendConfig& c : AllBackendConfigs()) {
-    if (c.label == "ipopt_exact" || c.label == "ipopt_lbfgs") {
+    if (c.kind == BackendKind::kIpopt) {
       cases.push_back({c.label + "_active_40", c});
     } else if (c.label == "nlopt_slsqp") {
       // SLSQP is dense, O(n^3) per iteration: seconds on 40 steps (see the benchmark), so 15 steps here.

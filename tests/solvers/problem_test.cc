@@ -5,6 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
+
+#include <cmath>
 #include <random>
 #include <set>
 
@@ -174,6 +177,52 @@ TEST(Problem, AppendStacksBlockDiagonally) {
   // A copy is deep: the original keeps working after the copy is gone.
   Problem copy = stacked;
   EXPECT_EQ(copy.terms().size(), stacked.terms().size());
+}
+
+
+// r(x) = (x0 x1 - 2, x0 - x1): Gauss-Newton is J^T J, exactly the Hessian where r = 0 and not elsewhere.
+struct Bilinear {
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    r[0] = x[0] * x[1] - 2.0;
+    r[1] = x[0] - x[1];
+    return true;
+  }
+};
+
+TEST(Problem, GaussNewtonHessianIsJacobianTransposeJacobian) {
+  Problem p;
+  const VariableBlock x = p.AddVariables("x", 2);
+  p.AddResidual<2, 2>("bilinear", Bilinear{}, {x});
+  p.AddConstraint<1, 1>("curved", Square{}, {x.Element(0)}, -kInfinity, 9.0);  // curvature left out
+  const auto dense = [&](const std::vector<double>& v) {
+    Eigen::Matrix2d h = Eigen::Matrix2d::Zero();
+    for (size_t e = 0; e < v.size(); ++e) {
+      h(p.hessian_rows()[e], p.hessian_cols()[e]) += v[e];
+      if (p.hessian_rows()[e] != p.hessian_cols()[e]) h(p.hessian_cols()[e], p.hessian_rows()[e]) += v[e];
+    }
+    return h;
+  };
+  std::vector<double> gn(p.hessian_rows().size()), exact(p.hessian_rows().size());
+  const double lambda = 5.0;
+  // At x = (1.5, 3): J = [[3, 1.5], [1, -1]], r = (2.5, -1.5).
+  const double at[2] = {1.5, 3.0};
+  ASSERT_TRUE(p.EvalGaussNewtonHessian(at, 2.0, gn.data()));
+  Eigen::Matrix2d j;
+  j << 3.0, 1.5, 1.0, -1.0;
+  EXPECT_LE((dense(gn) - 2.0 * j.transpose() * j).cwiseAbs().maxCoeff(), 1e-12);
+  ASSERT_TRUE(p.EvalHessian(at, 2.0, &lambda, exact.data()));
+  EXPECT_GT((dense(exact) - dense(gn)).cwiseAbs().maxCoeff(), 1.0);  // r != 0 and the constraint's 2 lambda
+  // At a zero of r (x = (sqrt 2, sqrt 2)) and lambda = 0 the two agree.
+  const double root[2] = {std::sqrt(2.0), std::sqrt(2.0)};
+  const double zero = 0.0;
+  ASSERT_TRUE(p.EvalGaussNewtonHessian(root, 1.0, gn.data()));
+  ASSERT_TRUE(p.EvalHessian(root, 1.0, &zero, exact.data()));
+  EXPECT_LE((dense(gn) - dense(exact)).cwiseAbs().maxCoeff(), 1e-12);
+  // Not a least-squares problem: refused.
+  p.AddCost<1>("general", Square{}, {x.Element(1)});
+  gn.resize(p.hessian_rows().size());
+  EXPECT_FALSE(p.EvalGaussNewtonHessian(at, 1.0, gn.data()));
 }
 
 }  // namespace

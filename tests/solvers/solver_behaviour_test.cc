@@ -6,7 +6,9 @@
 #include <atomic>
 #include <chrono>
 #include <stdexcept>
+#include <cmath>
 #include <thread>
+#include <vector>
 
 #include "backend_configs.h"
 #include "rewam/core/error.h"
@@ -284,6 +286,101 @@ TEST(Options, UnknownIpoptOptionIsAStatusNotACrash) {
   EXPECT_EQ(r.status, SolveStatus::kInvalidInput);
   EXPECT_NE(r.message.find("no_such_option"), std::string::npos) << r.message;
   // The next solve on the same solver is unaffected.
+  const Result ok = s->Solve(examples::Hs071().problem, SolverOptions{});
+  EXPECT_TRUE(ok.usable()) << ok.Brief();
+}
+
+}  // namespace
+}  // namespace rewam::solvers
+
+namespace rewam::solvers {
+namespace {
+
+// A general cost (on 25 inputs: first derivatives only, above kMaxSecondOrderInputs).
+struct WideQuadratic {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = T(0.0);
+    for (int i = 0; i < 25; ++i) out[0] += (x[i] - 1.0) * (x[i] - 1.0);
+    return true;
+  }
+};
+
+TEST(IpoptHessian, GaussNewtonRefusesAGeneralCost) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  Problem p;
+  const VariableBlock x = p.AddVariables("x", 25);
+  p.AddCost<25>("wide", WideQuadratic{}, {x});
+  SolverOptions o;
+  o.ipopt.hessian = IpoptOptions::Hessian::kGaussNewton;
+  const std::optional<std::string> why = s->WhyCannotSolve(p, o);
+  ASSERT_TRUE(why.has_value());
+  EXPECT_NE(why->find("Gauss-Newton"), std::string::npos) << *why;
+  EXPECT_NE(why->find("'wide' is a general cost"), std::string::npos) << *why;
+  EXPECT_EQ(s->Solve(p, o).status, SolveStatus::kInvalidInput);
+  // Limited memory handles it.
+  o.ipopt.hessian = IpoptOptions::Hessian::kLimitedMemory;
+  const Result r = s->Solve(p, o);
+  ASSERT_TRUE(r.usable()) << r.Brief();
+  EXPECT_NEAR(r.cost, 0.0, 1e-8);
+}
+
+TEST(IpoptLinearSolver, EigenLdltAndMumpsReachTheSameOptimum) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  for (const examples::Example& ex : {examples::Hs071(), examples::BicycleCollocation(40)}) {
+    SCOPED_TRACE(ex.name);
+    SolverOptions o;
+    o.ipopt.hessian = IpoptOptions::Hessian::kExact;
+    o.ipopt.linear_solver = "mumps";
+    const Result mumps = s->Solve(ex.problem, o);
+    o.ipopt.linear_solver = "eigen-ldlt";
+    const Result ldlt = s->Solve(ex.problem, o);
+    ASSERT_TRUE(mumps.usable()) << mumps.Brief();
+    ASSERT_TRUE(ldlt.usable()) << ldlt.Brief();
+    EXPECT_NEAR(ldlt.cost, mumps.cost, 1e-6 * std::max(1.0, std::abs(mumps.cost)));
+    EXPECT_LE((ldlt.x - mumps.x).lpNorm<Eigen::Infinity>(), 1e-4);
+    const auto* d = std::get_if<IpoptDetails>(&ldlt.details);
+    ASSERT_NE(d, nullptr);
+    EXPECT_EQ(d->linear_solver, "eigen-ldlt");
+    EXPECT_EQ(std::get<IpoptDetails>(mumps.details).linear_solver, "mumps");
+  }
+}
+
+TEST(IpoptLinearSolver, EigenLdltSolvesRunConcurrently) {
+  // No process-wide lock with the Eigen LDL^T: two threads, each with its own solver, same answers as alone.
+  std::unique_ptr<Solver> reference_solver = MakeSolver(BackendKind::kIpopt);
+  if (!reference_solver->available()) GTEST_SKIP() << "ipopt not built";
+  SolverOptions o;
+  o.ipopt.linear_solver = "eigen-ldlt";
+  const examples::Example ex = examples::BicycleCollocation(40);
+  const Result reference = reference_solver->Solve(ex.problem, o);
+  ASSERT_TRUE(reference.usable()) << reference.Brief();
+  std::vector<Result> results(4);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 2; ++t) {
+    threads.emplace_back([&, t] {
+      std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+      for (int k = 0; k < 2; ++k) results[static_cast<size_t>(2 * t + k)] = s->Solve(ex.problem, o);
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (const Result& r : results) {
+    ASSERT_TRUE(r.usable()) << r.Brief();
+    EXPECT_EQ(r.x, reference.x);  // bitwise: the same arithmetic on every thread
+    EXPECT_DOUBLE_EQ(std::get<IpoptDetails>(r.details).lock_wait_seconds, 0.0);
+  }
+}
+
+TEST(IpoptLinearSolver, UnknownLinearSolverIsAStatusNotACrash) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  SolverOptions o;
+  o.ipopt.linear_solver = "ma27";  // not in Debian's Ipopt, and no libhsl.so
+  const Result r = s->Solve(examples::Hs071().problem, o);
+  EXPECT_FALSE(r.usable());
+  EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << r.Brief();
   const Result ok = s->Solve(examples::Hs071().problem, SolverOptions{});
   EXPECT_TRUE(ok.usable()) << ok.Brief();
 }

@@ -272,6 +272,10 @@ class Problem {
   [[nodiscard]] bool EvalConstraintJacobian(const double* x, double* c, double* values) const;
   // Values in the order of hessian_rows()/hessian_cols(): sigma * Hess f + sum_i lambda_i Hess c_i.
   [[nodiscard]] bool EvalHessian(const double* x, double sigma, const double* lambda, double* values) const;
+  // The Gauss-Newton approximation in the same pattern: sigma * sum over residual terms of J^T J; constraint
+  // curvature is left out. Positive semidefinite, and needs only first derivatives (any N). For least-squares
+  // problems only: false when the problem has a general cost term, or as EvalHessian.
+  [[nodiscard]] bool EvalGaussNewtonHessian(const double* x, double sigma, double* values) const;
   // Worst bound or constraint violation at x, computed here, independently of any backend.
   [[nodiscard]] Violation EvalViolation(const double* x) const;
 

@@ -70,9 +70,18 @@ enum class SolveStatus {
 
 // ---- options ----------------------------------------------------------------------------------------------
 struct IpoptOptions {
-  enum class Hessian { kAuto, kExact, kLimitedMemory };
-  Hessian hessian = Hessian::kAuto;      // kAuto: exact when every term has second derivatives
-  std::string linear_solver = "mumps";   // the only one in Debian's build
+  // kAuto: exact when every term has second derivatives, else limited memory. kGaussNewton (least-squares
+  // problems only, refused with a general cost): J^T J of the residual terms (Problem::EvalGaussNewtonHessian),
+  // no constraint curvature: positive semidefinite, so Ipopt rarely needs its inertia correction and first
+  // derivatives suffice; the converged point is a KKT point like any other, reached in fewer, cheaper
+  // iterations when the constraints are mildly curved (trajectory refinement: docs/solvers.md).
+  enum class Hessian { kAuto, kExact, kLimitedMemory, kGaussNewton };
+  Hessian hessian = Hessian::kAuto;
+  // "auto" (eigen-ldlt when its library loads, else mumps), "eigen-ldlt" (Eigen's sparse LDL^T with AMD
+  // ordering, loaded into Ipopt's Pardiso slot: librewam_ipopt_eigen_ldlt; 10-60x faster than Debian's MUMPS
+  // on trajectory KKT systems, docs/solvers.md), "mumps" (the only solver in Debian's Ipopt build), or any other
+  // Ipopt linear_solver value.
+  std::string linear_solver = "auto";
   std::string mu_strategy = "monotone";  // or "adaptive"
   double acceptable_tolerance = 1e-6;    // Ipopt's acceptable_tol
   int acceptable_iterations = 15;        // Ipopt's acceptable_iter
@@ -137,12 +146,14 @@ struct IpoptDetails {
   int application_status = 0;  // Ipopt::ApplicationReturnStatus
   std::string status_name;     // e.g. "Solve_Succeeded"
   bool exact_hessian = true;
+  bool gauss_newton = false;  // IpoptOptions::Hessian::kGaussNewton was used
   bool reused_application = false;
   double initialize_seconds = 0;  // IpoptApplication creation and Initialize (0 when reused)
   double optimize_seconds = 0;    // OptimizeTNLP wall time
   double callback_seconds = 0;    // time spent in our evaluation callbacks inside OptimizeTNLP
-  double lock_wait_seconds = 0;   // waiting for the process-wide Ipopt mutex
+  double lock_wait_seconds = 0;   // waiting for the process-wide Ipopt mutex (MUMPS only)
   int function_evaluations = 0;
+  std::string linear_solver;  // the one used: "eigen-ldlt", "mumps", ...
 };
 struct NloptDetails {
   int result_code = 0;  // nlopt_result

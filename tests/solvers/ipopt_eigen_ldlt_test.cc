@@ -1,0 +1,152 @@
+// The Eigen LDL^T module in the Pardiso calling convention (solvers/src/ipopt_eigen_ldlt.cc), called directly the
+// way Ipopt's PardisoSolverInterface calls it: analysis, factorization with inertia, solves, errors, release.
+#include <dlfcn.h>
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <vector>
+
+namespace {
+
+using PardisoInit = void (*)(void*, const int*, const int*, int*, double*, int*);
+using Pardiso = void (*)(void**, const int*, const int*, const int*, const int*, const int*, const double*,
+                         const int*, const int*, const int*, const int*, int*, const int*, double*, double*,
+                         int*, double*);
+
+class EigenLdlt : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    handle_ = dlopen(REWAM_IPOPT_LDLT_MODULE, RTLD_NOW | RTLD_LOCAL);
+    ASSERT_NE(handle_, nullptr) << dlerror();
+    init_ = reinterpret_cast<PardisoInit>(dlsym(handle_, "pardisoinit"));
+    pardiso_ = reinterpret_cast<Pardiso>(dlsym(handle_, "pardiso"));
+    ASSERT_NE(init_, nullptr);
+    ASSERT_NE(pardiso_, nullptr);
+    EXPECT_NE(dlsym(handle_, "pardiso_ipopt_newinterface"), nullptr);  // what Ipopt's loader looks for
+    int error = 1;
+    init_(pt_, &mtype_, &zero_, iparm_, dparm_, &error);
+    ASSERT_EQ(error, 0);
+    iparm_[5] = 1;  // the solution overwrites B, as Ipopt sets it
+  }
+  void TearDown() override {
+    if (pardiso_ != nullptr) Call(-1, {}, 0, nullptr);
+    if (handle_ != nullptr) dlclose(handle_);
+  }
+  // Upper triangle of a dense symmetric matrix as 1-based CSR (entries with value 0 kept only on the diagonal).
+  void SetMatrix(const Eigen::MatrixXd& a) {
+    n_ = static_cast<int>(a.rows());
+    ia_.assign(1, 1);
+    ja_.clear();
+    values_.clear();
+    for (int i = 0; i < n_; ++i) {
+      for (int j = i; j < n_; ++j) {
+        if (a(i, j) != 0.0 || i == j) {
+          ja_.push_back(j + 1);
+          values_.push_back(a(i, j));
+        }
+      }
+      ia_.push_back(static_cast<int>(ja_.size()) + 1);
+    }
+  }
+  int Call(int phase, std::vector<double> rhs, int nrhs, std::vector<double>* out) {
+    int error = 99;
+    std::vector<double> x(rhs.size());
+    const int maxfct = 1, mnum = 1, msglvl = 0;
+    int perm = 0;
+    pardiso_(pt_, &maxfct, &mnum, &mtype_, &phase, &n_, values_.data(), ia_.data(), ja_.data(), &perm, &nrhs,
+             iparm_, &msglvl, rhs.empty() ? nullptr : rhs.data(), x.empty() ? nullptr : x.data(), &error,
+             dparm_);
+    if (out != nullptr) *out = rhs;
+    return error;
+  }
+
+  void* handle_ = nullptr;
+  PardisoInit init_ = nullptr;
+  Pardiso pardiso_ = nullptr;
+  void* pt_[64] = {};
+  int iparm_[64] = {};
+  double dparm_[64] = {};
+  int mtype_ = -2, zero_ = 0, n_ = 0;
+  std::vector<int> ia_, ja_;
+  std::vector<double> values_;
+};
+
+// A KKT matrix [H J^T; J -delta I] with H positive definite: n positive, m negative eigenvalues.
+Eigen::MatrixXd Kkt(int n, int m, double delta) {
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(n, n);
+  for (int i = 0; i < n; ++i) {
+    h(i, i) = 2.0 + 0.1 * i;
+    if (i + 1 < n) h(i, i + 1) = h(i + 1, i) = -0.5;
+  }
+  Eigen::MatrixXd j = Eigen::MatrixXd::Zero(m, n);
+  for (int r = 0; r < m; ++r) {
+    j(r, r) = 1.0;
+    j(r, r + 1) = -1.0 + 0.05 * r;
+  }
+  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(n + m, n + m);
+  k.topLeftCorner(n, n) = h;
+  k.bottomLeftCorner(m, n) = j;
+  k.topRightCorner(n, m) = j.transpose();
+  k.bottomRightCorner(m, m) = -delta * Eigen::MatrixXd::Identity(m, m);
+  return k;
+}
+
+TEST_F(EigenLdlt, FactorsAKktSystemWithItsInertiaAndSolvesIt) {
+  const Eigen::MatrixXd k = Kkt(12, 5, 1e-8);  // as Ipopt regularizes it (delta_c)
+  SetMatrix(k);
+  ASSERT_EQ(Call(11, {}, 0, nullptr), 0);
+  ASSERT_EQ(Call(22, {}, 0, nullptr), 0);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(k);
+  const int negative = static_cast<int>((eig.eigenvalues().array() < 0.0).count());
+  EXPECT_EQ(iparm_[22], negative);
+  EXPECT_EQ(iparm_[21], 17 - negative);
+  EXPECT_EQ(negative, 5);
+  // Two right-hand sides at once, column-major.
+  Eigen::MatrixXd b = Eigen::MatrixXd::Random(17, 2);
+  std::vector<double> rhs(b.data(), b.data() + b.size()), out;
+  ASSERT_EQ(Call(33, rhs, 2, &out), 0);
+  const Eigen::MatrixXd x = Eigen::Map<Eigen::MatrixXd>(out.data(), 17, 2);
+  EXPECT_LE((k * x - b).lpNorm<Eigen::Infinity>(), 1e-12);
+  EXPECT_GE(iparm_[6], 0);  // refinement steps taken
+  // New values in the same pattern (Ipopt's next iteration): factor again, still right.
+  for (double& v : values_) v *= 3.0;
+  ASSERT_EQ(Call(23, rhs, 2, &out), 0);
+  const Eigen::MatrixXd x3 = Eigen::Map<Eigen::MatrixXd>(out.data(), 17, 2);
+  EXPECT_LE((3.0 * k * x3 - b).lpNorm<Eigen::Infinity>(), 1e-12);
+}
+
+TEST_F(EigenLdlt, WrongInertiaIsReportedNotHidden) {
+  // H indefinite: one more negative eigenvalue than constraints, which Ipopt must see to regularize.
+  Eigen::MatrixXd k = Kkt(6, 2, 1e-8);
+  k(0, 0) = -3.0;
+  SetMatrix(k);
+  ASSERT_EQ(Call(12, {}, 0, nullptr), 0);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(k);
+  EXPECT_EQ(iparm_[22], static_cast<int>((eig.eigenvalues().array() < 0.0).count()));
+  EXPECT_EQ(iparm_[22], 3);
+}
+
+TEST_F(EigenLdlt, ASingularMatrixIsAZeroPivotErrorAndSolvesAreRefused) {
+  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(3, 3);
+  k(0, 0) = 1.0;
+  k(1, 1) = 1.0;  // row 2 all zero
+  SetMatrix(k);
+  ASSERT_EQ(Call(11, {}, 0, nullptr), 0);
+  EXPECT_EQ(Call(22, {}, 0, nullptr), -4);
+  EXPECT_NE(Call(33, {1.0, 1.0, 1.0}, 1, nullptr), 0);  // nothing to solve with
+}
+
+TEST_F(EigenLdlt, BadCallsAreErrorsNotCrashes) {
+  SetMatrix(Kkt(4, 1, 0.0));
+  EXPECT_NE(Call(22, {}, 0, nullptr), 0);  // factor before analysis
+  ASSERT_EQ(Call(11, {}, 0, nullptr), 0);
+  EXPECT_NE(Call(44, {}, 0, nullptr), 0);  // no such phase
+  ia_[2] = ia_[1];                         // a different pattern than the one analysed
+  EXPECT_NE(Call(22, {}, 0, nullptr), 0);
+  int unsym = 11;
+  int error = 0;
+  init_(pt_, &unsym, &zero_, iparm_, dparm_, &error);  // only real symmetric indefinite is offered
+  EXPECT_NE(error, 0);
+}
+
+}  // namespace
