@@ -34,6 +34,14 @@ if(REWAM_WITH_IPOPT AND REWAM_DMUMPS_INCLUDE)
   target_include_directories(mumps_call_timer SYSTEM PRIVATE ${REWAM_DMUMPS_INCLUDE})
   target_link_libraries(mumps_call_timer PRIVATE ${CMAKE_DL_LIBS} rewam_warnings)
 endif()
+# MUMPS against Eigen's LDL^T on Ipopt's augmented system (why the refiner's Ipopt uses the latter).
+find_library(REWAM_DMUMPS_LIBRARY NAMES dmumps_seq dmumps)
+if(REWAM_WITH_IPOPT AND REWAM_DMUMPS_INCLUDE AND REWAM_DMUMPS_LIBRARY)
+  add_executable(bench_linear_solvers micro/bench_linear_solvers.cc)
+  target_include_directories(bench_linear_solvers SYSTEM PRIVATE ${REWAM_DMUMPS_INCLUDE})
+  target_link_libraries(bench_linear_solvers PRIVATE rewam::solvers ${REWAM_DMUMPS_LIBRARY} benchmark::benchmark
+                                                     rewam_warnings)
+endif()
 # The refiner (issue 6): a reporting program, see its header.
 add_executable(bench_refine bench_refine.cc)
 target_link_libraries(bench_refine PRIVATE rewam::refine rewam_bench_harness rewam_warnings)
