@@ -414,9 +414,12 @@ Example MakeShooting(double lane_change_s) {
 Example BicycleShooting(int steps, double lane_change_s) {
   if (!(lane_change_s > 0.0)) throw Error("BicycleShooting: lane_change_s must be positive");
   // The shooting terms take all controls as inputs, so their size is a compile-time constant.
+  if (steps == 10) return MakeShooting<10>(lane_change_s);
   if (steps == 15) return MakeShooting<15>(lane_change_s);
+  if (steps == 20) return MakeShooting<20>(lane_change_s);
   if (steps == 40) return MakeShooting<40>(lane_change_s);
-  throw Error("BicycleShooting: steps must be 15 or 40 (compiled sizes), not " + std::to_string(steps));
+  if (steps == 80) return MakeShooting<80>(lane_change_s);
+  throw Error("BicycleShooting: steps must be 10, 15, 20, 40 or 80 (compiled sizes), not " + std::to_string(steps));
 }
 
 Eigen::MatrixXd BicycleRollout(const Eigen::MatrixXd& controls) {

@@ -59,7 +59,7 @@ struct Example {
 // not).
 inline constexpr double kDefaultLaneChangeSeconds = 1.5;
 [[nodiscard]] Example BicycleCollocation(int steps = 40, double lane_change_s = kDefaultLaneChangeSeconds);
-// steps is 15 or 40 (the terms' sizes are compiled in); anything else throws rewam::Error.
+// steps is 10, 15, 20, 40 or 80 (the terms' sizes are compiled in); anything else throws rewam::Error.
 [[nodiscard]] Example BicycleShooting(int steps = 40, double lane_change_s = kDefaultLaneChangeSeconds);
 
 // The states (K + 1 rows of x, y, h, v, delta) a control sequence (K rows of a, delta_dot) produces.
