@@ -44,7 +44,7 @@ if(REWAM_WITH_IPOPT AND REWAM_DMUMPS_INCLUDE AND REWAM_DMUMPS_LIBRARY)
 endif()
 # One trajectory solve per backend swept over the horizon (issue 9; the refiner's own grid is fixed at 40 steps).
 add_executable(bench_horizon micro/bench_horizon.cc)
-target_link_libraries(bench_horizon PRIVATE rewam::solvers benchmark::benchmark rewam_warnings)
+target_link_libraries(bench_horizon PRIVATE rewam::refine benchmark::benchmark rewam_warnings)
 # The refiner (issue 6): a reporting program, see its header.
 add_executable(bench_refine bench_refine.cc)
 target_link_libraries(bench_refine PRIVATE rewam::refine rewam_bench_harness rewam_warnings)

@@ -2,14 +2,15 @@
 // 40 steps of 0.1 s by refiner.md, so the sweep runs on the same optimal-control problem as a standalone
 // example (solvers/examples.h): the kinematic bicycle with RK4 dynamics, comfort limits active at the optimum
 // (a 1.5 s lane change), K = 10, 20, 40, 80 steps of 0.1 s. Collocation for Ipopt and NLopt, single shooting
-// for Ceres. Ipopt runs in the refiner's configuration (Gauss-Newton Hessian, Eigen LDL^T) and with the exact
-// Hessian on both linear solvers, to show how each part scales.
+// for Ceres (every control a variable, unlike the refiner's 0.5 s knots). Every backend runs with the refiner's
+// solver settings (refine::RefinerSolverDefaults); Ipopt as the refiner runs it (Gauss-Newton Hessian, Eigen
+// LDL^T) and with the exact Hessian on both linear solvers, to show how each part scales.
 // Run: build/benchmarks/bench_horizon [--benchmark_filter=...]; a program that reports, never a test.
 #include <benchmark/benchmark.h>
 
-#include <cstdio>
 #include <string>
 
+#include "rewam/refine/refiner.h"
 #include "rewam/solvers/examples.h"
 #include "rewam/solvers/solver.h"
 
@@ -36,7 +37,7 @@ void BM_BicycleSolve(benchmark::State& state, Setting s) {
     state.SkipWithError("backend not built");
     return;
   }
-  SolverOptions o;
+  SolverOptions o = rewam::refine::RefinerSolverDefaults();  // the refiner's solver settings
   o.ipopt.hessian = s.hessian;
   o.ipopt.linear_solver = s.linear_solver;
   if (s.kind == BackendKind::kNlopt) o.nlopt.algorithm = rewam::solvers::NloptOptions::Algorithm::kSlsqp;
@@ -48,17 +49,16 @@ void BM_BicycleSolve(benchmark::State& state, Setting s) {
   }
   state.counters["variables"] = example.problem.num_variables();
   state.counters["iterations"] = r.iterations;
-  char cost[32];
-  std::snprintf(cost, sizeof(cost), "%.6g", r.cost);
-  state.SetLabel(std::string(rewam::solvers::ToString(r.status)) + ", cost " + cost);
+  state.counters["cost"] = r.cost;
+  state.SetLabel(rewam::solvers::ToString(r.status));
 }
 
 const Setting kIpoptRefiner{"ipopt_gauss_newton_ldlt", BackendKind::kIpopt, IpoptOptions::Hessian::kGaussNewton,
                             "eigen-ldlt"};
 const Setting kIpoptExact{"ipopt_exact_ldlt", BackendKind::kIpopt, IpoptOptions::Hessian::kExact, "eigen-ldlt"};
 const Setting kIpoptMumps{"ipopt_exact_mumps", BackendKind::kIpopt, IpoptOptions::Hessian::kExact, "mumps"};
-const Setting kCeres{"ceres_shooting", BackendKind::kCeres, IpoptOptions::Hessian::kAuto, "auto"};
-const Setting kSlsqp{"nlopt_slsqp", BackendKind::kNlopt, IpoptOptions::Hessian::kAuto, "auto"};
+const Setting kCeres{"ceres_shooting", BackendKind::kCeres, IpoptOptions::Hessian::kGaussNewton, "auto"};
+const Setting kSlsqp{"nlopt_slsqp", BackendKind::kNlopt, IpoptOptions::Hessian::kGaussNewton, "auto"};
 
 BENCHMARK_CAPTURE(BM_BicycleSolve, ipopt_gauss_newton_ldlt, kIpoptRefiner)
     ->ArgName("steps")->Arg(10)->Arg(20)->Arg(40)->Arg(80)->Unit(benchmark::kMillisecond);

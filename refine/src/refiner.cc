@@ -94,6 +94,8 @@ solvers::SolverOptions RefinerSolverDefaults() {
   // Gauss-Newton: with the exact Hessian Ipopt needed 60-190 iterations and repeated inertia corrections on
   // most trajectories, with Gauss-Newton 12-50 (docs/solvers.md).
   s.ipopt.hessian = solvers::IpoptOptions::Hessian::kGaussNewton;
+  // Adaptive barrier update: 9-13 iterations instead of 100-300 on the freeway fixtures (docs/solvers.md).
+  s.ipopt.mu_strategy = "adaptive";
   s.ceres.initial_penalty = 1e3;
   s.ceres.function_tolerance = 1e-4;
   s.ceres.penalty_rows_per_residual = 4;
