@@ -45,7 +45,8 @@ void BM_BicycleSolve(benchmark::State& state, Setting s) {
   rewam::solvers::Result r;
   for (auto _ : state) {
     r = solver->Solve(example.problem, o);
-    benchmark::DoNotOptimize(r.cost);
+    // Not DoNotOptimize(r.cost): Google Benchmark 1.7's "+r,m" constraint garbles a double in place.
+    benchmark::DoNotOptimize(r.x.data());
   }
   state.counters["variables"] = example.problem.num_variables();
   state.counters["iterations"] = r.iterations;
