@@ -13,17 +13,18 @@ target_link_libraries(bench_pdms PRIVATE rewam::core rewam_warnings)
 
 # The scenario-benchmark harness: isolated runs, self-describing logs, CSV / Markdown / SVG reports.
 find_package(nlohmann_json 3.9 REQUIRED)
-find_package(Git QUIET)
-set(REWAM_GIT_COMMIT "unknown")
-if(GIT_FOUND)
-  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short=12 HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-                  OUTPUT_VARIABLE REWAM_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-endif()
+# The commit a report names is taken at build time (tools/git_commit.cmake), not at configure time.
+add_custom_target(rewam_git_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/git_commit.h
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/tools/git_commit.cmake
+  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/git_commit.h
+  COMMENT "Recording the git commit for benchmark reports")
 add_library(rewam_bench_harness STATIC harness/harness.cc)
-target_include_directories(rewam_bench_harness PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/harness)
+add_dependencies(rewam_bench_harness rewam_git_commit)
+target_include_directories(rewam_bench_harness PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/harness
+                                               PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 target_link_libraries(rewam_bench_harness PRIVATE nlohmann_json::nlohmann_json rewam_warnings)
-target_compile_definitions(rewam_bench_harness PRIVATE REWAM_VERSION_STRING="${PROJECT_VERSION}"
-                                                       REWAM_GIT_COMMIT="${REWAM_GIT_COMMIT}")
+target_compile_definitions(rewam_bench_harness PRIVATE REWAM_VERSION_STRING="${PROJECT_VERSION}")
 # Solver backends: a reporting program (medians and p95 of one run), see its header.
 add_executable(bench_solvers bench_solvers.cc)
 target_link_libraries(bench_solvers PRIVATE rewam::solvers rewam_warnings)

@@ -20,6 +20,7 @@
 #ifndef REWAM_VERSION_STRING
 #define REWAM_VERSION_STRING "unknown"
 #endif
+#include "git_commit.h"  // REWAM_GIT_COMMIT, written at build time (benchmarks/tools/git_commit.cmake)
 #ifndef REWAM_GIT_COMMIT
 #define REWAM_GIT_COMMIT "unknown"
 #endif

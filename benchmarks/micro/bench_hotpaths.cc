@@ -5,7 +5,7 @@
 //     proposals) and scoring one plan with it;
 //   - the refiner: one ego trajectory (the logged future in NAVSIM form, perturbed as in bench_refine: position
 //     noise, heading jitter) per backend, against the scene's agents and drivable field; the grid is fixed at
-//     40 steps of 0.1 s by refiner.md, so there is no horizon sweep;
+//     40 steps of 0.1 s by refiner.md (the horizon sweep is bench_horizon, on the bicycle example);
 //   - the model (the shipped models/rewam-small.pt): one Action-DiT velocity evaluation (ego + 10 agents, with
 //     cross-agent attention) and one planning call (K = 4, M = 8, 4 flow steps at the last level, 1 or 4 before).
 // Run: build/benchmarks/bench_hotpaths [--benchmark_filter=...]; a program that reports, never a test.
@@ -97,7 +97,7 @@ void BM_RefineEgo(benchmark::State& state, const char* backend) {
   for (auto _ : state) {
     const auto r = rewam::refine::RefineTrajectory(in, &context, o);
     feasible = feasible && r.feasible;
-    benchmark::DoNotOptimize(r.cost);
+    benchmark::DoNotOptimize(r.states.data());  // not r.cost: Google Benchmark 1.7 garbles a double in place
   }
   state.SetLabel(feasible ? "feasible" : "NOT feasible");
 }

@@ -42,8 +42,9 @@
 //             w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
 //   initial   the input passed through the kinematic enforcer (below), dynamically consistent and within
 //   limits.
-// Backends (by name): "ipopt" (exact sparse Jacobian and Hessian), "nlopt-slsqp", "nlopt-auglag" (L-BFGS
-// inside),
+// Backends (by name): "ipopt" (exact sparse Jacobian; Gauss-Newton Hessian, adaptive barrier update and Eigen's
+// LDL^T as its linear solver by default: RefinerSolverDefaults, docs/solvers.md), "nlopt-slsqp", "nlopt-auglag"
+// (L-BFGS inside),
 //   "ceres" (single shooting: the variables are the controls at knots shooting_knot_interval apart, 0.5 s by
 //   default = 9 knots x (a, delta_dot) = 18 variables, the controls linear in time between knots (a move-
 //   blocking restriction of the 0.1 s controls; 0.1 s frees all 80), with their bounds; states, limits,
