@@ -96,6 +96,8 @@ solvers::SolverOptions RefinerSolverDefaults() {
   s.ipopt.hessian = solvers::IpoptOptions::Hessian::kGaussNewton;
   // Adaptive barrier update: 9-13 iterations instead of 100-300 on the freeway fixtures (docs/solvers.md).
   s.ipopt.mu_strategy = "adaptive";
+  // When MUMPS is chosen (ipopt.linear_solver = "mumps"): its scaling costs more than it helps on these systems.
+  s.ipopt.integer_options = {{"mumps_scaling", 0}, {"mumps_permuting_scaling", 0}};
   s.ceres.initial_penalty = 1e3;
   s.ceres.function_tolerance = 1e-4;
   s.ceres.penalty_rows_per_residual = 4;
