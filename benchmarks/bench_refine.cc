@@ -266,12 +266,24 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
   const double cpu = 1e3 * (ThreadCpu() - c0);
   const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   long long ego_ok = 0, agents = 0, agent_ok = 0;
+  double ego_s = 0.0, agent_s = 0.0, slowest = 0.0;
+  std::string slowest_what;
   for (const auto& m : r.modes) {
     ego_ok += m.ego.feasible ? 1 : 0;
+    ego_s += m.ego.seconds;
     for (const auto& a : m.agents) {
       ++agents;
       agent_ok += a.feasible ? 1 : 0;
+      agent_s += a.seconds;
+      if (a.seconds > slowest) {
+        slowest = a.seconds;
+        slowest_what = a.solver_message;
+      }
     }
+  }
+  if (std::getenv("BENCH_REFINE_SET_BREAKDOWN") != nullptr) {
+    std::fprintf(stderr, "%s %s: egos %.1f ms, agents %.1f ms, slowest agent %.1f ms (%s)\n", sc.id.c_str(),
+                 setting.label.c_str(), 1e3 * ego_s, 1e3 * agent_s, 1e3 * slowest, slowest_what.c_str());
   }
   bench::Row row;
   row["dataset"] = d.name;

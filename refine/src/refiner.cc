@@ -103,6 +103,9 @@ solvers::SolverOptions RefinerSolverDefaults() {
   s.ceres.penalty_rows_per_residual = 4;
   s.ceres.parameter_tolerance = 1e-8;
   s.ceres.max_iterations_per_round = 50;
+  // A stalled violation (agents boxed in by their own logged future, tight freeway manoeuvres) went on to
+  // mu = 1e21 over 100-150 iterations before failing anyway; 3 stalled rounds end it (docs/solvers.md).
+  s.ceres.max_stalled_rounds = 3;
   s.ceres.linear_solver = solvers::CeresOptions::LinearSolver::kDenseNormalCholesky;
   return s;
 }

@@ -246,6 +246,7 @@ class CeresSolver final : public Solver {
     ceres::Solver::Summary summary;
     int iterations = 0;
     double last_violation = kInfinity;
+    int stalled = 0;
     bool round_capped = false;
     std::vector<double> c(static_cast<std::size_t>(problem.num_constraints()));
     for (int round = 0; round < (constrained ? co.max_penalty_rounds : 1); ++round) {
@@ -265,6 +266,11 @@ class CeresSolver final : public Solver {
       if (!constrained) break;
       const double violation = problem.EvalViolation(x.data()).worst;
       if (violation <= options.constraint_tolerance) break;
+      stalled = violation > 0.9 * last_violation ? stalled + 1 : 0;
+      if (co.max_stalled_rounds > 0 && stalled >= co.max_stalled_rounds) {
+        details.stalled = true;
+        break;
+      }
       if (augmented && problem.EvalConstraints(x.data(), c.data())) {
         const double mu = multipliers.mu;
         for (int r = 0; r < problem.num_constraints(); ++r) {
@@ -319,8 +325,10 @@ class CeresSolver final : public Solver {
     } else if (constrained && result->usable() &&
                problem.EvalViolation(x.data()).worst > options.constraint_tolerance) {
       result->status = SolveStatus::kInfeasible;
-      result->message = "penalty rounds exhausted (mu = " + std::to_string(multipliers.mu) +
-                        ") with constraints still violated";
+      result->message = (details.stalled ? "penalty rounds stalled (the violation fell less than 10% in " +
+                                               std::to_string(co.max_stalled_rounds) + " rounds; mu = "
+                                         : std::string("penalty rounds exhausted (mu = ")) +
+                        std::to_string(multipliers.mu) + ") with constraints still violated";
     }
     result->details = details;
   }

@@ -96,6 +96,7 @@ void CeresOptions::Validate() const {
     throw Error("solver options: ceres.penalty_growth must be > 1 and finite");
   }
   if (max_penalty_rounds < 1) throw Error("solver options: ceres.max_penalty_rounds must be >= 1");
+  if (max_stalled_rounds < 0) throw Error("solver options: ceres.max_stalled_rounds must be >= 0");
   if (max_iterations_per_round < 1) {
     throw Error("solver options: ceres.max_iterations_per_round must be >= 1");
   }

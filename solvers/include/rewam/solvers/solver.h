@@ -28,7 +28,8 @@
 //          max(0, c - up + l_up / mu), d_lo = max(0, lo - c + l_lo / mu) (signed for equalities), re-solves after a PHR multiplier
 //          update, and multiplies mu by penalty_growth only when the violation did not fall 4x; kPenalty is
 //          the same with the multipliers kept at zero and mu grown every round; both stop when the worst
-//          violation is within tolerance or after max_penalty_rounds (the result is verified like any other);
+//          violation is within tolerance, after max_penalty_rounds, or when the violation stalls
+//          (max_stalled_rounds; the result is verified like any other);
 //          kReject refuses problems with constraints. Deadline via an iteration callback.
 // Thread safety: a Solver object serves one thread at a time; distinct Solver objects may solve concurrently,
 // and the result does not depend on what other threads do.
@@ -113,6 +114,9 @@ struct CeresOptions {
   double initial_penalty = 1e2;  // mu of the first round
   double penalty_growth = 10.0;  // mu multiplier between rounds
   int max_penalty_rounds = 20;   // rounds of (solve, update multipliers and/or mu)
+  // Stop early when the worst violation fell less than 10% in this many consecutive rounds (0: never): raising mu
+  // further then only costs iterations (a locally infeasible problem); the result is reported infeasible.
+  int max_stalled_rounds = 0;
   int max_iterations_per_round = 200;
   // Constraint rows combined into one penalty residual: sqrt(mu) * sqrt(sum of the g rows' d^2), the same cost
   // and gradient with g times fewer rows (Gauss-Newton then sees one curvature direction per group while
@@ -166,6 +170,7 @@ struct CeresDetails {
   std::string brief_report;  // of the last round
   int penalty_rounds = 0;
   double final_penalty = 0;  // mu of the last round (0 without constraints)
+  bool stalled = false;      // stopped by CeresOptions::max_stalled_rounds
   std::string linear_solver;
 };
 using BackendDetails = std::variant<std::monostate, IpoptDetails, NloptDetails, CeresDetails>;
