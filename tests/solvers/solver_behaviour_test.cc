@@ -387,3 +387,44 @@ TEST(IpoptLinearSolver, UnknownLinearSolverIsAStatusNotACrash) {
 
 }  // namespace
 }  // namespace rewam::solvers
+
+namespace rewam::solvers {
+namespace {
+
+TEST(CeresPenalty, AStalledViolationEndsThePenaltyRoundsEarly) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kCeres);
+  if (!s->available()) GTEST_SKIP() << "ceres not built";
+  const examples::Example ex = examples::Infeasible();  // the disk and the half-plane do not meet
+  SolverOptions o;
+  const Result all = s->Solve(ex.problem, o);
+  o.ceres.max_stalled_rounds = 3;
+  const Result early = s->Solve(ex.problem, o);
+  EXPECT_FALSE(all.usable());
+  EXPECT_FALSE(early.usable());
+  EXPECT_EQ(early.status, SolveStatus::kInfeasible) << early.Brief();
+  EXPECT_NE(early.message.find("stalled"), std::string::npos) << early.message;
+  const auto& d_all = std::get<CeresDetails>(all.details);
+  const auto& d_early = std::get<CeresDetails>(early.details);
+  EXPECT_TRUE(d_early.stalled);
+  EXPECT_FALSE(d_all.stalled);
+  EXPECT_LT(d_early.penalty_rounds, d_all.penalty_rounds);
+  EXPECT_LT(d_early.final_penalty, d_all.final_penalty);
+  // A feasible problem is not cut short: the same optimum with and without the rule.
+  for (const examples::Example& feasible : {examples::Hs006(), examples::BicycleShooting(15)}) {
+    SCOPED_TRACE(feasible.name);
+    SolverOptions plain;
+    plain.ceres.max_penalty_rounds = 10;
+    const Result a = s->Solve(feasible.problem, plain);
+    plain.ceres.max_stalled_rounds = 3;
+    const Result b = s->Solve(feasible.problem, plain);
+    ASSERT_TRUE(a.usable()) << a.Brief();
+    ASSERT_TRUE(b.usable()) << b.Brief();
+    EXPECT_NEAR(a.cost, b.cost, 1e-9 * std::max(1.0, std::abs(a.cost)));
+  }
+  SolverOptions bad;
+  bad.ceres.max_stalled_rounds = -1;
+  EXPECT_THROW(bad.Validate(), Error);
+}
+
+}  // namespace
+}  // namespace rewam::solvers
