@@ -285,16 +285,16 @@ TEST(Options, UnknownIpoptOptionIsAStatusNotACrash) {
   const Result r = s->Solve(examples::Hs071().problem, o);
   EXPECT_EQ(r.status, SolveStatus::kInvalidInput);
   EXPECT_NE(r.message.find("no_such_option"), std::string::npos) << r.message;
+  // A linear solver this Ipopt does not have (Debian's has no HSL, and there is no libhsl.so): a status too.
+  SolverOptions ma27;
+  ma27.ipopt.linear_solver = "ma27";
+  const Result no_hsl = s->Solve(examples::Hs071().problem, ma27);
+  EXPECT_EQ(no_hsl.status, SolveStatus::kInvalidInput) << no_hsl.Brief();
   // The next solve on the same solver is unaffected.
   const Result ok = s->Solve(examples::Hs071().problem, SolverOptions{});
   EXPECT_TRUE(ok.usable()) << ok.Brief();
 }
 
-}  // namespace
-}  // namespace rewam::solvers
-
-namespace rewam::solvers {
-namespace {
 
 // A general cost (on 25 inputs: first derivatives only, above kMaxSecondOrderInputs).
 struct WideQuadratic {
@@ -373,23 +373,6 @@ TEST(IpoptLinearSolver, EigenLdltSolvesRunConcurrently) {
   }
 }
 
-TEST(IpoptLinearSolver, UnknownLinearSolverIsAStatusNotACrash) {
-  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
-  if (!s->available()) GTEST_SKIP() << "ipopt not built";
-  SolverOptions o;
-  o.ipopt.linear_solver = "ma27";  // not in Debian's Ipopt, and no libhsl.so
-  const Result r = s->Solve(examples::Hs071().problem, o);
-  EXPECT_FALSE(r.usable());
-  EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << r.Brief();
-  const Result ok = s->Solve(examples::Hs071().problem, SolverOptions{});
-  EXPECT_TRUE(ok.usable()) << ok.Brief();
-}
-
-}  // namespace
-}  // namespace rewam::solvers
-
-namespace rewam::solvers {
-namespace {
 
 TEST(CeresPenalty, AStalledViolationEndsThePenaltyRoundsEarly) {
   std::unique_ptr<Solver> s = MakeSolver(BackendKind::kCeres);
