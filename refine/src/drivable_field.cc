@@ -182,9 +182,21 @@ double DrivableField::Depth(const Vec2& p, Vec2* gradient, Eigen::Matrix2d* hess
   CatmullRom(gx - i0, wx, dwx, ddwx);
   CatmullRom(gy - j0, wy, dwy, ddwy);
   double v = 0.0, dvx = 0.0, dvy = 0.0, hxx = 0.0, hxy = 0.0, hyy = 0.0;
+  // The 4 x 4 stencil; read directly when it lies inside the grid (the usual case), clamped through At otherwise.
+  double stencil[4][4];
+  if (i0 >= 1 && i0 + 2 < cols_ && j0 >= 1 && j0 + 2 < rows_) {
+    for (int b = 0; b < 4; ++b) {
+      const double* row = values_.data() + static_cast<size_t>(j0 - 1 + b) * cols_ + (i0 - 1);
+      for (int a = 0; a < 4; ++a) stencil[b][a] = row[a];
+    }
+  } else {
+    for (int b = 0; b < 4; ++b) {
+      for (int a = 0; a < 4; ++a) stencil[b][a] = At(i0 - 1 + a, j0 - 1 + b);
+    }
+  }
   for (int b = 0; b < 4; ++b) {
     for (int a = 0; a < 4; ++a) {
-      const double f = At(i0 - 1 + a, j0 - 1 + b);
+      const double f = stencil[b][a];
       v += wx[a] * wy[b] * f;
       dvx += dwx[a] * wy[b] * f;
       dvy += wx[a] * dwy[b] * f;

@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cstdint>
 #include <cmath>
+#include <type_traits>
 #include <Eigen/QR>
 #include <unsupported/Eigen/AutoDiff>
 
@@ -105,15 +106,28 @@ struct StateLimits {  // inputs (v, delta): lateral accel, yaw rate
 
 // The smooth field as a T expression: its second-order Taylor polynomial at the point's value, which has the
 // field's exact value, gradient and Hessian there (so first- and second-order duals get exact derivatives).
+// Whether T carries second derivatives (a dual number nested in itself); double and first-order duals do not.
+template <typename T>
+struct IsSecondOrder : std::false_type {};
+template <typename D>
+struct IsSecondOrder<Eigen::AutoDiffScalar<D>>
+    : std::bool_constant<!std::is_same_v<typename D::Scalar, double>> {};
+
 template <typename T>
 T FieldDepth(const DrivableField& field, const T& px, const T& py) {
   const Vec2 p0(ValueOf(px), ValueOf(py));
   Vec2 g;
-  Eigen::Matrix2d h;
-  const double v = field.Depth(p0, &g, &h);
   const T dx = px - p0.x(), dy = py - p0.y();
-  return v + g.x() * dx + g.y() * dy +
-         0.5 * (h(0, 0) * dx * dx + 2.0 * h(0, 1) * dx * dy + h(1, 1) * dy * dy);
+  if constexpr (IsSecondOrder<T>::value) {
+    Eigen::Matrix2d h;
+    const double v = field.Depth(p0, &g, &h);
+    return v + g.x() * dx + g.y() * dy +
+           0.5 * (h(0, 0) * dx * dx + 2.0 * h(0, 1) * dx * dy + h(1, 1) * dy * dy);
+  } else {
+    // dx and dy have value 0, so the quadratic terms add nothing to the value or the first derivatives.
+    const double v = field.Depth(p0, &g);
+    return v + g.x() * dx + g.y() * dy;
+  }
 }
 
 struct Corners {  // inputs (x, y, h): depth of FL, RL, RR, FR
