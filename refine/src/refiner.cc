@@ -96,6 +96,9 @@ solvers::SolverOptions RefinerSolverDefaults() {
   s.ipopt.hessian = solvers::IpoptOptions::Hessian::kGaussNewton;
   // Adaptive barrier update: 9-13 iterations instead of 100-300 on the freeway fixtures (docs/solvers.md).
   s.ipopt.mu_strategy = "adaptive";
+  // ... with the barrier parameter capped at 1e-2: the adaptive update otherwise sometimes jumped from 1e-6 back to
+  // 0.2 near the solution and wandered for 300 iterations (freeway fixtures: p95 783 -> 64 ms, docs/solvers.md).
+  s.ipopt.numeric_options = {{"mu_max", 1e-2}};
   // When MUMPS is chosen (ipopt.linear_solver = "mumps"): its scaling costs more than it helps on these systems.
   s.ipopt.integer_options = {{"mumps_scaling", 0}, {"mumps_permuting_scaling", 0}};
   s.ceres.initial_penalty = 1e3;
