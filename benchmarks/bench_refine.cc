@@ -25,6 +25,8 @@
 // agents, each agent's logged future perturbed alike), RefineSet on one thread; time per set.
 // Every trajectory and every set runs as an isolated case (benchmarks/harness: fork, time limit), so a crash
 // or a hang becomes a recorded status.
+// With BENCH_REFINE_SET_BREAKDOWN set, each set also prints to stderr its egos' and agents' refinement time and
+// its slowest agent's solver message (with --no-isolate, to see it on the console).
 // Usage: bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
 //                     [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
 #include <time.h>

@@ -335,8 +335,7 @@ class IpoptSolver final : public Solver {
     const bool exact = hessian != IpoptOptions::Hessian::kLimitedMemory;  // Ipopt is given Hessian values
     Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, hessian);
     IpoptDetails details;
-    details.exact_hessian = hessian == IpoptOptions::Hessian::kExact;
-    details.gauss_newton = hessian == IpoptOptions::Hessian::kGaussNewton;
+    details.hessian = hessian;
     const LinearSolverChoice linear = ChooseLinearSolver(options.ipopt.linear_solver);
     if (!linear.error.empty()) {
       result->status = SolveStatus::kInvalidInput;

@@ -149,8 +149,7 @@ struct SolverOptions {
 struct IpoptDetails {
   int application_status = 0;  // Ipopt::ApplicationReturnStatus
   std::string status_name;     // e.g. "Solve_Succeeded"
-  bool exact_hessian = true;
-  bool gauss_newton = false;  // IpoptOptions::Hessian::kGaussNewton was used
+  IpoptOptions::Hessian hessian = IpoptOptions::Hessian::kExact;  // the one used (kAuto resolved)
   bool reused_application = false;
   double initialize_seconds = 0;  // IpoptApplication creation and Initialize (0 when reused)
   double optimize_seconds = 0;    // OptimizeTNLP wall time
