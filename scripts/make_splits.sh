@@ -13,7 +13,8 @@
 #   REWAM=path/to/rewam scripts/make_splits.sh
 #   REWAM_JOBS=2 scripts/make_splits.sh    generate each split in 2 processes (--first/--count parts, joined in
 #                                          order: the output is byte-identical to one process)
-#   OUT=dir TRAIN=n VAL=n TEST=n ...       other place or sizes (the standard sizes are the defaults)
+#   OUT=dir TRAIN=n VAL=n TEST=n ...       other place or sizes (the standard sizes are the defaults; 0 skips a
+#                                          split, but the test split is always checked)
 # The outputs are large (about 40 kB a scene) and are not committed.
 set -euo pipefail
 
@@ -27,6 +28,10 @@ mkdir -p "$out"
 split() {  # name count seed
   local name=$1 count=$2 seed=$3
   local per=$(((count + jobs - 1) / jobs)) pids=() parts=() csvs=()
+  if ((count <= 0)); then
+    echo "make_splits: $name: skipped (0 scenes asked)"
+    return
+  fi
   echo "make_splits: $name: $count scenes, seed $seed, $jobs process(es)"
   for ((j = 0; j < jobs; j++)); do
     local first=$((j * per)) n=$per

@@ -110,6 +110,9 @@ solvers::SolverOptions RefinerSolverDefaults() {
   // mu = 1e21 over 100-150 iterations before failing anyway; 3 stalled rounds end it (docs/solvers.md).
   s.ceres.max_stalled_rounds = 3;
   s.ceres.linear_solver = solvers::CeresOptions::LinearSolver::kDenseNormalCholesky;
+  // The bounds line search on costs only: Ceres' cubic interpolation evaluated the whole Jacobian at every trial
+  // step, about 45% of a refinement (docs/solvers.md).
+  s.ceres.bounds_line_search = solvers::CeresOptions::BoundsLineSearch::kBisection;
   return s;
 }
 

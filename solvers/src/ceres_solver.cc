@@ -222,6 +222,14 @@ class CeresSolver final : public Solver {
     so.minimizer_progress_to_stdout = options.verbosity >= 2;
     so.logging_type = options.verbosity >= 2 ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
     so.callbacks.push_back(&stop);
+    switch (co.bounds_line_search) {
+      case CeresOptions::BoundsLineSearch::kCubic:
+        so.line_search_interpolation_type = ceres::CUBIC;
+        break;
+      case CeresOptions::BoundsLineSearch::kBisection:
+        so.line_search_interpolation_type = ceres::BISECTION;
+        break;
+    }
     CeresOptions::LinearSolver ls = co.linear_solver;
     if (ls == CeresOptions::LinearSolver::kAuto) {
       ls =
@@ -256,6 +264,7 @@ class CeresSolver final : public Solver {
       ceres::Solve(so, &cp, &summary);
       const int used = std::max(0, static_cast<int>(summary.iterations.size()) - 1);
       iterations += used;
+      details.line_search_steps += summary.num_line_search_steps;
       round_capped = summary.termination_type == ceres::NO_CONVERGENCE && used >= so.max_num_iterations;
       details.penalty_rounds = round + 1;
       details.final_penalty = constrained ? multipliers.mu : 0.0;

@@ -427,6 +427,8 @@ class IpoptSolver final : public Solver {
                              " <= acceptable_tolerance)";
         } else {
           result->status = SolveStatus::kNumericalFailure;
+          result->message += " (optimality error " + std::to_string(nlp->final_nlp_error()) +
+                             " > acceptable_tolerance " + std::to_string(options.ipopt.acceptable_tolerance) + ")";
         }
         break;
       case Ipopt::User_Requested_Stop:

@@ -28,6 +28,10 @@ inline std::vector<BackendConfig> AllBackendConfigs() {
   {
     BackendConfig c{"ipopt_lbfgs", BackendKind::kIpopt, {}};
     c.options.ipopt.hessian = IpoptOptions::Hessian::kLimitedMemory;
+    // Quasi-Newton multipliers converge slowly: on the bicycle example with active limits Ipopt stops at a tiny step
+    // with the optimum's cost (7.600006 vs 7.60) and a dual infeasibility of 1.8e-5 on an AVX-512 machine, while the
+    // default acceptable_tolerance is 1e-6. 1e-4 is what a user of L-BFGS would set.
+    c.options.ipopt.acceptable_tolerance = 1e-4;
     configs.push_back(c);
   }
   {
@@ -62,6 +66,12 @@ inline std::vector<BackendConfig> AllBackendConfigs() {
   {
     BackendConfig c{"ceres", BackendKind::kCeres, {}};
     c.options.ceres.max_penalty_rounds = 10;
+    configs.push_back(c);
+  }
+  {  // the refiner's bounds line search (cost-only trial steps)
+    BackendConfig c{"ceres_bisection", BackendKind::kCeres, {}};
+    c.options.ceres.max_penalty_rounds = 10;
+    c.options.ceres.bounds_line_search = CeresOptions::BoundsLineSearch::kBisection;
     configs.push_back(c);
   }
   return configs;

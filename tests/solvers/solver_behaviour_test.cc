@@ -409,5 +409,25 @@ TEST(CeresPenalty, AStalledViolationEndsThePenaltyRoundsEarly) {
   EXPECT_THROW(bad.Validate(), Error);
 }
 
+TEST(CeresBoundsLineSearch, BothInterpolationsReachTheSameOptimumOnABoundedProblem) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kCeres);
+  if (!s->available()) GTEST_SKIP() << "ceres not built";
+  const examples::Example ex = examples::BicycleShooting(15);  // bounded controls
+  using LS = CeresOptions::BoundsLineSearch;
+  std::vector<Result> results;
+  for (LS ls : {LS::kCubic, LS::kBisection}) {
+    SolverOptions o;
+    o.ceres.max_penalty_rounds = 10;
+    o.ceres.bounds_line_search = ls;
+    results.push_back(s->Solve(ex.problem, o));
+    const Result& r = results.back();
+    ASSERT_TRUE(r.usable()) << static_cast<int>(ls) << ": " << r.Brief();
+    // The line search runs (Ceres runs it on every problem with bounds) and is counted over all rounds.
+    EXPECT_GT(std::get<CeresDetails>(r.details).line_search_steps, 0) << static_cast<int>(ls);
+    // Penalty rounds end at slightly different near-feasible points (5.3390 cubic, 5.3356 bisection).
+    EXPECT_NEAR(r.cost, results.front().cost, 1e-3 * std::max(1.0, std::abs(results.front().cost)));
+  }
+}
+
 }  // namespace
 }  // namespace rewam::solvers

@@ -125,6 +125,13 @@ struct CeresOptions {
   // kAuto: dense QR up to 100 variables, else sparse normal Cholesky. kDenseNormalCholesky forms J^T J densely:
   // the cheapest for few variables and many residual rows (the refiner's knot shooting: 18 x ~1000).
   LinearSolver linear_solver = LinearSolver::kAuto;
+  // On a problem with variable bounds Ceres runs a projected Armijo line search along every trust-region step.
+  // kCubic (Ceres' default) evaluates the gradient, that is the whole Jacobian, at each trial step; kBisection
+  // evaluates only the cost (the refiner's choice: 13% faster median and half the p95 on its trajectories, with
+  // fewer iterations, docs/solvers.md). Ceres' quadratic interpolation is not offered: it was slower than both on
+  // the refiner's trajectories and did not converge on the bicycle example.
+  enum class BoundsLineSearch { kCubic, kBisection };
+  BoundsLineSearch bounds_line_search = BoundsLineSearch::kCubic;
   double function_tolerance = 1e-12;
   double parameter_tolerance = 1e-12;
   void Validate() const;
@@ -171,6 +178,7 @@ struct CeresDetails {
   double final_penalty = 0;  // mu of the last round (0 without constraints)
   bool stalled = false;      // stopped by CeresOptions::max_stalled_rounds
   std::string linear_solver;
+  int line_search_steps = 0;  // of the bounds line search, over all rounds
 };
 using BackendDetails = std::variant<std::monostate, IpoptDetails, NloptDetails, CeresDetails>;
 
