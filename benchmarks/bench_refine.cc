@@ -24,7 +24,9 @@
 // p95). Sets: --sets per dataset, 8 modes (8 perturbation draws of the ego) x (ego + up to 10 nearest moving
 // agents, each agent's logged future perturbed alike), RefineSet on one thread; time per set.
 // Every trajectory and every set runs as an isolated case (benchmarks/harness: fork, time limit), so a crash
-// or a hang becomes a recorded status.
+// or a hang becomes a recorded status. A trajectory is refined twice in its process: the second run is timed (a
+// planner's refiner runs warm), the first is reported as the cold time of a fresh process, and the two results
+// must be identical. A set is timed after one untimed warm-up refinement.
 // With BENCH_REFINE_SET_BREAKDOWN set, each set also prints to stderr its egos' and agents' refinement time and
 // its slowest agent's solver message (with --no-isolate, to see it on the console).
 // Usage: bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
@@ -173,10 +175,29 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
   in.vehicle = sc.ego.vehicle;
   in.obstacles = d.obstacles[item.scene];
   const refine::RefineOptions o = OptionsFor(setting, budget);
+  // Each case runs in a freshly forked process, whose first refinement pays for page faults, cold caches and lazy
+  // initialisation: about 2.3 ms for Ceres on the test split, more than a whole warm refinement. A planner refines
+  // many trajectories in one process, so the timed run is the second one on the same input; the first is
+  // recorded as cold_cpu_ms, and the two results must be identical (repeat_differs).
+  double cold_cpu = 0.0;
+  std::vector<Pose2> cold_poses;
+  if (!setting.none) {
+    const double cc = ThreadCpu();
+    cold_poses = refine::RefineTrajectory(in, &d.contexts[item.scene], o).resampled;
+    cold_cpu = 1e3 * (ThreadCpu() - cc);
+  }
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpu();
   refine::RefineResult r = refine::RefineTrajectory(in, &d.contexts[item.scene], o);
   const double cpu = 1e3 * (ThreadCpu() - c0);
+  bool repeat_differs = false;
+  if (!setting.none) {
+    repeat_differs = cold_poses.size() != r.resampled.size();
+    for (size_t k = 0; !repeat_differs && k < cold_poses.size(); ++k) {
+      repeat_differs = cold_poses[k].x != r.resampled[k].x || cold_poses[k].y != r.resampled[k].y ||
+                       cold_poses[k].heading != r.resampled[k].heading;
+    }
+  }
   const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   eval::SubScores before, after;
   bool guarded = false;
@@ -196,6 +217,8 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
   row["backend"] = setting.label;
   row["scene"] = sc.id;
   row["cpu_ms"] = setting.none ? 0.0 : cpu;
+  row["cold_cpu_ms"] = cold_cpu;
+  row["repeat_differs"] = repeat_differs;
   row["wall_ms"] = setting.none ? 0.0 : wall;
   row["iterations"] = static_cast<long long>(r.iterations);
   row["feasible"] = r.feasible;
@@ -261,6 +284,15 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
   so.refine = OptionsFor(setting, budget);
   so.threads = 1;
   const Scene& sc = d.scenes[s];
+  // Warm the fresh process up (see RunTrajectory) with one untimed refinement of mode 0's ego.
+  if (!modes.empty()) {
+    refine::RefineInput warm;
+    warm.trajectory = modes.front().ego;
+    warm.initial = refine::EgoInitialState(sc);
+    warm.vehicle = sc.ego.vehicle;
+    warm.obstacles = d.obstacles[s];
+    (void)refine::RefineTrajectory(warm, &d.contexts[s], so.refine);
+  }
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpu();
   const refine::SetResult r =
@@ -397,6 +429,7 @@ int main(int argc, char** argv) {
     std::vector<bench::Column> columns = {
         {"dataset", bench::ColumnType::kText, ""},     {"backend", bench::ColumnType::kText, ""},
         {"scene", bench::ColumnType::kText, ""},       {"cpu_ms", bench::ColumnType::kReal, "ms"},
+        {"cold_cpu_ms", bench::ColumnType::kReal, "ms"}, {"repeat_differs", bench::ColumnType::kBool, ""},
         {"wall_ms", bench::ColumnType::kReal, "ms"},   {"iterations", bench::ColumnType::kInteger, ""},
         {"feasible", bench::ColumnType::kBool, ""},    {"limits_ok", bench::ColumnType::kBool, ""},
         {"source", bench::ColumnType::kText, ""},      {"guarded", bench::ColumnType::kBool, ""},
@@ -496,23 +529,31 @@ int main(int argc, char** argv) {
           "scenes (synthetic stand-ins for the NGSIM recordings we do not have: not real traffic). `none` = the\n"
           "input itself. Slow backends ran on the first " << slow_limit << " trajectories and " << slow_sets
        << " set(s) of each dataset (n says).\n"
-          "Feasible = every hard limit (full bounds), drivable area by corners and collisions by boxes hold.\n\n";
+          "Feasible = every hard limit (full bounds), drivable area by corners and collisions by boxes hold.\n"
+          "Times are warm: each case runs in its own forked process, and a trajectory is refined twice there, the\n"
+          "second run timed (`cold CPU` = the first run: page faults, cold caches, lazy initialisation of a fresh\n"
+          "process; `repeat differs` counts trajectories whose two results were not bitwise equal); a set is timed\n"
+          "after one untimed refinement.\n\n";
     std::vector<std::string> svg_labels;
     std::vector<bench::Stats> svg_stats;
     for (const Dataset& d : datasets) {
       if (d.items.empty()) continue;
       md << "## " << d.name << ": single ego trajectories\n\n";
-      md << "| backend | n | feasible % | limits % | CPU med ms | CPU p95 ms | wall med ms | wall p95 ms | iters med "
-            "| disp mean m | disp worst m | sources | runs failed |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      md << "| backend | n | feasible % | limits % | CPU med ms | CPU p95 ms | wall med ms | wall p95 ms | cold CPU med ms "
+            "| iters med | disp mean m | disp worst m | sources | repeat differs | runs failed |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
       for (const BackendSetting& s : settings) {
         const Group& g = traj[{d.name, s.label}];
         const double n = static_cast<double>(g.rows.size());
-        std::vector<double> cpu, wall, it, dm;
+        std::vector<double> cpu, wall, cold, it, dm;
         double feas = 0, lim = 0, worst_disp = 0;
+        int differs = 0;
         std::map<std::string, int> src;
         for (const bench::Row* r : g.rows) {
           cpu.push_back(Num(*r, "cpu_ms"));
           wall.push_back(Num(*r, "wall_ms"));
+          cold.push_back(Num(*r, "cold_cpu_ms"));
+          differs += Num(*r, "repeat_differs") > 0 ? 1 : 0;
           it.push_back(Num(*r, "iterations"));
           dm.push_back(Num(*r, "disp_mean"));
           feas += Num(*r, "feasible");
@@ -527,9 +568,9 @@ int main(int argc, char** argv) {
         md << "| " << s.label << " | " << g.rows.size() << " | " << Fmt(100 * feas / std::max(1.0, n), 1) << " | "
            << Fmt(100 * lim / std::max(1.0, n), 1) << " | " << Fmt(bench::Percentile(cpu, 50)) << " | "
            << Fmt(bench::Percentile(cpu, 95)) << " | " << Fmt(bench::Percentile(wall, 50)) << " | "
-           << Fmt(bench::Percentile(wall, 95)) << " | " << Fmt(bench::Percentile(it, 50), 0) << " | "
-           << Fmt(mean_disp, 3) << " | " << Fmt(worst_disp, 2) << " | " << sources << "| " << g.failed_runs
-           << " |\n";
+           << Fmt(bench::Percentile(wall, 95)) << " | " << Fmt(bench::Percentile(cold, 50)) << " | "
+           << Fmt(bench::Percentile(it, 50), 0) << " | " << Fmt(mean_disp, 3) << " | " << Fmt(worst_disp, 2) << " | "
+           << sources << "| " << differs << " | " << g.failed_runs << " |\n";
         if (!s.none) {
           svg_labels.push_back(d.name + " " + s.label);
           svg_stats.push_back(bench::Summarize(cpu));

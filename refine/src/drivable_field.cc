@@ -73,7 +73,8 @@ std::vector<double> SquaredDistance(const std::vector<char>& target, int cols, i
   return g;
 }
 
-// Catmull-Rom weights for the 4 taps at -1, 0, 1, 2 for fraction t, and their derivatives.
+// Catmull-Rom weights for the 4 taps at -1, 0, 1, 2 for fraction t, and their first derivatives; the second
+// derivatives only when ddw is given.
 void CatmullRom(double t, double w[4], double dw[4], double ddw[4]) {
   const double t2 = t * t, t3 = t2 * t;
   w[0] = 0.5 * (-t3 + 2 * t2 - t);
@@ -84,6 +85,7 @@ void CatmullRom(double t, double w[4], double dw[4], double ddw[4]) {
   dw[1] = 0.5 * (9 * t2 - 10 * t);
   dw[2] = 0.5 * (-9 * t2 + 8 * t + 1);
   dw[3] = 0.5 * (3 * t2 - 2 * t);
+  if (ddw == nullptr) return;
   ddw[0] = 0.5 * (-6 * t + 4);
   ddw[1] = 0.5 * (18 * t - 10);
   ddw[2] = 0.5 * (-18 * t + 8);
@@ -175,13 +177,13 @@ double DrivableField::Depth(const Vec2& p, Vec2* gradient, Eigen::Matrix2d* hess
   const double gx = std::clamp(gx_raw, 0.0, cols_ - 1.0);
   const double gy = std::clamp(gy_raw, 0.0, rows_ - 1.0);
   const double ox = (gx_raw - gx) * cell_, oy = (gy_raw - gy) * cell_;
-  const double out = std::hypot(ox, oy);
+  const double out = ox == 0.0 && oy == 0.0 ? 0.0 : std::hypot(ox, oy);
   const int i0 = std::min(static_cast<int>(std::floor(gx)), cols_ - 2 < 0 ? 0 : cols_ - 2);
   const int j0 = std::min(static_cast<int>(std::floor(gy)), rows_ - 2 < 0 ? 0 : rows_ - 2);
+  const bool second = hessian != nullptr;
   double wx[4], dwx[4], ddwx[4], wy[4], dwy[4], ddwy[4];
-  CatmullRom(gx - i0, wx, dwx, ddwx);
-  CatmullRom(gy - j0, wy, dwy, ddwy);
-  double v = 0.0, dvx = 0.0, dvy = 0.0, hxx = 0.0, hxy = 0.0, hyy = 0.0;
+  CatmullRom(gx - i0, wx, dwx, second ? ddwx : nullptr);
+  CatmullRom(gy - j0, wy, dwy, second ? ddwy : nullptr);
   // The 4 x 4 stencil; read directly when it lies inside the grid (the usual case), clamped through At otherwise.
   double stencil[4][4];
   if (i0 >= 1 && i0 + 2 < cols_ && j0 >= 1 && j0 + 2 < rows_) {
@@ -194,15 +196,23 @@ double DrivableField::Depth(const Vec2& p, Vec2* gradient, Eigen::Matrix2d* hess
       for (int a = 0; a < 4; ++a) stencil[b][a] = At(i0 - 1 + a, j0 - 1 + b);
     }
   }
+  // Separable: first along x per stencil row (value and x derivatives), then along y.
+  double r[4], dr[4], ddr[4] = {0.0, 0.0, 0.0, 0.0};
   for (int b = 0; b < 4; ++b) {
-    for (int a = 0; a < 4; ++a) {
-      const double f = stencil[b][a];
-      v += wx[a] * wy[b] * f;
-      dvx += dwx[a] * wy[b] * f;
-      dvy += wx[a] * dwy[b] * f;
-      hxx += ddwx[a] * wy[b] * f;
-      hxy += dwx[a] * dwy[b] * f;
-      hyy += wx[a] * ddwy[b] * f;
+    const double* f = stencil[b];
+    r[b] = wx[0] * f[0] + wx[1] * f[1] + wx[2] * f[2] + wx[3] * f[3];
+    dr[b] = dwx[0] * f[0] + dwx[1] * f[1] + dwx[2] * f[2] + dwx[3] * f[3];
+    if (second) ddr[b] = ddwx[0] * f[0] + ddwx[1] * f[1] + ddwx[2] * f[2] + ddwx[3] * f[3];
+  }
+  double v = 0.0, dvx = 0.0, dvy = 0.0, hxx = 0.0, hxy = 0.0, hyy = 0.0;
+  for (int b = 0; b < 4; ++b) {
+    v += wy[b] * r[b];
+    dvx += wy[b] * dr[b];
+    dvy += dwy[b] * r[b];
+    if (second) {
+      hxx += wy[b] * ddr[b];
+      hxy += dwy[b] * dr[b];
+      hyy += ddwy[b] * r[b];
     }
   }
   const bool clamped_x = gx_raw != gx, clamped_y = gy_raw != gy;
