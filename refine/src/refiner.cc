@@ -99,6 +99,9 @@ solvers::SolverOptions RefinerSolverDefaults() {
   // ... with the barrier parameter capped at 1e-2: the adaptive update otherwise sometimes jumped from 1e-6 back to
   // 0.2 near the solution and wandered for 300 iterations (freeway fixtures: p95 783 -> 64 ms, docs/solvers.md).
   s.ipopt.numeric_options = {{"mu_max", 1e-2}};
+  // ... with the LOQO rule for the next barrier parameter: the default quality-function oracle spent about 45% of
+  // Ipopt's time in extra linear solves (golden-section search); LOQO takes none (docs/solvers.md).
+  s.ipopt.string_options = {{"mu_oracle", "loqo"}};
   // When MUMPS is chosen (ipopt.linear_solver = "mumps"): its scaling costs more than it helps on these systems.
   s.ipopt.integer_options = {{"mumps_scaling", 0}, {"mumps_permuting_scaling", 0}};
   s.ceres.initial_penalty = 1e3;
