@@ -100,7 +100,13 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
     RefineOptions o = options.refine;
     o.time_budget_s = budget(o.time_budget_s);
     o.metric_comfort = false;
-    out.modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)] = RefineTrajectory(in, context, o);
+    // An agent whose prediction leaves the known map (recorded maps end where recorded traffic goes on) would
+    // read the lanes missing beyond it as off-road and be pushed back in vain (freeway fixtures: 8 of 113
+    // agents, 39% of the agents' time, mostly infeasible): it is refined without the map, for the limits alone
+    // (no drivable constraint or check).
+    const SceneContext* agent_context =
+        context != nullptr && context->Leaves(track.agent.center) ? nullptr : context;
+    out.modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)] = RefineTrajectory(in, agent_context, o);
   });
 
   // Phase 2: the ego of each mode against that mode's refined agents.

@@ -216,9 +216,16 @@ SceneContext SceneContext::FromScene(const Scene& scene, double radius, double c
     Eigen::AlignedBox2d bounds;
     for (const auto& p : c.map.drivable) bounds.extend(p.Bounds());
     window = window.intersection(bounds);
+    c.known = window;
     if (!window.isEmpty()) c.field = DrivableField::Build(c.map.drivable, window, cell, 5.0);
   }
   return c;
+}
+
+bool SceneContext::Leaves(const Trajectory& trajectory) const {
+  if (known.isEmpty()) return false;
+  return std::any_of(trajectory.Points().begin(), trajectory.Points().end(),
+                     [&](const TrajectoryPoint& p) { return !known.contains(p.pose.Position()); });
 }
 
 // ---- verification

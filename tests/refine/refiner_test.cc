@@ -339,6 +339,40 @@ TEST(RefineSet, WithoutEgoClearanceTheEgoIgnoresEveryAgent) {
   EXPECT_TRUE(cleared.modes[0].ego.fallback || !cleared.modes[0].ego.before[Check::kCollision].Holds());
 }
 
+// An agent that drives off the end of the known map is refined without the map: the lanes missing beyond it are
+// not off-road.
+TEST(RefineSet, AnAgentDrivingOffTheKnownMapIsRefinedWithoutIt) {
+  SceneContext ctx = Corridor(-6.0, 6.0);  // ends at x = 150
+  ModeInput mode;
+  mode.ego = NavsimFrom([](double t) { return Vec2(9 * t, 0.0); });
+  AgentTrack track;
+  track.agent.id = "fast";
+  track.agent.length = 4.6;
+  track.agent.width = 1.9;
+  std::vector<TrajectoryPoint> pts;
+  for (int i = 1; i <= 8; ++i) pts.push_back({0.5 * i, {110.0 + 15.0 * 0.5 * i, 0.0, 0.0}});  // to x = 170
+  track.agent.center = Trajectory(std::move(pts));
+  track.initial = AgentInitialState(track.agent, Pose2(110.0, 0.0, 0.0), 15.0);
+  mode.agents.push_back(track);
+  SetOptions options;
+  options.refine.backend = Backend::kCeres;
+  EXPECT_FALSE(ctx.Leaves(track.agent.center));  // a context built by hand: the map is known everywhere
+  const SetResult known = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  EXPECT_FALSE(known.modes[0].agents[0].before[Check::kDrivable].Holds()) << "the corridor ends at x = 150";
+  EXPECT_FALSE(known.modes[0].agents[0].feasible);
+  ctx.known = Eigen::AlignedBox2d(Vec2(-30.0, -6.0), Vec2(150.0, 6.0));  // what FromScene would record
+  EXPECT_TRUE(ctx.Leaves(track.agent.center));
+  EXPECT_FALSE(ctx.Leaves(mode.ego));
+  const SetResult beyond = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  const RefineResult& agent = beyond.modes[0].agents[0];
+  EXPECT_TRUE(agent.before[Check::kDrivable].Holds());  // not checked: the map does not reach there
+  EXPECT_TRUE(agent.feasible) << agent.reason << " / " << agent.solver_message;
+  // The ego, inside the extent, is refined with the map as before.
+  ASSERT_EQ(beyond.modes[0].ego.dense.Size(), known.modes[0].ego.dense.Size());
+  for (size_t k = 0; k < known.modes[0].ego.dense.Size(); ++k)
+    EXPECT_EQ(beyond.modes[0].ego.dense[k].pose.x, known.modes[0].ego.dense[k].pose.x) << k;
+}
+
 class RefineSetThreads : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(RefineSetThreads, SameResultForOneAndTwoThreads) {

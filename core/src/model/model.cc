@@ -1,7 +1,10 @@
 // Model: construction, planning (level-k recursion over M joint modes), checkpoints, external world tokens.
+#include <dlfcn.h>
+
 #include <chrono>
 #include <cstdio>
 #include <ctime>
+#include <mutex>
 #include <optional>
 
 #include "fast.h"
@@ -38,6 +41,24 @@ void SaveArchive(torch::serialize::OutputArchive& archive, const std::string& pa
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "' to '" + path + "'");
 }
 
+}  // namespace
+
+namespace {
+// Debian's single-threaded OpenBLAS (libopenblas0-serial, which scripts/setup.sh installs for its speed on small
+// matrices) is built without USE_LOCKING: sgemm calls from two threads at once share its buffers and return wrong
+// results (OpenBLAS issues 2126 and 1755). LiveModel.ConcurrentPlansOnOneModelMatchSerialPlans failed 14 times in
+// 20 on an AVX-512 machine with it, and 0 in 20 each with netlib's and ATLAS' BLAS preloaded. When a
+// single-threaded OpenBLAS is loaded (openblas_get_parallel() == 0), inference calls on any model therefore run
+// one at a time; the planner's refinement and selection stay parallel.
+std::unique_lock<std::mutex> SerialiseBlasIfNeeded() {
+  static const bool needed = [] {
+    using GetParallel = int (*)();
+    const auto f = reinterpret_cast<GetParallel>(dlsym(RTLD_DEFAULT, "openblas_get_parallel"));
+    return f != nullptr && f() == 0;
+  }();
+  static std::mutex m;
+  return needed ? std::unique_lock<std::mutex>(m) : std::unique_lock<std::mutex>();
+}
 }  // namespace
 
 void SetThreads(int threads) {
@@ -154,6 +175,7 @@ void Model::FitNormalisation(const std::vector<SceneFeatures>& scenes) {
 
 Eigen::MatrixXf Model::WorldTokens(const SceneFeatures& features) const {
   c10::InferenceMode guard;
+  const auto blas_lock = SerialiseBlasIfNeeded();
   const Batch b = detail::MakeBatch({&features}, impl_->config);
   return detail::ToEigen(impl_->net->world->forward(b).first[0]);
 }
@@ -178,6 +200,7 @@ WorldContext Context(detail::NetImpl& net, const Batch& b, const Eigen::MatrixXf
 
 Eigen::MatrixXf Model::Velocity(const SceneFeatures& features, const VelocityQuery& q) const {
   c10::InferenceMode guard;
+  const auto blas_lock = SerialiseBlasIfNeeded();
   auto& net = *impl_->net;
   const int P = impl_->config.NumParticipants();
   if (q.x.rows() != P || q.x.cols() != kFutureSteps * 3) throw Error("VelocityQuery.x: expected P x 24");
@@ -201,6 +224,7 @@ PlanResult Model::Plan(const Scene& scene, const PlanOptions& options) const {
 
 PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   c10::InferenceMode guard;
+  const auto blas_lock = SerialiseBlasIfNeeded();
   auto& net = *impl_->net;
   const ModelConfig& c = impl_->config;
   const int K = o.levels >= 0 ? o.levels : c.levels;

@@ -184,7 +184,13 @@ struct Obstacle {
 struct SceneContext {
   eval::DrivableMap map;
   DrivableField field;
+  // Where the map is known (FromScene: the bounding box of the polygons within `radius` of the ego, as far as
+  // `radius` reaches). Beyond it lanes are missing, not off-road: recorded maps end where the recorded traffic
+  // goes on. Empty (a context built by hand): everywhere.
+  Eigen::AlignedBox2d known;
   [[nodiscard]] bool HasMap() const { return !map.drivable.empty(); }
+  // True when a pose of `trajectory` lies outside `known` (never when `known` is empty).
+  [[nodiscard]] bool Leaves(const Trajectory& trajectory) const;
   // radius: map extent around the ego (the polygons within it and the field's window); <= 0 (the default):
   // what the horizon can reach, the largest of (distance from the ego + 4 s x speed + 25 m) over the ego and
   // the moving agents within 60 m of it, in [40, 200] m (a fixed 70 m let a freeway ego leave the field's
@@ -324,7 +330,9 @@ struct SetResult {
 };
 // Refines agents of every mode first (in parallel), then the ego of mode m against the refined agents of mode
 // m (and the scene obstacles not among them, `extra_obstacles`). Results are identical for any thread count
-// as long as no deadline is hit (every task uses its own Solver; tasks write to fixed slots).
+// as long as no deadline is hit (every task uses its own Solver; tasks write to fixed slots). An agent whose
+// prediction leaves the known map (SceneContext::Leaves) is refined without the map: the limits hold, the
+// drivable area is neither a constraint nor checked for it.
 [[nodiscard]] SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
                                   const VehicleParameters& ego_vehicle,
                                   const std::vector<Obstacle>& extra_obstacles, const SceneContext* context,
