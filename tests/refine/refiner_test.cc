@@ -303,20 +303,26 @@ TEST(RefineOptionsTest, ShootingKnotIntervalIsChecked) {
   }
 }
 
+// A 4.6 x 1.9 m car driving along y = 0 from x0 at a constant speed (8 poses at 0.5 s).
+AgentTrack StraightAgent(const std::string& id, double x0, double speed) {
+  AgentTrack track;
+  track.agent.id = id;
+  track.agent.length = 4.6;
+  track.agent.width = 1.9;
+  std::vector<TrajectoryPoint> pts;
+  for (int i = 1; i <= 8; ++i) pts.push_back({0.5 * i, {x0 + speed * 0.5 * i, 0.0, 0.0}});
+  track.agent.center = Trajectory(std::move(pts));
+  track.initial = AgentInitialState(track.agent, Pose2(x0, 0.0, 0.0), speed);
+  return track;
+}
+
 // Without ego clearance the agents are still refined, and each mode's ego is exactly the refinement of its trajectory
 // with no obstacles at all (even when it drives through an agent).
 TEST(RefineSet, WithoutEgoClearanceTheEgoIgnoresEveryAgent) {
   const SceneContext ctx = Corridor(-6.0, 6.0);
   ModeInput mode;
   mode.ego = NavsimFrom([](double t) { return Vec2(9 * t, 0.0); });
-  AgentTrack track;
-  track.agent.id = "slow";
-  track.agent.length = 4.6;
-  track.agent.width = 1.9;
-  std::vector<TrajectoryPoint> pts;
-  for (int i = 1; i <= 8; ++i) pts.push_back({0.5 * i, {12.0 + 2.0 * 0.5 * i, 0.0, 0.0}});  // in the ego's way
-  track.agent.center = Trajectory(std::move(pts));
-  track.initial = AgentInitialState(track.agent, Pose2(12.0, 0.0, 0.0), 2.0);
+  const AgentTrack track = StraightAgent("slow", 12.0, 2.0);  // in the ego's way
   mode.agents.push_back(track);
   SetOptions options;
   options.refine.backend = Backend::kSmooth;
@@ -345,14 +351,7 @@ TEST(RefineSet, AnAgentDrivingOffTheKnownMapIsRefinedWithoutIt) {
   SceneContext ctx = Corridor(-6.0, 6.0);  // ends at x = 150
   ModeInput mode;
   mode.ego = NavsimFrom([](double t) { return Vec2(9 * t, 0.0); });
-  AgentTrack track;
-  track.agent.id = "fast";
-  track.agent.length = 4.6;
-  track.agent.width = 1.9;
-  std::vector<TrajectoryPoint> pts;
-  for (int i = 1; i <= 8; ++i) pts.push_back({0.5 * i, {110.0 + 15.0 * 0.5 * i, 0.0, 0.0}});  // to x = 170
-  track.agent.center = Trajectory(std::move(pts));
-  track.initial = AgentInitialState(track.agent, Pose2(110.0, 0.0, 0.0), 15.0);
+  const AgentTrack track = StraightAgent("fast", 110.0, 15.0);  // to x = 170
   mode.agents.push_back(track);
   SetOptions options;
   options.refine.backend = Backend::kCeres;
