@@ -45,7 +45,7 @@ for k in $levels; do
     awk -F'\t' -v k="$k" -v r="$refine" '!($1 == k && $2 == r)' "$rows" > "$rows.tmp" && mv "$rows.tmp" "$rows"
     awk -F, -v k="$k" -v r="$refine" -v s="$secs" -v n="$count" \
       'NR > 1 && ($1 == "all" || $1 == "group") {
-         printf "%s\t%s\t%s\t%s\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.2f\t%.1f\n", k, r, $2, $3, $6, $7, $8, $9, $10, $11, 100 * $13, s / n
+         printf "%s\t%s\t%s\t%s\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.3f\t%.2f\t%.3f\n", k, r, $2, $3, $6, $7, $8, $9, $10, $11, 100 * $13, s / n
        }' "$out/$name.report/summary.csv" >> "$rows"
     echo "plan_eval: K=$k solver=$refine: $(grep -E '^all ' "$out/$name.report/summary.md" | awk '{print "PDMS", $NF}') ($secs s)" >&2
   done
