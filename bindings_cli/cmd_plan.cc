@@ -56,6 +56,7 @@ json RefineJson(const refine::RefineResult& r) {
           {"backend", r.backend},
           {"solve_status", solvers::ToString(r.solve_status)},
           {"solver_message", r.solver_message},
+          {"drivable_checked", r.drivable_checked},
           {"iterations", r.iterations},
           {"seconds", r.seconds},
           {"mean_displacement", r.mean_displacement},

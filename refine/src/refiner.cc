@@ -616,6 +616,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
 
   RefineResult result;
   result.backend = ToString(options.backend);
+  result.drivable_checked = map_context != nullptr && map_context->HasMap();
   const auto verify = [&](const std::vector<Pose2>& dense) {
     return Verify(dense, init, input.vehicle, input.point_mass, input.obstacles, map_context,
                   MetricPoses(dense), options);

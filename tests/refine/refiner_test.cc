@@ -359,14 +359,16 @@ TEST(RefineSet, AnAgentDrivingOffTheKnownMapIsRefinedWithoutIt) {
   const SetResult known = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
   EXPECT_FALSE(known.modes[0].agents[0].before[Check::kDrivable].Holds()) << "the corridor ends at x = 150";
   EXPECT_FALSE(known.modes[0].agents[0].feasible);
+  EXPECT_TRUE(known.modes[0].agents[0].drivable_checked);
   ctx.known = Eigen::AlignedBox2d(Vec2(-30.0, -6.0), Vec2(150.0, 6.0));  // what FromScene would record
   EXPECT_TRUE(ctx.Leaves(track.agent.center));
   EXPECT_FALSE(ctx.Leaves(mode.ego));
   const SetResult beyond = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
   const RefineResult& agent = beyond.modes[0].agents[0];
-  EXPECT_TRUE(agent.before[Check::kDrivable].Holds());  // not checked: the map does not reach there
+  EXPECT_FALSE(agent.drivable_checked);  // the map does not reach there
+  EXPECT_TRUE(agent.before[Check::kDrivable].Holds());
   EXPECT_TRUE(agent.feasible) << agent.reason << " / " << agent.solver_message;
-  // The ego, inside the extent, is refined with the map as before.
+  // The ego, inside the known map, is refined with it as before.
   ASSERT_EQ(beyond.modes[0].ego.dense.Size(), known.modes[0].ego.dense.Size());
   for (size_t k = 0; k < known.modes[0].ego.dense.Size(); ++k)
     EXPECT_EQ(beyond.modes[0].ego.dense[k].pose.x, known.modes[0].ego.dense[k].pose.x) << k;

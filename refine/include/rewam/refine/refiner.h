@@ -261,6 +261,9 @@ struct RefineResult {
   Trajectory dense;                      // t = 0..4 s at 0.1 s
   std::vector<Pose2> resampled;          // at the input's own timestamps (8 NAVSIM poses for NAVSIM input)
   Verification before, after;
+  // The drivable area was a constraint and a check: false without a map, for pedestrians, and for a set's agent
+  // whose prediction leaves the known map (RefineSet).
+  bool drivable_checked = false;
   double cost = 0.0;
   std::vector<std::pair<std::string, double>> cost_terms;  // of the returned trajectory
   int iterations = 0;
