@@ -1,7 +1,7 @@
 // bench_refine: the refiner and solver comparison report (refiner.md section 6; issues 6 and 9).
 //
-// One command writes the report (see benchmarks/README.md):
-//   build/benchmarks/bench_refine --test /work/splits/test.jsonl --out benchmarks/results
+// One command writes the report (see docs/solvers.md):
+//   build/benchmarks/bench_refine --test data/synthetic/test.jsonl --out benchmarks/results  (scripts/make_splits.sh)
 // It writes refine-<UTC date>.md (the report), .csv (one row per run) and .svg (time per trajectory).
 //
 // Inputs: expert (logged) ego futures as NAVSIM's 8 poses at 0.5 s, perturbed with a seeded std::mt19937_64
@@ -29,7 +29,7 @@
 // must be identical. A set is timed after one untimed warm-up refinement.
 // With BENCH_REFINE_SET_BREAKDOWN set, each set also prints to stderr its egos' and agents' refinement time and
 // its slowest agent's solver message (with --no-isolate, to see it on the console).
-// Usage: bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
+// Usage (FILE defaults to data/synthetic/test.jsonl, from the repository root): bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
 //                     [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
 #include <time.h>
 
@@ -367,7 +367,7 @@ std::string Text(const bench::Row& r, const std::string& k) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string test_file = "/work/splits/test.jsonl";
+  std::string test_file = "data/synthetic/test.jsonl";  // scripts/make_splits.sh
   std::string fixtures = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures";
   std::string out_dir = std::string(REWAM_SOURCE_DIR) + "/benchmarks/results";
   int test_scenes = 200, num_sets = 3, slow_limit = 40, slow_sets = 1;
