@@ -29,8 +29,9 @@
 // must be identical. A set is timed after one untimed warm-up refinement.
 // With BENCH_REFINE_SET_BREAKDOWN set, each set also prints to stderr its egos' and agents' refinement time and
 // its slowest agent's solver message (with --no-isolate, to see it on the console).
-// Usage (FILE defaults to data/synthetic/test.jsonl, from the repository root): bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
-//                     [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
+// Usage (FILE defaults to data/synthetic/test.jsonl, from the repository root):
+//   bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
+//                [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
 #include <time.h>
 
 #include <algorithm>
