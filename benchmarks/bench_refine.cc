@@ -167,14 +167,20 @@ double SubScore(const eval::SubScores& s, int i) {
 
 std::string CheckName(int c) { return refine::ToString(static_cast<refine::Check>(c)); }
 
+// The ego of scene `s` on `trajectory`, against the scene's obstacles.
+refine::RefineInput EgoInput(const Dataset& d, size_t s, const Trajectory& trajectory) {
+  refine::RefineInput in;
+  in.trajectory = trajectory;
+  in.initial = refine::EgoInitialState(d.scenes[s]);
+  in.vehicle = d.scenes[s].ego.vehicle;
+  in.obstacles = d.obstacles[s];
+  return in;
+}
+
 bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setting, double budget) {
   const Dataset::Item& item = d.items[i];
   const Scene& sc = d.scenes[item.scene];
-  refine::RefineInput in;
-  in.trajectory = Trajectory::FromPoses(item.input, 0.5, 0.5);
-  in.initial = refine::EgoInitialState(sc);
-  in.vehicle = sc.ego.vehicle;
-  in.obstacles = d.obstacles[item.scene];
+  const refine::RefineInput in = EgoInput(d, item.scene, Trajectory::FromPoses(item.input, 0.5, 0.5));
   const refine::RefineOptions o = OptionsFor(setting, budget);
   // Each case runs in a freshly forked process, whose first refinement pays for page faults, cold caches and lazy
   // initialisation: about 2.3 ms for Ceres on the test split, more than a whole warm refinement. A planner refines
@@ -191,15 +197,12 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
   const double c0 = ThreadCpu();
   refine::RefineResult r = refine::RefineTrajectory(in, &d.contexts[item.scene], o);
   const double cpu = 1e3 * (ThreadCpu() - c0);
-  bool repeat_differs = false;
-  if (!setting.none) {
-    repeat_differs = cold_poses.size() != r.resampled.size();
-    for (size_t k = 0; !repeat_differs && k < cold_poses.size(); ++k) {
-      repeat_differs = cold_poses[k].x != r.resampled[k].x || cold_poses[k].y != r.resampled[k].y ||
-                       cold_poses[k].heading != r.resampled[k].heading;
-    }
-  }
   const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
+  const bool repeat_differs =
+      !setting.none && !std::equal(cold_poses.begin(), cold_poses.end(), r.resampled.begin(), r.resampled.end(),
+                                   [](const Pose2& a, const Pose2& b) {
+                                     return a.x == b.x && a.y == b.y && a.heading == b.heading;
+                                   });
   eval::SubScores before, after;
   bool guarded = false;
   if (setting.none) {
@@ -286,14 +289,7 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
   so.threads = 1;
   const Scene& sc = d.scenes[s];
   // Warm the fresh process up (see RunTrajectory) with one untimed refinement of mode 0's ego.
-  if (!modes.empty()) {
-    refine::RefineInput warm;
-    warm.trajectory = modes.front().ego;
-    warm.initial = refine::EgoInitialState(sc);
-    warm.vehicle = sc.ego.vehicle;
-    warm.obstacles = d.obstacles[s];
-    (void)refine::RefineTrajectory(warm, &d.contexts[s], so.refine);
-  }
+  if (!modes.empty()) (void)refine::RefineTrajectory(EgoInput(d, s, modes.front().ego), &d.contexts[s], so.refine);
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpu();
   const refine::SetResult r =
