@@ -28,7 +28,7 @@
 // planner's refiner runs warm), the first is reported as the cold time of a fresh process, and the two results
 // must be identical. A set is timed after one untimed warm-up refinement.
 // With BENCH_REFINE_SET_BREAKDOWN set, each set also prints to stderr its egos' and agents' refinement time and
-// its slowest agent's solver message (with --no-isolate, to see it on the console).
+// its slowest ego's and slowest agent's solver messages (with --no-isolate, to see it on the console).
 // Usage (FILE defaults to data/synthetic/test.jsonl, from the repository root):
 //   bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
 //                [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
@@ -297,11 +297,15 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
   const double cpu = 1e3 * (ThreadCpu() - c0);
   const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   long long ego_ok = 0, agents = 0, agent_ok = 0;
-  double ego_s = 0.0, agent_s = 0.0, slowest = 0.0;
-  std::string slowest_what;
+  double ego_s = 0.0, agent_s = 0.0, slowest = 0.0, slowest_ego = 0.0;
+  std::string slowest_what, slowest_ego_what;
   for (const auto& m : r.modes) {
     ego_ok += m.ego.feasible ? 1 : 0;
     ego_s += m.ego.seconds;
+    if (m.ego.seconds > slowest_ego) {
+      slowest_ego = m.ego.seconds;
+      slowest_ego_what = m.ego.solver_message;
+    }
     for (const auto& a : m.agents) {
       ++agents;
       agent_ok += a.feasible ? 1 : 0;
@@ -313,8 +317,9 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
     }
   }
   if (std::getenv("BENCH_REFINE_SET_BREAKDOWN") != nullptr) {
-    std::fprintf(stderr, "%s %s: egos %.1f ms, agents %.1f ms, slowest agent %.1f ms (%s)\n", sc.id.c_str(),
-                 setting.label.c_str(), 1e3 * ego_s, 1e3 * agent_s, 1e3 * slowest, slowest_what.c_str());
+    std::fprintf(stderr, "%s %s: egos %.1f ms, agents %.1f ms, slowest ego %.1f ms (%s), slowest agent %.1f ms (%s)\n",
+                 sc.id.c_str(), setting.label.c_str(), 1e3 * ego_s, 1e3 * agent_s, 1e3 * slowest_ego,
+                 slowest_ego_what.c_str(), 1e3 * slowest, slowest_what.c_str());
   }
   bench::Row row;
   row["dataset"] = d.name;

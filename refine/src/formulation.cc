@@ -169,6 +169,52 @@ struct Clearance {  // inputs (x, y, h) of the ego rear axle: squared distances 
   }
 };
 
+// The disc pairs of one step that are near enough to matter (ScreenPairs): squared distances, M of the 9.
+template <int M>
+struct ClearancePairs {  // inputs (x, y, h) of the ego rear axle
+  std::array<double, M> ego_offsets;
+  std::array<Vec2, M> obstacle_centres;
+  template <typename T>
+  bool operator()(const T* s, T* c) const {
+    using std::cos;
+    using std::sin;
+    const T ch = cos(s[2]), sh = sin(s[2]);
+    for (int m = 0; m < M; ++m) {
+      const T dx = s[0] + ego_offsets[m] * ch - obstacle_centres[m].x();
+      const T dy = s[1] + ego_offsets[m] * sh - obstacle_centres[m].y();
+      c[m] = dx * dx + dy * dy;
+    }
+    return true;
+  }
+};
+
+// Which of the 9 disc pairs (3 i + j) at the input's pose enter the problem: those closer than need + screen.
+std::array<bool, 9> ScreenPairs(const double* pose, const std::array<double, 3>& ego_offsets,
+                                const std::array<Vec2, 3>& centres, double need, double screen) {
+  const Clearance cl{ego_offsets, centres};
+  double d2[9];
+  (void)cl(pose, d2);
+  std::array<bool, 9> keep{};
+  const double r = need + screen;
+  for (int q = 0; q < 9; ++q) keep[static_cast<size_t>(q)] = d2[q] < r * r;
+  return keep;
+}
+
+template <int M>
+void AddClearancePairs(solvers::Problem& p, const std::string& name, const std::array<double, 3>& ego_offsets,
+                       const std::array<Vec2, 3>& centres, const std::array<bool, 9>& keep,
+                       const VariableBlock& pose, double need2) {
+  ClearancePairs<M> f{};
+  int m = 0;
+  for (int q = 0; q < 9; ++q) {
+    if (!keep[static_cast<size_t>(q)]) continue;
+    f.ego_offsets[static_cast<size_t>(m)] = ego_offsets[static_cast<size_t>(q / 3)];
+    f.obstacle_centres[static_cast<size_t>(m)] = centres[static_cast<size_t>(q % 3)];
+    ++m;
+  }
+  p.AddConstraint<3, M>(name, f, {pose}, need2, kInfinity);
+}
+
 struct TrackPoint {  // inputs (x, y, h)
   Pose2 ref;
   double wp, wh;
@@ -738,8 +784,23 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
       const std::array<Vec2, 3> cs = centres_at(t);
       const double sk[3] = {dense_ref[k].x, dense_ref[k].y, dense_ref[k].heading};
       if (min_distance(sk, cs) > o.obstacle_radius) continue;
-      p.AddConstraint<3, 9>(name(("clearance_" + ob.id).c_str(), k), Clearance{ego_offsets, cs},
-                            {state(k).Segment(0, 3)}, need * need, kInfinity);
+      const std::array<bool, 9> keep = ScreenPairs(sk, ego_offsets, cs, need, o.clearance_screen);
+      const std::string n = name(("clearance_" + ob.id).c_str(), k);
+      const VariableBlock pose = state(k).Segment(0, 3);
+      switch (std::count(keep.begin(), keep.end(), true)) {
+        case 0: break;
+        case 1: AddClearancePairs<1>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        case 2: AddClearancePairs<2>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        case 3: AddClearancePairs<3>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        case 4: AddClearancePairs<4>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        case 5: AddClearancePairs<5>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        case 6: AddClearancePairs<6>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        case 7: AddClearancePairs<7>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        case 8: AddClearancePairs<8>(p, n, ego_offsets, cs, keep, pose, need * need); break;
+        default:
+          p.AddConstraint<3, 9>(n, Clearance{ego_offsets, cs}, {pose}, need * need, kInfinity);
+          break;
+      }
     }
   }
   // Costs.
@@ -948,8 +1009,12 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
       const double sk[3] = {dense_ref[static_cast<size_t>(k)].x, dense_ref[static_cast<size_t>(k)].y,
                             dense_ref[static_cast<size_t>(k)].heading};
       if (min_distance(sk, cs) > o.obstacle_radius) continue;
-      clo.segment<9>(9 * (k - 1)).setConstant(need * need);
-      any = true;
+      const std::array<bool, 9> keep = ScreenPairs(sk, ego_offsets, cs, need, o.clearance_screen);
+      for (int q = 0; q < 9; ++q) {
+        if (!keep[static_cast<size_t>(q)]) continue;
+        clo(9 * (k - 1) + q) = need * need;
+        any = true;
+      }
     }
     if (!any) continue;
     p.AddConstraint<kN, 9 * kSteps>("shooting_clearance_" + ob.id, std::move(term), {f.controls}, clo,

@@ -129,6 +129,7 @@ void RefineOptions::Validate() const {
   if (!(drivable_margin >= 0.0)) throw Error("refine options: drivable_margin must be >= 0");
   if (!(clearance_margin >= 0.0)) throw Error("refine options: clearance_margin must be >= 0");
   positive(obstacle_radius, "obstacle_radius");
+  positive(clearance_screen, "clearance_screen");
   if (!(time_budget_s > 0.0)) throw Error("refine options: time_budget_s must be positive");
   if (max_iterations < 1) throw Error("refine options: max_iterations must be >= 1");
   positive(limit_tolerance, "limit_tolerance");

@@ -121,11 +121,14 @@ void SolverOptions::Validate() const {
 
 std::string Result::Brief() const {
   char buf[256];
-  std::snprintf(buf, sizeof(buf),
-                "%s: %s, cost %.9g, worst violation %.3g, %d iterations, set-up %.3f ms, solve %.3f ms",
-                backend.c_str(), ToString(status), cost, max_violation, iterations, 1e3 * setup_seconds,
-                1e3 * solve_seconds);
+  std::snprintf(buf, sizeof(buf), "%s: %s, cost %.9g, worst violation %.3g", backend.c_str(), ToString(status), cost,
+                max_violation);
   std::string s = buf;
+  // Where the violation is, when it is more than round-off.
+  if (max_violation > 1e-6 && !worst_violation.empty()) s += " at " + worst_violation;
+  std::snprintf(buf, sizeof(buf), ", %d iterations, set-up %.3f ms, solve %.3f ms", iterations, 1e3 * setup_seconds,
+                1e3 * solve_seconds);
+  s += buf;
   if (!message.empty()) s += " (" + message + ")";
   return s;
 }

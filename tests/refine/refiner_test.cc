@@ -259,6 +259,61 @@ TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
   EXPECT_LT(check.hessian_error, 1e-3) << check.worst;
 }
 
+int ClearanceRows(const solvers::Problem& problem, int* partial = nullptr) {
+  int rows = 0;
+  for (const auto& t : problem.terms()) {
+    if (t.name.rfind("clearance", 0) != 0) continue;
+    rows += t.num_outputs;
+    if (partial != nullptr && t.num_outputs < 9) ++*partial;
+  }
+  return rows;
+}
+
+// Disc-pair screening (RefineOptions::clearance_screen): pairs far apart at the input leave the problem, the
+// near ones stay (some steps keep only part of the 9), and the refined trajectory is the one of the unscreened
+// problem, since the screened pairs are inactive at its optimum.
+TEST(FormulationTest, ClearanceScreenDropsOnlyFarDiscPairs) {
+  RefineOptions screened;
+  RefineOptions all = screened;
+  all.clearance_screen = 1e6;
+  InitialState init = Start(8.0);
+  const DerivativeCase c(init, screened);
+  int partial = 0;
+  const int rows_screened = ClearanceRows(
+      internal::BuildFormulation(c.ref, init, c.vehicle, {c.other}, &c.ctx.field, c.u0, screened).problem,
+      &partial);
+  const int rows_all = ClearanceRows(
+      internal::BuildFormulation(c.ref, init, c.vehicle, {c.other}, &c.ctx.field, c.u0, all).problem);
+  EXPECT_GT(rows_screened, 0);
+  EXPECT_GT(partial, 0);
+  EXPECT_LT(rows_screened, rows_all);
+  EXPECT_EQ(rows_all % 9, 0);
+
+  const SceneContext ctx = Corridor(-6.0, 6.0);
+  RefineInput in;
+  in.initial = Start(8.0);
+  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
+  Obstacle parked;
+  parked.id = "parked";
+  parked.length = 4.5;
+  parked.width = 1.9;
+  parked.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
+  in.obstacles.push_back(parked);
+  for (const Backend b : {Backend::kIpopt, Backend::kCeres}) {
+    screened.backend = all.backend = b;
+    screened.time_budget_s = all.time_budget_s = 20.0;
+    const RefineResult a = RefineTrajectory(in, &ctx, screened);
+    const RefineResult u = RefineTrajectory(in, &ctx, all);
+    ASSERT_EQ(a.source, Source::kRefined) << ToString(b) << ": " << a.reason;
+    ASSERT_EQ(u.source, Source::kRefined) << ToString(b) << ": " << u.reason;
+    EXPECT_TRUE(a.after[Check::kCollision].Holds()) << ToString(b) << ": " << a.after.Summary();
+    double gap = 0.0;
+    for (size_t k = 0; k < a.states.size(); ++k)
+      gap = std::max(gap, std::hypot(a.states[k].x - u.states[k].x, a.states[k].y - u.states[k].y));
+    EXPECT_LT(gap, 1e-3) << ToString(b);
+  }
+}
+
 class ShootingDerivatives : public ::testing::TestWithParam<double> {};
 
 TEST_P(ShootingDerivatives, MatchFiniteDifferences) {

@@ -33,7 +33,8 @@
 //   discs
 //             covering each obstacle box at the same time (radius sqrt((l/6)^2 + (w/2)^2); a pedestrian or a
 //             box with l <= w is one disc of radius max(l, w)/2 repeated), for obstacles within 15 m of the
-//             input at that time and not already overlapping at t = 0. Checked exactly on oriented boxes
+//             input at that time and not already overlapping at t = 0, and of their 9 pairs only those within
+//             clearance_screen (3 m) of the bound at the input's pose. Checked exactly on oriented boxes
 //             afterwards.
 //   cost      sum of 1/2 r^2 with residuals (weights in RefineWeights):
 //             position  w_position (p(t_i) - p_in(t_i)) at the input's own timestamps (p(t) linear between
@@ -147,6 +148,10 @@ struct RefineOptions {
   double drivable_margin = 0.1;      // m, corner depth inside the drivable area
   double clearance_margin = 0.2;     // m, between discs
   double obstacle_radius = 15.0;  // m, obstacles farther than this from the input at a step are ignored there
+  // m: of the 9 disc pairs of an obstacle at a step, only those closer than (r_i + r_j + clearance_margin) +
+  // clearance_screen at the input's pose enter the problem (the refined pose stays within a few metres of the
+  // input; the box check afterwards sees every pair). Fewer rows make Ipopt's KKT system smaller.
+  double clearance_screen = 3.0;
   RefineWeights weights;
   double time_budget_s = 1.0;  // per trajectory (the backend's deadline)
   int max_iterations = 300;
