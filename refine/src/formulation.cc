@@ -149,69 +149,67 @@ struct Corners {  // inputs (x, y, h): depth of FL, RL, RR, FR
   }
 };
 
-struct Clearance {  // inputs (x, y, h) of the ego rear axle: squared distances between the 3 x 3 disc centres
-  std::array<double, 3> ego_offsets;  // along the heading from the rear axle
-  std::array<Vec2, 3> obstacle_centres;
-  template <typename T>
-  bool operator()(const T* s, T* c) const {
-    using std::cos;
-    using std::sin;
-    const T ch = cos(s[2]), sh = sin(s[2]);
-    for (int i = 0; i < 3; ++i) {
-      const T ex = s[0] + ego_offsets[i] * ch;
-      const T ey = s[1] + ego_offsets[i] * sh;
-      for (int j = 0; j < 3; ++j) {
-        const T dx = ex - obstacle_centres[j].x(), dy = ey - obstacle_centres[j].y();
-        c[3 * i + j] = dx * dx + dy * dy;
-      }
-    }
-    return true;
-  }
-};
+// Squared distance between the ego disc `offset` along the heading from the rear axle at s = (x, y, h) and c.
+template <typename T>
+T DiscDistance2(const T* s, double offset, const Vec2& c) {
+  using std::cos;
+  using std::sin;
+  const T dx = s[0] + offset * cos(s[2]) - c.x(), dy = s[1] + offset * sin(s[2]) - c.y();
+  return dx * dx + dy * dy;
+}
 
-// The disc pairs of one step that are near enough to matter (ScreenPairs): squared distances, M of the 9.
+// One ego disc against M obstacle discs at one step: squared distances. Inputs (x, y, h) of the ego rear axle.
 template <int M>
-struct ClearancePairs {  // inputs (x, y, h) of the ego rear axle
-  std::array<double, M> ego_offsets;
-  std::array<Vec2, M> obstacle_centres;
+struct ClearanceRow {
+  double ego_offset = 0.0;
+  std::array<Vec2, M> centres;
   template <typename T>
   bool operator()(const T* s, T* c) const {
     using std::cos;
     using std::sin;
-    const T ch = cos(s[2]), sh = sin(s[2]);
+    const T ex = s[0] + ego_offset * cos(s[2]), ey = s[1] + ego_offset * sin(s[2]);
     for (int m = 0; m < M; ++m) {
-      const T dx = s[0] + ego_offsets[m] * ch - obstacle_centres[m].x();
-      const T dy = s[1] + ego_offsets[m] * sh - obstacle_centres[m].y();
+      const T dx = ex - centres[static_cast<size_t>(m)].x(), dy = ey - centres[static_cast<size_t>(m)].y();
       c[m] = dx * dx + dy * dy;
     }
     return true;
   }
 };
 
-// Which of the 9 disc pairs (3 i + j) at the input's pose enter the problem: those closer than need + screen.
-std::array<bool, 9> ScreenPairs(const double* pose, const std::array<double, 3>& ego_offsets,
-                                const std::array<Vec2, 3>& centres, double need, double screen) {
-  const Clearance cl{ego_offsets, centres};
-  double d2[9];
-  (void)cl(pose, d2);
-  std::array<bool, 9> keep{};
-  const double r = need + screen;
-  for (int q = 0; q < 9; ++q) keep[static_cast<size_t>(q)] = d2[q] < r * r;
-  return keep;
+double MinDiscDistance(const double* pose, const std::vector<double>& ego_offsets, const std::vector<Vec2>& centres) {
+  double d2 = kInfinity;
+  for (double e : ego_offsets) {
+    for (const Vec2& c : centres) d2 = std::min(d2, DiscDistance2(pose, e, c));
+  }
+  return std::sqrt(d2);
 }
 
-template <int M>
-void AddClearancePairs(solvers::Problem& p, const std::string& name, const std::array<double, 3>& ego_offsets,
-                       const std::array<Vec2, 3>& centres, const std::array<bool, 9>& keep,
-                       const VariableBlock& pose, double need2) {
-  ClearancePairs<M> f{};
-  int m = 0;
-  for (int q = 0; q < 9; ++q) {
-    if (!keep[static_cast<size_t>(q)]) continue;
-    f.ego_offsets[static_cast<size_t>(m)] = ego_offsets[static_cast<size_t>(q / 3)];
-    f.obstacle_centres[static_cast<size_t>(m)] = centres[static_cast<size_t>(q % 3)];
-    ++m;
+// Per ego disc, the obstacle discs closer than r to it at `pose`: the pairs that enter the problem
+// (RefineOptions::clearance_screen).
+std::vector<std::vector<int>> NearDiscs(const double* pose, const std::vector<double>& ego_offsets,
+                                        const std::vector<Vec2>& centres, double r) {
+  std::vector<std::vector<int>> near(ego_offsets.size());
+  for (size_t i = 0; i < ego_offsets.size(); ++i) {
+    for (size_t j = 0; j < centres.size(); ++j) {
+      if (DiscDistance2(pose, ego_offsets[i], centres[j]) < r * r) near[i].push_back(static_cast<int>(j));
+    }
   }
+  return near;
+}
+
+// Adds ClearanceRow<centres.size()> (1..kMaxDiscs).
+template <int M>
+void AddClearanceRow(solvers::Problem& p, const std::string& name, double ego_offset,
+                     const std::vector<Vec2>& centres, const VariableBlock& pose, double need2) {
+  if constexpr (M < kMaxDiscs) {
+    if (static_cast<int>(centres.size()) > M) {
+      AddClearanceRow<M + 1>(p, name, ego_offset, centres, pose, need2);
+      return;
+    }
+  }
+  ClearanceRow<M> f;
+  f.ego_offset = ego_offset;
+  for (int m = 0; m < M; ++m) f.centres[static_cast<size_t>(m)] = centres[static_cast<size_t>(m)];
   p.AddConstraint<3, M>(name, f, {pose}, need2, kInfinity);
 }
 
@@ -473,17 +471,21 @@ struct ShootingCorners {
   }
 };
 
-struct ShootingClearance {
+// Up to kClearanceChunk (step, ego disc, obstacle disc) pairs of one obstacle: squared distances on the shared
+// roll-out; rows past `count` are 0 (their lower bound is -inf).
+constexpr int kClearanceChunk = 8;
+struct ShootingClearanceChunk {
   ShootingSetup z;
-  std::array<double, 3> ego_offsets;
-  std::vector<std::array<Vec2, 3>> centres;  // per step 1..K
+  int count = 0;
+  std::array<int, kClearanceChunk> step{};
+  std::array<double, kClearanceChunk> ego_offset{};
+  std::array<Vec2, kClearanceChunk> centre;
   template <typename T>
   bool operator()(const T* theta, T* c) const {
     const RolledOut<T>& ro = RollOutKnots(z, theta);
-    const std::vector<T>& s = ro.s;
-    for (int k = 1; k <= kSteps; ++k) {
-      const Clearance cl{ego_offsets, centres[static_cast<size_t>(k - 1)]};
-      if (!cl(s.data() + 5 * k, c + 9 * (k - 1))) return false;
+    for (int m = 0; m < kClearanceChunk; ++m) {
+      const size_t q = static_cast<size_t>(m);
+      c[m] = m < count ? DiscDistance2(ro.s.data() + 5 * step[q], ego_offset[q], centre[q]) : T(0.0 * ro.u[0]);
     }
     return true;
   }
@@ -493,13 +495,16 @@ struct ShootingClearance {
 
 Discs DiscCover(double length, double width, bool point) {
   Discs d;
-  if (point || length <= width) {
-    d.offsets = {0.0, 0.0, 0.0};
+  if (point) {
+    d.offsets = {0.0};
     d.radius = 0.5 * std::max(length, width);
     return d;
   }
-  d.offsets = {-length / 3.0, 0.0, length / 3.0};
-  d.radius = std::hypot(length / 6.0, width / 2.0);
+  // hypot(l / 2n, w / 2) <= w / 2 + e  <=>  l / 2n <= sqrt(e (e + w))
+  const double half_step = std::sqrt(kDiscExcess * (kDiscExcess + width));
+  const int n = std::clamp(static_cast<int>(std::ceil(length / (2.0 * half_step) - 1e-9)), 1, kMaxDiscs);
+  for (int i = 0; i < n; ++i) d.offsets.push_back(-0.5 * length + length * (i + 0.5) / n);
+  d.radius = std::hypot(0.5 * length / n, 0.5 * width);
   return d;
 }
 
@@ -755,51 +760,34 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   }
   // Clearance to obstacles.
   const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
-  const double ego_centre = vehicle.RearAxleToCenter();
-  const std::array<double, 3> ego_offsets = {ego_centre + ego.offsets[0], ego_centre + ego.offsets[1],
-                                             ego_centre + ego.offsets[2]};
+  std::vector<double> ego_offsets;
+  for (double e : ego.offsets) ego_offsets.push_back(vehicle.RearAxleToCenter() + e);
   const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
-  for (size_t oi = 0; oi < obstacles.size(); ++oi) {
-    const Obstacle& ob = obstacles[oi];
+  for (const Obstacle& ob : obstacles) {
     if (ob.center.Empty()) continue;
-    const bool point = ob.type == AgentType::kPedestrian;
-    const Discs od = DiscCover(ob.length, ob.width, point);
+    const Discs od = DiscCover(ob.length, ob.width, ob.type == AgentType::kPedestrian);
     const double need = ego.radius + od.radius + o.clearance_margin;
     const auto centres_at = [&](double t) {
       const Pose2 c = ob.center.PoseAt(t);
-      std::array<Vec2, 3> cs;
-      for (int j = 0; j < 3; ++j) cs[j] = c.PointToGlobal(Vec2(od.offsets[j], 0.0));
+      std::vector<Vec2> cs;
+      for (double e : od.offsets) cs.push_back(c.PointToGlobal(Vec2(e, 0.0)));
       return cs;
     };
-    const auto min_distance = [&](const double* sk, const std::array<Vec2, 3>& cs) {
-      const Clearance cl{ego_offsets, cs};
-      double d2[9];
-      (void)cl(sk, d2);
-      return std::sqrt(*std::min_element(d2, d2 + 9));
-    };
-    if (ob.center.StartTime() <= 1e-9 && min_distance(s0.data(), centres_at(0.0)) < need) continue;
+    if (ob.center.StartTime() <= 1e-9 && MinDiscDistance(s0.data(), ego_offsets, centres_at(0.0)) < need) continue;
     for (int k = 1; k <= kSteps; ++k) {
       const double t = k * kDt;
       if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
-      const std::array<Vec2, 3> cs = centres_at(t);
+      const std::vector<Vec2> cs = centres_at(t);
       const double sk[3] = {dense_ref[k].x, dense_ref[k].y, dense_ref[k].heading};
-      if (min_distance(sk, cs) > o.obstacle_radius) continue;
-      const std::array<bool, 9> keep = ScreenPairs(sk, ego_offsets, cs, need, o.clearance_screen);
-      const std::string n = name(("clearance_" + ob.id).c_str(), k);
-      const VariableBlock pose = state(k).Segment(0, 3);
-      switch (std::count(keep.begin(), keep.end(), true)) {
-        case 0: break;
-        case 1: AddClearancePairs<1>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        case 2: AddClearancePairs<2>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        case 3: AddClearancePairs<3>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        case 4: AddClearancePairs<4>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        case 5: AddClearancePairs<5>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        case 6: AddClearancePairs<6>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        case 7: AddClearancePairs<7>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        case 8: AddClearancePairs<8>(p, n, ego_offsets, cs, keep, pose, need * need); break;
-        default:
-          p.AddConstraint<3, 9>(n, Clearance{ego_offsets, cs}, {pose}, need * need, kInfinity);
-          break;
+      if (MinDiscDistance(sk, ego_offsets, cs) > o.obstacle_radius) continue;
+      const std::vector<std::vector<int>> near = NearDiscs(sk, ego_offsets, cs, need + o.clearance_screen);
+      for (size_t i = 0; i < ego_offsets.size(); ++i) {
+        f.screened_pairs += static_cast<int>(cs.size() - near[i].size());
+        if (near[i].empty()) continue;
+        std::vector<Vec2> centres;
+        for (int j : near[i]) centres.push_back(cs[static_cast<size_t>(j)]);
+        AddClearanceRow<1>(p, name(("clearance_" + ob.id + "_d" + std::to_string(i)).c_str(), k), ego_offsets[i],
+                           centres, state(k).Segment(0, 3), need * need);
       }
     }
   }
@@ -977,48 +965,49 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
                                     kInfinity);
   }
   const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
-  const double ego_centre = vehicle.RearAxleToCenter();
-  const std::array<double, 3> ego_offsets = {ego_centre + ego.offsets[0], ego_centre + ego.offsets[1],
-                                             ego_centre + ego.offsets[2]};
+  std::vector<double> ego_offsets;
+  for (double e : ego.offsets) ego_offsets.push_back(vehicle.RearAxleToCenter() + e);
   for (const Obstacle& ob : obstacles) {
     if (ob.center.Empty()) continue;
     const Discs od = DiscCover(ob.length, ob.width, ob.type == AgentType::kPedestrian);
     const double need = ego.radius + od.radius + o.clearance_margin;
     const auto centres_at = [&](double t) {
       const Pose2 c = ob.center.PoseAt(t);
-      std::array<Vec2, 3> cs;
-      for (int j = 0; j < 3; ++j)
-        cs[static_cast<size_t>(j)] = c.PointToGlobal(Vec2(od.offsets[static_cast<size_t>(j)], 0.0));
+      std::vector<Vec2> cs;
+      for (double e : od.offsets) cs.push_back(c.PointToGlobal(Vec2(e, 0.0)));
       return cs;
     };
-    const auto min_distance = [&](const double* sk, const std::array<Vec2, 3>& cs) {
-      const Clearance cl{ego_offsets, cs};
-      double d2[9];
-      (void)cl(sk, d2);
-      return std::sqrt(*std::min_element(d2, d2 + 9));
-    };
-    if (ob.center.StartTime() <= 1e-9 && min_distance(z.s0.data(), centres_at(0.0)) < need) continue;
-    ShootingClearance term{z, ego_offsets, {}};
-    Eigen::VectorXd clo = Eigen::VectorXd::Constant(9 * kSteps, -kInfinity);
-    bool any = false;
+    if (ob.center.StartTime() <= 1e-9 && MinDiscDistance(z.s0.data(), ego_offsets, centres_at(0.0)) < need)
+      continue;
+    // The pairs that enter the problem, in chunks of kClearanceChunk rows.
+    std::vector<ShootingClearanceChunk> chunks;
     for (int k = 1; k <= kSteps; ++k) {
       const double t = k * kDt;
-      const std::array<Vec2, 3> cs = centres_at(t);
-      term.centres.push_back(cs);
       if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
+      const std::vector<Vec2> cs = centres_at(t);
       const double sk[3] = {dense_ref[static_cast<size_t>(k)].x, dense_ref[static_cast<size_t>(k)].y,
                             dense_ref[static_cast<size_t>(k)].heading};
-      if (min_distance(sk, cs) > o.obstacle_radius) continue;
-      const std::array<bool, 9> keep = ScreenPairs(sk, ego_offsets, cs, need, o.clearance_screen);
-      for (int q = 0; q < 9; ++q) {
-        if (!keep[static_cast<size_t>(q)]) continue;
-        clo(9 * (k - 1) + q) = need * need;
-        any = true;
+      if (MinDiscDistance(sk, ego_offsets, cs) > o.obstacle_radius) continue;
+      const std::vector<std::vector<int>> near = NearDiscs(sk, ego_offsets, cs, need + o.clearance_screen);
+      for (size_t i = 0; i < ego_offsets.size(); ++i) {
+        f.screened_pairs += static_cast<int>(cs.size() - near[i].size());
+        for (int j : near[i]) {
+          if (chunks.empty() || chunks.back().count == kClearanceChunk) chunks.push_back({z, 0, {}, {}, {}});
+          ShootingClearanceChunk& c = chunks.back();
+          const size_t q = static_cast<size_t>(c.count++);
+          c.step[q] = k;
+          c.ego_offset[q] = ego_offsets[i];
+          c.centre[q] = cs[static_cast<size_t>(j)];
+        }
       }
     }
-    if (!any) continue;
-    p.AddConstraint<kN, 9 * kSteps>("shooting_clearance_" + ob.id, std::move(term), {f.controls}, clo,
-                                    Eigen::VectorXd::Constant(9 * kSteps, kInfinity));
+    for (size_t c = 0; c < chunks.size(); ++c) {
+      Eigen::VectorXd clo = Eigen::VectorXd::Constant(kClearanceChunk, -kInfinity);
+      clo.head(chunks[c].count).setConstant(need * need);
+      p.AddConstraint<kN, kClearanceChunk>("shooting_clearance_" + ob.id + "_" + std::to_string(c),
+                                           std::move(chunks[c]), {f.controls}, clo,
+                                           Eigen::VectorXd::Constant(kClearanceChunk, kInfinity));
+    }
   }
   return f;
 }

@@ -28,6 +28,7 @@ struct Formulation {
   std::vector<std::string> cost_groups;  // residual-term group names ("position", ...), per term index
   bool shooting = false;                 // single shooting: controls only (states is empty)
   int knot_ratio = 1;  // shooting: steps per control knot (controls linear in time between knots)
+  int screened_pairs = 0;  // disc pairs left out by RefineOptions::clearance_screen
 };
 
 // Steps per knot for RefineOptions::shooting_knot_interval (0.1 s -> 1, 0.5 s -> 5); rewam::Error otherwise.
@@ -71,9 +72,14 @@ struct Formulation {
                                                           const VehicleParameters& vehicle,
                                                           const RefineOptions& options);
 
-// Disc cover of a box (centres along the length, in the box frame from its centre) and the radius.
+// Disc cover of a box: n equal discs with centres evenly along its length (offsets in the box frame, from its
+// centre) and their radius hypot(l / 2n, w / 2). n is the smallest count whose discs stick out of the box's
+// long sides by at most kDiscExcess (3 for a car, 7 for a 12 m truck, whose 3 discs would stick out 1.1 m and
+// fill the next lane), at most kMaxDiscs; a point (pedestrian) is one disc of radius max(l, w) / 2.
+constexpr int kMaxDiscs = 12;
+constexpr double kDiscExcess = 0.3;  // m
 struct Discs {
-  std::array<double, 3> offsets{};
+  std::vector<double> offsets;
   double radius = 0.0;
 };
 [[nodiscard]] Discs DiscCover(double length, double width, bool point);

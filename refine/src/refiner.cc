@@ -771,6 +771,37 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
           "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    // The screened problem (clearance_screen) leaves out disc pairs that the refined trajectory can still meet, and
+    // Ceres' penalty rounds can stall on it where they converge on the whole one: when the refined result fails
+    // a check and pairs were left out, solve again with every pair and keep the better result: always when it
+    // collides (by boxes), otherwise not after the iteration or time limit (an infeasible problem would only take
+    // as long again).
+    bool refined_fails = false, refined_collides = false;
+    for (const Candidate& c : candidates) {
+      if (c.source != Source::kRefined) continue;
+      refined_fails = !c.verification.Feasible();
+      refined_collides = !c.verification[Check::kCollision].Holds();
+    }
+    const bool at_limit = result.solve_status == solvers::SolveStatus::kIterationLimit ||
+                          result.solve_status == solvers::SolveStatus::kTimeLimit;
+    if ((refined_collides || (refined_fails && !at_limit)) && form.screened_pairs > 0 &&
+        options.time_budget_s - result.seconds > 0.0) {
+      RefineOptions every = options;
+      every.clearance_screen = kEveryDiscPair;
+      every.time_budget_s = options.time_budget_s - result.seconds;
+      RefineResult retry = RefineTrajectory(input, context, every);
+      const auto rank = [](const RefineResult& r) {
+        return std::make_tuple(r.after[Check::kCollision].steps, r.after[Check::kDrivable].steps,
+                               r.after.FailedLimits(), r.source == Source::kRefined ? 0 : 1);
+      };
+      if (rank(retry) <= rank(result)) {
+        retry.solver_message = "every disc pair (the screened result failed): " + retry.solver_message;
+        retry.iterations += result.iterations;
+        retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+        return retry;
+      }
+      result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    }
     // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep
     // (tight turns): re-solve with a tighter margin (x 0.85, down to 0.6) while time is left, and keep the
     // better result.

@@ -25,6 +25,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <new>
 #include <vector>
 
@@ -170,6 +171,13 @@ int Solve(Handle* h, int nrhs, double* b, double* x, int* iparm) {
   return kOk;
 }
 
+// The last handle this thread released, kept for its analysed pattern: the refiner solves many problems of one
+// structure in a row (a set's agents, the modes' egos), and the analysis (the fill-reducing ordering and the
+// elimination tree) is about 1 ms of a 12 ms refinement. An analysis of the same pattern takes it back; the
+// ordering is deterministic, so results do not depend on it. (A DSO's thread-local destructors keep it loaded
+// until they have run.)
+thread_local std::unique_ptr<Handle> spare;
+
 }  // namespace
 
 extern "C" {
@@ -201,7 +209,10 @@ __attribute__((visibility("default"))) void pardiso(void** pt, const int* maxfct
     auto* h = static_cast<Handle*>(pt[0]);
     const int ph = *phase;
     if (ph <= 0) {  // -1: release everything; 0: release the factors
-      delete h;
+      if (h != nullptr) {
+        h->factored = false;
+        spare.reset(h);
+      }
       pt[0] = nullptr;
       *error = kOk;
       return;
@@ -216,11 +227,16 @@ __attribute__((visibility("default"))) void pardiso(void** pt, const int* maxfct
       return;
     }
     if (first == 1) {
-      if (h == nullptr) {
-        h = new Handle();
+      if (h == nullptr && spare != nullptr && SamePattern(*spare, *n, ia, ja)) {
+        h = spare.release();  // analysed already
         pt[0] = h;
+      } else {
+        if (h == nullptr) {
+          h = new Handle();
+          pt[0] = h;
+        }
+        status = Analyse(h, *n, ia, ja);
       }
-      status = Analyse(h, *n, ia, ja);
     } else if (h == nullptr || !SamePattern(*h, *n, ia, ja)) {
       status = kInconsistent;
     }

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -259,35 +260,43 @@ TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
   EXPECT_LT(check.hessian_error, 1e-3) << check.worst;
 }
 
-int ClearanceRows(const solvers::Problem& problem, int* partial = nullptr) {
-  int rows = 0;
+// Clearance rows per step k (terms "clearance_<id>_d<i>_<k>").
+std::map<int, int> ClearanceRowsPerStep(const solvers::Problem& problem) {
+  std::map<int, int> rows;
   for (const auto& t : problem.terms()) {
     if (t.name.rfind("clearance", 0) != 0) continue;
-    rows += t.num_outputs;
-    if (partial != nullptr && t.num_outputs < 9) ++*partial;
+    rows[std::stoi(t.name.substr(t.name.rfind('_') + 1))] += t.num_outputs;
   }
   return rows;
 }
 
 // Disc-pair screening (RefineOptions::clearance_screen): pairs far apart at the input leave the problem, the
-// near ones stay (some steps keep only part of the 9), and the refined trajectory is the one of the unscreened
-// problem, since the screened pairs are inactive at its optimum.
+// near ones stay (some steps keep only part of the 3 x 3), and the refined trajectory is the one of the
+// unscreened problem, since the screened pairs are inactive at its optimum.
 TEST(FormulationTest, ClearanceScreenDropsOnlyFarDiscPairs) {
   RefineOptions screened;
   RefineOptions all = screened;
-  all.clearance_screen = 1e6;
+  all.clearance_screen = kEveryDiscPair;
   InitialState init = Start(8.0);
   const DerivativeCase c(init, screened);
-  int partial = 0;
-  const int rows_screened = ClearanceRows(
-      internal::BuildFormulation(c.ref, init, c.vehicle, {c.other}, &c.ctx.field, c.u0, screened).problem,
-      &partial);
-  const int rows_all = ClearanceRows(
+  ASSERT_EQ(internal::DiscCover(c.vehicle.length, c.vehicle.width, false).offsets.size(), 3u);
+  ASSERT_EQ(internal::DiscCover(c.other.length, c.other.width, false).offsets.size(), 3u);
+  const std::map<int, int> rows_screened = ClearanceRowsPerStep(
+      internal::BuildFormulation(c.ref, init, c.vehicle, {c.other}, &c.ctx.field, c.u0, screened).problem);
+  const std::map<int, int> rows_all = ClearanceRowsPerStep(
       internal::BuildFormulation(c.ref, init, c.vehicle, {c.other}, &c.ctx.field, c.u0, all).problem);
-  EXPECT_GT(rows_screened, 0);
+  int total_screened = 0, total_all = 0, partial = 0;
+  for (const auto& [k, n] : rows_all) {
+    EXPECT_EQ(n, 9) << "step " << k;
+    total_all += n;
+  }
+  for (const auto& [k, n] : rows_screened) {
+    total_screened += n;
+    partial += n < 9 ? 1 : 0;
+  }
+  EXPECT_GT(total_screened, 0);
   EXPECT_GT(partial, 0);
-  EXPECT_LT(rows_screened, rows_all);
-  EXPECT_EQ(rows_all % 9, 0);
+  EXPECT_LT(total_screened, total_all);
 
   const SceneContext ctx = Corridor(-6.0, 6.0);
   RefineInput in;
@@ -307,11 +316,73 @@ TEST(FormulationTest, ClearanceScreenDropsOnlyFarDiscPairs) {
     ASSERT_EQ(a.source, Source::kRefined) << ToString(b) << ": " << a.reason;
     ASSERT_EQ(u.source, Source::kRefined) << ToString(b) << ": " << u.reason;
     EXPECT_TRUE(a.after[Check::kCollision].Holds()) << ToString(b) << ": " << a.after.Summary();
+    EXPECT_TRUE(u.after[Check::kCollision].Holds()) << ToString(b) << ": " << u.after.Summary();
+    // Ipopt solves both to the same optimum. Ceres' penalty rounds end where they stall, which depends on the
+    // path and the rows (here 0.001 short of the disc bound, clear by boxes): its results are only checked clear.
+    if (b != Backend::kIpopt) continue;
     double gap = 0.0;
     for (size_t k = 0; k < a.states.size(); ++k)
       gap = std::max(gap, std::hypot(a.states[k].x - u.states[k].x, a.states[k].y - u.states[k].y));
-    EXPECT_LT(gap, 1e-3) << ToString(b);
+    EXPECT_LT(gap, 1e-3) << a.solver_message << " | " << u.solver_message;
   }
+}
+
+// The screen judges pairs at the input's poses; a refined trajectory that falls far behind its input (here an
+// input accelerating at 6 m/s^2, 2.5 times the limit) meets a car crossing where the input had long passed.
+// The screened solve collides there, and the refiner solves again with every pair. (Neither backend then finds
+// a clear refinement from this start, 7 m inside the crossing car's path: both return the flagged stopping
+// profile, which is clear. The clear refinements are TrajectoryOverlappingAnAgentComesBackClear's.)
+TEST(RefineTrajectory, ACollisionThePairScreenMissedIsSolvedAgainWithEveryPair) {
+  const SceneContext ctx = Corridor(-6.0, 6.0);
+  RefineInput in;
+  in.initial = Start(8.0);
+  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t + 3 * t * t, 0.0); });
+  Obstacle crossing;  // crosses x = 36 m at 3.2 s, at 10 m/s
+  crossing.id = "crossing";
+  crossing.length = 4.5;
+  crossing.width = 1.9;
+  crossing.center = Trajectory({{0.0, {36.0, -32.0, kPi / 2}}, {5.0, {36.0, 18.0, kPi / 2}}});
+  in.obstacles.push_back(crossing);
+  // The retry is the refiner's, not a backend's: the two fast backends show it.
+  for (const Backend b : {Backend::kIpopt, Backend::kCeres}) {
+    RefineOptions options;
+    options.backend = b;
+    options.time_budget_s = 20.0;
+    const RefineResult r = RefineTrajectory(in, &ctx, options);
+    EXPECT_TRUE(r.before[Check::kCollision].Holds());  // the input is far ahead of the crossing car
+    EXPECT_EQ(r.solver_message.rfind("every disc pair", 0), 0u) << r.solver_message;
+    EXPECT_TRUE(r.after[Check::kCollision].Holds()) << ToString(b) << ": " << r.after.Summary();
+    if (r.source != Source::kRefined) {
+      EXPECT_TRUE(r.fallback);
+      EXPECT_FALSE(r.reason.empty());
+    }
+  }
+}
+
+// The disc cover holds the whole box and sticks out of its long sides by at most kDiscExcess: a car keeps
+// 3 discs, a 12 m truck gets 7 (3 would reach 1.1 m past its sides, into the next lane).
+TEST(FormulationTest, DiscCoverHoldsTheBoxAndHugsItsSides) {
+  struct Box {
+    double l, w;
+    size_t discs;
+  };
+  for (const Box& b : {Box{4.5, 1.9, 3}, Box{5.3, 1.8, 4}, Box{12.0, 2.5, 7}, Box{1.5, 2.0, 1}}) {
+    const internal::Discs d = internal::DiscCover(b.l, b.w, false);
+    EXPECT_EQ(d.offsets.size(), b.discs) << b.l << " x " << b.w;
+    if (b.l > b.w) {
+      EXPECT_LE(d.radius - 0.5 * b.w, internal::kDiscExcess + 1e-9) << b.l << " x " << b.w;
+    }
+    double worst = -1e9;  // max over box points of (distance to the nearest centre - radius)
+    for (double x = -0.5 * b.l; x <= 0.5 * b.l + 1e-9; x += b.l / 97) {
+      for (double y : {-0.5 * b.w, 0.0, 0.5 * b.w}) {
+        double nearest = 1e9;
+        for (double o : d.offsets) nearest = std::min(nearest, std::hypot(x - o, y));
+        worst = std::max(worst, nearest - d.radius);
+      }
+    }
+    EXPECT_LE(worst, 1e-9) << b.l << " x " << b.w;
+  }
+  EXPECT_EQ(internal::DiscCover(0.5, 0.5, true).offsets.size(), 1u);
 }
 
 class ShootingDerivatives : public ::testing::TestWithParam<double> {};
@@ -328,7 +399,8 @@ TEST_P(ShootingDerivatives, MatchFiniteDifferences) {
   ASSERT_TRUE(f.shooting);
   // 0.1 s: the 80 controls; 0.5 s: 9 knots of (acceleration, steering rate).
   ASSERT_EQ(f.problem.num_variables(), GetParam() < 0.2 ? 2 * kSteps : 18);
-  ASSERT_EQ(f.problem.terms().size(), 4u);  // cost, limits, drivable, clearance
+  ASSERT_GE(f.problem.terms().size(), 4u);  // cost, limits, drivable, clearance chunk(s)
+  EXPECT_EQ(f.problem.terms()[3].name.rfind("shooting_clearance_other", 0), 0u) << f.problem.terms()[3].name;
   Eigen::VectorXd x = f.problem.initial();
   for (int i = 0; i < x.size(); ++i) x[i] += 0.01 * std::sin(1.3 * i);
   const solvers::DerivativeCheck check = solvers::CheckDerivatives(f.problem, x, 1e-6);

@@ -115,6 +115,34 @@ TEST_F(EigenLdlt, FactorsAKktSystemWithItsInertiaAndSolvesIt) {
   EXPECT_LE((3.0 * k * x3 - b).lpNorm<Eigen::Infinity>(), 1e-12);
 }
 
+// Ipopt releases the handle after every solve and analyses the next problem afresh; a released pattern is kept
+// (per thread) and taken back by the next analysis of the same pattern. Either way every solve must be right,
+// and a handle taken back must be factored before it solves.
+TEST_F(EigenLdlt, AReleasedPatternIsTakenBackAndSolvesRight) {
+  const auto solve_checked = [&](const Eigen::MatrixXd& k) {
+    SetMatrix(k);
+    ASSERT_EQ(Call(11, {}, 0, nullptr), 0);
+    const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(k.rows(), -1.0, 2.0);
+    std::vector<double> rhs(b.data(), b.data() + b.size()), out;
+    EXPECT_NE(Call(33, rhs, 1, &out), 0);  // analysed, not factored
+    ASSERT_EQ(Call(23, rhs, 1, &out), 0);
+    const Eigen::VectorXd x = Eigen::Map<Eigen::VectorXd>(out.data(), k.rows());
+    EXPECT_LE((k * x - b).lpNorm<Eigen::Infinity>(), 1e-12);
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(k);
+    EXPECT_EQ(iparm_[22], static_cast<int>((eig.eigenvalues().array() < 0.0).count()));
+    ASSERT_EQ(Call(-1, {}, 0, nullptr), 0);
+    EXPECT_EQ(pt_[0], nullptr);
+  };
+  solve_checked(Kkt(12, 5, 1e-8));
+  Eigen::MatrixXd other_values = Kkt(12, 5, 1e-8);
+  other_values.topLeftCorner(12, 12) *= 4.0;  // same pattern, other values (the next problem of a set)
+  solve_checked(other_values);
+  solve_checked(Kkt(9, 3, 1e-6));  // another pattern
+  Eigen::MatrixXd more = Kkt(12, 5, 1e-8);
+  more(0, 11) = more(11, 0) = 0.25;  // one entry more: another pattern of the same size
+  solve_checked(more);
+}
+
 TEST_F(EigenLdlt, WrongInertiaIsReportedNotHidden) {
   // H indefinite: one more negative eigenvalue than constraints, which Ipopt must see to regularize.
   Eigen::MatrixXd k = Kkt(6, 2, 1e-8);

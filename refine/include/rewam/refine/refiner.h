@@ -29,13 +29,13 @@
 //   accel fit NAVSIM fits one quadratic to the 41 longitudinal accelerations (SG(41, 2)); its values at t =
 //   0, 2, 4 s
 //             are bounded like a (three running-sum chains of auxiliary variables keep the problem banded).
-//   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 for the 3 discs covering the ego box and 3
-//   discs
-//             covering each obstacle box at the same time (radius sqrt((l/6)^2 + (w/2)^2); a pedestrian or a
-//             box with l <= w is one disc of radius max(l, w)/2 repeated), for obstacles within 15 m of the
-//             input at that time and not already overlapping at t = 0, and of their 9 pairs only those within
-//             clearance_screen (3 m) of the bound at the input's pose. Checked exactly on oriented boxes
-//             afterwards.
+//   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 between the discs covering the ego box and those
+//             covering each obstacle box at the same time: n equal discs along a box's length, radius
+//             hypot(l / 2n, w / 2), n the fewest that stick out of its sides by at most 0.3 m (3 for a car, 7
+//             for a 12 m truck; a pedestrian is one disc of radius max(l, w) / 2), for obstacles within 15 m
+//             of the input at that time and not already overlapping at t = 0, and of their pairs only those
+//             within clearance_screen (3 m) of the bound at the input's pose (again with every pair when the
+//             result collides). Checked exactly on oriented boxes afterwards.
 //   cost      sum of 1/2 r^2 with residuals (weights in RefineWeights):
 //             position  w_position (p(t_i) - p_in(t_i)) at the input's own timestamps (p(t) linear between
 //             steps), heading   w_heading (h(t_i) - h_in(t_i)) (input headings unwrapped), progress
@@ -140,6 +140,8 @@ struct RefineWeights {
 // benchmarks/results/refine-*.md.
 [[nodiscard]] solvers::SolverOptions RefinerSolverDefaults();
 
+inline constexpr double kEveryDiscPair = 1e9;  // RefineOptions::clearance_screen that keeps every pair
+
 struct RefineOptions {
   Backend backend = Backend::kIpopt;
   Limits limits;
@@ -148,10 +150,10 @@ struct RefineOptions {
   double drivable_margin = 0.1;      // m, corner depth inside the drivable area
   double clearance_margin = 0.2;     // m, between discs
   double obstacle_radius = 15.0;  // m, obstacles farther than this from the input at a step are ignored there
-  // m: of the 9 disc pairs of an obstacle at a step, only those closer than (r_i + r_j + clearance_margin) +
-  // clearance_screen at the input's pose enter the problem (the refined pose stays within a few metres of the
-  // input; the box check afterwards sees every pair). Fewer rows make Ipopt's KKT system smaller.
-  double clearance_screen = 3.0;
+  // m: of the disc pairs of an obstacle at a step, only those closer than (r_i + r_j + clearance_margin) +
+  // clearance_screen at the input's pose enter the problem: fewer rows make the backends' systems smaller. A
+  // refined trajectory that then collides (by boxes, which see every pair) is solved again with every pair.
+  double clearance_screen = 3.0;  // kEveryDiscPair (or more): no screen
   RefineWeights weights;
   double time_budget_s = 1.0;  // per trajectory (the backend's deadline)
   int max_iterations = 300;
