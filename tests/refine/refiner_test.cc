@@ -46,6 +46,20 @@ SceneContext Corridor(double y_min, double y_max) {
   return c;
 }
 
+// 8 m/s straight along y = 0 through a car parked at x = 24 m, 0.8 m to the left.
+RefineInput StraightPastAParkedCar() {
+  RefineInput in;
+  in.initial = Start(8.0);
+  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
+  Obstacle parked;
+  parked.id = "parked";
+  parked.length = 4.5;
+  parked.width = 1.9;
+  parked.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
+  in.obstacles.push_back(parked);
+  return in;
+}
+
 struct ComfortCase {
   std::string name;
   eval::ComfortCheck check;
@@ -155,15 +169,7 @@ TEST_P(Geometry, TrajectoryOverlappingAnAgentComesBackClear) {
   RefineOptions options;
   options.backend = ParseBackend(GetParam());
   options.time_budget_s = 20.0;
-  RefineInput in;
-  in.initial = Start(8.0);
-  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
-  Obstacle parked;
-  parked.id = "parked";
-  parked.length = 4.5;
-  parked.width = 1.9;
-  parked.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
-  in.obstacles.push_back(parked);
+  const RefineInput in = StraightPastAParkedCar();
   const RefineResult r = RefineTrajectory(in, &ctx, options);
   EXPECT_FALSE(r.before[Check::kCollision].Holds());
   EXPECT_TRUE(r.after[Check::kCollision].Holds()) << r.after.Summary();
@@ -299,15 +305,7 @@ TEST(FormulationTest, ClearanceScreenDropsOnlyFarDiscPairs) {
   EXPECT_LT(total_screened, total_all);
 
   const SceneContext ctx = Corridor(-6.0, 6.0);
-  RefineInput in;
-  in.initial = Start(8.0);
-  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
-  Obstacle parked;
-  parked.id = "parked";
-  parked.length = 4.5;
-  parked.width = 1.9;
-  parked.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
-  in.obstacles.push_back(parked);
+  const RefineInput in = StraightPastAParkedCar();
   for (const Backend b : {Backend::kIpopt, Backend::kCeres}) {
     screened.backend = all.backend = b;
     screened.time_budget_s = all.time_budget_s = 20.0;
