@@ -85,12 +85,19 @@ const char* ToString(Source source) {
   return "?";
 }
 
+namespace {
+constexpr int kIpoptAcceptance = 15;  // Ipopt's default acceptable_iter
+}  // namespace
+
 solvers::SolverOptions RefinerSolverDefaults() {
   solvers::SolverOptions s;
   s.tolerance = 1e-6;
   s.constraint_tolerance = 1e-4;
   s.ipopt.acceptable_tolerance = 1e-3;
-  s.ipopt.acceptable_iterations = 3;
+  // Stop at the first acceptable iterate (NLP error <= 1e-3, violation <= 1e-4): the verification decides, and a
+  // result that fails it is solved again with Ipopt's own acceptance (RefineTrajectory). 3 in a row cost 15% more
+  // time (test sets 338 -> 299 ms, docs/solvers.md).
+  s.ipopt.acceptable_iterations = 1;
   // Gauss-Newton: with the exact Hessian Ipopt needed 60-190 iterations and repeated inertia corrections on
   // most trajectories, with Gauss-Newton 12-50 (docs/solvers.md).
   s.ipopt.hessian = solvers::IpoptOptions::Hessian::kGaussNewton;
@@ -771,11 +778,13 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
           "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    // The screened problem (clearance_screen) leaves out disc pairs that the refined trajectory can still meet, and
-    // Ceres' penalty rounds can stall on it where they converge on the whole one: when the refined result fails
-    // a check and pairs were left out, solve again with every pair and keep the better result: always when it
-    // collides (by boxes), otherwise not after the iteration or time limit (an infeasible problem would only take
-    // as long again).
+    // Two shortcuts get a second solve when the refined result fails a check, and the better result is kept:
+    // the screened problem (clearance_screen) leaves out disc pairs that the refined trajectory can still meet
+    // (and Ceres' penalty rounds can stall on it where they converge on the whole one), and Ipopt stops at its
+    // first acceptable iterate (RefinerSolverDefaults). The second solve has every pair and Ipopt's own
+    // acceptance (15 acceptable iterates in a row). Always when the result collides (by boxes) and pairs were
+    // left out; otherwise not after the iteration or time limit (an infeasible problem would only take as long
+    // again).
     bool refined_fails = false, refined_collides = false;
     for (const Candidate& c : candidates) {
       if (c.source != Source::kRefined) continue;
@@ -784,10 +793,15 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     }
     const bool at_limit = result.solve_status == solvers::SolveStatus::kIterationLimit ||
                           result.solve_status == solvers::SolveStatus::kTimeLimit;
-    if ((refined_collides || (refined_fails && !at_limit)) && form.screened_pairs > 0 &&
+    const bool screened = form.screened_pairs > 0;
+    const bool accepted_early = options.backend == Backend::kIpopt &&
+                                result.solve_status == solvers::SolveStatus::kAcceptable &&
+                                options.solver.ipopt.acceptable_iterations < kIpoptAcceptance;
+    if (((refined_collides && screened) || (refined_fails && !at_limit && (screened || accepted_early))) &&
         options.time_budget_s - result.seconds > 0.0) {
       RefineOptions every = options;
       every.clearance_screen = kEveryDiscPair;
+      every.solver.ipopt.acceptable_iterations = std::max(every.solver.ipopt.acceptable_iterations, kIpoptAcceptance);
       every.time_budget_s = options.time_budget_s - result.seconds;
       RefineResult retry = RefineTrajectory(input, context, every);
       const auto rank = [](const RefineResult& r) {
@@ -795,7 +809,8 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
                                r.after.FailedLimits(), r.source == Source::kRefined ? 0 : 1);
       };
       if (rank(retry) <= rank(result)) {
-        retry.solver_message = "every disc pair (the screened result failed): " + retry.solver_message;
+        retry.solver_message = "second solve, every disc pair and full acceptance (the first result failed): " +
+                               retry.solver_message;
         retry.iterations += result.iterations;
         retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
         return retry;

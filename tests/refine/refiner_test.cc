@@ -348,7 +348,7 @@ TEST(RefineTrajectory, ACollisionThePairScreenMissedIsSolvedAgainWithEveryPair) 
     options.time_budget_s = 20.0;
     const RefineResult r = RefineTrajectory(in, &ctx, options);
     EXPECT_TRUE(r.before[Check::kCollision].Holds());  // the input is far ahead of the crossing car
-    EXPECT_EQ(r.solver_message.rfind("every disc pair", 0), 0u) << r.solver_message;
+    EXPECT_EQ(r.solver_message.rfind("second solve", 0), 0u) << r.solver_message;
     EXPECT_TRUE(r.after[Check::kCollision].Holds()) << ToString(b) << ": " << r.after.Summary();
     if (r.source != Source::kRefined) {
       EXPECT_TRUE(r.fallback);
