@@ -213,6 +213,61 @@ void AddClearanceRow(solvers::Problem& p, const std::string& name, double ego_of
   p.AddConstraint<3, M>(name, f, {pose}, need2, kInfinity);
 }
 
+// The clearance rows of the ego against one obstacle, shared by both formulations: per step k (in order) and
+// ego disc, the obstacle's disc centres that pass the obstacle radius and the pair screen, all with the bound
+// need^2. None when the obstacle has no trajectory or already overlaps at t = 0.
+struct ClearanceRows {
+  struct Row {
+    int k;
+    size_t ego_disc;
+    std::vector<Vec2> centres;
+  };
+  double need2 = 0.0;
+  std::vector<Row> rows;
+  int screened = 0;  // pairs left out by the screen
+};
+ClearanceRows ClearanceOf(const Obstacle& ob, const Discs& ego, const std::vector<double>& ego_offsets,
+                          const std::array<double, 5>& s0, const std::vector<Pose2>& dense_ref,
+                          const RefineOptions& o) {
+  ClearanceRows out;
+  if (ob.center.Empty()) return out;
+  const Discs od = DiscCover(ob.length, ob.width, ob.type == AgentType::kPedestrian);
+  const double need = ego.radius + od.radius + o.clearance_margin;
+  out.need2 = need * need;
+  const auto centres_at = [&](double t) {
+    const Pose2 c = ob.center.PoseAt(t);
+    std::vector<Vec2> cs;
+    for (double e : od.offsets) cs.push_back(c.PointToGlobal(Vec2(e, 0.0)));
+    return cs;
+  };
+  if (ob.center.StartTime() <= 1e-9 && MinDiscDistance(s0.data(), ego_offsets, centres_at(0.0)) < need) return out;
+  for (int k = 1; k <= kSteps; ++k) {
+    const double t = k * kDt;
+    if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
+    const std::vector<Vec2> cs = centres_at(t);
+    const Pose2& r = dense_ref[static_cast<size_t>(k)];
+    const double sk[3] = {r.x, r.y, r.heading};
+    if (MinDiscDistance(sk, ego_offsets, cs) > o.obstacle_radius) continue;
+    const std::vector<std::vector<int>> near = NearDiscs(sk, ego_offsets, cs, need + o.clearance_screen);
+    for (size_t i = 0; i < ego_offsets.size(); ++i) {
+      out.screened += static_cast<int>(cs.size() - near[i].size());
+      if (near[i].empty()) continue;
+      ClearanceRows::Row row{k, i, {}};
+      for (int j : near[i]) row.centres.push_back(cs[static_cast<size_t>(j)]);
+      out.rows.push_back(std::move(row));
+    }
+  }
+  return out;
+}
+
+// The ego's disc cover and its disc centres along the heading from the rear axle.
+Discs EgoDiscs(const VehicleParameters& vehicle, std::vector<double>* offsets) {
+  const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
+  offsets->clear();
+  for (double e : ego.offsets) offsets->push_back(vehicle.RearAxleToCenter() + e);
+  return ego;
+}
+
 struct TrackPoint {  // inputs (x, y, h)
   Pose2 ref;
   double wp, wh;
@@ -759,36 +814,15 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
     }
   }
   // Clearance to obstacles.
-  const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
   std::vector<double> ego_offsets;
-  for (double e : ego.offsets) ego_offsets.push_back(vehicle.RearAxleToCenter() + e);
+  const Discs ego = EgoDiscs(vehicle, &ego_offsets);
   const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
   for (const Obstacle& ob : obstacles) {
-    if (ob.center.Empty()) continue;
-    const Discs od = DiscCover(ob.length, ob.width, ob.type == AgentType::kPedestrian);
-    const double need = ego.radius + od.radius + o.clearance_margin;
-    const auto centres_at = [&](double t) {
-      const Pose2 c = ob.center.PoseAt(t);
-      std::vector<Vec2> cs;
-      for (double e : od.offsets) cs.push_back(c.PointToGlobal(Vec2(e, 0.0)));
-      return cs;
-    };
-    if (ob.center.StartTime() <= 1e-9 && MinDiscDistance(s0.data(), ego_offsets, centres_at(0.0)) < need) continue;
-    for (int k = 1; k <= kSteps; ++k) {
-      const double t = k * kDt;
-      if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
-      const std::vector<Vec2> cs = centres_at(t);
-      const double sk[3] = {dense_ref[k].x, dense_ref[k].y, dense_ref[k].heading};
-      if (MinDiscDistance(sk, ego_offsets, cs) > o.obstacle_radius) continue;
-      const std::vector<std::vector<int>> near = NearDiscs(sk, ego_offsets, cs, need + o.clearance_screen);
-      for (size_t i = 0; i < ego_offsets.size(); ++i) {
-        f.screened_pairs += static_cast<int>(cs.size() - near[i].size());
-        if (near[i].empty()) continue;
-        std::vector<Vec2> centres;
-        for (int j : near[i]) centres.push_back(cs[static_cast<size_t>(j)]);
-        AddClearanceRow<1>(p, name(("clearance_" + ob.id + "_d" + std::to_string(i)).c_str(), k), ego_offsets[i],
-                           centres, state(k).Segment(0, 3), need * need);
-      }
+    const ClearanceRows cl = ClearanceOf(ob, ego, ego_offsets, s0, dense_ref, o);
+    f.screened_pairs += cl.screened;
+    for (const ClearanceRows::Row& row : cl.rows) {
+      AddClearanceRow<1>(p, name(("clearance_" + ob.id + "_d" + std::to_string(row.ego_disc)).c_str(), row.k),
+                         ego_offsets[row.ego_disc], row.centres, state(row.k).Segment(0, 3), cl.need2);
     }
   }
   // Costs.
@@ -964,46 +998,26 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     p.AddConstraint<kN, 4 * kSteps>("shooting_drivable", ShootingCorners{z, corners}, {f.controls}, lower,
                                     kInfinity);
   }
-  const Discs ego = DiscCover(vehicle.length, vehicle.width, false);
   std::vector<double> ego_offsets;
-  for (double e : ego.offsets) ego_offsets.push_back(vehicle.RearAxleToCenter() + e);
+  const Discs ego = EgoDiscs(vehicle, &ego_offsets);
   for (const Obstacle& ob : obstacles) {
-    if (ob.center.Empty()) continue;
-    const Discs od = DiscCover(ob.length, ob.width, ob.type == AgentType::kPedestrian);
-    const double need = ego.radius + od.radius + o.clearance_margin;
-    const auto centres_at = [&](double t) {
-      const Pose2 c = ob.center.PoseAt(t);
-      std::vector<Vec2> cs;
-      for (double e : od.offsets) cs.push_back(c.PointToGlobal(Vec2(e, 0.0)));
-      return cs;
-    };
-    if (ob.center.StartTime() <= 1e-9 && MinDiscDistance(z.s0.data(), ego_offsets, centres_at(0.0)) < need)
-      continue;
-    // The pairs that enter the problem, in chunks of kClearanceChunk rows.
+    const ClearanceRows cl = ClearanceOf(ob, ego, ego_offsets, z.s0, dense_ref, o);
+    f.screened_pairs += cl.screened;
+    // The pairs in chunks of kClearanceChunk rows.
     std::vector<ShootingClearanceChunk> chunks;
-    for (int k = 1; k <= kSteps; ++k) {
-      const double t = k * kDt;
-      if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
-      const std::vector<Vec2> cs = centres_at(t);
-      const double sk[3] = {dense_ref[static_cast<size_t>(k)].x, dense_ref[static_cast<size_t>(k)].y,
-                            dense_ref[static_cast<size_t>(k)].heading};
-      if (MinDiscDistance(sk, ego_offsets, cs) > o.obstacle_radius) continue;
-      const std::vector<std::vector<int>> near = NearDiscs(sk, ego_offsets, cs, need + o.clearance_screen);
-      for (size_t i = 0; i < ego_offsets.size(); ++i) {
-        f.screened_pairs += static_cast<int>(cs.size() - near[i].size());
-        for (int j : near[i]) {
-          if (chunks.empty() || chunks.back().count == kClearanceChunk) chunks.push_back({z, 0, {}, {}, {}});
-          ShootingClearanceChunk& c = chunks.back();
-          const size_t q = static_cast<size_t>(c.count++);
-          c.step[q] = k;
-          c.ego_offset[q] = ego_offsets[i];
-          c.centre[q] = cs[static_cast<size_t>(j)];
-        }
+    for (const ClearanceRows::Row& pairs : cl.rows) {
+      for (const Vec2& centre : pairs.centres) {
+        if (chunks.empty() || chunks.back().count == kClearanceChunk) chunks.push_back({z, 0, {}, {}, {}});
+        ShootingClearanceChunk& c = chunks.back();
+        const size_t q = static_cast<size_t>(c.count++);
+        c.step[q] = pairs.k;
+        c.ego_offset[q] = ego_offsets[pairs.ego_disc];
+        c.centre[q] = centre;
       }
     }
     for (size_t c = 0; c < chunks.size(); ++c) {
       Eigen::VectorXd clo = Eigen::VectorXd::Constant(kClearanceChunk, -kInfinity);
-      clo.head(chunks[c].count).setConstant(need * need);
+      clo.head(chunks[c].count).setConstant(cl.need2);
       p.AddConstraint<kN, kClearanceChunk>("shooting_clearance_" + ob.id + "_" + std::to_string(c),
                                            std::move(chunks[c]), {f.controls}, clo,
                                            Eigen::VectorXd::Constant(kClearanceChunk, kInfinity));

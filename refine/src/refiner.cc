@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <sstream>
 #include <tuple>
 
@@ -797,42 +798,50 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     const bool accepted_early = options.backend == Backend::kIpopt &&
                                 result.solve_status == solvers::SolveStatus::kAcceptable &&
                                 options.solver.ipopt.acceptable_iterations < kIpoptAcceptance;
+    // A second refinement with `again` in the time left, returned (its message saying why, with the iterations
+    // and the time of both) when `take` accepts it.
+    const auto solve_again = [&](RefineOptions again, const std::string& why,
+                                 const auto& take) -> std::optional<RefineResult> {
+      again.time_budget_s = options.time_budget_s - result.seconds;
+      RefineResult retry = RefineTrajectory(input, context, again);
+      if (!take(retry)) return std::nullopt;
+      retry.solver_message = why + ": " + retry.solver_message;
+      retry.iterations += result.iterations;
+      retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      return retry;
+    };
     if (((refined_collides && screened) || (refined_fails && !at_limit && (screened || accepted_early))) &&
         options.time_budget_s - result.seconds > 0.0) {
       RefineOptions every = options;
       every.clearance_screen = kEveryDiscPair;
       every.solver.ipopt.acceptable_iterations = std::max(every.solver.ipopt.acceptable_iterations, kIpoptAcceptance);
-      every.time_budget_s = options.time_budget_s - result.seconds;
-      RefineResult retry = RefineTrajectory(input, context, every);
       const auto rank = [](const RefineResult& r) {
         return std::make_tuple(r.after[Check::kCollision].steps, r.after[Check::kDrivable].steps,
                                r.after.FailedLimits(), r.source == Source::kRefined ? 0 : 1);
       };
-      if (rank(retry) <= rank(result)) {
-        retry.solver_message = "second solve, every disc pair and full acceptance (the first result failed): " +
-                               retry.solver_message;
-        retry.iterations += result.iterations;
-        retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-        return retry;
+      if (std::optional<RefineResult> retry =
+              solve_again(every, "second solve, every disc pair and full acceptance (the first result failed)",
+                          [&](const RefineResult& r) { return rank(r) <= rank(result); })) {
+        return *std::move(retry);
       }
       result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     }
     // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep
     // (tight turns): re-solve with a tighter margin (x 0.85, down to 0.6) while time is left, and keep the
     // better result.
-    const double left = options.time_budget_s - result.seconds;
     if (result.source == Source::kRefined && result.feasible && result.after.metric_computed &&
-        !result.after.comfort_metric.Comfortable() && options.margin * 0.85 >= 0.6 && left > 0.0) {
+        !result.after.comfort_metric.Comfortable() && options.margin * 0.85 >= 0.6 &&
+        options.time_budget_s - result.seconds > 0.0) {
       RefineOptions tighter = options;
       tighter.margin = options.margin * 0.85;
-      tighter.time_budget_s = left;
-      RefineResult retry = RefineTrajectory(input, context, tighter);
-      if (retry.source == Source::kRefined && retry.feasible && retry.after.comfort_metric.Comfortable()) {
-        retry.solver_message = "margin " + std::to_string(tighter.margin) + " (metric comfort failed at " +
-                               std::to_string(options.margin) + "): " + retry.solver_message;
-        retry.iterations += result.iterations;
-        retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-        return retry;
+      if (std::optional<RefineResult> retry = solve_again(
+              tighter,
+              "margin " + std::to_string(tighter.margin) + " (metric comfort failed at " +
+                  std::to_string(options.margin) + ")",
+              [](const RefineResult& r) {
+                return r.source == Source::kRefined && r.feasible && r.after.comfort_metric.Comfortable();
+              })) {
+        return *std::move(retry);
       }
     }
     return result;
