@@ -111,7 +111,10 @@ solvers::SolverOptions RefinerSolverDefaults() {
   // Ipopt's time in extra linear solves (golden-section search); LOQO takes none (docs/solvers.md).
   s.ipopt.string_options = {{"mu_oracle", "loqo"}};
   // When MUMPS is chosen (ipopt.linear_solver = "mumps"): its scaling costs more than it helps on these systems.
-  s.ipopt.integer_options = {{"mumps_scaling", 0}, {"mumps_permuting_scaling", 0}};
+  // min_refinement_steps 0: Ipopt checks the residual of each search direction and refines only when it is too
+  // large (its default is one refinement step always: a second back-solve and residual per direction); 5-10%
+  // less time per trajectory, same feasibility (interleaved A/B, docs/solvers.md).
+  s.ipopt.integer_options = {{"mumps_scaling", 0}, {"mumps_permuting_scaling", 0}, {"min_refinement_steps", 0}};
   s.ceres.initial_penalty = 1e3;
   s.ceres.function_tolerance = 1e-4;
   s.ceres.penalty_rows_per_residual = 4;
