@@ -14,7 +14,7 @@
 #   REWAM_JOBS=2 scripts/make_splits.sh    generate each split in 2 processes (--first/--count parts, joined in
 #                                          order: the output is byte-identical to one process)
 #   OUT=dir TRAIN=n VAL=n TEST=n ...       other place or sizes (the standard sizes are the defaults; 0 skips a
-#                                          split, but the test split is always checked)
+#                                          split; the test split, when OUT has one, is always checked)
 # The outputs are large (about 40 kB a scene) and are not committed.
 set -euo pipefail
 
@@ -59,7 +59,12 @@ split train "${TRAIN:-20000}" 1001
 split val "${VAL:-2000}" 2002
 split test "${TEST:-2000}" 3003
 
-# Every family and every group must be present in the test split.
+# Every family and every group must be present in the test split (when there is one: TEST=0 with no earlier test
+# split in OUT skips the check).
+if [[ ! -f "$out/test.scores.csv" ]]; then
+  echo "make_splits: done; no test split in $out (TEST=0), so the family and group check is skipped"
+  exit 0
+fi
 missing=$(awk -F, 'NR > 1 { f[$2]++; g[$4]++ } END {
   n = split("car_following narrow_road unprotected_left four_way merge pedestrian_crossing", fs, " ");
   for (i = 1; i <= n; i++) if (!(fs[i] in f)) print "family " fs[i];
