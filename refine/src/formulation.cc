@@ -777,7 +777,7 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   // which can overshoot pointwise bounds at the ends: bound the fitted values at t = 0, 2 and 4 s too. The
   // samples are (a_0, ..., a_39, a_39) as the verification reads them.
   {
-    const Eigen::MatrixXd S = eval::SavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
+    const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
     for (int row : {0, kSteps / 2, kSteps}) {
       std::vector<double> c(kSteps);
       for (int k = 0; k < kSteps; ++k) c[static_cast<size_t>(k)] = S(row, k);
@@ -961,7 +961,7 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
   p.AddResidual<kN, kShootResiduals>("shooting_cost", cost, {f.controls});
   ShootingLimits limits;
   limits.z = z;
-  const Eigen::MatrixXd S = eval::SavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
+  const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
   const int rows[3] = {0, kSteps / 2, kSteps};
   for (int q = 0; q < 3; ++q) {
     limits.sg[static_cast<size_t>(q)].resize(kSteps);

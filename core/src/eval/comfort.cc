@@ -2,9 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
-#include <mutex>
-#include <tuple>
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
@@ -36,21 +33,9 @@ bool ComfortResult::Comfortable() const {
 
 namespace {
 
-// Filter matrices are built once per (n, spec) and shared; building one costs a few small SVDs.
-const Eigen::MatrixXd& CachedMatrix(int n, const SavgolSpec& spec) {
-  using Key = std::tuple<int, int, int, int, double>;
-  static std::map<Key, Eigen::MatrixXd> cache;
-  static std::mutex mutex;
-  const Key key{n, spec.window, spec.poly_order, spec.deriv, spec.delta};
-  std::lock_guard<std::mutex> lock(mutex);
-  auto it = cache.find(key);
-  if (it == cache.end()) it = cache.emplace(key, SavgolMatrix(n, spec)).first;
-  return it->second;  // std::map never moves its nodes
-}
-
 Eigen::VectorXd Filter(const Eigen::VectorXd& x, int window, int poly, int deriv, double delta) {
   const int n = static_cast<int>(x.size());
-  const Eigen::VectorXd y = CachedMatrix(n, {std::min(window, n), poly, deriv, delta}) * x;
+  const Eigen::VectorXd y = CachedSavgolMatrix(n, {std::min(window, n), poly, deriv, delta}) * x;
   return y.unaryExpr([](double v) { return RoundDecimals(v, 8); });
 }
 

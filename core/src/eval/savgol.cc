@@ -2,7 +2,10 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <map>
+#include <mutex>
 #include <string>
+#include <tuple>
 
 #include "rewam/core/error.h"
 
@@ -56,6 +59,17 @@ Eigen::MatrixXd SavgolMatrix(int n, const SavgolSpec& spec) {
     }
   }
   return s;
+}
+
+const Eigen::MatrixXd& CachedSavgolMatrix(int n, const SavgolSpec& spec) {
+  using Key = std::tuple<int, int, int, int, double>;
+  static std::map<Key, Eigen::MatrixXd> cache;
+  static std::mutex mutex;
+  const Key key{n, spec.window, spec.poly_order, spec.deriv, spec.delta};
+  std::lock_guard<std::mutex> lock(mutex);
+  auto it = cache.find(key);
+  if (it == cache.end()) it = cache.emplace(key, SavgolMatrix(n, spec)).first;
+  return it->second;  // std::map never moves its nodes
 }
 
 std::vector<double> SavgolFilter(const std::vector<double>& x, const SavgolSpec& spec) {

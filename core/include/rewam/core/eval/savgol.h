@@ -30,6 +30,10 @@ struct SavgolSpec {
 // S such that S * x equals savgol_filter(x, window, poly_order, deriv, delta, mode="interp") for n samples.
 // Throws rewam::Error when window > n, poly_order >= window, or a value is out of range.
 [[nodiscard]] Eigen::MatrixXd SavgolMatrix(int n, const SavgolSpec& spec);
+// The same matrix, built once per (n, spec) per process and shared (thread-safe; the reference stays valid):
+// for callers that need it again and again (the comfort check, every refinement problem's fitted-acceleration
+// rows). Building one costs a few small pseudo-inverses, about 20 us for SG(41, 2).
+[[nodiscard]] const Eigen::MatrixXd& CachedSavgolMatrix(int n, const SavgolSpec& spec);
 [[nodiscard]] std::vector<double> SavgolFilter(const std::vector<double>& x, const SavgolSpec& spec);
 
 // numpy.round(x, decimals): scale, round half to even, unscale.
