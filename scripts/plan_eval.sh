@@ -62,5 +62,21 @@ done
   sort -t$'\t' -k3,3 -s "$rows" | awk -F'\t' '$3 == "all"' | awk -F'\t' '{printf "| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |\n", $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12}'
   awk -F'\t' '$3 != "all"' "$rows" | sort -t$'\t' -k3,3 -k1,1n -s |
     awk -F'\t' '{printf "| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |\n", $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12}'
+  # Refined minus raw, scene by scene, with a bootstrap interval (scripts/paired_delta.py): which group differences
+  # a split of this size can tell from chance.
+  header=--header
+  for k in $levels; do
+    for refine in ${VARIANTS:-none $solver}; do
+      [[ "$refine" == none || ! -f "$out/K$k-none.report/scenes.csv" ]] && continue
+      if [[ -n "$header" ]]; then
+        echo
+        echo "PDMS of $refine minus none, paired over scenes (x100; 95% percentile bootstrap interval, 2000 resamples):"
+        echo
+      fi
+      python3 "$here/scripts/paired_delta.py" "$out/K$k-none.report/scenes.csv" "$out/K$k-$refine.report/scenes.csv" \
+        --label "$k ($refine)" $header
+      header=
+    done
+  done
 } > "$out/table.md"
 cat "$out/table.md"
