@@ -48,6 +48,8 @@ Problem::Problem(const Problem& other)
       constraint_upper_(other.constraint_upper_),
       constraint_term_of_row_(other.constraint_term_of_row_),
       num_residuals_(other.num_residuals_),
+      max_value_size_(other.max_value_size_),
+      max_first_order_size_(other.max_first_order_size_),
       max_term_size_(other.max_term_size_),
       jacobian_rows_(other.jacobian_rows_),
       jacobian_cols_(other.jacobian_cols_),
@@ -203,6 +205,8 @@ int Problem::AddTerm(TermKind kind, const std::string& name,
       }
     }
   }
+  max_value_size_ = std::max(max_value_size_, n + m);
+  max_first_order_size_ = std::max(max_first_order_size_, n * m + m + n);
   max_term_size_ = std::max(max_term_size_, n * n * m + n * m + m + n);
   t.evaluator = std::move(evaluator);
   terms_.push_back(std::move(t));
@@ -261,7 +265,7 @@ std::string Problem::ConstraintName(int row) const {
 }
 
 bool Problem::EvalCost(const double* x, double* cost) const {
-  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  std::vector<double> scratch(static_cast<std::size_t>(max_value_size_) + 1);
   double f = 0.0;
   for (const Term& t : terms_) {
     if (t.kind == TermKind::kConstraint) continue;
@@ -280,7 +284,7 @@ bool Problem::EvalCost(const double* x, double* cost) const {
 }
 
 bool Problem::EvalCostGradient(const double* x, double* cost, double* gradient) const {
-  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  std::vector<double> scratch(static_cast<std::size_t>(max_first_order_size_) + 1);
   std::fill(gradient, gradient + num_variables(), 0.0);
   double f = 0.0;
   for (const Term& t : terms_) {
@@ -307,7 +311,7 @@ bool Problem::EvalCostGradient(const double* x, double* cost, double* gradient) 
 }
 
 bool Problem::EvalConstraints(const double* x, double* c) const {
-  std::vector<double> local(static_cast<std::size_t>(max_term_size_) + 1);
+  std::vector<double> local(static_cast<std::size_t>(max_value_size_) + 1);
   for (const Term& t : terms_) {
     if (t.kind != TermKind::kConstraint) continue;
     Gather(t, x, local.data());
@@ -317,7 +321,7 @@ bool Problem::EvalConstraints(const double* x, double* c) const {
 }
 
 bool Problem::EvalConstraintJacobian(const double* x, double* c, double* values) const {
-  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  std::vector<double> scratch(static_cast<std::size_t>(max_first_order_size_) + 1);
   for (const Term& t : terms_) {
     if (t.kind != TermKind::kConstraint) continue;
     double* local = scratch.data();
@@ -367,7 +371,7 @@ bool Problem::EvalHessian(const double* x, double sigma, const double* lambda, d
 
 bool Problem::EvalGaussNewtonHessian(const double* x, double sigma, double* values) const {
   std::fill(values, values + hessian_rows_.size(), 0.0);
-  std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
+  std::vector<double> scratch(static_cast<std::size_t>(max_first_order_size_) + 1);
   for (const Term& t : terms_) {
     if (t.kind == TermKind::kConstraint) continue;  // constraint curvature is left out
     if (t.kind == TermKind::kCost) return false;     // not a least-squares problem
@@ -408,7 +412,7 @@ Violation Problem::EvalViolation(const double* x) const {
     if (!EvalConstraints(x, c.data())) {
       // Find the offending rows one by one: a failed or non-finite evaluation counts as infinitely violated.
       std::fill(c.begin(), c.end(), std::numeric_limits<double>::quiet_NaN());
-      std::vector<double> local(static_cast<std::size_t>(max_term_size_) + 1);
+      std::vector<double> local(static_cast<std::size_t>(max_value_size_) + 1);
       for (const Term& t : terms_) {
         if (t.kind != TermKind::kConstraint) continue;
         Gather(t, x, local.data());

@@ -295,7 +295,11 @@ class Problem {
   std::vector<Term> terms_;
   std::vector<int> constraint_term_of_row_;
   int num_residuals_ = 0;
-  int max_term_size_ = 0;  // max N * N * M over terms, for scratch buffers
+  // Scratch sizes over terms (doubles): inputs + values; + first derivatives; + second derivatives. Each
+  // evaluation allocates only what it uses (a shooting term's N * N * M is about 100,000, its N * M 5,000).
+  int max_value_size_ = 0;        // max N + M
+  int max_first_order_size_ = 0;  // max N + M + N * M
+  int max_term_size_ = 0;         // max N + M + N * M + N * N * M
   std::vector<int> jacobian_rows_, jacobian_cols_;
   std::vector<int> hessian_rows_, hessian_cols_;
   struct HessianIndex;
