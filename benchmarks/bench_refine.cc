@@ -229,6 +229,7 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
   row["limits_ok"] = r.after.LimitsHold();
   row["source"] = std::string(refine::ToString(r.source));
   row["guarded"] = guarded;
+  row["reason"] = r.reason;  // why a fallback (or a failing refined result) was returned; empty otherwise
   row["disp_mean"] = r.mean_displacement;
   row["disp_max"] = r.max_displacement;
   row["metric_comfort_before"] = r.before.comfort_metric.Comfortable();
@@ -435,6 +436,7 @@ int main(int argc, char** argv) {
         {"wall_ms", bench::ColumnType::kReal, "ms"},   {"iterations", bench::ColumnType::kInteger, ""},
         {"feasible", bench::ColumnType::kBool, ""},    {"limits_ok", bench::ColumnType::kBool, ""},
         {"source", bench::ColumnType::kText, ""},      {"guarded", bench::ColumnType::kBool, ""},
+        {"reason", bench::ColumnType::kText, ""},
         {"disp_mean", bench::ColumnType::kReal, "m"},  {"disp_max", bench::ColumnType::kReal, "m"},
         {"metric_comfort_before", bench::ColumnType::kBool, ""},
         {"metric_comfort_after", bench::ColumnType::kBool, ""},

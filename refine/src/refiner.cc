@@ -781,6 +781,18 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       result.reason =
           "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
+    for (const Candidate& c : candidates) {
+      if (c.source != Source::kEnforced || &c == &chosen || !c.verification.Feasible()) continue;
+      RefineResult::Fallback f;
+      f.states = c.states;
+      f.controls = c.controls;
+      f.dense = DenseTrajectory(c.dense, &c.states, &c.controls);
+      f.resampled = c.resampled;
+      f.verification = c.verification;
+      f.mean_displacement = c.mean_displacement;
+      f.max_displacement = c.max_displacement;
+      result.enforced = std::move(f);
+    }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     // Two shortcuts get a second solve when the refined result fails a check, and the better result is kept:
     // the screened problem (clearance_screen) leaves out disc pairs that the refined trajectory can still meet
@@ -880,16 +892,40 @@ bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Po
   bool replaced = false;
   if (a.nc < b.nc || a.dac < b.dac) {
     std::ostringstream os;
-    os << "metric guard: refined NC " << a.nc << " DAC " << a.dac << " worse than the input's NC " << b.nc
-       << " DAC " << b.dac << "; returned input";
+    os << "metric guard: " << ToString(r->source) << " NC " << a.nc << " DAC " << a.dac
+       << " worse than the input's NC " << b.nc << " DAC " << b.dac;
+    const eval::SubScores e =
+        r->enforced && r->enforced->resampled.size() == input.size() ? evaluator.Evaluate(r->enforced->resampled)
+                                                                     : eval::SubScores{};
+    if (r->enforced && r->enforced->resampled.size() == input.size() && e.nc >= b.nc && e.dac >= b.dac) {
+      RefineResult::Fallback f = *std::move(r->enforced);
+      os << "; returned enforced (NC " << e.nc << " DAC " << e.dac << ")";
+      r->source = Source::kEnforced;
+      r->feasible = f.verification.Feasible();
+      r->after = std::move(f.verification);
+      r->states = std::move(f.states);
+      r->controls = std::move(f.controls);
+      r->dense = std::move(f.dense);
+      r->resampled = std::move(f.resampled);
+      r->mean_displacement = f.mean_displacement;
+      r->max_displacement = f.max_displacement;
+      a = e;
+    } else {
+      if (r->enforced) os << "; enforced NC " << e.nc << " DAC " << e.dac << " worse too";
+      os << "; returned input";
+      r->source = Source::kInput;
+      r->feasible = r->before.Feasible();
+      r->after = r->before;
+      r->resampled = input;
+      r->states.clear();  // the input has no model trajectory; the refined one is no longer what is returned
+      r->controls.clear();
+      r->dense = Trajectory();
+      r->mean_displacement = r->max_displacement = 0.0;
+      a = b;
+    }
+    r->enforced.reset();
     r->reason = os.str() + (r->reason.empty() ? "" : " (" + r->reason + ")");
-    r->source = Source::kInput;
     r->fallback = true;
-    r->feasible = r->before.Feasible();
-    r->after = r->before;
-    r->resampled = input;
-    r->mean_displacement = r->max_displacement = 0.0;
-    a = b;
     replaced = true;
   }
   if (before != nullptr) *before = b;

@@ -14,6 +14,8 @@
 #include "rewam/core/angles.h"
 #include "rewam/core/commonroad.h"
 #include "rewam/core/error.h"
+#include "rewam/core/eval/pdms.h"
+#include "rewam/core/synthetic.h"
 #include "rewam/refine/drivable_field.h"
 
 namespace rewam::refine {
@@ -607,6 +609,70 @@ TEST(SceneContextTest, FieldCoversTheHorizonOfAFastEgo) {
     if (++checked >= 3) break;
   }
   EXPECT_GT(checked, 0) << "no fast fixture scene found";
+}
+
+// The metric guard (the NC/DAC rule on the PDMS itself): a plan the metric finds off the road where the input is
+// on it goes back to the enforced input when that one is no worse, else to the input; a plan no worse stays.
+TEST(GuardWithMetric, AWorsePlanFallsBackToTheEnforcedInputThenToTheInput) {
+  GeneratorOptions g;
+  g.seed = 5;
+  const Scene scene = SceneGenerator(g).Generate(0);
+  const eval::SceneEvaluator evaluator(scene);
+  const std::vector<Pose2> input = ToNavsimPoses(scene.ego.FutureTrajectory());
+  ASSERT_EQ(input.size(), 8u);
+  const eval::SubScores in = evaluator.Evaluate(input);
+  ASSERT_EQ(in.dac, 1.0) << "the expert stays on the road";
+  std::vector<Pose2> off_road = input;
+  for (size_t i = 2; i < off_road.size(); ++i) off_road[i] = Compose(off_road[i], Pose2{0.0, 40.0, 0.0});
+  ASSERT_LT(evaluator.Evaluate(off_road).dac, 1.0);
+  const auto refined_off_road = [&] {
+    RefineResult r;
+    r.source = Source::kRefined;
+    r.feasible = true;
+    r.resampled = off_road;
+    r.dense = Trajectory::FromPoses(off_road, 0.5, 0.5);
+    r.states.resize(41);
+    return r;
+  };
+  RefineResult::Fallback enforced;
+  enforced.resampled = input;
+  enforced.resampled.back() = Compose(input.back(), Pose2{-0.2, 0.0, 0.0});  // a little short of the input, on the road
+  enforced.dense = Trajectory::FromPoses(enforced.resampled, 0.5, 0.5);
+  enforced.max_displacement = 0.2;
+
+  RefineResult a = refined_off_road();
+  a.enforced = enforced;
+  eval::SubScores before, after;
+  EXPECT_TRUE(GuardWithMetric(evaluator, input, &a, &before, &after));
+  EXPECT_EQ(a.source, Source::kEnforced);
+  EXPECT_TRUE(a.fallback);
+  EXPECT_EQ(a.resampled.back().x, enforced.resampled.back().x);
+  EXPECT_EQ(a.max_displacement, 0.2);
+  EXPECT_EQ(a.feasible, enforced.verification.Feasible());
+  EXPECT_FALSE(a.enforced.has_value());
+  EXPECT_EQ(after.dac, 1.0);
+  EXPECT_NE(a.reason.find("returned enforced"), std::string::npos) << a.reason;
+
+  RefineResult b = refined_off_road();  // no enforced fallback: the input
+  EXPECT_TRUE(GuardWithMetric(evaluator, input, &b));
+  EXPECT_EQ(b.source, Source::kInput);
+  EXPECT_EQ(b.resampled.back().x, input.back().x);
+  EXPECT_TRUE(b.dense.Empty());
+  EXPECT_TRUE(b.states.empty());
+  EXPECT_NE(b.reason.find("returned input"), std::string::npos) << b.reason;
+
+  RefineResult c = refined_off_road();  // an enforced fallback that leaves the road too: the input
+  c.enforced = enforced;
+  c.enforced->resampled = off_road;
+  EXPECT_TRUE(GuardWithMetric(evaluator, input, &c));
+  EXPECT_EQ(c.source, Source::kInput);
+  EXPECT_NE(c.reason.find("worse too"), std::string::npos) << c.reason;
+
+  RefineResult d = refined_off_road();  // no worse than the input: kept
+  d.resampled = input;
+  EXPECT_FALSE(GuardWithMetric(evaluator, input, &d));
+  EXPECT_EQ(d.source, Source::kRefined);
+  EXPECT_FALSE(d.fallback);
 }
 
 TEST(RefineOptionsTest, BadOptionsNameTheField) {

@@ -89,6 +89,7 @@
 
 #include <array>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -276,6 +277,17 @@ struct RefineResult {
   int iterations = 0;
   double seconds = 0.0;
   double mean_displacement = 0.0, max_displacement = 0.0;  // m, at the input's timestamps
+  // The input through the kinematic enforcer, when it verified feasible and something else was returned: the
+  // fallback GuardWithMetric tries before the input itself. Empty otherwise.
+  struct Fallback {
+    std::vector<BicycleState> states;
+    std::vector<BicycleControl> controls;
+    Trajectory dense;
+    std::vector<Pose2> resampled;
+    Verification verification;
+    double mean_displacement = 0.0, max_displacement = 0.0;
+  };
+  std::optional<Fallback> enforced;
 };
 
 // Refines one trajectory. `context` may be null (no map: the drivable check is skipped). Throws rewam::Error
@@ -296,8 +308,9 @@ struct RefineResult {
 
 // The NC/DAC rule on the metric itself: scores `input` (8 NAVSIM poses) and r->resampled with the scene's
 // PDMS evaluator (LQR tracking + bicycle, as the score sees them); when the refined plan has a lower NC or
-// DAC, the input is returned instead (source kInput, fallback, reason "metric guard: ..."). Returns true when
-// it replaced it. `before` / `after` receive the sub-scores of the input and of what is finally returned (may
+// DAC, the enforced input (r->enforced, feasible by the refiner's checks) is returned instead if its NC and DAC
+// are no lower than the input's (source kEnforced), else the input itself (source kInput: resampled = input,
+// states, controls and dense emptied); either is flagged (fallback, reason "metric guard: ..."). Returns true when it replaced the plan. `before` / `after` receive the sub-scores of the input and of what is finally returned (may
 // be null).
 bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Pose2>& input, RefineResult* r,
                      eval::SubScores* before = nullptr, eval::SubScores* after = nullptr);
