@@ -88,6 +88,9 @@ const char* ToString(Source source) {
 
 namespace {
 constexpr int kIpoptAcceptance = 15;  // Ipopt's default acceptable_iter
+// The drivable-margin retry (RefineTrajectory): step and deepest margin, m.
+constexpr double kDrivableMarginStep = 0.25;
+constexpr double kMaxDrivableMargin = 0.6 + 1e-9;
 }  // namespace
 
 solvers::SolverOptions RefinerSolverDefaults() {
@@ -278,8 +281,15 @@ std::string Verification::Summary() const {
        << comfort_direct.extreme[i];
     any = true;
   }
-  if (metric_computed && !comfort_metric.Comfortable()) os << (any ? "; " : "") << "metric comfort fails";
-  if (!any && !(metric_computed && !comfort_metric.Comfortable())) return "all checks hold";
+  if (metric_computed && !comfort_metric.Comfortable()) {
+    os << (any ? "; " : "") << "metric comfort fails";
+    any = true;
+  }
+  if (metric_off_drivable_steps > 0) {
+    os << (any ? "; " : "") << "metric leaves the drivable area (" << metric_off_drivable_steps << " steps)";
+    any = true;
+  }
+  if (!any) return "all checks hold";
   return os.str();
 }
 
@@ -377,7 +387,12 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       if (k >= 1) Record(v[Check::kLonAccel], std::abs(accel[k]) - 3.0 - tol, t);
     }
   }
-  // Drivable area by corners (exact containment, as DAC).
+  // Drivable area by corners (exact containment, as DAC). A corner the smooth field puts deeper than 3 cells is
+  // inside without the exact polygon test (the field is within a cell of the exact depth: DrivableFieldTest).
+  const auto inside = [&](const Vec2& c) {
+    if (!context->field.Empty() && context->field.Depth(c) > 3.0 * context->field.cell()) return true;
+    return context->map.InDrivable(c);
+  };
   if (context != nullptr && context->HasMap() && !point_mass) {
     static const char* kCorner[4] = {"corner FL", "corner RL", "corner RR", "corner FR"};
     for (int k = 0; k < n; ++k) {
@@ -385,7 +400,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       double worst = 0.0;
       int worst_i = -1;
       for (int i = 0; i < 4; ++i) {
-        if (context->map.InDrivable(corners[i])) continue;
+        if (inside(corners[i])) continue;
         const double depth = context->field.Empty() ? 0.0 : context->field.Depth(corners[i]);
         const double excess = std::max(1e-3, -depth);
         if (excess > worst) {
@@ -441,8 +456,15 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     init.steering = initial.steering;
     init.yaw_rate = initial.speed * std::tan(initial.steering) / L;
     const std::vector<Pose2> reference = ResampleLikeNavsim(initial.pose, metric_poses);
-    v.comfort_metric = eval::EvaluateComfort(eval::SimulateProposal(init, reference), kDt);
+    const std::vector<eval::EgoState> simulated = eval::SimulateProposal(init, reference);
+    v.comfort_metric = eval::EvaluateComfort(simulated, kDt);
     v.metric_computed = true;
+    if (context != nullptr && context->HasMap()) {
+      for (const eval::EgoState& e : simulated) {
+        const auto corners = vehicle.BoxAt({e.x, e.y, e.heading}).Corners();
+        v.metric_off_drivable_steps += std::all_of(corners.begin(), corners.end(), inside) ? 0 : 1;
+      }
+    }
   } else {
     v.comfort_metric.pass.fill(true);
   }
@@ -855,6 +877,25 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
                   std::to_string(options.margin) + ")",
               [](const RefineResult& r) {
                 return r.source == Source::kRefined && r.feasible && r.after.comfort_metric.Comfortable();
+              })) {
+        return *std::move(retry);
+      }
+    }
+    // ... and can cut a corner of the drivable area that the refined trajectory keeps (DAC sees the simulation,
+    // which lags the plan in turns): when the input's simulation stayed inside, re-solve with the drivable margin
+    // 0.25 m deeper (at most 0.6 m), and keep that result if its simulation stays inside.
+    if (result.source == Source::kRefined && result.feasible && result.after.metric_off_drivable_steps > 0 &&
+        result.before.metric_computed && result.before.metric_off_drivable_steps == 0 &&
+        options.drivable_margin + kDrivableMarginStep <= kMaxDrivableMargin &&
+        options.time_budget_s - result.seconds > 0.0) {
+      RefineOptions deeper = options;
+      deeper.drivable_margin = options.drivable_margin + kDrivableMarginStep;
+      if (std::optional<RefineResult> retry = solve_again(
+              deeper,
+              "drivable margin " + std::to_string(deeper.drivable_margin) + " (the metric's simulation left the " +
+                  "drivable area at " + std::to_string(options.drivable_margin) + ")",
+              [](const RefineResult& r) {
+                return r.source == Source::kRefined && r.feasible && r.after.metric_off_drivable_steps == 0;
               })) {
         return *std::move(retry);
       }

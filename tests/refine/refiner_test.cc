@@ -611,6 +611,33 @@ TEST(SceneContextTest, FieldCoversTheHorizonOfAFastEgo) {
   EXPECT_GT(checked, 0) << "no fast fixture scene found";
 }
 
+// The verification also runs the metric's own simulation (the LQR-tracked bicycle DAC sees) through the drivable
+// check: a plan inside a corridor stays inside, one that runs past the corridor's end leaves it at the steps
+// where the box has crossed, and the summary says so.
+TEST(Verify, CountsTheStepsAtWhichTheMetricsSimulationLeavesTheDrivableArea) {
+  const VehicleParameters car;
+  const InitialState start = Start(8.0);
+  std::vector<Pose2> dense, navsim;
+  for (int k = 0; k <= 40; ++k) dense.push_back({0.8 * k, 0.0, 0.0});
+  for (int i = 1; i <= 8; ++i) navsim.push_back({4.0 * i, 0.0, 0.0});
+  const RefineOptions options;
+  SceneContext open = Corridor(-2.5, 2.5);
+  const Verification inside = Verify(dense, start, car, false, {}, &open, navsim, options);
+  ASSERT_TRUE(inside.metric_computed);
+  EXPECT_EQ(inside.metric_off_drivable_steps, 0);
+  EXPECT_TRUE(inside[Check::kDrivable].Holds());
+
+  SceneContext short_road;  // the road ends at x = 20 m: the front leaves it at about x = 16 m (rear axle)
+  short_road.map.drivable.push_back(Polygon({{-30, -2.5}, {20, -2.5}, {20, 2.5}, {-30, 2.5}}));
+  short_road.field =
+      DrivableField::Build(short_road.map.drivable, Eigen::AlignedBox2d(Vec2(-30, -2.5), Vec2(20, 2.5)), 0.25, 5.0);
+  const Verification past = Verify(dense, start, car, false, {}, &short_road, navsim, options);
+  EXPECT_GT(past.metric_off_drivable_steps, 15);
+  EXPECT_LT(past.metric_off_drivable_steps, 30);
+  EXPECT_FALSE(past[Check::kDrivable].Holds());
+  EXPECT_NE(past.Summary().find("metric leaves the drivable area"), std::string::npos) << past.Summary();
+}
+
 // The metric guard (the NC/DAC rule on the PDMS itself): a plan the metric finds off the road where the input is
 // on it goes back to the enforced input when that one is no worse, else to the input; a plan no worse stays.
 TEST(GuardWithMetric, AWorsePlanFallsBackToTheEnforcedInputThenToTheInput) {

@@ -235,6 +235,9 @@ struct Verification {
   eval::ComfortResult comfort_direct;
   eval::ComfortResult comfort_metric;  // all pass when not computed
   bool metric_computed = false;
+  // Steps at which the metric's own simulation of the plan (the same LQR-tracked bicycle as comfort_metric) has a
+  // box corner outside the drivable area, as DAC sees it; 0 when not computed (no map, pedestrians).
+  int metric_off_drivable_steps = 0;
   [[nodiscard]] const CheckItem& operator[](Check c) const { return items[static_cast<int>(c)]; }
   [[nodiscard]] CheckItem& operator[](Check c) { return items[static_cast<int>(c)]; }
   [[nodiscard]] bool LimitsHold() const;  // the comfort/kinematic checks, speed and dynamics
