@@ -1,6 +1,7 @@
 #include "rewam/refine/refiner.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -598,7 +599,6 @@ solvers::SolverOptions BackendOptions(const RefineOptions& o, Backend b, double 
   // NLopt's collocation states must match the roll-out closely (a looser tolerance breaks the metric comfort).
   if (b == Backend::kNloptSlsqp || b == Backend::kNloptAuglag)
     s.constraint_tolerance = std::min(s.constraint_tolerance, 1e-6);
-  if (b == Backend::kIpopt) s.ipopt.reuse_application = false;
   return s;
 }
 
@@ -713,7 +713,12 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       const solvers::BackendKind kind = options.backend == Backend::kIpopt   ? solvers::BackendKind::kIpopt
                                         : options.backend == Backend::kCeres ? solvers::BackendKind::kCeres
                                                                              : solvers::BackendKind::kNlopt;
-      std::unique_ptr<solvers::Solver> solver = solvers::MakeSolver(kind);
+      // One solver per thread and backend, reused: Ipopt then keeps its IpoptApplication (option registry,
+      // journalist, linear-solver loader) from one refinement to the next, with every option set again.
+      thread_local std::array<std::unique_ptr<solvers::Solver>, 3> solvers_of_thread;
+      std::unique_ptr<solvers::Solver>& solver =
+          solvers_of_thread[kind == solvers::BackendKind::kIpopt ? 0 : kind == solvers::BackendKind::kCeres ? 1 : 2];
+      if (solver == nullptr) solver = solvers::MakeSolver(kind);
       const double used = std::chrono::duration<double>(Clock::now() - start).count();
       const solvers::Result r = solver->Solve(
           form.problem,

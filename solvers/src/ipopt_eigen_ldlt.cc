@@ -177,6 +177,13 @@ int Solve(Handle* h, int nrhs, double* b, double* x, int* iparm) {
 // ordering is deterministic, so results do not depend on it. (A DSO's thread-local destructors keep it loaded
 // until they have run.)
 thread_local std::unique_ptr<Handle> spare;
+// Set when this thread's `spare` has been destroyed (thread exit): an Ipopt application that outlives it (one
+// kept in another thread_local, destroyed later) then releases its handle by deleting it. A bool has no destructor,
+// so it stays readable to the end of the thread.
+thread_local bool spare_destroyed = false;
+struct SpareGuard {
+  ~SpareGuard() { spare_destroyed = true; }
+};
 
 }  // namespace
 
@@ -211,7 +218,13 @@ __attribute__((visibility("default"))) void pardiso(void** pt, const int* maxfct
     if (ph <= 0) {  // -1: release everything; 0: release the factors
       if (h != nullptr) {
         h->factored = false;
-        spare.reset(h);
+        if (spare_destroyed) {
+          delete h;
+        } else {
+          thread_local SpareGuard guard;  // constructed after `spare`'s first use, so destroyed before it
+          (void)guard;
+          spare.reset(h);
+        }
       }
       pt[0] = nullptr;
       *error = kOk;

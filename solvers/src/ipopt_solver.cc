@@ -353,16 +353,11 @@ class IpoptSolver final : public Solver {
     }
     const bool console = options.verbosity >= 2;
     const Clock::time_point t_init = Clock::now();
-    // Raw options stay in a reused application's OptionsList: start afresh whenever this or the last solve
-    // set any.
-    const bool raw = !options.ipopt.string_options.empty() || !options.ipopt.numeric_options.empty() ||
-                     !options.ipopt.integer_options.empty();
-    if (!options.ipopt.reuse_application || Ipopt::IsNull(app_) || console != app_console_ || raw ||
-        app_raw_ || linear.ipopt_name != app_linear_) {
+    if (!options.ipopt.reuse_application || Ipopt::IsNull(app_) || console != app_console_ ||
+        linear.ipopt_name != app_linear_) {
       app_ = new Ipopt::IpoptApplication(console);
       app_linear_ = linear.ipopt_name;
       app_console_ = console;
-      app_raw_ = raw;
       app_->Options()->SetStringValue("sb", "yes");
       app_->Options()->SetIntegerValue("print_level", console ? 5 : 0);
       if (lock.owns_lock() && linear.eigen_ldlt) lock.unlock();  // the old application is released
@@ -375,6 +370,11 @@ class IpoptSolver final : public Solver {
       }
       details.initialize_seconds = SecondsSince(t_init);
     } else {
+      // Every option of the last solve (raw ones included) is dropped, and this solve's are set below: a reused
+      // application solves exactly as a new one would.
+      app_->Options()->clear();
+      app_->Options()->SetStringValue("sb", "yes");
+      app_->Options()->SetIntegerValue("print_level", console ? 5 : 0);
       details.reused_application = true;
     }
     std::string bad_option;
@@ -491,7 +491,6 @@ class IpoptSolver final : public Solver {
 
   Ipopt::SmartPtr<Ipopt::IpoptApplication> app_;
   bool app_console_ = false;
-  bool app_raw_ = false;  // the application carries raw options from IpoptOptions::*_options
   bool app_uses_mumps_ = false;  // the application may hold MUMPS state (released under the lock)
   std::string app_linear_;       // the linear_solver the application was made for
 };

@@ -86,8 +86,8 @@ struct IpoptOptions {
   std::string mu_strategy = "monotone";  // or "adaptive"
   double acceptable_tolerance = 1e-6;    // Ipopt's acceptable_tol
   int acceptable_iterations = 15;        // Ipopt's acceptable_iter
-  bool reuse_application = true;  // keep one IpoptApplication per Solver (saves ~0.7 ms per solve here);
-                                  // not reused when raw options below are set (they would persist)
+  bool reuse_application = true;  // keep one IpoptApplication per Solver (saves ~0.7 ms per solve here); its
+                                  // options are cleared and set again for every solve
   bool print_timing_statistics = false;  // Ipopt's print_timing_statistics (seen with verbosity >= 2)
   bool warm_start = false;               // Ipopt's warm_start_init_point
   // Any other Ipopt option, applied last: name -> value.
