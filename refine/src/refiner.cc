@@ -506,6 +506,29 @@ Trajectory DenseTrajectory(const std::vector<Pose2>& dense, const std::vector<Bi
   return Trajectory(std::move(pts), "refined");
 }
 
+// A candidate as the result carries it, and that trajectory made the result's (source and reason apart).
+RefineResult::Fallback FallbackOf(const Candidate& c) {
+  RefineResult::Fallback f;
+  f.states = c.states;
+  f.controls = c.controls;
+  f.dense = DenseTrajectory(c.dense, &c.states, &c.controls);
+  f.resampled = c.resampled;
+  f.verification = c.verification;
+  f.mean_displacement = c.mean_displacement;
+  f.max_displacement = c.max_displacement;
+  return f;
+}
+void Return(RefineResult::Fallback f, RefineResult* r) {
+  r->feasible = f.verification.Feasible();
+  r->after = std::move(f.verification);
+  r->states = std::move(f.states);
+  r->controls = std::move(f.controls);
+  r->dense = std::move(f.dense);
+  r->resampled = std::move(f.resampled);
+  r->mean_displacement = f.mean_displacement;
+  r->max_displacement = f.max_displacement;
+}
+
 void Displacement(Candidate& c, const Reference& ref) {
   const Trajectory t = DenseTrajectory(c.dense, nullptr, nullptr);
   c.resampled.clear();
@@ -785,14 +808,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     const Candidate& chosen = *best;
     if (chosen.source != Source::kInput) pick(chosen);
     result.source = chosen.source;
-    result.states = chosen.states;
-    result.controls = chosen.controls;
-    result.after = chosen.verification;
-    result.dense = DenseTrajectory(chosen.dense, &chosen.states, &chosen.controls);
-    result.resampled = chosen.resampled;
-    result.mean_displacement = chosen.mean_displacement;
-    result.max_displacement = chosen.max_displacement;
-    result.feasible = chosen.verification.Feasible();
+    Return(FallbackOf(chosen), &result);
     // The fallback chain is used whenever the refined result does not verify; `source` says what was
     // returned.
     result.fallback = chosen.source != Source::kRefined || !result.feasible;
@@ -809,16 +825,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
           "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
     for (const Candidate& c : candidates) {
-      if (c.source != Source::kEnforced || &c == &chosen || !c.verification.Feasible()) continue;
-      RefineResult::Fallback f;
-      f.states = c.states;
-      f.controls = c.controls;
-      f.dense = DenseTrajectory(c.dense, &c.states, &c.controls);
-      f.resampled = c.resampled;
-      f.verification = c.verification;
-      f.mean_displacement = c.mean_displacement;
-      f.max_displacement = c.max_displacement;
-      result.enforced = std::move(f);
+      if (c.source == Source::kEnforced && &c != &chosen && c.verification.Feasible()) result.enforced = FallbackOf(c);
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     // Two shortcuts get a second solve when the refined result fails a check, and the better result is kept:
@@ -944,17 +951,9 @@ bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Po
         r->enforced && r->enforced->resampled.size() == input.size() ? evaluator.Evaluate(r->enforced->resampled)
                                                                      : eval::SubScores{};
     if (r->enforced && r->enforced->resampled.size() == input.size() && e.nc >= b.nc && e.dac >= b.dac) {
-      RefineResult::Fallback f = *std::move(r->enforced);
       os << "; returned enforced (NC " << e.nc << " DAC " << e.dac << ")";
       r->source = Source::kEnforced;
-      r->feasible = f.verification.Feasible();
-      r->after = std::move(f.verification);
-      r->states = std::move(f.states);
-      r->controls = std::move(f.controls);
-      r->dense = std::move(f.dense);
-      r->resampled = std::move(f.resampled);
-      r->mean_displacement = f.mean_displacement;
-      r->max_displacement = f.max_displacement;
+      Return(*std::move(r->enforced), r);
       a = e;
     } else {
       if (r->enforced) os << "; enforced NC " << e.nc << " DAC " << e.dac << " worse too";
@@ -970,6 +969,8 @@ bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Po
       a = b;
     }
     r->enforced.reset();
+    r->cost = 0.0;  // the cost terms were those of the refined plan
+    r->cost_terms.clear();
     r->reason = os.str() + (r->reason.empty() ? "" : " (" + r->reason + ")");
     r->fallback = true;
     replaced = true;

@@ -276,7 +276,8 @@ struct RefineResult {
   // whose prediction leaves the known map (RefineSet).
   bool drivable_checked = false;
   double cost = 0.0;
-  std::vector<std::pair<std::string, double>> cost_terms;  // of the returned trajectory
+  std::vector<std::pair<std::string, double>> cost_terms;  // of the returned trajectory (none, and cost 0, after
+                                                           // GuardWithMetric replaced it)
   int iterations = 0;
   double seconds = 0.0;
   double mean_displacement = 0.0, max_displacement = 0.0;  // m, at the input's timestamps
