@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <mutex>
 #include <sstream>
 #include <unordered_map>
 
@@ -11,7 +12,9 @@
 namespace rewam::solvers {
 
 struct Problem::HessianIndex {
-  std::unordered_map<std::int64_t, int> slot_of;  // (row << 32 | col) -> entry
+  std::once_flag built;
+  std::vector<int> rows, cols;
+  std::vector<std::vector<int>> slots;  // per term (empty for terms without second derivatives)
 };
 
 namespace {
@@ -53,9 +56,7 @@ Problem::Problem(const Problem& other)
       max_term_size_(other.max_term_size_),
       jacobian_rows_(other.jacobian_rows_),
       jacobian_cols_(other.jacobian_cols_),
-      hessian_rows_(other.hessian_rows_),
-      hessian_cols_(other.hessian_cols_),
-      hessian_index_(std::make_unique<HessianIndex>(*other.hessian_index_)) {
+      hessian_index_(std::make_unique<HessianIndex>()) {
   terms_.reserve(other.terms_.size());
   for (const Term& t : other.terms_) {
     Term c;
@@ -65,7 +66,6 @@ Problem::Problem(const Problem& other)
     c.num_outputs = t.num_outputs;
     c.offset = t.offset;
     c.jacobian_offset = t.jacobian_offset;
-    c.hessian_slots = t.hessian_slots;
     c.evaluator = t.evaluator->Clone();
     terms_.push_back(std::move(c));
   }
@@ -130,15 +130,36 @@ void Problem::SetInitialValues(const VariableBlock& block, const Eigen::VectorXd
   initial_.segment(block.offset, block.size) = values;
 }
 
-int Problem::HessianSlot(int row, int col) {
-  const auto [it, inserted] =
-      hessian_index_->slot_of.emplace(Key(row, col), static_cast<int>(hessian_rows_.size()));
-  if (inserted) {
-    hessian_rows_.push_back(row);
-    hessian_cols_.push_back(col);
-  }
-  return it->second;
+const Problem::HessianIndex& Problem::Hessian() const {
+  HessianIndex& h = *hessian_index_;
+  std::call_once(h.built, [&] {
+    std::unordered_map<std::int64_t, int> slot_of;  // (row << 32 | col) -> entry
+    h.slots.assign(terms_.size(), {});
+    for (size_t k = 0; k < terms_.size(); ++k) {
+      const Term& t = terms_[k];
+      // Terms with second derivatives, and every residual term (its Gauss-Newton block J^T J needs none).
+      if (!t.evaluator->has_second_order() && t.kind != TermKind::kResidual) continue;
+      const int n = static_cast<int>(t.inputs.size());
+      std::vector<int>& slots = h.slots[k];
+      slots.reserve(static_cast<std::size_t>(n) * (n + 1) / 2);
+      for (int i = 0; i < n; ++i) {
+        for (int j = 0; j <= i; ++j) {
+          const int row = std::max(t.inputs[i], t.inputs[j]), col = std::min(t.inputs[i], t.inputs[j]);
+          const auto [it, inserted] = slot_of.emplace(Key(row, col), static_cast<int>(h.rows.size()));
+          if (inserted) {
+            h.rows.push_back(row);
+            h.cols.push_back(col);
+          }
+          slots.push_back(it->second);
+        }
+      }
+    }
+  });
+  return h;
 }
+
+const std::vector<int>& Problem::hessian_rows() const { return Hessian().rows; }
+const std::vector<int>& Problem::hessian_cols() const { return Hessian().cols; }
 
 int Problem::AddTerm(TermKind kind, const std::string& name,
                      std::unique_ptr<internal::TermEvaluator> evaluator,
@@ -196,20 +217,12 @@ int Problem::AddTerm(TermKind kind, const std::string& name,
     t.offset = num_residuals_;
     num_residuals_ += m;
   }
-  if (evaluator->has_second_order()) {
-    t.hessian_slots.reserve(static_cast<std::size_t>(n) * (n + 1) / 2);
-    for (int i = 0; i < n; ++i) {
-      for (int j = 0; j <= i; ++j) {
-        t.hessian_slots.push_back(
-            HessianSlot(std::max(t.inputs[i], t.inputs[j]), std::min(t.inputs[i], t.inputs[j])));
-      }
-    }
-  }
   max_value_size_ = std::max(max_value_size_, n + m);
   max_first_order_size_ = std::max(max_first_order_size_, n * m + m + n);
   max_term_size_ = std::max(max_term_size_, n * n * m + n * m + m + n);
   t.evaluator = std::move(evaluator);
   terms_.push_back(std::move(t));
+  hessian_index_ = std::make_unique<HessianIndex>();  // the pattern is built again on first use
   return static_cast<int>(terms_.size()) - 1;
 }
 
@@ -337,9 +350,12 @@ bool Problem::EvalConstraintJacobian(const double* x, double* c, double* values)
 }
 
 bool Problem::EvalHessian(const double* x, double sigma, const double* lambda, double* values) const {
-  std::fill(values, values + hessian_rows_.size(), 0.0);
+  const HessianIndex& index = Hessian();
+  std::fill(values, values + index.rows.size(), 0.0);
   std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
-  for (const Term& t : terms_) {
+  for (size_t term = 0; term < terms_.size(); ++term) {
+    const Term& t = terms_[term];
+    const std::vector<int>& slots = index.slots[term];
     const int n = static_cast<int>(t.inputs.size());
     const int m = t.num_outputs;
     double* local = scratch.data();
@@ -362,17 +378,20 @@ bool Problem::EvalHessian(const double* x, double sigma, const double* lambda, d
         } else {
           for (int k = 0; k < m; ++k) h += lambda[t.offset + k] * hess[(k * n + i) * n + j];
         }
-        values[t.hessian_slots[slot]] += h;
+        values[slots[static_cast<size_t>(slot)]] += h;
       }
     }
   }
-  return AllFinite(values, static_cast<int>(hessian_rows_.size()));
+  return AllFinite(values, static_cast<int>(index.rows.size()));
 }
 
 bool Problem::EvalGaussNewtonHessian(const double* x, double sigma, double* values) const {
-  std::fill(values, values + hessian_rows_.size(), 0.0);
+  const HessianIndex& index = Hessian();
+  std::fill(values, values + index.rows.size(), 0.0);
   std::vector<double> scratch(static_cast<std::size_t>(max_first_order_size_) + 1);
-  for (const Term& t : terms_) {
+  for (size_t term = 0; term < terms_.size(); ++term) {
+    const Term& t = terms_[term];
+    const std::vector<int>& slots = index.slots[term];
     if (t.kind == TermKind::kConstraint) continue;  // constraint curvature is left out
     if (t.kind == TermKind::kCost) return false;     // not a least-squares problem
     const int n = static_cast<int>(t.inputs.size());
@@ -387,11 +406,11 @@ bool Problem::EvalGaussNewtonHessian(const double* x, double sigma, double* valu
       for (int j = 0; j <= i; ++j, ++slot) {
         double h = 0.0;
         for (int k = 0; k < m; ++k) h += jac[k * n + i] * jac[k * n + j];
-        values[t.hessian_slots[slot]] += sigma * h;
+        values[slots[static_cast<size_t>(slot)]] += sigma * h;
       }
     }
   }
-  return AllFinite(values, static_cast<int>(hessian_rows_.size()));
+  return AllFinite(values, static_cast<int>(index.rows.size()));
 }
 
 Violation Problem::EvalViolation(const double* x) const {

@@ -175,7 +175,6 @@ struct Term {
   int offset = 0;  // first row in the residual vector (residuals) or constraint vector (constraints)
   // First entry of its M x N block in the constraint Jacobian values (constraints only).
   int jacobian_offset = 0;
-  std::vector<int> hessian_slots;  // local lower triangle (i >= j, row-major) -> entry of the Hessian values
   std::unique_ptr<internal::TermEvaluator> evaluator;
 };
 
@@ -260,9 +259,10 @@ class Problem {
   // Constraint Jacobian in triplet form (row, column), fixed at set-up.
   [[nodiscard]] const std::vector<int>& jacobian_rows() const { return jacobian_rows_; }
   [[nodiscard]] const std::vector<int>& jacobian_cols() const { return jacobian_cols_; }
-  // Lower triangle (row >= column) of the Lagrangian Hessian, duplicates merged.
-  [[nodiscard]] const std::vector<int>& hessian_rows() const { return hessian_rows_; }
-  [[nodiscard]] const std::vector<int>& hessian_cols() const { return hessian_cols_; }
+  // Lower triangle (row >= column) of the Lagrangian Hessian, duplicates merged. Built on first use (only
+  // backends given Hessian values need it: Ceres and NLopt never do), thread-safe.
+  [[nodiscard]] const std::vector<int>& hessian_rows() const;
+  [[nodiscard]] const std::vector<int>& hessian_cols() const;
 
   // ---- evaluation (x has num_variables() entries; false if a functor failed or a value is not finite) -----
   [[nodiscard]] bool EvalCost(const double* x, double* cost) const;
@@ -283,7 +283,9 @@ class Problem {
   int AddTerm(TermKind kind, const std::string& name, std::unique_ptr<internal::TermEvaluator> evaluator,
               const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower,
               const Eigen::VectorXd& upper);
-  int HessianSlot(int row, int col);
+  struct HessianIndex;
+  // The Hessian pattern and, per term, its local lower triangle (i >= j, row-major) -> entry of the values.
+  const HessianIndex& Hessian() const;
 
   struct BlockInfo {
     std::string name;
@@ -301,9 +303,7 @@ class Problem {
   int max_first_order_size_ = 0;  // max N + M + N * M
   int max_term_size_ = 0;         // max N + M + N * M + N * N * M
   std::vector<int> jacobian_rows_, jacobian_cols_;
-  std::vector<int> hessian_rows_, hessian_cols_;
-  struct HessianIndex;
-  std::unique_ptr<HessianIndex> hessian_index_;
+  std::unique_ptr<HessianIndex> hessian_index_;  // built by Hessian()
 };
 
 // Finite-difference check of every derivative the problem provides, at x (central differences of step h).
