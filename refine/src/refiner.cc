@@ -518,7 +518,7 @@ RefineResult::Fallback FallbackOf(const Candidate& c) {
   f.max_displacement = c.max_displacement;
   return f;
 }
-void Return(RefineResult::Fallback f, RefineResult* r) {
+void ReturnTrajectory(RefineResult::Fallback f, RefineResult* r) {
   r->feasible = f.verification.Feasible();
   r->after = std::move(f.verification);
   r->states = std::move(f.states);
@@ -808,7 +808,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     const Candidate& chosen = *best;
     if (chosen.source != Source::kInput) pick(chosen);
     result.source = chosen.source;
-    Return(FallbackOf(chosen), &result);
+    ReturnTrajectory(FallbackOf(chosen), &result);
     // The fallback chain is used whenever the refined result does not verify; `source` says what was
     // returned.
     result.fallback = chosen.source != Source::kRefined || !result.feasible;
@@ -953,7 +953,7 @@ bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Po
     if (r->enforced && r->enforced->resampled.size() == input.size() && e.nc >= b.nc && e.dac >= b.dac) {
       os << "; returned enforced (NC " << e.nc << " DAC " << e.dac << ")";
       r->source = Source::kEnforced;
-      Return(*std::move(r->enforced), r);
+      ReturnTrajectory(*std::move(r->enforced), r);
       a = e;
     } else {
       if (r->enforced) os << "; enforced NC " << e.nc << " DAC " << e.dac << " worse too";

@@ -13,6 +13,7 @@ namespace rewam::solvers {
 
 struct Problem::HessianIndex {
   std::once_flag built;
+  bool done = false;  // set inside `built`: AddTerm replaces only an index that was built
   std::vector<int> rows, cols;
   std::vector<std::vector<int>> slots;  // per term (empty for terms without second derivatives)
 };
@@ -154,6 +155,7 @@ const Problem::HessianIndex& Problem::Hessian() const {
         }
       }
     }
+    h.done = true;
   });
   return h;
 }
@@ -222,7 +224,7 @@ int Problem::AddTerm(TermKind kind, const std::string& name,
   max_term_size_ = std::max(max_term_size_, n * n * m + n * m + m + n);
   t.evaluator = std::move(evaluator);
   terms_.push_back(std::move(t));
-  hessian_index_ = std::make_unique<HessianIndex>();  // the pattern is built again on first use
+  if (hessian_index_ == nullptr || hessian_index_->done) hessian_index_ = std::make_unique<HessianIndex>();
   return static_cast<int>(terms_.size()) - 1;
 }
 
