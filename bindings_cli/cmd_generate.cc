@@ -1,12 +1,14 @@
 // rewam generate: synthetic interactive scenes (data.md section 3), streamed to a JSON Lines file.
 #include <unistd.h>
 
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <memory>
 #include <sstream>
+#include <string>
 
 #include "commands.h"
 #include "rewam/core/error.h"
@@ -27,7 +29,27 @@ struct GenerateArgs {
   bool verbose = false;
   bool keep_dropped = false;
   std::string scores_csv;
+  std::string groups;  // comma-separated interaction groups to keep; empty: every scene
 };
+
+// "Strong,Critical" -> the groups to keep (rewam::Error naming an unknown one).
+std::array<bool, kNumInteractionGroups> ParseGroups(const std::string& text) {
+  std::array<bool, kNumInteractionGroups> keep{};
+  std::stringstream in(text);
+  std::string name;
+  bool any = false;
+  while (std::getline(in, name, ',')) {
+    bool found = false;
+    for (int g = 0; g < kNumInteractionGroups; ++g) {
+      if (name == ToString(static_cast<InteractionGroup>(g))) {
+        keep[static_cast<size_t>(g)] = found = any = true;
+      }
+    }
+    if (!found) throw Error("--groups: unknown interaction group '" + name + "' (known: None, Weak, Medium, Strong, Critical)");
+  }
+  if (!any) throw Error("--groups: no interaction group given");
+  return keep;
+}
 
 std::string Seconds(double s) {
   char buf[32];
@@ -47,7 +69,11 @@ int RunGenerate(const GenerateArgs& args) {
   options.seed = args.seed;
   options.keep_dropped = args.keep_dropped;
   if (args.family != "all") options.family = ParseSyntheticFamily(args.family, "--family");
+  std::array<bool, kNumInteractionGroups> keep;
+  keep.fill(true);
+  if (!args.groups.empty()) keep = ParseGroups(args.groups);
   SceneGenerator generator(options);
+  long long written = 0;
 
   const std::string tmp = args.output + ".tmp";
   std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
@@ -66,15 +92,18 @@ int RunGenerate(const GenerateArgs& args) {
     const Scene scene = generator.Generate(args.first + k);
     const InteractionScore score = ScoreInteraction(scene);
     tally.Add(score.group);
-    if (csv.is_open()) {
-      const auto& a = score.strongest;
-      const auto tags = scene.provenance.tags.find("first_at_conflicts");
-      csv << scene.id << ',' << scene.provenance.family << ',' << score.score << ',' << ToString(score.group)
-          << ',' << a.agent_id << ',' << a.pet << ',' << a.pet_aligned << ',' << a.ttc << ','
-          << a.min_distance << ',' << (tags == scene.provenance.tags.end() ? "" : tags->second) << '\n';
+    if (keep[static_cast<size_t>(score.group)]) {  // else: generated (the next indices stay), not written
+      ++written;
+      if (csv.is_open()) {
+        const auto& a = score.strongest;
+        const auto tags = scene.provenance.tags.find("first_at_conflicts");
+        csv << scene.id << ',' << scene.provenance.family << ',' << score.score << ',' << ToString(score.group)
+            << ',' << a.agent_id << ',' << a.pet << ',' << a.pet_aligned << ',' << a.ttc << ','
+            << a.min_distance << ',' << (tags == scene.provenance.tags.end() ? "" : tags->second) << '\n';
+      }
+      out << SceneToJson(scene) << '\n';
+      if (!out) throw Error("-o: write to '" + tmp + "' failed");
     }
-    out << SceneToJson(scene) << '\n';
-    if (!out) throw Error("-o: write to '" + tmp + "' failed");
     const auto now = std::chrono::steady_clock::now();
     const double elapsed = std::chrono::duration<double>(now - start).count();
     const bool last = k + 1 == args.count;
@@ -100,9 +129,11 @@ int RunGenerate(const GenerateArgs& args) {
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   const GeneratorStats& st = generator.Stats();
-  std::cout << "wrote " << st.generated << " scenes to " << args.output << " in " << Seconds(elapsed) << " ("
+  std::cout << "wrote " << written << " scenes to " << args.output << " in " << Seconds(elapsed) << " ("
             << static_cast<double>(st.generated) / std::max(elapsed, 1e-9) << " scenes/s, seed " << args.seed
             << ")\n";
+  if (!args.groups.empty())
+    std::cout << "kept " << written << " of " << st.generated << " scenes (--groups " << args.groups << ")\n";
   std::cout << "attempts " << st.attempts << ", dropped " << st.TotalDropped();
   for (int r = 0; r < kNumDropReasons; ++r)
     std::cout << (r ? ", " : " (") << ToString(static_cast<DropReason>(r)) << " "
@@ -141,6 +172,9 @@ void AddGenerateCommands(CLI::App& app, Action& run) {
   cmd->add_flag("--quiet,-q", args->quiet, "no progress line");
   cmd->add_option("--scores-csv", args->scores_csv,
                   "also write each scene's interaction score and its parts (CSV)");
+  cmd->add_option("--groups", args->groups,
+                  "write only scenes of these interaction groups, comma-separated (None, Weak, Medium, Strong, "
+                  "Critical): a stress split; the indices, and so the scenes, stay those of the full run");
   cmd->add_flag("--keep-dropped", args->keep_dropped,
                 "debugging: write the first attempt of every scene, sane or not");
   cmd->add_flag("--verbose,-v", args->verbose, "print the first dropped scenes and why");

@@ -34,6 +34,7 @@ struct PlanArgs {
   std::uint64_t seed = 0;
   bool no_refine_agents = false;
   double time_budget = 1.0;
+  std::vector<std::string> weights;
 };
 
 json PosesJson(const std::vector<Pose2>& poses) {
@@ -202,6 +203,7 @@ int RunPlan(const PlanArgs& a) {
   o.threads = a.threads;
   o.refine_agents = !a.no_refine_agents;
   o.refine.time_budget_s = a.time_budget;
+  for (const std::string& w : a.weights) refine::SetWeight(&o.refine.weights, w);
   o.selection.aggregation = refine::ParseAggregation(a.aggregation);
   o.selection.keep_raw = refine::ParseKeepRaw(a.keep_raw);
   if (a.worlds != "predicted" && a.worlds != "constant_velocity" && a.worlds != "predicted+constant_velocity")
@@ -298,6 +300,7 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_option("--seed", args->seed, "Sampling seed");
   cmd->add_flag("--no-refine-agents", args->no_refine_agents, "Keep the agents' samples unrefined");
   cmd->add_option("--time-budget", args->time_budget, "Refinement seconds per trajectory");
+  cmd->add_option("--weight", args->weights, "Refinement cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
   cmd->add_option("--aggregation", args->aggregation, "Selection over the predicted worlds: worst_nc or expected");
   cmd->add_flag("--ego-clearance", args->ego_clearance,
                "Also keep the refined ego clear of its mode's refined agents (default: limits and drivable area only)");

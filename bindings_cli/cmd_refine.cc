@@ -31,6 +31,7 @@ struct RefineArgs {
   int threads = 1;
   double time_budget = 1.0;
   double margin = 0.9;
+  std::vector<std::string> weights;
 };
 
 std::string Csv(std::string s) {
@@ -45,6 +46,7 @@ int RunRefine(const RefineArgs& a) {
   options.refine.backend = refine::ParseBackend(a.solver);
   options.refine.time_budget_s = a.time_budget;
   options.refine.margin = a.margin;
+  for (const std::string& w : a.weights) refine::SetWeight(&options.refine.weights, w);
   options.threads = a.threads;
   options.refine_agents = false;
   options.refine.Validate();
@@ -128,6 +130,7 @@ void AddRefineCommands(CLI::App& app, Action& run) {
   cmd->add_option("--threads", args->threads, "Worker threads");
   cmd->add_option("--time-budget", args->time_budget, "Seconds per trajectory");
   cmd->add_option("--margin", args->margin, "Fraction of each comfort bound used as the hard limit");
+  cmd->add_option("--weight", args->weights, "Cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
   cmd->callback([args, &run] { run = [args] { return RunRefine(*args); }; });
 }
 

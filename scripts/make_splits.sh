@@ -15,6 +15,10 @@
 #                                          order: the output is byte-identical to one process)
 #   OUT=dir TRAIN=n VAL=n TEST=n ...       other place or sizes (the standard sizes are the defaults; 0 skips a
 #                                          split; the test split, when OUT has one, is always checked)
+#   STRESS=n ...                           also the stress split: the Strong and Critical scenes of n generated
+#                                          with seed 4004 (`rewam generate --groups Strong,Critical`; n = 20000
+#                                          gives 3180 scenes), stress.jsonl: enough of the rare groups to tell
+#                                          refined from raw PDMS per group (docs/planning.md); not made by default
 # The outputs are large (about 40 kB a scene) and are not committed.
 set -euo pipefail
 
@@ -25,8 +29,9 @@ jobs="${REWAM_JOBS:-1}"
 [[ -x "$rewam" ]] || { echo "make_splits: no rewam binary at $rewam (build first, or set REWAM)" >&2; exit 1; }
 mkdir -p "$out"
 
-split() {  # name count seed
+split() {  # name count seed [more rewam generate options]
   local name=$1 count=$2 seed=$3
+  shift 3
   local per=$(((count + jobs - 1) / jobs)) pids=() parts=() csvs=()
   if ((count <= 0)); then
     echo "make_splits: $name: skipped (0 scenes asked)"
@@ -38,7 +43,7 @@ split() {  # name count seed
     ((first >= count)) && break
     ((first + n > count)) && n=$((count - first))
     "$rewam" generate --count "$n" --first "$first" --seed "$seed" -o "$out/$name.part$j.jsonl" \
-      --scores-csv "$out/$name.part$j.csv" > "$out/$name.part$j.log" &
+      --scores-csv "$out/$name.part$j.csv" "$@" > "$out/$name.part$j.log" &
     pids+=($!)
     parts+=("$out/$name.part$j.jsonl")
     csvs+=("$out/$name.part$j.csv")
@@ -51,13 +56,14 @@ split() {  # name count seed
   # Group shares over the whole split (the per-part logs have their own).
   awk -F, 'NR > 1 { n++; g[$4]++ } END { printf "make_splits: %s: %d scenes:", FILENAME, n;
            split("None Weak Medium Strong Critical", names, " ");
-           for (i = 1; i <= 5; i++) printf " %s %.1f%%", names[i], 100 * g[names[i]] / n; print "" }' \
+           for (i = 1; i <= 5; i++) printf " %s %.1f%%", names[i], 100 * g[names[i]] / (n ? n : 1); print "" }' \
     "$out/$name.scores.csv" | tee -a "$out/$name.log"
 }
 
 split train "${TRAIN:-20000}" 1001
 split val "${VAL:-2000}" 2002
 split test "${TEST:-2000}" 3003
+split stress "${STRESS:-0}" 4004 --groups Strong,Critical
 
 # Every family and every group must be present in the test split (when there is one: TEST=0 with no earlier test
 # split in OUT skips the check).

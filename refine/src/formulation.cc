@@ -268,25 +268,35 @@ Discs EgoDiscs(const VehicleParameters& vehicle, std::vector<double>* offsets) {
   return ego;
 }
 
+// Along-track lead of a position over the input's pose, one-sided: w max(0, (p - p_in) . dir_in).
+template <typename T>
+T LeadRow(const T& x, const T& y, const Pose2& ref, double w) {
+  const T along = (x - ref.x) * std::cos(ref.heading) + (y - ref.y) * std::sin(ref.heading);
+  return ValueOf(along) > 0.0 ? T(w * along) : T(0.0 * along);
+}
 struct TrackPoint {  // inputs (x, y, h)
   Pose2 ref;
-  double wp, wh;
+  double wp, wh, wl;
   template <typename T>
   bool operator()(const T* s, T* r) const {
     r[0] = wp * (s[0] - ref.x);
     r[1] = wp * (s[1] - ref.y);
     r[2] = wh * (s[2] - ref.heading);
+    r[3] = LeadRow(s[0], s[1], ref, wl);
     return true;
   }
 };
 struct TrackBetween {  // inputs (x, y, h)_k, (x, y, h)_{k+1}: linear in time between the two
   Pose2 ref;
-  double frac, wp, wh;
+  double frac, wp, wh, wl;
   template <typename T>
   bool operator()(const T* s, T* r) const {
-    r[0] = wp * ((1.0 - frac) * s[0] + frac * s[3] - ref.x);
-    r[1] = wp * ((1.0 - frac) * s[1] + frac * s[4] - ref.y);
+    const T x = (1.0 - frac) * s[0] + frac * s[3];
+    const T y = (1.0 - frac) * s[1] + frac * s[4];
+    r[0] = wp * (x - ref.x);
+    r[1] = wp * (y - ref.y);
     r[2] = wh * ((1.0 - frac) * s[2] + frac * s[5] - ref.heading);
+    r[3] = LeadRow(x, y, ref, wl);
     return true;
   }
 };
@@ -427,7 +437,7 @@ const RolledOut<T>& RollOutKnots(const ShootingSetup& z, const T* theta) {
   return cache;
 }
 
-constexpr int kTrackRows = 3 * kSteps;  // up to 40 input timestamps, unused rows are 0
+constexpr int kTrackRows = 4 * kSteps;  // up to 40 input timestamps (x, y, heading, lead), unused rows are 0
 constexpr int kShootResiduals = kTrackRows + 1 + 2 * kSteps + kSteps + kSteps;
 struct ShootingCost {
   ShootingSetup z;
@@ -446,13 +456,15 @@ struct ShootingCost {
       if (i < ref.size()) {
         const int a = k0[i], b = std::min(k0[i] + 1, kSteps);
         const double f = frac[i];
+        T v[3];
         for (int j = 0; j < 3; ++j) {
-          const T v = (1.0 - f) * s[static_cast<size_t>(5 * a + j)] + f * s[static_cast<size_t>(5 * b + j)];
+          v[j] = (1.0 - f) * s[static_cast<size_t>(5 * a + j)] + f * s[static_cast<size_t>(5 * b + j)];
           const double target = j == 0 ? ref[i].x : j == 1 ? ref[i].y : ref[i].heading;
-          r[row++] = (j < 2 ? w.position : w.heading) * (v - target);
+          r[row++] = (j < 2 ? w.position : w.heading) * (v[j] - target);
         }
+        r[row++] = LeadRow(v[0], v[1], ref[i], w.lead);
       } else {
-        for (int j = 0; j < 3; ++j) r[row++] = 0.0 * u[0];
+        for (int j = 0; j < 4; ++j) r[row++] = 0.0 * u[0];
       }
     }
     const T along =
@@ -832,16 +844,16 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
     const int k0 = static_cast<int>(std::floor(kf + 1e-9));
     const double frac = kf - k0;
     if (frac < 1e-6 && k0 >= 1) {
-      p.AddResidual<3, 3>(name("position", static_cast<int>(i)),
-                          TrackPoint{ref.poses[i], w.position, w.heading}, {state(k0).Segment(0, 3)});
+      p.AddResidual<3, 4>(name("position", static_cast<int>(i)),
+                          TrackPoint{ref.poses[i], w.position, w.heading, w.lead}, {state(k0).Segment(0, 3)});
     } else if (k0 >= 1 && k0 < kSteps) {
-      p.AddResidual<6, 3>(name("position", static_cast<int>(i)),
-                          TrackBetween{ref.poses[i], frac, w.position, w.heading},
+      p.AddResidual<6, 4>(name("position", static_cast<int>(i)),
+                          TrackBetween{ref.poses[i], frac, w.position, w.heading, w.lead},
                           {state(k0).Segment(0, 3), state(k0 + 1).Segment(0, 3)});
     } else {
       const int k = std::clamp(static_cast<int>(std::lround(kf)), 1, kSteps);
-      p.AddResidual<3, 3>(name("position", static_cast<int>(i)),
-                          TrackPoint{ref.poses[i], w.position, w.heading}, {state(k).Segment(0, 3)});
+      p.AddResidual<3, 4>(name("position", static_cast<int>(i)),
+                          TrackPoint{ref.poses[i], w.position, w.heading, w.lead}, {state(k).Segment(0, 3)});
     }
     f.cost_groups.push_back("tracking");
   }

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
+#include <string>
 #include <tuple>
 
 #include "formulation.h"
@@ -45,6 +47,36 @@ Backend ParseBackend(const std::string& name) {
   }
   throw Error("solver: unknown backend '" + name +
               "' (known: ipopt, ceres, nlopt-slsqp, nlopt-auglag, smooth)");
+}
+
+void SetWeight(RefineWeights* weights, const std::string& assignment) {
+  const size_t eq = assignment.find('=');
+  const std::string name = assignment.substr(0, eq);
+  std::pair<const char*, double*> fields[] = {
+      {"position", &weights->position}, {"heading", &weights->heading},   {"progress", &weights->progress},
+      {"lead", &weights->lead},         {"accel", &weights->accel},       {"jerk", &weights->jerk},
+      {"steering_rate", &weights->steering_rate}, {"yaw_accel", &weights->yaw_accel}};
+  double* field = nullptr;
+  for (const auto& [n, f] : fields) {
+    if (name == n) field = f;
+  }
+  if (eq == std::string::npos || field == nullptr) {
+    throw Error("weight '" + assignment +
+                "': expected NAME=VALUE with NAME one of position, heading, progress, lead, accel, jerk, "
+                "steering_rate, yaw_accel");
+  }
+  const std::string text = assignment.substr(eq + 1);
+  size_t used = 0;
+  double value = 0.0;
+  try {
+    value = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (text.empty() || used != text.size() || !std::isfinite(value) || value < 0.0) {
+    throw Error("weight '" + assignment + "': the value must be a finite number >= 0");
+  }
+  *field = value;
 }
 
 const char* ToString(Check check) {
@@ -157,7 +189,7 @@ void RefineOptions::Validate() const {
   positive(limits.jerk, "limits.jerk");
   positive(limits.yaw_rate, "limits.yaw_rate");
   positive(limits.yaw_accel, "limits.yaw_accel");
-  for (double w : {weights.position, weights.heading, weights.progress, weights.accel, weights.jerk,
+  for (double w : {weights.position, weights.heading, weights.progress, weights.lead, weights.accel, weights.jerk,
                    weights.steering_rate, weights.yaw_accel}) {
     if (!(w >= 0.0) || !std::isfinite(w)) throw Error("refine options: weights must be finite and >= 0");
   }

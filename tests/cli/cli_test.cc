@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 #include <sys/wait.h>
 
 namespace {
@@ -28,6 +30,42 @@ class Cli : public ::testing::Test {
   void Write(const std::string& name, const std::string& text) const { std::ofstream(Path(name)) << text; }
   fs::path dir_;
 };
+
+// Lines of a text file.
+std::vector<std::string> ReadLines(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  return lines;
+}
+
+// --groups writes exactly the scenes of the full run that are in those groups, unchanged (a stress split).
+TEST_F(Cli, GenerateGroupsKeepsTheFullRunsScenesOfThoseGroups) {
+  ASSERT_EQ(Rewam("generate -n 60 --seed 11 -q -o " + Path("all.jsonl") + " --scores-csv " + Path("all.csv")).code, 0);
+  const RunResult some = Rewam("generate -n 60 --seed 11 -q --groups Strong,Critical -o " + Path("some.jsonl") +
+                               " --scores-csv " + Path("some.csv"));
+  ASSERT_EQ(some.code, 0) << some.output;
+  const std::vector<std::string> all = ReadLines(Path("all.jsonl")), all_csv = ReadLines(Path("all.csv"));
+  ASSERT_EQ(all_csv.size(), all.size() + 1);
+  std::vector<std::string> expected, expected_csv = {all_csv[0]};
+  for (size_t i = 0; i < all.size(); ++i) {
+    const std::string& row = all_csv[i + 1];
+    if (row.find(",Strong,") != std::string::npos || row.find(",Critical,") != std::string::npos) {
+      expected.push_back(all[i]);
+      expected_csv.push_back(row);
+    }
+  }
+  ASSERT_FALSE(expected.empty());
+  ASSERT_LT(expected.size(), all.size());
+  EXPECT_EQ(ReadLines(Path("some.jsonl")), expected);
+  EXPECT_EQ(ReadLines(Path("some.csv")), expected_csv);
+  EXPECT_NE(some.output.find("kept " + std::to_string(expected.size()) + " of 60 scenes"), std::string::npos)
+      << some.output;
+  const RunResult bad = Rewam("generate -n 5 --groups Strong,Severe -o " + Path("bad.jsonl"));
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.output.find("--groups: unknown interaction group 'Severe'"), std::string::npos) << bad.output;
+  EXPECT_FALSE(fs::exists(Path("bad.jsonl")));
+}
 
 TEST_F(Cli, ImportInfoRender) {
   const RunResult imp = Rewam("import commonroad " + kData + "ZAM_Fixture-1_1_T-1.xml " + kData +

@@ -111,6 +111,8 @@ TEST_F(PlanCli, BadOptions) {
   ExpectRejected(base + " --modes 0", "modes must be in 1..256");
   ExpectRejected(base + " --aggregation best", "unknown aggregation 'best'");
   ExpectRejected(base + " --keep-raw always", "unknown keep-raw rule 'always' (known: never, feasible, metric)");
+  ExpectRejected(base + " --weight leed=3", "weight 'leed=3': expected NAME=VALUE with NAME one of position");
+  ExpectRejected(base + " --weight lead=-1", "weight 'lead=-1': the value must be a finite number >= 0");
 }
 
 TEST_F(PlanCli, SceneWithoutEgoHistory) {

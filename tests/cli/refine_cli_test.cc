@@ -40,6 +40,9 @@ TEST(RefineCli, RefinesAPlansFileAndReportsEveryTrajectory) {
   const RunResult bad = Rewam("refine " + scenes + " --plans " + plans + " --solver gurobi -o " + out);
   EXPECT_EQ(bad.code, 1);
   EXPECT_NE(bad.output.find("unknown backend 'gurobi'"), std::string::npos) << bad.output;
+  const RunResult weight = Rewam("refine " + scenes + " --plans " + plans + " --solver smooth --weight lead -o " + out);
+  EXPECT_EQ(weight.code, 1);
+  EXPECT_NE(weight.output.find("weight 'lead': expected NAME=VALUE"), std::string::npos) << weight.output;
 }
 
 }  // namespace

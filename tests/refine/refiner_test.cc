@@ -203,6 +203,45 @@ TEST_P(Geometry, CorridorNarrowerThanTheCarGivesAFlaggedFallback) {
   EXPECT_LE(r.after[Check::kDrivable].steps, r.before[Check::kDrivable].steps);
 }
 
+// The largest lead of `r` over the input along the input's heading, at the input's own timestamps.
+double MaxLead(const RefineInput& in, const RefineResult& r) {
+  double lead = -1e9;
+  for (size_t i = 0; i < r.resampled.size(); ++i) {
+    const Pose2& p = in.trajectory.Points()[i].pose;
+    lead = std::max(lead, (r.resampled[i].x - p.x) * std::cos(p.heading) + (r.resampled[i].y - p.y) * std::sin(p.heading));
+  }
+  return lead;
+}
+
+// A sample that stops more abruptly than the limits allow (10 m/s until 3 s, standing at 32.5 m from 3.5 s). The
+// refined plan must brake earlier; with the lead weight it stops where the sample stops instead of overrunning
+// the stop (the overrun is what turned a sample's stop before a pedestrian into a TTC failure, docs/planning.md).
+class LeadWeight : public ::testing::TestWithParam<std::string> {};
+
+// Ipopt and Ceres only: SLSQP needs 30 s here (the same numbers as Ipopt when it was run).
+TEST_P(LeadWeight, KeepsAnAbruptStopFromBeingOverrun) {
+  RefineOptions options;
+  options.backend = ParseBackend(GetParam());
+  options.time_budget_s = 20.0;
+  RefineInput in;
+  in.initial = Start(10.0);
+  in.trajectory = NavsimFrom([](double t) {
+    return Vec2(t < 3.0 ? 10 * t : t < 3.5 ? 30 + 10 * (t - 3) - 10 * (t - 3) * (t - 3) : 32.5, 0.0);
+  });
+  options.weights.lead = 0.0;
+  const RefineResult free_lead = RefineTrajectory(in, nullptr, options);
+  options.weights.lead = 10.0;
+  const RefineResult held = RefineTrajectory(in, nullptr, options);
+  ASSERT_TRUE(free_lead.feasible) << free_lead.reason;
+  ASSERT_TRUE(held.feasible) << held.reason;
+  EXPECT_EQ(held.source, Source::kRefined) << held.reason;
+  std::cout << GetParam() << ": lead over the sample " << MaxLead(in, free_lead) << " m (weight 0), "
+            << MaxLead(in, held) << " m (weight 10)\n";
+  EXPECT_GT(MaxLead(in, free_lead), 1.0);
+  EXPECT_LT(MaxLead(in, held), 0.3);
+}
+INSTANTIATE_TEST_SUITE_P(Backends, LeadWeight, ::testing::Values("ipopt", "ceres"), BackendTestName);
+
 INSTANTIATE_TEST_SUITE_P(Backends, Geometry,
                          ::testing::Values("ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag"), BackendTestName);
 
@@ -245,6 +284,7 @@ struct DerivativeCase {
 
 TEST(FormulationTest, DerivativesOfEveryTermMatchFiniteDifferences) {
   RefineOptions options;
+  options.weights.lead = 3.0;  // its rows are 0 otherwise
   InitialState init = Start(8.0);
   init.acceleration = 0.3;
   init.steering = 0.02;
@@ -390,6 +430,7 @@ class ShootingDerivatives : public ::testing::TestWithParam<double> {};
 TEST_P(ShootingDerivatives, MatchFiniteDifferences) {
   RefineOptions options;
   options.shooting_knot_interval = GetParam();
+  options.weights.lead = 3.0;
   InitialState init = Start(8.0);
   init.acceleration = -0.2;
   init.steering = -0.01;
@@ -712,6 +753,18 @@ TEST(RefineOptionsTest, BadOptionsNameTheField) {
     EXPECT_NE(std::string(e.what()).find("margin"), std::string::npos);
   }
   EXPECT_THROW((void)ParseBackend("gurobi"), Error);
+  RefineWeights w;
+  SetWeight(&w, "lead=2.5");
+  EXPECT_EQ(w.lead, 2.5);
+  for (const char* bad : {"lead", "leed=1", "lead=", "lead=-1", "lead=1x", "lead=nan", "=3"}) {
+    try {
+      SetWeight(&w, bad);
+      FAIL() << bad << " accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(bad), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(w.lead, 2.5);
 }
 
 }  // namespace

@@ -39,7 +39,9 @@
 //   cost      sum of 1/2 r^2 with residuals (weights in RefineWeights):
 //             position  w_position (p(t_i) - p_in(t_i)) at the input's own timestamps (p(t) linear between
 //             steps), heading   w_heading (h(t_i) - h_in(t_i)) (input headings unwrapped), progress
-//             w_progress max(0, -(p_K - p_in(4 s)) . dir_in(4 s)) (no shortening to buy comfort), smoothness
+//             w_progress max(0, -(p_K - p_in(4 s)) . dir_in(4 s)) (no shortening to buy comfort), lead
+//             w_lead max(0, (p(t_i) - p_in(t_i)) . dir_in(t_i)) at the input's timestamps (not running ahead of
+//             the sample: a plan that cannot brake as abruptly as its input brakes earlier), smoothness
 //             w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
 //   initial   the input passed through the kinematic enforcer (below), dynamically consistent and within
 //   limits.
@@ -125,6 +127,9 @@ struct RefineWeights {
   double position = 1.0;       // 1/m, per input timestamp
   double heading = 2.0;        // 1/rad, per input timestamp
   double progress = 3.0;       // 1/m, final shortfall along the input's final heading
+  // 1/m, per input timestamp: lead over the input along its heading (one-sided). 0 by default: 1, 3 and 10 made
+  // refined - raw plan PDMS +0.52, +0.32, +0.34 against +0.53 with 0 on the stress split (docs/planning.md).
+  double lead = 0.0;
   double accel = 0.1;          // s^2/m, per step
   double jerk = 0.1;           // s^3/m, per step
   double steering_rate = 1.0;  // s/rad, per step
@@ -140,6 +145,10 @@ struct RefineWeights {
 // iterations per round, dense normal Cholesky (few variables, many rows). Measured in
 // benchmarks/results/refine-*.md.
 [[nodiscard]] solvers::SolverOptions RefinerSolverDefaults();
+
+// Sets one weight from "name=value" (the field names above: position, heading, progress, lead, accel, jerk,
+// steering_rate, yaw_accel); rewam::Error naming the name or the value when either is wrong.
+void SetWeight(RefineWeights* weights, const std::string& assignment);
 
 inline constexpr double kEveryDiscPair = 1e9;  // RefineOptions::clearance_screen that keeps every pair
 
