@@ -28,7 +28,8 @@
 // planner's refiner runs warm), the first is reported as the cold time of a fresh process, and the two results
 // must be identical. A set is timed after one untimed warm-up refinement.
 // With BENCH_REFINE_SET_BREAKDOWN set, each set also prints to stderr its egos' and agents' refinement time and
-// its slowest ego's and slowest agent's solver messages (with --no-isolate, to see it on the console).
+// its slowest ego's and slowest agent's solver messages (with --no-isolate, to see it on the console); set to
+// "all", also every trajectory's time, iterations, source and fallback reason.
 // Usage (FILE defaults to data/synthetic/test.jsonl, from the repository root):
 //   bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
 //                [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
@@ -317,7 +318,18 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
       }
     }
   }
-  if (std::getenv("BENCH_REFINE_SET_BREAKDOWN") != nullptr) {
+  const char* breakdown = std::getenv("BENCH_REFINE_SET_BREAKDOWN");
+  if (breakdown != nullptr && std::string(breakdown) == "all") {  // every trajectory of the set
+    for (size_t m = 0; m < r.modes.size(); ++m) {
+      const auto line = [&](const std::string& who, const refine::RefineResult& t) {
+        std::fprintf(stderr, "  mode %zu %s: %.1f ms, %d iterations, %s%s%s\n", m, who.c_str(), 1e3 * t.seconds,
+                     t.iterations, ToString(t.source), t.reason.empty() ? "" : ": ", t.reason.c_str());
+      };
+      line("ego", r.modes[m].ego);
+      for (size_t a = 0; a < r.modes[m].agents.size(); ++a) line("agent " + std::to_string(a), r.modes[m].agents[a]);
+    }
+  }
+  if (breakdown != nullptr) {
     std::fprintf(stderr, "%s %s: egos %.1f ms, agents %.1f ms, slowest ego %.1f ms (%s), slowest agent %.1f ms (%s)\n",
                  sc.id.c_str(), setting.label.c_str(), 1e3 * ego_s, 1e3 * agent_s, 1e3 * slowest_ego,
                  slowest_ego_what.c_str(), 1e3 * slowest, slowest_what.c_str());

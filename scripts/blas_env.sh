@@ -6,6 +6,11 @@
 # symbol lookup in every program that links both the solvers and the model (rewam, bench_plan, bench_hotpaths) and
 # makes the model's products 2-3x slower (measured: a planning call 226 ms -> 74 ms). Ceres and Ipopt then use the
 # same OpenBLAS, with the same BLAS/LAPACK interface.
+# Known cost: OpenBLAS's dasum depends on how its input is aligned, and Ipopt's 1-norms call it, so with this
+# preload an Ipopt refinement is not bit-for-bit repeatable from one call to the next (4-10 of 40 bench_refine
+# trajectories differed between their first and second run; 0 without the preload, or with a plain-loop dasum
+# preloaded in front of it; docs/solvers.md). Ceres is unaffected. Refiner-only runs (bench_refine, rewam refine)
+# do not need this file.
 export LD_LIBRARY_PATH="/usr/lib/x86_64-linux-gnu/openblas-serial${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 if [[ -z "${OPENBLAS_CORETYPE:-}" ]] && grep -qw avx512f /proc/cpuinfo 2>/dev/null; then
   export OPENBLAS_CORETYPE=SkylakeX

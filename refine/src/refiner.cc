@@ -796,9 +796,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
         candidates.push_back(std::move(c));
       }
     }
-    candidates.push_back(std::move(enforced));
-    candidates.push_back(make(Source::kStopping, internal::StoppingProfile(init, input.vehicle, options)));
-    for (Candidate& c : candidates) {
+    const auto check = [&](Candidate& c) {
       c.verification = Verify(c.dense, init, input.vehicle, false, input.obstacles, map_context,
                               MetricPoses(c.dense), options, &c.states, &c.controls);
       // Dynamic consistency of the trajectory that would be returned: its poses re-integrated from its controls
@@ -815,6 +813,14 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
         result.solver_message += "; solver states vs roll-out gap " + std::to_string(c.dynamics_gap);
       }
       Displacement(c, ref);
+    };
+    candidates.push_back(std::move(enforced));
+    for (Candidate& c : candidates) check(c);
+    // The stopping profile can only be returned when the refined result fails (a feasible refined result ranks
+    // first below), so it is made and verified only then.
+    if (candidates.front().source != Source::kRefined || !candidates.front().verification.Feasible()) {
+      candidates.push_back(make(Source::kStopping, internal::StoppingProfile(init, input.vehicle, options)));
+      check(candidates.back());
     }
     // Cost terms of every candidate are computed below for the returned one.
     const auto pick = [&](const Candidate& c) {

@@ -80,7 +80,11 @@ std::vector<double> SavgolFilter(const std::vector<double>& x, const SavgolSpec&
 }
 
 double RoundDecimals(double x, int decimals) {
-  const double f = std::pow(10.0, decimals);
+  // 10^d for d <= 22 is exact in a double, the value std::pow returns; a table spares the pow call (about a tenth
+  // of the comfort check, which the refiner's verification runs several times per trajectory).
+  static constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                                      1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+  const double f = decimals >= 0 && decimals <= 22 ? kPow10[decimals] : std::pow(10.0, decimals);
   return std::nearbyint(x * f) / f;
 }
 

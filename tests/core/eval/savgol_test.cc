@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -55,6 +56,13 @@ TEST(Savgol, RoundsLikeNumpy) {
   EXPECT_DOUBLE_EQ(RoundDecimals(0.123456785, 8), 0.12345678);  // 12345678.5 in binary is below .5
   EXPECT_DOUBLE_EQ(RoundDecimals(2.5, 0), 2.0);                 // half to even
   EXPECT_DOUBLE_EQ(RoundDecimals(-1.234567891, 8), -1.23456789);
+  // The same value as numpy's round(x, d) = rint(x * 10^d) / 10^d with 10^d from pow, bit for bit, for every d.
+  for (int d = -3; d <= 25; ++d) {
+    for (double x : {0.1234567891234, -7.77777777777, 123456.654321, 1e-9}) {
+      const double f = std::pow(10.0, d);
+      EXPECT_EQ(RoundDecimals(x, d), std::nearbyint(x * f) / f) << x << " " << d;
+    }
+  }
 }
 
 }  // namespace
