@@ -100,6 +100,7 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
     RefineOptions o = options.refine;
     o.time_budget_s = budget(o.time_budget_s);
     o.metric_comfort = false;
+    o.offer_enforced = false;  // no metric guard for agents
     // An agent whose prediction leaves the known map (recorded maps end where recorded traffic goes on) would
     // read the lanes missing beyond it as off-road and be pushed back in vain (freeway fixtures: 8 of 113
     // agents, 39% of the agents' time, mostly infeasible): it is refined without the map, for the limits alone

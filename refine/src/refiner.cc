@@ -814,11 +814,17 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       }
       Displacement(c, ref);
     };
-    candidates.push_back(std::move(enforced));
     for (Candidate& c : candidates) check(c);
-    // The stopping profile can only be returned when the refined result fails (a feasible refined result ranks
-    // first below), so it is made and verified only then.
-    if (candidates.front().source != Source::kRefined || !candidates.front().verification.Feasible()) {
+    // The enforced input and the stopping profile can only be returned when the refined result fails (a feasible
+    // refined result ranks first below), so they are verified only then; the enforced input also when it is
+    // offered to GuardWithMetric (RefineOptions::offer_enforced).
+    const bool refined_ok =
+        !candidates.empty() && candidates.front().source == Source::kRefined && candidates.front().verification.Feasible();
+    if (!refined_ok || options.offer_enforced) {
+      candidates.push_back(std::move(enforced));
+      check(candidates.back());
+    }
+    if (!refined_ok) {
       candidates.push_back(make(Source::kStopping, internal::StoppingProfile(init, input.vehicle, options)));
       check(candidates.back());
     }

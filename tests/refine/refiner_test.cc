@@ -743,6 +743,33 @@ TEST(GuardWithMetric, AWorsePlanFallsBackToTheEnforcedInputThenToTheInput) {
   EXPECT_FALSE(d.fallback);
 }
 
+// offer_enforced = false (RefineSet's agents) skips verifying the enforced input when the refined result holds:
+// the returned trajectory is the same bits, only the fallback offered to GuardWithMetric is missing.
+TEST(RefineTrajectory, NotOfferingTheEnforcedInputChangesNothingElse) {
+  const SceneContext ctx = Corridor(-6.0, 6.0);
+  for (const char* backend : {"ipopt", "ceres"}) {
+    RefineOptions options;
+    options.backend = ParseBackend(backend);
+    options.time_budget_s = 20.0;
+    RefineInput in;
+    in.initial = Start(8.0);
+    in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t + 0.2 * std::sin(3 * t), 0.3 * std::sin(t)); });
+    const RefineResult offered = RefineTrajectory(in, &ctx, options);
+    options.offer_enforced = false;
+    const RefineResult not_offered = RefineTrajectory(in, &ctx, options);
+    ASSERT_EQ(offered.source, Source::kRefined) << backend << ": " << offered.reason;
+    EXPECT_TRUE(offered.enforced.has_value()) << backend << ": a smooth input's enforced version verifies";
+    EXPECT_FALSE(not_offered.enforced.has_value()) << backend;
+    ASSERT_EQ(offered.resampled.size(), not_offered.resampled.size());
+    for (size_t i = 0; i < offered.resampled.size(); ++i) {
+      EXPECT_EQ(offered.resampled[i].x, not_offered.resampled[i].x) << backend << " " << i;
+      EXPECT_EQ(offered.resampled[i].y, not_offered.resampled[i].y) << backend << " " << i;
+      EXPECT_EQ(offered.resampled[i].heading, not_offered.resampled[i].heading) << backend << " " << i;
+    }
+    EXPECT_EQ(offered.after.Summary(), not_offered.after.Summary());
+  }
+}
+
 TEST(RefineOptionsTest, BadOptionsNameTheField) {
   RefineOptions o;
   o.margin = 1.5;

@@ -170,6 +170,9 @@ struct RefineOptions {
   double limit_tolerance = 1e-3;     // slack on the full bounds in the verification
   double dynamics_tolerance = 1e-4;  // m or rad, solver states vs roll-out
   bool metric_comfort = true;        // also run the PDMS pipeline comfort check (ego)
+  // false: the enforced input is verified (and offered as RefineResult::enforced) only when the refined result
+  // fails, since only GuardWithMetric reads it there; RefineSet sets this for agents, which no guard sees.
+  bool offer_enforced = true;
   // ceres (single shooting): the controls are knots this far apart, linear in time between them (0.5 s: 18
   // variables, the fast default; 0.1 s: all 80 controls free). The states and every limit stay at 0.1 s.
   double shooting_knot_interval = 0.5;
@@ -291,7 +294,8 @@ struct RefineResult {
   double seconds = 0.0;
   double mean_displacement = 0.0, max_displacement = 0.0;  // m, at the input's timestamps
   // The input through the kinematic enforcer, when it verified feasible and something else was returned: the
-  // fallback GuardWithMetric tries before the input itself. Empty otherwise.
+  // fallback GuardWithMetric tries before the input itself. Empty otherwise (and when RefineOptions::
+  // offer_enforced is false and the refined result verified feasible).
   struct Fallback {
     std::vector<BicycleState> states;
     std::vector<BicycleControl> controls;
