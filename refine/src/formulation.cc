@@ -437,38 +437,47 @@ const RolledOut<T>& RollOutKnots(const ShootingSetup& z, const T* theta) {
   return cache;
 }
 
-constexpr int kTrackRows = 4 * kSteps;  // up to 40 input timestamps (x, y, heading, lead), unused rows are 0
-constexpr int kShootResiduals = kTrackRows + 1 + 2 * kSteps + kSteps + kSteps;
-struct ShootingCost {
+// The cost residuals of the shooting problem. Their number is fixed at compile time (AutoDiffTerm), so the
+// functor is made for at most kTrack input timestamps (8, a NAVSIM plan, or 40) and with or without the lead rows:
+// rows that would always be 0 cost Ceres a Jacobian row each (the 40-timestamp form with lead rows has 321, the
+// 8-timestamp one without 185).
+struct ShootingCostData {
   ShootingSetup z;
   std::vector<int> k0;
   std::vector<double> frac;
   std::vector<Pose2> ref;
   Pose2 end;
   RefineWeights w;
+};
+template <int kTrack, bool kLead>
+struct ShootingCost {
+  static constexpr int kRows = kTrack * (kLead ? 4 : 3) + 1 + 2 * kSteps + kSteps + kSteps;
+  ShootingCostData d;
   template <typename T>
   bool operator()(const T* theta, T* r) const {
+    const ShootingSetup& z = d.z;
+    const RefineWeights& w = d.w;
     const RolledOut<T>& ro = RollOutKnots(z, theta);
     const T* u = ro.u.data();
     const std::vector<T>& s = ro.s;
     int row = 0;
-    for (size_t i = 0; i < static_cast<size_t>(kSteps); ++i) {
-      if (i < ref.size()) {
-        const int a = k0[i], b = std::min(k0[i] + 1, kSteps);
-        const double f = frac[i];
+    for (size_t i = 0; i < static_cast<size_t>(kTrack); ++i) {
+      if (i < d.ref.size()) {
+        const int a = d.k0[i], b = std::min(d.k0[i] + 1, kSteps);
+        const double f = d.frac[i];
         T v[3];
         for (int j = 0; j < 3; ++j) {
           v[j] = (1.0 - f) * s[static_cast<size_t>(5 * a + j)] + f * s[static_cast<size_t>(5 * b + j)];
-          const double target = j == 0 ? ref[i].x : j == 1 ? ref[i].y : ref[i].heading;
+          const double target = j == 0 ? d.ref[i].x : j == 1 ? d.ref[i].y : d.ref[i].heading;
           r[row++] = (j < 2 ? w.position : w.heading) * (v[j] - target);
         }
-        r[row++] = LeadRow(v[0], v[1], ref[i], w.lead);
+        if (kLead) r[row++] = LeadRow(v[0], v[1], d.ref[i], w.lead);
       } else {
-        for (int j = 0; j < 4; ++j) r[row++] = 0.0 * u[0];
+        for (int j = 0; j < (kLead ? 4 : 3); ++j) r[row++] = 0.0 * u[0];
       }
     }
-    const T along =
-        (s[5 * kSteps] - end.x) * std::cos(end.heading) + (s[5 * kSteps + 1] - end.y) * std::sin(end.heading);
+    const T along = (s[5 * kSteps] - d.end.x) * std::cos(d.end.heading) +
+                    (s[5 * kSteps + 1] - d.end.y) * std::sin(d.end.heading);
     r[row++] = ValueOf(along) < 0.0 ? T(w.progress * along) : T(0.0 * along);
     for (int k = 0; k < kSteps; ++k) {
       r[row++] = w.accel * u[2 * k];
@@ -485,6 +494,11 @@ struct ShootingCost {
     return true;
   }
 };
+template <int kN, int kTrack, bool kLead>
+void AddShootingCost(solvers::Problem& p, const ShootingCostData& data, const solvers::VariableBlock& controls) {
+  p.AddResidual<kN, ShootingCost<kTrack, kLead>::kRows>("shooting_cost", ShootingCost<kTrack, kLead>{data},
+                                                         {controls});
+}
 
 constexpr int kShootLimitRows = 7 * kSteps + 3;
 // Rows per step: lat accel, yaw rate, v, steering (states 1..K); lon jerk, yaw accel, jerk^2 (controls
@@ -953,7 +967,7 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
       ratio,
       kN,
       NextShootingId()};
-  ShootingCost cost;
+  ShootingCostData cost;
   cost.z = z;
   cost.w = o.weights;
   for (size_t i = 0; i < ref.t.size() && i < static_cast<size_t>(kSteps); ++i) {
@@ -970,7 +984,13 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
   }
   const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
   cost.end = dense_ref[kSteps];
-  p.AddResidual<kN, kShootResiduals>("shooting_cost", cost, {f.controls});
+  const bool lead = cost.w.lead > 0.0;
+  if (cost.ref.size() <= static_cast<size_t>(kNavsimPoses)) {
+    lead ? AddShootingCost<kN, kNavsimPoses, true>(p, cost, f.controls)
+         : AddShootingCost<kN, kNavsimPoses, false>(p, cost, f.controls);
+  } else {
+    lead ? AddShootingCost<kN, kSteps, true>(p, cost, f.controls) : AddShootingCost<kN, kSteps, false>(p, cost, f.controls);
+  }
   ShootingLimits limits;
   limits.z = z;
   const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
