@@ -37,6 +37,9 @@ std::array<bool, kNumInteractionGroups> ParseGroups(const std::string& text) {
   std::array<bool, kNumInteractionGroups> keep{};
   std::stringstream in(text);
   std::string name;
+  std::string known;
+  for (int g = 0; g < kNumInteractionGroups; ++g)
+    known += (g ? ", " : "") + std::string(ToString(static_cast<InteractionGroup>(g)));
   bool any = false;
   while (std::getline(in, name, ',')) {
     bool found = false;
@@ -45,7 +48,7 @@ std::array<bool, kNumInteractionGroups> ParseGroups(const std::string& text) {
         keep[static_cast<size_t>(g)] = found = any = true;
       }
     }
-    if (!found) throw Error("--groups: unknown interaction group '" + name + "' (known: None, Weak, Medium, Strong, Critical)");
+    if (!found) throw Error("--groups: unknown interaction group '" + name + "' (known: " + known + ")");
   }
   if (!any) throw Error("--groups: no interaction group given");
   return keep;

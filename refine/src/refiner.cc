@@ -57,13 +57,13 @@ void SetWeight(RefineWeights* weights, const std::string& assignment) {
       {"lead", &weights->lead},         {"accel", &weights->accel},       {"jerk", &weights->jerk},
       {"steering_rate", &weights->steering_rate}, {"yaw_accel", &weights->yaw_accel}};
   double* field = nullptr;
+  std::string names;
   for (const auto& [n, f] : fields) {
     if (name == n) field = f;
+    names += (names.empty() ? "" : ", ") + std::string(n);
   }
   if (eq == std::string::npos || field == nullptr) {
-    throw Error("weight '" + assignment +
-                "': expected NAME=VALUE with NAME one of position, heading, progress, lead, accel, jerk, "
-                "steering_rate, yaw_accel");
+    throw Error("weight '" + assignment + "': expected NAME=VALUE with NAME one of " + names);
   }
   const std::string text = assignment.substr(eq + 1);
   size_t used = 0;
@@ -991,10 +991,9 @@ bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Po
     std::ostringstream os;
     os << "metric guard: " << ToString(r->source) << " NC " << a.nc << " DAC " << a.dac
        << " worse than the input's NC " << b.nc << " DAC " << b.dac;
-    const eval::SubScores e =
-        r->enforced && r->enforced->resampled.size() == input.size() ? evaluator.Evaluate(r->enforced->resampled)
-                                                                     : eval::SubScores{};
-    if (r->enforced && r->enforced->resampled.size() == input.size() && e.nc >= b.nc && e.dac >= b.dac) {
+    const bool has_enforced = r->enforced && r->enforced->resampled.size() == input.size();
+    const eval::SubScores e = has_enforced ? evaluator.Evaluate(r->enforced->resampled) : eval::SubScores{};
+    if (has_enforced && e.nc >= b.nc && e.dac >= b.dac) {
       os << "; returned enforced (NC " << e.nc << " DAC " << e.dac << ")";
       r->source = Source::kEnforced;
       ReturnTrajectory(*std::move(r->enforced), r);
