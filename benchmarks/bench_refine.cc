@@ -22,7 +22,9 @@
 // after (the metric guard applied, as the CLI does), mean and worst displacement from the input, iterations,
 // worst violation per check, failing checks before and after, thread CPU and wall time per trajectory (median,
 // p95). Sets: --sets per dataset, 8 modes (8 perturbation draws of the ego) x (ego + up to 10 nearest moving
-// agents, each agent's logged future perturbed alike), RefineSet on one thread; time per set.
+// agents, each agent's logged future perturbed alike), RefineSet on one thread; time per set. The set scenes are
+// the ones with the most such agents (--set-scenes dense, the default: issue 6's target is 8 x 11 participants;
+// from the whole test file) or the first ones (--set-scenes first; the default before 2026-12-17).
 // Every trajectory and every set runs as an isolated case (benchmarks/harness: fork, time limit), so a crash
 // or a hang becomes a recorded status. A trajectory is refined twice in its process: the second run is timed (a
 // planner's refiner runs warm), the first is reported as the cold time of a fresh process, and the two results
@@ -31,7 +33,8 @@
 // its slowest ego's and slowest agent's solver messages (with --no-isolate, to see it on the console); set to
 // "all", also every trajectory's time, iterations, source and fallback reason.
 // Usage (FILE defaults to data/synthetic/test.jsonl, from the repository root):
-//   bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--slow-limit N] [--slow-sets N]
+//   bench_refine [--test FILE] [--test-scenes N] [--fixtures DIR] [--sets S] [--set-scenes dense|first]
+//                [--slow-limit N] [--slow-sets N]
 //                [--seed K] [--budget SECONDS] [--backends a,b,...] [--out DIR] [--no-isolate]
 #include <time.h>
 
@@ -147,6 +150,8 @@ struct Dataset {
     std::vector<Pose2> input;
   };
   std::vector<Item> items;
+  size_t trajectory_scenes = 0;    // items come from scenes [0, trajectory_scenes)
+  std::vector<size_t> set_scenes;  // the scenes refined as sets
 };
 
 void Prepare(Dataset& d, std::uint64_t seed) {
@@ -155,9 +160,43 @@ void Prepare(Dataset& d, std::uint64_t seed) {
     d.contexts.push_back(refine::SceneContext::FromScene(d.scenes[s]));
     d.obstacles.push_back(refine::SceneObstacles(d.scenes[s]));
     d.evaluators.push_back(std::make_unique<eval::SceneEvaluator>(d.scenes[s]));
-    if (HasFullFuture(d.scenes[s]))
+    if (s < d.trajectory_scenes && HasFullFuture(d.scenes[s]))
       d.items.push_back({s, Perturb(ToNavsimPoses(d.scenes[s].ego.FutureTrajectory()), rng)});
   }
+}
+
+// The agents a set refines besides the ego: up to 10 moving obstacles logged over the whole 4 s horizon,
+// nearest to the ego first.
+std::vector<const refine::Obstacle*> SetAgents(const Scene& sc, const std::vector<refine::Obstacle>& obstacles) {
+  std::vector<const refine::Obstacle*> movers;
+  for (const refine::Obstacle& o : obstacles) {
+    if (o.center.EndTime() < 4.0 - 1e-6 || o.center.StartTime() > 1e-9) continue;
+    if (o.type == AgentType::kStaticObject) continue;
+    movers.push_back(&o);
+  }
+  const Vec2 ego = sc.ego.Current().pose.Position();
+  std::stable_sort(movers.begin(), movers.end(), [&](const refine::Obstacle* a, const refine::Obstacle* b) {
+    return (a->center.PoseAt(0.0).Position() - ego).norm() < (b->center.PoseAt(0.0).Position() - ego).norm();
+  });
+  if (movers.size() > 10) movers.resize(10);
+  return movers;
+}
+
+// The scenes refined as sets: `n` scenes with a full ego future. "dense": the ones with the most set agents
+// (ties: the earlier scene), so that the sets come as close to issue 6's 8 modes x 11 participants as the data
+// allows; "first": the first ones.
+std::vector<size_t> PickSetScenes(const std::vector<Scene>& scenes, int n, const std::string& pick) {
+  std::vector<std::pair<size_t, size_t>> candidates;  // (set agents, scene)
+  for (size_t s = 0; s < scenes.size(); ++s) {
+    if (!HasFullFuture(scenes[s])) continue;
+    const size_t agents = pick == "dense" ? SetAgents(scenes[s], refine::SceneObstacles(scenes[s])).size() : 0;
+    candidates.emplace_back(agents, s);
+  }
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::vector<size_t> out;
+  for (size_t i = 0; i < candidates.size() && static_cast<int>(i) < n; ++i) out.push_back(candidates[i].second);
+  return out;
 }
 
 const char* kSub[6] = {"nc", "dac", "ttc", "ep", "c", "pdms"};
@@ -252,17 +291,7 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
 // 8 modes x (ego + up to 10 nearest moving agents) of scene `s`.
 std::vector<refine::ModeInput> MakeModes(const Dataset& d, size_t s, std::mt19937_64& rng) {
   const Scene& sc = d.scenes[s];
-  std::vector<const refine::Obstacle*> movers;
-  for (const refine::Obstacle& o : d.obstacles[s]) {
-    if (o.center.EndTime() < 4.0 - 1e-6 || o.center.StartTime() > 1e-9) continue;
-    if (o.type == AgentType::kStaticObject) continue;
-    movers.push_back(&o);
-  }
-  const Vec2 ego = sc.ego.Current().pose.Position();
-  std::sort(movers.begin(), movers.end(), [&](const refine::Obstacle* a, const refine::Obstacle* b) {
-    return (a->center.PoseAt(0.0).Position() - ego).norm() < (b->center.PoseAt(0.0).Position() - ego).norm();
-  });
-  if (movers.size() > 10) movers.resize(10);
+  const std::vector<const refine::Obstacle*> movers = SetAgents(sc, d.obstacles[s]);
   const auto expert = ToNavsimPoses(sc.ego.FutureTrajectory());
   std::vector<refine::ModeInput> modes;
   for (int m = 0; m < 8; ++m) {
@@ -386,6 +415,7 @@ int main(int argc, char** argv) {
   std::string fixtures = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures";
   std::string out_dir = std::string(REWAM_SOURCE_DIR) + "/benchmarks/results";
   int test_scenes = 200, num_sets = 3, slow_limit = 40, slow_sets = 1;
+  std::string set_pick = "dense";
   std::uint64_t seed = 7;
   double budget = 1.0;
   bool isolate = true;
@@ -404,6 +434,10 @@ int main(int argc, char** argv) {
       else if (a == "--test-scenes") test_scenes = std::stoi(v);
       else if (a == "--fixtures") fixtures = v;
       else if (a == "--sets") num_sets = std::stoi(v);
+      else if (a == "--set-scenes") {
+        if (v != "dense" && v != "first") throw Error("bench_refine: --set-scenes must be dense or first, not " + v);
+        set_pick = v;
+      }
       else if (a == "--slow-limit") slow_limit = std::stoi(v);
       else if (a == "--slow-sets") slow_sets = std::stoi(v);
       else if (a == "--seed") seed = std::stoull(v);
@@ -424,9 +458,20 @@ int main(int argc, char** argv) {
     std::vector<Dataset> datasets(2);
     datasets[0].name = "test";
     if (test_scenes > 0 && std::filesystem::exists(test_file)) {
+      // Trajectories from the first --test-scenes scenes; sets from the whole file.
       std::vector<Scene> all = ReadScenes(test_file);
-      if (static_cast<int>(all.size()) > test_scenes) all.resize(static_cast<size_t>(test_scenes));
-      datasets[0].scenes = std::move(all);
+      const size_t first = std::min(all.size(), static_cast<size_t>(test_scenes));
+      Dataset& d = datasets[0];
+      d.scenes.assign(all.begin(), all.begin() + static_cast<std::ptrdiff_t>(first));
+      d.trajectory_scenes = first;
+      for (const size_t p : PickSetScenes(all, num_sets, set_pick)) {
+        if (p < first) {
+          d.set_scenes.push_back(p);
+        } else {
+          d.set_scenes.push_back(d.scenes.size());
+          d.scenes.push_back(all[p]);
+        }
+      }
     } else if (test_scenes > 0) {
       std::fprintf(stderr, "bench_refine: %s not found: the test dataset is skipped\n", test_file.c_str());
     }
@@ -438,6 +483,8 @@ int main(int argc, char** argv) {
       std::sort(files.begin(), files.end());
       for (const auto& f : files)
         for (auto& s : CutScenes(ReadCommonRoad(f))) datasets[1].scenes.push_back(std::move(s));
+      datasets[1].trajectory_scenes = datasets[1].scenes.size();
+      datasets[1].set_scenes = PickSetScenes(datasets[1].scenes, num_sets, set_pick);
     }
     for (Dataset& d : datasets) Prepare(d, seed);
 
@@ -472,7 +519,15 @@ int main(int argc, char** argv) {
     log.SetMeta("budget_s", Fmt(budget, 3));
     log.SetMeta("threads", "1 (one trajectory or set at a time, RefineSet threads = 1)");
     log.SetMeta("load_average_start", load_start);
-    log.SetMeta("test_split", test_file + " (first " + std::to_string(datasets[0].scenes.size()) + " scenes)");
+    log.SetMeta("test_split", test_file + " (trajectories: the first " + std::to_string(datasets[0].trajectory_scenes) +
+                                  " scenes)");
+    for (const Dataset& d : datasets) {
+      std::string ids;
+      for (const size_t sc : d.set_scenes)
+        ids += (ids.empty() ? "" : ", ") + d.scenes[sc].id + " (" +
+               std::to_string(8 * (1 + SetAgents(d.scenes[sc], d.obstacles[sc]).size())) + ")";
+      log.SetMeta(d.name + "_sets", "--set-scenes " + set_pick + ": " + (ids.empty() ? "none" : ids));
+    }
     log.SetMeta("fixtures", fixtures + " (" + std::to_string(datasets[1].scenes.size()) +
                                 " scenes; synthetic CommonRoad stand-ins, not real NGSIM traffic)");
 
@@ -500,8 +555,8 @@ int main(int argc, char** argv) {
         if (s.none) continue;
         int done = 0;
         const int set_count = s.slow ? std::min(num_sets, slow_sets) : num_sets;
-        for (size_t sc = 0; sc < d.scenes.size() && done < set_count; ++sc) {
-          if (!HasFullFuture(d.scenes[sc])) continue;
+        for (size_t k = 0; k < d.set_scenes.size() && done < set_count; ++k) {
+          const size_t sc = d.set_scenes[k];
           bench::RunOptions set_ro = ro;
           set_ro.timeout_seconds = 88.0 * budget + 60.0;
           bench::RunResult r = bench::RunCase([&] { return RunSet(d, sc, s, budget, seed); }, set_ro);
@@ -534,7 +589,7 @@ int main(int argc, char** argv) {
     std::ostringstream md;
     md << "# Refiner and solver comparison (bench_refine)\n\n";
     md << "Command: `build/benchmarks/bench_refine --test " << test_file << " --test-scenes " << test_scenes
-       << " --sets " << num_sets << " --slow-limit " << slow_limit << " --slow-sets " << slow_sets << " --seed " << seed << " --budget " << budget
+       << " --sets " << num_sets << " --set-scenes " << set_pick << " --slow-limit " << slow_limit << " --slow-sets " << slow_sets << " --seed " << seed << " --budget " << budget
        << "`\n\n";
     md << "Machine: shared 2-core Xeon VM (other jobs were running: see the load averages; thread CPU time is\n"
           "the figure to compare, wall time includes waiting for a core). One thread.\n\n";
@@ -643,25 +698,31 @@ int main(int argc, char** argv) {
       md << "\n";
       if (num_sets > 0) {
         md << "## " << d.name << ": sets (8 modes x (ego + up to 10 agents), RefineSet, one thread)\n\n";
-        md << "| backend | sets | participants | CPU med ms | CPU p95 ms | wall med ms | wall p95 ms | ego feasible % "
-              "| agents feasible % | runs failed |\n|---|---|---|---|---|---|---|---|---|---|\n";
+        md << "| backend | sets | participants | CPU med ms | CPU p95 ms | wall med ms | wall p95 ms | CPU ms per "
+              "participant, med | ego feasible % | agents feasible % | runs failed |\n"
+              "|---|---|---|---|---|---|---|---|---|---|---|\n";
         for (const BackendSetting& s : settings) {
           if (s.none) continue;
           const Group& g = sets[{d.name, s.label}];
-          std::vector<double> cpu, wall;
-          double ego = 0, egos = 0, ag = 0, ags = 0, part = 0;
+          std::vector<double> cpu, wall, per;
+          double ego = 0, egos = 0, ag = 0, ags = 0, lo = 0, hi = 0;
           for (const bench::Row* r : g.rows) {
+            const double part = Num(*r, "participants");
             cpu.push_back(Num(*r, "set_cpu_ms"));
             wall.push_back(Num(*r, "set_wall_ms"));
+            per.push_back(cpu.back() / std::max(1.0, part));
             ego += Num(*r, "ego_feasible");
             egos += 8;
             ag += Num(*r, "agents_feasible");
             ags += Num(*r, "agents");
-            part = std::max(part, Num(*r, "participants"));
+            lo = (r == g.rows.front()) ? part : std::min(lo, part);
+            hi = std::max(hi, part);
           }
-          md << "| " << s.label << " | " << g.rows.size() << " | " << Fmt(part, 0) << " | "
+          md << "| " << s.label << " | " << g.rows.size() << " | "
+             << (lo == hi ? Fmt(hi, 0) : Fmt(lo, 0) + "-" + Fmt(hi, 0)) << " | "
              << Fmt(bench::Percentile(cpu, 50), 1) << " | " << Fmt(bench::Percentile(cpu, 95), 1) << " | "
              << Fmt(bench::Percentile(wall, 50), 1) << " | " << Fmt(bench::Percentile(wall, 95), 1) << " | "
+             << Fmt(bench::Percentile(per, 50), 2) << " | "
              << Fmt(100 * ego / std::max(1.0, egos), 1) << " | " << Fmt(100 * ag / std::max(1.0, ags), 1) << " | "
              << g.failed_runs << " |\n";
         }
