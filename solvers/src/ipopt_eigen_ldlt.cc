@@ -32,14 +32,22 @@
 namespace {
 
 using SparseMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
-using Ldlt = Eigen::SimplicialLDLT<SparseMatrix, Eigen::Lower, Eigen::AMDOrdering<int>>;
+// The matrix is handed to Eigen already in its fill-reducing order, as the upper triangle in compressed columns:
+// the form SimplicialLDLT factors directly. Given the lower triangle with AMDOrdering, Eigen would permute and
+// transpose it (permute_symm_to_symm) on every factorization, a third of the factorization's cost; the same
+// ordering computed once here gives the same factors, bit for bit.
+using Ldlt = Eigen::SimplicialLDLT<SparseMatrix, Eigen::Upper, Eigen::NaturalOrdering<int>>;
+using Permutation = Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int>;
 
 struct Handle {
   int n = 0;
   int nnz = 0;
-  std::vector<int> ia, ja;  // the analysed pattern (to check later calls against)
-  std::vector<int> slot;    // input entry -> value index in `matrix` (duplicates add up)
-  SparseMatrix matrix;      // lower triangle, compressed columns
+  std::vector<int> ia, ja;       // the analysed pattern (to check later calls against)
+  std::vector<int> slot;         // input entry -> value index in `matrix` (duplicates add up)
+  std::vector<int> slot_ordered; // input entry -> value index in `ordered`
+  SparseMatrix matrix;           // lower triangle, compressed columns (for the residuals of the refinement)
+  Permutation p, pinv;           // AMD: ordered = P A P^T
+  SparseMatrix ordered;          // upper triangle of P A P^T, compressed columns (what is factored)
   Ldlt ldlt;
   bool factored = false;
 };
@@ -90,7 +98,32 @@ int Analyse(Handle* h, int n, const int* ia, const int* ja) {
       h->slot[static_cast<size_t>(p)] = static_cast<int>(at - inner);
     }
   }
-  h->ldlt.analyzePattern(h->matrix);
+  // The ordering Eigen's AMDOrdering gives the full symmetric matrix (what SimplicialLDLT<Lower, AMD> does).
+  {
+    SparseMatrix full;
+    full = h->matrix.selfadjointView<Eigen::Lower>();
+    Eigen::AMDOrdering<int> amd;
+    amd(full, h->pinv);
+    if (h->pinv.size() != n) return kReordering;
+    h->p = h->pinv.inverse();
+  }
+  // The upper triangle of P A P^T, made by the very copy SimplicialLDLT<Lower, AMD> makes before every
+  // factorization (the order of the entries within a column changes the factors' rounding), with every value the
+  // index of its entry in `matrix`: where each value of `matrix` lands.
+  double* values = h->matrix.valuePtr();
+  for (int q = 0; q < h->matrix.nonZeros(); ++q) values[q] = static_cast<double>(q);
+  h->ordered.resize(n, n);
+  h->ordered.selfadjointView<Eigen::Upper>() = h->matrix.selfadjointView<Eigen::Lower>().twistedBy(h->p);
+  std::vector<int> moved(static_cast<size_t>(h->matrix.nonZeros()), -1);  // value index in `matrix` -> `ordered`
+  for (int q = 0; q < h->ordered.nonZeros(); ++q) {
+    const double source = h->ordered.valuePtr()[q];
+    if (!(source >= 0.0 && source < static_cast<double>(moved.size()))) return kInconsistent;
+    moved[static_cast<size_t>(source)] = q;
+  }
+  if (std::find(moved.begin(), moved.end(), -1) != moved.end()) return kInconsistent;
+  h->slot_ordered.resize(h->slot.size());
+  for (size_t e = 0; e < h->slot.size(); ++e) h->slot_ordered[e] = moved[static_cast<size_t>(h->slot[e])];
+  h->ldlt.analyzePattern(h->ordered);
   if (h->ldlt.info() != Eigen::Success) return kReordering;
   h->factored = false;
   return kOk;
@@ -106,10 +139,20 @@ bool SamePattern(const Handle& h, int n, const int* ia, const int* ja) {
 // multipliers at Ipopt's start came out wrong, dual infeasibility 110 instead of 4.2 on the bicycle example).
 constexpr int kMaxRefinementSteps = 10;
 
+// x = A^{-1} b from the factors of P A P^T.
+template <typename Rhs>
+Eigen::MatrixXd SolveOnce(const Handle& h, const Rhs& b) {
+  Eigen::MatrixXd y = h.p * b;
+  h.ldlt.matrixL().solveInPlace(y);
+  y = h.ldlt.vectorD().asDiagonal().inverse() * y;
+  h.ldlt.matrixU().solveInPlace(y);
+  return h.pinv * y;
+}
+
 // x = A^{-1} b for the columns of b, refined; returns the worst relative residual |b - A x|_inf / (1 + |b|_inf).
 double SolveRefined(const Handle& h, const Eigen::Ref<const Eigen::MatrixXd>& b, Eigen::MatrixXd* x,
                     int* steps) {
-  *x = h.ldlt.solve(b);
+  *x = SolveOnce(h, b);
   const auto a = h.matrix.selfadjointView<Eigen::Lower>();
   double worst = 0.0;
   for (int c = 0; c < b.cols(); ++c) {
@@ -117,7 +160,7 @@ double SolveRefined(const Handle& h, const Eigen::Ref<const Eigen::MatrixXd>& b,
     Eigen::VectorXd r = b.col(c) - a * x->col(c);
     double norm = r.lpNorm<Eigen::Infinity>();
     for (int k = 0; k < kMaxRefinementSteps && norm > 1e-15 * scale; ++k) {
-      const Eigen::VectorXd candidate = x->col(c) + h.ldlt.solve(r);
+      const Eigen::VectorXd candidate = x->col(c) + SolveOnce(h, r);
       Eigen::VectorXd r_new = b.col(c) - a * candidate;
       const double norm_new = r_new.lpNorm<Eigen::Infinity>();
       if (!(norm_new < 0.5 * norm)) break;  // no longer improving
@@ -138,10 +181,15 @@ double SolveRefined(const Handle& h, const Eigen::Ref<const Eigen::MatrixXd>& b,
 // refinements 1.3-2x slower, docs/solvers.md.)
 int Factor(Handle* h, const double* a, int* iparm) {
   double* values = h->matrix.valuePtr();
+  double* ordered = h->ordered.valuePtr();
   std::fill(values, values + h->matrix.nonZeros(), 0.0);
-  for (int p = 0; p < h->nnz; ++p) values[h->slot[static_cast<size_t>(p)]] += a[p];
+  std::fill(ordered, ordered + h->ordered.nonZeros(), 0.0);
+  for (int p = 0; p < h->nnz; ++p) {
+    values[h->slot[static_cast<size_t>(p)]] += a[p];
+    ordered[h->slot_ordered[static_cast<size_t>(p)]] += a[p];
+  }
   h->factored = false;
-  h->ldlt.factorize(h->matrix);
+  h->ldlt.factorize(h->ordered);
   if (h->ldlt.info() != Eigen::Success) return kZeroPivot;
   const Eigen::VectorXd& d = h->ldlt.vectorD();
   int positive = 0, negative = 0;

@@ -202,9 +202,11 @@ class Nlp final : public Ipopt::TNLP {
   bool eval_jac_g(Index /*n*/, const Number* x, bool /*new_x*/, Index /*m*/, Index nele_jac, Index* i_row,
                   Index* j_col, Number* values) override {
     if (values == nullptr) {
+      const std::vector<int>& rows = problem_.jacobian_rows();
+      const std::vector<int>& cols = problem_.jacobian_cols();
       for (Index e = 0; e < nele_jac; ++e) {
-        i_row[e] = problem_.jacobian_rows()[e];
-        j_col[e] = problem_.jacobian_cols()[e];
+        i_row[e] = rows[static_cast<size_t>(e)];
+        j_col[e] = cols[static_cast<size_t>(e)];
       }
       return true;
     }
@@ -214,9 +216,11 @@ class Nlp final : public Ipopt::TNLP {
               const Number* lambda, bool /*new_lambda*/, Index nele_hess, Index* i_row, Index* j_col,
               Number* values) override {
     if (values == nullptr) {
+      const std::vector<int>& rows = problem_.hessian_rows();  // each call passes the structure's call_once
+      const std::vector<int>& cols = problem_.hessian_cols();
       for (Index e = 0; e < nele_hess; ++e) {
-        i_row[e] = problem_.hessian_rows()[e];
-        j_col[e] = problem_.hessian_cols()[e];
+        i_row[e] = rows[static_cast<size_t>(e)];
+        j_col[e] = cols[static_cast<size_t>(e)];
       }
       return true;
     }

@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <random>
 #include <vector>
 
 namespace {
@@ -141,6 +144,60 @@ TEST_F(EigenLdlt, AReleasedPatternIsTakenBackAndSolvesRight) {
   Eigen::MatrixXd more = Kkt(12, 5, 1e-8);
   more(0, 11) = more(11, 0) = 0.25;  // one entry more: another pattern of the same size
   solve_checked(more);
+}
+
+// The module factors the matrix in the order Eigen's SimplicialLDLT<Lower, AMDOrdering> would, but permutes it
+// once per pattern instead of once per factorization: the solutions must be those of Eigen's own LDL^T (with
+// the module's refinement: refine while the residual exceeds 1e-15 (1 + |b|) and halves), bit for bit. A
+// scattered pattern, so that the ordering is not the identity.
+TEST_F(EigenLdlt, SolvesBitForBitAsEigensOwnOrderedLdlt) {
+  const int n = 40, m = 15;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> value(-1.0, 1.0);
+  std::uniform_int_distribution<int> index(0, n - 1);
+  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(n + m, n + m);
+  for (int i = 0; i < n; ++i) k(i, i) = 4.0 + value(rng);
+  for (int e = 0; e < 60; ++e) {
+    const int i = index(rng), j = index(rng);
+    if (i != j) k(i, j) = k(j, i) = 0.3 * value(rng);
+  }
+  for (int r = 0; r < m; ++r) {
+    for (int e = 0; e < 3; ++e) {
+      const int j = index(rng);
+      k(n + r, j) = k(j, n + r) = value(rng);
+    }
+    k(n + r, n + r) = -1e-8;
+  }
+  SetMatrix(k);
+  ASSERT_EQ(Call(11, {}, 0, nullptr), 0);
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(n + m, -1.0, 2.0);
+  std::vector<double> rhs(b.data(), b.data() + b.size()), out;
+  for (int round = 0; round < 2; ++round) {  // the second factorization reuses the first's analysis
+    ASSERT_EQ(Call(23, rhs, 1, &out), 0);
+    const Eigen::MatrixXd dense_lower = k.triangularView<Eigen::Lower>();
+    const Eigen::SparseMatrix<double> lower = dense_lower.sparseView();
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt(lower);
+    ASSERT_EQ(ldlt.info(), Eigen::Success);
+    ASSERT_GT(ldlt.permutationP().indices().cwiseNotEqual(Eigen::VectorXi::LinSpaced(n + m, 0, n + m - 1)).count(),
+              0);
+    const auto a = lower.selfadjointView<Eigen::Lower>();
+    Eigen::VectorXd x = ldlt.solve(b);
+    Eigen::VectorXd r = b - a * x;
+    double norm = r.lpNorm<Eigen::Infinity>();
+    const double scale = 1.0 + b.lpNorm<Eigen::Infinity>();
+    for (int step = 0; step < 10 && norm > 1e-15 * scale; ++step) {
+      const Eigen::VectorXd candidate = x + ldlt.solve(r);
+      const Eigen::VectorXd r_new = b - a * candidate;
+      const double norm_new = r_new.lpNorm<Eigen::Infinity>();
+      if (!(norm_new < 0.5 * norm)) break;
+      x = candidate;
+      r = r_new;
+      norm = norm_new;
+    }
+    for (int i = 0; i < n + m; ++i) EXPECT_EQ(out[static_cast<size_t>(i)], x[i]) << "entry " << i;
+    k.topLeftCorner(n, n) *= 1.5;  // new values, the same pattern
+    SetMatrix(k);
+  }
 }
 
 TEST_F(EigenLdlt, WrongInertiaIsReportedNotHidden) {
