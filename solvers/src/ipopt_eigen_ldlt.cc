@@ -137,7 +137,12 @@ bool SamePattern(const Handle& h, int n, const int* ia, const int* ja) {
 // Iterative refinement: without pivoting a small pivot costs accuracy, which a few residual corrections recover
 // (Ipopt refines its full primal-dual steps too, but not every system it solves: without this the least-squares
 // multipliers at Ipopt's start came out wrong, dual infeasibility 110 instead of 4.2 on the bicycle example).
+// A solve is refined while its residual exceeds kRefineAbove (1 + |b|_inf), Ipopt's own bar for its steps
+// (residual_ratio_max): refining down to 1e-15 took 1.7 extra back-solves and residuals per call on average,
+// 4% of an Ipopt refinement set's instructions, and changed no feasibility or PDMS figure
+// (docs/solvers.md).
 constexpr int kMaxRefinementSteps = 10;
+constexpr double kRefineAbove = 1e-10;
 
 // x = A^{-1} b from the factors of P A P^T.
 template <typename Rhs>
@@ -159,7 +164,7 @@ double SolveRefined(const Handle& h, const Eigen::Ref<const Eigen::MatrixXd>& b,
     const double scale = 1.0 + b.col(c).lpNorm<Eigen::Infinity>();
     Eigen::VectorXd r = b.col(c) - a * x->col(c);
     double norm = r.lpNorm<Eigen::Infinity>();
-    for (int k = 0; k < kMaxRefinementSteps && norm > 1e-15 * scale; ++k) {
+    for (int k = 0; k < kMaxRefinementSteps && norm > kRefineAbove * scale; ++k) {
       const Eigen::VectorXd candidate = x->col(c) + SolveOnce(h, r);
       Eigen::VectorXd r_new = b.col(c) - a * candidate;
       const double norm_new = r_new.lpNorm<Eigen::Infinity>();

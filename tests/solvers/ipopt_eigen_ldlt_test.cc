@@ -148,7 +148,7 @@ TEST_F(EigenLdlt, AReleasedPatternIsTakenBackAndSolvesRight) {
 
 // The module factors the matrix in the order Eigen's SimplicialLDLT<Lower, AMDOrdering> would, but permutes it
 // once per pattern instead of once per factorization: the solutions must be those of Eigen's own LDL^T (with
-// the module's refinement: refine while the residual exceeds 1e-15 (1 + |b|) and halves), bit for bit. A
+// the module's refinement: refine while the residual exceeds 1e-10 (1 + |b|) and halves), bit for bit. A
 // scattered pattern, so that the ordering is not the identity.
 TEST_F(EigenLdlt, SolvesBitForBitAsEigensOwnOrderedLdlt) {
   const int n = 40, m = 15;
@@ -185,7 +185,7 @@ TEST_F(EigenLdlt, SolvesBitForBitAsEigensOwnOrderedLdlt) {
     Eigen::VectorXd r = b - a * x;
     double norm = r.lpNorm<Eigen::Infinity>();
     const double scale = 1.0 + b.lpNorm<Eigen::Infinity>();
-    for (int step = 0; step < 10 && norm > 1e-15 * scale; ++step) {
+    for (int step = 0; step < 10 && norm > 1e-10 * scale; ++step) {
       const Eigen::VectorXd candidate = x + ldlt.solve(r);
       const Eigen::VectorXd r_new = b - a * candidate;
       const double norm_new = r_new.lpNorm<Eigen::Infinity>();
