@@ -5,7 +5,6 @@
 #include <cstdint>
 #include <mutex>
 #include <sstream>
-#include <unordered_map>
 
 #include "rewam/core/error.h"
 
@@ -19,10 +18,6 @@ struct Problem::HessianIndex {
 };
 
 namespace {
-
-std::int64_t Key(int row, int col) {
-  return (static_cast<std::int64_t>(row) << 32) | static_cast<std::uint32_t>(col);
-}
 
 bool AllFinite(const double* v, int n) {
   for (int i = 0; i < n; ++i) {
@@ -134,7 +129,19 @@ void Problem::SetInitialValues(const VariableBlock& block, const Eigen::VectorXd
 const Problem::HessianIndex& Problem::Hessian() const {
   HessianIndex& h = *hessian_index_;
   std::call_once(h.built, [&] {
-    std::unordered_map<std::int64_t, int> slot_of;  // (row << 32 | col) -> entry
+    // Per row, its (column, entry) pairs so far: rows hold a few dozen entries, so a linear search beats a hash
+    // map (which cost 2.7 M instructions per refinement problem, 4% of an Ipopt refinement).
+    std::vector<std::vector<std::pair<int, int>>> row_entries(static_cast<size_t>(num_variables()));
+    const auto entry = [&](int row, int col) {
+      std::vector<std::pair<int, int>>& r = row_entries[static_cast<size_t>(row)];
+      for (const auto& [c, e] : r)
+        if (c == col) return e;
+      const int e = static_cast<int>(h.rows.size());
+      r.emplace_back(col, e);
+      h.rows.push_back(row);
+      h.cols.push_back(col);
+      return e;
+    };
     h.slots.assign(terms_.size(), {});
     for (size_t k = 0; k < terms_.size(); ++k) {
       const Term& t = terms_[k];
@@ -145,13 +152,7 @@ const Problem::HessianIndex& Problem::Hessian() const {
       slots.reserve(static_cast<std::size_t>(n) * (n + 1) / 2);
       for (int i = 0; i < n; ++i) {
         for (int j = 0; j <= i; ++j) {
-          const int row = std::max(t.inputs[i], t.inputs[j]), col = std::min(t.inputs[i], t.inputs[j]);
-          const auto [it, inserted] = slot_of.emplace(Key(row, col), static_cast<int>(h.rows.size()));
-          if (inserted) {
-            h.rows.push_back(row);
-            h.cols.push_back(col);
-          }
-          slots.push_back(it->second);
+          slots.push_back(entry(std::max(t.inputs[i], t.inputs[j]), std::min(t.inputs[i], t.inputs[j])));
         }
       }
     }
