@@ -104,9 +104,15 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
     // An agent whose prediction leaves the known map (recorded maps end where recorded traffic goes on) would
     // read the lanes missing beyond it as off-road and be pushed back in vain (freeway fixtures: 8 of 113
     // agents, 39% of the agents' time, mostly infeasible): it is refined without the map, for the limits alone
-    // (no drivable constraint or check).
-    const SceneContext* agent_context =
-        context != nullptr && context->Leaves(track.agent.center) ? nullptr : context;
+    // (no drivable constraint or check). "Leaves" by its box, within the drivable margin: an agent whose centre
+    // stays on the map but whose front reaches its end is pushed back as much in vain (bench_refine's fixture
+    // sets: 10 of 216 agents, up to 80 Ceres iterations each and often still 1 mm short; one set's agents took
+    // 163 -> 94 ms, 68 -> 72 of 72 feasible).
+    const bool leaves =
+        context != nullptr &&
+        (in.point_mass ? context->Leaves(track.agent.center)
+                       : context->Leaves(track.agent.center, track.agent.length, track.agent.width, o.drivable_margin));
+    const SceneContext* agent_context = leaves ? nullptr : context;
     out.modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)] = RefineTrajectory(in, agent_context, o);
   });
 

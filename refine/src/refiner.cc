@@ -270,10 +270,20 @@ SceneContext SceneContext::FromScene(const Scene& scene, double radius, double c
   return c;
 }
 
-bool SceneContext::Leaves(const Trajectory& trajectory) const {
+bool SceneContext::Leaves(const Trajectory& trajectory, double length, double width, double margin) const {
   if (known.isEmpty()) return false;
-  return std::any_of(trajectory.Points().begin(), trajectory.Points().end(),
-                     [&](const TrajectoryPoint& p) { return !known.contains(p.pose.Position()); });
+  const Vec2 lo = known.min() + Vec2(margin, margin), hi = known.max() - Vec2(margin, margin);
+  const double hl = 0.5 * std::max(length, 0.0), hw = 0.5 * std::max(width, 0.0);
+  return std::any_of(trajectory.Points().begin(), trajectory.Points().end(), [&](const TrajectoryPoint& p) {
+    const double c = std::cos(p.pose.heading), s = std::sin(p.pose.heading);
+    for (const double a : {-hl, hl}) {
+      for (const double b : {-hw, hw}) {
+        const Vec2 corner(p.pose.x + a * c - b * s, p.pose.y + a * s + b * c);
+        if ((corner.array() < lo.array()).any() || (corner.array() > hi.array()).any()) return true;
+      }
+    }
+    return false;
+  });
 }
 
 // ---- verification

@@ -542,6 +542,29 @@ TEST(RefineSet, AnAgentDrivingOffTheKnownMapIsRefinedWithoutIt) {
     EXPECT_EQ(beyond.modes[0].ego.dense[k].pose.x, known.modes[0].ego.dense[k].pose.x) << k;
 }
 
+// ... and so is one whose centre stays on it but whose front reaches its end (within the drivable margin): a
+// drivable constraint would push it back in vain. One that stays clear of the end keeps the map.
+TEST(RefineSet, AnAgentWhoseFrontReachesTheMapsEndIsRefinedWithoutIt) {
+  SceneContext ctx = Corridor(-6.0, 6.0);
+  ctx.known = Eigen::AlignedBox2d(Vec2(-30.0, -6.0), Vec2(150.0, 6.0));
+  ModeInput mode;
+  mode.ego = NavsimFrom([](double t) { return Vec2(9 * t, 0.0); });
+  const AgentTrack reaching = StraightAgent("reaching", 110.0, 9.6);  // centre to x = 148.4, front to 150.7
+  const AgentTrack short_of_it = StraightAgent("short", 100.0, 9.6);  // front to 140.7
+  mode.agents = {reaching, short_of_it};
+  SetOptions options;
+  options.refine.backend = Backend::kCeres;
+  EXPECT_FALSE(ctx.Leaves(reaching.agent.center));
+  EXPECT_TRUE(ctx.Leaves(reaching.agent.center, 4.6, 1.9, options.refine.drivable_margin));
+  EXPECT_FALSE(ctx.Leaves(short_of_it.agent.center, 4.6, 1.9, options.refine.drivable_margin));
+  const SetResult set = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  const RefineResult& a = set.modes[0].agents[0];
+  EXPECT_FALSE(a.drivable_checked);
+  EXPECT_TRUE(a.feasible) << a.reason << " / " << a.solver_message;
+  EXPECT_TRUE(set.modes[0].agents[1].drivable_checked);
+  EXPECT_TRUE(set.modes[0].agents[1].feasible) << set.modes[0].agents[1].reason;
+}
+
 class RefineSetThreads : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(RefineSetThreads, SameResultForOneAndTwoThreads) {

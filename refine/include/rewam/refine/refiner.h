@@ -209,8 +209,11 @@ struct SceneContext {
   // goes on. Empty (a context built by hand): everywhere.
   Eigen::AlignedBox2d known;
   [[nodiscard]] bool HasMap() const { return !map.drivable.empty(); }
-  // True when a pose of `trajectory` lies outside `known` (never when `known` is empty).
-  [[nodiscard]] bool Leaves(const Trajectory& trajectory) const;
+  // True when a pose of `trajectory` lies outside `known` (never when `known` is empty). With a box (length x
+  // width centred on the poses), when a corner of it comes within `margin` of leaving `known`: a vehicle whose
+  // front reaches the end of a recorded map is pushed back by a drivable constraint in vain.
+  [[nodiscard]] bool Leaves(const Trajectory& trajectory, double length = 0.0, double width = 0.0,
+                            double margin = 0.0) const;
   // radius: map extent around the ego (the polygons within it and the field's window); <= 0 (the default):
   // what the horizon can reach, the largest of (distance from the ego + 4 s x speed + 25 m) over the ego and
   // the moving agents within 60 m of it, in [40, 200] m (a fixed 70 m let a freeway ego leave the field's
