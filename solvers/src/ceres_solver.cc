@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "solver_internal.h"
@@ -52,9 +53,22 @@ class TermCost final : public ceres::CostFunction {
       std::vector<double>& values = values_;
       std::vector<double>& jac = jac_;
       for (int i = 0; i < n; ++i) local[i] = parameters[i][0];
-      if (!term_.evaluator->Evaluate(local.data(), values.data(), jacobians != nullptr ? jac.data() : nullptr,
-                                     nullptr)) {
-        return false;
+      if (jacobians == nullptr && cached_ && std::memcmp(local.data(), cached_x_.data(), sizeof(double) * n) == 0) {
+        // The same point as the last cost-only evaluation: with variable bounds, Ceres' trust-region minimizer
+        // evaluates the cost at the step its projected line search has just accepted (and evaluated) once more.
+        // A term is a pure function of its inputs, so its values are reused, bit for bit.
+        std::copy(cached_values_.begin(), cached_values_.end(), values.begin());
+      } else {
+        cached_ = false;
+        if (!term_.evaluator->Evaluate(local.data(), values.data(), jacobians != nullptr ? jac.data() : nullptr,
+                                       nullptr)) {
+          return false;
+        }
+        if (jacobians == nullptr) {
+          cached_x_.assign(local.begin(), local.end());
+          cached_values_.assign(values.begin(), values.end());
+          cached_ = true;
+        }
       }
       if (multipliers_ == nullptr) {
         std::copy(values.begin(), values.end(), residuals);
@@ -132,6 +146,8 @@ class TermCost final : public ceres::CostFunction {
   int group_;
   std::string* error_;
   mutable std::vector<double> local_, values_, jac_, coef_;
+  mutable std::vector<double> cached_x_, cached_values_;  // the last cost-only evaluation
+  mutable bool cached_ = false;
 };
 
 class StopCallback final : public ceres::IterationCallback {
