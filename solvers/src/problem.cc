@@ -126,6 +126,26 @@ void Problem::SetInitialValues(const VariableBlock& block, const Eigen::VectorXd
   initial_.segment(block.offset, block.size) = values;
 }
 
+namespace internal {
+bool LinearTerm::Evaluate(const double* x, double* values, double* jacobian, double* hessians) const {
+  const Eigen::Index m = a_.rows(), n = a_.cols();
+  Eigen::Map<Eigen::VectorXd>(values, m).noalias() = a_ * Eigen::Map<const Eigen::VectorXd>(x, n);
+  if (jacobian != nullptr) {
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(jacobian, m, n) = a_;
+  }
+  if (hessians != nullptr) std::fill(hessians, hessians + m * n * n, 0.0);
+  return true;
+}
+}  // namespace internal
+
+int Problem::AddLinearConstraint(const std::string& name, const Eigen::MatrixXd& a,
+                                 const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower,
+                                 const Eigen::VectorXd& upper) {
+  if (a.rows() < 1 || a.cols() < 1) throw Error("term '" + name + "': a linear constraint needs a non-empty A");
+  if (!a.allFinite()) throw Error("term '" + name + "': the coefficients A must be finite");
+  return AddTerm(TermKind::kConstraint, name, std::make_unique<internal::LinearTerm>(a), inputs, lower, upper);
+}
+
 const Problem::HessianIndex& Problem::Hessian() const {
   HessianIndex& h = *hessian_index_;
   std::call_once(h.built, [&] {
@@ -147,6 +167,8 @@ const Problem::HessianIndex& Problem::Hessian() const {
       const Term& t = terms_[k];
       // Terms with second derivatives, and every residual term (its Gauss-Newton block J^T J needs none).
       if (!t.evaluator->has_second_order() && t.kind != TermKind::kResidual) continue;
+      // A linear constraint's Hessian is zero: no entries (its dense rows would fill the pattern).
+      if (t.evaluator->is_linear() && t.kind == TermKind::kConstraint) continue;
       const int n = static_cast<int>(t.inputs.size());
       std::vector<int>& slots = h.slots[k];
       slots.reserve(static_cast<std::size_t>(n) * (n + 1) / 2);
@@ -222,7 +244,10 @@ int Problem::AddTerm(TermKind kind, const std::string& name,
   }
   max_value_size_ = std::max(max_value_size_, n + m);
   max_first_order_size_ = std::max(max_first_order_size_, n * m + m + n);
-  max_term_size_ = std::max(max_term_size_, n * n * m + n * m + m + n);
+  // EvalHessian skips linear constraints, so their (zero) second derivatives need no scratch.
+  if (!(evaluator->is_linear() && kind == TermKind::kConstraint)) {
+    max_term_size_ = std::max(max_term_size_, n * n * m + n * m + m + n);
+  }
   t.evaluator = std::move(evaluator);
   terms_.push_back(std::move(t));
   if (hessian_index_ == nullptr || hessian_index_->done) hessian_index_ = std::make_unique<HessianIndex>();
@@ -358,6 +383,7 @@ bool Problem::EvalHessian(const double* x, double sigma, const double* lambda, d
   std::vector<double> scratch(static_cast<std::size_t>(max_term_size_) + 1);
   for (size_t term = 0; term < terms_.size(); ++term) {
     const Term& t = terms_[term];
+    if (t.evaluator->is_linear() && t.kind == TermKind::kConstraint) continue;  // zero Hessian, no entries
     const std::vector<int>& slots = index.slots[term];
     const int n = static_cast<int>(t.inputs.size());
     const int m = t.num_outputs;

@@ -7,6 +7,7 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <set>
@@ -223,6 +224,65 @@ TEST(Problem, GaussNewtonHessianIsJacobianTransposeJacobian) {
   p.AddCost<1>("general", Square{}, {x.Element(1)});
   gn.resize(p.hessian_rows().size());
   EXPECT_FALSE(p.EvalGaussNewtonHessian(at, 1.0, gn.data()));
+}
+
+// A linear constraint of 40 inputs (more than automatic differentiation's second order allows): its values and
+// Jacobian are A x and A, it adds no Hessian entries (so a long row leaves the pattern banded), the problem
+// stays second order, and Append clones it.
+TEST(Problem, LinearConstraintHasAConstantJacobianAndNoHessianEntries) {
+  Problem p;
+  const VariableBlock x = p.AddVariables("x", 41);
+  for (int i = 0; i + 1 < 41; ++i) p.AddResidual<2, 2>("bilinear", Bilinear{}, {x.Segment(i, 2)});
+  const size_t banded = p.hessian_rows().size();
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::MatrixXd a(3, 40);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 40; ++c) a(r, c) = u(rng);
+  std::vector<VariableBlock> every_other;  // x0, x2, ..., x38, then x1, x3, ..., x39: 40 distinct inputs
+  for (int i = 0; i < 40; ++i) every_other.push_back(x.Element(i < 20 ? 2 * i : 2 * (i - 20) + 1));
+  const Eigen::Vector3d lo(-1.0, -kInfinity, 0.5), up(1.0, 2.0, 0.5);
+  const int term = p.AddLinearConstraint("fit", a, every_other, lo, up);
+  EXPECT_EQ(p.num_constraints(), 3);
+  EXPECT_EQ(p.num_equalities(), 1);
+  EXPECT_EQ(p.jacobian_rows().size(), 120u);
+  EXPECT_EQ(p.hessian_rows().size(), banded);
+  EXPECT_TRUE(p.has_second_order());
+  EXPECT_TRUE(p.terms()[static_cast<size_t>(term)].evaluator->is_linear());
+
+  Eigen::VectorXd at(41);
+  for (int i = 0; i < 41; ++i) at[i] = u(rng);
+  Eigen::VectorXd xs(40);
+  for (int i = 0; i < 40; ++i) xs[i] = at[every_other[static_cast<size_t>(i)].offset];
+  Eigen::Vector3d c;
+  ASSERT_TRUE(p.EvalConstraints(at.data(), c.data()));
+  EXPECT_LE((c - a * xs).cwiseAbs().maxCoeff(), 1e-12);
+  std::vector<double> jac(p.jacobian_rows().size());
+  ASSERT_TRUE(p.EvalConstraintJacobian(at.data(), nullptr, jac.data()));
+  for (size_t e = 0; e < jac.size(); ++e) {
+    const int row = p.jacobian_rows()[e], col = p.jacobian_cols()[e];
+    const int i = static_cast<int>(std::find_if(every_other.begin(), every_other.end(),
+                                                [&](const VariableBlock& b) { return b.offset == col; }) -
+                                   every_other.begin());
+    EXPECT_EQ(jac[e], a(row, i));
+  }
+  const Eigen::VectorXd lambda = Eigen::Vector3d(2.0, -1.0, 4.0);
+  const DerivativeCheck check = CheckDerivatives(p, at, 1e-6, 1.0, lambda);
+  EXPECT_LT(check.jacobian_error, 1e-7) << check.worst;
+  EXPECT_LT(check.hessian_error, 1e-5) << check.worst;  // the residuals' Hessian; the constraint adds zero
+
+  Problem stacked;
+  stacked.Append(p, "a.");
+  stacked.Append(p, "b.");
+  EXPECT_EQ(stacked.hessian_rows().size(), 2 * banded);
+  EXPECT_TRUE(stacked.terms().back().evaluator->is_linear());
+
+  EXPECT_THROW(p.AddLinearConstraint("bad", Eigen::MatrixXd::Constant(1, 2, NAN), {x.Segment(0, 2)},
+                                     Eigen::VectorXd::Zero(1), Eigen::VectorXd::Ones(1)),
+               Error);
+  EXPECT_THROW(p.AddLinearConstraint("short", Eigen::MatrixXd::Ones(1, 3), {x.Segment(0, 2)},
+                                     Eigen::VectorXd::Zero(1), Eigen::VectorXd::Ones(1)),
+               Error);
 }
 
 }  // namespace

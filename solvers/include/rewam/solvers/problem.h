@@ -71,6 +71,26 @@ class TermEvaluator {
   [[nodiscard]] virtual bool Evaluate(const double* x, double* values, double* jacobian,
                                       double* hessians) const = 0;
   [[nodiscard]] virtual std::unique_ptr<TermEvaluator> Clone() const = 0;
+  // Values linear in the inputs (A x): the Hessians are zero, so a linear constraint adds no Hessian entries.
+  [[nodiscard]] virtual bool is_linear() const { return false; }
+};
+
+// A linear term, values = A x (A: M x N, any N): constant Jacobian, zero Hessians.
+class LinearTerm final : public TermEvaluator {
+ public:
+  explicit LinearTerm(Eigen::MatrixXd a) : a_(std::move(a)) {}
+  [[nodiscard]] int num_inputs() const override { return static_cast<int>(a_.cols()); }
+  [[nodiscard]] int num_outputs() const override { return static_cast<int>(a_.rows()); }
+  [[nodiscard]] bool has_second_order() const override { return true; }
+  [[nodiscard]] bool is_linear() const override { return true; }
+  [[nodiscard]] std::unique_ptr<TermEvaluator> Clone() const override {
+    return std::make_unique<LinearTerm>(*this);
+  }
+  [[nodiscard]] bool Evaluate(const double* x, double* values, double* jacobian,
+                              double* hessians) const override;
+
+ private:
+  Eigen::MatrixXd a_;
 };
 
 template <typename T, int Size>
@@ -233,6 +253,13 @@ class Problem {
     return AddConstraint<N, M>(name, std::move(f), inputs, Eigen::VectorXd::Constant(M, lower),
                                Eigen::VectorXd::Constant(M, upper));
   }
+
+  // lower <= A x_S <= upper, a linear constraint of M = A.rows() rows on N = A.cols() inputs (any N: no
+  // automatic differentiation, constant Jacobian, and no Hessian entries, so a long dense row adds nothing to
+  // the Hessian's pattern). Throws rewam::Error on a non-finite A or as AddConstraint.
+  int AddLinearConstraint(const std::string& name, const Eigen::MatrixXd& a,
+                          const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower,
+                          const Eigen::VectorXd& upper);
 
   // Appends a copy of `other` with its variables shifted behind this problem's (block-diagonal stacking:
   // costs add, constraints are stacked). Returns the offset of `other`'s first variable; term names get
