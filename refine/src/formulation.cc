@@ -350,25 +350,6 @@ struct YawAccelCost {  // inputs (s_k, u_k)
   }
 };
 
-// z_k - z_{k-1} - c a_k = 0 (inputs z_{k-1}, a_k, z_k) and z_0 - c a_0 = 0 (inputs a_0, z_0): a running
-// linear combination, so that a 40-term linear constraint keeps a banded, second-order-friendly structure.
-struct ChainStep {
-  double c;
-  template <typename T>
-  bool operator()(const T* x, T* r) const {
-    r[0] = x[2] - x[0] - c * x[1];
-    return true;
-  }
-};
-struct ChainFirst {
-  double c;
-  template <typename T>
-  bool operator()(const T* x, T* r) const {
-    r[0] = x[1] - c * x[0];
-    return true;
-  }
-};
-
 double Clamp(double x, double lo, double hi) { return std::min(std::max(x, lo), hi); }
 
 // ---- single shooting (Ceres): the states are rolled out from the controls inside every term
@@ -801,31 +782,21 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   }
   // NAVSIM's longitudinal-acceleration check fits one quadratic to all 41 samples (SG(41, 2), comfort.h),
   // which can overshoot pointwise bounds at the ends: bound the fitted values at t = 0, 2 and 4 s too. The
-  // samples are (a_0, ..., a_39, a_39) as the verification reads them.
+  // samples are (a_0, ..., a_39, a_39) as the verification reads them: each fitted value is linear in the 40
+  // accelerations, one dense linear row (no Hessian entries; its 40 Jacobian entries are constant).
   {
     const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
-    for (int row : {0, kSteps / 2, kSteps}) {
-      std::vector<double> c(kSteps);
-      for (int k = 0; k < kSteps; ++k) c[static_cast<size_t>(k)] = S(row, k);
-      c[kSteps - 1] += S(row, kSteps);
-      Eigen::VectorXd z0(kSteps), zlo = Eigen::VectorXd::Constant(kSteps, -kInfinity),
-                                  zup = Eigen::VectorXd::Constant(kSteps, kInfinity);
-      double acc = 0.0;
-      for (int k = 0; k < kSteps; ++k) {
-        acc += c[static_cast<size_t>(k)] * u_init(2 * k);
-        z0(k) = acc;
-      }
-      zlo(kSteps - 1) = lim.lon_accel_min * m;
-      zup(kSteps - 1) = lim.lon_accel_max * m;
-      const VariableBlock z = p.AddVariables(name("sg_accel_fit", row), z0, zlo, zup);
-      p.AddConstraint<2, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), 0), ChainFirst{c[0]},
-                            {u.Element(0), z.Element(0)}, 0.0, 0.0);
-      for (int k = 1; k < kSteps; ++k) {
-        p.AddConstraint<3, 1>(name(("sg_chain_" + std::to_string(row)).c_str(), k),
-                              ChainStep{c[static_cast<size_t>(k)]},
-                              {z.Element(k - 1), u.Element(2 * k), z.Element(k)}, 0.0, 0.0);
-      }
+    const int fit_rows[3] = {0, kSteps / 2, kSteps};
+    Eigen::MatrixXd a(3, kSteps);
+    for (int q = 0; q < 3; ++q) {
+      for (int k = 0; k < kSteps; ++k) a(q, k) = S(fit_rows[q], k);
+      a(q, kSteps - 1) += S(fit_rows[q], kSteps);
     }
+    std::vector<VariableBlock> accelerations;
+    for (int k = 0; k < kSteps; ++k) accelerations.push_back(u.Element(2 * k));
+    p.AddLinearConstraint("sg_accel_fit", a, accelerations,
+                          Eigen::Vector3d::Constant(lim.lon_accel_min * m),
+                          Eigen::Vector3d::Constant(lim.lon_accel_max * m));
   }
   // Drivable area by corners.
   if (field != nullptr && !field->Empty()) {

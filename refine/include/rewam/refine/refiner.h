@@ -28,7 +28,8 @@
 //             problem stays posed.
 //   accel fit NAVSIM fits one quadratic to the 41 longitudinal accelerations (SG(41, 2)); its values at t =
 //   0, 2, 4 s
-//             are bounded like a (three running-sum chains of auxiliary variables keep the problem banded).
+//             are bounded like a (three dense linear rows in the 40 accelerations, solvers'
+//             AddLinearConstraint: no Hessian entries, so the problem stays banded).
 //   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 between the discs covering the ego box and those
 //             covering each obstacle box at the same time: n equal discs along a box's length, radius
 //             hypot(l / 2n, w / 2), n the fewest that stick out of its sides by at most 0.3 m (3 for a car, 7
