@@ -24,6 +24,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <new>
@@ -224,13 +225,15 @@ int Solve(Handle* h, int nrhs, double* b, double* x, int* iparm) {
   return kOk;
 }
 
-// The last handle this thread released, kept for its analysed pattern: the refiner solves many problems of one
-// structure in a row (a set's agents, the modes' egos), and the analysis (the fill-reducing ordering and the
-// elimination tree) is about 1 ms of a 12 ms refinement. An analysis of the same pattern takes it back; the
-// ordering is deterministic, so results do not depend on it. (A DSO's thread-local destructors keep it loaded
-// until they have run.)
-thread_local std::unique_ptr<Handle> spare;
-// Set when this thread's `spare` has been destroyed (thread exit): an Ipopt application that outlives it (one
+// The last handles this thread released, kept for their analysed patterns: the refiner solves many problems of a
+// few structures in turn (a set's agents, the modes' egos), and each Ipopt solve analyses two patterns (its
+// least-squares multiplier system and its KKT system). The analysis (the fill-reducing ordering and the
+// elimination tree) is about 6 M instructions, 1 ms of a 7 ms refinement. An analysis of a kept pattern takes its
+// handle back; the ordering is deterministic, so results do not depend on it. At most kSpares are kept, the most
+// recently released last. (A DSO's thread-local destructors keep them loaded until they have run.)
+constexpr std::size_t kSpares = 4;
+thread_local std::vector<std::unique_ptr<Handle>> spares;
+// Set when this thread's `spares` have been destroyed (thread exit): an Ipopt application that outlives it (one
 // kept in another thread_local, destroyed later) then releases its handle by deleting it. A bool has no destructor,
 // so it stays readable to the end of the thread.
 thread_local bool spare_destroyed = false;
@@ -274,9 +277,10 @@ __attribute__((visibility("default"))) void pardiso(void** pt, const int* maxfct
         if (spare_destroyed) {
           delete h;
         } else {
-          thread_local SpareGuard guard;  // constructed after `spare`'s first use, so destroyed before it
+          thread_local SpareGuard guard;  // constructed after `spares`' first use, so destroyed before it
           (void)guard;
-          spare.reset(h);
+          spares.emplace_back(h);
+          if (spares.size() > kSpares) spares.erase(spares.begin());
         }
       }
       pt[0] = nullptr;
@@ -293,10 +297,19 @@ __attribute__((visibility("default"))) void pardiso(void** pt, const int* maxfct
       return;
     }
     if (first == 1) {
-      if (h == nullptr && spare != nullptr && SamePattern(*spare, *n, ia, ja)) {
-        h = spare.release();  // analysed already
-        pt[0] = h;
-      } else {
+      bool analysed = false;
+      if (h == nullptr) {
+        for (auto it = spares.rbegin(); it != spares.rend(); ++it) {
+          if (SamePattern(**it, *n, ia, ja)) {
+            h = it->release();  // analysed already
+            spares.erase(std::next(it).base());
+            pt[0] = h;
+            analysed = true;
+            break;
+          }
+        }
+      }
+      if (!analysed) {
         if (h == nullptr) {
           h = new Handle();
           pt[0] = h;

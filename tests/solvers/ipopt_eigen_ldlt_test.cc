@@ -118,8 +118,8 @@ TEST_F(EigenLdlt, FactorsAKktSystemWithItsInertiaAndSolvesIt) {
   EXPECT_LE((3.0 * k * x3 - b).lpNorm<Eigen::Infinity>(), 1e-12);
 }
 
-// Ipopt releases the handle after every solve and analyses the next problem afresh; a released pattern is kept
-// (per thread) and taken back by the next analysis of the same pattern. Either way every solve must be right,
+// Ipopt releases the handle after every solve and analyses the next problem afresh; released patterns are kept
+// (per thread, the last few) and taken back by the next analysis of the same pattern. Either way every solve must be right,
 // and a handle taken back must be factored before it solves.
 TEST_F(EigenLdlt, AReleasedPatternIsTakenBackAndSolvesRight) {
   const auto solve_checked = [&](const Eigen::MatrixXd& k) {
@@ -144,6 +144,13 @@ TEST_F(EigenLdlt, AReleasedPatternIsTakenBackAndSolvesRight) {
   Eigen::MatrixXd more = Kkt(12, 5, 1e-8);
   more(0, 11) = more(11, 0) = 0.25;  // one entry more: another pattern of the same size
   solve_checked(more);
+  // Released patterns are kept a few at a time (Ipopt analyses two per solve): earlier ones are taken back too,
+  // from the middle of the kept ones.
+  solve_checked(Kkt(12, 5, 1e-8));
+  solve_checked(Kkt(9, 3, 1e-6));
+  solve_checked(more);
+  for (int m = 1; m <= 6; ++m) solve_checked(Kkt(8 + m, m, 1e-8));  // more patterns than are kept
+  solve_checked(Kkt(12, 5, 1e-8));
 }
 
 // The module factors the matrix in the order Eigen's SimplicialLDLT<Lower, AMDOrdering> would, but permutes it
