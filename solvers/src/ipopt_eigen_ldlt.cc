@@ -226,8 +226,8 @@ int Solve(Handle* h, int nrhs, double* b, double* x, int* iparm) {
 }
 
 // The last handles this thread released, kept for their analysed patterns: the refiner solves many problems of a
-// few structures in turn (a set's agents, the modes' egos), and each Ipopt solve analyses two patterns (its
-// least-squares multiplier system and its KKT system). The analysis (the fill-reducing ordering and the
+// few structures in turn (a set's agents with and without the map, pedestrians, the modes' egos with their
+// clearance rows), one analysis per Ipopt solve. The analysis (the fill-reducing ordering and the
 // elimination tree) is about 6 M instructions, 1 ms of a 7 ms refinement. An analysis of a kept pattern takes its
 // handle back; the ordering is deterministic, so results do not depend on it. At most kSpares are kept, the most
 // recently released last. (A DSO's thread-local destructors keep them loaded until they have run.)

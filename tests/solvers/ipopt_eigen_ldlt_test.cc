@@ -144,8 +144,8 @@ TEST_F(EigenLdlt, AReleasedPatternIsTakenBackAndSolvesRight) {
   Eigen::MatrixXd more = Kkt(12, 5, 1e-8);
   more(0, 11) = more(11, 0) = 0.25;  // one entry more: another pattern of the same size
   solve_checked(more);
-  // Released patterns are kept a few at a time (Ipopt analyses two per solve): earlier ones are taken back too,
-  // from the middle of the kept ones.
+  // Released patterns are kept a few at a time (a set's problems come in a few structures, in turn): earlier
+  // ones are taken back too, from the middle of the kept ones.
   solve_checked(Kkt(12, 5, 1e-8));
   solve_checked(Kkt(9, 3, 1e-6));
   solve_checked(more);
