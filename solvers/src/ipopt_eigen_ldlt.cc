@@ -46,6 +46,10 @@ struct Handle {
   std::vector<int> ia, ja;       // the analysed pattern (to check later calls against)
   std::vector<int> slot;         // input entry -> value index in `matrix` (duplicates add up)
   std::vector<int> slot_ordered; // input entry -> value index in `ordered`
+  // Whether no two input entries share a slot (Ipopt merges duplicates): then a factorization assigns the values
+  // and zeroes only the entries no input reaches (the added diagonal), instead of clearing both arrays and adding.
+  bool distinct_slots = false;
+  std::vector<int> unreached, unreached_ordered;  // value indices in `matrix` / `ordered` no input entry reaches
   SparseMatrix matrix;           // lower triangle, compressed columns (for the residuals of the refinement)
   Permutation p, pinv;           // AMD: ordered = P A P^T
   SparseMatrix ordered;          // upper triangle of P A P^T, compressed columns (what is factored)
@@ -124,6 +128,17 @@ int Analyse(Handle* h, int n, const int* ia, const int* ja) {
   if (std::find(moved.begin(), moved.end(), -1) != moved.end()) return kInconsistent;
   h->slot_ordered.resize(h->slot.size());
   for (size_t e = 0; e < h->slot.size(); ++e) h->slot_ordered[e] = moved[static_cast<size_t>(h->slot[e])];
+  std::vector<int> hits(static_cast<size_t>(h->matrix.nonZeros()), 0);
+  for (const int q : h->slot) ++hits[static_cast<size_t>(q)];
+  h->distinct_slots = std::all_of(hits.begin(), hits.end(), [](int c) { return c <= 1; });
+  h->unreached.clear();
+  h->unreached_ordered.clear();
+  for (size_t q = 0; q < hits.size(); ++q) {
+    if (hits[q] == 0) {
+      h->unreached.push_back(static_cast<int>(q));
+      h->unreached_ordered.push_back(moved[q]);
+    }
+  }
   h->ldlt.analyzePattern(h->ordered);
   if (h->ldlt.info() != Eigen::Success) return kReordering;
   h->factored = false;
@@ -188,11 +203,21 @@ double SolveRefined(const Handle& h, const Eigen::Ref<const Eigen::MatrixXd>& b,
 int Factor(Handle* h, const double* a, int* iparm) {
   double* values = h->matrix.valuePtr();
   double* ordered = h->ordered.valuePtr();
-  std::fill(values, values + h->matrix.nonZeros(), 0.0);
-  std::fill(ordered, ordered + h->ordered.nonZeros(), 0.0);
-  for (int p = 0; p < h->nnz; ++p) {
-    values[h->slot[static_cast<size_t>(p)]] += a[p];
-    ordered[h->slot_ordered[static_cast<size_t>(p)]] += a[p];
+  if (h->distinct_slots) {
+    for (const int q : h->unreached) values[q] = 0.0;
+    for (const int q : h->unreached_ordered) ordered[q] = 0.0;
+    for (int p = 0; p < h->nnz; ++p) {
+      const double v = 0.0 + a[p];  // what adding to a cleared entry gives, bit for bit (-0.0 becomes +0.0)
+      values[h->slot[static_cast<size_t>(p)]] = v;
+      ordered[h->slot_ordered[static_cast<size_t>(p)]] = v;
+    }
+  } else {
+    std::fill(values, values + h->matrix.nonZeros(), 0.0);
+    std::fill(ordered, ordered + h->ordered.nonZeros(), 0.0);
+    for (int p = 0; p < h->nnz; ++p) {
+      values[h->slot[static_cast<size_t>(p)]] += a[p];
+      ordered[h->slot_ordered[static_cast<size_t>(p)]] += a[p];
+    }
   }
   h->factored = false;
   h->ldlt.factorize(h->ordered);

@@ -153,6 +153,26 @@ TEST_F(EigenLdlt, AReleasedPatternIsTakenBackAndSolvesRight) {
   solve_checked(Kkt(12, 5, 1e-8));
 }
 
+// Entries given twice add up (the module's slower path; Ipopt itself merges duplicates): the same solution as
+// with the entry given once.
+TEST_F(EigenLdlt, DuplicateEntriesAddUp) {
+  const Eigen::MatrixXd k = Kkt(12, 5, 1e-8);
+  SetMatrix(k);
+  // Row 0's second entry (0, 1) = -0.5 given as -0.2 and -0.3.
+  ASSERT_EQ(ja_[1], 2);
+  ja_.insert(ja_.begin() + 2, 2);
+  values_[1] = -0.2;
+  values_.insert(values_.begin() + 2, -0.3);
+  for (size_t i = 1; i < ia_.size(); ++i) ++ia_[i];
+  ASSERT_EQ(Call(11, {}, 0, nullptr), 0);
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(17, -1.0, 2.0);
+  std::vector<double> rhs(b.data(), b.data() + b.size()), out;
+  ASSERT_EQ(Call(23, rhs, 1, &out), 0);
+  const Eigen::VectorXd x = Eigen::Map<Eigen::VectorXd>(out.data(), 17);
+  EXPECT_LE((k * x - b).lpNorm<Eigen::Infinity>(), 1e-12);
+  EXPECT_EQ(iparm_[22], 5);
+}
+
 // The module factors the matrix in the order Eigen's SimplicialLDLT<Lower, AMDOrdering> would, but permutes it
 // once per pattern instead of once per factorization: the solutions must be those of Eigen's own LDL^T (with
 // the module's refinement: refine while the residual exceeds 1e-10 (1 + |b|) and halves), bit for bit. A
