@@ -23,7 +23,8 @@
 // Derivatives come from Eigen's forward-mode AutoDiffScalar with a fixed derivative size N (first order) and
 // the same type nested in itself (second order, exact Hessians; only for N <= kMaxSecondOrderInputs, above
 // which a term has first derivatives only and Ipopt must use a limited-memory Hessian). Use ADL-friendly
-// maths in functors (`using std::sin; sin(x)`), no std:: qualification on calls taking T.
+// maths in functors (`using std::sin; sin(x)`), no std:: qualification on calls taking T. A linear constraint
+// (AddLinearConstraint) needs no functor: any number of inputs, a constant Jacobian and no Hessian entries.
 //
 // Problems with the same structure can be stacked into one block-diagonal problem (Append), which is how many
 // small problems are solved in one call. A Problem is not thread-safe to modify; its const evaluation methods
