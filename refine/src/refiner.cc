@@ -948,10 +948,10 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       }
     }
     // ... and can cut a corner of the drivable area that the refined trajectory keeps (DAC sees the simulation,
-    // which lags the plan in turns): when the input's simulation stayed inside, re-solve with the drivable margin
-    // 0.25 m deeper (at most 0.6 m), and keep that result if its simulation stays inside.
+    // which lags the plan in turns): re-solve with the drivable margin 0.25 m deeper (at most 0.6 m), and keep
+    // that result if its simulation stays inside. Also when the input's simulation left too (a model sample
+    // cutting the turn): its DAC is 0 either way, and the deeper solve can make it 1.
     if (result.source == Source::kRefined && result.feasible && result.after.metric_off_drivable_steps > 0 &&
-        result.before.metric_computed && result.before.metric_off_drivable_steps == 0 &&
         options.drivable_margin + kDrivableMarginStep <= kMaxDrivableMargin &&
         options.time_budget_s - result.seconds > 0.0) {
       RefineOptions deeper = options;

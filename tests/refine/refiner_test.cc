@@ -702,6 +702,38 @@ TEST(Verify, CountsTheStepsAtWhichTheMetricsSimulationLeavesTheDrivableArea) {
   EXPECT_NE(past.Summary().find("metric leaves the drivable area"), std::string::npos) << past.Summary();
 }
 
+// A model sample that cuts a left turn at a four-way junction (the shipped model's level-4 ego of mode 3 in test
+// scene syn-four_way-3003-0000010): its own simulation leaves the drivable area, and so does that of its
+// refinement at the default 0.1 m drivable margin. The refiner solves it again 0.25 m deeper, where the simulation
+// stays inside, although the input's did not (DAC 0 either way before the deeper solve).
+TEST(RefineTrajectory, SolvesAgainDeeperWhenTheMetricsSimulationLeavesTheRoadEvenIfTheInputsDid) {
+  GeneratorOptions g;
+  g.seed = 3003;
+  const Scene scene = SceneGenerator(g).Generate(10);
+  ASSERT_EQ(scene.id, "syn-four_way-3003-0000010");
+  const SceneContext ctx = SceneContext::FromScene(scene);
+  RefineInput in;
+  in.trajectory = Trajectory::FromPoses({{2.6793, 0.0002, -0.0003},
+                                         {5.2480, 0.0008, -0.0007},
+                                         {7.9311, 0.0030, -0.0126},
+                                         {10.7974, -0.0275, -0.0328},
+                                         {13.5059, -0.0397, -0.1460},
+                                         {17.0461, -0.4322, -0.1150},
+                                         {20.6269, -0.6944, -0.1800},
+                                         {24.8792, -1.9719, -0.1656}},
+                                        0.5, 0.5);
+  in.initial = EgoInitialState(scene);
+  in.vehicle = scene.ego.vehicle;
+  RefineOptions o;
+  o.backend = Backend::kCeres;
+  const RefineResult r = RefineTrajectory(in, &ctx, o);
+  EXPECT_GT(r.before.metric_off_drivable_steps, 0) << r.before.Summary();
+  EXPECT_EQ(r.source, Source::kRefined) << r.reason;
+  EXPECT_TRUE(r.feasible) << r.after.Summary();
+  EXPECT_EQ(r.after.metric_off_drivable_steps, 0) << r.after.Summary();
+  EXPECT_NE(r.solver_message.find("drivable margin 0.35"), std::string::npos) << r.solver_message;
+}
+
 // The metric guard (the NC/DAC rule on the PDMS itself): a plan the metric finds off the road where the input is
 // on it goes back to the enforced input when that one is no worse, else to the input; a plan no worse stays.
 TEST(GuardWithMetric, AWorsePlanFallsBackToTheEnforcedInputThenToTheInput) {
