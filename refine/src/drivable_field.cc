@@ -10,6 +10,8 @@ namespace rewam::refine {
 namespace {
 
 constexpr double kFar = 1e20;
+// m: cells whose grid depth is within this of the boundary get the exact distance (at least 4 cells).
+constexpr double kExactBand = 1.5;
 
 // 1-D squared distance transform of f (Felzenszwalb & Huttenlocher, "Distance Transforms of Sampled
 // Functions").
@@ -92,6 +94,61 @@ void CatmullRom(double t, double w[4], double dw[4], double ddw[4]) {
   ddw[3] = 0.5 * (6 * t - 2);
 }
 
+// The union's boundary as segments of at most kMaxPiece metres: the parts of the polygons' edges that no other
+// polygon covers. Each edge is cut into pieces of at most `probe` metres, and a piece is kept when the point just
+// outside its midpoint (1e-6 m along the outward normal; rings are counter-clockwise) lies in no polygon, so a seam
+// shared by two lanes and an edge inside another polygon are left out. Consecutive kept pieces of an edge are
+// joined up to kMaxPiece (short segments keep the cells each one is splatted over few).
+struct Segment {
+  Vec2 a, b;
+};
+constexpr double kMaxPiece = 2.0;
+
+std::vector<Segment> UnionBoundary(const std::vector<Polygon>& polygons, double probe) {
+  std::vector<Segment> out;
+  for (const Polygon& polygon : polygons) {
+    const auto& ring = polygon.Ring();
+    const size_t n = ring.size();
+    if (n < 3) continue;
+    for (size_t e = 0; e < n; ++e) {
+      const Vec2& a = ring[e];
+      const Vec2& c = ring[(e + 1) % n];
+      const Vec2 d = c - a;
+      const double len = d.norm();
+      if (!(len > 0.0)) continue;
+      const Vec2 outward(d.y() / len, -d.x() / len);
+      const int pieces = std::max(1, static_cast<int>(std::ceil(len / probe)));
+      bool open = false;  // the last segment of `out` belongs to this edge and can grow
+      for (int k = 0; k < pieces; ++k) {
+        const double t0 = static_cast<double>(k) / pieces, t1 = static_cast<double>(k + 1) / pieces;
+        const Vec2 q = a + 0.5 * (t0 + t1) * d + 1e-6 * outward;
+        const bool covered = std::any_of(polygons.begin(), polygons.end(), [&](const Polygon& o) {
+          return &o != &polygon && o.Contains(q);
+        });
+        if (covered) {
+          open = false;
+          continue;
+        }
+        const Vec2 p0 = a + t0 * d, p1 = a + t1 * d;
+        if (open && (out.back().b - out.back().a).norm() + (p1 - p0).norm() <= kMaxPiece) {
+          out.back().b = p1;
+        } else {
+          out.push_back({p0, p1});
+          open = true;
+        }
+      }
+    }
+  }
+  return out;
+}
+
+double SegmentDistance(const Vec2& p, const Segment& s) {
+  const Vec2 d = s.b - s.a;
+  const double l2 = d.squaredNorm();
+  const double t = l2 > 0.0 ? std::clamp((p - s.a).dot(d) / l2, 0.0, 1.0) : 0.0;
+  return (p - (s.a + t * d)).norm();
+}
+
 }  // namespace
 
 DrivableField DrivableField::Build(const std::vector<Polygon>& polygons, const Eigen::AlignedBox2d& window,
@@ -155,6 +212,32 @@ DrivableField DrivableField::Build(const std::vector<Polygon>& polygons, const E
       const double d = to_inside[i] >= kFar ? 1e3 : std::sqrt(to_inside[i]);
       field.values_[i] = -(d - 0.5) * cell;
     }
+  }
+  // Near the boundary the grid values above are off by up to about half a cell (the boundary can lie anywhere
+  // between an inside and an outside cell centre), which is more than the refiner's drivable margin (0.1 m at
+  // 0.25 m cells). Cells within kExactBand of the boundary take the exact distance to the union's boundary
+  // instead, signed by the (exact) inside test of their centre: the smooth field then follows the boundary to
+  // the interpolation error (DrivableFieldTest).
+  const double band = std::max(kExactBand, 4.0 * cell);
+  const double reach = band + cell;  // covers the grid values' error
+  std::vector<double> exact(inside.size(), kFar);
+  for (const Segment& s : UnionBoundary(polygons, 0.5 * cell)) {
+    const double x0 = std::min(s.a.x(), s.b.x()) - reach, x1 = std::max(s.a.x(), s.b.x()) + reach;
+    const double y0 = std::min(s.a.y(), s.b.y()) - reach, y1 = std::max(s.a.y(), s.b.y()) + reach;
+    const int i0 = std::max(0, static_cast<int>(std::ceil((x0 - lo.x()) / cell)));
+    const int i1 = std::min(cols - 1, static_cast<int>(std::floor((x1 - lo.x()) / cell)));
+    const int j0 = std::max(0, static_cast<int>(std::ceil((y0 - lo.y()) / cell)));
+    const int j1 = std::min(rows - 1, static_cast<int>(std::floor((y1 - lo.y()) / cell)));
+    for (int j = j0; j <= j1; ++j) {
+      for (int i = i0; i <= i1; ++i) {
+        const size_t k = static_cast<size_t>(j) * cols + i;
+        if (std::abs(field.values_[k]) > band) continue;
+        exact[k] = std::min(exact[k], SegmentDistance(lo + Vec2(i * cell, j * cell), s));
+      }
+    }
+  }
+  for (size_t k = 0; k < exact.size(); ++k) {
+    if (exact[k] < kFar) field.values_[k] = inside[k] ? exact[k] : -exact[k];
   }
   return field;
 }

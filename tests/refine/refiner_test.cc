@@ -245,6 +245,48 @@ INSTANTIATE_TEST_SUITE_P(Backends, LeadWeight, ::testing::Values("ipopt", "ceres
 INSTANTIATE_TEST_SUITE_P(Backends, Geometry,
                          ::testing::Values("ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag"), BackendTestName);
 
+// Near the boundary (where the refiner's drivable rows bind) the field is exact up to its interpolation error,
+// wherever the boundary falls between cell centres: edges at offsets from the grid and at an angle, a
+// notch (concave and convex corners), an acute tip, and a seam between two polygons that is not boundary.
+TEST(DrivableFieldTest, IsExactNearTheBoundary) {
+  for (const double offset : {0.0, 0.01, 0.05, 0.11, 0.124, 0.126, 0.19, 0.24}) {
+    // Two lanes sharing the seam y = offset + 3.5 (not a boundary), a slanted end, and an L-shaped notch.
+    const double y0 = offset, y1 = offset + 3.5, y2 = offset + 7.0;
+    const Polygon lower({{0, y0}, {30, y0}, {34, y1}, {0, y1}});
+    const Polygon upper({{0, y1}, {34, y1}, {38, y2}, {12, y2}, {12, y2 - 1.5}, {6, y2 - 1.5}, {6, y2}, {0, y2}});
+    const std::vector<Polygon> lanes{lower, upper};
+    const DrivableField f =
+        DrivableField::Build(lanes, Eigen::AlignedBox2d(Vec2(0, 0), Vec2(38, 7)), 0.25, 3.0);  // a fixed grid
+    // Their union, drawn by hand: its boundary has no seam.
+    const Polygon both({{0, y0}, {30, y0}, {38, y2}, {12, y2}, {12, y2 - 1.5}, {6, y2 - 1.5}, {6, y2}, {0, y2}});
+    const auto exact = [&](const Vec2& p) { return -both.SignedDistance(p); };
+    // worst |error| and worst overestimate within 1 m of the boundary, and |error| away from the corners
+    double worst = 0.0, over = 0.0, straight = 0.0;
+    for (double x = -1.0; x <= 39.0; x += 0.173) {
+      for (double y = y0 - 1.0; y <= y2 + 1.0; y += 0.137) {
+        const Vec2 p(x, y);
+        const double e = exact(p);
+        if (std::abs(e) > 1.0) continue;
+        const double err = f.Depth(p) - e;
+        worst = std::max(worst, std::abs(err));
+        over = std::max(over, err);
+        // away from the medial axis (where two edges are about as near), the field has no ridge to interpolate
+        std::vector<double> to_edge;
+        const auto& r = both.Ring();
+        for (size_t k = 0; k < r.size(); ++k) {
+          const Vec2 a = r[k], d = r[(k + 1) % r.size()] - a;
+          to_edge.push_back((p - (a + std::clamp((p - a).dot(d) / d.squaredNorm(), 0.0, 1.0) * d)).norm());
+        }
+        std::sort(to_edge.begin(), to_edge.end());
+        if (to_edge[1] - to_edge[0] > 1.0) straight = std::max(straight, std::abs(err));
+      }
+    }
+    EXPECT_LT(over, 0.05) << "offset " << offset;  // the refiner's default drivable margin is 0.1 m
+    EXPECT_LT(worst, 0.1) << "offset " << offset;
+    EXPECT_LT(straight, 0.01) << "offset " << offset;
+  }
+}
+
 TEST(DrivableFieldTest, MatchesExactSignedDistanceWithinACell) {
   const Polygon poly({{0, 0}, {20, 0}, {20, 10}, {10, 16}, {0, 10}});
   const DrivableField f = DrivableField::Build({poly}, poly.Bounds(), 0.2, 4.0);
@@ -526,7 +568,11 @@ TEST(RefineSet, AnAgentDrivingOffTheKnownMapIsRefinedWithoutIt) {
   EXPECT_FALSE(ctx.Leaves(track.agent.center));  // a context built by hand: the map is known everywhere
   const SetResult known = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
   EXPECT_FALSE(known.modes[0].agents[0].before[Check::kDrivable].Holds()) << "the corridor ends at x = 150";
-  EXPECT_FALSE(known.modes[0].agents[0].feasible);
+  // With the map known to its end, the drivable rows hold the agent on it: it brakes short of x = 150.
+  const RefineResult& held = known.modes[0].agents[0];
+  EXPECT_TRUE(held.after[Check::kDrivable].Holds()) << held.reason;
+  EXPECT_TRUE(held.feasible) << held.reason;
+  EXPECT_LT(held.dense[held.dense.Size() - 1].pose.x, 150.0 - 2.0);  // its centre, half a length short of the end
   EXPECT_TRUE(known.modes[0].agents[0].drivable_checked);
   ctx.known = Eigen::AlignedBox2d(Vec2(-30.0, -6.0), Vec2(150.0, 6.0));  // what FromScene would record
   EXPECT_TRUE(ctx.Leaves(track.agent.center));
@@ -536,6 +582,7 @@ TEST(RefineSet, AnAgentDrivingOffTheKnownMapIsRefinedWithoutIt) {
   EXPECT_FALSE(agent.drivable_checked);  // the map does not reach there
   EXPECT_TRUE(agent.before[Check::kDrivable].Holds());
   EXPECT_TRUE(agent.feasible) << agent.reason << " / " << agent.solver_message;
+  EXPECT_GT(agent.dense[agent.dense.Size() - 1].pose.x, 160.0);  // not held back by a map that ends
   // The ego, inside the known map, is refined with it as before.
   ASSERT_EQ(beyond.modes[0].ego.dense.Size(), known.modes[0].ego.dense.Size());
   for (size_t k = 0; k < known.modes[0].ego.dense.Size(); ++k)

@@ -12,11 +12,16 @@
 //   3. d(cell) = dist_to_outside - dist_to_inside - h/2 sign corrections (d > 0 inside, d < 0 outside, so d
 //   is the
 //      "depth" inside the drivable area: d = -SignedDistance of geometry.h, up to the grid resolution).
+//   4. cells within 1.5 m (at least 4 cells) of the boundary by that estimate take the exact distance to the
+//      union's boundary instead (the polygons' edges less the parts another polygon covers, such as the seam
+//      between two lanes), signed by step 1: step 3 alone is off by up to half a cell wherever the boundary
+//      falls between cell centres, which is more than the refiner's 0.1 m drivable margin at 0.25 m cells.
 // Evaluation: Catmull-Rom bicubic convolution over the 4 x 4 neighbouring cells, which is C1 (continuous
 // value and gradient) and reproduces linear fields exactly; outside the window the nearest border value is
-// used minus the distance to the window (so the field keeps decreasing away from the window). Error versus
-// the exact distance is of the order of the cell size (default 0.2 m) near corners of the boundary, far less
-// along straight edges.
+// used minus the distance to the window (so the field keeps decreasing away from the window). Within 1 m of the
+// boundary the field is exact (to 1e-4 m) along straight edges, and off by up to about 0.08 m on the medial
+// axis near a corner (where two edges are equally near), overestimating the depth by at most 0.05 m there
+// (DrivableFieldTest.IsExactNearTheBoundary, 0.25 m cells); deeper inside and further outside, by up to a cell.
 #pragma once
 
 #include <Eigen/Core>
