@@ -591,8 +591,8 @@ int main(int argc, char** argv) {
     md << "Command: `build/benchmarks/bench_refine --test " << test_file << " --test-scenes " << test_scenes
        << " --sets " << num_sets << " --set-scenes " << set_pick << " --slow-limit " << slow_limit << " --slow-sets " << slow_sets << " --seed " << seed << " --budget " << budget
        << "`\n\n";
-    md << "Machine: shared 2-core Xeon VM (other jobs were running: see the load averages; thread CPU time is\n"
-          "the figure to compare, wall time includes waiting for a core). One thread.\n\n";
+    md << "Machine: `cpu`, `cores` and `memory` below (a shared VM: other jobs may have been running, see the load\n"
+          "averages; thread CPU time is the figure to compare, wall time includes waiting for a core). One thread.\n\n";
     md << log.MetaMarkdown() << "\n";
     md << "Inputs: expert ego futures perturbed like generative samples (position noise N(0, 0.3 m), speed wobble\n"
           "as a random walk of N(0, 1 m/s) x 0.5 s along the track, heading jitter N(0, 0.05 rad), at the 8 poses\n"
