@@ -142,13 +142,6 @@ std::vector<Segment> UnionBoundary(const std::vector<Polygon>& polygons, double 
   return out;
 }
 
-double SegmentDistance(const Vec2& p, const Segment& s) {
-  const Vec2 d = s.b - s.a;
-  const double l2 = d.squaredNorm();
-  const double t = l2 > 0.0 ? std::clamp((p - s.a).dot(d) / l2, 0.0, 1.0) : 0.0;
-  return (p - (s.a + t * d)).norm();
-}
-
 }  // namespace
 
 DrivableField DrivableField::Build(const std::vector<Polygon>& polygons, const Eigen::AlignedBox2d& window,
@@ -232,7 +225,7 @@ DrivableField DrivableField::Build(const std::vector<Polygon>& polygons, const E
       for (int i = i0; i <= i1; ++i) {
         const size_t k = static_cast<size_t>(j) * cols + i;
         if (std::abs(field.values_[k]) > band) continue;
-        exact[k] = std::min(exact[k], SegmentDistance(lo + Vec2(i * cell, j * cell), s));
+        exact[k] = std::min(exact[k], PointSegmentDistance(lo + Vec2(i * cell, j * cell), s.a, s.b));
       }
     }
   }
