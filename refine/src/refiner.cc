@@ -130,10 +130,11 @@ solvers::SolverOptions RefinerSolverDefaults() {
   solvers::SolverOptions s;
   s.tolerance = 1e-6;
   s.constraint_tolerance = 1e-4;
-  s.ipopt.acceptable_tolerance = 1e-3;
-  // Stop at the first acceptable iterate (NLP error <= 1e-3, violation <= 1e-4): the verification decides, and a
+  // Stop at the first acceptable iterate (NLP error <= 1e-2, violation <= 1e-4): the verification decides, and a
   // result that fails it is solved again with Ipopt's own acceptance (RefineTrajectory). 3 in a row cost 15% more
-  // time (test sets 338 -> 299 ms, docs/solvers.md).
+  // time (test sets 338 -> 299 ms, docs/solvers.md). 1e-2 rather than 1e-3: median iterations 10 -> 8, sets 11%
+  // faster, the same results returned refined and PDMS, mean displacement +0.003 m (docs/solvers.md).
+  s.ipopt.acceptable_tolerance = 1e-2;
   s.ipopt.acceptable_iterations = 1;
   // Gauss-Newton: with the exact Hessian Ipopt needed 60-190 iterations and repeated inertia corrections on
   // most trajectories, with Gauss-Newton 12-50 (docs/solvers.md).

@@ -393,6 +393,9 @@ TEST(FormulationTest, ClearanceScreenDropsOnlyFarDiscPairs) {
   for (const Backend b : {Backend::kIpopt, Backend::kCeres}) {
     screened.backend = all.backend = b;
     screened.time_budget_s = all.time_budget_s = 20.0;
+    // Solved tighter than the refiner's default early stop (NLP error 1e-2), so that "the same optimum" below is a
+    // statement about the two problems, not about where two runs happened to stop.
+    screened.solver.ipopt.acceptable_tolerance = all.solver.ipopt.acceptable_tolerance = 1e-4;
     const RefineResult a = RefineTrajectory(in, &ctx, screened);
     const RefineResult u = RefineTrajectory(in, &ctx, all);
     ASSERT_EQ(a.source, Source::kRefined) << ToString(b) << ": " << a.reason;
