@@ -273,10 +273,7 @@ TEST(DrivableFieldTest, IsExactNearTheBoundary) {
         // away from the medial axis (where two edges are about as near), the field has no ridge to interpolate
         std::vector<double> to_edge;
         const auto& r = both.Ring();
-        for (size_t k = 0; k < r.size(); ++k) {
-          const Vec2 a = r[k], d = r[(k + 1) % r.size()] - a;
-          to_edge.push_back((p - (a + std::clamp((p - a).dot(d) / d.squaredNorm(), 0.0, 1.0) * d)).norm());
-        }
+        for (size_t k = 0; k < r.size(); ++k) to_edge.push_back(PointSegmentDistance(p, r[k], r[(k + 1) % r.size()]));
         std::sort(to_edge.begin(), to_edge.end());
         if (to_edge[1] - to_edge[0] > 1.0) straight = std::max(straight, std::abs(err));
       }
