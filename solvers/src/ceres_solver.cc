@@ -1,17 +1,59 @@
-// The Ceres backend (see solver.h for the declared behaviour). Every scalar variable is a Ceres parameter
-// block of size 1, so a term on any list of variables maps to one CostFunction; derivatives come from the
-// problem's own AD.
+// The Ceres backend (see solver.h for the declared behaviour). The variables are cut into the fewest contiguous
+// Ceres parameter blocks such that every term's inputs are whole blocks (ParameterBlocks), so a term on any list
+// of variables maps to one CostFunction; derivatives come from the problem's own AD.
 #include <ceres/ceres.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "solver_internal.h"
 
 namespace rewam::solvers {
 namespace {
+
+// The variables as contiguous runs [start, start + size): a run starts at variable 0 and wherever some term's
+// inputs start, end or jump, so every term's inputs are a sequence of whole runs (a variable appears at most once
+// in a term, so no run twice). Ceres' bookkeeping is per parameter block and per (residual block, parameter
+// block) pair: size-1 blocks made its Jacobian writer and the cost functions' column-by-column copies about a
+// quarter of a refinement (docs/solvers.md). The runs keep the variables' order, so Ceres' state vector and
+// Jacobian columns are the same as with one block per variable.
+struct ParameterBlocks {
+  std::vector<int> start;     // per block: its first variable
+  std::vector<int> size;      // per block: its length
+  std::vector<int> block_of;  // per variable: the block it starts, or -1 inside a block
+};
+
+ParameterBlocks MakeParameterBlocks(const Problem& problem) {
+  const int n = problem.num_variables();
+  std::vector<char> cut(static_cast<std::size_t>(n) + 1, 0);
+  cut[0] = 1;
+  cut[static_cast<std::size_t>(n)] = 1;
+  for (const Term& t : problem.terms()) {
+    for (std::size_t j = 0; j < t.inputs.size(); ++j) {
+      const int v = t.inputs[j];
+      if (j == 0 || v != t.inputs[j - 1] + 1) {
+        cut[static_cast<std::size_t>(v)] = 1;
+        if (j > 0) cut[static_cast<std::size_t>(t.inputs[j - 1]) + 1] = 1;
+      }
+    }
+    if (!t.inputs.empty()) cut[static_cast<std::size_t>(t.inputs.back()) + 1] = 1;
+  }
+  ParameterBlocks b;
+  b.block_of.assign(static_cast<std::size_t>(n), -1);
+  for (int i = 0; i < n; ++i) {
+    if (!cut[static_cast<std::size_t>(i)]) continue;
+    int end = i + 1;
+    while (!cut[static_cast<std::size_t>(end)]) ++end;
+    b.block_of[static_cast<std::size_t>(i)] = static_cast<int>(b.start.size());
+    b.start.push_back(i);
+    b.size.push_back(end - i);
+  }
+  return b;
+}
 
 // Penalty weight and multipliers of the constraint rows, shared by the cost functions and updated between
 // rounds.
@@ -31,11 +73,20 @@ struct Multipliers {
 // and factorises; groups cut them further.
 class TermCost final : public ceres::CostFunction {
  public:
-  TermCost(const Problem& problem, const Term& term, const Multipliers* multipliers, int group, std::string* error)
+  // `block_sizes`: the lengths of the parameter blocks the term's inputs are, in order (they add up to the
+  // number of inputs).
+  TermCost(const Problem& problem, const Term& term, const Multipliers* multipliers, int group,
+           const std::vector<int>& block_sizes, std::string* error)
       : problem_(problem), term_(term), multipliers_(multipliers), group_(multipliers != nullptr ? group : 1),
         error_(error) {
     set_num_residuals((term.num_outputs + group_ - 1) / group_);
-    mutable_parameter_block_sizes()->assign(term.inputs.size(), 1);
+    *mutable_parameter_block_sizes() = block_sizes;
+    block_first_.reserve(block_sizes.size());
+    int first = 0;
+    for (const int size : block_sizes) {
+      block_first_.push_back(first);
+      first += size;
+    }
     const int n = static_cast<int>(term.inputs.size());
     local_.resize(static_cast<std::size_t>(n));
     values_.resize(static_cast<std::size_t>(term.num_outputs));
@@ -52,7 +103,11 @@ class TermCost final : public ceres::CostFunction {
       std::vector<double>& local = local_;
       std::vector<double>& values = values_;
       std::vector<double>& jac = jac_;
-      for (int i = 0; i < n; ++i) local[i] = parameters[i][0];
+      const int blocks = static_cast<int>(block_first_.size());
+      for (int b = 0; b < blocks; ++b) {
+        std::copy(parameters[b], parameters[b] + parameter_block_sizes()[static_cast<std::size_t>(b)],
+                  local.begin() + block_first_[static_cast<std::size_t>(b)]);
+      }
       if (jacobians == nullptr && cached_ && std::memcmp(local.data(), cached_x_.data(), sizeof(double) * n) == 0) {
         // The same point as the last cost-only evaluation: with variable bounds, Ceres' trust-region minimizer
         // evaluates the cost at the step its projected line search has just accepted (and evaluated) once more.
@@ -73,9 +128,19 @@ class TermCost final : public ceres::CostFunction {
       if (multipliers_ == nullptr) {
         std::copy(values.begin(), values.end(), residuals);
         if (jacobians != nullptr) {
-          for (int i = 0; i < n; ++i) {
-            if (jacobians[i] == nullptr) continue;
-            for (int k = 0; k < m; ++k) jacobians[i][k] = jac[k * n + i];
+          // jac is m x n row-major; block b is its columns [first, first + size), row-major m x size.
+          for (int b = 0; b < blocks; ++b) {
+            double* out = jacobians[b];
+            if (out == nullptr) continue;
+            const int first = block_first_[static_cast<std::size_t>(b)];
+            const int size = parameter_block_sizes()[static_cast<std::size_t>(b)];
+            if (size == n) {
+              std::copy(jac.begin(), jac.begin() + static_cast<std::ptrdiff_t>(m) * n, out);
+              continue;
+            }
+            for (int k = 0; k < m; ++k) {
+              std::copy(jac.begin() + k * n + first, jac.begin() + k * n + first + size, out + k * size);
+            }
           }
         }
         return true;
@@ -118,16 +183,22 @@ class TermCost final : public ceres::CostFunction {
         const double r = single ? coef_[static_cast<std::size_t>(only)] : std::sqrt(sum2);
         residuals[g] = s * r;
         if (jacobians == nullptr) continue;
-        for (int i = 0; i < n; ++i) {
-          if (jacobians[i] == nullptr) continue;
-          double dr = 0.0;
-          if (single) {
-            dr = jac[only * n + i];
-          } else if (r > 0.0) {
-            for (int k = first; k < last; ++k) dr += coef_[static_cast<std::size_t>(k)] * jac[k * n + i];
-            dr /= r;
+        for (int b = 0; b < blocks; ++b) {
+          double* out = jacobians[b];
+          if (out == nullptr) continue;
+          const int first_input = block_first_[static_cast<std::size_t>(b)];
+          const int size = parameter_block_sizes()[static_cast<std::size_t>(b)];
+          for (int q = 0; q < size; ++q) {
+            const int i = first_input + q;
+            double dr = 0.0;
+            if (single) {
+              dr = jac[only * n + i];
+            } else if (r > 0.0) {
+              for (int k = first; k < last; ++k) dr += coef_[static_cast<std::size_t>(k)] * jac[k * n + i];
+              dr /= r;
+            }
+            out[g * size + q] = s * dr;
           }
-          jacobians[i][g] = s * dr;
         }
       }
       return true;
@@ -145,6 +216,7 @@ class TermCost final : public ceres::CostFunction {
   const Multipliers* multipliers_;
   int group_;
   std::string* error_;
+  std::vector<int> block_first_;  // per parameter block: its first input (column of jac)
   mutable std::vector<double> local_, values_, jac_, coef_;
   mutable std::vector<double> cached_x_, cached_values_;  // the last cost-only evaluation
   mutable bool cached_ = false;
@@ -213,18 +285,31 @@ class CeresSolver final : public Solver {
     ceres::Problem::Options problem_options;
     problem_options.enable_fast_removal = false;
     ceres::Problem cp(problem_options);
-    for (int i = 0; i < n; ++i) {
-      cp.AddParameterBlock(&x[i], 1);
-      if (std::isfinite(problem.lower()[i])) cp.SetParameterLowerBound(&x[i], 0, problem.lower()[i]);
-      if (std::isfinite(problem.upper()[i])) cp.SetParameterUpperBound(&x[i], 0, problem.upper()[i]);
+    const ParameterBlocks pb = MakeParameterBlocks(problem);
+    for (std::size_t b = 0; b < pb.start.size(); ++b) {
+      double* block = &x[static_cast<std::size_t>(pb.start[b])];
+      cp.AddParameterBlock(block, pb.size[b]);
+      for (int q = 0; q < pb.size[b]; ++q) {
+        const int i = pb.start[b] + q;
+        if (std::isfinite(problem.lower()[i])) cp.SetParameterLowerBound(block, q, problem.lower()[i]);
+        if (std::isfinite(problem.upper()[i])) cp.SetParameterUpperBound(block, q, problem.upper()[i]);
+      }
     }
     std::vector<double*> blocks;
+    std::vector<int> sizes;
     for (const Term& t : problem.terms()) {
       blocks.clear();
-      for (int i : t.inputs) blocks.push_back(&x[i]);
+      sizes.clear();
+      for (std::size_t j = 0; j < t.inputs.size();) {
+        const int b = pb.block_of[static_cast<std::size_t>(t.inputs[j])];
+        if (b < 0) throw std::logic_error("ceres backend: term '" + t.name + "' starts inside a parameter block");
+        blocks.push_back(&x[static_cast<std::size_t>(pb.start[static_cast<std::size_t>(b)])]);
+        sizes.push_back(pb.size[static_cast<std::size_t>(b)]);
+        j += static_cast<std::size_t>(pb.size[static_cast<std::size_t>(b)]);
+      }
       cp.AddResidualBlock(
           new TermCost(problem, t, t.kind == TermKind::kConstraint ? &multipliers : nullptr,
-                       co.penalty_rows_per_residual, &error), nullptr,
+                       co.penalty_rows_per_residual, sizes, &error), nullptr,
           blocks);
     }
 

@@ -429,5 +429,83 @@ TEST(CeresBoundsLineSearch, BothInterpolationsReachTheSameOptimumOnABoundedProbl
   }
 }
 
+// Ceres' parameter blocks are cut from the terms' inputs (runs that start, end or jump somewhere): here
+// [x0 x1] [x2 x3] [x4 x5] [x6] [x7]. Terms on overlapping, scattered and reversed inputs, a bound inside a block
+// and a constraint across blocks must give the optimum Ipopt finds for the same problem.
+struct RunResidual {
+  template <typename T>
+  bool operator()(const T* x, T* r) const {  // x0..x3
+    r[0] = x[0] - 1.0;
+    r[1] = x[1] - x[0];
+    r[2] = x[2] + x[3] - 3.0;
+    r[3] = x[3] - 2.0;
+    return true;
+  }
+};
+struct ReversedResidual {
+  template <typename T>
+  bool operator()(const T* x, T* r) const {  // x7, x6
+    r[0] = x[0] - 2.0 * x[1];
+    r[1] = x[0] - 1.0;
+    return true;
+  }
+};
+struct TailResidual {
+  template <typename T>
+  bool operator()(const T* x, T* r) const {  // x4..x7
+    r[0] = x[1] - x[0];
+    r[1] = 0.5 * (x[2] + x[1] - 2.0);
+    r[2] = x[3] + x[0] - 1.0;
+    return true;
+  }
+};
+struct ScatteredSum {
+  template <typename T>
+  bool operator()(const T* x, T* c) const {  // x0, x1, x4, x5 (an equality: Ceres' penalty rounds end once feasible)
+    c[0] = x[1] + x[2] + 0.1 * (x[3] - x[0]);
+    return true;
+  }
+};
+
+Problem BlocksProblem(bool bounded) {
+  Problem p;
+  const VariableBlock x = p.AddVariables("x", 8, -10.0, 10.0, 0.0);
+  if (bounded) p.SetBounds(x.Element(1), -10.0, 0.5);  // active
+  p.AddResidual<4, 4>("run", RunResidual{}, {x.Segment(0, 4)});
+  p.AddResidual<2, 2>("reversed", ReversedResidual{}, {x.Element(7), x.Element(6)});
+  p.AddResidual<4, 3>("tail", TailResidual{}, {x.Segment(4, 4)});
+  p.AddConstraint<4, 1>("scattered", ScatteredSum{}, {x.Segment(0, 2), x.Segment(4, 2)}, 3.0, 3.0);
+  return p;
+}
+
+TEST(CeresParameterBlocks, TermsOnOverlappingScatteredInputsReachIpoptsOptimum) {
+  std::unique_ptr<Solver> ceres = MakeSolver(BackendKind::kCeres);
+  if (!ceres->available()) GTEST_SKIP() << "ceres not built";
+  SolverOptions o;
+  o.tolerance = 1e-10;
+  o.constraint_tolerance = 1e-8;
+  o.ceres.max_penalty_rounds = 30;
+  o.ceres.function_tolerance = 1e-15;
+  o.ceres.parameter_tolerance = 1e-15;
+  for (const bool bounded : {false, true}) {
+    SCOPED_TRACE(bounded ? "x1 <= 0.5" : "no bound");
+    const Problem p = BlocksProblem(bounded);
+    const Result c = ceres->Solve(p, o);
+    const Result i = MakeSolver(BackendKind::kIpopt)->Solve(p, o);
+    ASSERT_TRUE(c.usable()) << c.Brief();
+    ASSERT_TRUE(i.usable()) << i.Brief();
+    EXPECT_NEAR(c.x[1] + c.x[4] + 0.1 * (c.x[5] - c.x[0]), 3.0, 1e-7);
+    if (!bounded) {
+      for (int k = 0; k < 8; ++k) EXPECT_NEAR(c.x[k], i.x[k], 1e-6) << "x" << k;
+      continue;
+    }
+    // The bound lands on x1 and nowhere else. Ceres' projected steps stall next to an active bound (699
+    // iterations, x0 0.678 against Ipopt's 0.695, the same bit for bit with one block per variable), so the rest
+    // is compared loosely: a bound, a value or a Jacobian column on the wrong variable fails it.
+    EXPECT_NEAR(i.x[1], 0.5, 1e-7);
+    EXPECT_NEAR(c.x[1], 0.5, 1e-7);
+    for (int k = 0; k < 8; ++k) EXPECT_NEAR(c.x[k], i.x[k], 0.05) << "x" << k;
+  }
+}
 }  // namespace
 }  // namespace rewam::solvers
