@@ -26,9 +26,11 @@
 // the ones with the most such agents (--set-scenes dense, the default: issue 6's target is 8 x 11 participants;
 // from the whole test file) or the first ones (--set-scenes first; the default before 2026-12-17).
 // Every trajectory and every set runs as an isolated case (benchmarks/harness: fork, time limit), so a crash
-// or a hang becomes a recorded status. A trajectory is refined twice in its process: the second run is timed (a
-// planner's refiner runs warm), the first is reported as the cold time of a fresh process, and the two results
-// must be identical. A set is timed after one untimed warm-up refinement.
+// or a hang becomes a recorded status. A trajectory is refined several times in its process: the first run is
+// reported as the cold time of a fresh process, up to kTrajectoryWarmRuns more warm it up, and the last is timed
+// (a planner's refiner runs warm); the first and the timed results must be identical. A set is timed after two
+// untimed refinements of its first ego and, when the set should take at most kSetWarmLimitMs, one untimed
+// refinement of the whole set (see RunSet).
 // With BENCH_REFINE_SET_BREAKDOWN set, each set also prints to stderr its egos' and agents' refinement time and
 // its slowest ego's and slowest agent's solver messages (with --no-isolate, to see it on the console); set to
 // "all", also every trajectory's time, iterations, source and fallback reason.
@@ -217,21 +219,37 @@ refine::RefineInput EgoInput(const Dataset& d, size_t s, const Trajectory& traje
   return in;
 }
 
+// Untimed runs between the cold one and the timed one, while they and the cold one add up to less than
+// kTrajectoryWarmMs (a slow backend, where a page copy is a few per cent, gets none). A
+// forked child shares the parent's heap copy-on-write, and malloc hands the child free chunks in pages the parent
+// still shares, so each run still pays page copies for the chunks it meets first: with the 200 test scenes loaded,
+// Ceres' second run took 3.3 ms (median), the third 2.2, the fourth 1.8, the fifth 1.6 and the sixth 1.1, which
+// is what the same trajectories take in one long-running process (--no-isolate: 1.04 ms). Before 2026-12-21 the
+// second run was timed.
+constexpr int kTrajectoryWarmRuns = 4;
+constexpr double kTrajectoryWarmMs = 40.0;
+
 bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setting, double budget) {
   const Dataset::Item& item = d.items[i];
   const Scene& sc = d.scenes[item.scene];
   const refine::RefineInput in = EgoInput(d, item.scene, Trajectory::FromPoses(item.input, 0.5, 0.5));
   const refine::RefineOptions o = OptionsFor(setting, budget);
   // Each case runs in a freshly forked process, whose first refinement pays for page faults, cold caches and lazy
-  // initialisation: about 2.3 ms for Ceres on the test split, more than a whole warm refinement. A planner refines
-  // many trajectories in one process, so the timed run is the second one on the same input; the first is
-  // recorded as cold_cpu_ms, and the two results must be identical (repeat_differs).
+  // initialisation: about 10 ms for Ceres on the test split, several warm refinements. A planner refines many
+  // trajectories in one process, so the timed run comes after the warm-up runs (kTrajectoryWarmRuns) on the same
+  // input; the first is recorded as cold_cpu_ms, and it and the timed one must be identical (repeat_differs).
   double cold_cpu = 0.0;
   std::vector<Pose2> cold_poses;
   if (!setting.none) {
     const double cc = ThreadCpu();
     cold_poses = refine::RefineTrajectory(in, &d.contexts[item.scene], o).resampled;
     cold_cpu = 1e3 * (ThreadCpu() - cc);
+    double warm_ms = 0.0;
+    for (int run = 0; run < kTrajectoryWarmRuns && cold_cpu + warm_ms < kTrajectoryWarmMs; ++run) {
+      const double cw = ThreadCpu();
+      (void)refine::RefineTrajectory(in, &d.contexts[item.scene], o);
+      warm_ms += 1e3 * (ThreadCpu() - cw);
+    }
   }
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpu();
@@ -312,6 +330,13 @@ std::vector<refine::ModeInput> MakeModes(const Dataset& d, size_t s, std::mt1993
   return modes;
 }
 
+// A whole untimed set run before the timed one when the set should take at most this long (its first ego's warm
+// time times the participants): in a fresh fork the first set run was 8-14% slower than the next ones (copy-on-
+// write pages, see kTrajectoryWarmRuns; the dense test sets, Ceres 102 / 78 / 67 ms, then 94 / 71 / 58 ms, Ipopt
+// 567-582 ms, then 527-557 ms), and no slower after that. The slow backends (NLopt, Ipopt with MUMPS, the exact
+// Hessian or L-BFGS), where that is a few per cent, are timed after the ego warm-up only.
+constexpr double kSetWarmLimitMs = 1000.0;
+
 bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, double budget, std::uint64_t seed) {
   std::mt19937_64 rng(seed + s);
   const std::vector<refine::ModeInput> modes = MakeModes(d, s, rng);
@@ -319,8 +344,19 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
   so.refine = OptionsFor(setting, budget);
   so.threads = 1;
   const Scene& sc = d.scenes[s];
-  // Warm the fresh process up (see RunTrajectory) with one untimed refinement of mode 0's ego.
-  if (!modes.empty()) (void)refine::RefineTrajectory(EgoInput(d, s, modes.front().ego), &d.contexts[s], so.refine);
+  // Warm the fresh process up (see RunTrajectory): two untimed refinements of mode 0's ego, then the whole set
+  // once when that is cheap (kSetWarmLimitMs).
+  if (!modes.empty()) {
+    const refine::RefineInput ego = EgoInput(d, s, modes.front().ego);
+    (void)refine::RefineTrajectory(ego, &d.contexts[s], so.refine);
+    const double ce = ThreadCpu();
+    (void)refine::RefineTrajectory(ego, &d.contexts[s], so.refine);
+    size_t participants = 0;
+    for (const refine::ModeInput& m : modes) participants += 1 + m.agents.size();
+    if (1e3 * (ThreadCpu() - ce) * static_cast<double>(participants) <= kSetWarmLimitMs) {
+      (void)refine::RefineSet(modes, refine::EgoInitialState(sc), sc.ego.vehicle, d.obstacles[s], &d.contexts[s], so);
+    }
+  }
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpu();
   const refine::SetResult r =
@@ -601,10 +637,12 @@ int main(int argc, char** argv) {
           "input itself. Slow backends ran on the first " << slow_limit << " trajectories and " << slow_sets
        << " set(s) of each dataset (n says).\n"
           "Feasible = every hard limit (full bounds), drivable area by corners and collisions by boxes hold.\n"
-          "Times are warm: each case runs in its own forked process, and a trajectory is refined twice there, the\n"
-          "second run timed (`cold CPU` = the first run: page faults, cold caches, lazy initialisation of a fresh\n"
-          "process; `repeat differs` counts trajectories whose two results were not bitwise equal); a set is timed\n"
-          "after one untimed refinement.\n\n";
+          "Times are warm: each case runs in its own forked process; a trajectory is refined there once cold\n"
+          "(`cold CPU`: page faults, cold caches, lazy initialisation of a fresh process), up to 4 times more\n"
+          "while these runs add up to under 40 ms (the fork's copy-on-write pages), and then timed (`repeat\n"
+          "differs` counts trajectories whose cold and timed results were not bitwise equal); a set is timed after\n"
+          "two untimed refinements of its first ego and, when that ego's time x participants is at most 1 s, one\n"
+          "untimed run of the whole set.\n\n";
     std::vector<std::string> svg_labels;
     std::vector<bench::Stats> svg_stats;
     for (const Dataset& d : datasets) {
