@@ -14,6 +14,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <set>
 #include <sstream>
 
 #include "commands.h"
@@ -62,9 +63,11 @@ int RunRefine(const RefineArgs& a) {
          "seconds,reason\n";
   int trajectories = 0, feasible = 0, fallbacks = 0, before_ok = 0;
   const auto start = std::chrono::steady_clock::now();
+  std::set<std::string> matched;
   ForEachScene(a.scenes, [&](Scene&& scene) {
     const auto it = plans.find(scene.id);
     if (it == plans.end()) return true;
+    matched.insert(scene.id);
     const eval::Plan& plan = it->second.plan;
     const refine::SceneContext context = refine::SceneContext::FromScene(scene);
     std::vector<refine::ModeInput> modes;
@@ -111,6 +114,24 @@ int RunRefine(const RefineArgs& a) {
   std::cout << "refine (" << a.solver << "): " << out.size() << " scenes, " << trajectories
             << " trajectories in " << secs << " s; feasible before " << before_ok << ", after " << feasible
             << "; fallbacks " << fallbacks << "\n";
+  // A plan whose scene is not in the dataset cannot be refined (no map, agents or initial state). It is not
+  // dropped in silence: the refined plans are written, and the run fails naming the others.
+  if (matched.size() < plans.size()) {
+    std::ostringstream missing;
+    size_t listed = 0;
+    for (const auto& [id, record] : plans) {
+      if (matched.count(id) != 0) continue;
+      if (listed == 5) {
+        missing << ", ...";
+        break;
+      }
+      missing << (listed++ == 0 ? "" : ", ") << "'" << id << "'";
+    }
+    throw Error("refine: " + std::to_string(plans.size() - matched.size()) + " of " +
+                std::to_string(plans.size()) + " plans in " + a.plans + " name scenes that are not in " + a.scenes +
+                " (" + missing.str() + "); they were not refined and are not in " + a.output + ", which holds the " +
+                std::to_string(out.size()) + " refined");
+  }
   return 0;
 }
 
