@@ -226,6 +226,90 @@ Polygon::Polygon(std::vector<Vec2> ring, const std::string& what) {
   if (bg::area(ring_) < 0) std::reverse(ring_.begin(), ring_.end());
   bounds_.setEmpty();
   for (const Vec2& p : ring_) bounds_.extend(p);
+  BuildEdgeIndex();
+}
+
+// Point in ring, exactly as bg::within / bg::covered_by answer it, from fewer edges. Boost's cartesian winding
+// strategy casts a vertical ray: an edge adds to the count, or marks the point as on the boundary, only when the
+// point's x lies in the edge's x-range or equals (math::equals: to a relative 1e-16 or so) one of its ends; every
+// other edge leaves the state unchanged. So the ring's edges are kept by the vertical slabs their x-range meets
+// (widened by a relative 1e-9, far more than math::equals' tolerance), and a query runs the same strategy on the
+// edges of its slab only, in the order and direction Boost's normalized view of the ring gives them. The answer is
+// the same integer. For a lane polygon of a few hundred vertices a slab holds a handful of edges: the PDMS
+// metric's per-step lane and drivable-area tests were 10-15% of `rewam plan` (perf) with the whole ring.
+namespace {
+constexpr std::size_t kIndexedRing = 16;  // smaller rings (boxes, most agents) are tested edge by edge
+constexpr std::size_t kMaxSlabs = 256;
+
+// Boost's segments of an open counter-clockwise ring: its normalized (closed, clockwise) view runs
+// v0 -> v_{n-1} -> ... -> v1 -> v0, i.e. edge i is v_{(i+1) mod n} -> v_i, taken for i = n-1 down to 0.
+template <typename Edges>
+int WindingOver(const std::vector<Vec2>& ring, const Vec2& p, Edges&& edges) {
+  using Strategy = bg::strategy::within::cartesian_winding<Vec2, Vec2>;
+  Strategy::state_type state;
+  const std::size_t n = ring.size();
+  bool go = true;
+  edges([&](std::size_t i) {
+    if (go) go = Strategy::apply(p, ring[(i + 1) % n], ring[i], state);
+    return go;
+  });
+  return Strategy::result(state);
+}
+}  // namespace
+
+int PointInRingAllEdges(const std::vector<Vec2>& ccw_ring, const Vec2& p) {
+  if (ccw_ring.size() < 3) return -1;
+  return WindingOver(ccw_ring, p, [&](const auto& visit) {
+    for (std::size_t i = ccw_ring.size(); i-- > 0;) {
+      if (!visit(i)) break;
+    }
+  });
+}
+
+void Polygon::BuildEdgeIndex() {
+  slab_offsets_.clear();
+  slab_edges_.clear();
+  const std::size_t n = ring_.size();
+  if (n < kIndexedRing) return;
+  const double x0 = bounds_.min().x(), width = bounds_.max().x() - x0;
+  if (!(width > 0.0) || !std::isfinite(width)) return;
+  const std::size_t slabs = std::min(kMaxSlabs, n / 2);
+  slab_x0_ = x0;
+  slab_inv_width_ = static_cast<double>(slabs) / width;
+  const auto slab_of = [&](double x) {
+    const double f = std::floor((x - slab_x0_) * slab_inv_width_);
+    return static_cast<std::size_t>(std::clamp(f, 0.0, static_cast<double>(slabs - 1)));
+  };
+  std::vector<std::pair<std::size_t, std::size_t>> range(n);
+  std::vector<int> count(slabs, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double a = ring_[i].x(), b = ring_[(i + 1) % n].x();
+    const double pad = 1e-9 * std::max({1.0, std::abs(a), std::abs(b)});
+    range[i] = {slab_of(std::min(a, b) - pad), slab_of(std::max(a, b) + pad)};
+    for (std::size_t k = range[i].first; k <= range[i].second; ++k) ++count[k];
+  }
+  slab_offsets_.assign(slabs + 1, 0);
+  for (std::size_t k = 0; k < slabs; ++k) slab_offsets_[k + 1] = slab_offsets_[k] + count[k];
+  slab_edges_.resize(static_cast<std::size_t>(slab_offsets_[slabs]));
+  std::vector<int> fill(slab_offsets_.begin(), slab_offsets_.end() - 1);
+  for (std::size_t i = n; i-- > 0;) {  // Boost's order: edge n-1 first
+    for (std::size_t k = range[i].first; k <= range[i].second; ++k) {
+      slab_edges_[static_cast<std::size_t>(fill[k]++)] = static_cast<int>(i);
+    }
+  }
+}
+
+int Polygon::PointInRing(const Vec2& p) const {
+  if (slab_offsets_.empty()) return PointInRingAllEdges(ring_, p);
+  const std::size_t slabs = slab_offsets_.size() - 1;
+  const double f = std::floor((p.x() - slab_x0_) * slab_inv_width_);
+  if (!std::isfinite(f)) return PointInRingAllEdges(ring_, p);
+  const auto k = static_cast<std::size_t>(std::clamp(f, 0.0, static_cast<double>(slabs - 1)));
+  return WindingOver(ring_, p, [&](const auto& visit) {
+    for (int q = slab_offsets_[k]; q < slab_offsets_[k + 1]; ++q) {
+      if (!visit(static_cast<std::size_t>(slab_edges_[static_cast<std::size_t>(q)]))) break;
+    }
+  });
 }
 
 double Polygon::Area() const { return ring_.empty() ? 0.0 : bg::area(ring_); }
@@ -238,12 +322,12 @@ Vec2 Polygon::Centroid() const {
 
 bool Polygon::Contains(const Vec2& p) const {
   if (ring_.empty() || !bounds_.contains(p)) return false;
-  return bg::within(p, ring_);
+  return PointInRing(p) == 1;
 }
 
 bool Polygon::Covers(const Vec2& p) const {
   if (ring_.empty() || !bounds_.contains(p)) return false;
-  return bg::covered_by(p, ring_);
+  return PointInRing(p) >= 0;
 }
 
 bool Polygon::Intersects(const Polygon& other) const {

@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
+#include <vector>
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
@@ -96,6 +98,78 @@ TEST(Polygon, ShapelySemantics) {
   EXPECT_TRUE(sq.Intersects(inner));
   EXPECT_TRUE(sq.Intersects(Vec2(-1, 1), Vec2(3, 1)));
   EXPECT_FALSE(sq.Intersects(Vec2(-1, 3), Vec2(3, 3)));
+}
+
+// Contains and Covers answer from the edges whose x-range is near the point (rings of 16 vertices or more); they
+// must give what Boost.Geometry gives over every edge, also for points on edges, on vertices, at a vertex's x and
+// on the slab borders.
+TEST(Polygon, EdgeIndexGivesBoostsAnswerEverywhere) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  // A curved lane (two offset polylines, 2 x 60 vertices), a star (its x-slabs hold both sides) and a comb.
+  std::vector<std::vector<Vec2>> rings;
+  {
+    std::vector<Vec2> left, right;
+    for (int i = 0; i <= 59; ++i) {
+      const double s = 3.0 * i, c = 0.002 * s * s;
+      left.emplace_back(1000.0 + s, -500.0 + c + 1.75);
+      right.emplace_back(1000.0 + s, -500.0 + c - 1.75);
+    }
+    std::vector<Vec2> ring(right.begin(), right.end());
+    ring.insert(ring.end(), left.rbegin(), left.rend());
+    rings.push_back(ring);
+  }
+  {
+    std::vector<Vec2> star;
+    for (int i = 0; i < 40; ++i) {
+      const double a = 2.0 * kPi * i / 40.0, r = i % 2 == 0 ? 10.0 : 4.0;
+      star.emplace_back(r * std::cos(a), r * std::sin(a));
+    }
+    rings.push_back(star);
+  }
+  {
+    std::vector<Vec2> comb = {{0, 0}, {20, 0}};  // ten teeth 1 m wide, 1 m apart, on a 1 m back
+    for (int t = 9; t >= 0; --t) {
+      comb.emplace_back(2.0 * t + 2.0, 5.0);
+      comb.emplace_back(2.0 * t + 1.0, 5.0);
+      comb.emplace_back(2.0 * t + 1.0, 1.0);
+      comb.emplace_back(2.0 * t, 1.0);
+    }
+    rings.push_back(comb);
+  }
+  for (std::size_t r = 0; r < rings.size(); ++r) {
+    SCOPED_TRACE("ring " + std::to_string(r));
+    const Polygon poly(rings[r]);
+    const std::vector<Vec2>& ring = poly.Ring();
+    ASSERT_GE(ring.size(), 16u);
+    std::vector<Vec2> probes;
+    const Eigen::AlignedBox2d b = poly.Bounds();
+    for (int k = 0; k < 4000; ++k) {
+      probes.emplace_back(b.min().x() + u(rng) * b.sizes().x(), b.min().y() + u(rng) * b.sizes().y());
+    }
+    for (std::size_t i = 0; i < ring.size(); ++i) {
+      const Vec2& a = ring[i];
+      const Vec2& c = ring[(i + 1) % ring.size()];
+      probes.push_back(a);                                    // a vertex
+      probes.push_back(0.5 * (a + c));                        // an edge's midpoint
+      probes.emplace_back(a.x(), b.min().y() + u(rng) * b.sizes().y());  // a vertex's x
+      probes.emplace_back(std::nextafter(a.x(), 1e9), a.y() + 1e-7);
+    }
+    for (int k = 0; k <= 64; ++k) {  // every slab border
+      probes.emplace_back(b.min().x() + b.sizes().x() * k / 64.0, b.center().y());
+    }
+    int inside = 0, boundary = 0;
+    for (const Vec2& p : probes) {
+      const int ref = PointInRingAllEdges(ring, p);
+      const bool in_box = b.contains(p);
+      inside += ref == 1 ? 1 : 0;
+      boundary += ref == 0 ? 1 : 0;
+      EXPECT_EQ(poly.Contains(p), in_box && ref == 1) << p.transpose();
+      EXPECT_EQ(poly.Covers(p), in_box && ref >= 0) << p.transpose();
+    }
+    EXPECT_GT(inside, 100);
+    EXPECT_GE(boundary, static_cast<int>(ring.size()));  // the vertices and midpoints at least
+  }
 }
 
 TEST(Polygon, DegenerateRingsAreRefused) {

@@ -121,9 +121,23 @@ class Polygon {
   struct Unchecked {};
   Polygon(std::vector<Vec2> ccw_ring, Unchecked);
 
+  // Boost.Geometry's point-in-ring answer (1 inside, 0 on the boundary, -1 outside) from the edges that can
+  // matter to p (see BuildEdgeIndex).
+  [[nodiscard]] int PointInRing(const Vec2& p) const;
+  void BuildEdgeIndex();
+
   std::vector<Vec2> ring_;
   Eigen::AlignedBox2d bounds_;
+  // For rings of 16 vertices or more: the edges by the vertical slabs their x-range meets, in compressed rows
+  // (geometry.cc); empty for smaller rings, which are tested edge by edge.
+  double slab_x0_ = 0.0, slab_inv_width_ = 0.0;
+  std::vector<int> slab_offsets_, slab_edges_;
 };
+
+// Boost.Geometry's point-in-ring code over every edge of a counter-clockwise ring without its closing vertex: 1
+// inside, 0 on the boundary, -1 outside. Polygon::Contains and Covers give the same answers from the edges near p
+// only; this is their reference (tests).
+[[nodiscard]] int PointInRingAllEdges(const std::vector<Vec2>& ccw_ring, const Vec2& p);
 
 // The convex hull of a point set (Boost.Geometry), counter-clockwise; throws rewam::Error when it has no area.
 [[nodiscard]] Polygon ConvexHull(const std::vector<Vec2>& points, const std::string& what = "convex hull");
