@@ -276,6 +276,7 @@ void Polygon::BuildEdgeIndex() {
   const std::size_t slabs = std::min(kMaxSlabs, n / 2);
   slab_x0_ = x0;
   slab_inv_width_ = static_cast<double>(slabs) / width;
+  if (!std::isfinite(slab_inv_width_)) return;  // a ring narrower than 1e-300 m: tested edge by edge
   const auto slab_of = [&](double x) {
     const double f = std::floor((x - slab_x0_) * slab_inv_width_);
     return static_cast<std::size_t>(std::clamp(f, 0.0, static_cast<double>(slabs - 1)));
