@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <set>
 
 #include "commands.h"
 #include "rewam/core/error.h"
@@ -58,6 +59,7 @@ int RunEval(const EvalArgs& a) {
   options.extended = a.extended;
   std::vector<eval::SceneRow> rows;
   std::vector<eval::PlanRecord> written;
+  std::set<std::string> used;  // the plans' scene ids that a scored scene had
   const bool tty = isatty(STDERR_FILENO) != 0;
   const auto start = std::chrono::steady_clock::now();
   ForEachScene(a.scenes, [&](Scene&& scene) {
@@ -73,6 +75,7 @@ int RunEval(const EvalArgs& a) {
         const auto it = plans.find(scene.id);
         if (it == plans.end()) throw Error("no plan for this scene in " + a.plans);
         plan = it->second;
+        used.insert(scene.id);
       }
       if (!a.write_plans.empty()) written.push_back({scene.id, a.planner, plan});
       const eval::SceneEvaluator evaluator(scene, options);
@@ -107,6 +110,23 @@ int RunEval(const EvalArgs& a) {
                                                      table + "```\n");
   if (!a.write_plans.empty()) eval::WritePlans(a.write_plans, written);
   std::cout << "planner: " << name << "  (" << rows.size() << " scenes in " << secs << " s)\n" << table;
+  // Plans no scored scene had are not silently lost: they are named (a plans file for another dataset, or scenes
+  // past --limit). The report stands, so this is a warning, not a failure.
+  if (!a.plans.empty() && used.size() < plans.size()) {
+    std::string ids;
+    size_t listed = 0;
+    for (const auto& [id, plan] : plans) {
+      if (used.count(id) != 0) continue;
+      if (listed == 5) {
+        ids += ", ...";
+        break;
+      }
+      ids += (listed++ == 0 ? "'" : ", '") + id + "'";
+    }
+    std::fprintf(stderr, "eval: warning: %zu of %zu plans in %s are for scenes that were not scored (not in %s%s): %s\n",
+                 plans.size() - used.size(), plans.size(), a.plans.c_str(), a.scenes.c_str(),
+                 a.limit > 0 ? ", or past --limit" : "", ids.c_str());
+  }
   return 0;
 }
 

@@ -83,4 +83,28 @@ TEST_F(EvalCli, MissingPlansMakeInvalidScenes) {
   EXPECT_NE(Slurp(dir_ / "y" / "scenes.csv").find("no plan for this scene"), std::string::npos);
 }
 
+TEST_F(EvalCli, PlansForScenesNotScoredAreNamed) {
+  const std::string plans = (dir_ / "plans.jsonl").string();
+  ASSERT_EQ(Rewam("eval " + scenes_ + " --planner idm -o " + (dir_ / "r").string() + " --write-plans " + plans).code,
+            0);
+  std::string first;
+  {
+    std::ifstream in(plans);
+    std::getline(in, first);
+  }
+  const size_t id_at = first.find("\"scene_id\"");
+  ASSERT_NE(id_at, std::string::npos) << first;
+  const size_t open = first.find('"', first.find(':', id_at)) + 1;
+  const size_t close = first.find('"', open);
+  std::ofstream(plans, std::ios::app) << first.substr(0, open) << "elsewhere" << first.substr(close) << "\n";
+  const auto r = Rewam("eval " + scenes_ + " --plans " + plans + " -o " + (dir_ / "s").string());
+  ASSERT_EQ(r.code, 0) << r.output;  // the report stands
+  EXPECT_NE(r.output.find("warning: 1 of 13 plans"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("'elsewhere'"), std::string::npos) << r.output;
+  const auto limited = Rewam("eval " + scenes_ + " --plans " + plans + " --limit 10 -o " + (dir_ / "t").string());
+  ASSERT_EQ(limited.code, 0) << limited.output;
+  EXPECT_NE(limited.output.find("warning: 3 of 13 plans"), std::string::npos) << limited.output;
+  EXPECT_NE(limited.output.find("or past --limit"), std::string::npos) << limited.output;
+}
+
 }  // namespace
