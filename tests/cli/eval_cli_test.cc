@@ -87,16 +87,7 @@ TEST_F(EvalCli, PlansForScenesNotScoredAreNamed) {
   const std::string plans = (dir_ / "plans.jsonl").string();
   ASSERT_EQ(Rewam("eval " + scenes_ + " --planner idm -o " + (dir_ / "r").string() + " --write-plans " + plans).code,
             0);
-  std::string first;
-  {
-    std::ifstream in(plans);
-    std::getline(in, first);
-  }
-  const size_t id_at = first.find("\"scene_id\"");
-  ASSERT_NE(id_at, std::string::npos) << first;
-  const size_t open = first.find('"', first.find(':', id_at)) + 1;
-  const size_t close = first.find('"', open);
-  std::ofstream(plans, std::ios::app) << first.substr(0, open) << "elsewhere" << first.substr(close) << "\n";
+  ASSERT_TRUE(rewam::testing::AppendPlanForScene(plans, "elsewhere"));
   const auto r = Rewam("eval " + scenes_ + " --plans " + plans + " -o " + (dir_ / "s").string());
   ASSERT_EQ(r.code, 0) << r.output;  // the report stands
   EXPECT_NE(r.output.find("warning: 1 of 13 plans"), std::string::npos) << r.output;

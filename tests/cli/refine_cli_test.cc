@@ -46,20 +46,7 @@ TEST(RefineCli, RefinesAPlansFileAndReportsEveryTrajectory) {
 
   // A plan for a scene the dataset does not have is not dropped in silence: the others are refined and written,
   // and the run fails naming it.
-  std::string first;
-  {
-    std::ifstream in(plans);
-    std::getline(in, first);
-  }
-  const size_t id_at = first.find("\"scene_id\"");
-  ASSERT_NE(id_at, std::string::npos) << first;
-  const size_t open = first.find('"', first.find(':', id_at)) + 1;
-  const size_t close = first.find('"', open);
-  const std::string stray = first.substr(0, open) + "not-in-the-dataset" + first.substr(close);
-  {
-    std::ofstream app(plans, std::ios::app);
-    app << stray << "\n";
-  }
+  ASSERT_TRUE(rewam::testing::AppendPlanForScene(plans, "not-in-the-dataset"));
   fs::remove(out);
   const RunResult extra = Rewam("refine " + scenes + " --plans " + plans + " --solver smooth -o " + out);
   EXPECT_EQ(extra.code, 1) << extra.output;

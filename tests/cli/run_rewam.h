@@ -37,4 +37,22 @@ inline int Lines(const std::string& path) {
   return n;
 }
 
+// Appends to a plans file a copy of its first line with the scene id replaced by `scene_id` (a plan for a scene
+// the dataset does not have); false when the first line has no "scene_id".
+inline bool AppendPlanForScene(const std::string& plans, const std::string& scene_id) {
+  std::string first;
+  {
+    std::ifstream in(plans);
+    if (!std::getline(in, first)) return false;
+  }
+  const size_t key = first.find("\"scene_id\"");
+  if (key == std::string::npos) return false;
+  const size_t open = first.find('"', first.find(':', key)) + 1;
+  const size_t close = first.find('"', open);
+  if (open == 0 || close == std::string::npos) return false;
+  std::ofstream out(plans, std::ios::app);
+  out << first.substr(0, open) << scene_id << first.substr(close) << "\n";
+  return static_cast<bool>(out);
+}
+
 }  // namespace rewam::testing
