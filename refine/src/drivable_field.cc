@@ -55,17 +55,37 @@ void Dt1d(const std::vector<double>& f, std::vector<double>& d, std::vector<int>
 }
 
 // Squared distance (in cells) from every cell to the nearest cell where `target` is true.
+// First along the columns: for a 0 / kFar input the 1-D transform is the squared distance to the nearest target
+// in the column (kFar where the column has none), found here by a downward and an upward sweep over whole rows at
+// a time (contiguous memory). Felzenszwalb's lower envelope gives the same squared integers; where a column has no
+// target it gave kFar plus a rounding of dq^2, which is kFar or the next double or two, and every such value ends
+// as "far" either way (>= kFar after the second pass). Then along the rows with the 1-D transform.
 std::vector<double> SquaredDistance(const std::vector<char>& target, int cols, int rows) {
   std::vector<double> g(target.size());
-  for (size_t i = 0; i < target.size(); ++i) g[i] = target[i] ? 0.0 : kFar;
+  {
+    constexpr int kNone = std::numeric_limits<int>::max();
+    std::vector<int> down(target.size());  // rows to the nearest target at or above, kNone if none
+    std::vector<int> last(static_cast<size_t>(cols), -1);
+    for (int j = 0; j < rows; ++j) {
+      const size_t row = static_cast<size_t>(j) * cols;
+      for (int i = 0; i < cols; ++i) {
+        if (target[row + i]) last[static_cast<size_t>(i)] = j;
+        down[row + i] = last[static_cast<size_t>(i)] < 0 ? kNone : j - last[static_cast<size_t>(i)];
+      }
+    }
+    std::fill(last.begin(), last.end(), -1);
+    for (int j = rows - 1; j >= 0; --j) {
+      const size_t row = static_cast<size_t>(j) * cols;
+      for (int i = 0; i < cols; ++i) {
+        if (target[row + i]) last[static_cast<size_t>(i)] = j;
+        const int up = last[static_cast<size_t>(i)] < 0 ? kNone : last[static_cast<size_t>(i)] - j;
+        const int dist = std::min(down[row + i], up);
+        g[row + i] = dist == kNone ? kFar : static_cast<double>(dist) * static_cast<double>(dist);
+      }
+    }
+  }
   std::vector<double> f, d, z;
   std::vector<int> v;
-  f.resize(rows);
-  for (int i = 0; i < cols; ++i) {
-    for (int j = 0; j < rows; ++j) f[j] = g[static_cast<size_t>(j) * cols + i];
-    Dt1d(f, d, v, z);
-    for (int j = 0; j < rows; ++j) g[static_cast<size_t>(j) * cols + i] = d[j];
-  }
   f.resize(cols);
   for (int j = 0; j < rows; ++j) {
     for (int i = 0; i < cols; ++i) f[i] = g[static_cast<size_t>(j) * cols + i];
