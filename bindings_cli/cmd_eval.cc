@@ -113,19 +113,9 @@ int RunEval(const EvalArgs& a) {
   // Plans no scored scene had are not silently lost: they are named (a plans file for another dataset, or scenes
   // past --limit). The report stands, so this is a warning, not a failure.
   if (!a.plans.empty() && used.size() < plans.size()) {
-    std::string ids;
-    size_t listed = 0;
-    for (const auto& [id, plan] : plans) {
-      if (used.count(id) != 0) continue;
-      if (listed == 5) {
-        ids += ", ...";
-        break;
-      }
-      ids += (listed++ == 0 ? "'" : ", '") + id + "'";
-    }
     std::fprintf(stderr, "eval: warning: %zu of %zu plans in %s are for scenes that were not scored (not in %s%s): %s\n",
                  plans.size() - used.size(), plans.size(), a.plans.c_str(), a.scenes.c_str(),
-                 a.limit > 0 ? ", or past --limit" : "", ids.c_str());
+                 a.limit > 0 ? ", or past --limit" : "", UnseenSceneIds(plans, used).c_str());
   }
   return 0;
 }

@@ -117,20 +117,10 @@ int RunRefine(const RefineArgs& a) {
   // A plan whose scene is not in the dataset cannot be refined (no map, agents or initial state). It is not
   // dropped in silence: the refined plans are written, and the run fails naming the others.
   if (matched.size() < plans.size()) {
-    std::ostringstream missing;
-    size_t listed = 0;
-    for (const auto& [id, record] : plans) {
-      if (matched.count(id) != 0) continue;
-      if (listed == 5) {
-        missing << ", ...";
-        break;
-      }
-      missing << (listed++ == 0 ? "" : ", ") << "'" << id << "'";
-    }
     throw Error("refine: " + std::to_string(plans.size() - matched.size()) + " of " +
                 std::to_string(plans.size()) + " plans in " + a.plans + " name scenes that are not in " + a.scenes +
-                " (" + missing.str() + "); they were not refined and are not in " + a.output + ", which holds the " +
-                std::to_string(out.size()) + " refined");
+                " (" + UnseenSceneIds(plans, matched) + "); they were not refined and are not in " + a.output +
+                ", which holds the " + std::to_string(out.size()) + " refined");
   }
   return 0;
 }

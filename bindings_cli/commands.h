@@ -2,9 +2,26 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <cstddef>
 #include <functional>
+#include <set>
+#include <string>
 
 namespace rewam::cli {
+
+// The keys of `plans` (a map by scene id) missing from `seen`, quoted and comma-separated, at most five and then
+// ", ...": for the messages of eval and refine about plans whose scene was not used.
+template <typename PlansById>
+std::string UnseenSceneIds(const PlansById& plans, const std::set<std::string>& seen) {
+  std::string ids;
+  std::size_t listed = 0;
+  for (const auto& entry : plans) {
+    if (seen.count(entry.first) != 0) continue;
+    if (listed == 5) return ids + ", ...";
+    ids += (listed++ == 0 ? "'" : ", '") + entry.first + "'";
+  }
+  return ids;
+}
 
 // A subcommand's body. It returns the process exit code; rewam::Error thrown from it is reported by main as
 // "rewam: error: <message>" with exit code 1.

@@ -303,8 +303,7 @@ void Polygon::BuildEdgeIndex() {
 int Polygon::PointInRing(const Vec2& p) const {
   if (slab_offsets_.empty()) return PointInRingAllEdges(ring_, p);
   const std::size_t slabs = slab_offsets_.size() - 1;
-  const double f = std::floor((p.x() - slab_x0_) * slab_inv_width_);
-  if (!std::isfinite(f)) return PointInRingAllEdges(ring_, p);
+  const double f = std::floor((p.x() - slab_x0_) * slab_inv_width_);  // finite: callers check the bounds first
   const auto k = static_cast<std::size_t>(std::clamp(f, 0.0, static_cast<double>(slabs - 1)));
   return WindingOver(ring_, p, [&](const auto& visit) {
     for (int q = slab_offsets_[k]; q < slab_offsets_[k + 1]; ++q) {

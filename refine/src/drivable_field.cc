@@ -62,26 +62,22 @@ void Dt1d(const std::vector<double>& f, std::vector<double>& d, std::vector<int>
 // as "far" either way (>= kFar after the second pass). Then along the rows with the 1-D transform.
 std::vector<double> SquaredDistance(const std::vector<char>& target, int cols, int rows) {
   std::vector<double> g(target.size());
-  {
-    constexpr int kNone = std::numeric_limits<int>::max();
-    std::vector<int> down(target.size());  // rows to the nearest target at or above, kNone if none
-    std::vector<int> last(static_cast<size_t>(cols), -1);
-    for (int j = 0; j < rows; ++j) {
-      const size_t row = static_cast<size_t>(j) * cols;
-      for (int i = 0; i < cols; ++i) {
-        if (target[row + i]) last[static_cast<size_t>(i)] = j;
-        down[row + i] = last[static_cast<size_t>(i)] < 0 ? kNone : j - last[static_cast<size_t>(i)];
-      }
+  std::vector<int> last(static_cast<size_t>(cols), -1);  // per column: the row of the last target swept past
+  for (int j = 0; j < rows; ++j) {  // down: the nearest target at or above
+    const size_t row = static_cast<size_t>(j) * cols;
+    for (int i = 0; i < cols; ++i) {
+      int& t = last[static_cast<size_t>(i)];
+      if (target[row + i]) t = j;
+      g[row + i] = t < 0 ? kFar : static_cast<double>(j - t) * static_cast<double>(j - t);
     }
-    std::fill(last.begin(), last.end(), -1);
-    for (int j = rows - 1; j >= 0; --j) {
-      const size_t row = static_cast<size_t>(j) * cols;
-      for (int i = 0; i < cols; ++i) {
-        if (target[row + i]) last[static_cast<size_t>(i)] = j;
-        const int up = last[static_cast<size_t>(i)] < 0 ? kNone : last[static_cast<size_t>(i)] - j;
-        const int dist = std::min(down[row + i], up);
-        g[row + i] = dist == kNone ? kFar : static_cast<double>(dist) * static_cast<double>(dist);
-      }
+  }
+  std::fill(last.begin(), last.end(), -1);
+  for (int j = rows - 1; j >= 0; --j) {  // up: the nearest target at or below, if nearer
+    const size_t row = static_cast<size_t>(j) * cols;
+    for (int i = 0; i < cols; ++i) {
+      int& t = last[static_cast<size_t>(i)];
+      if (target[row + i]) t = j;
+      if (t >= 0) g[row + i] = std::min(g[row + i], static_cast<double>(t - j) * static_cast<double>(t - j));
     }
   }
   std::vector<double> f, d, z;
