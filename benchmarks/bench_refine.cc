@@ -290,6 +290,7 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
   row["reason"] = r.reason;  // why a fallback (or a failing refined result) was returned; empty otherwise
   row["disp_mean"] = r.mean_displacement;
   row["disp_max"] = r.max_displacement;
+  row["cost"] = r.cost;  // the refiner's objective at the returned trajectory (0 when a fallback replaced it)
   row["metric_comfort_before"] = r.before.comfort_metric.Comfortable();
   row["metric_comfort_after"] = r.after.comfort_metric.Comfortable();
   for (int k = 0; k < 6; ++k) {
@@ -533,6 +534,7 @@ int main(int argc, char** argv) {
         {"source", bench::ColumnType::kText, ""},      {"guarded", bench::ColumnType::kBool, ""},
         {"reason", bench::ColumnType::kText, ""},
         {"disp_mean", bench::ColumnType::kReal, "m"},  {"disp_max", bench::ColumnType::kReal, "m"},
+        {"cost", bench::ColumnType::kReal, ""},
         {"metric_comfort_before", bench::ColumnType::kBool, ""},
         {"metric_comfort_after", bench::ColumnType::kBool, ""},
         {"fail_comfort_direct", bench::ColumnType::kBool, ""},

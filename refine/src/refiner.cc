@@ -143,10 +143,14 @@ solvers::SolverOptions RefinerSolverDefaults() {
   s.ipopt.mu_strategy = "adaptive";
   // ... with the barrier parameter capped at 1e-2: the adaptive update otherwise sometimes jumped from 1e-6 back to
   // 0.2 near the solution and wandered for 300 iterations (freeway fixtures: p95 783 -> 64 ms, docs/solvers.md).
-  s.ipopt.numeric_options = {{"mu_max", 1e-2}};
   // ... with the LOQO rule for the next barrier parameter: the default quality-function oracle spent about 45% of
   // Ipopt's time in extra linear solves (golden-section search); LOQO takes none (docs/solvers.md).
-  s.ipopt.string_options = {{"mu_oracle", "loqo"}};
+  // The bound multipliers start at mu_init / slack with mu_init = 1e-4 ("mu-based") instead of at 1: the initial
+  // point (the input through the kinematic enforcer) is already close to the optimum, and a small start keeps
+  // Ipopt from first walking the complementarity down from about 1. Median iterations 8 -> 3, and the returned
+  // cost the same or lower on all 200 test trajectories and on 195 of 196 fixtures (docs/solvers.md).
+  s.ipopt.numeric_options = {{"mu_max", 1e-2}, {"mu_init", 1e-4}};
+  s.ipopt.string_options = {{"mu_oracle", "loqo"}, {"bound_mult_init_method", "mu-based"}};
   // When MUMPS is chosen (ipopt.linear_solver = "mumps"): its scaling costs more than it helps on these systems.
   // min_refinement_steps 0: Ipopt checks the residual of each search direction and refines only when it is too
   // large (its default is one refinement step always: a second back-solve and residual per direction); 5-10%
