@@ -24,8 +24,9 @@ if(REWAM_WITH_IPOPT)
   get_target_property(_ipopt_inc PkgConfig::IPOPT INTERFACE_INCLUDE_DIRECTORIES)
   target_include_directories(rewam_solvers SYSTEM PRIVATE ${_ipopt_inc})
   target_link_libraries(rewam_solvers PRIVATE $<BUILD_INTERFACE:PkgConfig::IPOPT> ${CMAKE_DL_LIBS})
-  # Eigen's sparse LDL^T in Ipopt's Pardiso slot (ipopt_eigen_ldlt.cc says why): a module Ipopt's loader
-  # dlopens, found next to librewam_solvers (same output and install directory).
+  # Eigen's sparse LDL^T in Ipopt's MA27 and Pardiso slots (ipopt_eigen_ldlt.cc says why): a module Ipopt's
+  # loader dlopens, found next to librewam_solvers (same output and install directory); its MA27 entry points are
+  # handed to Ipopt's HSL loader by ipopt_solver.cc.
   add_library(rewam_ipopt_eigen_ldlt MODULE src/ipopt_eigen_ldlt.cc)
   target_link_libraries(rewam_ipopt_eigen_ldlt PRIVATE Eigen3::Eigen $<BUILD_INTERFACE:rewam_warnings>)
   # Ipopt 3.11 always dlopens "libpardiso.so" by that name; once this module is loaded by its full path, the

@@ -1,6 +1,6 @@
 // The linear solvers behind Ipopt on a trajectory KKT system: Debian's sequential MUMPS (what Debian's Ipopt is
 // built with) against Eigen's SimplicialLDLT with AMD ordering (what librewam_ipopt_eigen_ldlt puts in Ipopt's
-// Pardiso slot, solvers/src/ipopt_eigen_ldlt.cc). Why the refiner's Ipopt uses the latter.
+// MA27 or Pardiso slot, solvers/src/ipopt_eigen_ldlt.cc). Why the refiner's Ipopt uses the latter.
 //
 // The matrix is Ipopt's augmented system for the kinematic-bicycle collocation example (solvers/examples.h,
 // K steps): [W + Sx, 0, Jc^T, Jd^T; 0, Ss, 0, -I; Jc, 0, -dc I, 0; Jd, -I, 0, -dc I], with W the Lagrangian

@@ -18,11 +18,29 @@
 // raises its own regularization and factors again; every solve is refined against the matrix (see Solve).
 // Not implemented (ERROR = -3 "invalid phase" / -1 "input inconsistent"): other matrix types, the iterative
 // phases, several factorizations in one handle (MAXFCT > 1).
+//
+// The same factorization is also offered behind MA27's calling convention (rewam_ma27ad / bd / cd / id, handed
+// to Ipopt's HSL loader with LSL_setMA27 by ipopt_solver.cc), which is what Ipopt uses when the MA27 slot is free.
+// Ipopt gives MA27 its matrix as triplets; for Pardiso it first converts them to CSR with its
+// TripletToCSRConverter, a comparison sort of every entry once per Ipopt solve: 14% of the refiner's Ipopt set
+// time (docs/solvers.md). MA27 keeps its factors in the caller's arrays and has no release call, so here:
+//   MA27AD analyses the pattern (or takes back this thread's analysis of the same pattern) and writes the
+//          analysis' id into IKEEP; it asks for LA = NZ (A keeps the input values, never overwritten) and LIW =
+//          8 + 2 NZ (a header and a copy of the pattern);
+//   MA27BD finds the analysis by IKEEP's id (analysing IRN / ICN again if this thread no longer has it),
+//          factors A's values, writes the header (id, factorization ticket) and, once per analysis, the pattern
+//          into IW; INFO(15) is the number of negative pivots, IFLAG 3 a zero pivot ("rank deficient",
+//          which Ipopt treats as singular);
+//   MA27CD solves with the factors of IW's ticket, refined as the Pardiso solves are; when this thread no longer
+//          has them (another thread, or evicted) it factors A's values again from IW's pattern first.
+// Analyses and factors are kept per thread, the last kMa27Kept; ids and tickets are unique in the process.
 #include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <iterator>
 #include <limits>
@@ -43,18 +61,22 @@ using Permutation = Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int
 struct Handle {
   int n = 0;
   int nnz = 0;
-  std::vector<int> ia, ja;       // the analysed pattern (to check later calls against)
+  // The analysed pattern as given, to check later calls against: Pardiso's CSR (ia: n + 1 row starts, ja: nnz
+  // columns) or MA27's triplets (ia: nnz rows, ja: nnz columns), 1-based.
+  std::vector<int> ia, ja;
   std::vector<int> slot;         // input entry -> value index in `matrix` (duplicates add up)
   std::vector<int> slot_ordered; // input entry -> value index in `ordered`
-  // Whether no two input entries share a slot (Ipopt merges duplicates): then a factorization assigns the values
-  // and zeroes only the entries no input reaches (the added diagonal), instead of clearing both arrays and adding.
-  bool distinct_slots = false;
+  // Whether an input entry is the first to reach its slot: a factorization assigns it (and adds the later ones),
+  // and zeroes only the entries no input reaches (the added diagonal), instead of clearing both arrays first.
+  std::vector<char> first;
   std::vector<int> unreached, unreached_ordered;  // value indices in `matrix` / `ordered` no input entry reaches
   SparseMatrix matrix;           // lower triangle, compressed columns (for the residuals of the refinement)
   Permutation p, pinv;           // AMD: ordered = P A P^T
   SparseMatrix ordered;          // upper triangle of P A P^T, compressed columns (what is factored)
   Ldlt ldlt;
   bool factored = false;
+  std::uint64_t id = 0;      // MA27: the analysis, as written into IKEEP and IW
+  std::uint64_t ticket = 0;  // MA27: the factorization now held, as written into IW
 };
 
 // Pardiso's ERROR codes used here.
@@ -64,25 +86,17 @@ constexpr int kNoMemory = -2;
 constexpr int kReordering = -3;
 constexpr int kZeroPivot = -4;
 
-int Analyse(Handle* h, int n, const int* ia, const int* ja) {
-  if (n < 1 || ia == nullptr || ja == nullptr || ia[0] != 1) return kInconsistent;
-  const int nnz = ia[n] - 1;
-  if (nnz < 0) return kInconsistent;
+// The analysis of the entries (row[p], col[p]), 0-based and in range, of a symmetric n x n matrix; either
+// triangle (an entry below the diagonal is mirrored), duplicates add up.
+int AnalyseEntries(Handle* h, int n, const std::vector<int>& row, const std::vector<int>& col) {
+  const int nnz = static_cast<int>(row.size());
   h->n = n;
   h->nnz = nnz;
-  h->ia.assign(ia, ia + n + 1);
-  h->ja.assign(ja, ja + nnz);
-  // Entry (row i, column j) of the upper triangle is entry (j, i) of the lower one: column i, row j. Any entry
-  // below the diagonal is mirrored the same way, so either triangle is accepted.
   std::vector<Eigen::Triplet<double, int>> entries;
   entries.reserve(static_cast<size_t>(nnz) + static_cast<size_t>(n));
-  for (int i = 0; i < n; ++i) {
-    if (ia[i + 1] < ia[i]) return kInconsistent;
-    for (int p = ia[i] - 1; p < ia[i + 1] - 1; ++p) {
-      const int j = ja[p] - 1;
-      if (j < 0 || j >= n) return kInconsistent;
-      entries.emplace_back(std::max(i, j), std::min(i, j), 0.0);
-    }
+  for (int p = 0; p < nnz; ++p) {
+    const int i = row[static_cast<size_t>(p)], j = col[static_cast<size_t>(p)];
+    entries.emplace_back(std::max(i, j), std::min(i, j), 0.0);
   }
   for (int i = 0; i < n; ++i) entries.emplace_back(i, i, 0.0);  // every diagonal entry present
   h->matrix.resize(n, n);
@@ -92,16 +106,14 @@ int Analyse(Handle* h, int n, const int* ia, const int* ja) {
   h->slot.resize(static_cast<size_t>(nnz));
   const int* outer = h->matrix.outerIndexPtr();
   const int* inner = h->matrix.innerIndexPtr();
-  for (int i = 0; i < n; ++i) {
-    for (int p = ia[i] - 1; p < ia[i + 1] - 1; ++p) {
-      const int j = ja[p] - 1;
-      const int col = std::min(i, j), row = std::max(i, j);
-      const int* begin = inner + outer[col];
-      const int* end = inner + outer[col + 1];
-      const int* at = std::lower_bound(begin, end, row);
-      if (at == end || *at != row) return kInconsistent;
-      h->slot[static_cast<size_t>(p)] = static_cast<int>(at - inner);
-    }
+  for (int p = 0; p < nnz; ++p) {
+    const int i = row[static_cast<size_t>(p)], j = col[static_cast<size_t>(p)];
+    const int c = std::min(i, j), r = std::max(i, j);
+    const int* begin = inner + outer[c];
+    const int* end = inner + outer[c + 1];
+    const int* at = std::lower_bound(begin, end, r);
+    if (at == end || *at != r) return kInconsistent;
+    h->slot[static_cast<size_t>(p)] = static_cast<int>(at - inner);
   }
   // The ordering Eigen's AMDOrdering gives the full symmetric matrix (what SimplicialLDLT<Lower, AMD> does).
   {
@@ -129,8 +141,8 @@ int Analyse(Handle* h, int n, const int* ia, const int* ja) {
   h->slot_ordered.resize(h->slot.size());
   for (size_t e = 0; e < h->slot.size(); ++e) h->slot_ordered[e] = moved[static_cast<size_t>(h->slot[e])];
   std::vector<int> hits(static_cast<size_t>(h->matrix.nonZeros()), 0);
-  for (const int q : h->slot) ++hits[static_cast<size_t>(q)];
-  h->distinct_slots = std::all_of(hits.begin(), hits.end(), [](int c) { return c <= 1; });
+  h->first.resize(h->slot.size());
+  for (size_t e = 0; e < h->slot.size(); ++e) h->first[e] = hits[static_cast<size_t>(h->slot[e])]++ == 0 ? 1 : 0;
   h->unreached.clear();
   h->unreached_ordered.clear();
   for (size_t q = 0; q < hits.size(); ++q) {
@@ -143,6 +155,29 @@ int Analyse(Handle* h, int n, const int* ia, const int* ja) {
   if (h->ldlt.info() != Eigen::Success) return kReordering;
   h->factored = false;
   return kOk;
+}
+
+// Pardiso's 1-based CSR upper triangle: entry (row i, column j) is entry (j, i) of the lower triangle.
+int Analyse(Handle* h, int n, const int* ia, const int* ja) {
+  if (n < 1 || ia == nullptr || ja == nullptr || ia[0] != 1) return kInconsistent;
+  const int nnz = ia[n] - 1;
+  if (nnz < 0) return kInconsistent;
+  std::vector<int> row, col;
+  row.reserve(static_cast<size_t>(nnz));
+  col.reserve(static_cast<size_t>(nnz));
+  for (int i = 0; i < n; ++i) {
+    if (ia[i + 1] < ia[i] || ia[i + 1] - 1 > nnz) return kInconsistent;
+    for (int p = ia[i] - 1; p < ia[i + 1] - 1; ++p) {
+      const int j = ja[p] - 1;
+      if (j < 0 || j >= n) return kInconsistent;
+      row.push_back(i);
+      col.push_back(j);
+    }
+  }
+  const int status = AnalyseEntries(h, n, row, col);
+  h->ia.assign(ia, ia + n + 1);
+  h->ja.assign(ja, ja + nnz);
+  return status;
 }
 
 bool SamePattern(const Handle& h, int n, const int* ia, const int* ja) {
@@ -200,37 +235,32 @@ double SolveRefined(const Handle& h, const Eigen::Ref<const Eigen::MatrixXd>& b,
 // Ipopt answers with its own regularization (delta_c, delta_w) and keeps it in later iterations. (Shifting the
 // diagonal here instead and refining the solves was tried: it needs two factorizations per iteration and made
 // refinements 1.3-2x slower, docs/solvers.md.)
-int Factor(Handle* h, const double* a, int* iparm) {
+int Factor(Handle* h, const double* a, int* negative_pivots) {
   double* values = h->matrix.valuePtr();
   double* ordered = h->ordered.valuePtr();
-  if (h->distinct_slots) {
-    for (const int q : h->unreached) values[q] = 0.0;
-    for (const int q : h->unreached_ordered) ordered[q] = 0.0;
-    for (int p = 0; p < h->nnz; ++p) {
+  for (const int q : h->unreached) values[q] = 0.0;
+  for (const int q : h->unreached_ordered) ordered[q] = 0.0;
+  for (int p = 0; p < h->nnz; ++p) {
+    const size_t e = static_cast<size_t>(p);
+    if (h->first[e] != 0) {
       const double v = 0.0 + a[p];  // what adding to a cleared entry gives, bit for bit (-0.0 becomes +0.0)
-      values[h->slot[static_cast<size_t>(p)]] = v;
-      ordered[h->slot_ordered[static_cast<size_t>(p)]] = v;
-    }
-  } else {
-    std::fill(values, values + h->matrix.nonZeros(), 0.0);
-    std::fill(ordered, ordered + h->ordered.nonZeros(), 0.0);
-    for (int p = 0; p < h->nnz; ++p) {
-      values[h->slot[static_cast<size_t>(p)]] += a[p];
-      ordered[h->slot_ordered[static_cast<size_t>(p)]] += a[p];
+      values[h->slot[e]] = v;
+      ordered[h->slot_ordered[e]] = v;
+    } else {
+      values[h->slot[e]] += a[p];
+      ordered[h->slot_ordered[e]] += a[p];
     }
   }
   h->factored = false;
   h->ldlt.factorize(h->ordered);
   if (h->ldlt.info() != Eigen::Success) return kZeroPivot;
   const Eigen::VectorXd& d = h->ldlt.vectorD();
-  int positive = 0, negative = 0;
+  int negative = 0;
   for (int i = 0; i < d.size(); ++i) {
     if (!(d[i] != 0.0) || !std::isfinite(d[i])) return kZeroPivot;
-    (d[i] > 0.0 ? positive : negative) += 1;
+    if (d[i] < 0.0) ++negative;
   }
-  iparm[13] = 0;  // perturbed pivots: none (this solver never perturbs)
-  iparm[21] = positive;
-  iparm[22] = negative;
+  *negative_pivots = negative;
   h->factored = true;
   return kOk;
 }
@@ -266,9 +296,252 @@ struct SpareGuard {
   ~SpareGuard() { spare_destroyed = true; }
 };
 
+// --- MA27 ---------------------------------------------------------------------------------------------------
+
+// This thread's MA27 analyses (with their last factorization), the most recently used last.
+constexpr std::size_t kMa27Kept = 4;
+thread_local std::vector<std::unique_ptr<Handle>> ma27_kept;
+std::atomic<std::uint64_t> ma27_counter{0};  // ids and tickets, unique in the process
+constexpr int kMa27Magic = 0x52574c54;       // "RWLT": IKEEP and IW were written here
+constexpr int kMa27Header = 8;               // IW: magic, id (2), ticket (2), N, NZ, 0; then IRN, ICN
+
+// MA27's INFO(1) values used here.
+constexpr int kMa27Ok = 0;
+constexpr int kMa27BadN = -1;
+constexpr int kMa27BadNz = -2;
+constexpr int kMa27SmallLiw = -3;
+constexpr int kMa27SmallLa = -4;
+constexpr int kMa27OutOfRange = 1;  // MA27 warns and ignores such entries; Ipopt stops on it
+constexpr int kMa27RankDeficient = 3;
+
+void PutId(int* at, std::uint64_t v) {
+  at[0] = static_cast<int>(static_cast<std::uint32_t>(v & 0xffffffffu));
+  at[1] = static_cast<int>(static_cast<std::uint32_t>(v >> 32));
+}
+std::uint64_t GetId(const int* at) {
+  return static_cast<std::uint64_t>(static_cast<std::uint32_t>(at[0])) |
+         (static_cast<std::uint64_t>(static_cast<std::uint32_t>(at[1])) << 32);
+}
+
+Handle* Ma27Find(std::uint64_t id) {
+  for (auto it = ma27_kept.rbegin(); it != ma27_kept.rend(); ++it) {
+    if ((*it)->id == id) {
+      if (it != ma27_kept.rbegin()) {  // most recently used last
+        std::unique_ptr<Handle> h = std::move(*it);
+        ma27_kept.erase(std::next(it).base());
+        ma27_kept.push_back(std::move(h));
+      }
+      return ma27_kept.back().get();
+    }
+  }
+  return nullptr;
+}
+
+// A new analysis of the triplets (1-based, checked by the caller), kept as this thread's most recent.
+Handle* Ma27Analyse(int n, int nz, const int* irn, const int* icn, int* status) {
+  auto h = std::make_unique<Handle>();
+  std::vector<int> row(static_cast<size_t>(nz)), col(static_cast<size_t>(nz));
+  for (int p = 0; p < nz; ++p) {
+    row[static_cast<size_t>(p)] = irn[p] - 1;
+    col[static_cast<size_t>(p)] = icn[p] - 1;
+  }
+  *status = AnalyseEntries(h.get(), n, row, col);
+  if (*status != kOk) return nullptr;
+  h->ia.assign(irn, irn + nz);
+  h->ja.assign(icn, icn + nz);
+  h->id = ++ma27_counter;
+  ma27_kept.push_back(std::move(h));
+  if (ma27_kept.size() > kMa27Kept) ma27_kept.erase(ma27_kept.begin());
+  return ma27_kept.back().get();
+}
+
+bool Ma27InRange(int n, int nz, const int* irn, const int* icn) {
+  for (int p = 0; p < nz; ++p) {
+    if (irn[p] < 1 || irn[p] > n || icn[p] < 1 || icn[p] > n) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 extern "C" {
+
+// MA27ID: default controls (none of them is read here).
+__attribute__((visibility("default"))) void rewam_ma27id(int* icntl, double* cntl) {
+  if (icntl != nullptr) std::fill(icntl, icntl + 30, 0);
+  if (cntl != nullptr) std::fill(cntl, cntl + 5, 0.0);
+}
+
+// MA27AD: analysis. INFO(5) / INFO(6) are the A and IW lengths MA27BD needs; NSTEPS and (in MA27BD) MAXFRT are 1,
+// the work arrays Ipopt allocates for MA27CD from them being unused here.
+__attribute__((visibility("default"))) void rewam_ma27ad(int* n, int* nz, const int* irn, const int* icn,
+                                                        int* /*iw*/, int* /*liw*/, int* ikeep, int* /*iw1*/,
+                                                        int* nsteps, int* iflag, int* /*icntl*/, double* /*cntl*/,
+                                                        int* info, double* ops) {
+  if (info == nullptr) return;
+  std::fill(info, info + 20, 0);
+  int status = kMa27Ok;
+  try {
+    if (n == nullptr || *n < 1) {
+      status = kMa27BadN;
+    } else if (nz == nullptr || *nz < 0 || (*nz > 0 && (irn == nullptr || icn == nullptr)) || ikeep == nullptr) {
+      status = kMa27BadNz;
+    } else if (!Ma27InRange(*n, *nz, irn, icn)) {
+      status = kMa27OutOfRange;
+    } else {
+      Handle* h = nullptr;
+      for (auto it = ma27_kept.rbegin(); it != ma27_kept.rend() && h == nullptr; ++it) {
+        const Handle& k = **it;
+        if (k.n == *n && k.nnz == *nz && std::equal(k.ia.begin(), k.ia.end(), irn) &&
+            std::equal(k.ja.begin(), k.ja.end(), icn)) {
+          h = Ma27Find(k.id);  // analysed already
+        }
+      }
+      int analysed = kOk;
+      if (h == nullptr) h = Ma27Analyse(*n, *nz, irn, icn, &analysed);
+      if (h == nullptr) {
+        status = analysed == kNoMemory ? kMa27SmallLa : kMa27BadNz;
+      } else {
+        ikeep[0] = kMa27Magic;
+        PutId(ikeep + 1, h->id);
+        info[4] = std::max(*nz, 1);            // NRLNEC: A holds the input values only
+        info[5] = kMa27Header + 2 * *nz;       // NIRNEC: the header and the pattern
+        if (nsteps != nullptr) *nsteps = 1;
+        if (ops != nullptr) *ops = 0.0;
+      }
+    }
+  } catch (const std::bad_alloc&) {
+    status = kMa27SmallLa;
+  } catch (...) {
+    status = kMa27BadNz;
+  }
+  info[0] = status;
+  if (iflag != nullptr) *iflag = status;
+}
+
+// MA27BD: factorization of A's first NZ values (duplicates add up), A itself untouched.
+__attribute__((visibility("default"))) void rewam_ma27bd(int* n, int* nz, const int* irn, const int* icn,
+                                                        double* a, int* la, int* iw, int* liw, int* ikeep,
+                                                        int* /*nsteps*/, int* maxfrt, int* /*iw1*/,
+                                                        int* /*icntl*/, double* /*cntl*/, int* info) {
+  if (info == nullptr) return;
+  std::fill(info, info + 20, 0);
+  int status = kMa27Ok;
+  try {
+    if (n == nullptr || *n < 1) {
+      status = kMa27BadN;
+    } else if (nz == nullptr || *nz < 0 || (*nz > 0 && (irn == nullptr || icn == nullptr || a == nullptr)) ||
+               ikeep == nullptr || iw == nullptr || la == nullptr || liw == nullptr) {
+      status = kMa27BadNz;
+    } else if (*la < std::max(*nz, 1)) {
+      status = kMa27SmallLa;
+      info[1] = std::max(*nz, 1);
+    } else if (*liw < kMa27Header + 2 * *nz) {
+      status = kMa27SmallLiw;
+      info[1] = kMa27Header + 2 * *nz;
+    } else {
+      Handle* h = ikeep[0] == kMa27Magic ? Ma27Find(GetId(ikeep + 1)) : nullptr;
+      if (h != nullptr && (h->n != *n || h->nnz != *nz)) h = nullptr;  // IKEEP of another pattern: analyse again
+      int analysed = kOk;
+      if (h == nullptr) {
+        if (!Ma27InRange(*n, *nz, irn, icn)) {
+          status = kMa27OutOfRange;
+        } else {
+          h = Ma27Analyse(*n, *nz, irn, icn, &analysed);
+          if (h == nullptr) status = kMa27BadNz;
+          if (h != nullptr) {
+            ikeep[0] = kMa27Magic;
+            PutId(ikeep + 1, h->id);
+          }
+        }
+      }
+      if (h != nullptr) {
+        // The header, and once per analysis the pattern (IW keeps it from one factorization to the next).
+        if (!(iw[0] == kMa27Magic && GetId(iw + 1) == h->id && iw[5] == *n && iw[6] == *nz)) {
+          std::copy(irn, irn + *nz, iw + kMa27Header);
+          std::copy(icn, icn + *nz, iw + kMa27Header + *nz);
+          iw[0] = kMa27Magic;
+          PutId(iw + 1, h->id);
+          iw[5] = *n;
+          iw[6] = *nz;
+          iw[7] = 0;
+        }
+        PutId(iw + 3, 0);
+        int negative = 0;
+        if (Factor(h, a, &negative) == kOk) {
+          h->ticket = ++ma27_counter;
+          PutId(iw + 3, h->ticket);
+          info[14] = negative;
+        } else {
+          status = kMa27RankDeficient;
+          info[1] = *n - 1;
+        }
+      }
+    }
+  } catch (const std::bad_alloc&) {
+    status = kMa27SmallLa;
+    if (nz != nullptr) info[1] = std::max(*nz, 1);
+  } catch (...) {
+    status = kMa27BadNz;
+  }
+  if (maxfrt != nullptr) *maxfrt = 1;
+  info[0] = status;
+}
+
+// MA27CD: RHS = A^{-1} RHS with the factors of MA27BD. MA27CD has no error return: when the factorization cannot
+// be had (IW not written by MA27BD, a failed factorization) the RHS becomes NaN, which Ipopt's own residual check
+// rejects.
+__attribute__((visibility("default"))) void rewam_ma27cd(int* n, double* a, int* la, int* iw, int* liw,
+                                                        double* /*w*/, int* /*maxfrt*/, double* rhs, int* /*iw1*/,
+                                                        int* /*nsteps*/, int* /*icntl*/, double* /*cntl*/) {
+  if (n == nullptr || *n < 1 || rhs == nullptr) return;
+  Eigen::Map<Eigen::VectorXd> b(rhs, *n);
+  try {
+    if (iw == nullptr || liw == nullptr || *liw < kMa27Header || iw[0] != kMa27Magic || iw[5] != *n ||
+        iw[6] < 0 || *liw < kMa27Header + 2 * iw[6] || a == nullptr || la == nullptr || *la < iw[6]) {
+      b.setConstant(std::numeric_limits<double>::quiet_NaN());
+      return;
+    }
+    const std::uint64_t id = GetId(iw + 1), ticket = GetId(iw + 3);
+    Handle* h = Ma27Find(id);
+    if (ticket == 0) {  // the last factorization failed
+      b.setConstant(std::numeric_limits<double>::quiet_NaN());
+      return;
+    }
+    if (h == nullptr || !h->factored || h->ticket != ticket) {
+      // Not this thread's, or evicted: factor the values again from IW's pattern (deterministic: the same
+      // factors as MA27BD made).
+      const int nz = iw[6];
+      const int* irn = iw + kMa27Header;
+      const int* icn = iw + kMa27Header + nz;
+      if (!Ma27InRange(*n, nz, irn, icn)) {
+        b.setConstant(std::numeric_limits<double>::quiet_NaN());
+        return;
+      }
+      if (h == nullptr) {
+        int analysed = kOk;
+        h = Ma27Analyse(*n, nz, irn, icn, &analysed);
+        if (h == nullptr) {
+          b.setConstant(std::numeric_limits<double>::quiet_NaN());
+          return;
+        }
+        h->id = id;  // the same analysis (and IKEEP / IW keep naming it)
+      }
+      int negative = 0;
+      if (Factor(h, a, &negative) != kOk) {
+        b.setConstant(std::numeric_limits<double>::quiet_NaN());
+        return;
+      }
+      h->ticket = ticket;
+    }
+    Eigen::MatrixXd solution;
+    int steps = 0;
+    (void)SolveRefined(*h, b, &solution, &steps);
+    b = solution.col(0);
+  } catch (...) {
+    b.setConstant(std::numeric_limits<double>::quiet_NaN());
+  }
+}
 
 // The loader takes the presence of this symbol to mean "Pardiso >= 4.0 calling convention" (with DPARM).
 __attribute__((visibility("default"))) void pardiso_ipopt_newinterface() {}
@@ -344,7 +617,15 @@ __attribute__((visibility("default"))) void pardiso(void** pt, const int* maxfct
     } else if (h == nullptr || !SamePattern(*h, *n, ia, ja)) {
       status = kInconsistent;
     }
-    if (status == kOk && first <= 2 && last >= 2) status = Factor(h, a, iparm);
+    if (status == kOk && first <= 2 && last >= 2) {
+      int negative = 0;
+      status = Factor(h, a, &negative);
+      if (status == kOk) {
+        iparm[13] = 0;  // perturbed pivots: none (this solver never perturbs)
+        iparm[21] = *n - negative;
+        iparm[22] = negative;
+      }
+    }
     if (status == kOk && last == 3) status = Solve(h, nrhs != nullptr ? *nrhs : 0, b, x, iparm);
   } catch (const std::bad_alloc&) {
     status = kNoMemory;

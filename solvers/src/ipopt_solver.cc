@@ -3,12 +3,15 @@
 #include <IpIpoptApplication.hpp>
 #include <IpIpoptCalculatedQuantities.hpp>
 #include <IpSolveStatistics.hpp>
+#include <HSLLoader.h>
 #include <IpTNLP.hpp>
 #include <PardisoLoader.h>
 #include <dlfcn.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <mutex>
 #include <string>
@@ -33,9 +36,15 @@ std::mutex& IpoptMutex() {
 // this library (build tree and installed package alike), then at the build and install paths CMake recorded.
 struct EigenLdlt {
   bool loaded = false;
+  // Its MA27 entry points were handed to Ipopt's HSL loader (LSL_setMA27): Ipopt's MA27 slot is this module.
+  // Not when an HSL library had been loaded already (then only the Pardiso slot is used).
+  bool ma27 = false;
   std::string path;   // the library loaded, or every path tried
   std::string error;  // why it is not available
 };
+// Whether Ipopt's Pardiso / MA27 slots hold the module (set once LoadEigenLdlt has loaded it), readable without
+// loading it.
+std::atomic<bool> pardiso_is_module{false}, ma27_is_module{false};
 const EigenLdlt& LoadEigenLdlt() {
   static const EigenLdlt state = [] {
     EigenLdlt s;
@@ -66,6 +75,19 @@ const EigenLdlt& LoadEigenLdlt() {
         s.loaded = true;
         s.path = c;
         s.error.clear();
+        pardiso_is_module = true;
+        // The same factorization in MA27's convention: Ipopt hands MA27 its triplets as they are, where it first
+        // converts them to CSR for Pardiso (a sort of every entry once per solve; docs/solvers.md).
+        void* module = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD);
+        const auto ad = reinterpret_cast<ma27ad_t>(module != nullptr ? dlsym(module, "rewam_ma27ad") : nullptr);
+        const auto bd = reinterpret_cast<ma27bd_t>(module != nullptr ? dlsym(module, "rewam_ma27bd") : nullptr);
+        const auto cd = reinterpret_cast<ma27cd_t>(module != nullptr ? dlsym(module, "rewam_ma27cd") : nullptr);
+        const auto id = reinterpret_cast<ma27id_t>(module != nullptr ? dlsym(module, "rewam_ma27id") : nullptr);
+        if (ad != nullptr && bd != nullptr && cd != nullptr && id != nullptr && LSL_isMA27available() == 0) {
+          LSL_setMA27(ad, bd, cd, id);
+          s.ma27 = true;
+          ma27_is_module = true;
+        }
         return s;
       }
       s.error += (s.error.empty() ? "" : "; ") + c + ": " + message;
@@ -83,18 +105,25 @@ struct LinearSolverChoice {
 };
 LinearSolverChoice ChooseLinearSolver(const std::string& requested) {
   LinearSolverChoice c;
-  if (requested == "eigen-ldlt" || requested == "auto") {
+  if (requested == "eigen-ldlt" || requested == "auto" || requested == "eigen-ldlt-pardiso") {
     const EigenLdlt& l = LoadEigenLdlt();
     if (l.loaded) {
-      c.ipopt_name = "pardiso";
+      c.ipopt_name = l.ma27 && requested != "eigen-ldlt-pardiso" ? "ma27" : "pardiso";
       c.eigen_ldlt = true;
       return c;
     }
-    if (requested == "eigen-ldlt") {
-      c.error = "ipopt.linear_solver 'eigen-ldlt' is unavailable: " + l.error;
+    if (requested != "auto") {
+      c.error = "ipopt.linear_solver '" + requested + "' is unavailable: " + l.error;
       return c;
     }
     c.ipopt_name = "mumps";  // auto without the shim
+    return c;
+  }
+  if ((requested == "ma27" && ma27_is_module) || (requested == "pardiso" && pardiso_is_module)) {
+    // Ipopt would run rewam's module under that name: say so rather than pretend it is HSL's or Pardiso's.
+    c.error = "ipopt.linear_solver '" + requested + "': Ipopt's " + requested +
+              " slot holds rewam's Eigen LDL^T in this process (ask for 'eigen-ldlt'); no " +
+              (requested == "ma27" ? "HSL" : "Pardiso") + " library is loaded";
     return c;
   }
   c.ipopt_name = requested;
@@ -346,7 +375,8 @@ class IpoptSolver final : public Solver {
       result->message = linear.error;
       return;
     }
-    details.linear_solver = linear.eigen_ldlt ? "eigen-ldlt" : linear.ipopt_name;
+    details.linear_solver = !linear.eigen_ldlt ? linear.ipopt_name
+                            : linear.ipopt_name == "ma27" ? "eigen-ldlt" : "eigen-ldlt-pardiso";
 
     // MUMPS needs the process-wide lock; so does releasing an application that last used it.
     std::unique_lock<std::mutex> lock(IpoptMutex(), std::defer_lock);
@@ -484,12 +514,39 @@ class IpoptSolver final : public Solver {
               num("max_cpu_time", std::max(1e-3, std::min(context.RemainingSeconds(), 1e6))) &&
               str("hessian_approximation", exact ? "exact" : "limited-memory") &&
               str("linear_solver", linear_solver) && str("mu_strategy", io.mu_strategy) &&
+              // rewam's module in the MA27 slot (ChooseLinearSolver): no MC19 scaling (there is no HSL), the
+              // arrays it asks for and no more, and a pivot tolerance that cannot be raised (it does not pivot,
+              // as Pardiso's interface cannot raise its quality either).
+              (linear_solver != "ma27" ||
+               (str("linear_system_scaling", "none") && num("ma27_la_init_factor", 1.0) &&
+                num("ma27_liw_init_factor", 1.0) && num("ma27_pivtol", 1e-8) && num("ma27_pivtolmax", 1e-8))) &&
               integer("print_level", options.verbosity >= 2 ? 5 : 0) &&
               str("print_timing_statistics", io.print_timing_statistics ? "yes" : "no") &&
               str("warm_start_init_point", io.warm_start ? "yes" : "no");
     for (const auto& [name, value] : io.string_options) ok = ok && str(name.c_str(), value);
     for (const auto& [name, value] : io.numeric_options) ok = ok && num(name.c_str(), value);
     for (const auto& [name, value] : io.integer_options) ok = ok && integer(name.c_str(), value);
+    if (const char* extra = std::getenv("REWAM_IPOPT_EXTRA")) {  // EXPERIMENT ONLY
+      std::string e = extra;
+      size_t pos = 0;
+      while (ok && pos < e.size()) {
+        size_t semi = e.find(';', pos);
+        if (semi == std::string::npos) semi = e.size();
+        const std::string kv = e.substr(pos, semi - pos);
+        pos = semi + 1;
+        const size_t eq = kv.find('=');
+        if (eq == std::string::npos) continue;
+        const std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
+        char* end = nullptr;
+        const double d = std::strtod(v.c_str(), &end);
+        if (end != v.c_str() && *end == 0) {
+          if (!o->SetNumericValue(k, d) && !o->SetIntegerValue(k, static_cast<int>(d))) *bad = k, ok = false;
+        } else if (!o->SetStringValue(k, v)) {
+          *bad = k;
+          ok = false;
+        }
+      }
+    }
     return ok;
   }
 

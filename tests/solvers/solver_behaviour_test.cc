@@ -335,16 +335,37 @@ TEST(IpoptLinearSolver, EigenLdltAndMumpsReachTheSameOptimum) {
     o.ipopt.hessian = IpoptOptions::Hessian::kExact;
     o.ipopt.linear_solver = "mumps";
     const Result mumps = s->Solve(ex.problem, o);
-    o.ipopt.linear_solver = "eigen-ldlt";
-    const Result ldlt = s->Solve(ex.problem, o);
     ASSERT_TRUE(mumps.usable()) << mumps.Brief();
-    ASSERT_TRUE(ldlt.usable()) << ldlt.Brief();
-    EXPECT_NEAR(ldlt.cost, mumps.cost, 1e-6 * std::max(1.0, std::abs(mumps.cost)));
-    EXPECT_LE((ldlt.x - mumps.x).lpNorm<Eigen::Infinity>(), 1e-4);
-    const auto* d = std::get_if<IpoptDetails>(&ldlt.details);
-    ASSERT_NE(d, nullptr);
-    EXPECT_EQ(d->linear_solver, "eigen-ldlt");
     EXPECT_EQ(std::get<IpoptDetails>(mumps.details).linear_solver, "mumps");
+    // The module in Ipopt's MA27 slot (the default) and in its Pardiso slot.
+    for (const char* name : {"eigen-ldlt", "eigen-ldlt-pardiso"}) {
+      SCOPED_TRACE(name);
+      o.ipopt.linear_solver = name;
+      const Result ldlt = s->Solve(ex.problem, o);
+      ASSERT_TRUE(ldlt.usable()) << ldlt.Brief();
+      EXPECT_NEAR(ldlt.cost, mumps.cost, 1e-6 * std::max(1.0, std::abs(mumps.cost)));
+      EXPECT_LE((ldlt.x - mumps.x).lpNorm<Eigen::Infinity>(), 1e-4);
+      const auto* d = std::get_if<IpoptDetails>(&ldlt.details);
+      ASSERT_NE(d, nullptr);
+      EXPECT_EQ(d->linear_solver, name);
+    }
+  }
+}
+
+// Once the module is loaded, Ipopt's "ma27" and "pardiso" would be the module under another name: refused, naming
+// what to ask for.
+TEST(IpoptLinearSolver, TheModulesSlotsAreNotOfferedUnderHslsOrPardisosName) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  SolverOptions o;
+  o.ipopt.linear_solver = "eigen-ldlt";
+  ASSERT_TRUE(s->Solve(examples::Hs071().problem, o).usable());
+  for (const char* name : {"ma27", "pardiso"}) {
+    SCOPED_TRACE(name);
+    o.ipopt.linear_solver = name;
+    const Result r = s->Solve(examples::Hs071().problem, o);
+    EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << r.Brief();
+    EXPECT_NE(r.message.find("'eigen-ldlt'"), std::string::npos) << r.message;
   }
 }
 

@@ -79,9 +79,11 @@ struct IpoptOptions {
   enum class Hessian { kAuto, kExact, kLimitedMemory, kGaussNewton };
   Hessian hessian = Hessian::kAuto;
   // "auto" (eigen-ldlt when its library loads, else mumps), "eigen-ldlt" (Eigen's sparse LDL^T with AMD
-  // ordering, loaded into Ipopt's Pardiso slot: librewam_ipopt_eigen_ldlt; 10-60x faster than Debian's MUMPS
-  // on trajectory KKT systems, docs/solvers.md), "mumps" (the only solver in Debian's Ipopt build), or any other
-  // Ipopt linear_solver value.
+  // ordering, librewam_ipopt_eigen_ldlt, in Ipopt's MA27 slot, or in its Pardiso slot when an HSL library holds
+  // the MA27 one; 10-60x faster than Debian's MUMPS on trajectory KKT systems, docs/solvers.md),
+  // "eigen-ldlt-pardiso" (the same module, always in the Pardiso slot: Ipopt then converts every matrix to CSR
+  // first), "mumps" (the only solver in Debian's Ipopt build), or any other Ipopt linear_solver value ("ma27" and
+  // "pardiso" are refused while those slots hold the module).
   std::string linear_solver = "auto";
   std::string mu_strategy = "monotone";  // or "adaptive"
   double acceptable_tolerance = 1e-6;    // Ipopt's acceptable_tol
