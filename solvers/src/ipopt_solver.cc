@@ -11,7 +11,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
 #include <mutex>
 #include <string>
@@ -526,27 +525,6 @@ class IpoptSolver final : public Solver {
     for (const auto& [name, value] : io.string_options) ok = ok && str(name.c_str(), value);
     for (const auto& [name, value] : io.numeric_options) ok = ok && num(name.c_str(), value);
     for (const auto& [name, value] : io.integer_options) ok = ok && integer(name.c_str(), value);
-    if (const char* extra = std::getenv("REWAM_IPOPT_EXTRA")) {  // EXPERIMENT ONLY
-      std::string e = extra;
-      size_t pos = 0;
-      while (ok && pos < e.size()) {
-        size_t semi = e.find(';', pos);
-        if (semi == std::string::npos) semi = e.size();
-        const std::string kv = e.substr(pos, semi - pos);
-        pos = semi + 1;
-        const size_t eq = kv.find('=');
-        if (eq == std::string::npos) continue;
-        const std::string k = kv.substr(0, eq), v = kv.substr(eq + 1);
-        char* end = nullptr;
-        const double d = std::strtod(v.c_str(), &end);
-        if (end != v.c_str() && *end == 0) {
-          if (!o->SetNumericValue(k, d) && !o->SetIntegerValue(k, static_cast<int>(d))) *bad = k, ok = false;
-        } else if (!o->SetStringValue(k, v)) {
-          *bad = k;
-          ok = false;
-        }
-      }
-    }
     return ok;
   }
 
