@@ -362,6 +362,40 @@ bool Ma27InRange(int n, int nz, const int* irn, const int* icn) {
   return true;
 }
 
+// IKEEP names the analysis (what MA27BD looks it up by).
+void Ma27Name(const Handle* h, int* ikeep) {
+  ikeep[0] = kMa27Magic;
+  PutId(ikeep + 1, h->id);
+}
+
+// A new analysis of the triplets, named in IKEEP; returns INFO(1).
+int Ma27AnalyseInto(int n, int nz, const int* irn, const int* icn, int* ikeep, Handle** h) {
+  if (!Ma27InRange(n, nz, irn, icn)) return kMa27OutOfRange;
+  int analysed = kOk;
+  *h = Ma27Analyse(n, nz, irn, icn, &analysed);
+  if (*h == nullptr) return analysed == kNoMemory ? kMa27SmallLa : kMa27BadNz;
+  Ma27Name(*h, ikeep);
+  return kMa27Ok;
+}
+
+// The frame of MA27AD and MA27BD: INFO cleared, N and NZ checked, then `body` (which returns INFO(1));
+// exceptions become MA27's codes (no memory: "LA too small", with NZ as the size).
+template <typename Body>
+int Ma27Frame(int* info, const int* n, const int* nz, const Body& body) {
+  std::fill(info, info + 20, 0);
+  int status = kMa27Ok;
+  try {
+    status = (n == nullptr || *n < 1) ? kMa27BadN : (nz == nullptr || *nz < 0) ? kMa27BadNz : body();
+  } catch (const std::bad_alloc&) {
+    status = kMa27SmallLa;
+    info[1] = nz != nullptr ? std::max(*nz, 1) : 1;
+  } catch (...) {
+    status = kMa27BadNz;
+  }
+  info[0] = status;
+  return status;
+}
+
 }  // namespace
 
 extern "C" {
@@ -379,43 +413,29 @@ __attribute__((visibility("default"))) void rewam_ma27ad(int* n, int* nz, const 
                                                         int* nsteps, int* iflag, int* /*icntl*/, double* /*cntl*/,
                                                         int* info, double* ops) {
   if (info == nullptr) return;
-  std::fill(info, info + 20, 0);
-  int status = kMa27Ok;
-  try {
-    if (n == nullptr || *n < 1) {
-      status = kMa27BadN;
-    } else if (nz == nullptr || *nz < 0 || (*nz > 0 && (irn == nullptr || icn == nullptr)) || ikeep == nullptr) {
-      status = kMa27BadNz;
-    } else if (!Ma27InRange(*n, *nz, irn, icn)) {
-      status = kMa27OutOfRange;
-    } else {
-      Handle* h = nullptr;
-      for (auto it = ma27_kept.rbegin(); it != ma27_kept.rend() && h == nullptr; ++it) {
-        const Handle& k = **it;
-        if (k.n == *n && k.nnz == *nz && std::equal(k.ia.begin(), k.ia.end(), irn) &&
-            std::equal(k.ja.begin(), k.ja.end(), icn)) {
-          h = Ma27Find(k.id);  // analysed already
-        }
-      }
-      int analysed = kOk;
-      if (h == nullptr) h = Ma27Analyse(*n, *nz, irn, icn, &analysed);
-      if (h == nullptr) {
-        status = analysed == kNoMemory ? kMa27SmallLa : kMa27BadNz;
-      } else {
-        ikeep[0] = kMa27Magic;
-        PutId(ikeep + 1, h->id);
-        info[4] = std::max(*nz, 1);            // NRLNEC: A holds the input values only
-        info[5] = kMa27Header + 2 * *nz;       // NIRNEC: the header and the pattern
-        if (nsteps != nullptr) *nsteps = 1;
-        if (ops != nullptr) *ops = 0.0;
+  const int status = Ma27Frame(info, n, nz, [&]() -> int {
+    if ((*nz > 0 && (irn == nullptr || icn == nullptr)) || ikeep == nullptr) return kMa27BadNz;
+    std::uint64_t kept = 0;  // an analysis of the same pattern this thread has
+    for (auto it = ma27_kept.rbegin(); it != ma27_kept.rend() && kept == 0; ++it) {
+      const Handle& k = **it;
+      if (k.n == *n && k.nnz == *nz && std::equal(k.ia.begin(), k.ia.end(), irn) &&
+          std::equal(k.ja.begin(), k.ja.end(), icn)) {
+        kept = k.id;
       }
     }
-  } catch (const std::bad_alloc&) {
-    status = kMa27SmallLa;
-  } catch (...) {
-    status = kMa27BadNz;
-  }
-  info[0] = status;
+    Handle* h = kept != 0 ? Ma27Find(kept) : nullptr;
+    if (h != nullptr) {
+      Ma27Name(h, ikeep);
+    } else {
+      const int analysed = Ma27AnalyseInto(*n, *nz, irn, icn, ikeep, &h);
+      if (analysed != kMa27Ok) return analysed;
+    }
+    info[4] = std::max(*nz, 1);       // NRLNEC: A holds the input values only
+    info[5] = kMa27Header + 2 * *nz;  // NIRNEC: the header and the pattern
+    if (nsteps != nullptr) *nsteps = 1;
+    if (ops != nullptr) *ops = 0.0;
+    return kMa27Ok;
+  });
   if (iflag != nullptr) *iflag = status;
 }
 
@@ -425,67 +445,47 @@ __attribute__((visibility("default"))) void rewam_ma27bd(int* n, int* nz, const 
                                                         int* /*nsteps*/, int* maxfrt, int* /*iw1*/,
                                                         int* /*icntl*/, double* /*cntl*/, int* info) {
   if (info == nullptr) return;
-  std::fill(info, info + 20, 0);
-  int status = kMa27Ok;
-  try {
-    if (n == nullptr || *n < 1) {
-      status = kMa27BadN;
-    } else if (nz == nullptr || *nz < 0 || (*nz > 0 && (irn == nullptr || icn == nullptr || a == nullptr)) ||
-               ikeep == nullptr || iw == nullptr || la == nullptr || liw == nullptr) {
-      status = kMa27BadNz;
-    } else if (*la < std::max(*nz, 1)) {
-      status = kMa27SmallLa;
-      info[1] = std::max(*nz, 1);
-    } else if (*liw < kMa27Header + 2 * *nz) {
-      status = kMa27SmallLiw;
-      info[1] = kMa27Header + 2 * *nz;
-    } else {
-      Handle* h = ikeep[0] == kMa27Magic ? Ma27Find(GetId(ikeep + 1)) : nullptr;
-      if (h != nullptr && (h->n != *n || h->nnz != *nz)) h = nullptr;  // IKEEP of another pattern: analyse again
-      int analysed = kOk;
-      if (h == nullptr) {
-        if (!Ma27InRange(*n, *nz, irn, icn)) {
-          status = kMa27OutOfRange;
-        } else {
-          h = Ma27Analyse(*n, *nz, irn, icn, &analysed);
-          if (h == nullptr) status = kMa27BadNz;
-          if (h != nullptr) {
-            ikeep[0] = kMa27Magic;
-            PutId(ikeep + 1, h->id);
-          }
-        }
-      }
-      if (h != nullptr) {
-        // The header, and once per analysis the pattern (IW keeps it from one factorization to the next).
-        if (!(iw[0] == kMa27Magic && GetId(iw + 1) == h->id && iw[5] == *n && iw[6] == *nz)) {
-          std::copy(irn, irn + *nz, iw + kMa27Header);
-          std::copy(icn, icn + *nz, iw + kMa27Header + *nz);
-          iw[0] = kMa27Magic;
-          PutId(iw + 1, h->id);
-          iw[5] = *n;
-          iw[6] = *nz;
-          iw[7] = 0;
-        }
-        PutId(iw + 3, 0);
-        int negative = 0;
-        if (Factor(h, a, &negative) == kOk) {
-          h->ticket = ++ma27_counter;
-          PutId(iw + 3, h->ticket);
-          info[14] = negative;
-        } else {
-          status = kMa27RankDeficient;
-          info[1] = *n - 1;
-        }
-      }
-    }
-  } catch (const std::bad_alloc&) {
-    status = kMa27SmallLa;
-    if (nz != nullptr) info[1] = std::max(*nz, 1);
-  } catch (...) {
-    status = kMa27BadNz;
-  }
   if (maxfrt != nullptr) *maxfrt = 1;
-  info[0] = status;
+  (void)Ma27Frame(info, n, nz, [&]() -> int {
+    if ((*nz > 0 && (irn == nullptr || icn == nullptr || a == nullptr)) || ikeep == nullptr || iw == nullptr ||
+        la == nullptr || liw == nullptr) {
+      return kMa27BadNz;
+    }
+    if (*la < std::max(*nz, 1)) {
+      info[1] = std::max(*nz, 1);
+      return kMa27SmallLa;
+    }
+    if (*liw < kMa27Header + 2 * *nz) {
+      info[1] = kMa27Header + 2 * *nz;
+      return kMa27SmallLiw;
+    }
+    Handle* h = ikeep[0] == kMa27Magic ? Ma27Find(GetId(ikeep + 1)) : nullptr;
+    if (h != nullptr && (h->n != *n || h->nnz != *nz)) h = nullptr;  // IKEEP of another pattern: analyse again
+    if (h == nullptr) {
+      const int analysed = Ma27AnalyseInto(*n, *nz, irn, icn, ikeep, &h);
+      if (analysed != kMa27Ok) return analysed;
+    }
+    // The header, and once per analysis the pattern (IW keeps it from one factorization to the next).
+    if (!(iw[0] == kMa27Magic && GetId(iw + 1) == h->id && iw[5] == *n && iw[6] == *nz)) {
+      std::copy(irn, irn + *nz, iw + kMa27Header);
+      std::copy(icn, icn + *nz, iw + kMa27Header + *nz);
+      iw[0] = kMa27Magic;
+      PutId(iw + 1, h->id);
+      iw[5] = *n;
+      iw[6] = *nz;
+      iw[7] = 0;
+    }
+    PutId(iw + 3, 0);
+    int negative = 0;
+    if (Factor(h, a, &negative) != kOk) {
+      info[1] = *n - 1;
+      return kMa27RankDeficient;
+    }
+    h->ticket = ++ma27_counter;
+    PutId(iw + 3, h->ticket);
+    info[14] = negative;
+    return kMa27Ok;
+  });
 }
 
 // MA27CD: RHS = A^{-1} RHS with the factors of MA27BD. MA27CD has no error return: when the factorization cannot
@@ -496,43 +496,36 @@ __attribute__((visibility("default"))) void rewam_ma27cd(int* n, double* a, int*
                                                         int* /*nsteps*/, int* /*icntl*/, double* /*cntl*/) {
   if (n == nullptr || *n < 1 || rhs == nullptr) return;
   Eigen::Map<Eigen::VectorXd> b(rhs, *n);
-  try {
+  // The factors IW names: this thread's, or made again from IW's pattern and A's values when this thread no
+  // longer has them (another thread, or evicted; deterministic: the same factors as MA27BD made). Null when IW
+  // was not written by a successful MA27BD.
+  const auto factors = [&]() -> const Handle* {
     if (iw == nullptr || liw == nullptr || *liw < kMa27Header || iw[0] != kMa27Magic || iw[5] != *n ||
         iw[6] < 0 || *liw < kMa27Header + 2 * iw[6] || a == nullptr || la == nullptr || *la < iw[6]) {
-      b.setConstant(std::numeric_limits<double>::quiet_NaN());
-      return;
+      return nullptr;
     }
     const std::uint64_t id = GetId(iw + 1), ticket = GetId(iw + 3);
+    if (ticket == 0) return nullptr;  // the last factorization failed
     Handle* h = Ma27Find(id);
-    if (ticket == 0) {  // the last factorization failed
+    if (h != nullptr && h->factored && h->ticket == ticket) return h;
+    const int nz = iw[6];
+    const int* irn = iw + kMa27Header;
+    const int* icn = iw + kMa27Header + nz;
+    if (h == nullptr) {
+      int analysed = kOk;
+      if (!Ma27InRange(*n, nz, irn, icn) || (h = Ma27Analyse(*n, nz, irn, icn, &analysed)) == nullptr) return nullptr;
+      h->id = id;  // the same analysis (and IKEEP / IW keep naming it)
+    }
+    int negative = 0;
+    if (Factor(h, a, &negative) != kOk) return nullptr;
+    h->ticket = ticket;
+    return h;
+  };
+  try {
+    const Handle* h = factors();
+    if (h == nullptr) {
       b.setConstant(std::numeric_limits<double>::quiet_NaN());
       return;
-    }
-    if (h == nullptr || !h->factored || h->ticket != ticket) {
-      // Not this thread's, or evicted: factor the values again from IW's pattern (deterministic: the same
-      // factors as MA27BD made).
-      const int nz = iw[6];
-      const int* irn = iw + kMa27Header;
-      const int* icn = iw + kMa27Header + nz;
-      if (!Ma27InRange(*n, nz, irn, icn)) {
-        b.setConstant(std::numeric_limits<double>::quiet_NaN());
-        return;
-      }
-      if (h == nullptr) {
-        int analysed = kOk;
-        h = Ma27Analyse(*n, nz, irn, icn, &analysed);
-        if (h == nullptr) {
-          b.setConstant(std::numeric_limits<double>::quiet_NaN());
-          return;
-        }
-        h->id = id;  // the same analysis (and IKEEP / IW keep naming it)
-      }
-      int negative = 0;
-      if (Factor(h, a, &negative) != kOk) {
-        b.setConstant(std::numeric_limits<double>::quiet_NaN());
-        return;
-      }
-      h->ticket = ticket;
     }
     Eigen::MatrixXd solution;
     int steps = 0;

@@ -97,6 +97,28 @@ Eigen::MatrixXd Kkt(int n, int m, double delta) {
   return k;
 }
 
+// A KKT-like matrix with a scattered pattern (so that the fill-reducing ordering is not the identity): n rows with
+// a positive diagonal and random couplings, m constraint rows of three entries each, regularized by -1e-8.
+Eigen::MatrixXd ScatteredKkt(int n, int m, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> value(-1.0, 1.0);
+  std::uniform_int_distribution<int> index(0, n - 1);
+  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(n + m, n + m);
+  for (int i = 0; i < n; ++i) k(i, i) = 4.0 + value(rng);
+  for (int e = 0; e < 60; ++e) {
+    const int i = index(rng), j = index(rng);
+    if (i != j) k(i, j) = k(j, i) = 0.3 * value(rng);
+  }
+  for (int r = 0; r < m; ++r) {
+    for (int e = 0; e < 3; ++e) {
+      const int j = index(rng);
+      k(n + r, j) = k(j, n + r) = value(rng);
+    }
+    k(n + r, n + r) = -1e-8;
+  }
+  return k;
+}
+
 TEST_F(EigenLdlt, FactorsAKktSystemWithItsInertiaAndSolvesIt) {
   const Eigen::MatrixXd k = Kkt(12, 5, 1e-8);  // as Ipopt regularizes it (delta_c)
   SetMatrix(k);
@@ -182,22 +204,7 @@ TEST_F(EigenLdlt, DuplicateEntriesAddUp) {
 // scattered pattern, so that the ordering is not the identity.
 TEST_F(EigenLdlt, SolvesBitForBitAsEigensOwnOrderedLdlt) {
   const int n = 40, m = 15;
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<double> value(-1.0, 1.0);
-  std::uniform_int_distribution<int> index(0, n - 1);
-  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(n + m, n + m);
-  for (int i = 0; i < n; ++i) k(i, i) = 4.0 + value(rng);
-  for (int e = 0; e < 60; ++e) {
-    const int i = index(rng), j = index(rng);
-    if (i != j) k(i, j) = k(j, i) = 0.3 * value(rng);
-  }
-  for (int r = 0; r < m; ++r) {
-    for (int e = 0; e < 3; ++e) {
-      const int j = index(rng);
-      k(n + r, j) = k(j, n + r) = value(rng);
-    }
-    k(n + r, n + r) = -1e-8;
-  }
+  Eigen::MatrixXd k = ScatteredKkt(n, m, 3);
   SetMatrix(k);
   ASSERT_EQ(Call(11, {}, 0, nullptr), 0);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(n + m, -1.0, 2.0);
@@ -403,22 +410,7 @@ TEST_F(EigenLdltMa27, FactorsTripletsWithTheirInertiaAndSolvesThem) {
 // the same solutions, bit for bit.
 TEST_F(EigenLdltMa27, SolvesBitForBitAsThePardisoEntryPoint) {
   const int n = 40, m = 15;
-  std::mt19937 rng(5);
-  std::uniform_real_distribution<double> value(-1.0, 1.0);
-  std::uniform_int_distribution<int> index(0, n - 1);
-  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(n + m, n + m);
-  for (int i = 0; i < n; ++i) k(i, i) = 4.0 + value(rng);
-  for (int e = 0; e < 60; ++e) {
-    const int i = index(rng), j = index(rng);
-    if (i != j) k(i, j) = k(j, i) = 0.3 * value(rng);
-  }
-  for (int r = 0; r < m; ++r) {
-    for (int e = 0; e < 3; ++e) {
-      const int j = index(rng);
-      k(n + r, j) = k(j, n + r) = value(rng);
-    }
-    k(n + r, n + r) = -1e-8;
-  }
+  const Eigen::MatrixXd k = ScatteredKkt(n, m, 5);
   // Pardiso: the upper triangle as CSR.
   void* pt[64] = {};
   int iparm[64] = {};
