@@ -337,29 +337,33 @@ Handle* Ma27Find(std::uint64_t id) {
   return nullptr;
 }
 
-// A new analysis of the triplets (1-based, checked by the caller), kept as this thread's most recent.
-Handle* Ma27Analyse(int n, int nz, const int* irn, const int* icn, int* status) {
+bool Ma27InRange(int n, int nz, const int* irn, const int* icn) {
+  for (int p = 0; p < nz; ++p) {
+    if (irn[p] < 1 || irn[p] > n || icn[p] < 1 || icn[p] > n) return false;
+  }
+  return true;
+}
+
+// A new analysis of the 1-based triplets, kept as this thread's most recent under `id` (0: a new one); returns
+// INFO(1).
+int Ma27Analyse(int n, int nz, const int* irn, const int* icn, std::uint64_t id, Handle** out) {
+  *out = nullptr;
+  if (!Ma27InRange(n, nz, irn, icn)) return kMa27OutOfRange;
   auto h = std::make_unique<Handle>();
   std::vector<int> row(static_cast<size_t>(nz)), col(static_cast<size_t>(nz));
   for (int p = 0; p < nz; ++p) {
     row[static_cast<size_t>(p)] = irn[p] - 1;
     col[static_cast<size_t>(p)] = icn[p] - 1;
   }
-  *status = AnalyseEntries(h.get(), n, row, col);
-  if (*status != kOk) return nullptr;
+  const int status = AnalyseEntries(h.get(), n, row, col);
+  if (status != kOk) return status == kNoMemory ? kMa27SmallLa : kMa27BadNz;
   h->ia.assign(irn, irn + nz);
   h->ja.assign(icn, icn + nz);
-  h->id = ++ma27_counter;
+  h->id = id != 0 ? id : ++ma27_counter;
   ma27_kept.push_back(std::move(h));
   if (ma27_kept.size() > kMa27Kept) ma27_kept.erase(ma27_kept.begin());
-  return ma27_kept.back().get();
-}
-
-bool Ma27InRange(int n, int nz, const int* irn, const int* icn) {
-  for (int p = 0; p < nz; ++p) {
-    if (irn[p] < 1 || irn[p] > n || icn[p] < 1 || icn[p] > n) return false;
-  }
-  return true;
+  *out = ma27_kept.back().get();
+  return kMa27Ok;
 }
 
 // IKEEP names the analysis (what MA27BD looks it up by).
@@ -370,12 +374,9 @@ void Ma27Name(const Handle* h, int* ikeep) {
 
 // A new analysis of the triplets, named in IKEEP; returns INFO(1).
 int Ma27AnalyseInto(int n, int nz, const int* irn, const int* icn, int* ikeep, Handle** h) {
-  if (!Ma27InRange(n, nz, irn, icn)) return kMa27OutOfRange;
-  int analysed = kOk;
-  *h = Ma27Analyse(n, nz, irn, icn, &analysed);
-  if (*h == nullptr) return analysed == kNoMemory ? kMa27SmallLa : kMa27BadNz;
-  Ma27Name(*h, ikeep);
-  return kMa27Ok;
+  const int status = Ma27Analyse(n, nz, irn, icn, 0, h);
+  if (status == kMa27Ok) Ma27Name(*h, ikeep);
+  return status;
 }
 
 // The frame of MA27AD and MA27BD: INFO cleared, N and NZ checked, then `body` (which returns INFO(1));
@@ -511,11 +512,8 @@ __attribute__((visibility("default"))) void rewam_ma27cd(int* n, double* a, int*
     const int nz = iw[6];
     const int* irn = iw + kMa27Header;
     const int* icn = iw + kMa27Header + nz;
-    if (h == nullptr) {
-      int analysed = kOk;
-      if (!Ma27InRange(*n, nz, irn, icn) || (h = Ma27Analyse(*n, nz, irn, icn, &analysed)) == nullptr) return nullptr;
-      h->id = id;  // the same analysis (and IKEEP / IW keep naming it)
-    }
+    // The same analysis under the same id (IKEEP and IW keep naming it).
+    if (h == nullptr && Ma27Analyse(*n, nz, irn, icn, id, &h) != kMa27Ok) return nullptr;
     int negative = 0;
     if (Factor(h, a, &negative) != kOk) return nullptr;
     h->ticket = ticket;

@@ -64,7 +64,8 @@ const EigenLdlt& LoadEigenLdlt() {
     for (const std::string& c : candidates) {
       // Ipopt 3.11 itself dlopens "libpardiso.so" when it builds a Pardiso solver; the module's SONAME is that
       // name, so keeping it loaded (never closed) makes the loader hand back this module.
-      if (dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL) == nullptr) {
+      void* module = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL);
+      if (module == nullptr) {
         const char* why = dlerror();
         s.error += (s.error.empty() ? "" : "; ") + c + ": " + (why != nullptr ? why : "dlopen failed");
         continue;
@@ -77,11 +78,10 @@ const EigenLdlt& LoadEigenLdlt() {
         pardiso_is_module = true;
         // The same factorization in MA27's convention: Ipopt hands MA27 its triplets as they are, where it first
         // converts them to CSR for Pardiso (a sort of every entry once per solve; docs/solvers.md).
-        void* module = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL | RTLD_NOLOAD);
-        const auto ad = reinterpret_cast<ma27ad_t>(module != nullptr ? dlsym(module, "rewam_ma27ad") : nullptr);
-        const auto bd = reinterpret_cast<ma27bd_t>(module != nullptr ? dlsym(module, "rewam_ma27bd") : nullptr);
-        const auto cd = reinterpret_cast<ma27cd_t>(module != nullptr ? dlsym(module, "rewam_ma27cd") : nullptr);
-        const auto id = reinterpret_cast<ma27id_t>(module != nullptr ? dlsym(module, "rewam_ma27id") : nullptr);
+        const auto ad = reinterpret_cast<ma27ad_t>(dlsym(module, "rewam_ma27ad"));
+        const auto bd = reinterpret_cast<ma27bd_t>(dlsym(module, "rewam_ma27bd"));
+        const auto cd = reinterpret_cast<ma27cd_t>(dlsym(module, "rewam_ma27cd"));
+        const auto id = reinterpret_cast<ma27id_t>(dlsym(module, "rewam_ma27id"));
         if (ad != nullptr && bd != nullptr && cd != nullptr && id != nullptr && LSL_isMA27available() == 0) {
           LSL_setMA27(ad, bd, cd, id);
           s.ma27 = true;

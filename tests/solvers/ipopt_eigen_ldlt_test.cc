@@ -19,6 +19,23 @@ using Pardiso = void (*)(void**, const int*, const int*, const int*, const int*,
                          const int*, const int*, const int*, const int*, int*, const int*, double*, double*,
                          int*, double*);
 
+// Upper triangle of a dense symmetric matrix as 1-based CSR (entries with value 0 kept only on the diagonal).
+void UpperCsr(const Eigen::MatrixXd& a, std::vector<int>* ia, std::vector<int>* ja, std::vector<double>* values) {
+  const int n = static_cast<int>(a.rows());
+  ia->assign(1, 1);
+  ja->clear();
+  values->clear();
+  for (int i = 0; i < n; ++i) {
+    for (int j = i; j < n; ++j) {
+      if (a(i, j) != 0.0 || i == j) {
+        ja->push_back(j + 1);
+        values->push_back(a(i, j));
+      }
+    }
+    ia->push_back(static_cast<int>(ja->size()) + 1);
+  }
+}
+
 class EigenLdlt : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -38,21 +55,9 @@ class EigenLdlt : public ::testing::Test {
     if (pardiso_ != nullptr) Call(-1, {}, 0, nullptr);
     if (handle_ != nullptr) dlclose(handle_);
   }
-  // Upper triangle of a dense symmetric matrix as 1-based CSR (entries with value 0 kept only on the diagonal).
   void SetMatrix(const Eigen::MatrixXd& a) {
     n_ = static_cast<int>(a.rows());
-    ia_.assign(1, 1);
-    ja_.clear();
-    values_.clear();
-    for (int i = 0; i < n_; ++i) {
-      for (int j = i; j < n_; ++j) {
-        if (a(i, j) != 0.0 || i == j) {
-          ja_.push_back(j + 1);
-          values_.push_back(a(i, j));
-        }
-      }
-      ia_.push_back(static_cast<int>(ja_.size()) + 1);
-    }
+    UpperCsr(a, &ia_, &ja_, &values_);
   }
   int Call(int phase, std::vector<double> rhs, int nrhs, std::vector<double>* out) {
     int error = 99;
@@ -422,17 +427,9 @@ TEST_F(EigenLdltMa27, SolvesBitForBitAsThePardisoEntryPoint) {
   ASSERT_TRUE(init != nullptr && pardiso != nullptr);
   init(pt, &mtype, &zero, iparm, dparm, &error);
   iparm[5] = 1;
-  std::vector<int> ia(1, 1), ja;
+  std::vector<int> ia, ja;
   std::vector<double> csr;
-  for (int i = 0; i < dim; ++i) {
-    for (int j = i; j < dim; ++j) {
-      if (k(i, j) != 0.0 || i == j) {
-        ja.push_back(j + 1);
-        csr.push_back(k(i, j));
-      }
-    }
-    ia.push_back(static_cast<int>(ja.size()) + 1);
-  }
+  UpperCsr(k, &ia, &ja, &csr);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(dim, -1.0, 2.0);
   Eigen::VectorXd x_pardiso = b, unused(dim);
   int phase = 13;
