@@ -19,12 +19,26 @@ struct ImportArgs {
   std::vector<std::string> files;
   std::string output;
   CutOptions cut;
+  bool skip_invalid = false;
 };
 
 int RunImport(const ImportArgs& args) {
+  args.cut.Validate();
   std::vector<Scene> all;
+  std::vector<std::string> skipped;
+  int repairs = 0;
   for (const auto& f : args.files) {
-    const CommonRoadRecording rec = ReadCommonRoad(f);
+    CommonRoadRecording rec;
+    try {
+      rec = ReadCommonRoad(f);
+    } catch (const Error& e) {
+      if (!args.skip_invalid) throw;
+      std::cerr << "rewam: skipped: " << e.what() << "\n";
+      skipped.push_back(f);
+      continue;
+    }
+    for (const auto& w : rec.warnings) std::cerr << "rewam: warning: " << w << "\n";
+    repairs += static_cast<int>(rec.warnings.size());
     CutReport report;
     CutOptions opts = args.cut;
     if (opts.max_scenes > 0) opts.max_scenes -= static_cast<int>(all.size());
@@ -34,12 +48,21 @@ int RunImport(const ImportArgs& args) {
               << rec.obstacles.size() << " dynamic obstacles, " << rec.planning_problems << " planning problems -> "
               << report.candidates << " candidate instants, " << report.scenes << " scenes";
     if (report.dropped_invalid) std::cerr << ", " << report.dropped_invalid << " dropped as invalid";
+    if (!rec.warnings.empty()) std::cerr << ", " << rec.warnings.size() << " lanelets repaired";
+    if (!report.no_scene_reason.empty()) std::cerr << " (no scene: " << report.no_scene_reason << ")";
     std::cerr << "\n";
     for (size_t i = 0; i < report.problems.size() && i < 3; ++i) std::cerr << "  dropped: " << report.problems[i] << "\n";
     for (auto& s : scenes) all.push_back(std::move(s));
   }
   WriteScenes(args.output, all);
-  std::cerr << "wrote " << all.size() << " scenes to " << args.output << "\n";
+  std::cerr << "wrote " << all.size() << " scenes to " << args.output;
+  if (repairs) std::cerr << " (" << repairs << " lanelets repaired)";
+  std::cerr << "\n";
+  if (!skipped.empty()) {
+    std::cerr << "rewam: skipped " << skipped.size() << " invalid file" << (skipped.size() == 1 ? "" : "s") << ":";
+    for (const auto& f : skipped) std::cerr << " " << f;
+    std::cerr << "\n";
+  }
   return 0;
 }
 
@@ -107,6 +130,7 @@ void AddDataCommands(CLI::App& app, Action& run) {
   cr->add_option("--agent-radius", ia->cut.agent_radius, "Agents within this many metres")->capture_default_str();
   cr->add_option("--map-radius", ia->cut.map_radius, "Map within this many metres")->capture_default_str();
   cr->add_option("--max-scenes", ia->cut.max_scenes, "Stop after this many scenes (0 = all)")->capture_default_str();
+  cr->add_flag("--skip-invalid", ia->skip_invalid, "Import the valid files and list the invalid ones instead of failing");
   cr->callback([&run, ia] { run = [ia] { return RunImport(*ia); }; });
 
   auto* info = app.add_subcommand("info", "Summarise scene datasets");

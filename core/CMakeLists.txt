@@ -5,6 +5,7 @@ find_package(nlohmann_json 3.9 REQUIRED)
 add_library(rewam_core
   src/angles.cc
   src/geometry.cc
+  src/geometry_repair.cc
   src/vehicle.cc
   src/trajectory.cc
   src/scene.cc

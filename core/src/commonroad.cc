@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <numeric>
 #include <pugixml.hpp>
@@ -93,6 +94,9 @@ CrState ReadState(const Reader& r, const pugi::xml_node& s, const std::string& e
   st.pose.y = r.Number(r.Child(point, "y", element + "/position/point"), element + "/position/point/y");
   st.pose.heading = r.Value(r.Child(s, "orientation", element), element + "/orientation");
   st.step = r.Integer(r.Child(r.Child(s, "time", element), "exact", element + "/time"), element + "/time/exact");
+  if (st.step < 0 || st.step > kMaxCommonRoadStep)
+    r.Fail(element + "/time/exact", "time step " + std::to_string(st.step) + " is outside [0, " +
+                                        std::to_string(kMaxCommonRoadStep) + "]");
   if (const auto v = s.child("velocity")) st.velocity = r.Value(v, element + "/velocity");
   if (const auto a = s.child("acceleration")) st.acceleration = r.Value(a, element + "/acceleration");
   return st;
@@ -180,8 +184,20 @@ CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& w
     }
     std::vector<Vec2> ring = ll.left;
     ring.insert(ring.end(), ll.right.rbegin(), ll.right.rend());
-    if (const std::string defect = RingDefect(ring); !defect.empty())
-      r.Fail(e, "degenerate lanelet polygon (left bound + reversed right bound): " + defect);
+    if (std::string defect = RingDefect(ring); !defect.empty()) {
+      ll.area = AreaBetweenBounds(ll.left, ll.right, e);
+      if (ll.area.empty())
+        r.Fail(e, "lanelet polygon (left bound + reversed right bound) is " + defect +
+                      " and its bounds enclose no area to repair it from");
+      double area = 0.0;
+      for (const auto& piece : ll.area) area += piece.Area();
+      char what[160];
+      std::snprintf(what, sizeof(what), "repaired as the union of the quadrilaterals between its bounds (%zu piece%s, %.1f m^2)",
+                    ll.area.size(), ll.area.size() == 1 ? "" : "s", area);
+      rec.warnings.push_back(where + ": " + e + ": polygon (left bound + reversed right bound) is " + defect + "; " +
+                             what);
+      ll.defect = std::move(defect);
+    }
     rec.lanelets.push_back(std::move(ll));
   }
   if (rec.lanelets.empty()) r.Fail("commonRoad", "no <lanelet> elements: a recording needs a road network");
@@ -208,15 +224,26 @@ CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& w
     ob.length = r.Number(r.Child(rect, "length", e + "/shape/rectangle"), e + "/shape/rectangle/length");
     ob.width = r.Number(r.Child(rect, "width", e + "/shape/rectangle"), e + "/shape/rectangle/width");
     if (!(ob.length > 0) || !(ob.width > 0)) r.Fail(e + "/shape/rectangle", "length and width must be positive");
-    if (const auto init = o.child("initialState")) ob.states.push_back(ReadState(r, init, e + "/initialState"));
+    std::vector<std::string> names;
+    if (const auto init = o.child("initialState")) {
+      names.push_back(e + "/initialState");
+      ob.states.push_back(ReadState(r, init, names.back()));
+    }
     int i = 0;
     if (const auto traj = o.child("trajectory"))
-      for (const auto& s : traj.children("state"))
-        ob.states.push_back(ReadState(r, s, e + "/trajectory/state[" + std::to_string(i++) + "]"));
+      for (const auto& s : traj.children("state")) {
+        names.push_back(e + "/trajectory/state[" + std::to_string(i++) + "]");
+        ob.states.push_back(ReadState(r, s, names.back()));
+      }
     if (ob.states.empty()) r.Fail(e, "no states");
-    std::sort(ob.states.begin(), ob.states.end(), [](const CrState& a, const CrState& b) { return a.step < b.step; });
-    for (size_t k = 1; k < ob.states.size(); ++k)
-      if (ob.states[k].step == ob.states[k - 1].step) r.Fail(e, "two states at time step " + std::to_string(ob.states[k].step));
+    for (size_t k = 1; k < ob.states.size(); ++k) {
+      if (ob.states[k].step == ob.states[k - 1].step)
+        r.Fail(e, "two states at time step " + std::to_string(ob.states[k].step));
+      if (ob.states[k].step < ob.states[k - 1].step)
+        r.Fail(names[k] + "/time",
+               "time step " + std::to_string(ob.states[k].step) + " follows time step " +
+                   std::to_string(ob.states[k - 1].step) + ": states must be in increasing time order");
+    }
     rec.obstacles.push_back(std::move(ob));
   };
   for (const auto& o : root.children("dynamicObstacle")) read_obstacle(o, "dynamicObstacle");
@@ -274,9 +301,13 @@ struct GlobalMap {
       for (auto id : is.crossing_lanelets)
         if (index.count(id)) in_intersection[index[id]] = true;
     for (const auto& l : r.lanelets) {
-      std::vector<Vec2> ring = l.left;
-      ring.insert(ring.end(), l.right.rbegin(), l.right.rend());
-      lane_polygons.emplace_back(ring, "lanelet " + std::to_string(l.id));
+      if (l.defect.empty()) {
+        std::vector<Vec2> ring = l.left;
+        ring.insert(ring.end(), l.right.rbegin(), l.right.rend());
+        lane_polygons.emplace_back(ring, "lanelet " + std::to_string(l.id));
+      } else {
+        lane_polygons.push_back(l.area.front());  // the repaired area's largest piece
+      }
       centerlines.push_back(Centerline(l));
     }
     BuildAreas();
@@ -351,11 +382,21 @@ struct GlobalMap {
       std::vector<Vec2> ring = ls[group.front()].left;
       const auto& right = ls[group.back()].right;
       ring.insert(ring.end(), right.rbegin(), right.rend());
-      if (group.size() > 1 && RingDefect(ring).empty()) {
+      bool repaired = false;
+      for (auto g : group) repaired = repaired || !ls[g].defect.empty();
+      if (group.size() > 1 && !repaired && RingDefect(ring).empty()) {
         areas.push_back({AreaType::kRoadblock, id, Polygon(ring, id), group});
       } else {
-        for (auto g : group)
-          areas.push_back({AreaType::kRoadblock, "lanelet-" + std::to_string(ls[g].id), lane_polygons[g], {g}});
+        for (auto g : group) {
+          const std::string lid = "lanelet-" + std::to_string(ls[g].id);
+          if (ls[g].defect.empty()) {
+            areas.push_back({AreaType::kRoadblock, lid, lane_polygons[g], {g}});
+            continue;
+          }
+          for (size_t p = 0; p < ls[g].area.size(); ++p)
+            areas.push_back({AreaType::kRoadblock, p == 0 ? lid : lid + "-part" + std::to_string(p + 1),
+                             ls[g].area[p], {g}});
+        }
       }
     }
   }
@@ -422,6 +463,41 @@ Lane ToSceneLane(const CrLanelet& l, const GlobalMap& gm, size_t i, const Pose2&
   if (l.adjacent_right) lane.right = LaneNeighbor{std::to_string(*l.adjacent_right), l.adjacent_right_same};
   lane.in_intersection = gm.in_intersection[i];
   return lane;
+}
+
+std::string Seconds(double s) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.1f s", s);
+  return b;
+}
+
+std::string NoSceneReason(const CommonRoadRecording& rec, const CutOptions& options, const CutReport& rep) {
+  const double dt = rec.time_step_size, need = 1.5 + options.min_future;
+  const std::string needs = "1.5 s of history + " + Seconds(options.min_future) + " of future";
+  if (rec.obstacles.empty()) return "no dynamic obstacles: there is no recorded vehicle to take as ego";
+  std::int64_t first = rec.obstacles.front().FirstStep(), last = rec.obstacles.front().LastStep();
+  const CrObstacle* longest = nullptr;
+  for (const auto& ob : rec.obstacles) {
+    first = std::min(first, ob.FirstStep());
+    last = std::max(last, ob.LastStep());
+    if (!IsVehicleType(ob.type) || ob.type == "motorcycle") continue;
+    if (!longest || ob.LastStep() - ob.FirstStep() > longest->LastStep() - longest->FirstStep()) longest = &ob;
+  }
+  if (!longest) return "no car, truck or bus among the " + std::to_string(rec.obstacles.size()) + " dynamic obstacles";
+  const double span = static_cast<double>(last - first) * dt;
+  if (span + 1e-9 < need)
+    return "the recording spans " + Seconds(span) + " (steps " + std::to_string(first) + ".." + std::to_string(last) +
+           "), shorter than " + needs;
+  const double track = static_cast<double>(longest->LastStep() - longest->FirstStep()) * dt;
+  if (track + 1e-9 < need)
+    return "no vehicle is tracked for " + needs + ": the longest track is " + Seconds(track) + " (vehicle " +
+           std::to_string(longest->id) + ")";
+  if (rep.candidates == 0)
+    return "no vehicle has " + needs + " of consecutive recorded steps (the long tracks have gaps)";
+  if (rep.dropped_invalid > 0)
+    return "all " + std::to_string(rep.candidates) + " candidate instants failed validation, the first: " +
+           rep.problems.front();
+  return "no scene was cut";
 }
 
 }  // namespace
@@ -576,6 +652,10 @@ std::vector<Scene> CutScenes(const CommonRoadRecording& input, const CutOptions&
       pv.tags["benchmark_id"] = rec.benchmark_id;
       pv.tags["commonroad_version"] = rec.version;
       if (!rec.location.empty()) pv.tags["location"] = rec.location;
+      std::string repaired;
+      for (size_t i : keep)
+        if (!rec.lanelets[i].defect.empty()) repaired += (repaired.empty() ? "" : ",") + std::to_string(rec.lanelets[i].id);
+      if (!repaired.empty()) pv.tags["repaired_lanelets"] = repaired;
 
       auto problems = ValidateScene(sc);
       if (!problems.empty()) {
@@ -588,6 +668,7 @@ std::vector<Scene> CutScenes(const CommonRoadRecording& input, const CutOptions&
       if (options.max_scenes > 0 && rep.scenes >= options.max_scenes) return scenes;
     }
   }
+  if (scenes.empty()) rep.no_scene_reason = NoSceneReason(rec, options, rep);
   return scenes;
 }
 

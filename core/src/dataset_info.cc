@@ -25,6 +25,15 @@ void DatasetInfo::Add(const Scene& scene) {
   ++datasets[scene.provenance.dataset.empty() ? "(none)" : scene.provenance.dataset];
   if (!scene.provenance.family.empty()) ++families[scene.provenance.family];
   ++sources[scene.provenance.source];
+  if (const auto it = scene.provenance.tags.find("repaired_lanelets"); it != scene.provenance.tags.end()) {
+    ++scenes_with_repairs;
+    std::string ids = it->second;
+    for (size_t start = 0; start <= ids.size();) {
+      const size_t end = std::min(ids.find(',', start), ids.size());
+      if (end > start) repaired_lanelets.insert(scene.provenance.source + ": " + ids.substr(start, end - start));
+      start = end + 1;
+    }
+  }
   if (scene.ego.HasFuture()) {
     const InteractionGroup g = ScoreInteraction(scene).group;
     groups.Add(g);
@@ -90,6 +99,12 @@ std::string DatasetInfo::Report() const {
         100.0 * static_cast<double>(centres_inside) / static_cast<double>(centres_total), centres_total,
         100.0 * static_cast<double>(ego_centres_inside) / static_cast<double>(std::max(1L, ego_centres_total)),
         ego_centres_total);
+  if (scenes_with_repairs) {
+    std::set<std::string> files;
+    for (const auto& r : repaired_lanelets) files.insert(r.substr(0, r.rfind(": ")));
+    add("map repairs: %zu lanelets of %zu recordings repaired at import (invalid outline), in the maps of %ld scenes\n",
+        repaired_lanelets.size(), files.size(), scenes_with_repairs);
+  }
   return out;
 }
 

@@ -79,6 +79,19 @@ std::vector<Vec2> Lane::Outline() const {
   return ring;
 }
 
+std::optional<Polygon> Lane::OutlinePolygon() const {
+  std::vector<Vec2> ring = Outline();
+  if (RingDefect(ring).empty()) return Polygon(std::move(ring), "lane " + id);
+  if (left_boundary.Size() < 2 || right_boundary.Size() < 2) return std::nullopt;
+  try {
+    auto pieces = AreaBetweenBounds(left_boundary.Points(), right_boundary.Points(), "lane " + id);
+    if (pieces.empty()) return std::nullopt;
+    return std::move(pieces.front());
+  } catch (const Error&) {
+    return std::nullopt;
+  }
+}
+
 const Lane* Map::FindLane(const std::string& id) const {
   for (const auto& l : lanes)
     if (l.id == id) return &l;

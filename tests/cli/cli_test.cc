@@ -102,6 +102,24 @@ TEST_F(Cli, BadXmlGivesAClearErrorAndNoOutput) {
   EXPECT_FALSE(fs::exists(Path("out.jsonl")));  // nothing half-written
 }
 
+TEST_F(Cli, ABadFileInABatchIsNamedAndSkipInvalidImportsTheRest) {
+  std::ifstream in(kData + "ZAM_Fixture-2_1_T-1.xml");
+  const std::string xml((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  Write("trunc.xml", xml.substr(0, xml.size() / 2));
+  const std::string good = kData + "ZAM_Fixture-3_1_T-1.xml";
+  const RunResult strict = Rewam("import commonroad " + good + " " + Path("trunc.xml") + " -o " + Path("all.jsonl"));
+  EXPECT_EQ(strict.code, 1) << strict.output;
+  EXPECT_NE(strict.output.find("rewam: error: " + Path("trunc.xml") + ": malformed XML"), std::string::npos)
+      << strict.output;
+  EXPECT_FALSE(fs::exists(Path("all.jsonl")));
+  const RunResult lenient = Rewam("import commonroad " + good + " " + Path("trunc.xml") + " -o " + Path("all.jsonl") +
+                                  " --skip-invalid");
+  ASSERT_EQ(lenient.code, 0) << lenient.output;
+  EXPECT_NE(lenient.output.find("rewam: skipped 1 invalid file: " + Path("trunc.xml")), std::string::npos)
+      << lenient.output;
+  EXPECT_GT(ReadLines(Path("all.jsonl")).size(), 0u);
+}
+
 TEST_F(Cli, BadSceneFileGivesAClearError) {
   Write("bad.jsonl", "{\"schema\":\"rewam.scene\",\"version\":99}\n");
   const RunResult r = Rewam("info " + Path("bad.jsonl"));

@@ -218,7 +218,137 @@ TEST(CommonRoad, DegenerateLaneletIsRefused) {
   std::string left_points = xml.substr(lb + 11, lbe - lb - 11);
   std::string bad = xml.substr(0, rb + 12) + left_points + xml.substr(rbe);
   const std::string e = ErrorOf(bad);
-  EXPECT_NE(e.find("lanelet 1: degenerate lanelet polygon"), std::string::npos) << e;
+  EXPECT_NE(e.find("lanelet 1: lanelet polygon (left bound + reversed right bound) is zero area and its bounds "
+                   "enclose no area"),
+            std::string::npos)
+      << e;
+}
+
+// A minimal recording: lanelet 7 is lanelet 52814 of NGSIM's USA_Peach-1_1_T-1.xml (its bounds step 0.02 m
+// forward, then fold back 3.9 m: the outline crosses itself), lanelet 8 a plain rectangle.
+std::string FoldedLaneletXml(const std::string& obstacles = "") {
+  auto bound = [](const char* tag, std::vector<Vec2> pts) {
+    std::string b = std::string("<") + tag + ">";
+    for (const auto& p : pts)
+      b += "<point><x>" + std::to_string(p.x()) + "</x><y>" + std::to_string(p.y()) + "</y></point>";
+    return b + "</" + tag + ">";
+  };
+  return "<commonRoad commonRoadVersion=\"2020a\" benchmarkID=\"USA_Test-1_1_T-1\" timeStepSize=\"0.1\">"
+         "<lanelet id=\"7\">" +
+         bound("leftBound", {{5.5552, -10.4922}, {5.516, -10.4717}, {5.8158, -14.3897}}) +
+         bound("rightBound", {{2.4598, -10.6271}, {2.4157, -10.4822}, {2.7131, -14.4633}}) +
+         "</lanelet><lanelet id=\"8\">" + bound("leftBound", {{0, 3}, {50, 3}}) +
+         bound("rightBound", {{0, 0}, {50, 0}}) + "</lanelet>" + obstacles + "</commonRoad>";
+}
+
+TEST(CommonRoad, SelfIntersectingLaneletIsRepairedWithAWarning) {
+  const auto rec = ParseCommonRoad(FoldedLaneletXml(), "folded.xml");
+  ASSERT_EQ(rec.lanelets.size(), 2u);
+  ASSERT_EQ(rec.warnings.size(), 1u);
+  EXPECT_NE(rec.warnings[0].find("folded.xml: lanelet 7: polygon (left bound + reversed right bound) is "
+                                 "self-intersecting; repaired"),
+            std::string::npos)
+      << rec.warnings[0];
+  const CrLanelet& l = rec.lanelets[0];
+  EXPECT_EQ(l.defect, "self-intersecting");
+  ASSERT_FALSE(l.area.empty());
+  double area = 0;
+  for (const auto& p : l.area) {
+    EXPECT_EQ(RingDefect(p.Ring()), "");
+    area += p.Area();
+  }
+  // The 3.9 m fold between the bounds (about 3.1 m apart) and the 0.02 m step's sliver.
+  EXPECT_NEAR(area, 12.26, 0.05);
+  EXPECT_TRUE(l.area.front().Covers({4.0, -12.5}));
+  EXPECT_FALSE(l.area.front().Covers({4.0, -9.0}));
+  EXPECT_TRUE(rec.lanelets[1].defect.empty());
+  EXPECT_TRUE(rec.lanelets[1].area.empty());
+}
+
+TEST(CommonRoad, RepairedLaneletsAreNamedInScenesAndCountedByInfo) {
+  // One car driving along lanelet 8 for 7 s, next to the folded lanelet 7.
+  std::string car = "<dynamicObstacle id=\"100\"><type>car</type><shape><rectangle><length>4.5</length>"
+                    "<width>1.8</width></rectangle></shape>";
+  for (int k = 0; k <= 70; ++k) {
+    const std::string tag = k == 0 ? "initialState" : "state";
+    if (k == 1) car += "<trajectory>";
+    car += "<" + tag + "><position><point><x>" + std::to_string(5.0 + 0.5 * k) + "</x><y>1.5</y></point></position>" +
+           "<orientation><exact>0</exact></orientation><time><exact>" + std::to_string(k) + "</exact></time>" +
+           "<velocity><exact>5</exact></velocity></" + tag + ">";
+  }
+  car += "</trajectory></dynamicObstacle>";
+  const auto rec = ParseCommonRoad(FoldedLaneletXml(car), "folded.xml");
+  CutReport report;
+  const auto scenes = CutScenes(rec, {}, &report);
+  ASSERT_FALSE(scenes.empty()) << report.no_scene_reason;
+  EXPECT_EQ(report.no_scene_reason, "");
+  DatasetInfo info;
+  for (const auto& s : scenes) {
+    ASSERT_TRUE(s.provenance.tags.count("repaired_lanelets")) << s.id;
+    EXPECT_EQ(s.provenance.tags.at("repaired_lanelets"), "7");
+    EXPECT_TRUE(ValidateScene(s).empty());
+    bool repaired_area = false;
+    for (const auto& a : s.map.areas) repaired_area = repaired_area || a.id == "lanelet-7";
+    EXPECT_TRUE(repaired_area) << s.id;
+    info.Add(s);
+  }
+  EXPECT_NE(info.Report().find("map repairs: 1 lanelets of 1 recordings repaired at import"), std::string::npos)
+      << info.Report();
+}
+
+TEST(CommonRoad, NoSceneSaysWhy) {
+  const auto full = ReadCommonRoad(kOld);
+  CommonRoadRecording shortened = full;
+  for (auto& ob : shortened.obstacles)
+    if (ob.states.size() > 30) ob.states.resize(30);
+  CutReport report;
+  EXPECT_TRUE(CutScenes(shortened, {}, &report).empty());
+  EXPECT_NE(report.no_scene_reason.find("the recording spans 2.9 s (steps 0..29), shorter than 1.5 s of history + "
+                                        "4.0 s of future"),
+            std::string::npos)
+      << report.no_scene_reason;
+  CommonRoadRecording empty = full;
+  empty.obstacles.clear();
+  EXPECT_TRUE(CutScenes(empty, {}, &report).empty());
+  EXPECT_NE(report.no_scene_reason.find("no dynamic obstacles"), std::string::npos) << report.no_scene_reason;
+  // Long recording, short tracks: each vehicle keeps a 2 s window of its own.
+  CommonRoadRecording staggered = full;
+  for (size_t i = 0; i < staggered.obstacles.size(); ++i) {
+    auto& st = staggered.obstacles[i].states;
+    const size_t from = std::min(st.size() - 1, 20 * i);
+    st = std::vector<CrState>(st.begin() + static_cast<long>(from),
+                              st.begin() + static_cast<long>(std::min(st.size(), from + 20)));
+  }
+  if (staggered.obstacles.size() >= 4) {
+    EXPECT_TRUE(CutScenes(staggered, {}, &report).empty());
+    EXPECT_NE(report.no_scene_reason.find("the longest track is 1.9 s"), std::string::npos) << report.no_scene_reason;
+  }
+}
+
+TEST(CommonRoad, BadTimesAreRefusedNamingTheState) {
+  const std::string xml = ReadFile(kFreeway);
+  const auto from = xml.find("<dynamicObstacle id=\"1000\">");
+  ASSERT_NE(from, std::string::npos);
+  // The first trajectory state's time becomes absurd (the cutter would walk to it), then out of order.
+  const auto t = xml.find("<time>", xml.find("<trajectory>", from));
+  const auto te = xml.find("</time>", t);
+  std::string huge = xml;
+  huge.replace(t, te - t, "<time><exact>1e15</exact>");
+  const std::string e = ErrorOf(huge);
+  EXPECT_NE(e.find("dynamicObstacle 1000/trajectory/state[0]/time/exact: time step 1000000000000000 is outside"),
+            std::string::npos)
+      << e;
+  std::string twice = xml;  // the initial state is at step 0
+  twice.replace(t, te - t, "<time><exact>0</exact>");
+  const std::string e2 = ErrorOf(twice);
+  EXPECT_NE(e2.find("dynamicObstacle 1000: two states at time step 0"), std::string::npos) << e2;
+  std::string back = xml;  // step 5, then step 2
+  back.replace(t, te - t, "<time><exact>5</exact>");
+  const std::string e3 = ErrorOf(back);
+  EXPECT_NE(e3.find("dynamicObstacle 1000/trajectory/state[1]/time: time step 2 follows time step 5: states must "
+                    "be in increasing time order"),
+            std::string::npos)
+      << e3;
 }
 
 TEST(CommonRoad, MissingFileIsAnError) {

@@ -188,5 +188,52 @@ TEST(Polygon, DegenerateRingsAreRefused) {
   }
 }
 
+double TotalArea(const std::vector<Polygon>& pieces) {
+  double a = 0;
+  for (const auto& p : pieces) {
+    EXPECT_EQ(RingDefect(p.Ring()), "");
+    a += p.Area();
+  }
+  return a;
+}
+
+TEST(AreaBetweenBounds, IsTheOutlineWhereTheOutlineIsValid) {
+  const std::vector<Vec2> left{{0, 2}, {4, 2.5}, {9, 2}}, right{{0, 0}, {4, 0.5}, {9, 0}};
+  std::vector<Vec2> ring = left;
+  ring.insert(ring.end(), right.rbegin(), right.rend());
+  const auto pieces = AreaBetweenBounds(left, right);
+  ASSERT_EQ(pieces.size(), 1u);
+  EXPECT_NEAR(pieces[0].Area(), Polygon(ring).Area(), 1e-9);
+  // Unequal point counts are matched at equal arc-length fractions: the same straight strip.
+  const auto strip = AreaBetweenBounds({{0, 1}, {5, 1}, {10, 1}}, {{0, 0}, {10, 0}});
+  EXPECT_NEAR(TotalArea(strip), 10.0, 1e-9);
+}
+
+TEST(AreaBetweenBounds, BoundsThatSwapSidesGiveTwoTriangles) {
+  // The bounds cross at (5, 0): the outline is a bow tie; its valid area is two triangles of 5 m^2 each.
+  const auto pieces = AreaBetweenBounds({{0, 1}, {10, -1}}, {{0, -1}, {10, 1}});
+  ASSERT_EQ(pieces.size(), 2u);
+  EXPECT_NEAR(pieces[0].Area(), 5.0, 1e-9);
+  EXPECT_NEAR(pieces[1].Area(), 5.0, 1e-9);
+  EXPECT_NE(RingDefect({{0, 1}, {10, -1}, {10, 1}, {0, -1}}), "");
+}
+
+TEST(AreaBetweenBounds, AFoldedBoundIsRepairedToTheUnionOfItsSteps) {
+  // The bounds run 10 m forward, then fold back 4 m: the outline crosses itself; the area is the 10 x 1 strip.
+  const std::vector<Vec2> left{{0, 1}, {10, 1}, {6, 1.0001}}, right{{0, 0}, {10, 0}, {6, 0.0001}};
+  std::vector<Vec2> ring = left;
+  ring.insert(ring.end(), right.rbegin(), right.rend());
+  EXPECT_NE(RingDefect(ring), "");
+  const auto pieces = AreaBetweenBounds(left, right);
+  EXPECT_NEAR(TotalArea(pieces), 10.0, 1e-3);
+  EXPECT_TRUE(pieces.front().Covers({8, 0.5}));
+}
+
+TEST(AreaBetweenBounds, NothingToRepairAndBadInput) {
+  EXPECT_TRUE(AreaBetweenBounds({{0, 0}, {10, 0}}, {{0, 0}, {10, 0}}).empty());  // coincident bounds
+  EXPECT_THROW((void)AreaBetweenBounds({{0, 0}}, {{0, 1}, {1, 1}}), Error);
+  EXPECT_THROW((void)AreaBetweenBounds({{0, 0}, {NAN, 0}}, {{0, 1}, {1, 1}}), Error);
+}
+
 }  // namespace
 }  // namespace rewam

@@ -198,15 +198,13 @@ DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
       route.insert(area.lane_ids.begin(), area.lane_ids.end());
   }
   for (const Lane& lane : scene.map.lanes) {
-    Polygon poly;
-    try {
-      poly = Polygon(lane.Outline(), "lane " + lane.id);
-    } catch (const Error&) {
+    std::optional<Polygon> poly = lane.OutlinePolygon();
+    if (!poly) {
       ++m.skipped_lanes;
       continue;
     }
-    if (!near(poly)) continue;
-    m.lanes.push_back({std::move(poly), route.count(lane.id) > 0});
+    if (!near(*poly)) continue;
+    m.lanes.push_back({std::move(*poly), route.count(lane.id) > 0});
   }
   for (const MapArea& area : scene.map.areas) {
     if (area.polygon.Empty() || !near(area.polygon)) continue;
@@ -275,13 +273,7 @@ Centerline BuildCenterline(const Scene& scene, int max_lanes) {
   for (const auto& id : scene.route.lane_ids)
     if (const Lane* l = scene.map.FindLane(id); l != nullptr && l->centerline.Size() >= 2) route.push_back(l);
 
-  const auto outline_polygon = [](const Lane& l) -> std::optional<Polygon> {
-    try {
-      return Polygon(l.Outline(), "lane");
-    } catch (const Error&) {
-      return std::nullopt;
-    }
-  };
+  const auto outline_polygon = [](const Lane& l) { return l.OutlinePolygon(); };
 
   std::vector<const Lane*> chain;
   if (!route.empty()) {

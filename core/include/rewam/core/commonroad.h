@@ -19,7 +19,10 @@
 //   map        = lanelets with a point within `map_radius`; drivable area = roadblocks (groups of lanelets joined
 //                side by side in the same driving direction: leftmost left bound + reversed rightmost right bound)
 //                and intersection lanelets; lanelets whose group outline is not a simple polygon fall back to one
-//                polygon per lanelet.
+//                polygon per lanelet. A lanelet whose own outline (left bound + reversed right bound) is not a
+//                valid polygon is repaired, not refused: its area is AreaBetweenBounds (geometry.h), one polygon
+//                per piece; the recording keeps a warning per repaired lanelet and every scene whose map holds
+//                one names it in provenance tag "repaired_lanelets" (counted by `rewam info`).
 //   route      = the lanelets the ego's box centre passes through over its recorded future, chained along the
 //                lanelet graph; command = left / right when the route's heading turns by more than 30 degrees
 //                between the ego's position now and at the end of its future, else straight.
@@ -44,6 +47,9 @@ struct CrLanelet {
   std::vector<std::string> types;  // <laneletType>
   std::vector<std::int64_t> traffic_signs;
   double speed_limit = kNaN;  // m/s, from the 2018b <speedLimit> or a referenced R2-1 sign
+  // Why `left + reversed right` is not a valid polygon ("" when it is); such a lanelet's area is `area`.
+  std::string defect;
+  std::vector<Polygon> area;  // the repaired area's pieces, largest first (empty when defect is "")
 };
 
 struct CrState {
@@ -81,10 +87,16 @@ struct CommonRoadRecording {
   std::vector<CrIntersection> intersections;
   std::vector<CrObstacle> obstacles;
   int planning_problems = 0;
+  std::vector<std::string> warnings;  // one line per repaired lanelet: file, lanelet id, defect, repair
 };
 
+// The largest time step accepted (10^6 steps, 27.8 hours at 0.1 s): the scene cutter's loops are bounded by it.
+inline constexpr std::int64_t kMaxCommonRoadStep = 1000000;
+
 // Throws rewam::Error for unreadable, truncated or malformed XML, an unknown commonRoadVersion, missing elements,
-// non-finite values and lanelets whose polygon is degenerate.
+// non-finite values, a bound of fewer than 2 points, a time step outside [0, kMaxCommonRoadStep], an obstacle
+// whose states are not in strictly increasing time order, and a lanelet whose outline cannot be repaired into any
+// area (two bounds that enclose nothing). A lanelet whose outline is an invalid polygon is repaired (see above).
 [[nodiscard]] CommonRoadRecording ReadCommonRoad(const std::string& path);
 [[nodiscard]] CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& where);
 
@@ -103,6 +115,9 @@ struct CutReport {
   int scenes = 0;
   int dropped_invalid = 0;  // failed ValidateScene (reasons in `problems`)
   std::vector<std::string> problems;
+  // When no scene was cut: why, in one line (the recording's span against history + min_future, the longest
+  // vehicle track, gaps in the tracks, or the scenes' validation problem); "" when scenes were cut.
+  std::string no_scene_reason;
 };
 
 [[nodiscard]] std::vector<Scene> CutScenes(const CommonRoadRecording& recording, const CutOptions& options = {},

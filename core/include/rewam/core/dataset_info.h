@@ -4,10 +4,12 @@
 // agent speeds at t = 0 (mean, max), commands, datasets and families, and the share of recorded box centres (ego
 // and agents, at every recorded frame, within kInfoMapRadius of the ego at t = 0, since maps are cropped to that
 // radius) that lie strictly inside a drivable-area polygon, which checks the map import; and the shares of the
-// interaction-intensity groups (interaction.h) over the scenes that have a logged ego future.
+// interaction-intensity groups (interaction.h) over the scenes that have a logged ego future; and the map repairs
+// of the import (lanelets whose outline was not a valid polygon: provenance tag "repaired_lanelets").
 #pragma once
 
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -35,6 +37,8 @@ struct DatasetInfo {
   long ego_centres_total = 0, ego_centres_inside = 0;
   IntensityTally groups;                                    // scenes with a logged ego future
   std::map<std::string, IntensityTally> groups_by_family;  // synthetic scenes
+  std::set<std::string> repaired_lanelets;  // "source: lanelet id", over all scenes
+  long scenes_with_repairs = 0;
 
   void Add(const Scene& scene);
   [[nodiscard]] std::string Report() const;

@@ -145,4 +145,16 @@ class Polygon {
 // Why a ring is not a valid simple polygon, or "" when it is.
 [[nodiscard]] std::string RingDefect(const std::vector<Vec2>& ring);
 
+// The area between two bounds drawn in the same direction (a lanelet's left and right bound), made valid: the
+// union (Boost.Geometry) of the quadrilaterals L_i L_{i+1} R_{i+1} R_i between consecutive matched points. Bounds
+// of unequal point counts are first matched at equal arc-length fractions. A quadrilateral whose opposite sides
+// cross (the bounds swap sides, a fold in one bound) is split at the crossing into its two triangles, as shapely's
+// make_valid splits a bow-tie; zero-area pieces are dropped. The result is the union's outer rings, largest
+// first (holes, which two bounds cannot enclose unless they loop, are filled). Empty when the bounds enclose no
+// area. Where `left + reversed right` is already a valid ring this is the same region up to rounding; callers
+// use the plain ring then and this only as the repair (RingDefect non-empty). Throws rewam::Error on non-finite
+// points or a bound of fewer than 2 points.
+[[nodiscard]] std::vector<Polygon> AreaBetweenBounds(const std::vector<Vec2>& left, const std::vector<Vec2>& right,
+                                                     const std::string& what = "area between bounds");
+
 }  // namespace rewam

@@ -92,6 +92,9 @@ struct Lane {
 
   // The lane polygon: left boundary followed by the reversed right boundary.
   [[nodiscard]] std::vector<Vec2> Outline() const;
+  // The outline as a polygon when it is a valid one; else the largest piece of its repair (AreaBetweenBounds, as
+  // the CommonRoad import repairs real lanelets); nullopt when the bounds enclose no area.
+  [[nodiscard]] std::optional<Polygon> OutlinePolygon() const;
 };
 
 struct MapArea {
