@@ -2,6 +2,9 @@
 //
 //   rewam eval SCENES.jsonl --planner NAME -o report/ [--extended] [--write-plans plans.jsonl]
 //   rewam eval SCENES.jsonl --plans PLANS.jsonl -o report/
+//   either with [--lqr-jerk navsim|intended] (the LQR velocity fit's jerk matrix: NAVSIM's executed one, the
+//   default, or the intended first difference; simulator.h) and [--agent-rate 10|2] (every logged agent state,
+//   the default, or NAVSIM's 2 Hz frames interpolated to 10 Hz; pdms.h LogReplayObservation).
 // Writes report/scenes.csv (every sub-score of every scene, its family and interaction group),
 // report/summary.csv and report/summary.md (means overall, per interaction group and per family), and prints
 // the summary table.
@@ -34,6 +37,8 @@ struct EvalArgs {
   std::string write_plans;
   bool extended = false;
   int limit = 0;
+  std::string lqr_jerk = "navsim";
+  std::string agent_rate = "10";
 };
 
 // The interaction group of a scene (rewam/core/interaction.h, from the synthetic-scenes branch); empty when
@@ -48,15 +53,21 @@ std::string InteractionGroupOf(const Scene& scene) {
 
 int RunEval(const EvalArgs& a) {
   if (a.planner.empty() == a.plans.empty()) throw Error("eval: give exactly one of --planner and --plans");
+  eval::PdmsOptions options;
+  options.extended = a.extended;
+  try {
+    options.tracker.jerk_form = eval::ParseJerkPenaltyForm(a.lqr_jerk);
+    options.agent_rate = eval::ParseAgentRate(a.agent_rate);
+  } catch (const Error& e) {
+    throw Error(std::string("eval: ") + e.what());
+  }
   std::unique_ptr<eval::Planner> planner;
   std::map<std::string, eval::Plan> plans;
   if (!a.planner.empty())
-    planner = eval::MakePlanner(a.planner);
+    planner = eval::MakePlanner(a.planner, options.tracker);
   else
     for (auto& r : eval::ReadPlans(a.plans)) plans.emplace(r.scene_id, std::move(r.plan));
 
-  eval::PdmsOptions options;
-  options.extended = a.extended;
   std::vector<eval::SceneRow> rows;
   std::vector<eval::PlanRecord> written;
   std::set<std::string> used;  // the plans' scene ids that a scored scene had
@@ -106,7 +117,9 @@ int RunEval(const EvalArgs& a) {
   const std::string table = eval::SummaryTable(summary, a.extended);
   WriteFileAtomically(a.out_dir + "/summary.md", "# rewam eval\n\nscenes: " + a.scenes +
                                                      "\nplanner: " + name + "\nscore: NAVSIM v1.1 PDMS" +
-                                                     (a.extended ? " and v2 EPDMS" : "") + "\n\n```\n" +
+                                                     (a.extended ? " and v2 EPDMS" : "") + "\nlqr jerk: " +
+                                                     a.lqr_jerk + "\nagent rate: " + a.agent_rate +
+                                                     " Hz\n\n```\n" +
                                                      table + "```\n");
   if (!a.write_plans.empty()) eval::WritePlans(a.write_plans, written);
   std::cout << "planner: " << name << "  (" << rows.size() << " scenes in " << secs << " s)\n" << table;
@@ -134,6 +147,12 @@ void AddEvalCommands(CLI::App& app, Action& run) {
   cmd->add_flag("--extended", args->extended, "Also compute NAVSIM v2's EPDMS");
   cmd->add_option("--write-plans", args->write_plans, "Also write the planner's plans to this file");
   cmd->add_option("--limit", args->limit, "Score at most this many scenes (0: all)");
+  cmd->add_option("--lqr-jerk", args->lqr_jerk,
+                  "Jerk matrix of the LQR velocity fit: navsim (the one NAVSIM executes, default) or intended "
+                  "(the first difference it documents)");
+  cmd->add_option("--agent-rate", args->agent_rate,
+                  "Agent states of the metric observation, in Hz: 10 (every logged state, default) or 2 "
+                  "(NAVSIM's 2 Hz frames, interpolated to 10 Hz)");
   cmd->callback([args, &run] { run = [args] { return RunEval(*args); }; });
 }
 

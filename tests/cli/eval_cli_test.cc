@@ -74,6 +74,39 @@ TEST_F(EvalCli, RefusesBadArguments) {
   EXPECT_NE(bad.output.find("bad.jsonl:1 (scene 'a').poses"), std::string::npos) << bad.output;
 }
 
+TEST_F(EvalCli, LqrJerkAndAgentRateOptions) {
+  const std::string x = (dir_ / "x").string();
+  const auto jerk = Rewam("eval " + scenes_ + " --planner idm --lqr-jerk navsimm -o " + x);
+  EXPECT_EQ(jerk.code, 1);
+  EXPECT_NE(jerk.output.find("rewam: error: eval: LQR jerk penalty: unknown form 'navsimm' (expected navsim or "
+                             "intended)"),
+            std::string::npos)
+      << jerk.output;
+  const auto rate = Rewam("eval " + scenes_ + " --planner idm --agent-rate 5 -o " + x);
+  EXPECT_EQ(rate.code, 1);
+  EXPECT_NE(rate.output.find("rewam: error: eval: agent rate: unknown value '5' (expected 10 or 2, in Hz)"),
+            std::string::npos)
+      << rate.output;
+  EXPECT_FALSE(fs::exists(x));
+  // The defaults are the named ones; the options change the scores and are recorded in summary.md.
+  const std::string d = (dir_ / "default").string(), n = (dir_ / "navsim").string(),
+                    i = (dir_ / "intended").string(), t = (dir_ / "two").string();
+  ASSERT_EQ(Rewam("eval " + scenes_ + " --planner idm -o " + d).code, 0);
+  ASSERT_EQ(Rewam("eval " + scenes_ + " --planner idm --lqr-jerk navsim --agent-rate 10 -o " + n).code, 0);
+  ASSERT_EQ(Rewam("eval " + scenes_ + " --planner idm --lqr-jerk intended -o " + i).code, 0);
+  ASSERT_EQ(Rewam("eval " + scenes_ + " --planner idm --agent-rate 2 -o " + t).code, 0);
+  const std::string csv = Slurp(fs::path(d) / "scenes.csv");
+  EXPECT_EQ(Slurp(fs::path(n) / "scenes.csv"), csv);
+  EXPECT_NE(Slurp(fs::path(i) / "scenes.csv"), csv);
+  // (The generated agents move at nearly constant speed, so their 2 Hz frames interpolate to about the same
+  // boxes; pdms_test checks the 2 Hz observation itself.)
+  const std::string two_csv = Slurp(fs::path(t) / "scenes.csv");
+  EXPECT_EQ(std::count(two_csv.begin(), two_csv.end(), '\n'), 13);
+  EXPECT_NE(Slurp(fs::path(d) / "summary.md").find("lqr jerk: navsim\nagent rate: 10 Hz"), std::string::npos);
+  EXPECT_NE(Slurp(fs::path(i) / "summary.md").find("lqr jerk: intended"), std::string::npos);
+  EXPECT_NE(Slurp(fs::path(t) / "summary.md").find("agent rate: 2 Hz"), std::string::npos);
+}
+
 TEST_F(EvalCli, MissingPlansMakeInvalidScenes) {
   std::ofstream(dir_ / "one.jsonl") << "";
   const auto r =

@@ -133,7 +133,7 @@ PdmClosedResult RunPdmClosed(const Scene& scene, const DrivableMap& map, const C
     const PathObstacles obstacles = FindPathObstacles(path, forecast, half_width);
     for (double fraction : options.speed_fractions) {
       const auto poses = Unroll(scene, path, fraction * centerline.speed_limit, obstacles, options.idm);
-      proposals.push_back(SimulateProposal(initial, poses));
+      proposals.push_back(SimulateProposal(initial, poses, kStep, options.tracker));
     }
   }
   if (proposals.empty()) throw Error("PDM-Closed: no proposals (empty speed_fractions or lateral_offsets)");

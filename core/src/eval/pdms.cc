@@ -105,7 +105,43 @@ bool BoxesIntersect(const std::array<Vec2, 4>& a, const std::array<Vec2, 4>& b) 
 
 // ---- observation -----------------------------------------------------------------------------------------
 
-Observation LogReplayObservation(const Scene& scene, int num_frames) {
+const char* ToString(AgentRate rate) { return rate == AgentRate::k2Hz ? "2" : "10"; }
+
+AgentRate ParseAgentRate(const std::string& name) {
+  if (name == "10") return AgentRate::k10Hz;
+  if (name == "2") return AgentRate::k2Hz;
+  throw Error("agent rate: unknown value '" + name + "' (expected 10 or 2, in Hz)");
+}
+
+namespace {
+
+constexpr double kNavsimFrameInterval = 0.5;  // NAVSIM's annotation frames (OpenScene, 2 Hz)
+constexpr double kFrameTimeTolerance = 1e-6;
+
+bool OnNavsimFrame(double t) {
+  const double k = std::round(t / kNavsimFrameInterval);
+  return std::abs(t - k * kNavsimFrameInterval) <= kFrameTimeTolerance;
+}
+
+// Keeps the states logged at NAVSIM's 2 Hz frame times (`states` sorted by time). Throws when the states span a
+// 2 Hz instant but none lies on one: the recording's times are off the 0.5 s grid, and keeping nothing would
+// drop the agent silently.
+std::vector<ObjectState> KeepNavsimFrames(const Agent& agent, const std::vector<ObjectState>& states) {
+  std::vector<ObjectState> kept;
+  for (const auto& s : states)
+    if (OnNavsimFrame(s.t)) kept.push_back(s);
+  if (kept.empty() && !states.empty()) {
+    const double first = std::ceil(states.front().t / kNavsimFrameInterval - 1e-9) * kNavsimFrameInterval;
+    if (first <= states.back().t)
+      throw Error("agent '" + agent.id + "': 2 Hz agent sampling: its logged states span t = " +
+                  std::to_string(first) + " s but none lies on the 0.5 s grid (times off the 2 Hz frames)");
+  }
+  return kept;
+}
+
+}  // namespace
+
+Observation LogReplayObservation(const Scene& scene, int num_frames, AgentRate rate) {
   Observation obs;
   obs.frames.resize(static_cast<size_t>(num_frames));
   const double t_end = kStep * (num_frames - 1);
@@ -118,6 +154,10 @@ Observation LogReplayObservation(const Scene& scene, int num_frames) {
     if (states.empty()) continue;
     std::sort(states.begin(), states.end(),
               [](const ObjectState& a, const ObjectState& b) { return a.t < b.t; });
+    if (rate == AgentRate::k2Hz) {
+      states = KeepNavsimFrames(agent, states);
+      if (states.empty()) continue;
+    }
     std::vector<double> headings;
     for (const auto& s : states) headings.push_back(s.pose.heading);
     headings = UnwrapAngles(headings);
@@ -626,31 +666,40 @@ void CheckPoses(const std::vector<Pose2>& poses) {
 }
 }  // namespace
 
-std::vector<EgoState> SimulatePoses(const Scene& scene, const std::vector<Pose2>& poses) {
+std::vector<EgoState> SimulatePoses(const Scene& scene, const std::vector<Pose2>& poses,
+                                    const TrackerParameters& tracker) {
   CheckPoses(poses);
   const Pose2 origin = scene.ego.Current().pose;
   std::vector<Pose2> global;
   for (const auto& p : poses) global.push_back(Compose(origin, p));
   const auto reference = ResampleLikeNavsim(origin, global);
-  return SimulateProposal(InitialEgoState(scene), reference);
+  return SimulateProposal(InitialEgoState(scene), reference, kStep, tracker);
 }
+
+namespace {
+PdmClosedOptions PdmClosedOptionsFor(const PdmsOptions& options) {
+  PdmClosedOptions o;
+  o.tracker = options.tracker;
+  return o;
+}
+}  // namespace
 
 SceneEvaluator::SceneEvaluator(const Scene& scene, const PdmsOptions& options)
     : scene_(&scene),
       options_(options),
       map_(DrivableMap::FromScene(scene, options.map_radius)),
-      observation_(LogReplayObservation(scene)),
+      observation_(LogReplayObservation(scene, kNumObservedFrames, options.agent_rate)),
       centerline_(BuildCenterline(scene)) {
-  const PdmClosedResult pdm = RunPdmClosed(scene, map_, centerline_, {});
+  const PdmClosedResult pdm = RunPdmClosed(scene, map_, centerline_, PdmClosedOptionsFor(options_));
   // The cached PDM-Closed trajectory (0.1 s states) is re-simulated alongside the agent (pdms.md section
   // 0.5).
   std::vector<Pose2> ref;
   for (const auto& s : pdm.states) ref.push_back(s.Pose());
-  pdm_states_ = SimulateProposal(InitialEgoState(scene), ref);
+  pdm_states_ = SimulateProposal(InitialEgoState(scene), ref, kStep, options_.tracker);
   if (options_.extended) {
     history_ = HistoryEgoStates(scene);
     if (scene.ego.HasFuture() && scene.ego.future.back().t >= kNavsimInterval * kNavsimPoses - 1e-6) {
-      const auto human = SimulatePoses(scene, ToNavsimPoses(scene.ego.FutureTrajectory()));
+      const auto human = SimulatePoses(scene, ToNavsimPoses(scene.ego.FutureTrajectory()), options_.tracker);
       human_ = ScoreProposals({human}, observation_, map_, centerline_.path, options_, {}, scene.ego.vehicle)
                    .front();
     }
@@ -658,7 +707,7 @@ SceneEvaluator::SceneEvaluator(const Scene& scene, const PdmsOptions& options)
 }
 
 SubScores SceneEvaluator::Evaluate(const std::vector<Pose2>& poses) const {
-  const auto agent = SimulatePoses(*scene_, poses);
+  const auto agent = SimulatePoses(*scene_, poses, options_.tracker);
   auto scores = ScoreProposals({pdm_states_, agent}, observation_, map_, centerline_.path, options_, history_,
                                scene_->ego.vehicle);
   SubScores r = scores[1];

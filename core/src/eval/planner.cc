@@ -52,14 +52,18 @@ class HumanPlanner final : public Planner {
 
 class PdmClosedPlanner final : public Planner {
  public:
+  explicit PdmClosedPlanner(const TrackerParameters& tracker) { options_.tracker = tracker; }
   std::string Name() const override { return "pdm_closed"; }
   Plan PlanScene(const Scene& scene) const override {
     const Centerline c = BuildCenterline(scene);
-    const PdmClosedResult r = RunPdmClosed(scene, DrivableMap::FromScene(scene), c);
+    const PdmClosedResult r = RunPdmClosed(scene, DrivableMap::FromScene(scene), c, options_);
     std::vector<Pose2> poses;
     for (const auto& s : r.states) poses.push_back(s.Pose());
     return {EveryHalfSecond(scene, poses), {}};
   }
+
+ private:
+  PdmClosedOptions options_;
 };
 
 }  // namespace
@@ -68,11 +72,11 @@ std::vector<std::string> BaselinePlannerNames() {
   return {"constant_velocity", "idm", "human", "pdm_closed"};
 }
 
-std::unique_ptr<Planner> MakePlanner(const std::string& name) {
+std::unique_ptr<Planner> MakePlanner(const std::string& name, const TrackerParameters& tracker) {
   if (name == "constant_velocity") return std::make_unique<ConstantVelocityPlanner>();
   if (name == "idm") return std::make_unique<IdmPlanner>();
   if (name == "human") return std::make_unique<HumanPlanner>();
-  if (name == "pdm_closed") return std::make_unique<PdmClosedPlanner>();
+  if (name == "pdm_closed") return std::make_unique<PdmClosedPlanner>(tracker);
   std::string known;
   for (const auto& n : BaselinePlannerNames()) known += (known.empty() ? "" : ", ") + n;
   throw Error("planner: unknown name '" + name + "' (known: " + known + ")");

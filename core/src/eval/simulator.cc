@@ -11,6 +11,16 @@ namespace rewam::eval {
 
 double EgoState::Speed() const { return std::hypot(vx, vy); }
 
+const char* ToString(JerkPenaltyForm form) {
+  return form == JerkPenaltyForm::kIntended ? "intended" : "navsim";
+}
+
+JerkPenaltyForm ParseJerkPenaltyForm(const std::string& name) {
+  if (name == "navsim") return JerkPenaltyForm::kNavsim;
+  if (name == "intended") return JerkPenaltyForm::kIntended;
+  throw Error("LQR jerk penalty: unknown form '" + name + "' (expected navsim or intended)");
+}
+
 namespace {
 
 // x = pinv(N) b for the symmetric positive semi-definite normal matrix N. NAVSIM uses numpy's pinv; the
@@ -49,12 +59,23 @@ ReferenceProfiles FitReferenceProfiles(const std::vector<Pose2>& poses, double d
   // cos^2 + sin^2 = 1.
   std::vector<double> c2(static_cast<size_t>(m), dt * dt);
   Eigen::MatrixXd n = CumulativeNormal(c2, dt);
-  // Jerk penalty on the first differences of a_0..a_{M-2} (unknowns 1..M-1).
-  for (int j = 1; j + 1 < m; ++j) {
-    n(j, j) += params.jerk_penalty;
-    n(j + 1, j + 1) += params.jerk_penalty;
-    n(j, j + 1) -= params.jerk_penalty;
-    n(j + 1, j) -= params.jerk_penalty;
+  // Jerk penalty lambda R'R (unknown j + 1 is a_j). A row e_p' - e_q' of R adds lambda to (p, p) and (q, q)
+  // and -lambda to (p, q) and (q, p); a row -e_p' adds lambda to (p, p).
+  const double lambda = params.jerk_penalty;
+  const auto add_difference = [&](int p, int q) {
+    n(p, p) += lambda;
+    n(q, q) += lambda;
+    n(p, q) -= lambda;
+    n(q, p) -= lambda;
+  };
+  if (params.jerk_form == JerkPenaltyForm::kIntended) {
+    // Rows a_{j+1} - a_j for j = 0..M-3: unknown pairs (j + 1, j + 2).
+    for (int j = 1; j + 1 < m; ++j) add_difference(j + 1, j);
+  } else {
+    // NAVSIM's executed matrix: rows -a_j for j = 0..M-4 (unknowns 1..M-3), then a_{M-2} - a_{M-3}
+    // (unknowns M-1, M-2). For M = 3 this is the single difference a_1 - a_0; for M = 2 there is no row.
+    for (int j = 1; j <= m - 3; ++j) n(j, j) += lambda;
+    if (m >= 3) add_difference(m - 1, m - 2);
   }
   std::vector<double> proj(static_cast<size_t>(m));
   for (int k = 0; k < m; ++k) {

@@ -374,6 +374,148 @@ TEST(Observation, InterpolatesAndIsAbsentOutsideTheSeenRange) {
   for (int k = 0; k < 51; ++k) EXPECT_EQ(count(k, 1), 1) << k;
 }
 
+// ---- NAVSIM's 2 Hz agent frames ----------------------------------------------------------------------------
+
+// An agent logged at 10 Hz over [t0, t1] (t1 <= 5 s) moving with x(t) = x0 + t^2 (vx = 2 t).
+Agent TenHzAgent(const std::string& id, double x0, double y, int k0, int k1) {
+  Agent a;
+  a.id = id;
+  a.type = AgentType::kVehicle;
+  a.length = 4.0;
+  a.width = 2.0;
+  for (int k = k0; k <= k1; ++k) {
+    const double t = 0.1 * k;
+    ObjectState st{t, Pose2(x0 + t * t, y, 0.0), 2.0 * t, 0.0, 0.0};
+    (k == 0 ? a.history : a.future).push_back(st);
+  }
+  return a;
+}
+
+int CountTrack(const Observation& obs, int frame, int track) {
+  int n = 0;
+  for (const auto& b : obs.frames[static_cast<size_t>(frame)]) n += b.track == track;
+  return n;
+}
+
+const ObservedBox* BoxOf(const Observation& obs, int frame, int track) {
+  for (const auto& b : obs.frames[static_cast<size_t>(frame)])
+    if (b.track == track) return &b;
+  return nullptr;
+}
+
+TEST(Observation, TwoHertzKeepsNavsimFramesAndInterpolatesThem) {
+  Scene s = StraightRoad(0.0);
+  s.agents.push_back(TenHzAgent("whole", 10.0, 3.7, 0, 50));  // t = 0..5
+  s.agents.push_back(TenHzAgent("middle", 40.0, 3.7, 3, 9));  // t = 0.3..0.9: one 2 Hz frame (0.5)
+  s.agents.push_back(TenHzAgent("short", 60.0, 3.7, 1, 4));   // t = 0.1..0.4: no 2 Hz frame
+  const Observation ten = LogReplayObservation(s);
+  const Observation two = LogReplayObservation(s, kNumObservedFrames, AgentRate::k2Hz);
+  ASSERT_EQ(ten.tracks.size(), 3u);
+  ASSERT_EQ(two.tracks.size(), 2u);  // "short" is in no 2 Hz frame
+  EXPECT_EQ(two.tracks[0].id, "whole");
+  EXPECT_EQ(two.tracks[1].id, "middle");
+  // "whole": 10 Hz gives x(t) = 10 + t^2 at every frame; 2 Hz interpolates x(0) = 10 and x(0.5) = 10.25 at
+  // t = 0.1 (10.05), and x(2.5) = 16.25, x(3.0) = 19 at t = 2.7 (17.35). vx = 2 t is linear: both give 0.2.
+  EXPECT_NEAR(BoxOf(ten, 1, 0)->center.x(), 10.01, 1e-12);
+  EXPECT_NEAR(BoxOf(two, 1, 0)->center.x(), 10.05, 1e-12);
+  EXPECT_NEAR(BoxOf(two, 5, 0)->center.x(), 10.25, 1e-12);
+  EXPECT_NEAR(BoxOf(ten, 27, 0)->center.x(), 10.0 + 2.7 * 2.7, 1e-9);
+  EXPECT_NEAR(BoxOf(two, 27, 0)->center.x(), 17.35, 1e-9);
+  EXPECT_NEAR(BoxOf(two, 1, 0)->vx, 0.2, 1e-12);
+  for (int k = 0; k < kNumObservedFrames; ++k) EXPECT_EQ(CountTrack(two, k, 0), 1) << k;
+  // "middle": at 10 Hz in frames 3..9 only; at 2 Hz seen in one frame, so NAVSIM puts it, unmoved at
+  // x(0.5) = 40.25, into all 51 frames; its first-seen speed is that of its 2 Hz frame (1.0).
+  EXPECT_EQ(CountTrack(ten, 2, 1), 0);
+  EXPECT_EQ(CountTrack(ten, 3, 1), 1);
+  EXPECT_EQ(CountTrack(ten, 10, 1), 0);
+  EXPECT_NEAR(ten.tracks[1].first_speed, 0.6, 1e-12);
+  for (int k = 0; k < kNumObservedFrames; ++k) {
+    ASSERT_EQ(CountTrack(two, k, 1), 1) << k;
+    EXPECT_NEAR(BoxOf(two, k, 1)->center.x(), 40.25, 1e-12) << k;
+  }
+  EXPECT_NEAR(two.tracks[1].first_speed, 1.0, 1e-12);
+}
+
+TEST(Observation, TwoHertzIsTheIdentityOnTwoHertzLogs) {
+  Scene s = StraightRoad(0.0);
+  AddAgent(s, "a", AgentType::kVehicle, 20.0, 3.7, 4.0);  // logged at 2 Hz
+  AddAgent(s, "b", AgentType::kStaticObject, 50.0, -1.0, 0.0);
+  const Observation ten = LogReplayObservation(s);
+  const Observation two = LogReplayObservation(s, kNumObservedFrames, AgentRate::k2Hz);
+  ASSERT_EQ(ten.tracks.size(), two.tracks.size());
+  for (int k = 0; k < kNumObservedFrames; ++k) {
+    ASSERT_EQ(ten.frames[k].size(), two.frames[k].size());
+    for (size_t i = 0; i < ten.frames[k].size(); ++i) {
+      EXPECT_EQ(ten.frames[k][i].center.x(), two.frames[k][i].center.x());
+      EXPECT_EQ(ten.frames[k][i].vx, two.frames[k][i].vx);
+    }
+  }
+}
+
+TEST(Observation, TwoHertzRefusesTimesOffTheGrid) {
+  Scene s = StraightRoad(0.0);
+  Agent a;
+  a.id = "offgrid";
+  a.type = AgentType::kVehicle;
+  a.length = 4.0;
+  a.width = 2.0;
+  for (int k = 0; k < 20; ++k) a.future.push_back({0.05 + 0.1 * k, Pose2(10.0 + k, 3.7, 0.0), 10.0, 0.0, 0.0});
+  s.agents.push_back(a);
+  EXPECT_NO_THROW((void)LogReplayObservation(s));
+  try {
+    (void)LogReplayObservation(s, kNumObservedFrames, AgentRate::k2Hz);
+    FAIL() << "no throw";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("agent 'offgrid'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("0.5 s grid"), std::string::npos) << e.what();
+  }
+  PdmsOptions o;
+  o.agent_rate = AgentRate::k2Hz;
+  EXPECT_THROW(SceneEvaluator(s, o), Error);
+}
+
+TEST(Observation, AgentRateParsesItsNamesAndRefusesOthers) {
+  EXPECT_EQ(ParseAgentRate("10"), AgentRate::k10Hz);
+  EXPECT_EQ(ParseAgentRate("2"), AgentRate::k2Hz);
+  EXPECT_STREQ(ToString(AgentRate::k2Hz), "2");
+  EXPECT_EQ(PdmsOptions{}.agent_rate, AgentRate::k10Hz);
+  for (const char* bad : {"5", "2hz", "", "10.0"}) {
+    try {
+      (void)ParseAgentRate(bad);
+      FAIL() << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("expected 10 or 2"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(SceneEvaluator, TrackerAndAgentRateOptionsReachEverySimulation) {
+  // The ego at 10 m/s under a 15 m/s limit: PDM-Closed accelerates, so its reference speed is not constant
+  // and the two jerk matrices give different simulations.
+  Scene s = StraightRoad(10.0, 2, 15.0);
+  s.agents.push_back(TenHzAgent("beside", 0.0, kLaneWidth, 0, 50));
+  PdmsOptions navsim, intended, two;
+  intended.tracker.jerk_form = JerkPenaltyForm::kIntended;
+  two.agent_rate = AgentRate::k2Hz;
+  const SceneEvaluator ev_n(s, navsim), ev_i(s, intended), ev_2(s, two);
+  double pdm_difference = 0.0;
+  for (size_t k = 0; k < ev_n.PdmClosedStates().size(); ++k)
+    pdm_difference = std::max(pdm_difference, std::abs(ev_n.PdmClosedStates()[k].x - ev_i.PdmClosedStates()[k].x));
+  EXPECT_GT(pdm_difference, 1e-6);
+  EXPECT_NEAR(BoxOf(ev_2.GetObservation(), 1, 0)->center.x(), 0.05, 1e-12);
+  EXPECT_NEAR(BoxOf(ev_n.GetObservation(), 1, 0)->center.x(), 0.01, 1e-12);
+  // The agent's simulation uses the option too: an accelerating plan scores a different raw progress.
+  std::vector<Pose2> poses;
+  for (int k = 1; k <= 8; ++k) {
+    const double t = 0.5 * k;
+    poses.push_back({10.0 * t + 0.6 * t * t, 0.0, 0.0});
+  }
+  const auto agent_n = SimulatePoses(s, poses), agent_i = SimulatePoses(s, poses, intended.tracker);
+  EXPECT_NE(agent_n.back().x, agent_i.back().x);
+  EXPECT_EQ(ev_n.Evaluate(poses).progress, ev_n.Evaluate(poses).progress);
+  EXPECT_NE(ev_n.Evaluate(poses).progress, ev_i.Evaluate(poses).progress);
+}
+
 // ---- the whole pipeline ----------------------------------------------------------------------------------
 
 TEST(SceneEvaluator, HumanScoresNearOneHundred) {

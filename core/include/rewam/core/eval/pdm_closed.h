@@ -31,6 +31,7 @@ struct PdmClosedOptions {
   std::vector<double> speed_fractions = {0.2, 0.4, 0.6, 0.8, 1.0};
   std::vector<double> lateral_offsets = {0.0, -1.0, 1.0};
   IdmParameters idm;
+  TrackerParameters tracker;  // the LQR tracker simulating each proposal (simulator.h)
 };
 
 // The IDM acceleration for speed v, target v0, gap (metres, +inf when free) and leader speed.

@@ -60,8 +60,24 @@ inline constexpr int kNumStates = 41;          // 0..4 s at 0.1 s
 inline constexpr int kNumObservedFrames = 51;  // 0..5 s at 0.1 s
 inline constexpr double kStep = 0.1;
 
+// Which logged agent states the log-replay observation interpolates (LogReplayObservation).
+enum class AgentRate {
+  k10Hz,  // every logged state in [0, 5] s (the recordings' own rate: 10 Hz for NGSIM and the synthetic scenes)
+  k2Hz,   // NAVSIM's metric cache: only the states at t = 0, 0.5, ..., 5.0 s, then interpolated to 10 Hz
+};
+// "10" / "2".
+[[nodiscard]] const char* ToString(AgentRate rate);
+// Parses "10" or "2"; throws rewam::Error naming the accepted values otherwise.
+[[nodiscard]] AgentRate ParseAgentRate(const std::string& name);
+
 struct PdmsOptions {
   bool extended = false;  // false: v1.1 PDMS; true: v2 EPDMS (computed in addition to PDMS)
+  // The LQR tracker of every simulation SceneEvaluator runs (the agent, PDM-Closed's proposals and its
+  // re-simulation, the human of the v2 filter). tracker.jerk_form = kNavsim (the default) is the jerk matrix
+  // NAVSIM executes, kIntended the first difference it documents (simulator.h).
+  TrackerParameters tracker;
+  // The agents of the metric observation: every logged state (default) or NAVSIM's 2 Hz frames.
+  AgentRate agent_rate = AgentRate::k10Hz;
   double map_radius = 100.0;
   double stopped_speed_collision = 0.05;
   double stopped_speed_ttc = 5e-3;
@@ -95,8 +111,14 @@ struct Observation {
 
 // pdms.md section 4: agents' logged states in [0, 5] s interpolated linearly to 10 Hz (x, y, unwrapped
 // heading, vx, vy), absent outside their seen time range; a track seen at one instant only appears, unmoved,
-// in every frame.
-[[nodiscard]] Observation LogReplayObservation(const Scene& scene, int num_frames = kNumObservedFrames);
+// in every frame. `rate` = k2Hz first keeps only the states logged at t = 0.5 k (k = 0..10, within 1e-6 s), as
+// NAVSIM's metric cache keeps the 2 Hz frames (metric_cache_processor._interpolate_gt_observation) and
+// interpolates them (StateInterpolator: scipy interp1d, absent outside [first, last]; a track in one 2 Hz
+// frame only is in every frame, unmoved; the track's first-seen speed is that of its first 2 Hz frame). With
+// k2Hz, an agent whose logged states in [0, 5] s span a 2 Hz instant but none lies on one (a recording whose
+// times are off the 0.5 s grid) throws rewam::Error naming the agent.
+[[nodiscard]] Observation LogReplayObservation(const Scene& scene, int num_frames = kNumObservedFrames,
+                                               AgentRate rate = AgentRate::k10Hz);
 // PDM-Closed's forecast: agents present at t = 0 within `radius` of the ego, moved at constant velocity.
 [[nodiscard]] Observation ConstantVelocityObservation(const Scene& scene, int num_frames = kNumObservedFrames,
                                                       double radius = 100.0);
@@ -160,8 +182,9 @@ struct SubScores {
 // Past ego states for v2's history comfort (pdms.md section 7, HC).
 [[nodiscard]] std::vector<EgoState> HistoryEgoStates(const Scene& scene);
 
-// 8 poses in the ego frame -> the 41 simulated states.
-[[nodiscard]] std::vector<EgoState> SimulatePoses(const Scene& scene, const std::vector<Pose2>& poses);
+// 8 poses in the ego frame -> the 41 simulated states (with `tracker`, simulator.h).
+[[nodiscard]] std::vector<EgoState> SimulatePoses(const Scene& scene, const std::vector<Pose2>& poses,
+                                                  const TrackerParameters& tracker = {});
 
 // Scoring context for one scene: map, observation, centreline and the PDM-Closed reference built once. The
 // scene must outlive the evaluator. Evaluate is const and may be called from several threads.

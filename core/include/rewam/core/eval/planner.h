@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "rewam/core/eval/simulator.h"
 #include "rewam/core/geometry.h"
 #include "rewam/core/scene.h"
 
@@ -41,7 +42,8 @@ class Planner {
 
 // The names MakePlanner knows.
 [[nodiscard]] std::vector<std::string> BaselinePlannerNames();
-// Throws rewam::Error naming the known planners when `name` is unknown.
-[[nodiscard]] std::unique_ptr<Planner> MakePlanner(const std::string& name);
+// Throws rewam::Error naming the known planners when `name` is unknown. `tracker` is the LQR tracker
+// pdm_closed simulates its proposals with (simulator.h; rewam eval passes the scorer's, PdmsOptions::tracker).
+[[nodiscard]] std::unique_ptr<Planner> MakePlanner(const std::string& name, const TrackerParameters& tracker = {});
 
 }  // namespace rewam::eval

@@ -6,8 +6,16 @@
 // steering rate, yaw rate, yaw accel.
 // Reference profiles from the 41 reference poses (dt = 0.1, M = 40 displacements):
 //   velocity:  min_x |A x - dxy|^2 + 1e-4 |R x|^2, x = [v0, a_0..a_{M-2}], dxy_k = (v0 + dt sum_{j<k} a_j) dt
-//   (cos h_k,
-//              sin h_k), R the first difference of the a_j; v_k = v0 + dt sum_{j<k} a_j.
+//              (cos h_k, sin h_k); v_k = v0 + dt sum_{j<k} a_j. R (M-2 rows, M columns; column 0 is v0's
+//              and is zero) is the "jerk" matrix, in one of two forms (JerkPenaltyForm):
+//     kNavsim (default): the matrix NAVSIM executes. batch_lqr_utils._make_banded_difference_matrix(r),
+//       r = M-2, writes +I into columns 1..r and then -I into columns 0..r-1, which overwrites every +1
+//       but the last row's: D = [-I_r | e_r]. So R x = (-a_0, ..., -a_{M-4}, a_{M-2} - a_{M-3}) and
+//       |R x|^2 = sum_{j=0}^{M-4} a_j^2 + (a_{M-2} - a_{M-3})^2: a ridge on a_0..a_{M-4} plus one true
+//       difference.
+//     kIntended: the first difference the docstring describes, R x = (a_{j+1} - a_j)_{j=0..M-3},
+//       |R x|^2 = sum_{j=0}^{M-3} (a_{j+1} - a_j)^2 (nuPlan's original loop builds this one).
+//     The two coincide for M <= 3.
 //   curvature: min_x |A x - dh|^2 + x' Q x, dh_k = wrap(h_{k+1} - h_k) = v_k dt (k0 + dt sum_{j<k} kd_j),
 //              Q = diag(1e-10, 1e-2, ...); kappa_k = k0 + dt sum_{j<k} kd_j.
 //   Both are x = pinv(A'A + P) A'y as NAVSIM computes them (the normal matrices are positive definite, so
@@ -26,6 +34,7 @@
 #pragma once
 
 #include <array>
+#include <string>
 #include <vector>
 
 #include "rewam/core/geometry.h"
@@ -44,6 +53,16 @@ struct EgoState {
   [[nodiscard]] double Speed() const;
 };
 
+// Which matrix the velocity fit's jerk penalty uses (see the header comment).
+enum class JerkPenaltyForm {
+  kNavsim,    // the matrix NAVSIM v1.1 executes: a ridge on a_0..a_{M-4} plus (a_{M-2} - a_{M-3})^2
+  kIntended,  // the first difference of a_0..a_{M-2}
+};
+// "navsim" / "intended".
+[[nodiscard]] const char* ToString(JerkPenaltyForm form);
+// Parses "navsim" or "intended"; throws rewam::Error naming the accepted values otherwise.
+[[nodiscard]] JerkPenaltyForm ParseJerkPenaltyForm(const std::string& name);
+
 struct TrackerParameters {
   double q_longitudinal = 10.0;
   double r_longitudinal = 1.0;
@@ -51,6 +70,7 @@ struct TrackerParameters {
   double r_lateral = 1.0;
   int horizon = 10;
   double jerk_penalty = 1e-4;
+  JerkPenaltyForm jerk_form = JerkPenaltyForm::kNavsim;
   double curvature_rate_penalty = 1e-2;
   double initial_curvature_penalty = 1e-10;
   double stopping_proportional_gain = 0.5;
