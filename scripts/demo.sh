@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# The main job on bundled data: set up; import the bundled CommonRoad recordings into scenes; summarise them and the
-# bundled synthetic sample; score the baseline planners (logged human, constant velocity, IDM, PDM-Closed) with the
-# PDM Score on both; run ReWAM plan-and-refine with the shipped model (models/rewam-small.pt) on a spread of scenes
-# of both sets, raw (--solver none) and refined (the default solver), score the plans with `rewam eval` and draw
-# the plans. Everything goes to out/demo/ (open out/demo/index.html).
+# The main job on bundled data: set up; import the bundled real recordings (data/ngsim-sample: NGSIM US-101,
+# Lankershim and Peachtree in CommonRoad XML) into scenes; summarise them and the bundled synthetic sample; score the
+# baseline planners (logged human, constant velocity, IDM, PDM-Closed) with the PDM Score on both; run ReWAM
+# plan-and-refine with the shipped model (models/rewam-small.pt) on a spread of scenes of both sets, raw
+# (--solver none) and refined (the default solver), score the plans with `rewam eval` and draw the plans. Everything
+# goes to out/demo/: open out/demo/index.html (the PDMS tables and bar charts, plan pictures of a few scenes).
 #
 # Environment: REWAM_MODEL (default models/rewam-small.pt), REWAM_BUILD_DIR (build), REWAM_DEMO_OUT (out/demo),
-# DEMO_MODES (8, the model's), DEMO_THREADS (2), DEMO_EVERY_COMMONROAD (10: every 10th fixture scene),
-# DEMO_EVERY_SYNTHETIC (1: every sample scene).
+# DEMO_MODES (8, the model's), DEMO_THREADS (2), DEMO_EVERY_REAL (3: every 3rd real scene for ReWAM),
+# DEMO_EVERY_SYNTHETIC (1: every sample scene), DEMO_REAL (data/ngsim-sample: a folder of CommonRoad XML files).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="${REWAM_BUILD_DIR:-$here/build}"
@@ -23,10 +24,11 @@ if [[ ! -f "$model" ]]; then
   exit 1
 fi
 mkdir -p "$out"
-"$rewam" import commonroad "$here"/data/commonroad-fixtures/*.xml -o "$out/commonroad.jsonl"
+real="${DEMO_REAL:-$here/data/ngsim-sample}"
+"$rewam" import commonroad "$real"/*.xml -o "$out/real.jsonl"
 cp "$here/data/synthetic/sample.jsonl" "$out/synthetic.jsonl"
 {
-  for set in commonroad synthetic; do
+  for set in real synthetic; do
     "$rewam" info "$out/$set.jsonl"
     echo
     for planner in human constant_velocity idm pdm_closed; do
@@ -36,22 +38,22 @@ cp "$here/data/synthetic/sample.jsonl" "$out/synthetic.jsonl"
     echo
   done
 } | tee "$out/summary.txt"
-"$rewam" render "$out/commonroad.jsonl" --first 4 -o "$out/pictures/commonroad"
+"$rewam" render "$out/real.jsonl" --first 6 -o "$out/pictures/real"
 "$rewam" render "$out/synthetic.jsonl" --first 12 -o "$out/pictures/synthetic"
 
 # ReWAM plan-and-refine on a spread of the scenes (every N-th), raw and refined; the same scenes for the baselines.
-awk -v n="${DEMO_EVERY_COMMONROAD:-10}" '(NR - 1) % n == 0' "$out/commonroad.jsonl" > "$out/plan-commonroad.jsonl"
+awk -v n="${DEMO_EVERY_REAL:-3}" '(NR - 1) % n == 0' "$out/real.jsonl" > "$out/plan-real.jsonl"
 awk -v n="${DEMO_EVERY_SYNTHETIC:-1}" '(NR - 1) % n == 0' "$out/synthetic.jsonl" > "$out/plan-synthetic.jsonl"
 mkdir -p "$out/plans"
 {
   echo "ReWAM plan-and-refine, model $(basename "$model"), $modes modes (the model's levels); PDMS of the plans"
   printf '%-11s %-22s %-8s %-22s %6s %6s  %5s  %5s  %5s  %5s  %5s  %5s  %6s\n' set planner by value scenes share \
     NC DAC DDC TTC EP C PDMS
-  for set in commonroad synthetic; do
+  for set in real synthetic; do
     scenes="$out/plan-$set.jsonl"
     echo
     echo "$set: $(grep -c . "$scenes") scenes"
-    for planner in human pdm_closed; do
+    for planner in human constant_velocity idm pdm_closed; do
       "$rewam" eval "$scenes" --planner "$planner" -o "$out/eval/plan-$set-$planner" > /dev/null
       printf '%-11s %-22s %s\n' "$set" "$planner" "$(grep -E '^all ' "$out/eval/plan-$set-$planner/summary.md")"
     done
@@ -71,22 +73,6 @@ mkdir -p "$out/plans"
   done
 } | tee "$out/plan-summary.txt"
 
-{
-  echo '<!doctype html><meta charset="utf-8"><title>rewam demo</title><body style="font-family:sans-serif">'
-  echo '<h1>rewam: ReWAM plan-and-refine on the bundled data, with the PDM Score</h1>'
-  echo '<h2>Plan-and-refine</h2><pre>'
-  sed 's/&/\&amp;/g; s/</\&lt;/g' "$out/plan-summary.txt"
-  echo '</pre><p>Plans and pictures: '
-  for set in commonroad synthetic; do
-    for solver in none default; do
-      name="rewam-$set-$solver"
-      echo "<a href=\"pictures/$name/index.html\">$set, ${solver/default/refined}</a> (<a href=\"plans/$name.jsonl\">plans</a>, <a href=\"plans/$name.details.jsonl\">details</a>, <a href=\"eval/$name/summary.md\">scores</a>) |"
-    done
-  done
-  echo '</p><h2>Data and baseline planners</h2><pre>'
-  sed 's/&/\&amp;/g; s/</\&lt;/g' "$out/summary.txt"
-  echo '</pre><p><a href="pictures/commonroad/index.html">CommonRoad fixture scenes</a> |'
-  echo '<a href="pictures/synthetic/index.html">synthetic scenes</a></p></body>'
-} > "$out/index.html.tmp"
-mv "$out/index.html.tmp" "$out/index.html"
+python3 "$here/scripts/demo_page.py" "$out" "real:Real traffic (NGSIM sample, $(grep -c . "$out/plan-real.jsonl") scenes)" \
+  "synthetic:Synthetic interactive scenes ($(grep -c . "$out/plan-synthetic.jsonl") scenes)"
 echo "demo: open $out/index.html"

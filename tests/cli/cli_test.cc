@@ -120,6 +120,30 @@ TEST_F(Cli, ABadFileInABatchIsNamedAndSkipInvalidImportsTheRest) {
   EXPECT_GT(ReadLines(Path("all.jsonl")).size(), 0u);
 }
 
+// The bundled real sample (data/ngsim-sample): every file imports, the short 2018b recording says why it gives no
+// scene, and the recorded boxes of the other three lie in the imported drivable area.
+TEST_F(Cli, BundledRealSampleImports) {
+  const std::string dir = std::string(REWAM_SOURCE_DIR) + "/data/ngsim-sample/";
+  const RunResult imp = Rewam("import commonroad " + dir + "USA_US101-16_1_T-1.xml " + dir + "USA_Lanker-2_19_T-1.xml " +
+                              dir + "USA_Peach-4_2_T-1.xml " + dir + "USA_Lanker-1_1_T-1.2018b.xml -o " +
+                              Path("real.jsonl"));
+  ASSERT_EQ(imp.code, 0) << imp.output;
+  EXPECT_NE(imp.output.find("USA_Lanker-1_1_T-1.2018b.xml: CommonRoad 2018b"), std::string::npos) << imp.output;
+  EXPECT_NE(imp.output.find("0 scenes (no scene: the recording spans 4.0 s (steps 0..40), shorter than 1.5 s of "
+                            "history + 4.0 s of future)"),
+            std::string::npos)
+      << imp.output;
+  const auto scenes = ReadLines(Path("real.jsonl"));
+  EXPECT_GT(scenes.size(), 100u);
+  const RunResult info = Rewam("info " + Path("real.jsonl"));
+  ASSERT_EQ(info.code, 0) << info.output;
+  const auto at = info.output.find("box centres inside the drivable area: ");
+  ASSERT_NE(at, std::string::npos) << info.output;
+  EXPECT_GT(std::stod(info.output.substr(at + 38)), 99.0) << info.output;
+  const RunResult ev = Rewam("eval " + Path("real.jsonl") + " --planner human -o " + Path("ev"));
+  ASSERT_EQ(ev.code, 0) << ev.output;
+}
+
 TEST_F(Cli, BadSceneFileGivesAClearError) {
   Write("bad.jsonl", "{\"schema\":\"rewam.scene\",\"version\":99}\n");
   const RunResult r = Rewam("info " + Path("bad.jsonl"));
