@@ -322,9 +322,10 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     if (e.source != Source::kInput && (keep == KeepRaw::kMetric || e.before.Feasible())) alternates.push_back(m);
   }
   std::vector<std::vector<eval::EgoState>> proposals{present_eval.PdmClosedStates()};
-  for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c, opt.selection.pdms.tracker));
+  const eval::TrackerParameters& tracker = opt.selection.pdms.tracker;
+  for (const auto& c : r.candidates) proposals.push_back(eval::SimulatePoses(present, c, tracker));
   for (int m : alternates)
-    proposals.push_back(eval::SimulatePoses(present, inputs[static_cast<size_t>(m)].ego.Poses(), opt.selection.pdms.tracker));
+    proposals.push_back(eval::SimulatePoses(present, inputs[static_cast<size_t>(m)].ego.Poses(), tracker));
   std::vector<CandidateScore> all(proposals.size() - 1);
   const int worlds = M + (opt.selection.constant_velocity_world ? 1 : 0);
   for (int w = 0; w < worlds; ++w) {
