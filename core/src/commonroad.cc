@@ -16,6 +16,14 @@
 namespace rewam {
 namespace {
 
+// Plausibility bounds on what a recording may hold (a value beyond them is refused naming its element): far beyond
+// any real map or vehicle, and far inside what the geometry code computes without overflow.
+constexpr double kMaxCoordinate = 1e7;  // m
+constexpr double kMaxAngle = 1000.0;    // rad
+constexpr double kMaxSpeed = 200.0;     // m/s
+constexpr double kMaxAcceleration = 100.0;  // m/s^2
+constexpr double kMaxSize = 100.0;      // m
+
 // ---- XML helpers -----------------------------------------------------------------------------------------------
 class Reader {
  public:
@@ -35,6 +43,17 @@ class Reader {
     while (end && (*end == ' ' || *end == '\n' || *end == '\t' || *end == '\r')) ++end;
     if (end == text || (end && *end) || errno == ERANGE) Fail(element, "'" + std::string(text) + "' is not a number");
     if (!std::isfinite(v)) Fail(element, "not a finite number");
+    return v;
+  }
+
+  // A number whose magnitude is at most `bound` (coordinates, sizes, speeds: see kCommonRoadBounds).
+  double Bounded(const pugi::xml_node& n, const std::string& element, double bound, const char* unit) const {
+    const double v = Number(n, element);
+    if (std::abs(v) > bound) {
+      char b[64];
+      std::snprintf(b, sizeof(b), "%g", bound);
+      Fail(element, "magnitude " + std::string(n.child_value()) + " exceeds " + b + " " + unit);
+    }
     return v;
   }
 
@@ -73,7 +92,8 @@ class Reader {
     int i = 0;
     for (const auto& p : bound.children("point")) {
       const std::string e = element + "/point[" + std::to_string(i++) + "]";
-      pts.emplace_back(Number(Child(p, "x", e), e + "/x"), Number(Child(p, "y", e), e + "/y"));
+      pts.emplace_back(Bounded(Child(p, "x", e), e + "/x", kMaxCoordinate, "m"),
+                       Bounded(Child(p, "y", e), e + "/y", kMaxCoordinate, "m"));
     }
     if (pts.size() < 2) Fail(element, "a bound needs at least 2 points");
     return pts;
@@ -90,8 +110,10 @@ CrState ReadState(const Reader& r, const pugi::xml_node& s, const std::string& e
   const auto pos = r.Child(s, "position", element);
   const auto point = pos.child("point");
   if (!point) r.Fail(element + "/position", "only <point> positions are supported");
-  st.pose.x = r.Number(r.Child(point, "x", element + "/position/point"), element + "/position/point/x");
-  st.pose.y = r.Number(r.Child(point, "y", element + "/position/point"), element + "/position/point/y");
+  st.pose.x = r.Bounded(r.Child(point, "x", element + "/position/point"), element + "/position/point/x",
+                        kMaxCoordinate, "m");
+  st.pose.y = r.Bounded(r.Child(point, "y", element + "/position/point"), element + "/position/point/y",
+                        kMaxCoordinate, "m");
   st.pose.heading = r.Value(r.Child(s, "orientation", element), element + "/orientation");
   st.step = r.Integer(r.Child(r.Child(s, "time", element), "exact", element + "/time"), element + "/time/exact");
   if (st.step < 0 || st.step > kMaxCommonRoadStep)
@@ -99,6 +121,11 @@ CrState ReadState(const Reader& r, const pugi::xml_node& s, const std::string& e
                                         std::to_string(kMaxCommonRoadStep) + "]");
   if (const auto v = s.child("velocity")) st.velocity = r.Value(v, element + "/velocity");
   if (const auto a = s.child("acceleration")) st.acceleration = r.Value(a, element + "/acceleration");
+  if (std::abs(st.pose.heading) > kMaxAngle) r.Fail(element + "/orientation", "magnitude exceeds 1000 rad");
+  if (std::isfinite(st.velocity) && std::abs(st.velocity) > kMaxSpeed)
+    r.Fail(element + "/velocity", "magnitude exceeds 200 m/s");
+  if (std::isfinite(st.acceleration) && std::abs(st.acceleration) > kMaxAcceleration)
+    r.Fail(element + "/acceleration", "magnitude exceeds 100 m/s^2");
   return st;
 }
 
@@ -214,6 +241,7 @@ CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& w
     rec.intersections.push_back(std::move(is));
   }
 
+  std::set<std::int64_t> obstacle_ids;
   auto read_obstacle = [&](const pugi::xml_node& o, const std::string& tag) {
     CrObstacle ob;
     ob.id = r.IdAttr(o, "id", tag);
@@ -224,6 +252,8 @@ CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& w
     ob.length = r.Number(r.Child(rect, "length", e + "/shape/rectangle"), e + "/shape/rectangle/length");
     ob.width = r.Number(r.Child(rect, "width", e + "/shape/rectangle"), e + "/shape/rectangle/width");
     if (!(ob.length > 0) || !(ob.width > 0)) r.Fail(e + "/shape/rectangle", "length and width must be positive");
+    if (ob.length > kMaxSize || ob.width > kMaxSize) r.Fail(e + "/shape/rectangle", "length and width must be at most 100 m");
+    if (!obstacle_ids.insert(ob.id).second) r.Fail(e, "duplicate obstacle id");
     std::vector<std::string> names;
     if (const auto init = o.child("initialState")) {
       names.push_back(e + "/initialState");

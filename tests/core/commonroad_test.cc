@@ -351,6 +351,27 @@ TEST(CommonRoad, BadTimesAreRefusedNamingTheState) {
       << e3;
 }
 
+TEST(CommonRoad, ImplausibleMagnitudesAndDuplicateObstaclesAreRefused) {
+  const std::string xml = ReadFile(kFreeway);
+  const auto from = xml.find("<dynamicObstacle id=\"1003\">");
+  ASSERT_NE(from, std::string::npos);
+  std::string far = xml;
+  const auto x = far.find("<x>", from);
+  far.replace(x, far.find("</x>", x) - x, "<x>1e300");
+  const std::string e = ErrorOf(far);
+  EXPECT_NE(e.find("dynamicObstacle 1003/initialState/position/point/x: magnitude 1e300 exceeds 1e+07 m"),
+            std::string::npos)
+      << e;
+  std::string fast = xml;
+  const auto v = fast.find("<velocity>", from);
+  fast.replace(v, fast.find("</velocity>", v) - v, "<velocity><exact>1e308</exact>");
+  EXPECT_NE(ErrorOf(fast).find("dynamicObstacle 1003/initialState/velocity: magnitude exceeds 200 m/s"),
+            std::string::npos)
+      << ErrorOf(fast);
+  const std::string twice = Replace(xml, "<dynamicObstacle id=\"1003\">", "<dynamicObstacle id=\"1000\">");
+  EXPECT_NE(ErrorOf(twice).find("dynamicObstacle 1000: duplicate obstacle id"), std::string::npos) << ErrorOf(twice);
+}
+
 TEST(CommonRoad, MissingFileIsAnError) {
   EXPECT_THROW((void)ReadCommonRoad("/nonexistent/file.xml"), Error);
 }

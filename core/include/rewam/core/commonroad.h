@@ -94,7 +94,8 @@ struct CommonRoadRecording {
 inline constexpr std::int64_t kMaxCommonRoadStep = 1000000;
 
 // Throws rewam::Error for unreadable, truncated or malformed XML, an unknown commonRoadVersion, missing elements,
-// non-finite values, a bound of fewer than 2 points, a time step outside [0, kMaxCommonRoadStep], an obstacle
+// non-finite values, values beyond plausibility bounds (coordinates 1e7 m, orientations 1000 rad, speeds 200 m/s,
+// accelerations 100 m/s^2, box sizes 100 m), duplicate obstacle ids, a bound of fewer than 2 points, a time step outside [0, kMaxCommonRoadStep], an obstacle
 // whose states are not in strictly increasing time order, and a lanelet whose outline cannot be repaired into any
 // area (two bounds that enclose nothing). A lanelet whose outline is an invalid polygon is repaired (see above).
 [[nodiscard]] CommonRoadRecording ReadCommonRoad(const std::string& path);
