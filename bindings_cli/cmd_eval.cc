@@ -10,6 +10,7 @@
 // the summary table.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -108,6 +109,11 @@ int RunEval(const EvalArgs& a) {
   });
   if (tty) std::fprintf(stderr, "\n");
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  // Nothing scored is an error, not a report of NaN means.
+  if (rows.empty()) throw Error("eval: no scenes scored: " + a.scenes + " holds no scene");
+  if (std::none_of(rows.begin(), rows.end(), [](const eval::SceneRow& r) { return r.valid; }))
+    throw Error("eval: no scenes scored: all " + std::to_string(rows.size()) + " scenes failed, the first: " +
+                rows.front().scene_id + ": " + rows.front().error);
 
   std::filesystem::create_directories(a.out_dir);
   const auto summary = eval::Summarize(rows);

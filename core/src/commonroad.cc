@@ -16,13 +16,12 @@
 namespace rewam {
 namespace {
 
-// Plausibility bounds on what a recording may hold (a value beyond them is refused naming its element): far beyond
-// any real map or vehicle, and far inside what the geometry code computes without overflow.
-constexpr double kMaxCoordinate = 1e7;  // m
-constexpr double kMaxAngle = 1000.0;    // rad
-constexpr double kMaxSpeed = 200.0;     // m/s
-constexpr double kMaxAcceleration = 100.0;  // m/s^2
-constexpr double kMaxSize = 100.0;      // m
+// Plausibility bounds on what a recording may hold (scene.h; a value beyond them is refused naming its element).
+constexpr double kMaxCoordinate = kMaxSceneCoordinate;
+constexpr double kMaxAngle = 1000.0;  // rad
+constexpr double kMaxSpeed = kMaxSceneSpeed;
+constexpr double kMaxAcceleration = kMaxSceneAcceleration;
+constexpr double kMaxSize = kMaxObjectSize;
 
 // ---- XML helpers -----------------------------------------------------------------------------------------------
 class Reader {

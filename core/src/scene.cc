@@ -1,6 +1,7 @@
 #include "rewam/core/scene.h"
 
 #include <cmath>
+#include <cstdio>
 #include <set>
 #include <sstream>
 
@@ -117,6 +118,16 @@ class Problems {
   void Positive(const std::string& field, double v) {
     if (!std::isfinite(v) || v <= 0) Add(field, "must be positive and finite");
   }
+  // Finite and of magnitude at most `bound` (scene.h's plausibility bounds).
+  void Bounded(const std::string& field, double v, double bound, const char* unit) {
+    if (!std::isfinite(v)) {
+      Add(field, "not a finite number");
+    } else if (std::abs(v) > bound) {
+      char b[96];
+      std::snprintf(b, sizeof(b), "magnitude %g exceeds %g %s", v, bound, unit);
+      Add(field, b);
+    }
+  }
   std::vector<std::string> Take() { return std::move(list_); }
 
  private:
@@ -129,12 +140,13 @@ void CheckStates(Problems& p, const std::string& field, const std::vector<Object
     const std::string f = field + "[" + std::to_string(i) + "]";
     const auto& s = states[i];
     p.Finite(f + ".t", s.t);
-    p.Finite(f + ".x", s.pose.x);
-    p.Finite(f + ".y", s.pose.y);
+    p.Bounded(f + ".x", s.pose.x, kMaxSceneCoordinate, "m");
+    p.Bounded(f + ".y", s.pose.y, kMaxSceneCoordinate, "m");
     p.Finite(f + ".heading", s.pose.heading);
-    p.Finite(f + ".vx", s.vx);
-    p.Finite(f + ".vy", s.vy);
+    p.Bounded(f + ".vx", s.vx, kMaxSceneSpeed, "m/s");
+    p.Bounded(f + ".vy", s.vy, kMaxSceneSpeed, "m/s");
     if (std::isinf(s.acceleration)) p.Add(f + ".acceleration", "not a finite number");
+    if (std::isfinite(s.acceleration)) p.Bounded(f + ".acceleration", s.acceleration, kMaxSceneAcceleration, "m/s^2");
     if (past && s.t > 1e-9) p.Add(f + ".t", "history times must be <= 0");
     if (!past && s.t <= 0) p.Add(f + ".t", "future times must be > 0");
     if (i > 0 && !(s.t > states[i - 1].t)) p.Add(f + ".t", "times must be strictly increasing");
@@ -144,8 +156,14 @@ void CheckStates(Problems& p, const std::string& field, const std::vector<Object
 
 void CheckPolyline(Problems& p, const std::string& field, const Polyline& line, bool required) {
   if (line.Size() < 2 && required) p.Add(field, "needs at least 2 distinct points");
-  for (size_t i = 0; i < line.Size(); ++i)
-    if (!line.Points()[i].allFinite()) p.Add(field + "[" + std::to_string(i) + "]", "not a finite number");
+  for (size_t i = 0; i < line.Size(); ++i) {
+    const Vec2& q = line.Points()[i];
+    if (!q.allFinite()) {
+      p.Add(field + "[" + std::to_string(i) + "]", "not a finite number");
+    } else if (q.cwiseAbs().maxCoeff() > kMaxSceneCoordinate) {
+      p.Add(field + "[" + std::to_string(i) + "]", "coordinate magnitude exceeds 1e+07 m");
+    }
+  }
 }
 
 }  // namespace
@@ -169,9 +187,9 @@ std::vector<std::string> ValidateScene(const Scene& scene) {
     if (std::abs(c.x) > 1e-6 || std::abs(c.y) > 1e-6 || std::abs(c.heading) > 1e-6)
       p.Add("ego.history[-1]", "the current ego pose must be the scene origin (0, 0, 0)");
   }
-  p.Finite("ego.speed", ego.speed);
+  p.Bounded("ego.speed", ego.speed, kMaxSceneSpeed, "m/s");
   if (ego.speed < 0) p.Add("ego.speed", "must be >= 0");
-  p.Finite("ego.acceleration", ego.acceleration);
+  p.Bounded("ego.acceleration", ego.acceleration, kMaxSceneAcceleration, "m/s^2");
   if (std::isinf(ego.yaw_rate)) p.Add("ego.yaw_rate", "not a finite number");
   CheckStates(p, "ego.future", ego.future, false);
 
@@ -183,6 +201,7 @@ std::vector<std::string> ValidateScene(const Scene& scene) {
     if (!ids.insert(a.id).second) p.Add(f + ".id", "duplicate agent id '" + a.id + "'");
     p.Positive(f + ".length", a.length);
     p.Positive(f + ".width", a.width);
+    if (a.length > kMaxObjectSize || a.width > kMaxObjectSize) p.Add(f, "length and width must be at most 100 m");
     if (a.history.empty() && a.future.empty()) p.Add(f, "has no states");
     CheckStates(p, f + ".history", a.history, true);
     CheckStates(p, f + ".future", a.future, false);

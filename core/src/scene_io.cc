@@ -301,6 +301,8 @@ Scene ParseLine(const std::string& line, const std::string& where) {
     j = json::parse(line);
   } catch (const json::parse_error& e) {
     throw Error(where + ": malformed JSON: " + e.what());
+  } catch (const json::exception& e) {  // e.g. out_of_range: a number that overflows a double (1e309)
+    throw Error(where + ": malformed JSON: " + e.what());
   }
   return FromJson(j, where);
 }

@@ -131,4 +131,20 @@ TEST_F(EvalCli, PlansForScenesNotScoredAreNamed) {
   EXPECT_NE(limited.output.find("or past --limit"), std::string::npos) << limited.output;
 }
 
+TEST_F(EvalCli, NothingScoredIsAnErrorNotNaNMeans) {
+  const std::string empty = (dir_ / "empty.jsonl").string();
+  { std::ofstream(empty) << ""; }
+  const auto e = Rewam("eval " + empty + " --planner human -o " + (dir_ / "e").string());
+  EXPECT_EQ(e.code, 1) << e.output;
+  EXPECT_NE(e.output.find("eval: no scenes scored: " + empty + " holds no scene"), std::string::npos) << e.output;
+  EXPECT_FALSE(fs::exists(dir_ / "e" / "summary.csv"));
+  // A plans file for other scenes: every scene lacks its plan.
+  const std::string plans = (dir_ / "other.jsonl").string();
+  { std::ofstream(plans) << ""; }
+  const auto p = Rewam("eval " + scenes_ + " --plans " + plans + " -o " + (dir_ / "p").string());
+  EXPECT_EQ(p.code, 1) << p.output;
+  EXPECT_NE(p.output.find("eval: no scenes scored: all 12 scenes failed"), std::string::npos) << p.output;
+  EXPECT_NE(p.output.find("no plan for this scene"), std::string::npos) << p.output;
+}
+
 }  // namespace

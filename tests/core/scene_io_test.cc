@@ -79,6 +79,19 @@ TEST(SceneJson, NaNIsRefusedWithTheField) {
   EXPECT_NE(e2.find("malformed JSON"), std::string::npos) << e2;
 }
 
+TEST(SceneJson, OverflowingAndImplausibleNumbersAreRefusedWithTheField) {
+  const std::string text = SceneToJson(testing::MakeStraightRoadScene());
+  const std::string e = ErrorOf(Replace(text, "\"speed\":10.0", "\"speed\":1e309"));
+  EXPECT_NE(e.find("malformed JSON"), std::string::npos) << e;
+  const std::string e2 = ErrorOf(Replace(text, "\"speed\":10.0", "\"speed\":1e308"));
+  EXPECT_NE(e2.find("ego.speed: magnitude 1e+308 exceeds 200 m/s"), std::string::npos) << e2;
+  Scene far = testing::MakeStraightRoadScene();
+  far.agents[0].history[1].pose.x = 1e300;
+  const std::string e3 = ErrorOf(SceneToJson(far));
+  EXPECT_NE(e3.find("agents[0].history[1]"), std::string::npos) << e3;
+  EXPECT_NE(e3.find("exceeds 1e+07 m"), std::string::npos) << e3;
+}
+
 TEST(SceneJson, UnknownSchemaVersionIsRefused) {
   const std::string good = SceneToJson(testing::MakeStraightRoadScene());
   const std::string e = ErrorOf(Replace(good, "\"version\":1", "\"version\":7"));

@@ -82,6 +82,13 @@ struct LaneNeighbor {
   bool same_direction = true;
 };
 
+// Plausibility bounds of the scene validator (ValidateScene) and the CommonRoad reader: a value beyond them is
+// refused naming its field. Far beyond any real map or vehicle, far inside what the geometry computes safely.
+inline constexpr double kMaxSceneCoordinate = 1e7;   // m, positions and map points
+inline constexpr double kMaxSceneSpeed = 200.0;      // m/s
+inline constexpr double kMaxSceneAcceleration = 100.0;  // m/s^2
+inline constexpr double kMaxObjectSize = 100.0;      // m, box length and width
+
 struct Lane {
   std::string id;
   Polyline centerline, left_boundary, right_boundary;  // all in the driving direction
