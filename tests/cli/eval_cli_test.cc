@@ -108,11 +108,18 @@ TEST_F(EvalCli, LqrJerkAndAgentRateOptions) {
 }
 
 TEST_F(EvalCli, MissingPlansMakeInvalidScenes) {
-  std::ofstream(dir_ / "one.jsonl") << "";
+  // Plans for 4 of the 12 scenes: the other 8 are reported invalid, the 4 are scored.
+  const std::string all = (dir_ / "all.jsonl").string();
+  ASSERT_EQ(Rewam("eval " + scenes_ + " --planner idm -o " + (dir_ / "x").string() + " --write-plans " + all).code, 0);
+  std::istringstream lines(Slurp(all));
+  std::ofstream four(dir_ / "four.jsonl");
+  std::string line;
+  for (int i = 0; i < 4 && std::getline(lines, line); ++i) four << line << "\n";
+  four.close();
   const auto r =
-      Rewam("eval " + scenes_ + " --plans " + (dir_ / "one.jsonl").string() + " -o " + (dir_ / "y").string());
+      Rewam("eval " + scenes_ + " --plans " + (dir_ / "four.jsonl").string() + " -o " + (dir_ / "y").string());
   ASSERT_EQ(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find("(12 invalid)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("(8 invalid)"), std::string::npos) << r.output;
   EXPECT_NE(Slurp(dir_ / "y" / "scenes.csv").find("no plan for this scene"), std::string::npos);
 }
 
