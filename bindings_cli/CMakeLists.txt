@@ -4,6 +4,7 @@ add_executable(rewam
   cmd_data.cc
   cmd_solvers.cc
   cmd_train.cc
+  cmd_merge.cc
 )
 target_sources(rewam PRIVATE cmd_eval.cc)
 target_include_directories(rewam PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -38,6 +38,7 @@ struct EvalArgs {
   std::string write_plans;
   bool extended = false;
   int limit = 0;
+  std::string shard;
   std::string lqr_jerk = "navsim";
   std::string agent_rate = "10";
 };
@@ -62,6 +63,7 @@ int RunEval(const EvalArgs& a) {
   } catch (const Error& e) {
     throw Error(std::string("eval: ") + e.what());
   }
+  const Shard shard = a.shard.empty() ? Shard{} : ParseShard(a.shard);
   std::unique_ptr<eval::Planner> planner;
   std::map<std::string, eval::Plan> plans;
   if (!a.planner.empty())
@@ -74,7 +76,12 @@ int RunEval(const EvalArgs& a) {
   std::set<std::string> used;  // the plans' scene ids that a scored scene had
   const bool tty = isatty(STDERR_FILENO) != 0;
   const auto start = std::chrono::steady_clock::now();
+  std::size_t position = 0;
   ForEachScene(a.scenes, [&](Scene&& scene) {
+    if (!shard.Takes(position++)) {
+      if (plans.count(scene.id)) used.insert(scene.id);  // another shard scores it
+      return true;
+    }
     eval::SceneRow row;
     row.scene_id = scene.id;
     row.family = scene.provenance.family;
@@ -110,7 +117,8 @@ int RunEval(const EvalArgs& a) {
   if (tty) std::fprintf(stderr, "\n");
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   // Nothing scored is an error, not a report of NaN means.
-  if (rows.empty()) throw Error("eval: no scenes scored: " + a.scenes + " holds no scene");
+  if (rows.empty())
+    throw Error("eval: no scenes scored: " + a.scenes + " holds no scene" + (a.shard.empty() ? "" : " in shard " + a.shard));
   if (std::none_of(rows.begin(), rows.end(), [](const eval::SceneRow& r) { return r.valid; }))
     throw Error("eval: no scenes scored: all " + std::to_string(rows.size()) + " scenes failed, the first: " +
                 rows.front().scene_id + ": " + rows.front().error);
@@ -153,6 +161,7 @@ void AddEvalCommands(CLI::App& app, Action& run) {
   cmd->add_flag("--extended", args->extended, "Also compute NAVSIM v2's EPDMS");
   cmd->add_option("--write-plans", args->write_plans, "Also write the planner's plans to this file");
   cmd->add_option("--limit", args->limit, "Score at most this many scenes (0: all)");
+  AddShardOption(cmd, &args->shard);
   cmd->add_option("--lqr-jerk", args->lqr_jerk,
                   "Jerk matrix of the LQR velocity fit: navsim (the one NAVSIM executes, default) or intended "
                   "(the first difference it documents)");

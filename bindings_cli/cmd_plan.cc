@@ -35,6 +35,7 @@ struct PlanArgs {
   bool no_refine_agents = false;
   double time_budget = 1.0;
   std::vector<std::string> weights;
+  std::string shard;
 };
 
 json PosesJson(const std::vector<Pose2>& poses) {
@@ -213,6 +214,7 @@ int RunPlan(const PlanArgs& a) {
   o.selection.constant_velocity_world = a.worlds == "predicted+constant_velocity";
   o.ego_clearance = a.ego_clearance;
   o.Validate();  // options first: a typo is reported before the model is loaded
+  const Shard shard = a.shard.empty() ? Shard{} : ParseShard(a.shard);
   model::SetThreads(1);  // one torch intra-op thread; --threads is for the refinement
   const refine::Planner planner(a.model, o);
 
@@ -222,8 +224,10 @@ int RunPlan(const PlanArgs& a) {
   std::vector<IndexEntry> entries;
   std::vector<double> totals;
   int count = 0;
+  std::size_t position = 0;
   ForEachScene(a.scenes, [&](Scene&& scene) {
     if (a.max_scenes >= 0 && count >= a.max_scenes) return false;
+    if (!shard.Takes(position++)) return true;
     ++count;
     const refine::PlannerResult r = planner.Plan(scene);
     totals.push_back(r.timing.total.wall_ms);
@@ -261,7 +265,8 @@ int RunPlan(const PlanArgs& a) {
     }
     return true;
   });
-  if (records.empty()) throw Error(a.scenes + ": no scenes to plan");
+  if (records.empty())
+    throw Error(a.scenes + ": no scenes to plan" + (a.shard.empty() ? "" : " in shard " + a.shard));
 
   // Everything is planned: now write (each file atomically).
   eval::WritePlans(a.output, records);
@@ -314,7 +319,8 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_option("-o,--output", args->output, "Plans file (docs/plans-format.md)")->required();
   cmd->add_option("--details", args->details, "Details file (docs/planning.md)");
   cmd->add_option("--pictures", args->pictures, "Folder for SVG pictures and index.html");
-  cmd->add_option("--max-scenes", args->max_scenes, "Plan only the first N scenes");
+  cmd->add_option("--max-scenes", args->max_scenes, "Plan only the first N scenes (of the shard)");
+  AddShardOption(cmd, &args->shard);
   cmd->callback([args, &run] { run = [args] { return RunPlan(*args); }; });
 }
 

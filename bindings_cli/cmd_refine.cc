@@ -33,6 +33,7 @@ struct RefineArgs {
   double time_budget = 1.0;
   double margin = 0.9;
   std::vector<std::string> weights;
+  std::string shard;
 };
 
 std::string Csv(std::string s) {
@@ -51,6 +52,7 @@ int RunRefine(const RefineArgs& a) {
   options.threads = a.threads;
   options.refine_agents = false;
   options.refine.Validate();
+  const Shard shard = a.shard.empty() ? Shard{} : ParseShard(a.shard);
   std::map<std::string, eval::PlanRecord> plans;
   for (auto& r : eval::ReadPlans(a.plans)) {
     const std::string id = r.scene_id;
@@ -64,10 +66,13 @@ int RunRefine(const RefineArgs& a) {
   int trajectories = 0, feasible = 0, fallbacks = 0, before_ok = 0;
   const auto start = std::chrono::steady_clock::now();
   std::set<std::string> matched;
+  std::size_t position = 0;
   ForEachScene(a.scenes, [&](Scene&& scene) {
     const auto it = plans.find(scene.id);
+    const bool mine = shard.Takes(position++);
     if (it == plans.end()) return true;
-    matched.insert(scene.id);
+    matched.insert(scene.id);  // another shard's scene is in the dataset too
+    if (!mine) return true;
     const eval::Plan& plan = it->second.plan;
     const refine::SceneContext context = refine::SceneContext::FromScene(scene);
     std::vector<refine::ModeInput> modes;
@@ -142,6 +147,7 @@ void AddRefineCommands(CLI::App& app, Action& run) {
   cmd->add_option("--time-budget", args->time_budget, "Seconds per trajectory");
   cmd->add_option("--margin", args->margin, "Fraction of each comfort bound used as the hard limit");
   cmd->add_option("--weight", args->weights, "Cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
+  AddShardOption(cmd, &args->shard);
   cmd->callback([args, &run] { run = [args] { return RunRefine(*args); }; });
 }
 

@@ -23,6 +23,18 @@ std::string UnseenSceneIds(const PlansById& plans, const std::set<std::string>& 
   return ids;
 }
 
+// A deterministic slice of a scene dataset for batch jobs run as many processes (a Slurm array, a Kubernetes indexed
+// job): shard I of N takes the scenes whose 0-based position in the file is I mod N. `rewam merge plans` interleaves
+// the N shards' plans files back into the unsharded order.
+struct Shard {
+  std::size_t index = 0, count = 1;
+  [[nodiscard]] bool Takes(std::size_t position) const { return position % count == index; }
+};
+// "I/N" with 0 <= I < N; throws rewam::Error naming `option` otherwise.
+[[nodiscard]] Shard ParseShard(const std::string& text, const std::string& option = "--shard");
+// Adds --shard to a subcommand.
+void AddShardOption(CLI::App* cmd, std::string* text);
+
 // A subcommand's body. It returns the process exit code; rewam::Error thrown from it is reported by main as
 // "rewam: error: <message>" with exit code 1.
 using Action = std::function<int()>;
@@ -32,6 +44,7 @@ void AddDataCommands(CLI::App& app, Action& run);  // import, info, render
 void AddEvalCommands(CLI::App& app, Action& run);  // eval
 void AddSolverCommands(CLI::App& app, Action& run);  // solvers
 void AddTrainCommands(CLI::App& app, Action& run);  // train, model-eval
+void AddMergeCommands(CLI::App& app, Action& run);  // merge (cmd_merge.cc)
 
 }  // namespace rewam::cli
 

@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   rewam::cli::AddSolverCommands(app, run);
   rewam::cli::AddRefineCommands(app, run);
   rewam::cli::AddPlanCommands(app, run);
+  rewam::cli::AddMergeCommands(app, run);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

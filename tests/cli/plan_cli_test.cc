@@ -145,4 +145,50 @@ TEST_F(PlanCli, ABadSceneAfterGoodOnesLeavesNoOutput) {
   EXPECT_FALSE(fs::exists(dir_ / "mixed-pics"));
 }
 
+// Batch jobs as shards (a Slurm array, a Kubernetes indexed job): plan, refine and eval --write-plans on shards
+// 0..2 of 3, merged with `rewam merge plans`, give the bytes of one unsharded run.
+TEST_F(PlanCli, ShardedRunsMergeToTheUnshardedBytes) {
+  const std::string scenes = Path("scenes.jsonl"), model = " --model " + Path("tiny.pt");
+  ASSERT_EQ(Rewam("plan " + scenes + model + " -o " + Path("all.jsonl")).code, 0);
+  std::string parts, refined, idm;
+  for (int i = 0; i < 3; ++i) {
+    const std::string shard = " --shard " + std::to_string(i) + "/3";
+    const std::string p = Path("part" + std::to_string(i) + ".jsonl");
+    const RunResult r = Rewam("plan " + scenes + model + shard + " -o " + p);
+    ASSERT_EQ(r.code, 0) << r.output;
+    parts += " " + p;
+    const std::string q = Path("refined" + std::to_string(i) + ".jsonl");
+    ASSERT_EQ(Rewam("refine " + scenes + " --plans " + Path("all.jsonl") + " --solver ceres" + shard + " -o " + q).code,
+              0);
+    refined += " " + q;
+    const std::string e = Path("idm" + std::to_string(i) + ".jsonl");
+    ASSERT_EQ(Rewam("eval " + scenes + " --planner idm" + shard + " -o " + Path("ev" + std::to_string(i)) +
+                    " --write-plans " + e)
+                  .code,
+              0);
+    idm += " " + e;
+  }
+  EXPECT_NE(Read(dir_ / "part0.jsonl"), Read(dir_ / "all.jsonl"));  // a shard is a part
+  const RunResult m = Rewam("merge plans" + parts + " -o " + Path("merged.jsonl"));
+  ASSERT_EQ(m.code, 0) << m.output;
+  EXPECT_EQ(Read(dir_ / "merged.jsonl"), Read(dir_ / "all.jsonl"));
+  ASSERT_EQ(Rewam("refine " + scenes + " --plans " + Path("all.jsonl") + " --solver ceres -o " + Path("refined.jsonl"))
+                .code,
+            0);
+  ASSERT_EQ(Rewam("merge plans" + refined + " -o " + Path("refined-merged.jsonl")).code, 0);
+  EXPECT_EQ(Read(dir_ / "refined-merged.jsonl"), Read(dir_ / "refined.jsonl"));
+  ASSERT_EQ(Rewam("eval " + scenes + " --planner idm -o " + Path("ev") + " --write-plans " + Path("idm.jsonl")).code, 0);
+  ASSERT_EQ(Rewam("merge plans" + idm + " -o " + Path("idm-merged.jsonl")).code, 0);
+  EXPECT_EQ(Read(dir_ / "idm-merged.jsonl"), Read(dir_ / "idm.jsonl"));
+  // Bad shards are refused naming the option; shards out of order are refused by merge.
+  const RunResult bad = Rewam("plan " + scenes + model + " --shard 3/3 -o " + Path("x.jsonl"));
+  EXPECT_EQ(bad.code, 1) << bad.output;
+  EXPECT_NE(bad.output.find("--shard: '3/3' is not I/N with integers 0 <= I < N"), std::string::npos) << bad.output;
+  const RunResult swapped =
+      Rewam("merge plans " + Path("part2.jsonl") + " " + Path("part0.jsonl") + " -o " + Path("y.jsonl"));
+  EXPECT_EQ(swapped.code, 1) << swapped.output;
+  EXPECT_NE(swapped.output.find("not the shards 0..N-1 of one --shard run"), std::string::npos) << swapped.output;
+  EXPECT_FALSE(fs::exists(Path("y.jsonl")));
+}
+
 }  // namespace
