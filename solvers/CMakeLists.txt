@@ -25,8 +25,10 @@ if(REWAM_WITH_IPOPT)
   target_include_directories(rewam_solvers SYSTEM PRIVATE ${_ipopt_inc})
   target_link_libraries(rewam_solvers PRIVATE $<BUILD_INTERFACE:PkgConfig::IPOPT> ${CMAKE_DL_LIBS})
   # Eigen's sparse LDL^T in Ipopt's MA27 and Pardiso slots (ipopt_eigen_ldlt.cc says why): a module Ipopt's
-  # loader dlopens, found next to librewam_solvers (same output and install directory); its MA27 entry points are
-  # handed to Ipopt's HSL loader by ipopt_solver.cc.
+  # loader dlopens, found next to librewam_solvers in the build tree and in the private folder rewam/ below it when
+  # installed; its MA27 entry points are handed to Ipopt's HSL loader by ipopt_solver.cc. The private folder keeps
+  # the module (SONAME libpardiso.so, below) out of the dynamic loader's search path and ldconfig's cache, so that
+  # installing rewam never hands it to another program that asks for Pardiso.
   add_library(rewam_ipopt_eigen_ldlt MODULE src/ipopt_eigen_ldlt.cc)
   target_link_libraries(rewam_ipopt_eigen_ldlt PRIVATE Eigen3::Eigen $<BUILD_INTERFACE:rewam_warnings>)
   # Ipopt 3.11 always dlopens "libpardiso.so" by that name; once this module is loaded by its full path, the
@@ -38,8 +40,8 @@ if(REWAM_WITH_IPOPT)
   target_compile_definitions(rewam_solvers PRIVATE
     REWAM_IPOPT_LDLT_NAME="$<TARGET_FILE_NAME:rewam_ipopt_eigen_ldlt>"
     REWAM_IPOPT_LDLT_BUILD_PATH="$<TARGET_FILE:rewam_ipopt_eigen_ldlt>"
-    REWAM_IPOPT_LDLT_INSTALL_PATH="${CMAKE_INSTALL_FULL_LIBDIR}/$<TARGET_FILE_NAME:rewam_ipopt_eigen_ldlt>")
-  install(TARGETS rewam_ipopt_eigen_ldlt LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+    REWAM_IPOPT_LDLT_INSTALL_PATH="${CMAKE_INSTALL_FULL_LIBDIR}/rewam/$<TARGET_FILE_NAME:rewam_ipopt_eigen_ldlt>")
+  install(TARGETS rewam_ipopt_eigen_ldlt LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/rewam)
 endif()
 if(REWAM_WITH_NLOPT)
   find_package(NLopt REQUIRED)

@@ -52,8 +52,9 @@ const EigenLdlt& LoadEigenLdlt() {
     if (dladdr(reinterpret_cast<void*>(&LoadEigenLdlt), &info) != 0 && info.dli_fname != nullptr) {
       std::string self = info.dli_fname;
       const size_t slash = self.rfind('/');
-      candidates.push_back((slash == std::string::npos ? std::string(".") : self.substr(0, slash)) + "/" +
-                           REWAM_IPOPT_LDLT_NAME);
+      const std::string dir = slash == std::string::npos ? std::string(".") : self.substr(0, slash);
+      candidates.push_back(dir + "/rewam/" + REWAM_IPOPT_LDLT_NAME);  // installed: the private folder
+      candidates.push_back(dir + "/" + REWAM_IPOPT_LDLT_NAME);         // the build tree
     }
     candidates.emplace_back(REWAM_IPOPT_LDLT_BUILD_PATH);
     candidates.emplace_back(REWAM_IPOPT_LDLT_INSTALL_PATH);
