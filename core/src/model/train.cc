@@ -6,7 +6,9 @@
 // instead (only for participants whose logged future covers all 8 steps).
 #include <chrono>
 #include <cstdio>
+#include <optional>
 
+#include "batched.h"
 #include "net.h"
 #include "rewam/core/error.h"
 
@@ -76,15 +78,16 @@ struct Trainer::State {
     return base * (0.1 + 0.9 * 0.5 * (1.0 + std::cos(3.14159265358979323846 * f)));
   }
 
-  FlowTerms Flow(const WorldContext& w, const Batch& b, const torch::Tensor& x0, const Strategy* s) {
-    auto& n_ = net();
+  // One flow-matching term (paper eqs. 13-16) of every participant; `velocity` evaluates the DiTs on (x_r, r).
+  FlowTerms Flow(const Batch& b, const torch::Tensor& x0,
+                 const std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&)>& velocity) {
     const int64_t S = b.Scenes(), P = x0.size(1);
     auto eps = torch::randn(x0.sizes(), gen, torch::kFloat);
     auto r = torch::rand({S, P}, gen, torch::kFloat);
     auto rr = r.view({S, P, 1, 1});
     auto xr = (1 - rr) * x0 + rr * eps;
     auto u = eps - x0;
-    auto v = n_.Velocity(w, b, xr, r, s);
+    auto v = velocity(xr, r);
     auto err = (v - u).pow(2).mean(-1);  // [S,P,T]
     auto fv = b.future_valid;
     auto li = (err * fv).sum(-1) / fv.sum(-1).clamp_min(1.0);  // [S,P]
@@ -105,29 +108,42 @@ struct Trainer::State {
     return ((pred - target).pow(2).mean(-1) * mask).sum() / mask.sum().clamp_min(1.0);
   }
 
-  torch::Tensor ActionLoss(const Batch& b, int k_train) {
+  // L_flow of one batch (header comment). `reference` evaluates the DiTs op by op with the modules of net.cc
+  // instead of the batched TrainDits; both consume the same random draws in the same order.
+  torch::Tensor ActionLoss(const Batch& b, int k_train, bool reference) {
     auto& n_ = net();
     torch::Tensor tokens, valid;
     {
       torch::NoGradGuard g;
       std::tie(tokens, valid) = n_.world->forward(b);
     }
-    const WorldContext w = n_.FromTokens(tokens, valid);  // K/V projections of the DiTs keep their gradient
-    const auto fvm = b.future_valid.unsqueeze(-1);
-    const auto x0 = n_.Normalise(b.future) * fvm;
+    // The DiTs' world keys and values (and, batched, the state embedding) keep their gradient and are shared by
+    // every term below.
+    std::optional<WorldContext> w;
+    std::optional<detail::TrainDits> dits;
+    if (reference) w = n_.FromTokens(tokens, valid);
+    else dits.emplace(n_, tokens, valid, b.state);
+    const auto x0 = n_.Normalise(b.future) * b.future_valid.unsqueeze(-1);
     const auto alpha = LevelWeights(k_train, cfg.p);
     auto total = torch::zeros({});
     auto add = [&](const FlowTerms& t, double weight) {
       total = total + weight * (cfg.lambda_ego * t.ego + cfg.lambda_other * t.other);
     };
-    if (cfg.lambda_level0 > 0) add(Flow(w, b, x0, nullptr), cfg.lambda_level0);
-    // Level 0 hypotheses (no interaction), detached.
-    torch::Tensor hyp;
-    {
+    // Level k's velocity and detached samples, given level k-1's strategy (null at level 0).
+    auto term = [&](const Strategy* s, const detail::TrainDits::Level* lv) {
+      return Flow(b, x0, [&](const torch::Tensor& x, const torch::Tensor& r) {
+        return reference ? n_.Velocity(*w, b, x, r, s) : dits->Velocity(x, r, lv);
+      });
+    };
+    auto sample = [&](const Strategy* s, const detail::TrainDits::Level* lv) {
       torch::NoGradGuard g;
-      hyp = n_.Sample(w, b, torch::randn(x0.sizes(), gen, torch::kFloat), cfg.hypothesis_steps, Solver::kEuler,
-                      nullptr);
-    }
+      const auto noise = torch::randn(x0.sizes(), gen, torch::kFloat);
+      return reference ? n_.Sample(*w, b, noise, cfg.hypothesis_steps, Solver::kEuler, s)
+                       : dits->Sample(noise, cfg.hypothesis_steps, Solver::kEuler, lv);
+    };
+    if (cfg.lambda_level0 > 0) add(term(nullptr, nullptr), cfg.lambda_level0);
+    // Level 0 hypotheses (no interaction), detached.
+    torch::Tensor hyp = sample(nullptr, nullptr);
     // Demonstrations in the scene frame, for teacher forcing.
     const auto full = (b.future_valid.sum(-1) >= kFutureSteps - 0.5).to(torch::kFloat).view(
         {b.Scenes(), -1, 1, 1});
@@ -140,14 +156,19 @@ struct Trainer::State {
         poses = use * demo + (1 - use) * poses;
       }
       const Strategy s = n_.MakeStrategyFromScene(b, poses);
-      add(Flow(w, b, x0, &s), alpha[k - 1]);
-      if (k < k_train) {
-        torch::NoGradGuard g;
-        hyp = n_.Sample(w, b, torch::randn(x0.sizes(), gen, torch::kFloat), cfg.hypothesis_steps, Solver::kEuler,
-                        &s);
-      }
+      std::optional<detail::TrainDits::Level> lv;
+      if (!reference) lv = dits->PrepareLevel(s);
+      const detail::TrainDits::Level* lp = lv ? &*lv : nullptr;
+      add(term(&s, lp), alpha[k - 1]);
+      if (k < k_train) hyp = sample(&s, lp);
     }
     return total;
+  }
+
+  torch::Tensor Loss(const std::string& s, int k_train, bool reference) {
+    auto idx = torch::randint(n, {std::min<int64_t>(cfg.batch_size, n)}, gen, torch::kLong);
+    const Batch b = data.Index(idx);
+    return s == "world" ? WorldLoss(b) : ActionLoss(b, k_train, reference);
   }
 
   double Step(const std::string& s, int k_train, int k) {
@@ -156,10 +177,8 @@ struct Trainer::State {
     for (auto& g : opt->param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
     auto& n_ = net();
     n_.train();
-    auto idx = torch::randint(n, {std::min<int64_t>(cfg.batch_size, n)}, gen, torch::kLong);
-    const Batch b = data.Index(idx);
     opt->zero_grad();
-    torch::Tensor loss = s == "world" ? WorldLoss(b) : ActionLoss(b, k_train);
+    torch::Tensor loss = Loss(s, k_train, false);
     loss.backward();
     if (cfg.grad_clip > 0) torch::nn::utils::clip_grad_norm_(StageParameters(s), cfg.grad_clip);
     opt->step();
@@ -192,6 +211,25 @@ std::string Trainer::stage() const { return state_->stage; }
 int Trainer::step() const { return state_->step; }
 
 double Trainer::Step(const std::string& stage, int k_train) { return state_->Step(stage, k_train, state_->step); }
+
+double Trainer::LossForTest(const std::string& stage, int k_train, bool reference, std::vector<float>* gradients) {
+  State& st = *state_;
+  st.EnsureOptimizer(stage);
+  const auto rng = st.gen.get_state();
+  st.opt->zero_grad();
+  const torch::Tensor loss = st.Loss(stage, k_train, reference);
+  if (gradients) {
+    loss.backward();
+    gradients->clear();
+    for (const auto& p : st.StageParameters(stage)) {
+      const auto g = p.grad().defined() ? p.grad().contiguous() : torch::zeros_like(p);
+      gradients->insert(gradients->end(), g.data_ptr<float>(), g.data_ptr<float>() + g.numel());
+    }
+    st.opt->zero_grad();
+  }
+  st.gen.set_state(rng);
+  return loss.item<double>();
+}
 
 void Trainer::SaveCheckpoint(const std::string& path) const {
   torch::serialize::OutputArchive archive;

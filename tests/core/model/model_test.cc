@@ -432,6 +432,43 @@ TEST(Training, TinyModelOverfitsAFewScenes) {
   EXPECT_EQ(trainer.stage(), "done");
 }
 
+// The batched training path (TrainDits: role-split linear layers, fused projections, the set-attention operator)
+// computes the same loss and the same gradient of every trained parameter as the op-by-op modules, on the same
+// batch and random draws: padded slots, a scene without agents (all-masked cross-agent rows), teacher forcing,
+// level 0 and three levels, a live model (random weights, so every gate and path carries gradient).
+TEST(Training, BatchedLossAndGradientsMatchTheReference) {
+  TrainConfig c = OverfitConfig();
+  c.model.d_model = 16;
+  c.model.heads = 2;
+  c.teacher_forcing = 0.5;
+  c.lambda_level0 = 0.5;
+  c.p = 1.0;
+  std::vector<SceneFeatures> fs;
+  for (const Scene& s : OverfitScenes()) fs.push_back(ExtractFeatures(s, c.model));
+  fs.push_back(ExtractFeatures(ThreeAgentScene(), c.model));
+  Trainer t(c, fs);
+  t.mutable_model().RandomizeParameters(5, 0.3f);
+  for (const auto& [stage, k] : std::vector<std::pair<std::string, int>>{{"level1", 1}, {"levelk", 3}}) {
+    std::vector<float> gb, gr;
+    const double lb = t.LossForTest(stage, k, false, &gb);
+    const double lr = t.LossForTest(stage, k, true, &gr);
+    ASSERT_TRUE(std::isfinite(lb)) << stage;
+    EXPECT_NEAR(lb, lr, 1e-5 * std::abs(lr)) << stage;
+    ASSERT_EQ(gb.size(), gr.size());
+    double worst = 0, scale = 0;
+    for (size_t i = 0; i < gb.size(); ++i) {
+      worst = std::max(worst, static_cast<double>(std::abs(gb[i] - gr[i])));
+      scale = std::max(scale, static_cast<double>(std::abs(gr[i])));
+    }
+    std::printf("%s: loss %.8f (batched) vs %.8f (reference), largest gradient difference %.3g of %.3g\n",
+                stage.c_str(), lb, lr, worst, scale);
+    EXPECT_GT(scale, 1e-3) << stage;
+    EXPECT_LT(worst, 1e-4 * scale) << stage;
+    // The RNG is restored: the same call gives the same loss bit for bit.
+    EXPECT_EQ(t.LossForTest(stage, k, false), lb) << stage;
+  }
+}
+
 TEST(Training, ResumedCheckpointContinuesExactly) {
   TrainConfig c = OverfitConfig();
   c.model.d_model = 16;

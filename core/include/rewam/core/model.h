@@ -264,6 +264,12 @@ class Trainer {
            const std::string& checkpoint_path);
   // One optimisation step of `stage` with K_train = k_train; returns the loss (tests).
   double Step(const std::string& stage, int k_train);
+  // The loss of the batch that the next Step(stage, k_train) would draw, without an optimisation step, evaluated
+  // by the batched training path or (reference = true) op by op with the modules that Velocity uses; when
+  // `gradients` is given, the gradient of every parameter the stage trains, flattened in Step's order. The training
+  // RNG is restored, so the two paths see the same batch and random draws (tests).
+  double LossForTest(const std::string& stage, int k_train, bool reference,
+                     std::vector<float>* gradients = nullptr);
   void SaveCheckpoint(const std::string& path) const;
   [[nodiscard]] const Model& model() const;
   [[nodiscard]] Model& mutable_model();
