@@ -2,11 +2,13 @@
 //
 //   bench_model [--threads N] [--d D] [--blocks B] [--levels K] [--modes M] [--steps S] [--mid-steps S']
 //               [--calls C] [--model FILE] [--truncate R0] [--path fast|reference|both] [--train 0|1]
+//               [--train-steps N]
 // Defaults: the spec's planning call, K = 4, M = 8, 11 participants (ego + 10 agents), 4 flow steps, d = 64,
 // 2 blocks per DiT, Euler, the fast inference path. Prints the median and p95 of C calls, wall and CPU time, of the
 // whole call and per stage (world encoding and per-call preparation, each level); --path both interleaves the fast
 // and the reference path call by call (same load for both). Then, unless --train 0, the training samples/s of the
-// world, level-1 and level-K stages. Weights are random (timing does not depend on them) unless --model is given.
+// world, level-1 and level-K stages (batch 16; wall and CPU time of N steps, default 5) with the
+// products' FLOPs per step counted from the layer shapes (TrainFlopsPerStep) and the GFLOP/s they imply. Weights are random (timing does not depend on them) unless --model is given.
 // BLAS: run with LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-serial and, on CPUs newer than OpenBLAS
 // 0.3.21 knows, OPENBLAS_CORETYPE=SkylakeX (docs/model-results.md).
 #include <algorithm>
@@ -79,6 +81,50 @@ double CpuMs() {
   return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
 }
 
+// CPU time of the calling thread, ms (training runs on this thread with one intra-op thread).
+double ThreadCpuMs() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
+}
+
+// Floating-point operations of the matrix products of one training step, from the layer shapes: 2 m n k per
+// product (multiply and add), attention's Q K^T and A V as products over every (query, key) pair, forward +
+// backward = 3 x forward for everything that is differentiated; element-wise work (norms, softmax, GELU, adaLN,
+// the optimizer) is not counted. Every participant slot and world token is computed, valid or padded.
+double TrainFlopsPerStep(const TrainConfig& t, const std::string& stage, int k_train) {
+  const ModelConfig& c = t.model;
+  const double S = t.batch_size, P = c.NumParticipants(), T = kFutureSteps, d = c.d_model, f = c.ffn_mult;
+  const double L = c.NumWorldTokens(), nb = c.dit_blocks, lanes = c.max_lane_chunks, np = c.lane_points;
+  const double hist = kHistoryFrames * kHistoryDim + 5 + 2;
+  // World encoder forward (MACs).
+  const double world = S * lanes * np * (kLanePointDim * d + d * d) + S * lanes * 2 * d * d +
+                       S * P * (hist * d + d * d) + S * 3 * d +
+                       c.world_blocks * S * (4 * L * d * d + 2 * L * L * d + 2 * L * d * f * d);
+  const double forecast = S * P * (d * 2 * d + 2 * d * kFutureSteps * kActionDim);
+  if (stage == "world") return 2 * 3 * (world + forecast);
+  const double R = S * P * T;
+  // One velocity evaluation of both DiTs (MACs), without and with the cross-agent attention.
+  auto velocity = [&](bool agent) {
+    double m = R * kActionDim * d + S * P * (64 * d + d * d) + S * P * 2 * d * d + R * d * kActionDim;
+    m += nb * (S * P * 12 * d * d + R * (3 * d * d + d * d) + 2 * R * T * d +  // adaLN, self-attention
+               R * 2 * d * d + 2 * R * L * d +                                 // world attention
+               2 * R * d * f * d);                                             // feed-forward
+    if (agent) m += nb * (R * 2 * d * d + 2 * R * P * d);
+    return m;
+  };
+  const double once = nb * 2 * S * L * d * 2 * d + S * P * (kStateDim * d + d * d);  // world K/V, state MLP
+  const double level = S * P * P * (43 * d + d * d) + nb * S * P * P * d * 2 * d;       // strategy tokens, K/V
+  const double h = t.hypothesis_steps;
+  double fwd_only = world + h * velocity(false);                // world tokens (no gradient), level-0 hypotheses
+  double trained = once + (t.lambda_level0 > 0 ? velocity(false) : 0.0);
+  for (int k = 1; k <= k_train; ++k) {
+    trained += level + velocity(true);
+    if (k < k_train) fwd_only += h * velocity(true);
+  }
+  return 2 * (fwd_only + 3 * trained);
+}
+
 // Nearest-rank quantile (q = 0.5: median, 0.95: p95).
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -99,6 +145,7 @@ struct Samples {
 
 int main(int argc, char** argv) {
   int threads = 1, d = 64, blocks = 2, levels = 4, modes = 8, steps = 4, mid_steps = 0, calls = 30, do_train = 1;
+  int train_steps = 5;
   double truncate = 0.0;
   std::string model_path, path = "fast";
   for (int i = 1; i + 1 < argc; i += 2) {
@@ -113,6 +160,7 @@ int main(int argc, char** argv) {
     else if (k == "--mid-steps") mid_steps = v;
     else if (k == "--calls") calls = v;
     else if (k == "--train") do_train = v;
+    else if (k == "--train-steps") train_steps = std::max(1, v);
     else if (k == "--truncate") truncate = std::atof(argv[i + 1]);
     else if (k == "--path") path = argv[i + 1];
     else if (k == "--model") model_path = argv[i + 1];
@@ -224,15 +272,23 @@ int main(int argc, char** argv) {
   std::vector<SceneFeatures> train;
   for (int i = 0; i < 32; ++i) train.push_back(ExtractFeatures(BusyScene(i), c));
   Trainer trainer(t, train);
+  std::printf("training FLOP model: products only (2 m n k per matrix product, attention's Q K^T and A V included, "
+              "every participant slot and world token computed), forward + backward = 3 x forward; element-wise "
+              "work not counted\n");
   for (const auto& [stage, k] : std::vector<std::pair<std::string, int>>{{"world", 1}, {"level1", 1},
                                                                            {"levelk", t.k_train}}) {
     (void)trainer.Step(stage, k);
-    const int n = 5;
+    const int n = train_steps;
+    const double c0 = ThreadCpuMs();
     const auto a = std::chrono::steady_clock::now();
     for (int i = 0; i < n; ++i) (void)trainer.Step(stage, k);
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
-    std::printf("training %-6s (K_train=%d, batch %d): %.1f samples/s (%.0f ms/step)\n", stage.c_str(), k,
-                t.batch_size, n * t.batch_size / s, 1000.0 * s / n);
+    const double cpu = (ThreadCpuMs() - c0) / 1e3;
+    const double flops = TrainFlopsPerStep(t, stage, k);
+    std::printf("training %-6s (K_train=%d, batch %d): %.1f samples/s (%.0f ms/step) wall, %.1f samples/s "
+                "(%.0f ms/step) CPU; %.3f GFLOP/step, %.1f GFLOP/s (CPU)\n",
+                stage.c_str(), k, t.batch_size, n * t.batch_size / s, 1000.0 * s / n, n * t.batch_size / cpu,
+                1000.0 * cpu / n, flops / 1e9, flops * n / cpu / 1e9);
   }
   return 0;
 }

@@ -2,7 +2,10 @@
 #include "batched.h"
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
+#include <unsupported/Eigen/SpecialFunctions>
+#include <vector>
 
 namespace rewam::model::detail {
 namespace {
@@ -11,48 +14,226 @@ namespace nn = torch::nn;
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-using ConstMap = Eigen::Map<const RowMat, 0, Eigen::OuterStride<>>;
-using MutMap = Eigen::Map<RowMat, 0, Eigen::OuterStride<>>;
+// ---- set attention kernels -------------------------------------------------------------------------------------
+// Plain loops over dense float memory, written so that the innermost loops run along a contiguous dimension (the
+// keys j of a transposed key matrix, or the dh channels of a head) and vectorise. They are compiled twice, for the
+// baseline target and with AVX2 + FMA (chosen at run time); the head width dh is a compile-time constant for the
+// common widths 8 and 16. Results differ between the two builds only by float rounding.
+struct AttnArgs {
+  int64_t B, nq, nk, d, heads, dh;
+  const int64_t* sets;              // key set of each query set, or null (identity)
+  const float *q, *k, *v;           // rows of q: q + b * qs0 + i * qs1 (channels contiguous); likewise k, v
+  int64_t qs0, qs1, ks0, ks1, vs0, vs1;
+  const float* mask;                // [Bk, nk] or null
+  float scale;
+  const float* kt;                  // [Bk, heads, dh, nk]: transposed keys (forward) or values (backward)
+  float* probs;                     // [B, heads, nq, nk]
+  float* out;                       // forward: [B, nq, d]
+  const float* go;                  // backward: dL/dout [B, nq, d]
+  float *gq, *gk, *gv;              // backward: [B, nq, d], [Bk, nk, d] (accumulated; zero on entry)
+  int64_t Bk;
+};
+
+#define REWAM_INLINE inline __attribute__((always_inline))
+
+// A head's dh channels as one GCC vector (dh = 8 or 16; loads and stores are unaligned copies): the products
+// over the channels of a head then compile to whole-register operations on either target.
+template <int DH>
+struct Lanes {
+  typedef float type __attribute__((vector_size(4 * DH)));
+  // (By reference, not by value: a vector return value's ABI depends on the target.)
+  static REWAM_INLINE void Load(type& v, const float* p) { __builtin_memcpy(&v, p, sizeof(v)); }
+  static REWAM_INLINE void Store(float* p, const type& v) { __builtin_memcpy(p, &v, sizeof(v)); }
+};
+
+// probs = scale * Q K^T + mask, minus each row's maximum (the exponential follows over the whole buffer).
+template <int DH>
+REWAM_INLINE void Scores(const AttnArgs& a) {
+  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk;
+  for (int64_t b = 0; b < a.B; ++b) {
+    const int64_t c = a.sets ? a.sets[b] : b;
+    const float* __restrict m = a.mask ? a.mask + c * nk : nullptr;
+    for (int64_t h = 0; h < a.heads; ++h) {
+      const float* __restrict kt = a.kt + (c * a.heads + h) * dh * nk;
+      for (int64_t i = 0; i < a.nq; ++i) {
+        const float* __restrict qi = a.q + b * a.qs0 + i * a.qs1 + h * dh;
+        float* __restrict row = a.probs + ((b * a.heads + h) * a.nq + i) * nk;
+        for (int64_t j = 0; j < nk; ++j) row[j] = m ? m[j] : 0.0f;
+        for (int64_t e = 0; e < dh; ++e) {
+          const float qe = qi[e] * a.scale;
+          const float* __restrict kr = kt + e * nk;
+          for (int64_t j = 0; j < nk; ++j) row[j] += qe * kr[j];
+        }
+        float mx = row[0];
+        for (int64_t j = 1; j < nk; ++j) mx = std::max(mx, row[j]);
+        for (int64_t j = 0; j < nk; ++j) row[j] -= mx;
+      }
+    }
+  }
+}
+
+// Normalises the exponentiated rows and forms out = A V.
+template <int DH>
+REWAM_INLINE void Output(const AttnArgs& a) {
+  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk;
+  for (int64_t b = 0; b < a.B; ++b) {
+    const int64_t c = a.sets ? a.sets[b] : b;
+    for (int64_t h = 0; h < a.heads; ++h)
+      for (int64_t i = 0; i < a.nq; ++i) {
+        float* __restrict row = a.probs + ((b * a.heads + h) * a.nq + i) * nk;
+        float sum = 0;
+        for (int64_t j = 0; j < nk; ++j) sum += row[j];
+        const float inv = 1.0f / sum;
+        for (int64_t j = 0; j < nk; ++j) row[j] *= inv;
+        float* __restrict o = a.out + (b * a.nq + i) * a.d + h * dh;
+        if constexpr (DH > 0) {
+          using V = Lanes<DH>;
+          typename V::type acc = {}, vj;
+          for (int64_t j = 0; j < nk; ++j) {
+            V::Load(vj, a.v + c * a.vs0 + j * a.vs1 + h * dh);
+            acc += row[j] * vj;
+          }
+          V::Store(o, acc);
+        } else {
+          for (int64_t e = 0; e < dh; ++e) o[e] = 0;
+          for (int64_t j = 0; j < nk; ++j) {
+            const float w = row[j];
+            const float* __restrict vj = a.v + c * a.vs0 + j * a.vs1 + h * dh;
+            for (int64_t e = 0; e < dh; ++e) o[e] += w * vj[e];
+          }
+        }
+      }
+  }
+}
+
+// dA = dO V^T; dS = A (dA - rowsum(A dA)) scale; dQ = dS K; dK += dS^T Q; dV += A^T dO (kt holds V transposed).
+template <int DH>
+REWAM_INLINE void Backward(const AttnArgs& a) {
+  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk;
+  std::vector<float> dsv(static_cast<size_t>(nk));
+  float* __restrict ds = dsv.data();
+  for (int64_t b = 0; b < a.B; ++b) {
+    const int64_t c = a.sets ? a.sets[b] : b;
+    for (int64_t h = 0; h < a.heads; ++h) {
+      const float* __restrict vt = a.kt + (c * a.heads + h) * dh * nk;
+      for (int64_t i = 0; i < a.nq; ++i) {
+        const float* __restrict ai = a.probs + ((b * a.heads + h) * a.nq + i) * nk;
+        const float* __restrict goi = a.go + (b * a.nq + i) * a.d + h * dh;
+        const float* __restrict qi = a.q + b * a.qs0 + i * a.qs1 + h * dh;
+        float* __restrict gqi = a.gq + (b * a.nq + i) * a.d + h * dh;
+        for (int64_t j = 0; j < nk; ++j) ds[j] = 0;
+        for (int64_t e = 0; e < dh; ++e) {
+          const float g = goi[e];
+          const float* __restrict vr = vt + e * nk;
+          for (int64_t j = 0; j < nk; ++j) ds[j] += g * vr[j];
+        }
+        float dot = 0;
+        for (int64_t j = 0; j < nk; ++j) dot += ds[j] * ai[j];
+        for (int64_t j = 0; j < nk; ++j) ds[j] = ai[j] * (ds[j] - dot) * a.scale;
+        if constexpr (DH > 0) {
+          using V = Lanes<DH>;
+          typename V::type gq = {}, qv, gov, kj, gkj, gvj;
+          V::Load(qv, qi);
+          V::Load(gov, goi);
+          for (int64_t j = 0; j < nk; ++j) {
+            const float sj = ds[j], aj = ai[j];
+            float* __restrict pgk = a.gk + (c * nk + j) * a.d + h * dh;
+            float* __restrict pgv = a.gv + (c * nk + j) * a.d + h * dh;
+            V::Load(kj, a.k + c * a.ks0 + j * a.ks1 + h * dh);
+            V::Load(gkj, pgk);
+            V::Load(gvj, pgv);
+            gq += sj * kj;
+            gkj += sj * qv;
+            gvj += aj * gov;
+            V::Store(pgk, gkj);
+            V::Store(pgv, gvj);
+          }
+          V::Store(gqi, gq);
+        } else {
+          for (int64_t e = 0; e < dh; ++e) gqi[e] = 0;
+          for (int64_t j = 0; j < nk; ++j) {
+            const float sj = ds[j], aj = ai[j];
+            const float* __restrict kj = a.k + c * a.ks0 + j * a.ks1 + h * dh;
+            float* __restrict gkj = a.gk + (c * nk + j) * a.d + h * dh;
+            float* __restrict gvj = a.gv + (c * nk + j) * a.d + h * dh;
+            for (int64_t e = 0; e < dh; ++e) {
+              gqi[e] += sj * kj[e];
+              gkj[e] += sj * qi[e];
+              gvj[e] += aj * goi[e];
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+template <int DH>
+REWAM_INLINE void RunKernel(int which, const AttnArgs& a) {
+  if (which == 0) Scores<DH>(a);
+  else if (which == 1) Output<DH>(a);
+  else Backward<DH>(a);
+}
+
+REWAM_INLINE void Dispatch(int which, const AttnArgs& a) {
+  switch (a.dh) {
+    case 8: return RunKernel<8>(which, a);
+    case 16: return RunKernel<16>(which, a);
+    default: return RunKernel<0>(which, a);
+  }
+}
+
+__attribute__((target("avx2,fma"))) void DispatchAvx2(int which, const AttnArgs& a) { Dispatch(which, a); }
+void DispatchBaseline(int which, const AttnArgs& a) { Dispatch(which, a); }
+
+// which: 0 scores, 1 output, 2 backward.
+void Run(int which, const AttnArgs& a) {
+  static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  if (avx2) DispatchAvx2(which, a);
+  else DispatchBaseline(which, a);
+}
 
 // softmax(scale * Q K^T + mask) V per (set, head); probabilities are kept for the backward pass.
 struct SetAttentionFn : torch::autograd::Function<SetAttentionFn> {
+  static AttnArgs Args(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
+                       const torch::Tensor& ks, int64_t heads, double scale) {
+    AttnArgs a{};
+    a.B = q.size(0), a.nq = q.size(1), a.d = q.size(2), a.nk = k.size(1), a.heads = heads, a.dh = a.d / heads;
+    a.Bk = k.size(0);
+    a.sets = ks.numel() ? ks.data_ptr<int64_t>() : nullptr;
+    a.q = q.data_ptr<float>(), a.k = k.data_ptr<float>(), a.v = v.data_ptr<float>();
+    a.qs0 = q.stride(0), a.qs1 = q.stride(1), a.ks0 = k.stride(0), a.ks1 = k.stride(1);
+    a.vs0 = v.stride(0), a.vs1 = v.stride(1);
+    a.scale = static_cast<float>(scale);
+    return a;
+  }
+
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, const torch::Tensor& key_set, const torch::Tensor& mask,
                                int64_t heads, double scale) {
     TORCH_CHECK(q.dim() == 3 && k.dim() == 3 && v.dim() == 3 && q.stride(2) == 1 && k.stride(2) == 1 &&
                     v.stride(2) == 1 && k.sizes() == v.sizes() && q.size(2) == k.size(2) && q.size(2) % heads == 0,
                 "SetAttention: shapes");
-    const int64_t B = q.size(0), nq = q.size(1), d = q.size(2), nk = k.size(1), dh = d / heads, Bk = k.size(0);
+    TORCH_CHECK(q.scalar_type() == torch::kFloat && k.scalar_type() == torch::kFloat &&
+                    v.scalar_type() == torch::kFloat, "SetAttention: float32");
+    const int64_t B = q.size(0), Bk = k.size(0), nk = k.size(1);
     TORCH_CHECK(key_set.numel() == 0 ? Bk == B : key_set.numel() == B, "SetAttention: key sets");
     TORCH_CHECK(mask.numel() == 0 || (mask.is_contiguous() && mask.size(0) == Bk && mask.size(1) == nk),
                 "SetAttention: mask");
     const auto ks = key_set.numel() ? key_set.contiguous() : key_set;
-    const int64_t* pks = ks.numel() ? ks.data_ptr<int64_t>() : nullptr;
-    auto probs = torch::empty({B, heads, nq, nk}, torch::kFloat);
-    auto out = torch::empty({B, nq, d}, torch::kFloat);
-    const float *pq = q.data_ptr<float>(), *pk = k.data_ptr<float>(), *pv = v.data_ptr<float>();
-    const float* pm = mask.numel() ? mask.data_ptr<float>() : nullptr;
-    float *pa = probs.data_ptr<float>(), *po = out.data_ptr<float>();
-    const float s = static_cast<float>(scale);
-    for (int64_t b = 0; b < B; ++b) {
-      const int64_t c = pks ? pks[b] : b;
-      TORCH_CHECK(c >= 0 && c < Bk, "SetAttention: key set out of range");
-      for (int64_t h = 0; h < heads; ++h) {
-        const ConstMap qh(pq + b * q.stride(0) + h * dh, nq, dh, Eigen::OuterStride<>(q.stride(1)));
-        const ConstMap kh(pk + c * k.stride(0) + h * dh, nk, dh, Eigen::OuterStride<>(k.stride(1)));
-        const ConstMap vh(pv + c * v.stride(0) + h * dh, nk, dh, Eigen::OuterStride<>(v.stride(1)));
-        Eigen::Map<RowMat> a(pa + (b * heads + h) * nq * nk, nq, nk);
-        a.noalias() = qh.lazyProduct(kh.transpose());
-        a *= s;
-        if (pm) a.rowwise() += Eigen::Map<const Eigen::RowVectorXf>(pm + c * nk, nk);
-        for (int64_t r = 0; r < nq; ++r) {
-          a.row(r).array() = (a.row(r).array() - a.row(r).maxCoeff()).exp();
-          a.row(r) /= a.row(r).sum();
-        }
-        MutMap(po + b * nq * d + h * dh, nq, dh, Eigen::OuterStride<>(d)).noalias() = a.lazyProduct(vh);
-      }
+    if (ks.numel()) {
+      const int64_t lo = ks.min().item<int64_t>(), hi = ks.max().item<int64_t>();
+      TORCH_CHECK(lo >= 0 && hi < Bk, "SetAttention: key set out of range");
     }
+    AttnArgs a = Args(q, k, v, ks, heads, scale);
+    const auto kt = k.view({Bk, nk, heads, a.dh}).permute({0, 2, 3, 1}).contiguous();
+    auto probs = torch::empty({B, heads, a.nq, nk}, torch::kFloat);
+    auto out = torch::empty({B, a.nq, a.d}, torch::kFloat);
+    a.mask = mask.numel() ? mask.data_ptr<float>() : nullptr;
+    a.kt = kt.data_ptr<float>(), a.probs = probs.data_ptr<float>(), a.out = out.data_ptr<float>();
+    Run(0, a);
+    probs.exp_();  // libtorch's vectorised exponential over the whole buffer
+    Run(1, a);
     ctx->save_for_backward({q, k, v, ks, probs});
     ctx->saved_data["heads"] = heads;
     ctx->saved_data["scale"] = scale;
@@ -62,35 +243,14 @@ struct SetAttentionFn : torch::autograd::Function<SetAttentionFn> {
   static variable_list backward(AutogradContext* ctx, variable_list grads) {
     const auto saved = ctx->get_saved_variables();
     const auto &q = saved[0], &k = saved[1], &v = saved[2], &ks = saved[3], &probs = saved[4];
-    const int64_t heads = ctx->saved_data["heads"].toInt();
-    const float s = static_cast<float>(ctx->saved_data["scale"].toDouble());
     const auto go = grads[0].contiguous();
-    const int64_t B = q.size(0), nq = q.size(1), d = q.size(2), nk = k.size(1), dh = d / heads, Bk = k.size(0);
-    auto gq = torch::empty({B, nq, d}, torch::kFloat);
-    auto gk = torch::zeros({Bk, nk, d}, torch::kFloat), gv = torch::zeros({Bk, nk, d}, torch::kFloat);
-    const int64_t* pks = ks.numel() ? ks.data_ptr<int64_t>() : nullptr;
-    const float *pq = q.data_ptr<float>(), *pk = k.data_ptr<float>(), *pv = v.data_ptr<float>();
-    const float *pa = probs.data_ptr<float>(), *pgo = go.data_ptr<float>();
-    float *pgq = gq.data_ptr<float>(), *pgk = gk.data_ptr<float>(), *pgv = gv.data_ptr<float>();
-    RowMat da(nq, nk);
-    Eigen::VectorXf rowdot(nq);
-    for (int64_t b = 0; b < B; ++b) {
-      const int64_t c = pks ? pks[b] : b;
-      for (int64_t h = 0; h < heads; ++h) {
-        const ConstMap qh(pq + b * q.stride(0) + h * dh, nq, dh, Eigen::OuterStride<>(q.stride(1)));
-        const ConstMap kh(pk + c * k.stride(0) + h * dh, nk, dh, Eigen::OuterStride<>(k.stride(1)));
-        const ConstMap vh(pv + c * v.stride(0) + h * dh, nk, dh, Eigen::OuterStride<>(v.stride(1)));
-        const ConstMap goh(pgo + b * nq * d + h * dh, nq, dh, Eigen::OuterStride<>(d));
-        const Eigen::Map<const RowMat> a(pa + (b * heads + h) * nq * nk, nq, nk);
-        // dV += A^T dO; dA = dO V^T; dS = A (dA - rowsum(A dA)) (softmax); dQ = s dS K; dK += s dS^T Q.
-        MutMap(pgv + c * nk * d + h * dh, nk, dh, Eigen::OuterStride<>(d)).noalias() += a.transpose().lazyProduct(goh);
-        da.noalias() = goh.lazyProduct(vh.transpose());
-        rowdot = (da.array() * a.array()).rowwise().sum();
-        da = (a.array() * (da.array().colwise() - rowdot.array())) * s;
-        MutMap(pgq + b * nq * d + h * dh, nq, dh, Eigen::OuterStride<>(d)).noalias() = da.lazyProduct(kh);
-        MutMap(pgk + c * nk * d + h * dh, nk, dh, Eigen::OuterStride<>(d)).noalias() += da.transpose().lazyProduct(qh);
-      }
-    }
+    AttnArgs a = Args(q, k, v, ks, ctx->saved_data["heads"].toInt(), ctx->saved_data["scale"].toDouble());
+    const auto vt = v.view({a.Bk, a.nk, a.heads, a.dh}).permute({0, 2, 3, 1}).contiguous();
+    auto gq = torch::empty({a.B, a.nq, a.d}, torch::kFloat);
+    auto gk = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat), gv = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat);
+    a.kt = vt.data_ptr<float>(), a.probs = const_cast<float*>(probs.data_ptr<float>());
+    a.go = go.data_ptr<float>(), a.gq = gq.data_ptr<float>(), a.gk = gk.data_ptr<float>(), a.gv = gv.data_ptr<float>();
+    Run(2, a);
     return {gq, gk, gv, torch::Tensor(), torch::Tensor(), torch::Tensor(), torch::Tensor()};
   }
 };
@@ -131,6 +291,33 @@ struct RoleLinearFn : torch::autograd::Function<RoleLinearFn> {
       torch::mm_out(gxo, gother, wo);
     }
     return {gx, torch::Tensor(), ge.t().mm(xe), ge.sum(0), gother.t().mm(xo), gother.sum(0)};
+  }
+};
+
+// Exact GELU, x Phi(x) = 0.5 x (1 + erf(x / sqrt 2)), with Eigen's vectorised erf and exp; backward
+// g (Phi(x) + x phi(x)), phi(x) = exp(-x^2 / 2) / sqrt(2 pi).
+struct GeluFn : torch::autograd::Function<GeluFn> {
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x) {
+    const auto xc = x.contiguous();
+    auto cdf = torch::empty_like(xc), y = torch::empty_like(xc);
+    const Eigen::Map<const Eigen::ArrayXf> a(xc.data_ptr<float>(), xc.numel());
+    Eigen::Map<Eigen::ArrayXf> c(cdf.data_ptr<float>(), xc.numel()), o(y.data_ptr<float>(), xc.numel());
+    c = 0.5f * (1.0f + (a * static_cast<float>(M_SQRT1_2)).erf());
+    o = a * c;
+    ctx->save_for_backward({xc, cdf});
+    return y;
+  }
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const auto g = grads[0].contiguous();
+    auto gx = torch::empty_like(saved[0]);
+    const int64_t n = gx.numel();
+    const Eigen::Map<const Eigen::ArrayXf> a(saved[0].data_ptr<float>(), n), c(saved[1].data_ptr<float>(), n),
+        ga(g.data_ptr<float>(), n);
+    Eigen::Map<Eigen::ArrayXf> o(gx.data_ptr<float>(), n);
+    const float inv_sqrt_2pi = 0.39894228040143267794f;
+    o = ga * (c + a * (a.square() * -0.5f).exp() * inv_sqrt_2pi);
+    return {gx};
   }
 };
 
@@ -248,7 +435,7 @@ torch::Tensor TrainDits::Velocity(const torch::Tensor& x, const torch::Tensor& r
       h = torch::addcmul(h, m[8], Lin(a.view({R, d_}), E, agent_o_[b]).view(shape) * level->any);
     }
     // 4. feed-forward.
-    const auto f = torch::gelu(Lin(mod(h, 3), E, ffn1_[b]));
+    const auto f = GeluFn::apply(Lin(mod(h, 3), E, ffn1_[b]));
     h = torch::addcmul(h, m[11], Lin(f, E, ffn2_[b]).view(shape));
   }
   const auto f = Lin(cond, S_, final_ada_).view({P_, S_, 1, 2 * d_}).chunk(2, -1);

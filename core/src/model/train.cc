@@ -5,6 +5,7 @@
 // (spec section 5 default); with probability teacher_forcing per scene the demonstrated trajectories are used
 // instead (only for participants whose logged future covers all 8 steps).
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <optional>
 
@@ -25,6 +26,79 @@ const char* kStages[] = {"world", "level1", "levelk"};
 struct FlowTerms {
   torch::Tensor ego, other;
 };
+
+// torch::optim::AdamW::step of libtorch 1.13 (amsgrad off) as one loop per parameter over its memory instead of
+// about ten tensor operators per parameter; the same update and the same state objects (so checkpoints of the
+// optimizer are unchanged):
+//   p <- p (1 - lr wd);  m <- b1 m + (1 - b1) g;  v <- b2 v + (1 - b2) g^2;
+//   p <- p - lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps),
+// each step in float with the scalars rounded to float, as libtorch's operators compute it.
+void AdamWStep(torch::optim::AdamW& opt) {
+  torch::NoGradGuard no_grad;
+  auto& states = opt.state();
+  for (auto& group : opt.param_groups()) {
+    const auto& o = static_cast<const torch::optim::AdamWOptions&>(group.options());
+    if (o.amsgrad()) throw Error("train: amsgrad is not supported");
+    const double b1 = std::get<0>(o.betas()), b2 = std::get<1>(o.betas());
+    for (auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      const std::string key = c10::guts::to_string(p.unsafeGetTensorImpl());
+      auto it = states.find(key);
+      if (it == states.end()) {
+        auto st = std::make_unique<torch::optim::AdamWParamState>();
+        st->step(0);
+        st->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        st->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        it = states.emplace(key, std::move(st)).first;
+      }
+      auto& st = static_cast<torch::optim::AdamWParamState&>(*it->second);
+      st.step(st.step() + 1);
+      const auto g = p.grad().contiguous();
+      auto &m = st.exp_avg(), &v = st.exp_avg_sq();
+      if (!p.is_contiguous() || !m.is_contiguous() || !v.is_contiguous() || p.scalar_type() != torch::kFloat)
+        throw Error("train: AdamW expects contiguous float parameters");
+      const double bc1 = 1 - std::pow(b1, st.step()), bc2 = 1 - std::pow(b2, st.step());
+      const float decay = static_cast<float>(1 - o.lr() * o.weight_decay());
+      const float fb1 = static_cast<float>(b1), fb2 = static_cast<float>(b2);
+      const float c1 = static_cast<float>(1 - b1), c2 = static_cast<float>(1 - b2);
+      const float sq2 = static_cast<float>(std::sqrt(bc2)), eps = static_cast<float>(o.eps());
+      const float step = static_cast<float>(-(o.lr() / bc1));
+      float* __restrict pp = p.data_ptr<float>();
+      float* __restrict pm = m.data_ptr<float>();
+      float* __restrict pv = v.data_ptr<float>();
+      const float* __restrict pg = g.data_ptr<float>();
+      const int64_t n = p.numel();
+      for (int64_t i = 0; i < n; ++i) {
+        if (o.weight_decay() != 0) pp[i] *= decay;
+        pm[i] = pm[i] * fb1 + c1 * pg[i];
+        pv[i] = pv[i] * fb2 + c2 * pg[i] * pg[i];
+        pp[i] += step * (pm[i] / (std::sqrt(pv[i]) / sq2 + eps));
+      }
+    }
+  }
+}
+
+// torch::nn::utils::clip_grad_norm_ (2-norm over every gradient, coefficient max_norm / (norm + 1e-6) clamped at
+// 1) with one pass over each gradient's memory; the sum of squares is accumulated in double.
+void ClipGradNorm(const std::vector<torch::Tensor>& params, double max_norm) {
+  torch::NoGradGuard no_grad;
+  double sum = 0;
+  std::vector<torch::Tensor> grads;
+  for (const auto& p : params) {
+    if (!p.grad().defined()) continue;
+    if (!p.grad().is_contiguous() || p.grad().scalar_type() != torch::kFloat)
+      throw Error("train: gradients must be contiguous float tensors");
+    grads.push_back(p.grad());
+    const float* g = grads.back().data_ptr<float>();
+    for (int64_t i = 0, n = grads.back().numel(); i < n; ++i) sum += static_cast<double>(g[i]) * g[i];
+  }
+  const float coef = static_cast<float>(max_norm / (std::sqrt(sum) + 1e-6));
+  if (!(coef < 1.0f)) return;
+  for (auto& g : grads) {
+    float* __restrict pg = g.data_ptr<float>();
+    for (int64_t i = 0, n = g.numel(); i < n; ++i) pg[i] *= coef;
+  }
+}
 
 }  // namespace
 
@@ -180,8 +254,8 @@ struct Trainer::State {
     opt->zero_grad();
     torch::Tensor loss = Loss(s, k_train, false);
     loss.backward();
-    if (cfg.grad_clip > 0) torch::nn::utils::clip_grad_norm_(StageParameters(s), cfg.grad_clip);
-    opt->step();
+    if (cfg.grad_clip > 0) ClipGradNorm(StageParameters(s), cfg.grad_clip);
+    AdamWStep(*opt);
     return loss.item<double>();
   }
 };
