@@ -11,6 +11,7 @@ namespace rewam::model::detail {
 namespace {
 
 namespace nn = torch::nn;
+using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
@@ -321,6 +322,62 @@ struct GeluFn : torch::autograd::Function<GeluFn> {
   }
 };
 
+// adaLN: y = LayerNorm(h) (1 + scale) + shift (no affine, eps 1e-6) for h [G, n, d] contiguous and per-group
+// modulations scale, shift [G, 1, d]; backward with xhat = (h - mean) rstd and g' = g (1 + scale):
+//   dh = rstd (g' - mean(g') - xhat mean(g' xhat)),  dscale = sum_rows g xhat,  dshift = sum_rows g.
+struct NormModulateFn : torch::autograd::Function<NormModulateFn> {
+  static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& h, const torch::Tensor& shift,
+                               const torch::Tensor& scale) {
+    const auto x = h.contiguous(), sh = shift.contiguous(), sc = scale.contiguous();
+    const int64_t G = x.size(0), n = x.size(1), d = x.size(2);
+    TORCH_CHECK(sh.numel() == G * d && sc.numel() == G * d, "NormModulate: shapes");
+    auto y = torch::empty_like(x), xhat = torch::empty_like(x), rstd = torch::empty({G * n}, torch::kFloat);
+    const Eigen::Map<const RowMat> X(x.data_ptr<float>(), G * n, d);
+    Eigen::Map<RowMat> Y(y.data_ptr<float>(), G * n, d), XH(xhat.data_ptr<float>(), G * n, d);
+    float* pr = rstd.data_ptr<float>();
+    for (int64_t g = 0; g < G; ++g) {
+      const Eigen::Map<const Eigen::RowVectorXf> b(sh.data_ptr<float>() + g * d, d), s(sc.data_ptr<float>() + g * d, d);
+      const Eigen::RowVectorXf s1 = s.array() + 1.0f;
+      for (int64_t r = g * n; r < (g + 1) * n; ++r) {
+        const float mean = X.row(r).mean();
+        XH.row(r).array() = X.row(r).array() - mean;
+        const float rs = 1.0f / std::sqrt(XH.row(r).squaredNorm() / static_cast<float>(d) + 1e-6f);
+        XH.row(r) *= rs;
+        pr[r] = rs;
+        Y.row(r).array() = XH.row(r).array() * s1.array() + b.array();
+      }
+    }
+    ctx->save_for_backward({xhat, rstd, sc});
+    return y.view(h.sizes());
+  }
+  static variable_list backward(AutogradContext* ctx, variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &xhat = saved[0], &rstd = saved[1], &sc = saved[2];
+    const auto go = grads[0].contiguous();
+    const int64_t G = xhat.size(0), n = xhat.size(1), d = xhat.size(2);
+    auto gh = torch::empty_like(xhat), gshift = torch::empty({G, 1, d}, torch::kFloat),
+         gscale = torch::empty({G, 1, d}, torch::kFloat);
+    const Eigen::Map<const RowMat> XH(xhat.data_ptr<float>(), G * n, d), GO(go.data_ptr<float>(), G * n, d);
+    Eigen::Map<RowMat> GH(gh.data_ptr<float>(), G * n, d);
+    const float* pr = rstd.data_ptr<float>();
+    Eigen::RowVectorXf gp(d);
+    for (int64_t g = 0; g < G; ++g) {
+      const Eigen::Map<const Eigen::RowVectorXf> s(sc.data_ptr<float>() + g * d, d);
+      Eigen::Map<Eigen::RowVectorXf> gb(gshift.data_ptr<float>() + g * d, d), gs(gscale.data_ptr<float>() + g * d, d);
+      gb.setZero();
+      gs.setZero();
+      for (int64_t r = g * n; r < (g + 1) * n; ++r) {
+        gb += GO.row(r);
+        gs.array() += GO.row(r).array() * XH.row(r).array();
+        gp.array() = GO.row(r).array() * (s.array() + 1.0f);
+        const float m1 = gp.mean(), m2 = gp.dot(XH.row(r)) / static_cast<float>(d);
+        GH.row(r).array() = pr[r] * (gp.array() - m1 - XH.row(r).array() * m2);
+      }
+    }
+    return {gh, gshift, gscale};
+  }
+};
+
 TrainDits::Role Of(const nn::LinearImpl& e, const nn::LinearImpl& o) { return {e.weight, e.bias, o.weight, o.bias}; }
 TrainDits::Role Of(nn::Sequential& e, nn::Sequential& o, size_t i) {
   return Of(*e->ptr(i)->as<nn::LinearImpl>(), *o->ptr(i)->as<nn::LinearImpl>());
@@ -331,8 +388,6 @@ TrainDits::Role Stack(const std::vector<TrainDits::Role>& parts) {
   for (const auto& p : parts) we.push_back(p.we), be.push_back(p.be), wo.push_back(p.wo), bo.push_back(p.bo);
   return {torch::cat(we), torch::cat(be), torch::cat(wo), torch::cat(bo)};
 }
-
-torch::Tensor LayerNorm(const torch::Tensor& h) { return torch::layer_norm(h, {h.size(-1)}, {}, {}, 1e-6); }
 
 }  // namespace
 
@@ -417,7 +472,8 @@ torch::Tensor TrainDits::Velocity(const torch::Tensor& x, const torch::Tensor& r
   for (size_t b = 0; b < qkv_.size(); ++b) {
     const auto m = Lin(cond, S_, ada_[b]).view({P_, S_, 1, 12 * d_}).chunk(12, -1);
     auto mod = [&](const torch::Tensor& t, int i) {
-      return torch::addcmul(m[3 * i], LayerNorm(t), 1 + m[3 * i + 1]).view({R, d_});
+      return NormModulateFn::apply(t.view({B, T_, d_}), m[3 * i].view({B, 1, d_}), m[3 * i + 1].view({B, 1, d_}))
+          .view({R, d_});
     };
     // 1. temporal self-attention.
     const auto qkv = Lin(mod(h, 0), E, qkv_[b]).view({B, T_, 3 * d_});
@@ -439,7 +495,8 @@ torch::Tensor TrainDits::Velocity(const torch::Tensor& x, const torch::Tensor& r
     h = torch::addcmul(h, m[11], Lin(f, E, ffn2_[b]).view(shape));
   }
   const auto f = Lin(cond, S_, final_ada_).view({P_, S_, 1, 2 * d_}).chunk(2, -1);
-  const auto y = torch::addcmul(f[0], LayerNorm(h), 1 + f[1]).view({R, d_});
+  const auto y = NormModulateFn::apply(h.view({B, T_, d_}), f[0].view({B, 1, d_}), f[1].view({B, 1, d_}))
+                     .view({R, d_});
   return Lin(y, E, out_).view({P_, S_, T_, kActionDim}).transpose(0, 1);
 }
 
