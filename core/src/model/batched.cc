@@ -519,4 +519,35 @@ torch::Tensor TrainDits::Sample(const torch::Tensor& noise, int steps, Solver so
   return x;
 }
 
+std::pair<torch::Tensor, torch::Tensor> TrainWorldTokens(WorldEncoderImpl& w, const Batch& b) {
+  const int64_t S = b.Scenes();
+  auto lane = std::get<0>(w.lane_point->forward(b.lanes).max(2));
+  lane = w.lane_out->forward(lane) + w.kind[0];
+  const auto scale = torch::tensor({0.2f, 0.5f});
+  const auto agent = w.agent_mlp->forward(torch::cat({b.history, b.type, b.size * scale}, -1)) + w.kind[1];
+  const auto cmd = (w.command->forward(b.command) + w.kind[2]).unsqueeze(1);
+  auto x = torch::cat({lane, agent, cmd}, 1);  // [S, Lv, d]
+  const int64_t L = x.size(1), d = x.size(2);
+  const auto valid = torch::cat({b.lane_valid, b.valid, torch::ones({S, 1})}, 1) > 0.5;
+  const auto mask =
+      torch::where(valid, torch::zeros({}, torch::kFloat), torch::full({}, kMaskedLogit, torch::kFloat)).contiguous();
+  const auto empty = torch::empty({0}, torch::kLong);
+  for (const auto& m : *w.layers) {
+    auto& layer = *m->as<EncoderLayerImpl>();
+    auto& a = *layer.attn;
+    const auto y = layer.ln1->forward(x).reshape({S * L, d});
+    const auto qkv = torch::addmm(torch::cat({a.q->bias, a.k->bias, a.v->bias}), y,
+                                  torch::cat({a.q->weight, a.k->weight, a.v->weight}).t())
+                         .view({S, L, 3 * d});
+    const auto att = SetAttention(qkv.narrow(2, 0, d), qkv.narrow(2, d, d), qkv.narrow(2, 2 * d, d), empty, mask,
+                                  a.heads_, 1.0 / std::sqrt(static_cast<double>(d / a.heads_)));
+    x = x + a.o->forward(att);
+    auto& ffn = layer.ffn;
+    const auto f = GeluFn::apply(ffn->ptr(0)->as<nn::LinearImpl>()->forward(layer.ln2->forward(x)));
+    x = x + ffn->ptr(2)->as<nn::LinearImpl>()->forward(f);
+  }
+  x = w.final_ln->forward(x) * valid.unsqueeze(-1).to(torch::kFloat);
+  return {x, valid};
+}
+
 }  // namespace rewam::model::detail

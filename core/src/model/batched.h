@@ -36,6 +36,10 @@ namespace rewam::model::detail {
                                        const torch::Tensor& b_ego, const torch::Tensor& w_other,
                                        const torch::Tensor& b_other);
 
+// WorldEncoderImpl::forward (tokens [S, L_v, d] and validity [S, L_v]) with fused Q/K/V, SetAttention and the
+// GELU operator; the same maths to float rounding, used by training (Model::Plan keeps the module's forward).
+[[nodiscard]] std::pair<torch::Tensor, torch::Tensor> TrainWorldTokens(WorldEncoderImpl& world, const Batch& b);
+
 class TrainDits {
  public:
   // World tokens [S, L, d] and validity [S, L] (bool); participant states [S, P, kStateDim]. Parameters are read

@@ -173,9 +173,9 @@ struct Trainer::State {
     return t;
   }
 
-  torch::Tensor WorldLoss(const Batch& b) {
+  torch::Tensor WorldLoss(const Batch& b, bool reference) {
     auto& n_ = net();
-    auto tokens = n_.world->forward(b).first;
+    auto tokens = reference ? n_.world->forward(b).first : detail::TrainWorldTokens(*n_.world, b).first;
     auto pred = n_.world->Forecast(tokens);
     auto target = n_.Normalise(b.future);
     auto mask = b.future_valid * b.valid.unsqueeze(-1);
@@ -189,7 +189,7 @@ struct Trainer::State {
     torch::Tensor tokens, valid;
     {
       torch::NoGradGuard g;
-      std::tie(tokens, valid) = n_.world->forward(b);
+      std::tie(tokens, valid) = reference ? n_.world->forward(b) : detail::TrainWorldTokens(*n_.world, b);
     }
     // The DiTs' world keys and values (and, batched, the state embedding) keep their gradient and are shared by
     // every term below.
@@ -242,7 +242,7 @@ struct Trainer::State {
   torch::Tensor Loss(const std::string& s, int k_train, bool reference) {
     auto idx = torch::randint(n, {std::min<int64_t>(cfg.batch_size, n)}, gen, torch::kLong);
     const Batch b = data.Index(idx);
-    return s == "world" ? WorldLoss(b) : ActionLoss(b, k_train, reference);
+    return s == "world" ? WorldLoss(b, reference) : ActionLoss(b, k_train, reference);
   }
 
   double Step(const std::string& s, int k_train, int k) {

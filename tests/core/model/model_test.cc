@@ -434,7 +434,7 @@ TEST(Training, TinyModelOverfitsAFewScenes) {
 
 // The batched training path (TrainDits: role-split linear layers, fused projections, the set-attention operator)
 // computes the same loss and the same gradient of every trained parameter as the op-by-op modules, on the same
-// batch and random draws: padded slots, a scene without agents (all-masked cross-agent rows), teacher forcing,
+// batch and random draws, for the world-encoder stage too: padded slots and lane chunks, a scene without agents (all-masked cross-agent rows), teacher forcing,
 // level 0 and three levels, a live model (random weights, so every gate and path carries gradient).
 TEST(Training, BatchedLossAndGradientsMatchTheReference) {
   TrainConfig c = OverfitConfig();
@@ -448,7 +448,8 @@ TEST(Training, BatchedLossAndGradientsMatchTheReference) {
   fs.push_back(ExtractFeatures(ThreeAgentScene(), c.model));
   Trainer t(c, fs);
   t.mutable_model().RandomizeParameters(5, 0.3f);
-  for (const auto& [stage, k] : std::vector<std::pair<std::string, int>>{{"level1", 1}, {"levelk", 3}}) {
+  for (const auto& [stage, k] :
+       std::vector<std::pair<std::string, int>>{{"world", 1}, {"level1", 1}, {"levelk", 3}}) {
     std::vector<float> gb, gr;
     const double lb = t.LossForTest(stage, k, false, &gb);
     const double lr = t.LossForTest(stage, k, true, &gr);
