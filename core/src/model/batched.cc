@@ -15,36 +15,50 @@ using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMa
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-// ---- set attention kernels -------------------------------------------------------------------------------------
-// Plain loops over dense float memory, written so that the innermost loops run along a contiguous dimension (the
-// keys j of a transposed key matrix, or the dh channels of a head) and vectorise. They are compiled twice, for the
-// baseline target and with AVX2 + FMA (chosen at run time); the head width dh is a compile-time constant for the
-// common widths 8 and 16. Results differ between the two builds only by float rounding.
+// ---- set attention kernels
+// ------------------------------------------------------------------------------------- Plain loops over
+// dense float memory, written so that the innermost loops run along a contiguous dimension (the keys j of a
+// transposed key matrix, or the dh channels of a head) and vectorise. They are compiled twice, for the
+// baseline target and with AVX2 + FMA (chosen at run time); the head width dh is a compile-time constant for
+// the widths 8, 16, 24 and 32. Results differ between the two builds only by float rounding.
 struct AttnArgs {
   int64_t B, nq, nk, d, heads, dh;
-  const int64_t* sets;              // key set of each query set, or null (identity)
-  const float *q, *k, *v;           // rows of q: q + b * qs0 + i * qs1 (channels contiguous); likewise k, v
+  const int64_t* sets;     // key set of each query set, or null (identity)
+  const float *q, *k, *v;  // rows of q: q + b * qs0 + i * qs1 (channels contiguous); likewise k, v
   int64_t qs0, qs1, ks0, ks1, vs0, vs1;
-  const float* mask;                // [Bk, nk] or null
+  const float* mask;  // [Bk, nk] or null
   float scale;
-  const float* kt;                  // [Bk, heads, dh, nk]: transposed keys (forward) or values (backward)
-  float* probs;                     // [B, heads, nq, nk]
-  float* out;                       // forward: [B, nq, d]
-  const float* go;                  // backward: dL/dout [B, nq, d]
-  float *gq, *gk, *gv;              // backward: [B, nq, d], [Bk, nk, d] (accumulated; zero on entry)
+  const float* kt;      // [Bk, heads, dh, nk]: transposed keys (forward) or values (backward)
+  float* probs;         // [B, heads, nq, nk]
+  float* out;           // forward: [B, nq, d]
+  const float* go;      // backward: dL/dout [B, nq, d]
+  float *gq, *gk, *gv;  // backward: [B, nq, d], [Bk, nk, d] (accumulated; zero on entry)
   int64_t Bk;
 };
 
 #define REWAM_INLINE inline __attribute__((always_inline))
 
-// A head's dh channels as one GCC vector (dh = 8 or 16; loads and stores are unaligned copies): the products
-// over the channels of a head then compile to whole-register operations on either target.
-template <int DH>
+// A head's dh = 8 C channels as C GCC vectors of 8 floats (loads and stores are unaligned copies): the
+// products over the channels of a head then compile to whole-register operations (one AVX register, or two
+// SSE registers, per chunk) on values kept in registers. Wider generic vectors are avoided: without a
+// register of their width GCC lowers them piecewise.
+typedef float F8 __attribute__((vector_size(32)));
+typedef float F8u __attribute__((vector_size(32), aligned(4), may_alias));  // an unaligned view of memory
+template <int C>
 struct Lanes {
-  typedef float type __attribute__((vector_size(4 * DH)));
-  // (By reference, not by value: a vector return value's ABI depends on the target.)
-  static REWAM_INLINE void Load(type& v, const float* p) { __builtin_memcpy(&v, p, sizeof(v)); }
-  static REWAM_INLINE void Store(float* p, const type& v) { __builtin_memcpy(p, &v, sizeof(v)); }
+  F8 v[C];
+  REWAM_INLINE void Zero() {
+    for (int c = 0; c < C; ++c) v[c] = F8{};
+  }
+  REWAM_INLINE void Load(const float* p) {
+    for (int c = 0; c < C; ++c) v[c] = reinterpret_cast<const F8u*>(p)[c];
+  }
+  REWAM_INLINE void Store(float* p) const {
+    for (int c = 0; c < C; ++c) reinterpret_cast<F8u*>(p)[c] = v[c];
+  }
+  REWAM_INLINE void Fma(float s, const Lanes& x) {  // this += s x
+    for (int c = 0; c < C; ++c) v[c] += s * x.v[c];
+  }
 };
 
 // probs = scale * Q K^T + mask, minus each row's maximum (the exponential follows over the whole buffer).
@@ -88,13 +102,13 @@ REWAM_INLINE void Output(const AttnArgs& a) {
         for (int64_t j = 0; j < nk; ++j) row[j] *= inv;
         float* __restrict o = a.out + (b * a.nq + i) * a.d + h * dh;
         if constexpr (DH > 0) {
-          using V = Lanes<DH>;
-          typename V::type acc = {}, vj;
+          Lanes<DH / 8> acc, vj;
+          acc.Zero();
           for (int64_t j = 0; j < nk; ++j) {
-            V::Load(vj, a.v + c * a.vs0 + j * a.vs1 + h * dh);
-            acc += row[j] * vj;
+            vj.Load(a.v + c * a.vs0 + j * a.vs1 + h * dh);
+            acc.Fma(row[j], vj);
           }
-          V::Store(o, acc);
+          acc.Store(o);
         } else {
           for (int64_t e = 0; e < dh; ++e) o[e] = 0;
           for (int64_t j = 0; j < nk; ++j) {
@@ -107,7 +121,8 @@ REWAM_INLINE void Output(const AttnArgs& a) {
   }
 }
 
-// dA = dO V^T; dS = A (dA - rowsum(A dA)) scale; dQ = dS K; dK += dS^T Q; dV += A^T dO (kt holds V transposed).
+// dA = dO V^T; dS = A (dA - rowsum(A dA)) scale; dQ = dS K; dK += dS^T Q; dV += A^T dO (kt holds V
+// transposed).
 template <int DH>
 REWAM_INLINE void Backward(const AttnArgs& a) {
   const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk;
@@ -132,24 +147,24 @@ REWAM_INLINE void Backward(const AttnArgs& a) {
         for (int64_t j = 0; j < nk; ++j) dot += ds[j] * ai[j];
         for (int64_t j = 0; j < nk; ++j) ds[j] = ai[j] * (ds[j] - dot) * a.scale;
         if constexpr (DH > 0) {
-          using V = Lanes<DH>;
-          typename V::type gq = {}, qv, gov, kj, gkj, gvj;
-          V::Load(qv, qi);
-          V::Load(gov, goi);
+          Lanes<DH / 8> gq, qv, gov, kj, gkj, gvj;
+          gq.Zero();
+          qv.Load(qi);
+          gov.Load(goi);
           for (int64_t j = 0; j < nk; ++j) {
             const float sj = ds[j], aj = ai[j];
             float* __restrict pgk = a.gk + (c * nk + j) * a.d + h * dh;
             float* __restrict pgv = a.gv + (c * nk + j) * a.d + h * dh;
-            V::Load(kj, a.k + c * a.ks0 + j * a.ks1 + h * dh);
-            V::Load(gkj, pgk);
-            V::Load(gvj, pgv);
-            gq += sj * kj;
-            gkj += sj * qv;
-            gvj += aj * gov;
-            V::Store(pgk, gkj);
-            V::Store(pgv, gvj);
+            kj.Load(a.k + c * a.ks0 + j * a.ks1 + h * dh);
+            gkj.Load(pgk);
+            gvj.Load(pgv);
+            gq.Fma(sj, kj);
+            gkj.Fma(sj, qv);
+            gvj.Fma(aj, gov);
+            gkj.Store(pgk);
+            gvj.Store(pgv);
           }
-          V::Store(gqi, gq);
+          gq.Store(gqi);
         } else {
           for (int64_t e = 0; e < dh; ++e) gqi[e] = 0;
           for (int64_t j = 0; j < nk; ++j) {
@@ -171,16 +186,26 @@ REWAM_INLINE void Backward(const AttnArgs& a) {
 
 template <int DH>
 REWAM_INLINE void RunKernel(int which, const AttnArgs& a) {
-  if (which == 0) Scores<DH>(a);
-  else if (which == 1) Output<DH>(a);
-  else Backward<DH>(a);
+  if (which == 0)
+    Scores<DH>(a);
+  else if (which == 1)
+    Output<DH>(a);
+  else
+    Backward<DH>(a);
 }
 
 REWAM_INLINE void Dispatch(int which, const AttnArgs& a) {
   switch (a.dh) {
-    case 8: return RunKernel<8>(which, a);
-    case 16: return RunKernel<16>(which, a);
-    default: return RunKernel<0>(which, a);
+    case 8:
+      return RunKernel<8>(which, a);
+    case 16:
+      return RunKernel<16>(which, a);
+    case 24:
+      return RunKernel<24>(which, a);
+    case 32:
+      return RunKernel<32>(which, a);
+    default:
+      return RunKernel<0>(which, a);
   }
 }
 
@@ -190,8 +215,10 @@ void DispatchBaseline(int which, const AttnArgs& a) { Dispatch(which, a); }
 // which: 0 scores, 1 output, 2 backward.
 void Run(int which, const AttnArgs& a) {
   static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  if (avx2) DispatchAvx2(which, a);
-  else DispatchBaseline(which, a);
+  if (avx2)
+    DispatchAvx2(which, a);
+  else
+    DispatchBaseline(which, a);
 }
 
 // softmax(scale * Q K^T + mask) V per (set, head); probabilities are kept for the backward pass.
@@ -210,13 +237,15 @@ struct SetAttentionFn : torch::autograd::Function<SetAttentionFn> {
   }
 
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& q, const torch::Tensor& k,
-                               const torch::Tensor& v, const torch::Tensor& key_set, const torch::Tensor& mask,
-                               int64_t heads, double scale) {
+                               const torch::Tensor& v, const torch::Tensor& key_set,
+                               const torch::Tensor& mask, int64_t heads, double scale) {
     TORCH_CHECK(q.dim() == 3 && k.dim() == 3 && v.dim() == 3 && q.stride(2) == 1 && k.stride(2) == 1 &&
-                    v.stride(2) == 1 && k.sizes() == v.sizes() && q.size(2) == k.size(2) && q.size(2) % heads == 0,
+                    v.stride(2) == 1 && k.sizes() == v.sizes() && q.size(2) == k.size(2) &&
+                    q.size(2) % heads == 0,
                 "SetAttention: shapes");
     TORCH_CHECK(q.scalar_type() == torch::kFloat && k.scalar_type() == torch::kFloat &&
-                    v.scalar_type() == torch::kFloat, "SetAttention: float32");
+                    v.scalar_type() == torch::kFloat,
+                "SetAttention: float32");
     const int64_t B = q.size(0), Bk = k.size(0), nk = k.size(1);
     TORCH_CHECK(key_set.numel() == 0 ? Bk == B : key_set.numel() == B, "SetAttention: key sets");
     TORCH_CHECK(mask.numel() == 0 || (mask.is_contiguous() && mask.size(0) == Bk && mask.size(1) == nk),
@@ -248,9 +277,11 @@ struct SetAttentionFn : torch::autograd::Function<SetAttentionFn> {
     AttnArgs a = Args(q, k, v, ks, ctx->saved_data["heads"].toInt(), ctx->saved_data["scale"].toDouble());
     const auto vt = v.view({a.Bk, a.nk, a.heads, a.dh}).permute({0, 2, 3, 1}).contiguous();
     auto gq = torch::empty({a.B, a.nq, a.d}, torch::kFloat);
-    auto gk = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat), gv = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat);
+    auto gk = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat),
+         gv = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat);
     a.kt = vt.data_ptr<float>(), a.probs = const_cast<float*>(probs.data_ptr<float>());
-    a.go = go.data_ptr<float>(), a.gq = gq.data_ptr<float>(), a.gk = gk.data_ptr<float>(), a.gv = gv.data_ptr<float>();
+    a.go = go.data_ptr<float>(), a.gq = gq.data_ptr<float>(), a.gk = gk.data_ptr<float>(),
+    a.gv = gv.data_ptr<float>();
     Run(2, a);
     return {gq, gk, gv, torch::Tensor(), torch::Tensor(), torch::Tensor(), torch::Tensor()};
   }
@@ -336,7 +367,8 @@ struct NormModulateFn : torch::autograd::Function<NormModulateFn> {
     Eigen::Map<RowMat> Y(y.data_ptr<float>(), G * n, d), XH(xhat.data_ptr<float>(), G * n, d);
     float* pr = rstd.data_ptr<float>();
     for (int64_t g = 0; g < G; ++g) {
-      const Eigen::Map<const Eigen::RowVectorXf> b(sh.data_ptr<float>() + g * d, d), s(sc.data_ptr<float>() + g * d, d);
+      const Eigen::Map<const Eigen::RowVectorXf> b(sh.data_ptr<float>() + g * d, d),
+          s(sc.data_ptr<float>() + g * d, d);
       const Eigen::RowVectorXf s1 = s.array() + 1.0f;
       for (int64_t r = g * n; r < (g + 1) * n; ++r) {
         const float mean = X.row(r).mean();
@@ -363,7 +395,8 @@ struct NormModulateFn : torch::autograd::Function<NormModulateFn> {
     Eigen::RowVectorXf gp(d);
     for (int64_t g = 0; g < G; ++g) {
       const Eigen::Map<const Eigen::RowVectorXf> s(sc.data_ptr<float>() + g * d, d);
-      Eigen::Map<Eigen::RowVectorXf> gb(gshift.data_ptr<float>() + g * d, d), gs(gscale.data_ptr<float>() + g * d, d);
+      Eigen::Map<Eigen::RowVectorXf> gb(gshift.data_ptr<float>() + g * d, d),
+          gs(gscale.data_ptr<float>() + g * d, d);
       gb.setZero();
       gs.setZero();
       for (int64_t r = g * n; r < (g + 1) * n; ++r) {
@@ -378,7 +411,9 @@ struct NormModulateFn : torch::autograd::Function<NormModulateFn> {
   }
 };
 
-TrainDits::Role Of(const nn::LinearImpl& e, const nn::LinearImpl& o) { return {e.weight, e.bias, o.weight, o.bias}; }
+TrainDits::Role Of(const nn::LinearImpl& e, const nn::LinearImpl& o) {
+  return {e.weight, e.bias, o.weight, o.bias};
+}
 TrainDits::Role Of(nn::Sequential& e, nn::Sequential& o, size_t i) {
   return Of(*e->ptr(i)->as<nn::LinearImpl>(), *o->ptr(i)->as<nn::LinearImpl>());
 }
@@ -392,12 +427,14 @@ TrainDits::Role Stack(const std::vector<TrainDits::Role>& parts) {
 }  // namespace
 
 torch::Tensor SetAttention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
-                           const torch::Tensor& key_set, const torch::Tensor& mask, int64_t heads, double scale) {
+                           const torch::Tensor& key_set, const torch::Tensor& mask, int64_t heads,
+                           double scale) {
   return SetAttentionFn::apply(q, k, v, key_set, mask, heads, scale);
 }
 
 torch::Tensor RoleLinear(const torch::Tensor& x, int64_t ego_rows, const torch::Tensor& w_ego,
-                         const torch::Tensor& b_ego, const torch::Tensor& w_other, const torch::Tensor& b_other) {
+                         const torch::Tensor& b_ego, const torch::Tensor& w_other,
+                         const torch::Tensor& b_other) {
   return RoleLinearFn::apply(x, ego_rows, w_ego, b_ego, w_other, b_other);
 }
 
@@ -412,7 +449,8 @@ TrainDits::TrainDits(NetImpl& net, const torch::Tensor& tokens, const torch::Ten
   scale_ = 1.0 / std::sqrt(static_cast<double>(d_ / heads_));
   ActionDitImpl &e = *net.ego, &o = *net.other;
   const int64_t L = tokens.size(1);
-  // Both DiTs' world keys and values: rows [0, S L) through the ego's projections, the copy after it the others'.
+  // Both DiTs' world keys and values: rows [0, S L) through the ego's projections, the copy after it the
+  // others'.
   const auto tok2 = torch::cat({tokens, tokens}).reshape({2 * S_ * L, d_});
   for (size_t b = 0; b < e.blocks->size(); ++b) {
     auto &be = *e.blocks->ptr(b)->as<DitBlockImpl>(), &bo = *o.blocks->ptr(b)->as<DitBlockImpl>();
@@ -422,14 +460,16 @@ TrainDits::TrainDits(NetImpl& net, const torch::Tensor& tokens, const torch::Ten
     world_q_.push_back(Of(*be.world_attn->q, *bo.world_attn->q));
     world_o_.push_back(Of(*be.world_attn->o, *bo.world_attn->o));
     agent_q_.push_back(Of(*be.agent_attn->q, *bo.agent_attn->q));
-    agent_kv_.push_back(Stack({Of(*be.agent_attn->k, *bo.agent_attn->k), Of(*be.agent_attn->v, *bo.agent_attn->v)}));
+    agent_kv_.push_back(
+        Stack({Of(*be.agent_attn->k, *bo.agent_attn->k), Of(*be.agent_attn->v, *bo.agent_attn->v)}));
     agent_o_.push_back(Of(*be.agent_attn->o, *bo.agent_attn->o));
     ffn1_.push_back(Of(be.ffn, bo.ffn, 0));
     ffn2_.push_back(Of(be.ffn, bo.ffn, 2));
     ada_.push_back(Of(*be.ada, *bo.ada));
-    const auto kv = Lin(tok2, S_ * L, Stack({Of(*be.world_attn->k, *bo.world_attn->k),
-                                              Of(*be.world_attn->v, *bo.world_attn->v)}))
-                        .view({2 * S_, L, 2 * d_});
+    const auto kv =
+        Lin(tok2, S_ * L,
+            Stack({Of(*be.world_attn->k, *bo.world_attn->k), Of(*be.world_attn->v, *bo.world_attn->v)}))
+            .view({2 * S_, L, 2 * d_});
     world_k_.push_back(kv.narrow(2, 0, d_));
     world_v_.push_back(kv.narrow(2, d_, d_));
   }
@@ -442,7 +482,8 @@ TrainDits::TrainDits(NetImpl& net, const torch::Tensor& tokens, const torch::Ten
   const auto sm1 = Of(e.state_mlp, o.state_mlp, 0), sm2 = Of(e.state_mlp, o.state_mlp, 2);
   const auto st = state.transpose(0, 1).reshape({P_ * S_, kStateDim});
   state_emb_ = Lin(torch::silu(Lin(st, S_, sm1)), S_, sm2);
-  const auto m = torch::where(valid, torch::zeros({}, torch::kFloat), torch::full({}, kMaskedLogit, torch::kFloat));
+  const auto m =
+      torch::where(valid, torch::zeros({}, torch::kFloat), torch::full({}, kMaskedLogit, torch::kFloat));
   world_mask_ = torch::cat({m, m}).contiguous();
   const auto sets = torch::arange(P_ * S_, torch::kLong);
   world_set_ = torch::where(sets < S_, sets, S_ + sets.remainder(S_));
@@ -472,13 +513,14 @@ torch::Tensor TrainDits::Velocity(const torch::Tensor& x, const torch::Tensor& r
   for (size_t b = 0; b < qkv_.size(); ++b) {
     const auto m = Lin(cond, S_, ada_[b]).view({P_, S_, 1, 12 * d_}).chunk(12, -1);
     auto mod = [&](const torch::Tensor& t, int i) {
-      return NormModulateFn::apply(t.view({B, T_, d_}), m[3 * i].view({B, 1, d_}), m[3 * i + 1].view({B, 1, d_}))
+      return NormModulateFn::apply(t.view({B, T_, d_}), m[3 * i].view({B, 1, d_}),
+                                   m[3 * i + 1].view({B, 1, d_}))
           .view({R, d_});
     };
     // 1. temporal self-attention.
     const auto qkv = Lin(mod(h, 0), E, qkv_[b]).view({B, T_, 3 * d_});
-    auto a = SetAttention(qkv.narrow(2, 0, d_), qkv.narrow(2, d_, d_), qkv.narrow(2, 2 * d_, d_), empty, empty,
-                          heads_, scale_);
+    auto a = SetAttention(qkv.narrow(2, 0, d_), qkv.narrow(2, d_, d_), qkv.narrow(2, 2 * d_, d_), empty,
+                          empty, heads_, scale_);
     h = torch::addcmul(h, m[2], Lin(a.view({R, d_}), E, self_o_[b]).view(shape));
     // 2. cross-attention to the world tokens of the set's scene, with its DiT's keys and values.
     a = SetAttention(Lin(mod(h, 1), E, world_q_[b]).view({B, T_, d_}), world_k_[b], world_v_[b], world_set_,
@@ -495,12 +537,13 @@ torch::Tensor TrainDits::Velocity(const torch::Tensor& x, const torch::Tensor& r
     h = torch::addcmul(h, m[11], Lin(f, E, ffn2_[b]).view(shape));
   }
   const auto f = Lin(cond, S_, final_ada_).view({P_, S_, 1, 2 * d_}).chunk(2, -1);
-  const auto y = NormModulateFn::apply(h.view({B, T_, d_}), f[0].view({B, 1, d_}), f[1].view({B, 1, d_}))
-                     .view({R, d_});
+  const auto y =
+      NormModulateFn::apply(h.view({B, T_, d_}), f[0].view({B, 1, d_}), f[1].view({B, 1, d_})).view({R, d_});
   return Lin(y, E, out_).view({P_, S_, T_, kActionDim}).transpose(0, 1);
 }
 
-torch::Tensor TrainDits::Sample(const torch::Tensor& noise, int steps, Solver solver, const Level* level) const {
+torch::Tensor TrainDits::Sample(const torch::Tensor& noise, int steps, Solver solver,
+                                const Level* level) const {
   // The same arithmetic as NetImpl::Sample with r_start = 1.
   auto x = noise;
   const double dt = 1.0 / steps;
@@ -530,7 +573,8 @@ std::pair<torch::Tensor, torch::Tensor> TrainWorldTokens(WorldEncoderImpl& w, co
   const int64_t L = x.size(1), d = x.size(2);
   const auto valid = torch::cat({b.lane_valid, b.valid, torch::ones({S, 1})}, 1) > 0.5;
   const auto mask =
-      torch::where(valid, torch::zeros({}, torch::kFloat), torch::full({}, kMaskedLogit, torch::kFloat)).contiguous();
+      torch::where(valid, torch::zeros({}, torch::kFloat), torch::full({}, kMaskedLogit, torch::kFloat))
+          .contiguous();
   const auto empty = torch::empty({0}, torch::kLong);
   for (const auto& m : *w.layers) {
     auto& layer = *m->as<EncoderLayerImpl>();
@@ -539,8 +583,8 @@ std::pair<torch::Tensor, torch::Tensor> TrainWorldTokens(WorldEncoderImpl& w, co
     const auto qkv = torch::addmm(torch::cat({a.q->bias, a.k->bias, a.v->bias}), y,
                                   torch::cat({a.q->weight, a.k->weight, a.v->weight}).t())
                          .view({S, L, 3 * d});
-    const auto att = SetAttention(qkv.narrow(2, 0, d), qkv.narrow(2, d, d), qkv.narrow(2, 2 * d, d), empty, mask,
-                                  a.heads_, 1.0 / std::sqrt(static_cast<double>(d / a.heads_)));
+    const auto att = SetAttention(qkv.narrow(2, 0, d), qkv.narrow(2, d, d), qkv.narrow(2, 2 * d, d), empty,
+                                  mask, a.heads_, 1.0 / std::sqrt(static_cast<double>(d / a.heads_)));
     x = x + a.o->forward(att);
     auto& ffn = layer.ffn;
     const auto f = GeluFn::apply(ffn->ptr(0)->as<nn::LinearImpl>()->forward(layer.ln2->forward(x)));

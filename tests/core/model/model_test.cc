@@ -1,5 +1,7 @@
-// Tests of the ReWAM model (spec rewam-model.md section 8): level weights, features, masking, parameter sharing,
-// determinism, checkpoints, external world tokens, and a tiny model overfitting a few scenes.
+// Tests of the ReWAM model (spec rewam-model.md section 8): level weights, features, masking, parameter
+// sharing, determinism, checkpoints, external world tokens, and a tiny model overfitting a few scenes.
+#include "rewam/core/model.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,7 +12,6 @@
 #include <thread>
 
 #include "rewam/core/error.h"
-#include "rewam/core/model.h"
 #include "test_scenes.h"
 
 namespace rewam::model {
@@ -231,7 +232,8 @@ TEST_F(LiveModel, ExternalWorldTokensMatchTheEncoder) {
   const Eigen::MatrixXf back = ReadWorldTokens(path);
   std::remove(path.c_str());
   EXPECT_EQ(MaxAbs(back - w), 0.0f);
-  // Padded tokens are zero; feeding only the valid rows gives the encoder's result (masked keys = absent keys).
+  // Padded tokens are zero; feeding only the valid rows gives the encoder's result (masked keys = absent
+  // keys).
   std::vector<int> rows;
   for (int i = 0; i < w.rows(); ++i)
     if (w.row(i).cwiseAbs().sum() > 0) rows.push_back(i);
@@ -258,7 +260,8 @@ double PlanDifference(const PlanResult& a, const PlanResult& b) {
       for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
         for (int t = 0; t < kFutureSteps; ++t) {
           const Pose2 &p = a.levels[k].poses[m][i][t], &q = b.levels[k].poses[m][i][t];
-          worst = std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
+          worst =
+              std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
         }
   return worst;
 }
@@ -291,8 +294,8 @@ TEST_F(LiveModel, FastPathMatchesTheReferencePath) {
   };
   const std::vector<Case> cases{
       {"padded slot, euler", &fs[0], 3, 3, 2, 0, -1, true, 0.0, nullptr},
-      {"all slots valid, heun, fewer mid steps", &full, 3, 2, 3, 1, static_cast<int>(Solver::kHeun), true, 0.0,
-       nullptr},
+      {"all slots valid, heun, fewer mid steps", &full, 3, 2, 3, 1, static_cast<int>(Solver::kHeun), true,
+       0.0, nullptr},
       {"no agents (all-masked rows)", &alone, 2, 2, 2, 0, -1, true, 0.0, nullptr},
       {"no interaction", &fs[0], 2, 3, 2, 0, -1, false, 0.0, nullptr},
       {"truncated schedule", &fs[0], 3, 3, 2, 1, -1, true, 0.5, nullptr},
@@ -424,49 +427,54 @@ TEST(Training, TinyModelOverfitsAFewScenes) {
   const EvalReport after = Evaluate(trainer.model(), scenes, o);
   const auto& b1 = before.groups.at("all")[1];
   const auto& a1 = after.groups.at("all")[1];
-  std::printf("ego ADE level 1: %.3f -> %.3f m, agent ADE %.3f -> %.3f m\n", b1.ego_ade, a1.ego_ade, b1.agent_ade,
-              a1.agent_ade);
+  std::printf("ego ADE level 1: %.3f -> %.3f m, agent ADE %.3f -> %.3f m\n", b1.ego_ade, a1.ego_ade,
+              b1.agent_ade, a1.agent_ade);
   EXPECT_LT(a1.ego_ade, 1.2);
   EXPECT_LT(a1.ego_ade, 0.15 * b1.ego_ade);
   EXPECT_LT(a1.agent_ade, 2.0);
   EXPECT_EQ(trainer.stage(), "done");
 }
 
-// The batched training path (TrainDits: role-split linear layers, fused projections, the set-attention operator)
-// computes the same loss and the same gradient of every trained parameter as the op-by-op modules, on the same
-// batch and random draws, for the world-encoder stage too: padded slots and lane chunks, a scene without agents (all-masked cross-agent rows), teacher forcing,
-// level 0 and three levels, a live model (random weights, so every gate and path carries gradient).
+// The batched training path (TrainDits: role-split linear layers, fused projections, the set-attention
+// operator) computes the same loss and the same gradient of every trained parameter as the op-by-op modules,
+// on the same batch and random draws, for the world-encoder stage too: padded slots and lane chunks, a scene
+// without agents (all-masked cross-agent rows), teacher forcing, level 0 and three levels, a live model
+// (random weights, so every gate and path carries gradient). Head widths 8 and 16 (the vectorised kernels)
+// and 6 (the generic loops).
 TEST(Training, BatchedLossAndGradientsMatchTheReference) {
-  TrainConfig c = OverfitConfig();
-  c.model.d_model = 16;
-  c.model.heads = 2;
-  c.teacher_forcing = 0.5;
-  c.lambda_level0 = 0.5;
-  c.p = 1.0;
-  std::vector<SceneFeatures> fs;
-  for (const Scene& s : OverfitScenes()) fs.push_back(ExtractFeatures(s, c.model));
-  fs.push_back(ExtractFeatures(ThreeAgentScene(), c.model));
-  Trainer t(c, fs);
-  t.mutable_model().RandomizeParameters(5, 0.3f);
-  for (const auto& [stage, k] :
-       std::vector<std::pair<std::string, int>>{{"world", 1}, {"level1", 1}, {"levelk", 3}}) {
-    std::vector<float> gb, gr;
-    const double lb = t.LossForTest(stage, k, false, &gb);
-    const double lr = t.LossForTest(stage, k, true, &gr);
-    ASSERT_TRUE(std::isfinite(lb)) << stage;
-    EXPECT_NEAR(lb, lr, 1e-5 * std::abs(lr)) << stage;
-    ASSERT_EQ(gb.size(), gr.size());
-    double worst = 0, scale = 0;
-    for (size_t i = 0; i < gb.size(); ++i) {
-      worst = std::max(worst, static_cast<double>(std::abs(gb[i] - gr[i])));
-      scale = std::max(scale, static_cast<double>(std::abs(gr[i])));
+  for (const auto& [d, heads] : std::vector<std::pair<int, int>>{{16, 2}, {32, 2}, {12, 2}}) {
+    SCOPED_TRACE("d = " + std::to_string(d) + ", heads = " + std::to_string(heads));
+    TrainConfig c = OverfitConfig();
+    c.model.d_model = d;
+    c.model.heads = heads;
+    c.teacher_forcing = 0.5;
+    c.lambda_level0 = 0.5;
+    c.p = 1.0;
+    std::vector<SceneFeatures> fs;
+    for (const Scene& s : OverfitScenes()) fs.push_back(ExtractFeatures(s, c.model));
+    fs.push_back(ExtractFeatures(ThreeAgentScene(), c.model));
+    Trainer t(c, fs);
+    t.mutable_model().RandomizeParameters(5, 0.3f);
+    for (const auto& [stage, k] :
+         std::vector<std::pair<std::string, int>>{{"world", 1}, {"level1", 1}, {"levelk", 3}}) {
+      std::vector<float> gb, gr;
+      const double lb = t.LossForTest(stage, k, false, &gb);
+      const double lr = t.LossForTest(stage, k, true, &gr);
+      ASSERT_TRUE(std::isfinite(lb)) << stage;
+      EXPECT_NEAR(lb, lr, 1e-5 * std::abs(lr)) << stage;
+      ASSERT_EQ(gb.size(), gr.size());
+      double worst = 0, scale = 0;
+      for (size_t i = 0; i < gb.size(); ++i) {
+        worst = std::max(worst, static_cast<double>(std::abs(gb[i] - gr[i])));
+        scale = std::max(scale, static_cast<double>(std::abs(gr[i])));
+      }
+      std::printf("%s: loss %.8f (batched) vs %.8f (reference), largest gradient difference %.3g of %.3g\n",
+                  stage.c_str(), lb, lr, worst, scale);
+      EXPECT_GT(scale, 1e-3) << stage;
+      EXPECT_LT(worst, 1e-4 * scale) << stage;
+      // The RNG is restored: the same call gives the same loss bit for bit.
+      EXPECT_EQ(t.LossForTest(stage, k, false), lb) << stage;
     }
-    std::printf("%s: loss %.8f (batched) vs %.8f (reference), largest gradient difference %.3g of %.3g\n",
-                stage.c_str(), lb, lr, worst, scale);
-    EXPECT_GT(scale, 1e-3) << stage;
-    EXPECT_LT(worst, 1e-4 * scale) << stage;
-    // The RNG is restored: the same call gives the same loss bit for bit.
-    EXPECT_EQ(t.LossForTest(stage, k, false), lb) << stage;
   }
 }
 
