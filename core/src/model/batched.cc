@@ -16,20 +16,21 @@ using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
 // ---- set attention kernels
-// ------------------------------------------------------------------------------------- Plain loops over
-// dense float memory, written so that the innermost loops run along a contiguous dimension (the keys j of a
-// transposed key matrix, or the dh channels of a head) and vectorise. They are compiled twice, for the
-// baseline target and with AVX2 + FMA (chosen at run time); the head width dh is a compile-time constant for
-// the widths 8, 16, 24 and 32. Results differ between the two builds only by float rounding.
+// ------------------------------------------------------------------------------------ Plain loops over dense
+// float memory in GCC vectors of 8 floats: along the keys j of a transposed key matrix (padded with zero keys
+// to a multiple of 8, whose scores are -1e30 and whose weights are therefore exactly 0), and along the dh
+// channels of a head. They are compiled twice, for the baseline target and with AVX2 + FMA (chosen at run
+// time); dh is a compile-time constant for the widths 8, 16, 24 and 32 (other widths use scalar loops over
+// the channels). Results differ between the two builds only by float rounding.
 struct AttnArgs {
-  int64_t B, nq, nk, d, heads, dh;
-  const int64_t* sets;     // key set of each query set, or null (identity)
+  int64_t B, nq, nk, nkp, d, heads, dh;  // nkp: nk rounded up to a multiple of 8
+  const int64_t* sets;                   // key set of each query set, or null (identity)
   const float *q, *k, *v;  // rows of q: q + b * qs0 + i * qs1 (channels contiguous); likewise k, v
   int64_t qs0, qs1, ks0, ks1, vs0, vs1;
-  const float* mask;  // [Bk, nk] or null
+  const float* mask;  // [Bk, nkp]: the additive mask, -1e30 on the padding
   float scale;
-  const float* kt;      // [Bk, heads, dh, nk]: transposed keys (forward) or values (backward)
-  float* probs;         // [B, heads, nq, nk]
+  const float* kt;      // [Bk, heads, dh, nkp]: transposed keys (forward) or values (backward), zero padded
+  float* probs;         // [B, heads, nq, nkp]
   float* out;           // forward: [B, nq, d]
   const float* go;      // backward: dL/dout [B, nq, d]
   float *gq, *gk, *gv;  // backward: [B, nq, d], [Bk, nk, d] (accumulated; zero on entry)
@@ -61,27 +62,31 @@ struct Lanes {
   }
 };
 
+REWAM_INLINE F8u* V8(float* p) { return reinterpret_cast<F8u*>(p); }
+REWAM_INLINE const F8u* V8(const float* p) { return reinterpret_cast<const F8u*>(p); }
+
 // probs = scale * Q K^T + mask, minus each row's maximum (the exponential follows over the whole buffer).
 template <int DH>
 REWAM_INLINE void Scores(const AttnArgs& a) {
-  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk;
+  const int64_t dh = DH > 0 ? DH : a.dh, nkp = a.nkp, nc = nkp / 8;
   for (int64_t b = 0; b < a.B; ++b) {
     const int64_t c = a.sets ? a.sets[b] : b;
-    const float* __restrict m = a.mask ? a.mask + c * nk : nullptr;
+    const F8u* m = V8(a.mask + c * nkp);
     for (int64_t h = 0; h < a.heads; ++h) {
-      const float* __restrict kt = a.kt + (c * a.heads + h) * dh * nk;
+      const float* kt = a.kt + (c * a.heads + h) * dh * nkp;
       for (int64_t i = 0; i < a.nq; ++i) {
-        const float* __restrict qi = a.q + b * a.qs0 + i * a.qs1 + h * dh;
-        float* __restrict row = a.probs + ((b * a.heads + h) * a.nq + i) * nk;
-        for (int64_t j = 0; j < nk; ++j) row[j] = m ? m[j] : 0.0f;
+        const float* qi = a.q + b * a.qs0 + i * a.qs1 + h * dh;
+        float* row = a.probs + ((b * a.heads + h) * a.nq + i) * nkp;
+        F8u* r = V8(row);
+        for (int64_t jc = 0; jc < nc; ++jc) r[jc] = m[jc];
         for (int64_t e = 0; e < dh; ++e) {
           const float qe = qi[e] * a.scale;
-          const float* __restrict kr = kt + e * nk;
-          for (int64_t j = 0; j < nk; ++j) row[j] += qe * kr[j];
+          const F8u* kr = V8(kt + e * nkp);
+          for (int64_t jc = 0; jc < nc; ++jc) r[jc] += qe * kr[jc];
         }
         float mx = row[0];
-        for (int64_t j = 1; j < nk; ++j) mx = std::max(mx, row[j]);
-        for (int64_t j = 0; j < nk; ++j) row[j] -= mx;
+        for (int64_t j = 1; j < nkp; ++j) mx = std::max(mx, row[j]);
+        for (int64_t jc = 0; jc < nc; ++jc) r[jc] -= mx;
       }
     }
   }
@@ -90,17 +95,20 @@ REWAM_INLINE void Scores(const AttnArgs& a) {
 // Normalises the exponentiated rows and forms out = A V.
 template <int DH>
 REWAM_INLINE void Output(const AttnArgs& a) {
-  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk;
+  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk, nkp = a.nkp, nc = nkp / 8;
   for (int64_t b = 0; b < a.B; ++b) {
     const int64_t c = a.sets ? a.sets[b] : b;
     for (int64_t h = 0; h < a.heads; ++h)
       for (int64_t i = 0; i < a.nq; ++i) {
-        float* __restrict row = a.probs + ((b * a.heads + h) * a.nq + i) * nk;
+        float* row = a.probs + ((b * a.heads + h) * a.nq + i) * nkp;
+        F8u* r = V8(row);
+        F8 s8 = {};
+        for (int64_t jc = 0; jc < nc; ++jc) s8 += r[jc];
         float sum = 0;
-        for (int64_t j = 0; j < nk; ++j) sum += row[j];
+        for (int l = 0; l < 8; ++l) sum += s8[l];
         const float inv = 1.0f / sum;
-        for (int64_t j = 0; j < nk; ++j) row[j] *= inv;
-        float* __restrict o = a.out + (b * a.nq + i) * a.d + h * dh;
+        for (int64_t jc = 0; jc < nc; ++jc) r[jc] *= inv;
+        float* o = a.out + (b * a.nq + i) * a.d + h * dh;
         if constexpr (DH > 0) {
           Lanes<DH / 8> acc, vj;
           acc.Zero();
@@ -113,7 +121,7 @@ REWAM_INLINE void Output(const AttnArgs& a) {
           for (int64_t e = 0; e < dh; ++e) o[e] = 0;
           for (int64_t j = 0; j < nk; ++j) {
             const float w = row[j];
-            const float* __restrict vj = a.v + c * a.vs0 + j * a.vs1 + h * dh;
+            const float* vj = a.v + c * a.vs0 + j * a.vs1 + h * dh;
             for (int64_t e = 0; e < dh; ++e) o[e] += w * vj[e];
           }
         }
@@ -125,27 +133,31 @@ REWAM_INLINE void Output(const AttnArgs& a) {
 // transposed).
 template <int DH>
 REWAM_INLINE void Backward(const AttnArgs& a) {
-  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk;
-  std::vector<float> dsv(static_cast<size_t>(nk));
-  float* __restrict ds = dsv.data();
+  const int64_t dh = DH > 0 ? DH : a.dh, nk = a.nk, nkp = a.nkp, nc = nkp / 8;
+  std::vector<float> dsv(static_cast<size_t>(nkp));
+  const float* ds = dsv.data();
+  F8u* d8 = V8(dsv.data());
   for (int64_t b = 0; b < a.B; ++b) {
     const int64_t c = a.sets ? a.sets[b] : b;
     for (int64_t h = 0; h < a.heads; ++h) {
-      const float* __restrict vt = a.kt + (c * a.heads + h) * dh * nk;
+      const float* vt = a.kt + (c * a.heads + h) * dh * nkp;
       for (int64_t i = 0; i < a.nq; ++i) {
-        const float* __restrict ai = a.probs + ((b * a.heads + h) * a.nq + i) * nk;
-        const float* __restrict goi = a.go + (b * a.nq + i) * a.d + h * dh;
-        const float* __restrict qi = a.q + b * a.qs0 + i * a.qs1 + h * dh;
-        float* __restrict gqi = a.gq + (b * a.nq + i) * a.d + h * dh;
-        for (int64_t j = 0; j < nk; ++j) ds[j] = 0;
+        const float* ai = a.probs + ((b * a.heads + h) * a.nq + i) * nkp;
+        const float* goi = a.go + (b * a.nq + i) * a.d + h * dh;
+        const float* qi = a.q + b * a.qs0 + i * a.qs1 + h * dh;
+        float* gqi = a.gq + (b * a.nq + i) * a.d + h * dh;
+        const F8u* a8 = V8(ai);
+        for (int64_t jc = 0; jc < nc; ++jc) d8[jc] = F8{};
         for (int64_t e = 0; e < dh; ++e) {
           const float g = goi[e];
-          const float* __restrict vr = vt + e * nk;
-          for (int64_t j = 0; j < nk; ++j) ds[j] += g * vr[j];
+          const F8u* vr = V8(vt + e * nkp);
+          for (int64_t jc = 0; jc < nc; ++jc) d8[jc] += g * vr[jc];
         }
+        F8 dot8 = {};
+        for (int64_t jc = 0; jc < nc; ++jc) dot8 += d8[jc] * a8[jc];
         float dot = 0;
-        for (int64_t j = 0; j < nk; ++j) dot += ds[j] * ai[j];
-        for (int64_t j = 0; j < nk; ++j) ds[j] = ai[j] * (ds[j] - dot) * a.scale;
+        for (int l = 0; l < 8; ++l) dot += dot8[l];
+        for (int64_t jc = 0; jc < nc; ++jc) d8[jc] = a8[jc] * (d8[jc] - dot) * a.scale;
         if constexpr (DH > 0) {
           Lanes<DH / 8> gq, qv, gov, kj, gkj, gvj;
           gq.Zero();
@@ -153,8 +165,8 @@ REWAM_INLINE void Backward(const AttnArgs& a) {
           gov.Load(goi);
           for (int64_t j = 0; j < nk; ++j) {
             const float sj = ds[j], aj = ai[j];
-            float* __restrict pgk = a.gk + (c * nk + j) * a.d + h * dh;
-            float* __restrict pgv = a.gv + (c * nk + j) * a.d + h * dh;
+            float* pgk = a.gk + (c * nk + j) * a.d + h * dh;
+            float* pgv = a.gv + (c * nk + j) * a.d + h * dh;
             kj.Load(a.k + c * a.ks0 + j * a.ks1 + h * dh);
             gkj.Load(pgk);
             gvj.Load(pgv);
@@ -169,9 +181,9 @@ REWAM_INLINE void Backward(const AttnArgs& a) {
           for (int64_t e = 0; e < dh; ++e) gqi[e] = 0;
           for (int64_t j = 0; j < nk; ++j) {
             const float sj = ds[j], aj = ai[j];
-            const float* __restrict kj = a.k + c * a.ks0 + j * a.ks1 + h * dh;
-            float* __restrict gkj = a.gk + (c * nk + j) * a.d + h * dh;
-            float* __restrict gvj = a.gv + (c * nk + j) * a.d + h * dh;
+            const float* kj = a.k + c * a.ks0 + j * a.ks1 + h * dh;
+            float* gkj = a.gk + (c * nk + j) * a.d + h * dh;
+            float* gvj = a.gv + (c * nk + j) * a.d + h * dh;
             for (int64_t e = 0; e < dh; ++e) {
               gqi[e] += sj * kj[e];
               gkj[e] += sj * qi[e];
@@ -227,6 +239,7 @@ struct SetAttentionFn : torch::autograd::Function<SetAttentionFn> {
                        const torch::Tensor& ks, int64_t heads, double scale) {
     AttnArgs a{};
     a.B = q.size(0), a.nq = q.size(1), a.d = q.size(2), a.nk = k.size(1), a.heads = heads, a.dh = a.d / heads;
+    a.nkp = (a.nk + 7) / 8 * 8;
     a.Bk = k.size(0);
     a.sets = ks.numel() ? ks.data_ptr<int64_t>() : nullptr;
     a.q = q.data_ptr<float>(), a.k = k.data_ptr<float>(), a.v = v.data_ptr<float>();
@@ -256,10 +269,16 @@ struct SetAttentionFn : torch::autograd::Function<SetAttentionFn> {
       TORCH_CHECK(lo >= 0 && hi < Bk, "SetAttention: key set out of range");
     }
     AttnArgs a = Args(q, k, v, ks, heads, scale);
-    const auto kt = k.view({Bk, nk, heads, a.dh}).permute({0, 2, 3, 1}).contiguous();
-    auto probs = torch::empty({B, heads, a.nq, nk}, torch::kFloat);
+    auto kt = torch::zeros({Bk, heads, a.dh, a.nkp}, torch::kFloat);
+    kt.narrow(3, 0, nk).copy_(k.view({Bk, nk, heads, a.dh}).permute({0, 2, 3, 1}));
+    auto mp = torch::full({Bk, a.nkp}, -1e30f, torch::kFloat);
+    if (mask.numel())
+      mp.narrow(1, 0, nk).copy_(mask);
+    else
+      mp.narrow(1, 0, nk).zero_();
+    auto probs = torch::empty({B, heads, a.nq, a.nkp}, torch::kFloat);
     auto out = torch::empty({B, a.nq, a.d}, torch::kFloat);
-    a.mask = mask.numel() ? mask.data_ptr<float>() : nullptr;
+    a.mask = mp.data_ptr<float>();
     a.kt = kt.data_ptr<float>(), a.probs = probs.data_ptr<float>(), a.out = out.data_ptr<float>();
     Run(0, a);
     probs.exp_();  // libtorch's vectorised exponential over the whole buffer
@@ -275,7 +294,8 @@ struct SetAttentionFn : torch::autograd::Function<SetAttentionFn> {
     const auto &q = saved[0], &k = saved[1], &v = saved[2], &ks = saved[3], &probs = saved[4];
     const auto go = grads[0].contiguous();
     AttnArgs a = Args(q, k, v, ks, ctx->saved_data["heads"].toInt(), ctx->saved_data["scale"].toDouble());
-    const auto vt = v.view({a.Bk, a.nk, a.heads, a.dh}).permute({0, 2, 3, 1}).contiguous();
+    auto vt = torch::zeros({a.Bk, a.heads, a.dh, a.nkp}, torch::kFloat);
+    vt.narrow(3, 0, a.nk).copy_(v.view({a.Bk, a.nk, a.heads, a.dh}).permute({0, 2, 3, 1}));
     auto gq = torch::empty({a.B, a.nq, a.d}, torch::kFloat);
     auto gk = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat),
          gv = torch::zeros({a.Bk, a.nk, a.d}, torch::kFloat);
