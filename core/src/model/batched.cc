@@ -15,13 +15,14 @@ using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMa
 using torch::autograd::AutogradContext;
 using torch::autograd::variable_list;
 
-// ---- set attention kernels
-// ------------------------------------------------------------------------------------ Plain loops over dense
-// float memory in GCC vectors of 8 floats: along the keys j of a transposed key matrix (padded with zero keys
-// to a multiple of 8, whose scores are -1e30 and whose weights are therefore exactly 0), and along the dh
-// channels of a head. They are compiled twice, for the baseline target and with AVX2 + FMA (chosen at run
-// time); dh is a compile-time constant for the widths 8, 16, 24 and 32 (other widths use scalar loops over
-// the channels). Results differ between the two builds only by float rounding.
+// ---- set attention kernels ----------------------------------------------------------------------------
+//
+// Plain loops over dense float memory in GCC vectors of 8 floats: along the keys j of a transposed key
+// matrix (padded with zero keys to a multiple of 8, whose scores are -1e30 and whose weights are therefore
+// exactly 0), and along the dh channels of a head. They are compiled twice, for the baseline target and
+// with AVX2 + FMA (chosen at run time); dh is a compile-time constant for the widths 8, 16, 24 and 32
+// (other widths use scalar loops over the channels). Results differ between the two builds only by float
+// rounding.
 struct AttnArgs {
   int64_t B, nq, nk, nkp, d, heads, dh;  // nkp: nk rounded up to a multiple of 8
   const int64_t* sets;                   // key set of each query set, or null (identity)

@@ -4,19 +4,17 @@
 // It computes the maths of ActionDitImpl / DitBlockImpl (net.cc, the reference, which Trainer can still use:
 // Trainer::LossForTest) with fewer, larger operators, for S scenes of one joint mode each:
 // - participant-major rows [P, S, T, d]: the ego's S * T rows come first and are contiguous, so every
-// element-wise
-//   step (adaLN, residuals, GELU) runs once for both DiT stacks, and each linear layer is one autograd
-//   operator (RoleLinear: two matrix products into one output, ego rows with the Ego DiT's weights, the rest
-//   with the Other DiT's; its backward is the matching four products);
+//   element-wise step (adaLN, residuals, GELU) runs once for both DiT stacks, and each linear layer is one
+//   autograd operator (RoleLinear: two matrix products into one output, ego rows with the Ego DiT's
+//   weights, the rest with the Other DiT's; its backward is the matching four products);
 // - fused Q/K/V of the self-attention, fused K/V of the world and cross-agent attentions;
-// - the three attentions (temporal self-attention over T, world cross-attention over L_v, masked cross-agent
-// over
-//   P) as one autograd operator each (SetAttention: per set and head softmax(s Q K^T + mask) V and its exact
-//   backward, on the tensors' memory), instead of broadcast products or libtorch's per-matrix bmm;
-// - everything that depends only on the batch (world keys and values, the state embedding, the fused weights)
-// once
-//   per loss evaluation and shared by every level and flow-matching term (their gradients add up in one
-//   backward); the strategy tokens' keys and values once per level.
+// - the three attentions (temporal self-attention over T, world cross-attention over L_v, masked
+//   cross-agent over P) as one autograd operator each (SetAttention: per set and head
+//   softmax(s Q K^T + mask) V and its exact backward, on the tensors' memory), instead of broadcast
+//   products or libtorch's per-matrix bmm; adaLN (layer norm and modulation) and GELU as one operator each;
+// - everything that depends only on the batch (world keys and values, the state embedding, the fused
+//   weights) once per loss evaluation and shared by every level and flow-matching term (their gradients add
+//   up in one backward); the strategy tokens' keys and values once per level.
 #pragma once
 
 #include <vector>
@@ -26,11 +24,10 @@
 namespace rewam::model::detail {
 
 // Multi-head attention of B independent small sets, differentiable in q, k and v:
-//   out[b] = concat_h softmax(scale * Q_bh K_ch^T + mask[c]) V_ch,  c = key_set[b] (or b when key_set is
-//   empty),
+//   out[b] = concat_h softmax(scale * Q_bh K_ch^T + mask[c]) V_ch,  c = key_set[b] (b if key_set is empty),
 // q [B, Nq, d], k, v [Bk, Nk, d] (dense last dimension, any row and batch strides), key_set [B] int64 or
-// empty, mask [Bk, Nk] additive (contiguous, no gradient) or empty; heads are channel blocks of d / heads. ->
-// [B, Nq, d].
+// empty, mask [Bk, Nk] additive (contiguous, no gradient) or empty; heads are channel blocks of d / heads.
+// Returns [B, Nq, d].
 [[nodiscard]] torch::Tensor SetAttention(const torch::Tensor& q, const torch::Tensor& k,
                                          const torch::Tensor& v, const torch::Tensor& key_set,
                                          const torch::Tensor& mask, int64_t heads, double scale);

@@ -32,7 +32,7 @@ struct FlowTerms {
 // optimizer are unchanged):
 //   p <- p (1 - lr wd);  m <- b1 m + (1 - b1) g;  v <- b2 v + (1 - b2) g^2;
 //   p <- p - lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps),
-// each step in float with the scalars rounded to float, as libtorch's operators compute it.
+// each step in float with the scalars rounded to float, in the order of libtorch's operators.
 void AdamWStep(torch::optim::AdamW& opt) {
   torch::NoGradGuard no_grad;
   auto& states = opt.state();
@@ -72,7 +72,7 @@ void AdamWStep(torch::optim::AdamW& opt) {
         if (o.weight_decay() != 0) pp[i] *= decay;
         pm[i] = pm[i] * fb1 + c1 * pg[i];
         pv[i] = pv[i] * fb2 + c2 * pg[i] * pg[i];
-        pp[i] += step * (pm[i] / (std::sqrt(pv[i]) / sq2 + eps));
+        pp[i] += step * pm[i] / (std::sqrt(pv[i]) / sq2 + eps);
       }
     }
   }
@@ -245,17 +245,24 @@ struct Trainer::State {
     return s == "world" ? WorldLoss(b, reference) : ActionLoss(b, k_train, reference);
   }
 
-  double Step(const std::string& s, int k_train, int k) {
+  // reference_loss: the op-by-op loss; reference_optimizer: libtorch's clip_grad_norm_ and AdamW::step (tests).
+  double Step(const std::string& s, int k_train, int k, bool reference_loss = false,
+              bool reference_optimizer = false) {
     EnsureOptimizer(s);
     const double lr = LearningRate(s, k);
     for (auto& g : opt->param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
     auto& n_ = net();
     n_.train();
     opt->zero_grad();
-    torch::Tensor loss = Loss(s, k_train, false);
+    torch::Tensor loss = Loss(s, k_train, reference_loss);
     loss.backward();
-    if (cfg.grad_clip > 0) ClipGradNorm(StageParameters(s), cfg.grad_clip);
-    AdamWStep(*opt);
+    if (reference_optimizer) {
+      if (cfg.grad_clip > 0) torch::nn::utils::clip_grad_norm_(StageParameters(s), cfg.grad_clip);
+      opt->step();
+    } else {
+      if (cfg.grad_clip > 0) ClipGradNorm(StageParameters(s), cfg.grad_clip);
+      AdamWStep(*opt);
+    }
     return loss.item<double>();
   }
 };
@@ -285,6 +292,11 @@ std::string Trainer::stage() const { return state_->stage; }
 int Trainer::step() const { return state_->step; }
 
 double Trainer::Step(const std::string& stage, int k_train) { return state_->Step(stage, k_train, state_->step); }
+
+double Trainer::StepForTest(const std::string& stage, int k_train, bool reference_loss,
+                            bool reference_optimizer) {
+  return state_->Step(stage, k_train, state_->step, reference_loss, reference_optimizer);
+}
 
 double Trainer::LossForTest(const std::string& stage, int k_train, bool reference, std::vector<float>* gradients) {
   State& st = *state_;

@@ -1,7 +1,5 @@
-// Tests of the ReWAM model (spec rewam-model.md section 8): level weights, features, masking, parameter
-// sharing, determinism, checkpoints, external world tokens, and a tiny model overfitting a few scenes.
-#include "rewam/core/model.h"
-
+// Tests of the ReWAM model (spec rewam-model.md section 8): level weights, features, masking, parameter sharing,
+// determinism, checkpoints, external world tokens, and a tiny model overfitting a few scenes.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -12,6 +10,7 @@
 #include <thread>
 
 #include "rewam/core/error.h"
+#include "rewam/core/model.h"
 #include "test_scenes.h"
 
 namespace rewam::model {
@@ -232,8 +231,7 @@ TEST_F(LiveModel, ExternalWorldTokensMatchTheEncoder) {
   const Eigen::MatrixXf back = ReadWorldTokens(path);
   std::remove(path.c_str());
   EXPECT_EQ(MaxAbs(back - w), 0.0f);
-  // Padded tokens are zero; feeding only the valid rows gives the encoder's result (masked keys = absent
-  // keys).
+  // Padded tokens are zero; feeding only the valid rows gives the encoder's result (masked keys = absent keys).
   std::vector<int> rows;
   for (int i = 0; i < w.rows(); ++i)
     if (w.row(i).cwiseAbs().sum() > 0) rows.push_back(i);
@@ -260,8 +258,7 @@ double PlanDifference(const PlanResult& a, const PlanResult& b) {
       for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
         for (int t = 0; t < kFutureSteps; ++t) {
           const Pose2 &p = a.levels[k].poses[m][i][t], &q = b.levels[k].poses[m][i][t];
-          worst =
-              std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
+          worst = std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
         }
   return worst;
 }
@@ -294,8 +291,8 @@ TEST_F(LiveModel, FastPathMatchesTheReferencePath) {
   };
   const std::vector<Case> cases{
       {"padded slot, euler", &fs[0], 3, 3, 2, 0, -1, true, 0.0, nullptr},
-      {"all slots valid, heun, fewer mid steps", &full, 3, 2, 3, 1, static_cast<int>(Solver::kHeun), true,
-       0.0, nullptr},
+      {"all slots valid, heun, fewer mid steps", &full, 3, 2, 3, 1, static_cast<int>(Solver::kHeun), true, 0.0,
+       nullptr},
       {"no agents (all-masked rows)", &alone, 2, 2, 2, 0, -1, true, 0.0, nullptr},
       {"no interaction", &fs[0], 2, 3, 2, 0, -1, false, 0.0, nullptr},
       {"truncated schedule", &fs[0], 3, 3, 2, 1, -1, true, 0.5, nullptr},
@@ -427,8 +424,8 @@ TEST(Training, TinyModelOverfitsAFewScenes) {
   const EvalReport after = Evaluate(trainer.model(), scenes, o);
   const auto& b1 = before.groups.at("all")[1];
   const auto& a1 = after.groups.at("all")[1];
-  std::printf("ego ADE level 1: %.3f -> %.3f m, agent ADE %.3f -> %.3f m\n", b1.ego_ade, a1.ego_ade,
-              b1.agent_ade, a1.agent_ade);
+  std::printf("ego ADE level 1: %.3f -> %.3f m, agent ADE %.3f -> %.3f m\n", b1.ego_ade, a1.ego_ade, b1.agent_ade,
+              a1.agent_ade);
   EXPECT_LT(a1.ego_ade, 1.2);
   EXPECT_LT(a1.ego_ade, 0.15 * b1.ego_ade);
   EXPECT_LT(a1.agent_ade, 2.0);
@@ -476,6 +473,48 @@ TEST(Training, BatchedLossAndGradientsMatchTheReference) {
       EXPECT_EQ(t.LossForTest(stage, k, false), lb) << stage;
     }
   }
+}
+
+// The fused gradient clipping and AdamW update equal libtorch's clip_grad_norm_ and AdamW::step: from the same
+// state (a resumed checkpoint: parameters, optimizer moments, RNG) and the same gradients, one step of each
+// gives the same parameters to float rounding, in every stage, with the clip active and weight decay on.
+// Whole steps of the batched path (loss and update) follow the op-by-op steps: the losses agree to float
+// rounding. (Over several steps the parameters drift apart by more than rounding: Adam divides by the
+// gradient's running RMS, which amplifies rounding differences in parameters whose gradient is near zero.)
+TEST(Training, FusedOptimizerAndBatchedStepsMatchTheReference) {
+  TrainConfig c = OverfitConfig();
+  c.model.d_model = 16;
+  c.model.heads = 2;
+  c.grad_clip = 0.5;
+  c.weight_decay = 0.01;
+  c.teacher_forcing = 0.25;
+  std::vector<SceneFeatures> fs;
+  for (const Scene& s : OverfitScenes()) fs.push_back(ExtractFeatures(s, c.model));
+  auto make = [&]() {
+    Trainer t(c, fs);
+    t.mutable_model().RandomizeParameters(8, 0.3f);
+    return t;
+  };
+  Trainer fused = make(), batched = make(), reference = make();
+  const std::string path = ::testing::TempDir() + "rewam_optimizer.ckpt";
+  for (const auto& [stage, k] :
+       std::vector<std::pair<std::string, int>>{{"world", 1}, {"level1", 1}, {"levelk", 2}}) {
+    double worst = 0;
+    for (int i = 0; i < 3; ++i) {
+      fused.SaveCheckpoint(path);
+      Trainer libtorch = Trainer::Resume(path, fs);
+      EXPECT_EQ(fused.StepForTest(stage, k, true, false), libtorch.StepForTest(stage, k, true, true)) << stage;
+      const std::vector<float> pa = fused.model().FlatParameters(), pb = libtorch.model().FlatParameters();
+      for (size_t j = 0; j < pa.size(); ++j) worst = std::max(worst, static_cast<double>(std::abs(pa[j] - pb[j])));
+      const double lb = batched.StepForTest(stage, k, false, false);
+      const double lr = reference.StepForTest(stage, k, true, true);
+      EXPECT_NEAR(lb, lr, 1e-4 * std::abs(lr)) << stage << " step " << i;
+    }
+    std::printf("%s: largest parameter difference of one step, fused vs libtorch optimizer: %.3g\n",
+                stage.c_str(), worst);
+    EXPECT_LT(worst, 1e-6) << stage;
+  }
+  std::remove(path.c_str());
 }
 
 TEST(Training, ResumedCheckpointContinuesExactly) {

@@ -270,6 +270,9 @@ class Trainer {
   // RNG is restored, so the two paths see the same batch and random draws (tests).
   double LossForTest(const std::string& stage, int k_train, bool reference,
                      std::vector<float>* gradients = nullptr);
+  // Step with, optionally, the op-by-op loss (reference_loss) and libtorch's clip_grad_norm_ and
+  // torch::optim::AdamW::step (reference_optimizer) in place of the batched loss and the fused update (tests).
+  double StepForTest(const std::string& stage, int k_train, bool reference_loss, bool reference_optimizer);
   void SaveCheckpoint(const std::string& path) const;
   [[nodiscard]] const Model& model() const;
   [[nodiscard]] Model& mutable_model();
