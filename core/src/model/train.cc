@@ -5,8 +5,11 @@
 // (spec section 5 default); with probability teacher_forcing per scene the demonstrated trajectories are used
 // instead (only for participants whose logged future covers all 8 steps).
 #include <chrono>
+#include <cmath>
 #include <cstdio>
+#include <optional>
 
+#include "batched.h"
 #include "net.h"
 #include "rewam/core/error.h"
 
@@ -23,6 +26,79 @@ const char* kStages[] = {"world", "level1", "levelk"};
 struct FlowTerms {
   torch::Tensor ego, other;
 };
+
+// torch::optim::AdamW::step of libtorch 1.13 (amsgrad off) as one loop per parameter over its memory instead of
+// about ten tensor operators per parameter; the same update and the same state objects (so checkpoints of the
+// optimizer are unchanged):
+//   p <- p (1 - lr wd);  m <- b1 m + (1 - b1) g;  v <- b2 v + (1 - b2) g^2;
+//   p <- p - lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps),
+// each step in float with the scalars rounded to float, in the order of libtorch's operators.
+void AdamWStep(torch::optim::AdamW& opt) {
+  torch::NoGradGuard no_grad;
+  auto& states = opt.state();
+  for (auto& group : opt.param_groups()) {
+    const auto& o = static_cast<const torch::optim::AdamWOptions&>(group.options());
+    if (o.amsgrad()) throw Error("train: amsgrad is not supported");
+    const double b1 = std::get<0>(o.betas()), b2 = std::get<1>(o.betas());
+    for (auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      const std::string key = c10::guts::to_string(p.unsafeGetTensorImpl());
+      auto it = states.find(key);
+      if (it == states.end()) {
+        auto st = std::make_unique<torch::optim::AdamWParamState>();
+        st->step(0);
+        st->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        st->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        it = states.emplace(key, std::move(st)).first;
+      }
+      auto& st = static_cast<torch::optim::AdamWParamState&>(*it->second);
+      st.step(st.step() + 1);
+      const auto g = p.grad().contiguous();
+      auto &m = st.exp_avg(), &v = st.exp_avg_sq();
+      if (!p.is_contiguous() || !m.is_contiguous() || !v.is_contiguous() || p.scalar_type() != torch::kFloat)
+        throw Error("train: AdamW expects contiguous float parameters");
+      const double bc1 = 1 - std::pow(b1, st.step()), bc2 = 1 - std::pow(b2, st.step());
+      const float decay = static_cast<float>(1 - o.lr() * o.weight_decay());
+      const float fb1 = static_cast<float>(b1), fb2 = static_cast<float>(b2);
+      const float c1 = static_cast<float>(1 - b1), c2 = static_cast<float>(1 - b2);
+      const float sq2 = static_cast<float>(std::sqrt(bc2)), eps = static_cast<float>(o.eps());
+      const float step = static_cast<float>(-(o.lr() / bc1));
+      float* __restrict pp = p.data_ptr<float>();
+      float* __restrict pm = m.data_ptr<float>();
+      float* __restrict pv = v.data_ptr<float>();
+      const float* __restrict pg = g.data_ptr<float>();
+      const int64_t n = p.numel();
+      for (int64_t i = 0; i < n; ++i) {
+        if (o.weight_decay() != 0) pp[i] *= decay;
+        pm[i] = pm[i] * fb1 + c1 * pg[i];
+        pv[i] = pv[i] * fb2 + c2 * pg[i] * pg[i];
+        pp[i] += step * pm[i] / (std::sqrt(pv[i]) / sq2 + eps);
+      }
+    }
+  }
+}
+
+// torch::nn::utils::clip_grad_norm_ (2-norm over every gradient, coefficient max_norm / (norm + 1e-6) clamped at
+// 1) with one pass over each gradient's memory; the sum of squares is accumulated in double.
+void ClipGradNorm(const std::vector<torch::Tensor>& params, double max_norm) {
+  torch::NoGradGuard no_grad;
+  double sum = 0;
+  std::vector<torch::Tensor> grads;
+  for (const auto& p : params) {
+    if (!p.grad().defined()) continue;
+    if (!p.grad().is_contiguous() || p.grad().scalar_type() != torch::kFloat)
+      throw Error("train: gradients must be contiguous float tensors");
+    grads.push_back(p.grad());
+    const float* g = grads.back().data_ptr<float>();
+    for (int64_t i = 0, n = grads.back().numel(); i < n; ++i) sum += static_cast<double>(g[i]) * g[i];
+  }
+  const float coef = static_cast<float>(max_norm / (std::sqrt(sum) + 1e-6));
+  if (!(coef < 1.0f)) return;
+  for (auto& g : grads) {
+    float* __restrict pg = g.data_ptr<float>();
+    for (int64_t i = 0, n = g.numel(); i < n; ++i) pg[i] *= coef;
+  }
+}
 
 }  // namespace
 
@@ -76,15 +152,16 @@ struct Trainer::State {
     return base * (0.1 + 0.9 * 0.5 * (1.0 + std::cos(3.14159265358979323846 * f)));
   }
 
-  FlowTerms Flow(const WorldContext& w, const Batch& b, const torch::Tensor& x0, const Strategy* s) {
-    auto& n_ = net();
+  // One flow-matching term (paper eqs. 13-16) of every participant; `velocity` evaluates the DiTs on (x_r, r).
+  FlowTerms Flow(const Batch& b, const torch::Tensor& x0,
+                 const std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&)>& velocity) {
     const int64_t S = b.Scenes(), P = x0.size(1);
     auto eps = torch::randn(x0.sizes(), gen, torch::kFloat);
     auto r = torch::rand({S, P}, gen, torch::kFloat);
     auto rr = r.view({S, P, 1, 1});
     auto xr = (1 - rr) * x0 + rr * eps;
     auto u = eps - x0;
-    auto v = n_.Velocity(w, b, xr, r, s);
+    auto v = velocity(xr, r);
     auto err = (v - u).pow(2).mean(-1);  // [S,P,T]
     auto fv = b.future_valid;
     auto li = (err * fv).sum(-1) / fv.sum(-1).clamp_min(1.0);  // [S,P]
@@ -96,38 +173,51 @@ struct Trainer::State {
     return t;
   }
 
-  torch::Tensor WorldLoss(const Batch& b) {
+  torch::Tensor WorldLoss(const Batch& b, bool reference) {
     auto& n_ = net();
-    auto tokens = n_.world->forward(b).first;
+    auto tokens = reference ? n_.world->forward(b).first : detail::TrainWorldTokens(*n_.world, b).first;
     auto pred = n_.world->Forecast(tokens);
     auto target = n_.Normalise(b.future);
     auto mask = b.future_valid * b.valid.unsqueeze(-1);
     return ((pred - target).pow(2).mean(-1) * mask).sum() / mask.sum().clamp_min(1.0);
   }
 
-  torch::Tensor ActionLoss(const Batch& b, int k_train) {
+  // L_flow of one batch (header comment). `reference` evaluates the DiTs op by op with the modules of net.cc
+  // instead of the batched TrainDits; both consume the same random draws in the same order.
+  torch::Tensor ActionLoss(const Batch& b, int k_train, bool reference) {
     auto& n_ = net();
     torch::Tensor tokens, valid;
     {
       torch::NoGradGuard g;
-      std::tie(tokens, valid) = n_.world->forward(b);
+      std::tie(tokens, valid) = reference ? n_.world->forward(b) : detail::TrainWorldTokens(*n_.world, b);
     }
-    const WorldContext w = n_.FromTokens(tokens, valid);  // K/V projections of the DiTs keep their gradient
-    const auto fvm = b.future_valid.unsqueeze(-1);
-    const auto x0 = n_.Normalise(b.future) * fvm;
+    // The DiTs' world keys and values (and, batched, the state embedding) keep their gradient and are shared by
+    // every term below.
+    std::optional<WorldContext> w;
+    std::optional<detail::TrainDits> dits;
+    if (reference) w = n_.FromTokens(tokens, valid);
+    else dits.emplace(n_, tokens, valid, b.state);
+    const auto x0 = n_.Normalise(b.future) * b.future_valid.unsqueeze(-1);
     const auto alpha = LevelWeights(k_train, cfg.p);
     auto total = torch::zeros({});
     auto add = [&](const FlowTerms& t, double weight) {
       total = total + weight * (cfg.lambda_ego * t.ego + cfg.lambda_other * t.other);
     };
-    if (cfg.lambda_level0 > 0) add(Flow(w, b, x0, nullptr), cfg.lambda_level0);
-    // Level 0 hypotheses (no interaction), detached.
-    torch::Tensor hyp;
-    {
+    // Level k's velocity and detached samples, given level k-1's strategy (null at level 0).
+    auto term = [&](const Strategy* s, const detail::TrainDits::Level* lv) {
+      return Flow(b, x0, [&](const torch::Tensor& x, const torch::Tensor& r) {
+        return reference ? n_.Velocity(*w, b, x, r, s) : dits->Velocity(x, r, lv);
+      });
+    };
+    auto sample = [&](const Strategy* s, const detail::TrainDits::Level* lv) {
       torch::NoGradGuard g;
-      hyp = n_.Sample(w, b, torch::randn(x0.sizes(), gen, torch::kFloat), cfg.hypothesis_steps, Solver::kEuler,
-                      nullptr);
-    }
+      const auto noise = torch::randn(x0.sizes(), gen, torch::kFloat);
+      return reference ? n_.Sample(*w, b, noise, cfg.hypothesis_steps, Solver::kEuler, s)
+                       : dits->Sample(noise, cfg.hypothesis_steps, Solver::kEuler, lv);
+    };
+    if (cfg.lambda_level0 > 0) add(term(nullptr, nullptr), cfg.lambda_level0);
+    // Level 0 hypotheses (no interaction), detached.
+    torch::Tensor hyp = sample(nullptr, nullptr);
     // Demonstrations in the scene frame, for teacher forcing.
     const auto full = (b.future_valid.sum(-1) >= kFutureSteps - 0.5).to(torch::kFloat).view(
         {b.Scenes(), -1, 1, 1});
@@ -140,29 +230,39 @@ struct Trainer::State {
         poses = use * demo + (1 - use) * poses;
       }
       const Strategy s = n_.MakeStrategyFromScene(b, poses);
-      add(Flow(w, b, x0, &s), alpha[k - 1]);
-      if (k < k_train) {
-        torch::NoGradGuard g;
-        hyp = n_.Sample(w, b, torch::randn(x0.sizes(), gen, torch::kFloat), cfg.hypothesis_steps, Solver::kEuler,
-                        &s);
-      }
+      std::optional<detail::TrainDits::Level> lv;
+      if (!reference) lv = dits->PrepareLevel(s);
+      const detail::TrainDits::Level* lp = lv ? &*lv : nullptr;
+      add(term(&s, lp), alpha[k - 1]);
+      if (k < k_train) hyp = sample(&s, lp);
     }
     return total;
   }
 
-  double Step(const std::string& s, int k_train, int k) {
+  torch::Tensor Loss(const std::string& s, int k_train, bool reference) {
+    auto idx = torch::randint(n, {std::min<int64_t>(cfg.batch_size, n)}, gen, torch::kLong);
+    const Batch b = data.Index(idx);
+    return s == "world" ? WorldLoss(b, reference) : ActionLoss(b, k_train, reference);
+  }
+
+  // reference_loss: the op-by-op loss; reference_optimizer: libtorch's clip_grad_norm_ and AdamW::step (tests).
+  double Step(const std::string& s, int k_train, int k, bool reference_loss = false,
+              bool reference_optimizer = false) {
     EnsureOptimizer(s);
     const double lr = LearningRate(s, k);
     for (auto& g : opt->param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
     auto& n_ = net();
     n_.train();
-    auto idx = torch::randint(n, {std::min<int64_t>(cfg.batch_size, n)}, gen, torch::kLong);
-    const Batch b = data.Index(idx);
     opt->zero_grad();
-    torch::Tensor loss = s == "world" ? WorldLoss(b) : ActionLoss(b, k_train);
+    torch::Tensor loss = Loss(s, k_train, reference_loss);
     loss.backward();
-    if (cfg.grad_clip > 0) torch::nn::utils::clip_grad_norm_(StageParameters(s), cfg.grad_clip);
-    opt->step();
+    if (reference_optimizer) {
+      if (cfg.grad_clip > 0) torch::nn::utils::clip_grad_norm_(StageParameters(s), cfg.grad_clip);
+      opt->step();
+    } else {
+      if (cfg.grad_clip > 0) ClipGradNorm(StageParameters(s), cfg.grad_clip);
+      AdamWStep(*opt);
+    }
     return loss.item<double>();
   }
 };
@@ -192,6 +292,30 @@ std::string Trainer::stage() const { return state_->stage; }
 int Trainer::step() const { return state_->step; }
 
 double Trainer::Step(const std::string& stage, int k_train) { return state_->Step(stage, k_train, state_->step); }
+
+double Trainer::StepForTest(const std::string& stage, int k_train, bool reference_loss,
+                            bool reference_optimizer) {
+  return state_->Step(stage, k_train, state_->step, reference_loss, reference_optimizer);
+}
+
+double Trainer::LossForTest(const std::string& stage, int k_train, bool reference, std::vector<float>* gradients) {
+  State& st = *state_;
+  st.EnsureOptimizer(stage);
+  const auto rng = st.gen.get_state();
+  st.opt->zero_grad();
+  const torch::Tensor loss = st.Loss(stage, k_train, reference);
+  if (gradients) {
+    loss.backward();
+    gradients->clear();
+    for (const auto& p : st.StageParameters(stage)) {
+      const auto g = p.grad().defined() ? p.grad().contiguous() : torch::zeros_like(p);
+      gradients->insert(gradients->end(), g.data_ptr<float>(), g.data_ptr<float>() + g.numel());
+    }
+    st.opt->zero_grad();
+  }
+  st.gen.set_state(rng);
+  return loss.item<double>();
+}
 
 void Trainer::SaveCheckpoint(const std::string& path) const {
   torch::serialize::OutputArchive archive;

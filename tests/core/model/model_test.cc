@@ -432,6 +432,91 @@ TEST(Training, TinyModelOverfitsAFewScenes) {
   EXPECT_EQ(trainer.stage(), "done");
 }
 
+// The batched training path (TrainDits: role-split linear layers, fused projections, the set-attention
+// operator) computes the same loss and the same gradient of every trained parameter as the op-by-op modules,
+// on the same batch and random draws, for the world-encoder stage too: padded slots and lane chunks, a scene
+// without agents (all-masked cross-agent rows), teacher forcing, level 0 and three levels, a live model
+// (random weights, so every gate and path carries gradient). Head widths 8 and 16 (the vectorised kernels)
+// and 6 (the generic loops).
+TEST(Training, BatchedLossAndGradientsMatchTheReference) {
+  for (const auto& [d, heads] : std::vector<std::pair<int, int>>{{16, 2}, {32, 2}, {12, 2}}) {
+    SCOPED_TRACE("d = " + std::to_string(d) + ", heads = " + std::to_string(heads));
+    TrainConfig c = OverfitConfig();
+    c.model.d_model = d;
+    c.model.heads = heads;
+    c.teacher_forcing = 0.5;
+    c.lambda_level0 = 0.5;
+    c.p = 1.0;
+    std::vector<SceneFeatures> fs;
+    for (const Scene& s : OverfitScenes()) fs.push_back(ExtractFeatures(s, c.model));
+    fs.push_back(ExtractFeatures(ThreeAgentScene(), c.model));
+    Trainer t(c, fs);
+    t.mutable_model().RandomizeParameters(5, 0.3f);
+    for (const auto& [stage, k] :
+         std::vector<std::pair<std::string, int>>{{"world", 1}, {"level1", 1}, {"levelk", 3}}) {
+      std::vector<float> gb, gr;
+      const double lb = t.LossForTest(stage, k, false, &gb);
+      const double lr = t.LossForTest(stage, k, true, &gr);
+      ASSERT_TRUE(std::isfinite(lb)) << stage;
+      EXPECT_NEAR(lb, lr, 1e-5 * std::abs(lr)) << stage;
+      ASSERT_EQ(gb.size(), gr.size());
+      double worst = 0, scale = 0;
+      for (size_t i = 0; i < gb.size(); ++i) {
+        worst = std::max(worst, static_cast<double>(std::abs(gb[i] - gr[i])));
+        scale = std::max(scale, static_cast<double>(std::abs(gr[i])));
+      }
+      std::printf("%s: loss %.8f (batched) vs %.8f (reference), largest gradient difference %.3g of %.3g\n",
+                  stage.c_str(), lb, lr, worst, scale);
+      EXPECT_GT(scale, 1e-3) << stage;
+      EXPECT_LT(worst, 1e-4 * scale) << stage;
+      // The RNG is restored: the same call gives the same loss bit for bit.
+      EXPECT_EQ(t.LossForTest(stage, k, false), lb) << stage;
+    }
+  }
+}
+
+// The fused gradient clipping and AdamW update equal libtorch's clip_grad_norm_ and AdamW::step: from the same
+// state (a resumed checkpoint: parameters, optimizer moments, RNG) and the same gradients, one step of each
+// gives the same parameters to float rounding, in every stage, with the clip active and weight decay on.
+// Whole steps of the batched path (loss and update) follow the op-by-op steps: the losses agree to float
+// rounding. (Over several steps the parameters drift apart by more than rounding: Adam divides by the
+// gradient's running RMS, which amplifies rounding differences in parameters whose gradient is near zero.)
+TEST(Training, FusedOptimizerAndBatchedStepsMatchTheReference) {
+  TrainConfig c = OverfitConfig();
+  c.model.d_model = 16;
+  c.model.heads = 2;
+  c.grad_clip = 0.5;
+  c.weight_decay = 0.01;
+  c.teacher_forcing = 0.25;
+  std::vector<SceneFeatures> fs;
+  for (const Scene& s : OverfitScenes()) fs.push_back(ExtractFeatures(s, c.model));
+  auto make = [&]() {
+    Trainer t(c, fs);
+    t.mutable_model().RandomizeParameters(8, 0.3f);
+    return t;
+  };
+  Trainer fused = make(), batched = make(), reference = make();
+  const std::string path = ::testing::TempDir() + "rewam_optimizer.ckpt";
+  for (const auto& [stage, k] :
+       std::vector<std::pair<std::string, int>>{{"world", 1}, {"level1", 1}, {"levelk", 2}}) {
+    double worst = 0;
+    for (int i = 0; i < 3; ++i) {
+      fused.SaveCheckpoint(path);
+      Trainer libtorch = Trainer::Resume(path, fs);
+      EXPECT_EQ(fused.StepForTest(stage, k, true, false), libtorch.StepForTest(stage, k, true, true)) << stage;
+      const std::vector<float> pa = fused.model().FlatParameters(), pb = libtorch.model().FlatParameters();
+      for (size_t j = 0; j < pa.size(); ++j) worst = std::max(worst, static_cast<double>(std::abs(pa[j] - pb[j])));
+      const double lb = batched.StepForTest(stage, k, false, false);
+      const double lr = reference.StepForTest(stage, k, true, true);
+      EXPECT_NEAR(lb, lr, 1e-4 * std::abs(lr)) << stage << " step " << i;
+    }
+    std::printf("%s: largest parameter difference of one step, fused vs libtorch optimizer: %.3g\n",
+                stage.c_str(), worst);
+    EXPECT_LT(worst, 1e-6) << stage;
+  }
+  std::remove(path.c_str());
+}
+
 TEST(Training, ResumedCheckpointContinuesExactly) {
   TrainConfig c = OverfitConfig();
   c.model.d_model = 16;
