@@ -9,10 +9,11 @@
 //   position noise   x, y += N(0, 0.3 m)
 //   speed wobble     along-track offset += sum_{j <= i} w_j * 0.5 s, w_j ~ N(0, 1.0 m/s) (random-walk progress)
 //   heading jitter   heading += N(0, 0.05 rad)
-// from two datasets: "test" = the first --test-scenes scenes of the synthetic test split (--test FILE; default
-// 200 of 2000), and "fixtures" = the bundled CommonRoad fixture recordings cut into scenes (the same scenes as
-// `rewam import commonroad data/commonroad-fixtures/*.xml`; synthetic stand-ins for the missing NGSIM data, NOT
-// real traffic). Slow backends (ipopt-exact, ipopt-lbfgs, ipopt-mumps, nlopt-*) run on the first --slow-limit
+// from two datasets: "test" = the first --test-scenes scenes of --test FILE (default 200 of the synthetic test
+// split; any scene file, e.g. the NGSIM test split out/ngsim/test.jsonl of scripts/make_ngsim_splits.sh), and
+// "fixtures" = the CommonRoad recordings of --fixtures DIR cut into scenes (default the bundled fixtures, the same
+// scenes as `rewam import commonroad data/commonroad-fixtures/*.xml`: synthetic stand-ins, NOT real traffic; a DIR
+// that does not exist skips the dataset). Slow backends (ipopt-exact, ipopt-lbfgs, ipopt-mumps, nlopt-*) run on the first --slow-limit
 // trajectories of each dataset (default 40) and --slow-sets sets (default 1); every figure says its n.
 //
 // Per backend ("none" = the input unrefined; "ipopt" = the refiner's Ipopt: Gauss-Newton Hessian, Eigen LDL^T;
@@ -453,15 +454,18 @@ std::string Text(const bench::Row& r, const std::string& k) {
 
 int main(int argc, char** argv) {
   std::string test_file = "data/synthetic/test.jsonl";  // scripts/make_splits.sh
-  std::string fixtures = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures";
+  const std::string default_fixtures = std::string(REWAM_SOURCE_DIR) + "/data/commonroad-fixtures";
+  std::string fixtures = default_fixtures;  // a path that does not exist skips the fixtures dataset
   std::string out_dir = std::string(REWAM_SOURCE_DIR) + "/benchmarks/results";
   int test_scenes = 200, num_sets = 3, slow_limit = 40, slow_sets = 1;
   std::string set_pick = "dense";
   std::uint64_t seed = 7;
   double budget = 1.0;
   bool isolate = true;
-  std::vector<std::string> backends = {"none",        "smooth",      "ceres",       "ipopt",       "ipopt-exact",
-                                       "ipopt-lbfgs", "ipopt-mumps", "nlopt-slsqp", "nlopt-auglag"};
+  const std::vector<std::string> default_backends = {"none",        "smooth",      "ceres",
+                                                     "ipopt",       "ipopt-exact", "ipopt-lbfgs",
+                                                     "ipopt-mumps", "nlopt-slsqp", "nlopt-auglag"};
+  std::vector<std::string> backends = default_backends;
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -570,8 +574,10 @@ int main(int argc, char** argv) {
                std::to_string(8 * (1 + SetAgents(d.scenes[sc], d.obstacles[sc]).size())) + ")";
       log.SetMeta(d.name + "_sets", "--set-scenes " + set_pick + ": " + (ids.empty() ? "none" : ids));
     }
-    log.SetMeta("fixtures", fixtures + " (" + std::to_string(datasets[1].scenes.size()) +
-                                " scenes; synthetic CommonRoad stand-ins, not real NGSIM traffic)");
+    log.SetMeta("fixtures", fixtures + " (" + std::to_string(datasets[1].scenes.size()) + " scenes" +
+                                (fixtures == default_fixtures
+                                     ? "; synthetic CommonRoad stand-ins, not real NGSIM traffic)"
+                                     : ")"));
 
     bench::RunOptions ro;
     ro.isolate = isolate;
@@ -631,15 +637,23 @@ int main(int argc, char** argv) {
     std::ostringstream md;
     md << "# Refiner and solver comparison (bench_refine)\n\n";
     md << "Command: `build/benchmarks/bench_refine --test " << test_file << " --test-scenes " << test_scenes
-       << " --sets " << num_sets << " --set-scenes " << set_pick << " --slow-limit " << slow_limit << " --slow-sets " << slow_sets << " --seed " << seed << " --budget " << budget
-       << "`\n\n";
+       << " --sets " << num_sets << " --set-scenes " << set_pick << " --slow-limit " << slow_limit << " --slow-sets " << slow_sets << " --seed " << seed << " --budget " << budget;
+    if (fixtures != default_fixtures) md << " --fixtures " << fixtures;
+    if (backends != default_backends) {
+      md << " --backends ";
+      for (size_t b = 0; b < backends.size(); ++b) md << (b ? "," : "") << backends[b];
+    }
+    md << "`\n\n";
     md << "Machine: `cpu`, `cores` and `memory` below (a shared VM: other jobs may have been running, see the load\n"
           "averages; thread CPU time is the figure to compare, wall time includes waiting for a core). One thread.\n\n";
     md << log.MetaMarkdown() << "\n";
     md << "Inputs: expert ego futures perturbed like generative samples (position noise N(0, 0.3 m), speed wobble\n"
           "as a random walk of N(0, 1 m/s) x 0.5 s along the track, heading jitter N(0, 0.05 rad), at the 8 poses\n"
-          "0.5 s apart). `test` = synthetic test split subset; `fixtures` = the bundled CommonRoad fixture\n"
-          "scenes (synthetic stand-ins for the NGSIM recordings we do not have: not real traffic). `none` = the\n"
+          "0.5 s apart). `test` = the first " << datasets[0].trajectory_scenes << " scenes of " << test_file
+       << " (sets: its\n"
+          "densest scenes, from the whole file); `fixtures` = the CommonRoad scenes of " << fixtures << " ("
+       << datasets[1].scenes.size() << " scenes; the bundled\n"
+          "fixtures are synthetic stand-ins, not real traffic). `none` = the\n"
           "input itself. Slow backends ran on the first " << slow_limit << " trajectories and " << slow_sets
        << " set(s) of each dataset (n says).\n"
           "Feasible = every hard limit (full bounds), drivable area by corners and collisions by boxes hold.\n"
