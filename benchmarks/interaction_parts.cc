@@ -3,6 +3,7 @@
 // reporting program; scripts/interaction_report.py summarises its output).
 //
 //   interaction_parts SCENES.jsonl... > parts.csv
+//   interaction_parts --agents SCENES.jsonl... > agents.csv
 //
 // One row per scene: the file, the scene id, its family (synthetic) or source file (imported), the number of
 // agents, the ego's speed at t = 0, the score and group, and for the strongest agent (the one that sets the score)
@@ -10,6 +11,8 @@
 // aligned), TTC, DMIN and the three parts. The last three columns are the scene score recomputed with one part set
 // to 0 for every agent (score = max over agents of 1 - product of the two other (1 - part)), which tells which part
 // puts a scene into its group.
+// --agents: one row per (scene, agent) instead: file, scene id, agent id, PET, aligned, TTC, DMIN (the raw
+// measures, from which the score can be recomputed under other ramps and cut points).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -27,7 +30,7 @@ namespace {
 std::string Num(double v) {
   if (!std::isfinite(v)) return v > 0 ? "inf" : "";
   char buf[32];
-  std::snprintf(buf, sizeof buf, "%.4f", v);
+  std::snprintf(buf, sizeof buf, "%.9g", v);
   return buf;
 }
 
@@ -47,11 +50,24 @@ double Without(const InteractionScore& s, int drop) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2) {
-    std::fprintf(stderr, "usage: interaction_parts SCENES.jsonl... > parts.csv\n");
+  const bool per_agent = argc > 1 && std::string(argv[1]) == "--agents";
+  if (argc < (per_agent ? 3 : 2)) {
+    std::fprintf(stderr, "usage: interaction_parts [--agents] SCENES.jsonl... > parts.csv\n");
     return 2;
   }
   try {
+    if (per_agent) {
+      std::printf("file,id,agent,pet,pet_aligned,ttc,dmin\n");
+      for (int f = 2; f < argc; ++f) {
+        for (const Scene& scene : ReadScenes(argv[f])) {
+          for (const AgentInteraction& a : ScoreInteraction(scene).agents) {
+            std::printf("%s,%s,%s,%s,%d,%s,%s\n", argv[f], scene.id.c_str(), a.agent_id.c_str(), Num(a.pet).c_str(),
+                        a.pet_aligned ? 1 : 0, Num(a.ttc).c_str(), Num(a.min_distance).c_str());
+          }
+        }
+      }
+      return 0;
+    }
     std::printf(
         "file,id,origin,agents,ego_speed,score,group,agent,agent_type,agent_x,agent_y,agent_speed,pet,pet_aligned,"
         "ttc,dmin,pet_part,ttc_part,dist_part,score_no_pet,score_no_ttc,score_no_dist\n");
