@@ -113,6 +113,20 @@ def main(argv):
           f"below G). Aligned part: ramp(PET; 0.3, 2.0) for PET >= {KNEE} s (unchanged), then linear through "
           f"({KNEE}, {aligned_current(KNEE):.4f}), ({g:.1f}, 0.5), (0.3, 1).")
     print()
+    print("Per scene, the smallest aligned PET over its agents (the shortest following / merging gap), over all "
+          "scenes (a scene without one counts in the denominator):")
+    print()
+    print("| scenes | n | with an aligned PET % | p05 s | p25 s | median s | under 0.5 s % | under 1.0 s % | "
+          "under 1.15 s % | under 1.3 s % |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    for name, agents_path, _ in sets:
+        m = [min([p for p, al, _, _ in a if al] or [INF]) for a in load_agents(agents_path).values()]
+        fin = sorted(x for x in m if math.isfinite(x))
+        pct = lambda v: fin[min(len(fin) - 1, int(round(v * (len(fin) - 1))))] if fin else float("nan")
+        under = lambda t: 100.0 * sum(1 for x in fin if x < t - EPS) / len(m)
+        print(f"| {name} | {len(m)} | {100.0 * len(fin) / len(m):.1f} | {pct(0.05):.2f} | {pct(0.25):.2f} | "
+              f"{pct(0.5):.2f} | {under(0.5):.1f} | {under(1.0):.1f} | {under(1.15):.1f} | {under(1.3):.1f} |")
+    print()
     print("| scenes | n | score | None % | Weak % | Medium % | Strong % | Critical % | scenes changing group vs as built |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     print("| paper navtest | | | " + " | ".join(f"{x:.1f}" for x in PAPER) + " | |")

@@ -116,6 +116,38 @@ def main(argv):
             print(f"| {name(f)} | {GROUPS[g]} | {len(sel)} | {med('ego_speed'):.2f} | {med('agent_speed'):.2f} | "
                   f"{med('pet_part'):.2f} | {med('ttc_part'):.2f} | {med('dist_part'):.2f} | {med('dmin'):.2f} | "
                   f"{ahead:.0f} | {aligned:.0f} | {ttc5:.0f} | {near:.0f} | {slow:.0f} |")
+    print()
+    print("Critical scenes by what sets the score (the strongest agent's largest part; for an aligned PET, where the "
+          "agent is at t = 0 relative to the ego: ahead / behind (x > 0 / x < 0), in the ego's lane (|y| < 2 m) or "
+          "not), and the median PET of those set by an aligned PET:")
+    print()
+    kinds = ["aligned PET, ahead in lane", "aligned PET, behind in lane", "aligned PET, other lane",
+             "aligned PET, absent at t = 0", "crossing PET", "TTC", "DMIN"]
+    print("| scenes | Critical | " + " | ".join(kinds) + " | median aligned PET s |")
+    print("| --- | --- | " + " | ".join("---" for _ in kinds) + " | --- |")
+    for f, rs in by_file.items():
+        sel = [r for r in rs if group_of(fnum(r["score"]), bounds) == 4]
+        counts = {k: 0 for k in kinds}
+        pets = []
+        for r in sel:
+            parts = {"pet": fnum(r["pet_part"]), "ttc": fnum(r["ttc_part"]), "dist": fnum(r["dist_part"])}
+            top = max(parts, key=lambda k: parts[k])
+            if top == "pet" and r["pet_aligned"] == "1":
+                pets.append(fnum(r["pet"]))
+                if r["agent_x"] == "":
+                    counts["aligned PET, absent at t = 0"] += 1
+                elif abs(fnum(r["agent_y"])) >= 2.0:
+                    counts["aligned PET, other lane"] += 1
+                elif fnum(r["agent_x"]) > 0:
+                    counts["aligned PET, ahead in lane"] += 1
+                else:
+                    counts["aligned PET, behind in lane"] += 1
+            elif top == "pet":
+                counts["crossing PET"] += 1
+            else:
+                counts["TTC" if top == "ttc" else "DMIN"] += 1
+        print(f"| {name(f)} | {len(sel)} | " + " | ".join(str(counts[k]) for k in kinds) +
+              f" | {median(pets):.2f} |")
     return 0
 
 
