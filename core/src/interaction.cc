@@ -26,7 +26,7 @@ const char* ToString(InteractionGroup group) {
 
 InteractionGroup GroupOf(double score) {
   for (size_t g = 0; g < kGroupUpperBounds.size(); ++g)
-    if (score <= kGroupUpperBounds[g]) return static_cast<InteractionGroup>(g);
+    if (score <= kGroupUpperBounds[g] + kRampTolerance) return static_cast<InteractionGroup>(g);
   return InteractionGroup::kCritical;
 }
 
@@ -34,7 +34,11 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-double Ramp(double x, double lo, double hi) { return std::clamp((hi - x) / (hi - lo), 0.0, 1.0); }
+double Ramp(double x, double lo, double hi) {
+  if (x >= hi - kRampTolerance) return 0.0;
+  if (x <= lo + kRampTolerance) return 1.0;
+  return (hi - x) / (hi - lo);
+}
 
 struct Box {
   std::array<Vec2, 4> corners;
@@ -151,8 +155,7 @@ AgentInteraction Score(const Scene& scene, const TimedBoxes& ego, const Agent& a
       }
     }
   }
-  r.pet_part =
-      r.pet_aligned ? Ramp(r.pet, kPetAlignedLo, kPetAlignedHi) : Ramp(r.pet, kPetCrossingLo, kPetCrossingHi);
+  r.pet_part = r.pet_aligned ? AlignedPetPart(r.pet) : Ramp(r.pet, kPetCrossingLo, kPetCrossingHi);
   r.ttc_part = Ramp(r.ttc, kTtcLo, kTtcHi);
   const bool conflict = std::isfinite(r.pet) || std::isfinite(r.ttc);
   r.dist_part = conflict ? Ramp(r.min_distance, 0.0, kDistHi) : 0.0;
@@ -161,6 +164,14 @@ AgentInteraction Score(const Scene& scene, const TimedBoxes& ego, const Agent& a
 }
 
 }  // namespace
+
+double AlignedPetPart(double pet) {
+  const double knee = Ramp(kPetAlignedKnee, kPetAlignedLo, kPetAlignedHi);  // 0.7 / 1.7
+  if (pet >= kPetAlignedKnee) return Ramp(pet, kPetAlignedLo, kPetAlignedHi);
+  if (pet >= kPetAlignedCritical)
+    return knee + (0.5 - knee) * (kPetAlignedKnee - pet) / (kPetAlignedKnee - kPetAlignedCritical);
+  return 0.5 + 0.5 * Ramp(pet, kPetAlignedLo, kPetAlignedCritical);
+}
 
 InteractionScore ScoreInteraction(const Scene& scene) {
   InteractionScore out;

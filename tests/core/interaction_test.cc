@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <utility>
 
 #include "rewam/core/synthetic.h"
 
@@ -171,6 +173,49 @@ TEST(InteractionTest, StoppedVehicleAheadIsCriticalAndCrossingIsSeen) {
   EXPECT_FALSE(rc.strongest.pet_aligned);
   EXPECT_GT(rc.score, 0.0);
   EXPECT_LT(rc.strongest.pet, 2.0);
+}
+
+TEST(InteractionTest, AlignedPetPartIsTheBentRamp) {
+  EXPECT_EQ(AlignedPetPart(std::numeric_limits<double>::infinity()), 0.0);
+  EXPECT_EQ(AlignedPetPart(2.5), 0.0);
+  EXPECT_EQ(AlignedPetPart(2.0), 0.0);
+  EXPECT_EQ(AlignedPetPart(2.0 - 2e-16), 0.0);  // a 2 s gap from times on a 0.1 s grid: no residue
+  EXPECT_NEAR(AlignedPetPart(1.65), 0.35 / 1.7, 1e-12);  // above the knee: the ramp (0.3 s, 2.0 s)
+  EXPECT_NEAR(AlignedPetPart(1.3), 0.7 / 1.7, 1e-12);
+  EXPECT_NEAR(AlignedPetPart(0.9), 0.5 * (0.7 / 1.7 + 0.5), 1e-12);  // halfway between the knee and 0.5 s
+  EXPECT_NEAR(AlignedPetPart(0.5), 0.5, 1e-12);
+  EXPECT_NEAR(AlignedPetPart(0.4), 0.75, 1e-12);
+  EXPECT_EQ(AlignedPetPart(0.3), 1.0);
+  EXPECT_EQ(AlignedPetPart(0.0), 1.0);
+  double last = 1.0;
+  for (int k = 0; k <= 2500; ++k) {  // continuous and non-increasing
+    const double p = AlignedPetPart(0.001 * k);
+    EXPECT_LE(p, last + 1e-12) << 0.001 * k;
+    EXPECT_LE(last - p, 0.003) << 0.001 * k;
+    last = p;
+  }
+  // A gap alone is Critical only below 0.5 s; at 0.5 s it is the Strong / Critical cut point, which is Strong.
+  EXPECT_EQ(GroupOf(AlignedPetPart(0.5)), InteractionGroup::kStrong);
+  EXPECT_EQ(GroupOf(AlignedPetPart(0.45)), InteractionGroup::kCritical);
+  EXPECT_EQ(GroupOf(0.15 + 1e-12), InteractionGroup::kWeak);  // on a cut point up to rounding: the lower group
+  EXPECT_EQ(GroupOf(0.15 + 1e-6), InteractionGroup::kMedium);
+}
+
+TEST(InteractionTest, CarFollowingAtOrdinaryGapsIsStrongAndTailgatingCritical) {
+  // Leader ahead in the ego's lane at the ego's speed: no TTC, DMIN = the gap; PET = the time gap.
+  // Ego front bumper at 4.049 m from the rear axle; the leader's back is 2.25 m behind its centre.
+  for (const auto& [gap_s, group] : {std::pair{1.05, InteractionGroup::kStrong},
+                                     std::pair{0.75, InteractionGroup::kStrong},
+                                     std::pair{0.35, InteractionGroup::kCritical}}) {
+    Scene s = Straight(10.0);
+    s.agents.push_back(Track("leader", {4.049 + 2.25 + 10.0 * gap_s, 0.0, 0.0}, {10.0, 0.0}));
+    const InteractionScore r = ScoreInteraction(s);
+    EXPECT_EQ(r.strongest.agent_id, "leader");
+    EXPECT_TRUE(r.strongest.pet_aligned);
+    EXPECT_NEAR(r.strongest.pet, gap_s, 0.051) << gap_s;
+    EXPECT_FALSE(std::isfinite(r.strongest.ttc)) << gap_s;
+    EXPECT_EQ(r.group, group) << gap_s << " s: score " << r.score;
+  }
 }
 
 }  // namespace
