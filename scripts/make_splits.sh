@@ -17,8 +17,10 @@
 #                                          split; the test split, when OUT has one, is always checked)
 #   STRESS=n ...                           also the stress split: the Strong and Critical scenes of n generated
 #                                          with seed 4004 (`rewam generate --groups Strong,Critical`; n = 20000
-#                                          gives 3180 scenes), stress.jsonl: enough of the rare groups to tell
-#                                          refined from raw PDMS per group (docs/planning.md); not made by default
+#                                          gives 3178 scenes: 2477 Strong, 701 Critical; 3180 = 2330 + 850 before
+#                                          the 2026-12-22 recalibration), stress.jsonl: enough of the rare groups
+#                                          to tell refined from raw PDMS per group (docs/planning.md); not made by
+#                                          default
 # The outputs are large (about 40 kB a scene) and are not committed.
 set -euo pipefail
 
