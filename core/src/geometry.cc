@@ -196,6 +196,9 @@ std::string RingDefect(const std::vector<Vec2>& input) {
   std::vector<Vec2> ring;
   for (size_t i = 0; i < input.size(); ++i) {
     if (!input[i].allFinite()) return "vertex " + std::to_string(i) + " is not finite";
+    // Boost.Geometry's predicates overflow (signed determinants, numeric casts) long before a double does.
+    if (input[i].cwiseAbs().maxCoeff() > kMaxGeometryCoordinate)
+      return "vertex " + std::to_string(i) + " has a coordinate beyond 1e9";
     if (!ring.empty() && (input[i] - ring.back()).norm() < 1e-12) continue;
     ring.push_back(input[i]);
   }

@@ -178,6 +178,8 @@ TEST(Polygon, DegenerateRingsAreRefused) {
   EXPECT_THROW(Polygon({{0, 0}, {2, 2}, {2, 0}, {0, 2}}), Error);          // symmetric bow tie (zero area)
   EXPECT_THROW(Polygon({{0, 0}, {3, 3}, {3, 0}, {0, 1}}), Error);          // bow tie
   EXPECT_THROW(Polygon({{0, 0}, {1, 0}, {NAN, 1}}), Error);                // NaN
+  EXPECT_EQ(RingDefect({{0, 0}, {1e300, 0}, {0, 1e300}}), "vertex 1 has a coordinate beyond 1e9");  // overflow
+  EXPECT_EQ(RingDefect({{0, 0}, {9.2e18, 0}, {0, 9.2e18}}), "vertex 1 has a coordinate beyond 1e9");
   try {
     Polygon({{0, 0}, {3, 3}, {3, 0}, {0, 1}}, "map.areas[3].polygon");
     FAIL();

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -90,6 +92,14 @@ TEST(SceneJson, OverflowingAndImplausibleNumbersAreRefusedWithTheField) {
   const std::string e3 = ErrorOf(SceneToJson(far));
   EXPECT_NE(e3.find("agents[0].history[1]"), std::string::npos) << e3;
   EXPECT_NE(e3.find("exceeds 1e+07 m"), std::string::npos) << e3;
+  // A drivable-area polygon near 1e300 (Boost.Geometry's numeric cast threw) or 9.2e18 (its determinant overflowed).
+  for (const double big : {1e300, 9.2e18}) {
+    nlohmann::json j = nlohmann::json::parse(SceneToJson(testing::MakeStraightRoadScene()));
+    j["map"]["areas"][0]["polygon"][1] = {big, big};
+    const std::string e4 = ErrorOf(j.dump());
+    EXPECT_NE(e4.find("map.areas[0]"), std::string::npos) << e4;
+    EXPECT_NE(e4.find("has a coordinate beyond 1e9"), std::string::npos) << e4;
+  }
 }
 
 TEST(SceneJson, UnknownSchemaVersionIsRefused) {

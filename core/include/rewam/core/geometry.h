@@ -142,6 +142,10 @@ class Polygon {
 // The convex hull of a point set (Boost.Geometry), counter-clockwise; throws rewam::Error when it has no area.
 [[nodiscard]] Polygon ConvexHull(const std::vector<Vec2>& points, const std::string& what = "convex hull");
 
+// The largest coordinate magnitude a polygon may have (RingDefect refuses larger ones): far beyond any map, far
+// inside what Boost.Geometry's predicates compute without overflow.
+inline constexpr double kMaxGeometryCoordinate = 1e9;
+
 // Why a ring is not a valid simple polygon, or "" when it is.
 [[nodiscard]] std::string RingDefect(const std::vector<Vec2>& ring);
 
