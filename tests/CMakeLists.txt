@@ -24,6 +24,7 @@ gtest_discover_tests(rewam_model_tests DISCOVERY_TIMEOUT 60)
 find_package(Torch REQUIRED)
 add_executable(rewam_model_format_tests core/model/model_format_test.cc)
 target_link_libraries(rewam_model_format_tests PRIVATE rewam::model ${TORCH_LIBRARIES} GTest::gtest_main)
+target_compile_definitions(rewam_model_format_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(rewam_model_format_tests DISCOVERY_TIMEOUT 60)
 target_sources(rewam_core_tests PRIVATE core/synthetic_test.cc core/interaction_test.cc)  # issue 3
 

@@ -1,4 +1,6 @@
 // Model: construction, planning (level-k recursion over M joint modes), checkpoints, external world tokens.
+#include <cmath>
+#include <cstring>
 #include <dlfcn.h>
 
 #include <chrono>
@@ -78,10 +80,35 @@ Model& Model::operator=(Model&&) noexcept = default;
 
 const ModelConfig& Model::Config() const { return impl_->config; }
 
+namespace {
+// FNV-1a (64 bit) over every parameter's and buffer's name and float32 bytes, in the module's order: the archive's
+// "rewam_weights_checksum". A flipped byte in the weights changes it; the check runs on what was loaded.
+std::int64_t WeightsChecksum(detail::Net& net, std::string* non_finite) {
+  std::uint64_t h = 1469598103934665603ull;
+  auto mix = [&h](const unsigned char* p, std::size_t n) {
+    for (std::size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  };
+  auto add = [&](const std::string& name, const torch::Tensor& t) {
+    mix(reinterpret_cast<const unsigned char*>(name.data()), name.size());
+    const torch::Tensor c = t.detach().contiguous().to(torch::kFloat);
+    const float* f = c.data_ptr<float>();
+    for (int64_t i = 0; i < c.numel(); ++i)
+      if (!std::isfinite(f[i]) && non_finite != nullptr && non_finite->empty()) *non_finite = name;
+    mix(reinterpret_cast<const unsigned char*>(f), static_cast<std::size_t>(c.numel()) * sizeof(float));
+  };
+  for (const auto& p : net->named_parameters()) add(p.key(), p.value());
+  for (const auto& b : net->named_buffers()) add(b.key(), b.value());
+  std::int64_t out = 0;
+  std::memcpy(&out, &h, sizeof(out));
+  return out;
+}
+}  // namespace
+
 void WriteModelArchive(const Model& model, torch::serialize::OutputArchive& archive) {
   model.impl().net->save(archive);
   archive.write("rewam_format_version", torch::tensor(static_cast<int64_t>(kModelFormatVersion)));
   archive.write("rewam_model_config", detail::ConfigBytes(ModelConfigToJson(model.Config())));
+  archive.write("rewam_weights_checksum", torch::tensor(WeightsChecksum(model.impl().net, nullptr)));
 }
 
 Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::string& path) {
@@ -98,6 +125,14 @@ Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::strin
   } catch (const std::exception& e) {
     throw Error("'" + path + "': weights do not match the config: " + detail::FirstLine(e.what()));
   }
+  std::string non_finite;
+  const std::int64_t computed = WeightsChecksum(model.impl().net, &non_finite);
+  if (!non_finite.empty())
+    throw Error("'" + path + "': the weights hold NaN or infinite values (first in '" + non_finite + "')");
+  // Files written before the checksum existed have none and load as they are.
+  torch::Tensor stored;
+  if (archive.try_read("rewam_weights_checksum", stored) && stored.item<int64_t>() != computed)
+    throw Error("'" + path + "': the weights do not match their checksum: the file is corrupted");
   return model;
 }
 

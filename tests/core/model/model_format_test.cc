@@ -4,6 +4,10 @@
 #include <torch/torch.h>
 
 #include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iterator>
+#include <limits>
 #include <string>
 
 #include "rewam/core/error.h"
@@ -41,6 +45,56 @@ TEST(ModelFile, OtherFormatVersionIsRefusedByName) {
     EXPECT_NE(what.find("this build reads " + std::to_string(kModelFormatVersion)), std::string::npos) << what;
   }
   std::remove(path.c_str());
+}
+
+// A checkpoint whose weight bytes were changed after saving is refused: a flipped bit by the checksum, a NaN by
+// name. The shipped model, written before the checksum existed, loads as it is.
+TEST(ModelFile, CorruptedWeightsAreRefused) {
+  ModelConfig c;
+  c.d_model = 8;
+  c.heads = 2;
+  c.dit_blocks = 1;
+  c.world_blocks = 1;
+  const std::string path = ::testing::TempDir() + "rewam_corrupt.pt";
+  Model model(c, 7);
+  model.RandomizeParameters(3, 0.5f);
+  model.Save(path);
+  ASSERT_NO_THROW((void)Model::Load(path));
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  // Where one weight of the middle of the model is stored (random values: its 4 bytes occur once).
+  const std::vector<float> flat = model.FlatParameters();
+  const float w = flat[flat.size() / 2];
+  const std::string pattern(reinterpret_cast<const char*>(&w), sizeof(w));
+  const auto at = bytes.find(pattern);
+  ASSERT_NE(at, std::string::npos);
+  ASSERT_EQ(bytes.find(pattern, at + 1), std::string::npos);
+  auto write_with = [&](const std::string& four) {
+    std::string b = bytes;
+    b.replace(at, 4, four);
+    std::ofstream(path, std::ios::binary | std::ios::trunc) << b;
+  };
+  auto error_of = [&]() -> std::string {
+    try {
+      (void)Model::Load(path);
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "";
+  };
+  std::string flipped = pattern;
+  flipped[1] = static_cast<char>(flipped[1] ^ 0x10);
+  write_with(flipped);
+  EXPECT_NE(error_of().find("the weights do not match their checksum: the file is corrupted"), std::string::npos)
+      << error_of();
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  write_with(std::string(reinterpret_cast<const char*>(&nan), sizeof(nan)));
+  EXPECT_NE(error_of().find("the weights hold NaN or infinite values"), std::string::npos) << error_of();
+  std::remove(path.c_str());
+  EXPECT_NO_THROW((void)Model::Load(std::string(REWAM_SOURCE_DIR) + "/models/rewam-small.pt"));
 }
 
 }  // namespace
