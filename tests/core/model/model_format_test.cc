@@ -16,12 +16,17 @@
 namespace rewam::model {
 namespace {
 
-TEST(ModelFile, OtherFormatVersionIsRefusedByName) {
+ModelConfig TinyConfig() {
   ModelConfig c;
   c.d_model = 8;
   c.heads = 2;
   c.dit_blocks = 1;
   c.world_blocks = 1;
+  return c;
+}
+
+TEST(ModelFile, OtherFormatVersionIsRefusedByName) {
+  const ModelConfig c = TinyConfig();
   const std::string path = ::testing::TempDir() + "rewam_other_version.pt";
   {
     // What a later build would write: this build's fields with another format version.
@@ -50,11 +55,7 @@ TEST(ModelFile, OtherFormatVersionIsRefusedByName) {
 // A checkpoint whose weight bytes were changed after saving is refused: a flipped bit by the checksum, a NaN by
 // name. The shipped model, written before the checksum existed, loads as it is.
 TEST(ModelFile, CorruptedWeightsAreRefused) {
-  ModelConfig c;
-  c.d_model = 8;
-  c.heads = 2;
-  c.dit_blocks = 1;
-  c.world_blocks = 1;
+  const ModelConfig c = TinyConfig();
   const std::string path = ::testing::TempDir() + "rewam_corrupt.pt";
   Model model(c, 7);
   model.RandomizeParameters(3, 0.5f);
