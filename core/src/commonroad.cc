@@ -16,12 +16,15 @@
 namespace rewam {
 namespace {
 
-// Plausibility bounds on what a recording may hold (scene.h; a value beyond them is refused naming its element).
-constexpr double kMaxCoordinate = kMaxSceneCoordinate;
+// Plausibility bounds on what a recording may hold: scene.h's (coordinates, speeds, accelerations, sizes) and this
+// one for orientations. A value beyond them is refused naming its element.
 constexpr double kMaxAngle = 1000.0;  // rad
-constexpr double kMaxSpeed = kMaxSceneSpeed;
-constexpr double kMaxAcceleration = kMaxSceneAcceleration;
-constexpr double kMaxSize = kMaxObjectSize;
+
+std::string Exceeds(double bound, const char* unit) {
+  char b[64];
+  std::snprintf(b, sizeof(b), "exceeds %g %s", bound, unit);
+  return b;
+}
 
 // ---- XML helpers -----------------------------------------------------------------------------------------------
 class Reader {
@@ -45,15 +48,15 @@ class Reader {
     return v;
   }
 
-  // A number whose magnitude is at most `bound` (coordinates, sizes, speeds: see kCommonRoadBounds).
+  // A number whose magnitude is at most `bound` (see the plausibility bounds above).
   double Bounded(const pugi::xml_node& n, const std::string& element, double bound, const char* unit) const {
     const double v = Number(n, element);
-    if (std::abs(v) > bound) {
-      char b[64];
-      std::snprintf(b, sizeof(b), "%g", bound);
-      Fail(element, "magnitude " + std::string(n.child_value()) + " exceeds " + b + " " + unit);
-    }
+    if (std::abs(v) > bound) Fail(element, "magnitude " + std::string(n.child_value()) + " " + Exceeds(bound, unit));
     return v;
+  }
+  // A finite value already read must have a magnitude of at most `bound`.
+  void CheckMagnitude(double v, const std::string& element, double bound, const char* unit) const {
+    if (std::isfinite(v) && std::abs(v) > bound) Fail(element, "magnitude " + Exceeds(bound, unit));
   }
 
   std::int64_t Integer(const pugi::xml_node& n, const std::string& element) const {
@@ -91,8 +94,8 @@ class Reader {
     int i = 0;
     for (const auto& p : bound.children("point")) {
       const std::string e = element + "/point[" + std::to_string(i++) + "]";
-      pts.emplace_back(Bounded(Child(p, "x", e), e + "/x", kMaxCoordinate, "m"),
-                       Bounded(Child(p, "y", e), e + "/y", kMaxCoordinate, "m"));
+      pts.emplace_back(Bounded(Child(p, "x", e), e + "/x", kMaxSceneCoordinate, "m"),
+                       Bounded(Child(p, "y", e), e + "/y", kMaxSceneCoordinate, "m"));
     }
     if (pts.size() < 2) Fail(element, "a bound needs at least 2 points");
     return pts;
@@ -110,9 +113,9 @@ CrState ReadState(const Reader& r, const pugi::xml_node& s, const std::string& e
   const auto point = pos.child("point");
   if (!point) r.Fail(element + "/position", "only <point> positions are supported");
   st.pose.x = r.Bounded(r.Child(point, "x", element + "/position/point"), element + "/position/point/x",
-                        kMaxCoordinate, "m");
+                        kMaxSceneCoordinate, "m");
   st.pose.y = r.Bounded(r.Child(point, "y", element + "/position/point"), element + "/position/point/y",
-                        kMaxCoordinate, "m");
+                        kMaxSceneCoordinate, "m");
   st.pose.heading = r.Value(r.Child(s, "orientation", element), element + "/orientation");
   st.step = r.Integer(r.Child(r.Child(s, "time", element), "exact", element + "/time"), element + "/time/exact");
   if (st.step < 0 || st.step > kMaxCommonRoadStep)
@@ -120,11 +123,9 @@ CrState ReadState(const Reader& r, const pugi::xml_node& s, const std::string& e
                                         std::to_string(kMaxCommonRoadStep) + "]");
   if (const auto v = s.child("velocity")) st.velocity = r.Value(v, element + "/velocity");
   if (const auto a = s.child("acceleration")) st.acceleration = r.Value(a, element + "/acceleration");
-  if (std::abs(st.pose.heading) > kMaxAngle) r.Fail(element + "/orientation", "magnitude exceeds 1000 rad");
-  if (std::isfinite(st.velocity) && std::abs(st.velocity) > kMaxSpeed)
-    r.Fail(element + "/velocity", "magnitude exceeds 200 m/s");
-  if (std::isfinite(st.acceleration) && std::abs(st.acceleration) > kMaxAcceleration)
-    r.Fail(element + "/acceleration", "magnitude exceeds 100 m/s^2");
+  r.CheckMagnitude(st.pose.heading, element + "/orientation", kMaxAngle, "rad");
+  r.CheckMagnitude(st.velocity, element + "/velocity", kMaxSceneSpeed, "m/s");
+  r.CheckMagnitude(st.acceleration, element + "/acceleration", kMaxSceneAcceleration, "m/s^2");
   return st;
 }
 
@@ -218,7 +219,8 @@ CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& w
       double area = 0.0;
       for (const auto& piece : ll.area) area += piece.Area();
       char what[160];
-      std::snprintf(what, sizeof(what), "repaired as the union of the quadrilaterals between its bounds (%zu piece%s, %.1f m^2)",
+      std::snprintf(what, sizeof(what),
+                    "repaired as the union of the quadrilaterals between its bounds (%zu piece%s, %.1f m^2)",
                     ll.area.size(), ll.area.size() == 1 ? "" : "s", area);
       rec.warnings.push_back(where + ": " + e + ": polygon (left bound + reversed right bound) is " + defect + "; " +
                              what);
@@ -251,7 +253,8 @@ CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& w
     ob.length = r.Number(r.Child(rect, "length", e + "/shape/rectangle"), e + "/shape/rectangle/length");
     ob.width = r.Number(r.Child(rect, "width", e + "/shape/rectangle"), e + "/shape/rectangle/width");
     if (!(ob.length > 0) || !(ob.width > 0)) r.Fail(e + "/shape/rectangle", "length and width must be positive");
-    if (ob.length > kMaxSize || ob.width > kMaxSize) r.Fail(e + "/shape/rectangle", "length and width must be at most 100 m");
+    r.CheckMagnitude(ob.length, e + "/shape/rectangle/length", kMaxObjectSize, "m");
+    r.CheckMagnitude(ob.width, e + "/shape/rectangle/width", kMaxObjectSize, "m");
     if (!obstacle_ids.insert(ob.id).second) r.Fail(e, "duplicate obstacle id");
     std::vector<std::string> names;
     if (const auto init = o.child("initialState")) {
@@ -683,7 +686,8 @@ std::vector<Scene> CutScenes(const CommonRoadRecording& input, const CutOptions&
       if (!rec.location.empty()) pv.tags["location"] = rec.location;
       std::string repaired;
       for (size_t i : keep)
-        if (!rec.lanelets[i].defect.empty()) repaired += (repaired.empty() ? "" : ",") + std::to_string(rec.lanelets[i].id);
+        if (!rec.lanelets[i].defect.empty())
+          repaired += (repaired.empty() ? "" : ",") + std::to_string(rec.lanelets[i].id);
       if (!repaired.empty()) pv.tags["repaired_lanelets"] = repaired;
 
       auto problems = ValidateScene(sc);

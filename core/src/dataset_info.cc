@@ -27,10 +27,10 @@ void DatasetInfo::Add(const Scene& scene) {
   ++sources[scene.provenance.source];
   if (const auto it = scene.provenance.tags.find("repaired_lanelets"); it != scene.provenance.tags.end()) {
     ++scenes_with_repairs;
-    std::string ids = it->second;
+    const std::string& ids = it->second;
     for (size_t start = 0; start <= ids.size();) {
       const size_t end = std::min(ids.find(',', start), ids.size());
-      if (end > start) repaired_lanelets.insert(scene.provenance.source + ": " + ids.substr(start, end - start));
+      if (end > start) repaired_lanelets[scene.provenance.source].insert(ids.substr(start, end - start));
       start = end + 1;
     }
   }
@@ -100,10 +100,10 @@ std::string DatasetInfo::Report() const {
         100.0 * static_cast<double>(ego_centres_inside) / static_cast<double>(std::max(1L, ego_centres_total)),
         ego_centres_total);
   if (scenes_with_repairs) {
-    std::set<std::string> files;
-    for (const auto& r : repaired_lanelets) files.insert(r.substr(0, r.rfind(": ")));
+    std::size_t lanelets = 0;
+    for (const auto& [source, ids] : repaired_lanelets) lanelets += ids.size();
     add("map repairs: %zu lanelets of %zu recordings repaired at import (invalid outline), in the maps of %ld scenes\n",
-        repaired_lanelets.size(), files.size(), scenes_with_repairs);
+        lanelets, repaired_lanelets.size(), scenes_with_repairs);
   }
   return out;
 }

@@ -81,8 +81,10 @@ std::vector<Vec2> Lane::Outline() const {
 }
 
 std::optional<Polygon> Lane::OutlinePolygon() const {
-  std::vector<Vec2> ring = Outline();
-  if (RingDefect(ring).empty()) return Polygon(std::move(ring), "lane " + id);
+  try {  // the ring is validated once, by the constructor
+    return Polygon(Outline(), "lane " + id);
+  } catch (const Error&) {
+  }
   if (left_boundary.Size() < 2 || right_boundary.Size() < 2) return std::nullopt;
   try {
     auto pieces = AreaBetweenBounds(left_boundary.Points(), right_boundary.Points(), "lane " + id);
@@ -160,8 +162,8 @@ void CheckPolyline(Problems& p, const std::string& field, const Polyline& line, 
     const Vec2& q = line.Points()[i];
     if (!q.allFinite()) {
       p.Add(field + "[" + std::to_string(i) + "]", "not a finite number");
-    } else if (q.cwiseAbs().maxCoeff() > kMaxSceneCoordinate) {
-      p.Add(field + "[" + std::to_string(i) + "]", "coordinate magnitude exceeds 1e+07 m");
+    } else {
+      p.Bounded(field + "[" + std::to_string(i) + "]", q.cwiseAbs().maxCoeff(), kMaxSceneCoordinate, "m");
     }
   }
 }
@@ -201,7 +203,8 @@ std::vector<std::string> ValidateScene(const Scene& scene) {
     if (!ids.insert(a.id).second) p.Add(f + ".id", "duplicate agent id '" + a.id + "'");
     p.Positive(f + ".length", a.length);
     p.Positive(f + ".width", a.width);
-    if (a.length > kMaxObjectSize || a.width > kMaxObjectSize) p.Add(f, "length and width must be at most 100 m");
+    if (std::isfinite(a.length)) p.Bounded(f + ".length", a.length, kMaxObjectSize, "m");
+    if (std::isfinite(a.width)) p.Bounded(f + ".width", a.width, kMaxObjectSize, "m");
     if (a.history.empty() && a.future.empty()) p.Add(f, "has no states");
     CheckStates(p, f + ".history", a.history, true);
     CheckStates(p, f + ".future", a.future, false);

@@ -37,7 +37,7 @@ struct DatasetInfo {
   long ego_centres_total = 0, ego_centres_inside = 0;
   IntensityTally groups;                                    // scenes with a logged ego future
   std::map<std::string, IntensityTally> groups_by_family;  // synthetic scenes
-  std::set<std::string> repaired_lanelets;  // "source: lanelet id", over all scenes
+  std::map<std::string, std::set<std::string>> repaired_lanelets;  // source -> repaired lanelet ids, over all scenes
   long scenes_with_repairs = 0;
 
   void Add(const Scene& scene);
