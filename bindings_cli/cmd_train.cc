@@ -42,7 +42,7 @@ std::vector<Scene> ReadAll(const std::vector<std::string>& paths, size_t limit =
 struct TrainArgs {
   std::string config;
   std::vector<std::string> train, val;
-  std::string output;
+  std::string output, init;
   bool resume = false;
   int threads = 0;
 };
@@ -78,6 +78,15 @@ int RunTrain(const TrainArgs& a) {
               << "\n";
   } else {
     trainer = std::make_unique<model::Trainer>(config, std::move(features));
+    if (!a.init.empty()) {
+      const std::vector<std::string> kept = trainer->InitialiseFrom(model::Model::Load(a.init));
+      std::cerr << "train: initialised from '" << a.init << "'";
+      if (!kept.empty()) {
+        std::cerr << "; not in it, left at their initial values:";
+        for (const std::string& k : kept) std::cerr << " " << k;
+      }
+      std::cerr << "\n";
+    }
   }
   std::cerr << "train: " << trainer->model().ParameterCount() << " parameters\n";
 
@@ -133,6 +142,10 @@ void AddTrainCommands(CLI::App& app, Action& run) {
   train->add_option("-o,--output", targs->output, "model / checkpoint file (written during and after training)")
       ->required();
   train->add_flag("--resume", targs->resume, "continue from the checkpoint at --output when it exists");
+  train->add_option("--init", targs->init,
+                    "start from this model's weights (fine-tuning; set the stages to run in the config); "
+                    "parameters it lacks keep their initial values; ignored when --resume continues a checkpoint")
+      ->check(CLI::ExistingFile);
   train->add_option("--threads", targs->threads, "torch threads (overrides the config)");
   train->callback([targs, &run]() { run = [targs]() { return RunTrain(*targs); }; });
 

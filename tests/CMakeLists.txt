@@ -17,6 +17,7 @@ gtest_discover_tests(rewam_core_tests DISCOVERY_TIMEOUT 60)
 # The ReWAM model (tiny models, seconds).
 add_executable(rewam_model_tests
   core/model/model_test.cc
+  core/model/level_embedding_test.cc
 )
 target_link_libraries(rewam_model_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_model_tests DISCOVERY_TIMEOUT 60)

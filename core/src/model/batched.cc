@@ -7,6 +7,8 @@
 #include <unsupported/Eigen/SpecialFunctions>
 #include <vector>
 
+#include "rewam/core/error.h"
+
 namespace rewam::model::detail {
 namespace {
 
@@ -495,6 +497,8 @@ TrainDits::TrainDits(NetImpl& net, const torch::Tensor& tokens, const torch::Ten
     world_v_.push_back(kv.narrow(2, d_, d_));
   }
   in_ = Of(*e.in, *o.in);
+  level_ego_ = e.level_emb;
+  level_other_ = o.level_emb;
   time1_ = Of(e.time_mlp, o.time_mlp, 0);
   time2_ = Of(e.time_mlp, o.time_mlp, 2);
   final_ada_ = Of(*e.final_ada, *o.final_ada);
@@ -521,6 +525,11 @@ TrainDits::Level TrainDits::PrepareLevel(const Strategy& s) const {
   }
   out.mask = s.mask_add.view({S_, P_, P_}).transpose(0, 1).reshape({B, P_}).contiguous();
   out.any = s.any.view({S_, P_}).t().reshape({P_, S_, 1, 1});
+  if (level_ego_.defined()) {
+    if (s.level < 1 || s.level > kMaxLevels) throw Error("level " + std::to_string(s.level) + ": must be in 1..5");
+    out.offset = torch::cat({level_ego_[s.level - 1].expand({S_, d_}),
+                             level_other_[s.level - 1].expand({(P_ - 1) * S_, d_})});
+  }
   return out;
 }
 
@@ -530,7 +539,9 @@ torch::Tensor TrainDits::Velocity(const torch::Tensor& x, const torch::Tensor& r
   const auto empty = torch::empty({0}, torch::kLong);
   auto h = (Lin(x.transpose(0, 1).reshape({R, kActionDim}), E, in_).view(shape) + pos_);
   const auto tf = TimeFeatures(r.t().reshape({B}));
-  const auto cond = torch::silu(Lin(torch::silu(Lin(tf, S_, time1_)), S_, time2_) + state_emb_);
+  auto pre = Lin(torch::silu(Lin(tf, S_, time1_)), S_, time2_) + state_emb_;
+  if (level && level->offset.defined()) pre = pre + level->offset;
+  const auto cond = torch::silu(pre);
   for (size_t b = 0; b < qkv_.size(); ++b) {
     const auto m = Lin(cond, S_, ada_[b]).view({P_, S_, 1, 12 * d_}).chunk(12, -1);
     auto mod = [&](const torch::Tensor& t, int i) {

@@ -54,6 +54,7 @@ class TrainDits {
     std::vector<torch::Tensor> k, v;  // per block [P * S, P, d] (query-participant-major sets, views)
     torch::Tensor mask;               // [P * S, P] additive
     torch::Tensor any;                // [P, S, 1, 1]: 1 when the participant has a visible key
+    torch::Tensor offset;             // [P * S, d] level embedding added to the conditioning, or undefined
   };
   // Cross-agent keys and values of a Strategy (z [S, P, P, d], scene-major as StrategyEncoder makes it).
   [[nodiscard]] Level PrepareLevel(const Strategy& s) const;
@@ -79,6 +80,7 @@ class TrainDits {
   std::vector<Role> qkv_, self_o_, world_q_, world_o_, agent_q_, agent_kv_, agent_o_, ffn1_, ffn2_, ada_;
   Role in_, time1_, time2_, final_ada_, out_;
   torch::Tensor pos_;        // [P, 1, T, d]
+  torch::Tensor level_ego_, level_other_;  // the DiTs' level embeddings [kMaxLevels, d], or undefined
   torch::Tensor state_emb_;  // [P * S, d]
   std::vector<torch::Tensor> world_k_,
       world_v_;               // per block [2 S, L, d]: ego DiT's keys, then the Other DiT's

@@ -47,6 +47,7 @@ ModelConfig ModelFromJson(const json& j, const std::string& where) {
   Get(j, "modes", c.modes, where, seen);
   Get(j, "flow_steps", c.flow_steps, where, seen);
   Get(j, "intermediate_flow_steps", c.intermediate_flow_steps, where, seen);
+  Get(j, "level_embedding", c.level_embedding, where, seen);
   std::string solver = ToString(c.solver);
   Get(j, "solver", solver, where, seen);
   c.solver = ParseSolver(solver, where + ": solver");
@@ -56,7 +57,7 @@ ModelConfig ModelFromJson(const json& j, const std::string& where) {
 }
 
 json ModelToJson(const ModelConfig& c) {
-  return json{{"d_model", c.d_model},
+  json j{{"d_model", c.d_model},
               {"heads", c.heads},
               {"dit_blocks", c.dit_blocks},
               {"world_blocks", c.world_blocks},
@@ -72,6 +73,9 @@ json ModelToJson(const ModelConfig& c) {
               {"flow_steps", c.flow_steps},
               {"intermediate_flow_steps", c.intermediate_flow_steps},
               {"solver", ToString(c.solver)}};
+  // Written only when on, so the configs of nets without it keep their bytes.
+  if (c.level_embedding) j["level_embedding"] = true;
+  return j;
 }
 
 }  // namespace

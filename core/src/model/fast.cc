@@ -203,13 +203,19 @@ torch::Tensor FastDits::Apply(const torch::Tensor& x, const RoleLin& l, int64_t 
   return out;
 }
 
-const FastDits::Cond& FastDits::Conditioning(double r) {
+const FastDits::Cond& FastDits::Conditioning(double r, int level) {
+  if (!net_.ego->level_emb.defined()) level = 0;
   for (const Cond& c : conds_)
-    if (c.r == r) return c;
+    if (c.r == r && c.level == level) return c;
   Cond c;
   c.r = r;
+  c.level = level;
   const auto tf = TimeFeatures(torch::full({1}, r));
-  const auto te = net_.ego->time_mlp->forward(tf), to = net_.other->time_mlp->forward(tf);  // [1, d]
+  auto te = net_.ego->time_mlp->forward(tf), to = net_.other->time_mlp->forward(tf);  // [1, d]
+  if (level > 0) {
+    te = te + net_.ego->LevelOffset(level);
+    to = to + net_.other->LevelOffset(level);
+  }
   const auto cond = torch::silu(torch::cat({te + state_emb_.narrow(0, 0, 1), to + state_emb_.narrow(0, 1, P_ - 1)}));
   for (const RoleLin& ada : ada_) {
     const auto m = Apply(cond, ada, 1).view({P_, 1, 1, 12 * d_}).chunk(12, -1);
@@ -231,6 +237,7 @@ FastDits::Level FastDits::PrepareLevel(const Strategy& s) const {
   // Query-participant-major: rows (i, g, j).
   const auto z = s.z.permute({1, 0, 2, 3}).contiguous().view({B * P_, d_});
   Level out;
+  out.level = s.level;
   out.mask = s.mask_add.view({G_, P_, P_}).permute({1, 0, 2}).contiguous().view({B, P_});
   out.any = s.any.view({G_, P_}).t().contiguous().view({P_, G_, 1, 1});
   for (size_t b = 0; b < agent_k_.size(); ++b) {
@@ -283,10 +290,11 @@ torch::Tensor FastDits::Sample(torch::Tensor x, double r_start, int steps, Solve
   const double dt = r_start / steps;
   for (int i = 0; i < steps; ++i) {
     const double r = r_start - i * dt;
-    auto v = Velocity(x, Conditioning(r), level);
+    const int k = level ? level->level : 0;
+    auto v = Velocity(x, Conditioning(r, k), level);
     if (solver == Solver::kHeun) {
       auto xp = x - dt * v;
-      auto v2 = Velocity(xp, Conditioning(r - dt), level);
+      auto v2 = Velocity(xp, Conditioning(r - dt, k), level);
       x = x - dt * 0.5 * (v + v2);
     } else {
       x = x - dt * v;

@@ -50,15 +50,18 @@ class FastDits {
     // additive cross-agent mask [B, P]; 1 for a participant with at least one visible key, else 0 [P, G, 1, 1].
     std::vector<torch::Tensor> k, v;
     torch::Tensor mask, any;
+    int level = 0;  // the responding level, for the level embedding (0: none)
   };
 
  private:
-  struct Cond {  // adaLN modulations of one flow time: per block 4 x (shift, 1 + scale, gate), each [P,1,1,d]
+  struct Cond {  // adaLN modulations of one flow time and level: per block 4 x (shift, 1 + scale, gate), [P,1,1,d]
     double r = 0;
+    int level = 0;
     std::vector<torch::Tensor> shift, scale1p, gate;  // index 4 * block + step
     torch::Tensor final_shift, final_scale1p;
   };
-  const Cond& Conditioning(double r);
+  // `level` selects the level embedding's row (0, or a net without the embedding: none).
+  const Cond& Conditioning(double r, int level);
   [[nodiscard]] torch::Tensor Velocity(const torch::Tensor& x, const Cond& c, const Level* level);
   // x [R, in] (participant-major rows, the first `ego_rows` are the ego's) -> [R, out], written into *buffer when
   // given (reused across steps).

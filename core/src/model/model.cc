@@ -318,7 +318,10 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
     const auto [x_start, r_start] = start(k, x, eps);
     const bool interact = k > 0 && o.interaction;
     std::optional<Strategy> s;
-    if (interact) s = net.MakeStrategy(bg, mode_major(x));
+    if (interact) {
+      s = net.MakeStrategy(bg, mode_major(x));
+      s->level = k;
+    }
     if (o.reference_path) {
       x = net.Sample(*w, bg, x_start, steps, solver, s ? &*s : nullptr, r_start);
     } else {

@@ -202,7 +202,7 @@ torch::Tensor DitBlockImpl::forward(torch::Tensor h, const torch::Tensor& c, con
   return h + m[11] * ffn->forward(x);
 }
 
-ActionDitImpl::ActionDitImpl(int d, int heads, int blocks_count, int ffn_mult) : d_(d) {
+ActionDitImpl::ActionDitImpl(int d, int heads, int blocks_count, int ffn_mult, bool level_embedding) : d_(d) {
   in = register_module("input", nn::Linear(kActionDim, d));
   pos = register_parameter("pos", torch::randn({kFutureSteps, d}) * 0.02);
   time_mlp = register_module("time_mlp", Mlp(64, d, d));
@@ -214,6 +214,13 @@ ActionDitImpl::ActionDitImpl(int d, int heads, int blocks_count, int ffn_mult) :
   out = register_module("out", nn::Linear(d, kActionDim));
   ZeroInit(final_ada);
   ZeroInit(out);
+  if (level_embedding) level_emb = register_parameter("level_emb", torch::zeros({kMaxLevels, d}));
+}
+
+torch::Tensor ActionDitImpl::LevelOffset(int level) const {
+  if (!level_emb.defined() || level < 1) return torch::zeros({d_});
+  if (level > kMaxLevels) throw Error("level " + std::to_string(level) + ": must be in 1..5");
+  return level_emb[level - 1];
 }
 
 std::vector<KeyValue> ActionDitImpl::WorldKeyValues(const torch::Tensor& tokens) {
@@ -227,9 +234,11 @@ std::vector<KeyValue> ActionDitImpl::WorldKeyValues(const torch::Tensor& tokens)
 
 torch::Tensor ActionDitImpl::forward(const torch::Tensor& x, const torch::Tensor& r, const torch::Tensor& state,
                                      const std::vector<KeyValue>& kv, const torch::Tensor& world_mask,
-                                     const torch::Tensor& z, const torch::Tensor& z_mask, const torch::Tensor& z_any) {
+                                     const torch::Tensor& z, const torch::Tensor& z_mask, const torch::Tensor& z_any,
+                                     int level) {
   auto h = in->forward(x) + pos;
   auto c = time_mlp->forward(TimeFeatures(r)) + state_mlp->forward(state);
+  if (level_emb.defined() && z.defined()) c = c + LevelOffset(level);
   size_t i = 0;
   for (const auto& m : *blocks) h = m->as<DitBlockImpl>()->forward(h, c, kv[i++], world_mask, z, z_mask, z_any);
   auto f = final_ada->forward(torch::silu(c)).unsqueeze(-2).chunk(2, -1);
@@ -315,8 +324,8 @@ Strategy StrategyEncoderImpl::forward(const torch::Tensor& traj, const torch::Te
 NetImpl::NetImpl(const ModelConfig& c) : config(c) {
   c.Validate();
   world = register_module("world", WorldEncoder(c));
-  ego = register_module("ego_dit", ActionDit(c.d_model, c.heads, c.dit_blocks, c.ffn_mult));
-  other = register_module("other_dit", ActionDit(c.d_model, c.heads, c.dit_blocks, c.ffn_mult));
+  ego = register_module("ego_dit", ActionDit(c.d_model, c.heads, c.dit_blocks, c.ffn_mult, c.level_embedding));
+  other = register_module("other_dit", ActionDit(c.d_model, c.heads, c.dit_blocks, c.ffn_mult, c.level_embedding));
   strategy = register_module("strategy", StrategyEncoder(c.d_model));
   action_mean = register_buffer("action_mean", torch::zeros({2, kFutureSteps, kActionDim}));
   action_std = register_buffer("action_std", torch::ones({2, kFutureSteps, kActionDim}));
@@ -358,11 +367,12 @@ torch::Tensor NetImpl::Velocity(const WorldContext& w, const Batch& bg, const to
   auto sl = [](const torch::Tensor& t, int64_t a, int64_t e) { return t.defined() ? t.slice(1, a, e) : t; };
   const int64_t P = x.size(1);
   torch::Tensor z, zm, za;
-  if (s) z = s->z, zm = s->mask_add, za = s->any;
+  int level = 0;
+  if (s) z = s->z, zm = s->mask_add, za = s->any, level = s->level;
   auto ve = ego->forward(sl(x, 0, 1), sl(r, 0, 1), sl(bg.state, 0, 1), w.ego_kv, w.mask_add, sl(z, 0, 1),
-                         sl(zm, 0, 1), sl(za, 0, 1));
+                         sl(zm, 0, 1), sl(za, 0, 1), level);
   auto vo = other->forward(sl(x, 1, P), sl(r, 1, P), sl(bg.state, 1, P), w.other_kv, w.mask_add, sl(z, 1, P),
-                           sl(zm, 1, P), sl(za, 1, P));
+                           sl(zm, 1, P), sl(za, 1, P), level);
   return torch::cat({ve, vo}, 1);
 }
 

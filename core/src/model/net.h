@@ -68,6 +68,7 @@ struct Strategy {
   torch::Tensor z;         // [G,P,P,d]
   torch::Tensor mask_add;  // [G,P,1,1,P]
   torch::Tensor any;       // [G,P,1,1]: 1 when participant i has at least one visible key
+  int level = 1;           // the level k (1..kMaxLevels) that responds to these strategies
 };
 
 struct DitBlockImpl : torch::nn::Module {
@@ -84,13 +85,15 @@ struct DitBlockImpl : torch::nn::Module {
 TORCH_MODULE(DitBlock);
 
 struct ActionDitImpl : torch::nn::Module {
-  ActionDitImpl(int d, int heads, int blocks, int ffn_mult);
+  ActionDitImpl(int d, int heads, int blocks, int ffn_mult, bool level_embedding);
   [[nodiscard]] std::vector<KeyValue> WorldKeyValues(const torch::Tensor& tokens);
   // x [G,Pq,T,3], r [G,Pq], state [G,Pq,kStateDim] -> velocity [G,Pq,T,3]. Strategy tensors sliced to the queries
-  // (z [G,Pq,P,d]) or undefined for level 0.
+  // (z [G,Pq,P,d]) or undefined for level 0; `level` is the responding level (used with the level embedding).
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& r, const torch::Tensor& state,
                         const std::vector<KeyValue>& kv, const torch::Tensor& world_mask, const torch::Tensor& z,
-                        const torch::Tensor& z_mask, const torch::Tensor& z_any);
+                        const torch::Tensor& z_mask, const torch::Tensor& z_any, int level);
+  // The conditioning offset of level k [d] (zeros without the embedding or at level 0).
+  [[nodiscard]] torch::Tensor LevelOffset(int level) const;
   int d_;
   torch::nn::Linear in{nullptr};
   torch::Tensor pos;
@@ -98,6 +101,7 @@ struct ActionDitImpl : torch::nn::Module {
   torch::nn::ModuleList blocks{nullptr};
   torch::nn::LayerNorm final_ln{nullptr};
   torch::nn::Linear final_ada{nullptr}, out{nullptr};
+  torch::Tensor level_emb;  // [kMaxLevels, d], row k-1 for level k; undefined without the embedding
 };
 TORCH_MODULE(ActionDit);
 

@@ -229,7 +229,8 @@ struct Trainer::State {
                        .to(torch::kFloat) * full;
         poses = use * demo + (1 - use) * poses;
       }
-      const Strategy s = n_.MakeStrategyFromScene(b, poses);
+      Strategy s = n_.MakeStrategyFromScene(b, poses);
+      s.level = k;
       std::optional<detail::TrainDits::Level> lv;
       if (!reference) lv = dits->PrepareLevel(s);
       const detail::TrainDits::Level* lp = lv ? &*lv : nullptr;
@@ -372,6 +373,29 @@ Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> trai
     t.state_->opt->load(opt_archive);
   }
   return t;
+}
+
+std::vector<std::string> Trainer::InitialiseFrom(const Model& from) {
+  torch::NoGradGuard g;
+  auto& net = state_->net();
+  std::vector<std::string> kept;
+  auto copy = [&](torch::OrderedDict<std::string, torch::Tensor> dst,
+                  const torch::OrderedDict<std::string, torch::Tensor>& src, const char* what) {
+    for (const auto& p : src) {
+      const torch::Tensor* d = dst.find(p.key());
+      if (!d)
+        throw Error(std::string("init model: ") + what + " '" + p.key() + "' does not exist in the configured net");
+      if (d->sizes() != p.value().sizes())
+        throw Error(std::string("init model: ") + what + " '" + p.key() + "' has shape " +
+                    c10::str(p.value().sizes()) + ", the configured net " + c10::str(d->sizes()));
+      d->detach().copy_(p.value());
+    }
+    for (const auto& p : dst)
+      if (!src.find(p.key())) kept.push_back(p.key());
+  };
+  copy(net.named_parameters(), from.impl().net->named_parameters(), "parameter");
+  copy(net.named_buffers(), from.impl().net->named_buffers(), "buffer");
+  return kept;
 }
 
 void Trainer::Run(const std::function<void(const TrainProgress&)>& progress,

@@ -71,6 +71,11 @@ struct ModelConfig {
   int flow_steps = 4;      // S at the last level
   int intermediate_flow_steps = 0;  // S at levels < K; 0 = flow_steps
   Solver solver = Solver::kEuler;
+  // A learned embedding of the level k >= 1 added to both Action DiTs' conditioning (next to the flow time and the
+  // participant state), so the shared DiTs can answer level k-1's strategies differently at each level. Rows
+  // 1..kMaxLevels, zero-initialised: a net with it starts as the same function as one without. Model files written
+  // without the key build the net without the embedding.
+  bool level_embedding = false;
 
   // Throws rewam::Error naming the field when a value is out of range.
   void Validate() const;
@@ -256,6 +261,12 @@ class Trainer {
   Trainer(Trainer&&) noexcept;
   Trainer& operator=(Trainer&&) noexcept;
   [[nodiscard]] static Trainer Resume(const std::string& checkpoint, std::vector<SceneFeatures> train);
+  // Fine-tuning: copies every parameter and buffer of `from` into the net being trained, matched by name (the
+  // normalisation buffers included, so they replace the ones fitted on the training scenes). A parameter of this
+  // net that `from` lacks keeps its initial value and is returned by name (e.g. the level embedding added to a
+  // model trained without it); a parameter of `from` that this net lacks, or a shape that differs, is an Error.
+  // Call before Run.
+  std::vector<std::string> InitialiseFrom(const Model& from);
 
   // Runs the remaining schedule. `progress` every log_every steps, `validate` at the end of stages (and every
   // val_every steps), `checkpoint_path` written every checkpoint_every steps and at stage ends ("" = never).
