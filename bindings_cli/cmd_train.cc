@@ -52,7 +52,7 @@ struct EvalArgs {
   std::vector<std::string> scenes;
   int modes = -1, levels = -1, flow_steps = -1, intermediate_steps = -1, threads = 2, limit = 0;
   std::uint64_t seed = 0;
-  bool no_interaction = false;
+  bool no_interaction = false, oracle_strategies = false;
   double truncate_at = 0.0;
   std::string solver;
 };
@@ -121,6 +121,7 @@ int RunEval(const EvalArgs& a) {
   o.intermediate_flow_steps = a.intermediate_steps;
   o.seed = a.seed;
   o.interaction = !a.no_interaction;
+  o.oracle_strategies = a.oracle_strategies;
   o.truncate_at = a.truncate_at;
   if (!a.solver.empty()) o.solver = static_cast<int>(model::ParseSolver(a.solver, "--solver"));
   std::cout << model::FormatReport(model::Evaluate(m, scenes, o, a.group_tag));
@@ -163,6 +164,9 @@ void AddTrainCommands(CLI::App& app, Action& run) {
   ev->add_option("--group-tag", eargs->group_tag, "provenance tag that names a scene's group");
   ev->add_option("--threads", eargs->threads, "torch threads");
   ev->add_flag("--no-interaction", eargs->no_interaction, "every level without cross-agent attention");
+  ev->add_flag("--oracle-strategies", eargs->oracle_strategies,
+               "diagnostic: levels >= 1 respond to the logged futures of the others (where they cover 4 s) instead "
+               "of their level k-1 samples");
   ev->add_option("--truncate-at", eargs->truncate_at,
                  "truncated schedule: levels >= 1 start from the previous level re-noised at this flow time (0 = off)");
   ev->callback([eargs, &run]() { run = [eargs]() { return RunEval(*eargs); }; });

@@ -319,7 +319,13 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
     const bool interact = k > 0 && o.interaction;
     std::optional<Strategy> s;
     if (interact) {
-      s = net.MakeStrategy(bg, mode_major(x));
+      torch::Tensor hypotheses = mode_major(x);
+      if (o.oracle_strategies) {
+        const auto full =
+            (bg.future_valid.sum(-1) >= kFutureSteps - 0.5).to(torch::kFloat).view({M, P, 1, 1});
+        hypotheses = full * net.Normalise(bg.future) + (1 - full) * hypotheses;
+      }
+      s = net.MakeStrategy(bg, hypotheses);
       s->level = k;
     }
     if (o.reference_path) {

@@ -338,6 +338,39 @@ TEST_F(LiveModel, TruncatedScheduleKeepsLevelZeroAndChangesTheRest) {
   }
 }
 
+// The oracle diagnostic conditions levels >= 1 on the logged futures: level 0 is unchanged, the others move; a
+// scene without logged futures plans as without the oracle.
+TEST_F(LiveModel, OracleStrategiesChangeOnlyLevelsThatRespond) {
+  const Scene scene = ThreeAgentScene();
+  const SceneFeatures f = ExtractFeatures(scene, model_.Config());
+  ASSERT_GT(f.future_valid.sum(), 0.0f);
+  PlanOptions o;
+  o.seed = 5;
+  const PlanResult plain = model_.Plan(f, o);
+  o.oracle_strategies = true;
+  const PlanResult oracle = model_.Plan(f, o);
+  EXPECT_EQ(LevelDifference(plain, 0, 0), 0.0);
+  double level0 = 0, level1 = 0;
+  for (int m = 0; m < 3; ++m)
+    for (int i = 0; i < 4; ++i)
+      for (int t = 0; t < kFutureSteps; ++t) {
+        level0 = std::max(level0, std::abs(plain.levels[0].poses[m][i][t].x - oracle.levels[0].poses[m][i][t].x));
+        level1 = std::max(level1, std::abs(plain.levels[1].poses[m][i][t].x - oracle.levels[1].poses[m][i][t].x));
+      }
+  EXPECT_EQ(level0, 0.0);
+  EXPECT_GT(level1, 1e-3);
+  Scene present = scene;
+  present.ego.future.clear();
+  for (Agent& a : present.agents) a.future.clear();
+  const SceneFeatures p = ExtractFeatures(present, model_.Config());
+  o.oracle_strategies = false;
+  const PlanResult p_plain = model_.Plan(p, o);
+  o.oracle_strategies = true;
+  const PlanResult p_oracle = model_.Plan(p, o);
+  for (size_t k = 0; k < p_plain.levels.size(); ++k)
+    EXPECT_EQ(p_plain.levels[k].poses[1][1][7].x, p_oracle.levels[k].poses[1][1][7].x) << "level " << k;
+}
+
 TEST_F(LiveModel, ConcurrentPlansOnOneModelMatchSerialPlans) {
   const std::vector<SceneFeatures> scenes{
       ExtractFeatures(ThreeAgentScene(), model_.Config()),

@@ -125,6 +125,11 @@ struct PlanOptions {
   // true: evaluate the DiTs op by op as in training (net.cc) instead of the fused inference path (fast.h); the two
   // agree to about 1e-5 (tests), the reference path is 3-5x slower. For tests and benchmarks.
   bool reference_path = false;
+  // Diagnostic (the value of perfect information about the others' strategies): every level k >= 1 is conditioned
+  // on the logged futures (SceneFeatures::future) of the participants whose logged future covers all 8 steps
+  // instead of their level k-1 samples; the others keep their samples. Changes nothing for scenes without
+  // logged futures.
+  bool oracle_strategies = false;
 };
 
 struct LevelPrediction {
