@@ -17,37 +17,14 @@ namespace {
 
 using testing::MakeScene;
 
+using testing::LevelGap;
+using testing::ThreeAgentScene;
+
 ModelConfig TinyConfig(bool level_embedding) {
-  ModelConfig c;
-  c.d_model = 16;
-  c.heads = 2;
-  c.dit_blocks = 2;
-  c.world_blocks = 1;
-  c.ffn_mult = 2;
-  c.max_agents = 4;
-  c.max_lane_chunks = 6;
-  c.lane_points = 4;
+  ModelConfig c = testing::TinyModelConfig();
   c.levels = 3;
-  c.modes = 3;
-  c.flow_steps = 2;
   c.level_embedding = level_embedding;
   return c;
-}
-
-Scene ThreeAgentScene() {
-  return MakeScene("s3", 8.0, {{12, 0, 0, 6}, {-10, 3.5, 0, 9}, {25, 3.5, 3.14159, 7}});
-}
-
-// Largest pose difference at level k between two plans (every mode and participant).
-double LevelGap(const PlanResult& a, const PlanResult& b, size_t k) {
-  double worst = 0;
-  for (size_t m = 0; m < a.levels[k].poses.size(); ++m)
-    for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
-      for (int t = 0; t < kFutureSteps; ++t) {
-        const Pose2 &p = a.levels[k].poses[m][i][t], &q = b.levels[k].poses[m][i][t];
-        worst = std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
-      }
-  return worst;
 }
 
 TrainConfig TrainTiny(bool level_embedding) {

@@ -18,22 +18,9 @@ namespace {
 
 using testing::AgentSpec;
 using testing::MakeScene;
+using testing::ThreeAgentScene;
 
-ModelConfig TinyConfig() {
-  ModelConfig c;
-  c.d_model = 16;
-  c.heads = 2;
-  c.dit_blocks = 2;
-  c.world_blocks = 1;
-  c.ffn_mult = 2;
-  c.max_agents = 4;
-  c.max_lane_chunks = 6;
-  c.lane_points = 4;
-  c.levels = 2;
-  c.modes = 3;
-  c.flow_steps = 2;
-  return c;
-}
+ModelConfig TinyConfig() { return testing::TinyModelConfig(); }
 
 Eigen::MatrixXf Random(int rows, int cols, unsigned seed) {
   std::mt19937 rng(seed);
@@ -44,10 +31,6 @@ Eigen::MatrixXf Random(int rows, int cols, unsigned seed) {
 }
 
 float MaxAbs(const Eigen::MatrixXf& m) { return m.cwiseAbs().maxCoeff(); }
-
-Scene ThreeAgentScene() {
-  return MakeScene("s3", 8.0, {{12, 0, 0, 6}, {-10, 3.5, 0, 9}, {25, 3.5, 3.14159, 7}});
-}
 
 TEST(LevelWeights, SumToOneAndUniformAtPZero) {
   for (int k = 1; k <= 5; ++k)
@@ -254,12 +237,7 @@ double PlanDifference(const PlanResult& a, const PlanResult& b) {
   double worst = 0;
   EXPECT_EQ(a.levels.size(), b.levels.size());
   for (size_t k = 0; k < std::min(a.levels.size(), b.levels.size()); ++k)
-    for (size_t m = 0; m < a.levels[k].poses.size(); ++m)
-      for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
-        for (int t = 0; t < kFutureSteps; ++t) {
-          const Pose2 &p = a.levels[k].poses[m][i][t], &q = b.levels[k].poses[m][i][t];
-          worst = std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
-        }
+    worst = std::max(worst, testing::LevelGap(a, b, k));
   return worst;
 }
 

@@ -2,10 +2,12 @@
 // speed, ego at the origin at `ego_speed`.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "rewam/core/model.h"
 #include "rewam/core/scene.h"
 
 namespace rewam::model::testing {
@@ -58,6 +60,41 @@ inline Scene MakeScene(const std::string& id, double ego_speed, const std::vecto
   s.route.lane_ids = {"lane0"};
   s.route.command = command;
   return s;
+}
+
+// The tiny model of the model tests: d = 16, 2 heads, 2 DiT blocks of FFN width 2d, 1 world layer, 4 agents, 6 lane
+// chunks of 4 points, K = 2, M = 3, 2 flow steps.
+inline ModelConfig TinyModelConfig() {
+  ModelConfig c;
+  c.d_model = 16;
+  c.heads = 2;
+  c.dit_blocks = 2;
+  c.world_blocks = 1;
+  c.ffn_mult = 2;
+  c.max_agents = 4;
+  c.max_lane_chunks = 6;
+  c.lane_points = 4;
+  c.levels = 2;
+  c.modes = 3;
+  c.flow_steps = 2;
+  return c;
+}
+
+// Three agents: ahead in the ego's lane, behind in the next lane, oncoming in the next lane.
+inline Scene ThreeAgentScene() {
+  return MakeScene("s3", 8.0, {{12, 0, 0, 6}, {-10, 3.5, 0, 9}, {25, 3.5, 3.14159, 7}});
+}
+
+// Largest pose difference (x, y or heading) at level k between two plans, over every mode, participant and step.
+inline double LevelGap(const PlanResult& a, const PlanResult& b, size_t k) {
+  double worst = 0;
+  for (size_t m = 0; m < a.levels[k].poses.size(); ++m)
+    for (size_t i = 0; i < a.levels[k].poses[m].size(); ++i)
+      for (int t = 0; t < kFutureSteps; ++t) {
+        const Pose2 &p = a.levels[k].poses[m][i][t], &q = b.levels[k].poses[m][i][t];
+        worst = std::max({worst, std::abs(p.x - q.x), std::abs(p.y - q.y), std::abs(p.heading - q.heading)});
+      }
+  return worst;
 }
 
 }  // namespace rewam::model::testing
