@@ -2,25 +2,25 @@
 # The main job on bundled data: set up; import the bundled real recordings (data/ngsim-sample: NGSIM US-101,
 # Lankershim and Peachtree in CommonRoad XML) into scenes; summarise them and the bundled synthetic sample; score the
 # baseline planners (logged human, constant velocity, IDM, PDM-Closed) with the PDM Score on both; run ReWAM
-# plan-and-refine with the shipped model (models/rewam-small.pt) on a spread of scenes of both sets, raw
+# plan-and-refine with the shipped model (models/rewam-ngsim.pt) on a spread of scenes of both sets, raw
 # (--solver none) and refined (the default solver), score the plans with `rewam eval` and draw the plans. Everything
 # goes to out/demo/: open out/demo/index.html (the PDMS tables and bar charts, plan pictures of a few scenes).
 #
-# Environment: REWAM_MODEL (default models/rewam-small.pt), REWAM_BUILD_DIR (build), REWAM_DEMO_OUT (out/demo),
+# Environment: REWAM_MODEL (default models/rewam-ngsim.pt), REWAM_BUILD_DIR (build), REWAM_DEMO_OUT (out/demo),
 # DEMO_MODES (8, the model's), DEMO_THREADS (2), DEMO_EVERY_REAL (3: every 3rd real scene for ReWAM),
 # DEMO_EVERY_SYNTHETIC (1: every sample scene), DEMO_REAL (data/ngsim-sample: a folder of CommonRoad XML files).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="${REWAM_BUILD_DIR:-$here/build}"
 out="${REWAM_DEMO_OUT:-$here/out/demo}"
-model="${REWAM_MODEL:-$here/models/rewam-small.pt}"
+model="${REWAM_MODEL:-$here/models/rewam-ngsim.pt}"
 modes="${DEMO_MODES:-8}"
 threads="${DEMO_THREADS:-2}"
 "$here/scripts/setup.sh"
 rewam="$build_dir/bindings_cli/rewam"
 source "$here/scripts/blas_env.sh"
 if [[ ! -f "$model" ]]; then
-  echo "demo: no model at $model (the shipped model is models/rewam-small.pt; set REWAM_MODEL to use another)" >&2
+  echo "demo: no model at $model (the shipped model is models/rewam-ngsim.pt; set REWAM_MODEL to use another)" >&2
   exit 1
 fi
 mkdir -p "$out"
