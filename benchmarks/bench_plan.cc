@@ -1,11 +1,13 @@
 // bench_plan: time per scene of the plan-and-refine Planner (refine/planner.h), the whole call and each stage
 // (features, model = world encoding + levels, refinement, selection), median and p95 of wall and CPU time
 // (process CPU: one scene at a time, so it is this call's), after one warm-up call. A reporting program, not a test.
+// Also the peak resident memory (getrusage) before the first call and after the last.
 //
 //   bench_plan --model MODEL.pt [--scenes SCENES.jsonl] [--n N] [--solver NAME|none] [--levels K] [--modes M]
 //              [--threads T] [--no-refine-agents] [--seed S]
 // Defaults: the Planner's defaults (the model's K and M, kDefaultPlanSolver, agents refined, 1 thread) on the first N = 12
 // scenes of data/synthetic/sample.jsonl. Run with LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-serial.
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -27,6 +29,13 @@ namespace {
 
 // Quantile q in [0, 1], by the harness's NumPy-default percentile.
 double Quantile(const std::vector<double>& v, double q) { return bench::Percentile(v, 100.0 * q); }
+
+// The process's peak resident set so far (getrusage; Linux reports KiB), in MiB.
+double PeakResidentMiB() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;
+}
 
 std::string LoadAverage() {
   std::ifstream f("/proc/loadavg");
@@ -105,6 +114,7 @@ int main(int argc, char** argv) {
                 o.solver.c_str(), o.refine_agents ? "on" : "off", o.threads);
     std::printf("# scenes: the first %zu of %s (one warm-up call on the first, not counted)\n", scenes.size(),
                 scenes_path.c_str());
+    const double peak_loaded = PeakResidentMiB();
     (void)planner.Plan(scenes.front());
     std::vector<double> tw, tc, fw, fc, mw, mc, rw, rc, sw, sc, world;
     std::vector<std::vector<double>> levels;
@@ -139,6 +149,10 @@ int main(int argc, char** argv) {
     Row("refinement", rw, rc);
     Row("selection", sw, sc);
     if (refined > 0) std::printf("refined ego plans feasible: %d of %d\n", feasible, refined);
+    const double peak = PeakResidentMiB();
+    std::printf("peak resident memory: %.1f MiB after loading the model and the scenes, %.1f MiB after planning "
+                "(the calls add %.1f MiB)\n",
+                peak_loaded, peak, peak - peak_loaded);
     std::printf("# load after %s\n", LoadAverage().c_str());
     return 0;
   } catch (const Error& e) {
