@@ -42,6 +42,7 @@ add_library(rewam_model
   src/model/train.cc
   src/model/fast.cc
   src/model/batched.cc
+  src/model/distributed.cc
 )
 add_library(rewam::model ALIAS rewam_model)
 set_target_properties(rewam_model PROPERTIES OUTPUT_NAME rewam_model EXPORT_NAME model)

@@ -20,6 +20,10 @@ add_executable(rewam_model_tests
 )
 target_link_libraries(rewam_model_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_model_tests DISCOVERY_TIMEOUT 60)
+# Data-parallel training over c10d (Gloo) on loopback, the ranks as threads (issue 24).
+add_executable(rewam_distributed_tests core/model/distributed_test.cc)
+target_link_libraries(rewam_distributed_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_distributed_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 # Forging a checkpoint of another format version needs libtorch's archive API: the one test that sees torch headers.
 find_package(Torch REQUIRED)
 add_executable(rewam_model_format_tests core/model/model_format_test.cc)
@@ -43,6 +47,13 @@ add_test(NAME install_and_consume
                  -DDATA=${PROJECT_SOURCE_DIR}/data/commonroad-fixtures/ZAM_Fixture-3_1_T-1.xml
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
 set_tests_properties(install_and_consume PROPERTIES TIMEOUT 600)
+
+# Data-parallel `rewam train` with ranks as processes (issue 24).
+add_executable(rewam_train_dist_cli_tests cli/train_dist_cli_test.cc)
+target_link_libraries(rewam_train_dist_cli_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
+target_compile_definitions(rewam_train_dist_cli_tests PRIVATE REWAM_CLI="$<TARGET_FILE:rewam>")
+add_dependencies(rewam_train_dist_cli_tests rewam)
+gtest_discover_tests(rewam_train_dist_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 
 # Evaluation (PDMS): issue 4.
 add_executable(rewam_eval_tests core/eval/savgol_test.cc core/eval/simulator_test.cc core/eval/pdms_test.cc

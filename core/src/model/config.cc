@@ -187,3 +187,21 @@ void TrainConfig::Validate() const {
 }
 
 }  // namespace rewam::model
+
+namespace rewam::model {
+
+void DistributedOptions::Validate() const {
+  auto check = [](bool ok, const std::string& field, const std::string& why) {
+    if (!ok) throw Error("distributed training: " + field + ": " + why);
+  };
+  check(world_size >= 1, "world size (WORLD_SIZE, --world-size)", "must be >= 1");
+  check(rank >= 0 && rank < world_size, "rank (RANK, --rank)",
+        "must be in 0.." + std::to_string(world_size - 1) + " for a world size of " + std::to_string(world_size));
+  check(local_rank >= 0, "local rank (LOCAL_RANK, --local-rank)", "must be >= 0");
+  check(master_port >= 1 && master_port <= 65535, "master port (MASTER_PORT, --master-port)", "must be in 1..65535");
+  check(world_size == 1 || !master_addr.empty(), "master address (MASTER_ADDR, --master-addr)", "must not be empty");
+  check(std::isfinite(timeout_seconds) && timeout_seconds > 0 && timeout_seconds <= 86400,
+        "timeout (--dist-timeout)", "must be in (0, 86400] seconds");
+}
+
+}  // namespace rewam::model

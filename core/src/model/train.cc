@@ -4,12 +4,18 @@
 // Level k-1 hypotheses that condition level k are the model's own few-step Euler samples, drawn without gradient
 // (spec section 5 default); with probability teacher_forcing per scene the demonstrated trajectories are used
 // instead (only for participants whose logged future covers all 8 steps).
+//
+// Batches and data parallelism: see the Trainer comment in model.h. The random draws of a step (flow noise, flow
+// times, hypothesis noise, teacher-forcing coins) are drawn for the whole global batch from the one training
+// generator, which every rank advances identically, and each rank keeps its rows; the masked means divide by the
+// global batch's mask totals (exact integers), so the ranks' losses add up to the global-batch loss.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <optional>
 
 #include "batched.h"
+#include "distributed.h"
 #include "net.h"
 #include "rewam/core/error.h"
 
@@ -22,6 +28,39 @@ using detail::WorldContext;
 namespace {
 
 const char* kStages[] = {"world", "level1", "levelk"};
+
+int StageIndex(const std::string& s) { return s == "world" ? 0 : s == "level1" ? 1 : s == "levelk" ? 2 : 3; }
+
+std::uint64_t SplitMix64(std::uint64_t x) {
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+// FNV-1a (64 bit) over bytes.
+std::uint64_t Fnv1a(const void* data, size_t bytes, std::uint64_t h = 1469598103934665603ULL) {
+  const auto* p = static_cast<const unsigned char*>(data);
+  for (size_t i = 0; i < bytes; ++i) h = (h ^ p[i]) * 1099511628211ULL;
+  return h;
+}
+std::uint64_t Fnv1a(const std::vector<torch::Tensor>& tensors) {
+  std::uint64_t h = Fnv1a(nullptr, 0);
+  for (const auto& t0 : tensors) {
+    const auto t = t0.contiguous();
+    h = Fnv1a(t.data_ptr(), static_cast<size_t>(t.numel()) * t.element_size(), h);
+  }
+  return h;
+}
+
+// Participants with a loss term in Flow: valid, with at least one logged future step. [S,P]
+torch::Tensor FlowMask(const torch::Tensor& valid, const torch::Tensor& future_valid) {
+  return valid * (future_valid.sum(-1) > 0).to(torch::kFloat);
+}
+// The world forecast's (scene, participant, step) terms. [S,P,T]
+torch::Tensor WorldMask(const torch::Tensor& valid, const torch::Tensor& future_valid) {
+  return future_valid * valid.unsqueeze(-1);
+}
 
 struct FlowTerms {
   torch::Tensor ego, other;
@@ -113,6 +152,18 @@ struct Trainer::State {
   std::string opt_stage;
   std::unique_ptr<torch::optim::AdamW> opt;
   at::Generator gen;
+  std::unique_ptr<detail::DistGroup> group;  // null: one process
+  bool verified = false;                     // the ranks' state was compared (first step)
+  int64_t cursor = 0;                        // global batches drawn in the current stage
+  std::string perm_key;                      // stage and epoch of `perm`
+  torch::Tensor perm;
+  // The batch of the current loss: its rows [slice_begin, slice_begin + S) of a global batch of global_scenes, and
+  // the global batch's mask totals [world, ego, other], each clamped at 1.
+  int64_t global_scenes = 0, slice_begin = 0;
+  torch::Tensor totals;
+
+  int rank() const { return group ? group->rank() : 0; }
+  int world() const { return group ? group->size() : 1; }
 
   detail::NetImpl& net() { return *model.impl().net; }
 
@@ -152,12 +203,37 @@ struct Trainer::State {
     return base * (0.1 + 0.9 * 0.5 * (1.0 + std::cos(3.14159265358979323846 * f)));
   }
 
+  // Global batch c of stage s (model.h): positions [(c mod E) B, (c mod E) B + B) of epoch floor(c / E)'s
+  // permutation, E = floor(n / B) batches per epoch.
+  torch::Tensor GlobalBatch(const std::string& s, int64_t c) {
+    const int64_t B = std::min<int64_t>(cfg.batch_size, n), per_epoch = n / B;
+    const int64_t epoch = c / per_epoch;
+    const std::string key = s + "/" + std::to_string(epoch);
+    if (key != perm_key) {
+      auto g = at::make_generator<at::CPUGeneratorImpl>(
+          SplitMix64(SplitMix64(SplitMix64(cfg.seed) ^ static_cast<std::uint64_t>(StageIndex(s))) ^
+                     static_cast<std::uint64_t>(epoch)));
+      perm = torch::randperm(n, g, torch::kLong);
+      perm_key = key;
+    }
+    return perm.narrow(0, (c % per_epoch) * B, B);
+  }
+
+  // A normal (or uniform) draw for the current batch: the global batch's draw (first dimension global_scenes)
+  // from the training generator, rows [slice_begin, slice_begin + sizes[0]).
+  torch::Tensor Draw(c10::IntArrayRef sizes, bool normal) {
+    std::vector<int64_t> g = sizes.vec();
+    g[0] = global_scenes;
+    auto t = normal ? torch::randn(g, gen, torch::kFloat) : torch::rand(g, gen, torch::kFloat);
+    return g[0] == sizes[0] ? t : t.narrow(0, slice_begin, sizes[0]);
+  }
+
   // One flow-matching term (paper eqs. 13-16) of every participant; `velocity` evaluates the DiTs on (x_r, r).
   FlowTerms Flow(const Batch& b, const torch::Tensor& x0,
                  const std::function<torch::Tensor(const torch::Tensor&, const torch::Tensor&)>& velocity) {
     const int64_t S = b.Scenes(), P = x0.size(1);
-    auto eps = torch::randn(x0.sizes(), gen, torch::kFloat);
-    auto r = torch::rand({S, P}, gen, torch::kFloat);
+    auto eps = Draw(x0.sizes(), true);
+    auto r = Draw({S, P}, false);
     auto rr = r.view({S, P, 1, 1});
     auto xr = (1 - rr) * x0 + rr * eps;
     auto u = eps - x0;
@@ -165,11 +241,11 @@ struct Trainer::State {
     auto err = (v - u).pow(2).mean(-1);  // [S,P,T]
     auto fv = b.future_valid;
     auto li = (err * fv).sum(-1) / fv.sum(-1).clamp_min(1.0);  // [S,P]
-    auto m = b.valid * (fv.sum(-1) > 0).to(torch::kFloat);
+    auto m = FlowMask(b.valid, fv);
     auto me = m.slice(1, 0, 1), mo = m.slice(1, 1, P);
     FlowTerms t;
-    t.ego = (li.slice(1, 0, 1) * me).sum() / me.sum().clamp_min(1.0);
-    t.other = (li.slice(1, 1, P) * mo).sum() / mo.sum().clamp_min(1.0);
+    t.ego = (li.slice(1, 0, 1) * me).sum() / totals[1];
+    t.other = (li.slice(1, 1, P) * mo).sum() / totals[2];
     return t;
   }
 
@@ -178,8 +254,8 @@ struct Trainer::State {
     auto tokens = reference ? n_.world->forward(b).first : detail::TrainWorldTokens(*n_.world, b).first;
     auto pred = n_.world->Forecast(tokens);
     auto target = n_.Normalise(b.future);
-    auto mask = b.future_valid * b.valid.unsqueeze(-1);
-    return ((pred - target).pow(2).mean(-1) * mask).sum() / mask.sum().clamp_min(1.0);
+    auto mask = WorldMask(b.valid, b.future_valid);
+    return ((pred - target).pow(2).mean(-1) * mask).sum() / totals[0];
   }
 
   // L_flow of one batch (header comment). `reference` evaluates the DiTs op by op with the modules of net.cc
@@ -211,7 +287,7 @@ struct Trainer::State {
     };
     auto sample = [&](const Strategy* s, const detail::TrainDits::Level* lv) {
       torch::NoGradGuard g;
-      const auto noise = torch::randn(x0.sizes(), gen, torch::kFloat);
+      const auto noise = Draw(x0.sizes(), true);
       return reference ? n_.Sample(*w, b, noise, cfg.hypothesis_steps, Solver::kEuler, s)
                        : dits->Sample(noise, cfg.hypothesis_steps, Solver::kEuler, lv);
     };
@@ -225,7 +301,7 @@ struct Trainer::State {
     for (int k = 1; k <= k_train; ++k) {
       auto poses = detail::LocalToScene(n_.Denormalise(hyp), b.current).detach();
       if (cfg.teacher_forcing > 0) {
-        auto use = (torch::rand({b.Scenes(), 1, 1, 1}, gen, torch::kFloat) < cfg.teacher_forcing)
+        auto use = (Draw({b.Scenes(), 1, 1, 1}, false) < cfg.teacher_forcing)
                        .to(torch::kFloat) * full;
         poses = use * demo + (1 - use) * poses;
       }
@@ -239,10 +315,81 @@ struct Trainer::State {
     return total;
   }
 
+  // This rank's share of the loss of global batch `cursor` (its slice, the global mask totals).
   torch::Tensor Loss(const std::string& s, int k_train, bool reference) {
-    auto idx = torch::randint(n, {std::min<int64_t>(cfg.batch_size, n)}, gen, torch::kLong);
-    const Batch b = data.Index(idx);
+    const torch::Tensor global = GlobalBatch(s, cursor);
+    global_scenes = global.size(0);
+    slice_begin = global_scenes * rank() / world();
+    const int64_t slice_end = global_scenes * (rank() + 1) / world();
+    {
+      torch::NoGradGuard g;
+      const auto valid = data.valid.index_select(0, global), fv = data.future_valid.index_select(0, global);
+      const auto m = FlowMask(valid, fv);
+      totals = torch::stack({WorldMask(valid, fv).sum(), m.slice(1, 0, 1).sum(), m.slice(1, 1).sum()})
+                   .clamp_min(1.0);
+    }
+    const Batch b = data.Index(global.narrow(0, slice_begin, slice_end - slice_begin));
     return s == "world" ? WorldLoss(b, reference) : ActionLoss(b, k_train, reference);
+  }
+
+  // Before the first step of a group: every rank must hold the same training scenes, train config, position and
+  // parameters (a rank that resumed from another checkpoint, or started fresh, is an error on every rank).
+  void VerifyGroup() {
+    if (!group || verified) return;
+    std::vector<std::pair<std::string, std::uint64_t>> facts = {
+        {"the training scenes (every rank must read the same --train files)",
+         Fnv1a({data.valid, data.history, data.state, data.lanes, data.future, data.future_valid})},
+        {"the train config (thread counts aside)", [this] {
+           TrainConfig c = cfg;
+           c.threads = 1;
+           const std::string j = TrainConfigToJson(c);
+           return Fnv1a(j.data(), j.size());
+         }()},
+        {"the training position (stage, step)",
+         static_cast<std::uint64_t>(StageIndex(stage)) << 48 ^ static_cast<std::uint64_t>(step) << 24 ^
+             static_cast<std::uint64_t>(cursor)},
+        {"the parameters and optimizer (every rank must resume from the same checkpoint; with --resume each rank "
+         "reads --output)",
+         Fnv1a([this] {
+           std::vector<torch::Tensor> t;
+           for (const auto& p : net().parameters()) t.push_back(p);
+           for (const auto& p : net().buffers()) t.push_back(p);
+           if (opt)
+             for (const auto& p : StageParameters(opt_stage)) {
+               const auto it = opt->state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+               if (it == opt->state().end()) continue;
+               const auto& st = static_cast<const torch::optim::AdamWParamState&>(*it->second);
+               t.push_back(st.exp_avg());
+               t.push_back(st.exp_avg_sq());
+             }
+           return t;
+         }())}};
+    // Each 64-bit fact as four exact 16-bit doubles; the maximum of (x, -x) over the ranks is (max, -min).
+    auto v = torch::zeros({2, static_cast<int64_t>(facts.size()), 4}, torch::kDouble);
+    for (size_t i = 0; i < facts.size(); ++i)
+      for (int q = 0; q < 4; ++q) {
+        const double part = static_cast<double>((facts[i].second >> (16 * q)) & 0xffff);
+        v[0][static_cast<int64_t>(i)][q] = part;
+        v[1][static_cast<int64_t>(i)][q] = -part;
+      }
+    group->AllReduceMax(v, "comparing the ranks' state");
+    for (size_t i = 0; i < facts.size(); ++i)
+      if (!torch::equal(v[0][static_cast<int64_t>(i)], -v[1][static_cast<int64_t>(i)]))
+        throw Error("distributed training: rank " + std::to_string(rank()) + ": the ranks disagree on " +
+                    facts[i].first);
+    verified = true;
+  }
+
+  // After backward of this rank's share `loss`: in a group, the stage's gradients become the global batch's (the
+  // sums of the ranks' shares, one bucketed all-reduce, the loss in the last bucket). Returns the global loss.
+  double GlobalLoss(const std::string& s, const torch::Tensor& loss, const std::string& what) {
+    if (!group) return loss.item<double>();
+    std::vector<torch::Tensor> sums;
+    for (const auto& p : StageParameters(s))
+      if (p.grad().defined()) sums.push_back(p.grad());
+    sums.push_back(loss.detach().reshape({1}).clone());
+    group->AllReduceSum(sums, what);
+    return sums.back().item<double>();
   }
 
   // reference_loss: the op-by-op loss; reference_optimizer: libtorch's clip_grad_norm_ and AdamW::step (tests).
@@ -253,9 +400,12 @@ struct Trainer::State {
     for (auto& g : opt->param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
     auto& n_ = net();
     n_.train();
+    VerifyGroup();
     opt->zero_grad();
     torch::Tensor loss = Loss(s, k_train, reference_loss);
     loss.backward();
+    ++cursor;
+    const double value = GlobalLoss(s, loss, "stage " + s + ", step " + std::to_string(k + 1) + ": the gradients");
     if (reference_optimizer) {
       if (cfg.grad_clip > 0) torch::nn::utils::clip_grad_norm_(StageParameters(s), cfg.grad_clip);
       opt->step();
@@ -263,14 +413,20 @@ struct Trainer::State {
       if (cfg.grad_clip > 0) ClipGradNorm(StageParameters(s), cfg.grad_clip);
       AdamWStep(*opt);
     }
-    return loss.item<double>();
+    return value;
   }
 };
 
-Trainer::Trainer(const TrainConfig& config, std::vector<SceneFeatures> train)
+Trainer::Trainer(const TrainConfig& config, std::vector<SceneFeatures> train, const DistributedOptions& dist)
     : state_(std::make_unique<State>(config, Model(config.model, config.seed))) {
   config.Validate();
+  dist.Validate();
   if (train.empty()) throw Error("train: no training scenes");
+  if (static_cast<int64_t>(std::min<size_t>(static_cast<size_t>(config.batch_size), train.size())) <
+      dist.world_size)
+    throw Error("distributed training: the global batch (batch_size " + std::to_string(config.batch_size) +
+                ", " + std::to_string(train.size()) + " training scenes) must have at least one scene per rank (" +
+                std::to_string(dist.world_size) + " ranks)");
   at::set_num_threads(config.threads);
   state_->model.FitNormalisation(train);
   std::vector<const SceneFeatures*> ptrs;
@@ -280,6 +436,7 @@ Trainer::Trainer(const TrainConfig& config, std::vector<SceneFeatures> train)
   while (state_->stage != "done" && state_->StageSteps(state_->stage) == 0) {
     state_->stage = state_->stage == "world" ? "level1" : state_->stage == "level1" ? "levelk" : "done";
   }
+  if (dist.world_size > 1) state_->group = std::make_unique<detail::DistGroup>(dist);
 }
 
 Trainer::~Trainer() = default;
@@ -290,6 +447,8 @@ const Model& Trainer::model() const { return state_->model; }
 Model& Trainer::mutable_model() { return state_->model; }
 std::string Trainer::stage() const { return state_->stage; }
 int Trainer::step() const { return state_->step; }
+int Trainer::rank() const { return state_->rank(); }
+int Trainer::world_size() const { return state_->world(); }
 
 double Trainer::Step(const std::string& stage, int k_train) { return state_->Step(stage, k_train, state_->step); }
 
@@ -302,19 +461,24 @@ double Trainer::LossForTest(const std::string& stage, int k_train, bool referenc
   State& st = *state_;
   st.EnsureOptimizer(stage);
   const auto rng = st.gen.get_state();
+  st.VerifyGroup();
   st.opt->zero_grad();
   const torch::Tensor loss = st.Loss(stage, k_train, reference);
-  if (gradients) {
+  double value = loss.item<double>();
+  if (gradients || st.group) {
     loss.backward();
+    value = st.GlobalLoss(stage, loss, "LossForTest");
+  }
+  if (gradients) {
     gradients->clear();
     for (const auto& p : st.StageParameters(stage)) {
       const auto g = p.grad().defined() ? p.grad().contiguous() : torch::zeros_like(p);
       gradients->insert(gradients->end(), g.data_ptr<float>(), g.data_ptr<float>() + g.numel());
     }
-    st.opt->zero_grad();
   }
+  st.opt->zero_grad();
   st.gen.set_state(rng);
-  return loss.item<double>();
+  return value;
 }
 
 void Trainer::SaveCheckpoint(const std::string& path) const {
@@ -324,6 +488,7 @@ void Trainer::SaveCheckpoint(const std::string& path) const {
   archive.write("trainer_stage", detail::ConfigBytes(state_->stage));
   archive.write("trainer_step", torch::tensor(static_cast<int64_t>(state_->step)));
   archive.write("trainer_rng", state_->gen.get_state());
+  archive.write("trainer_cursor", torch::tensor(state_->cursor));
   if (state_->opt) {
     torch::serialize::OutputArchive opt_archive;
     state_->opt->save(opt_archive);
@@ -339,7 +504,8 @@ void Trainer::SaveCheckpoint(const std::string& path) const {
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "' to '" + path + "'");
 }
 
-Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> train) {
+Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> train,
+                        const DistributedOptions& dist) {
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(path);
@@ -351,7 +517,7 @@ Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> trai
       !archive.try_read("trainer_step", step) || !archive.try_read("trainer_rng", rng))
     throw Error("'" + path + "': not a training checkpoint (a model file without trainer state)");
   const TrainConfig cfg = ParseTrainConfig(detail::BytesToString(cfg_bytes), path + ": trainer_config");
-  Trainer t(cfg, std::move(train));
+  Trainer t(cfg, std::move(train), dist);
   Model loaded = ReadModelArchive(archive, path);
   {
     torch::NoGradGuard g;
@@ -363,6 +529,8 @@ Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> trai
   t.state_->stage = detail::BytesToString(stage);
   t.state_->step = static_cast<int>(step.item<int64_t>());
   t.state_->gen.set_state(rng);
+  torch::Tensor cursor;
+  t.state_->cursor = archive.try_read("trainer_cursor", cursor) ? cursor.item<int64_t>() : t.state_->step;
   torch::Tensor opt_stage;
   if (archive.try_read("trainer_optimizer_stage", opt_stage)) {
     const std::string s = detail::BytesToString(opt_stage);
@@ -395,13 +563,15 @@ void Trainer::Run(const std::function<void(const TrainProgress&)>& progress,
     int done_here = 0;
     double loss_acc = 0.0;
     int loss_n = 0;
+    const bool lead = st.rank() == 0;  // logs, validates and writes checkpoints
     while (st.step < total) {
+      st.cursor = st.step;
       loss_acc += st.Step(s, k_train, st.step);
       ++loss_n;
       ++st.step;
       ++done_here;
       const bool last = st.step == total;
-      if (progress && (st.step % st.cfg.log_every == 0 || last)) {
+      if (lead && progress && (st.step % st.cfg.log_every == 0 || last)) {
         const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         TrainProgress p;
         p.stage = s;
@@ -411,21 +581,27 @@ void Trainer::Run(const std::function<void(const TrainProgress&)>& progress,
         p.lr = st.LearningRate(s, st.step - 1);
         p.samples_per_second = secs > 0 ? done_here * std::min<double>(st.cfg.batch_size, st.n) / secs : 0.0;
         p.eta_seconds = done_here > 0 ? secs / done_here * remaining_total() : 0.0;
+        for (const auto& t : st.StageParameters(s)) p.trained_parameters += t.numel();
         progress(p);
         loss_acc = 0.0;
         loss_n = 0;
       }
-      if (!checkpoint_path.empty() && st.cfg.checkpoint_every > 0 && st.step % st.cfg.checkpoint_every == 0 && !last)
+      if (lead && !checkpoint_path.empty() && st.cfg.checkpoint_every > 0 && st.step % st.cfg.checkpoint_every == 0 &&
+          !last)
         SaveCheckpoint(checkpoint_path);
-      if (validate && st.cfg.val_every > 0 && st.step % st.cfg.val_every == 0 && !last) validate(s, st.model);
+      if (lead && validate && st.cfg.val_every > 0 && st.step % st.cfg.val_every == 0 && !last)
+        validate(s, st.model);
     }
     st.stage = s == "world" ? "level1" : s == "level1" ? "levelk" : "done";
     st.step = 0;
     while (st.stage != "done" && st.StageSteps(st.stage) == 0)
       st.stage = st.stage == "world" ? "level1" : st.stage == "level1" ? "levelk" : "done";
-    if (validate) validate(s, st.model);
-    if (!checkpoint_path.empty()) SaveCheckpoint(checkpoint_path);
+    st.cursor = 0;
+    if (lead && validate) validate(s, st.model);
+    if (lead && !checkpoint_path.empty()) SaveCheckpoint(checkpoint_path);
   }
+  // No rank reports success before rank 0 has written the final checkpoint.
+  if (st.group) st.group->Barrier("end of training");
 }
 
 }  // namespace rewam::model

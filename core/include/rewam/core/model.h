@@ -245,17 +245,45 @@ struct TrainProgress {
   std::string stage;   // "world", "level1", "levelk"
   int step = 0, total = 0;
   double loss = 0.0, samples_per_second = 0.0, eta_seconds = 0.0, lr = 0.0;
+  // Parameters the stage trains, i.e. the floats each rank's gradient all-reduce carries per step.
+  std::int64_t trained_parameters = 0;
+};
+
+// One rank of a data-parallel training group (the torchrun conventions MASTER_ADDR, MASTER_PORT, WORLD_SIZE,
+// RANK, LOCAL_RANK). world_size 1 is single-process training (no group, nothing is connected).
+struct DistributedOptions {
+  std::string master_addr = "127.0.0.1";
+  int master_port = 29500;
+  int world_size = 1;
+  int rank = 0;
+  int local_rank = 0;
+  double timeout_seconds = 600;  // rendezvous and every collective: a peer silent for longer is an error
+
+  // Throws rewam::Error naming the field when a value is out of range.
+  void Validate() const;
 };
 
 // Staged training with resumable checkpoints. A checkpoint holds the model file's content plus the stage, step,
 // optimizer state, train config and the training RNG state; resuming continues where it stopped.
+//
+// Batches: each stage walks epochs of the training set; epoch e of a stage is a permutation of the scenes seeded
+// by (seed, stage, e) and is cut into floor(n / B) global batches of B = min(batch_size, n) scenes (the remainder
+// is dropped for that epoch). Data parallel (world_size W > 1): rank r takes the slice [r B / W, (r + 1) B / W)
+// of every global batch, and draws its random numbers as slices of the global batch's draws, so the W ranks
+// together compute the single-process step on the same global batch: each rank's loss is its share of the
+// global-batch loss (its masked sums over the global masks' totals), the gradients are summed over the ranks by
+// c10d (Gloo) all-reduce, and clipping and AdamW then run identically on every rank. The result equals the
+// single-process run up to the order of floating-point sums. Only rank 0 logs, validates and writes
+// checkpoints; every rank must be given the same training scenes and the same checkpoint (checked at the
+// first step).
 class Trainer {
  public:
-  Trainer(const TrainConfig& config, std::vector<SceneFeatures> train);
+  Trainer(const TrainConfig& config, std::vector<SceneFeatures> train, const DistributedOptions& dist = {});
   ~Trainer();
   Trainer(Trainer&&) noexcept;
   Trainer& operator=(Trainer&&) noexcept;
-  [[nodiscard]] static Trainer Resume(const std::string& checkpoint, std::vector<SceneFeatures> train);
+  [[nodiscard]] static Trainer Resume(const std::string& checkpoint, std::vector<SceneFeatures> train,
+                                      const DistributedOptions& dist = {});
 
   // Runs the remaining schedule. `progress` every log_every steps, `validate` at the end of stages (and every
   // val_every steps), `checkpoint_path` written every checkpoint_every steps and at stage ends ("" = never).
@@ -267,7 +295,8 @@ class Trainer {
   // The loss of the batch that the next Step(stage, k_train) would draw, without an optimisation step, evaluated
   // by the batched training path or (reference = true) op by op with the modules that Velocity uses; when
   // `gradients` is given, the gradient of every parameter the stage trains, flattened in Step's order. The training
-  // RNG is restored, so the two paths see the same batch and random draws (tests).
+  // RNG is restored, so the two paths see the same batch and random draws. In a group (every rank calls it) the
+  // loss and gradients are the global batch's, all-reduced as in Step (tests).
   double LossForTest(const std::string& stage, int k_train, bool reference,
                      std::vector<float>* gradients = nullptr);
   // Step with, optionally, the op-by-op loss (reference_loss) and libtorch's clip_grad_norm_ and
@@ -278,6 +307,8 @@ class Trainer {
   [[nodiscard]] Model& mutable_model();
   [[nodiscard]] std::string stage() const;
   [[nodiscard]] int step() const;
+  [[nodiscard]] int rank() const;
+  [[nodiscard]] int world_size() const;
 
  private:
   struct State;
