@@ -91,6 +91,8 @@ class TrainDistCli : public ::testing::Test {
     std::ofstream(dir_ / "short.json") << "{" << model << R"(, "train": {"world_steps": 3, "level1_steps": 3,
         "levelk_steps": 3, "k_train": 2, "batch_size": 6, "teacher_forcing": 0.5, "warmup_steps": 0,
         "threads": 1, "log_every": 1, "checkpoint_every": 2}})";
+    std::ofstream(dir_ / "zero.json") << "{" << model << R"(, "train": {"world_steps": 0, "level1_steps": 0,
+        "levelk_steps": 0, "batch_size": 6, "threads": 1}})";
     // Far more steps than any test waits for: stopped by a kill.
     std::ofstream(dir_ / "long.json") << "{" << model << R"(, "train": {"world_steps": 10000000, "batch_size": 6,
         "threads": 1, "log_every": 1, "checkpoint_every": 3}})";
@@ -124,13 +126,26 @@ TEST_F(TrainDistCli, TwoLocalRanksTrainTheModelOfOneProcess) {
   EXPECT_NE(two.output.find("rank 0 of 2"), std::string::npos) << two.output;
   // Rank 0 alone logs: one line per step of each stage.
   EXPECT_EQ(std::count(two.output.begin(), two.output.end(), '['), 9) << two.output;
+  const RunResult zero = Rewam("train --config " + Path("zero.json") + " --train " + Path("scenes.jsonl") +
+                               " -o " + Path("zero.pt"));
+  ASSERT_EQ(zero.code, 0) << zero.output;
+  // As in distributed_test.cc: equal to float rounding, except where Adam amplifies the rounding noise of exactly
+  // zero gradients (by up to about lr per step), so the measure is the L2 difference against the L2 movement.
   const auto a = rewam::model::Model::Load(Path("one.pt")).FlatParameters();
   const auto b = rewam::model::Model::Load(Path("two.pt")).FlatParameters();
+  const auto z = rewam::model::Model::Load(Path("zero.pt")).FlatParameters();
   ASSERT_EQ(a.size(), b.size());
-  double worst = 0;
-  for (size_t i = 0; i < a.size(); ++i) worst = std::max(worst, static_cast<double>(std::abs(a[i] - b[i])));
-  std::printf("one process vs two ranks: largest parameter difference %.3g\n", worst);
-  EXPECT_LT(worst, 2e-5);
+  ASSERT_EQ(a.size(), z.size());
+  double worst = 0, diff2 = 0, moved2 = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    worst = std::max(worst, static_cast<double>(std::abs(a[i] - b[i])));
+    diff2 += (a[i] - b[i]) * static_cast<double>(a[i] - b[i]);
+    moved2 += (a[i] - z[i]) * static_cast<double>(a[i] - z[i]);
+  }
+  std::printf("one process vs two ranks: L2 parameter difference %.3g (largest %.3g), L2 movement %.3g\n",
+              std::sqrt(diff2), worst, std::sqrt(moved2));
+  EXPECT_GT(std::sqrt(moved2), 1e-2);
+  EXPECT_LT(std::sqrt(diff2), 2e-3 * std::sqrt(moved2));
 }
 
 TEST_F(TrainDistCli, AKilledRankStopsTheOtherAndTwoRanksResumeFromTheIntactCheckpoint) {

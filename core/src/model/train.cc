@@ -555,7 +555,9 @@ void Trainer::Run(const std::function<void(const TrainProgress&)>& progress,
     }
     return r;
   };
+  bool ran = false;
   while (st.stage != "done") {
+    ran = true;
     const std::string s = st.stage;
     const int total = st.StageSteps(s);
     const int k_train = s == "levelk" ? st.cfg.k_train : 1;
@@ -600,6 +602,8 @@ void Trainer::Run(const std::function<void(const TrainProgress&)>& progress,
     if (lead && validate) validate(s, st.model);
     if (lead && !checkpoint_path.empty()) SaveCheckpoint(checkpoint_path);
   }
+  // A schedule with nothing left (every stage 0 steps, or resumed when done) still leaves its model file.
+  if (!ran && st.rank() == 0 && !checkpoint_path.empty()) SaveCheckpoint(checkpoint_path);
   // No rank reports success before rank 0 has written the final checkpoint.
   if (st.group) st.group->Barrier("end of training");
 }
