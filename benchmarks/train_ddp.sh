@@ -6,7 +6,7 @@
 # it waited for), and the load average before the run. A run with zero steps gives the CPU time of reading the
 # scenes and extracting features, which the report subtracts.
 #
-#   benchmarks/train_ddp.sh BUILD_DIR TRAIN.jsonl [ROUNDS]
+#   [STAGES="world level1"] [LAYOUTS="1x1 2x1"] benchmarks/train_ddp.sh BUILD_DIR TRAIN.jsonl [ROUNDS]
 set -euo pipefail
 build="${1:?build dir}"
 train="${2:?training scenes}"
@@ -44,16 +44,21 @@ run() {  # round stage layout args...
   /usr/bin/time -f "%e %U %S" -o "$work/time" "$rewam" train --config "$work/$stage.json" --train "$train" \
     -o "$work/out.pt" "$@" 2> "$work/log" || { cat "$work/log" >&2; exit 1; }
   local sps
-  sps="$(grep -o '[0-9.]* samples/s' "$work/log" | tail -1 | cut -d' ' -f1)"
+  sps="$(grep -o '[0-9.]* samples/s' "$work/log" | tail -1 | cut -d' ' -f1 || true)"
   read -r wall user sys < "$work/time"
   echo "$round $stage $layout samples/s ${sps:-0} wall $wall cpu $(echo "$user + $sys" | bc) load $load"
   rm -f "$work/out.pt"
 }
 
+# STAGES and LAYOUTS (environment) select a subset; the "none" runs (reading only) happen in round 1.
 for round in $(seq 1 "$rounds"); do
-  for stage in none world level1 levelk; do
-    run "$round" "$stage" 1x1 --threads 1
-    run "$round" "$stage" 1x2 --threads 2
-    run "$round" "$stage" 2x1 --threads 1 --nproc 2
+  for stage in ${STAGES:-$(if [[ $round == 1 ]]; then echo none; fi) world level1 levelk}; do
+    for layout in ${LAYOUTS:-1x1 1x2 2x1}; do
+      case "$layout" in
+        1x1) run "$round" "$stage" 1x1 --threads 1 ;;
+        1x2) run "$round" "$stage" 1x2 --threads 2 ;;
+        2x1) run "$round" "$stage" 2x1 --threads 1 --nproc 2 ;;
+      esac
+    done
   done
 done
