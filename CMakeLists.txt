@@ -59,3 +59,14 @@ endif()
 if(REWAM_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
+
+# The Python module `rewam` (bindings_cli/python): AUTO builds it where pybind11, the Python headers and NumPy are
+# found, ON requires them, OFF skips it. Last, so that its pytest tests see enable_testing().
+set(REWAM_BUILD_PYTHON AUTO CACHE STRING "Build the Python module rewam: AUTO, ON or OFF")
+string(TOUPPER "${REWAM_BUILD_PYTHON}" REWAM_BUILD_PYTHON)
+if(REWAM_BUILD_PYTHON MATCHES "^(ON|1|TRUE|YES)$")
+  set(REWAM_BUILD_PYTHON ON)
+endif()
+if(NOT REWAM_BUILD_PYTHON MATCHES "^(OFF|0|FALSE|NO)$")
+  add_subdirectory(bindings_cli/python)
+endif()

@@ -17,6 +17,7 @@ packages=(
   libboost-dev libpugixml-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   python3-scipy python3-numpy
+  python3-dev pybind11-dev python3-pytest python3-matplotlib
 )
 
 if [[ "${REWAM_SKIP_APT:-0}" != "1" ]]; then

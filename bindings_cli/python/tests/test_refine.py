@@ -1,0 +1,130 @@
+"""The refiner from Python against `rewam refine`: the same plans give the same refined poses and the same report,
+for several backends; sets, verification and threads."""
+import csv
+import threading
+
+import numpy as np
+import pytest
+
+import rewam
+from conftest import SAMPLE, perturbed_plan, read_plans, run_cli, write_plans
+
+# A generous budget so that no solve stops at its deadline: results are then deterministic (refiner.h RefineSet).
+BUDGET = 60.0
+
+
+def csv_field(text):
+    """A text as `rewam refine --report` writes it (commas, newlines and quotes become spaces)."""
+    return text.replace(",", " ").replace("\n", " ").replace('"', " ")
+SCENES = 3
+
+
+@pytest.mark.parametrize("backend", ["ceres", "smooth", "nlopt-slsqp", "ipopt"])
+def test_refine_matches_the_cli(scenes, tmp_path, backend):
+    chosen = scenes[:SCENES]
+    plans = {s.id: perturbed_plan(s, seed=i) for i, s in enumerate(chosen)}
+    write_plans(tmp_path / "plans.jsonl", plans)
+    p = run_cli("refine", SAMPLE, "--plans", tmp_path / "plans.jsonl", "--solver", backend, "-o",
+                tmp_path / "refined.jsonl", "--report", tmp_path / "report.csv", "--time-budget", BUDGET)
+    assert p.returncode == 0, p.stderr
+    refined = read_plans(tmp_path / "refined.jsonl")
+    with open(tmp_path / "report.csv") as f:
+        report = {row["scene_id"]: row for row in csv.DictReader(f)}
+    for s in chosen:
+        r = rewam.refine(plans[s.id], s, backend=backend, time_budget_s=BUDGET)
+        np.testing.assert_array_equal(r["poses"], refined[s.id])
+        row = report[s.id]
+        assert r["source"] == row["source"]
+        assert int(r["feasible"]) == int(row["feasible"])
+        assert int(r["fallback"]) == int(row["fallback"])
+        assert csv_field(r["before"]["summary"]) == row["before"]
+        assert csv_field(r["after"]["summary"]) == row["after"]
+        assert csv_field(r["reason"]) == row["reason"]
+        assert r["backend"] == backend
+
+
+def test_result_holds_arrays_and_the_report(scenes):
+    s = scenes[0]
+    r = rewam.refine(perturbed_plan(s, 1), s, backend="ceres")
+    assert r["poses"].shape == (8, 3)
+    assert r["dense"].shape == (41, 4) and r["dense"][0, 0] == 0.0
+    assert r["states"].shape == (41, 5) and r["controls"].shape == (40, 2)
+    assert r["source"] in {"refined", "enforced", "stopping", "input"}
+    for key in ("before", "after"):
+        v = r[key]
+        assert set(v["checks"]) >= {"lon_accel", "lat_accel", "jerk", "yaw_rate", "drivable", "collision"}
+        assert isinstance(v["feasible"], bool) and isinstance(v["summary"], str)
+        # Feasible: every limit (dynamics and speed included), the drivable area and no collision.
+        assert v["feasible"] == all(c["holds"] for c in v["checks"].values())
+    assert r["feasible"] == r["after"]["feasible"]
+    # The guard ran (a scene and 8 poses): it scored the input and the result.
+    assert "score_before" in r and 0.0 <= r["score_after"]["pdms"] <= 1.0
+
+
+def test_dense_input_without_a_scene():
+    # 40 states at 0.1 s, constant 10 m/s with a sharp lateral wiggle the refiner must smooth.
+    t = np.arange(1, 41) * 0.1
+    x, y = 10.0 * t, 0.8 * np.sin(2.0 * np.pi * t)
+    traj = np.stack([x, y, np.arctan2(np.gradient(y), np.gradient(x))], axis=1)
+    with pytest.raises(ValueError, match="initial"):
+        rewam.refine(traj)
+    r = rewam.refine(traj, initial=rewam.InitialState(speed=10.0), backend="ceres")
+    assert r["poses"].shape == (40, 3)
+    assert r["feasible"] and not r["before"]["feasible"]
+    assert r["guarded"] is False and "score_after" not in r
+    assert not r["drivable_checked"]
+    # Its verification agrees with verify() on the same 41 poses (the refiner's own model quantities aside).
+    v = rewam.verify(r["dense"][:, 1:], initial=rewam.InitialState(speed=10.0))
+    assert set(v) == set(r["after"])
+
+
+def test_options_and_keywords():
+    o = rewam.RefineOptions()
+    assert o.backend == "ipopt" and o.margin == 0.9 and o.time_budget_s == 1.0
+    assert o.weights["position"] == 1.0 and o.limits["lon_jerk"] == 4.13
+    o2 = rewam.RefineOptions(backend="ceres", margin=0.8, weights={"jerk": 0.5})
+    assert (o2.backend, o2.margin, o2.weights["jerk"]) == ("ceres", 0.8, 0.5)
+    o2.limits = {"yaw_rate": 0.5}
+    assert o2.limits["yaw_rate"] == 0.5
+    with pytest.raises(ValueError, match="speed"):
+        rewam.RefineOptions(weights={"speed": 1.0})
+    with pytest.raises(ValueError, match="bogus"):
+        rewam.RefineOptions(backend="bogus")
+    with pytest.raises(TypeError, match="no_such_option"):
+        rewam.refine(np.zeros((8, 3)), initial=rewam.InitialState(), no_such_option=1)
+
+
+def test_refine_set_modes_by_participants(scenes):
+    s = next(sc for sc in scenes if sum(a.present_at_zero for a in sc.agents) >= 1)
+    ids, _ = s.agents_at(0.0)
+    agent = next(a for a in s.agents if a.id == ids[0])
+    # The agent's logged future at 0.5 .. 4.0 s as its "prediction" (box centre).
+    times = 0.5 * np.arange(1, 9)
+    agent_poses = np.stack([np.interp(times, agent.future[:, 0], agent.future[:, c]) for c in (1, 2, 3)], axis=1)
+    modes = np.stack([np.stack([perturbed_plan(s, m), agent_poses]) for m in range(2)])  # (2, 2, 8, 3)
+    out = rewam.refine_set(modes, s, ids=[ids[0]], backend="ceres", threads=2)
+    assert out["poses"].shape == (2, 2, 8, 3)
+    assert len(out["modes"]) == 2 and out["modes"][0]["agents"][0]["id"] == ids[0]
+    np.testing.assert_array_equal(out["poses"][1, 0], out["modes"][1]["ego"]["poses"])
+    with pytest.raises(ValueError, match="ids"):
+        rewam.refine_set(modes, s, ids=[], backend="ceres")
+    with pytest.raises(ValueError, match="not in scene"):
+        rewam.refine_set(modes, s, ids=["nobody"], backend="ceres")
+
+
+def test_threads_refine_concurrently_with_the_same_results(scenes):
+    plans = [(s, perturbed_plan(s, i)) for i, s in enumerate(scenes[:4])]
+    alone = [rewam.refine(p, s, backend="ceres", time_budget_s=BUDGET)["poses"] for s, p in plans]
+    together = [None] * len(plans)
+
+    def work(i):
+        s, p = plans[i]
+        together[i] = rewam.refine(p, s, backend="ceres", time_budget_s=BUDGET)["poses"]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(plans))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for a, b in zip(alone, together):
+        np.testing.assert_array_equal(a, b)
