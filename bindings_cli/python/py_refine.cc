@@ -1,8 +1,11 @@
 // bindings_cli/python/py_refine.cc: the refiner (refine/refiner.h) from NumPy: one trajectory, a set of modes x
 // participants, or the verification alone. The single-trajectory path is the one `rewam refine` runs (RefineSet with
 // the scene's logged agents as obstacles and its drivable area, then GuardWithMetric), so the numbers agree.
+#include <chrono>
 #include <cstdio>
 #include <limits>
+#include <map>
+#include <optional>
 
 #include "bindings.h"
 #include "rewam/core/error.h"
@@ -227,8 +230,10 @@ pyb::dict Refine(const pyb::object& trajectory, const Scene* scene, const pyb::o
   refine::RefineResult r;
   eval::SubScores before, after;
   bool replaced = false;
+  double call_seconds = 0.0;
   {
     pyb::gil_scoped_release release;
+    const auto start = std::chrono::steady_clock::now();
     std::vector<refine::ModeInput> modes(1);
     modes[0].ego = Trajectory::FromPoses(poses, dt, dt);
     std::optional<refine::SceneContext> context;
@@ -241,9 +246,11 @@ pyb::dict Refine(const pyb::object& trajectory, const Scene* scene, const pyb::o
         refine::RefineSet(modes, initial, vehicle, obstacles, context ? &*context : nullptr, set);
     r = std::move(result.modes[0].ego);
     if (guard) replaced = refine::GuardWithMetric(eval::SceneEvaluator(*scene), poses, &r, &before, &after);
+    call_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   pyb::dict d = RefineResultDict(r);
   d["guarded"] = replaced;
+  d["call_seconds"] = call_seconds;
   if (guard) {
     d["score_before"] = SubScoresDict(before, false);
     d["score_after"] = SubScoresDict(after, false);
@@ -409,6 +416,13 @@ pyb::dict VerifyPy(const pyb::object& dense_arg, const pyb::object& initial_arg,
   return VerificationDict(v);
 }
 
+// An optional argument as the object the functions above take (None when absent).
+template <class T>
+pyb::object Obj(const std::optional<T>& value) {
+  return value ? pyb::cast(*value) : pyb::none();
+}
+using WeightMap = std::optional<std::map<std::string, double>>;
+
 constexpr const char* kOptionsDoc =
     "Refiner options (refine/refiner.h RefineOptions; every default is the C++ one). backend: 'ipopt', 'ceres', "
     "'nlopt-slsqp', 'nlopt-auglag' or 'smooth'. margin: fraction of each comfort bound used as the problem's hard "
@@ -427,8 +441,8 @@ void BindRefiner(pyb::module_& m) {
       .def(pyb::init([](const std::string& backend, double margin, double steering_rate_limit, double drivable_margin,
                         double clearance_margin, double obstacle_radius, double clearance_screen, double time_budget_s,
                         int max_iterations, double limit_tolerance, double dynamics_tolerance, bool metric_comfort,
-                        bool offer_enforced, double shooting_knot_interval, const pyb::object& weights,
-                        const pyb::object& limits) {
+                        bool offer_enforced, double shooting_knot_interval, const WeightMap& weights,
+                        const WeightMap& limits) {
              RefineOptions o;
              o.backend = refine::ParseBackend(backend);
              o.margin = margin;
@@ -444,8 +458,8 @@ void BindRefiner(pyb::module_& m) {
              o.metric_comfort = metric_comfort;
              o.offer_enforced = offer_enforced;
              o.shooting_knot_interval = shooting_knot_interval;
-             if (!weights.is_none()) SetWeights(&o.weights, weights.cast<pyb::dict>());
-             if (!limits.is_none()) SetLimits(&o.limits, limits.cast<pyb::dict>());
+             if (weights) SetWeights(&o.weights, Obj(weights).cast<pyb::dict>());
+             if (limits) SetLimits(&o.limits, Obj(limits).cast<pyb::dict>());
              o.Validate();
              return o;
            }),
@@ -520,7 +534,17 @@ void BindRefiner(pyb::module_& m) {
 
   m.def("backends", &refine::BackendNames, "The refiner backends built into this module.");
 
-  m.def("refine", &Refine, pyb::arg("trajectory"), pyb::arg("scene") = pyb::none(), pyb::kw_only(),
+  using Vehicle = std::optional<std::map<std::string, double>>;
+  m.def(
+      "refine",
+      [](const pyb::object& trajectory, const Scene* scene, std::optional<double> dt,
+         std::optional<refine::InitialState> initial, const Vehicle& vehicle, std::optional<std::string> backend,
+         std::optional<RefineOptions> options, std::optional<bool> guard, bool scene_obstacles,
+         const pyb::kwargs& overrides) {
+        return Refine(trajectory, scene, Obj(dt), Obj(initial), Obj(vehicle), Obj(backend), Obj(options), Obj(guard),
+                      scene_obstacles, overrides);
+      },
+      pyb::arg("trajectory"), pyb::arg("scene") = pyb::none(), pyb::kw_only(),
         pyb::arg("dt") = pyb::none(), pyb::arg("initial") = pyb::none(), pyb::arg("vehicle") = pyb::none(),
         pyb::arg("backend") = pyb::none(), pyb::arg("options") = pyb::none(), pyb::arg("guard") = pyb::none(),
         pyb::arg("scene_obstacles") = true,
@@ -540,12 +564,22 @@ guard: apply the NC/DAC rule on the PDM Score (GuardWithMetric, as the CLI does)
 Returns a dict: poses (N, 3) the refined trajectory at the input's times; dense (41, 4) t, x, y, heading at 0.1 s;
 states (41, 5) x, y, heading, v, steering; controls (40, 2) acceleration, steering rate; source ('refined',
 'enforced', 'stopping', 'input'); feasible; fallback; reason; backend; solve_status; solver_message; iterations;
-seconds; cost; cost_terms; mean_displacement, max_displacement (m); before and after: the verification report
+seconds (the solve); call_seconds (wall time of all the C++ work of this call: the scene's drivable field, the
+refinement and the guard, with the GIL released); cost; cost_terms; mean_displacement, max_displacement (m); before and after: the verification report
 of the input and of the result (feasible, summary, checks {name: {holds, worst, time, where, steps}},
 comfort_direct, comfort_metric); guarded, and with the guard score_before / score_after (PDM sub-scores).
 The GIL is released while refining. Bad input raises rewam.Error (a ValueError) naming the field.)doc");
 
-  m.def("refine_set", &RefineSetPy, pyb::arg("poses"), pyb::arg("scene"), pyb::kw_only(),
+  m.def(
+      "refine_set",
+      [](const pyb::object& poses, const Scene& scene, const std::vector<std::string>& ids, std::optional<double> dt,
+         std::optional<std::string> backend, std::optional<RefineOptions> options, int threads, bool refine_agents,
+         bool ego_clearance, double time_budget_s, bool scene_obstacles, std::optional<bool> guard,
+         const pyb::kwargs& overrides) {
+        return RefineSetPy(poses, scene, ids, Obj(dt), Obj(backend), Obj(options), threads, refine_agents,
+                           ego_clearance, time_budget_s, scene_obstacles, Obj(guard), overrides);
+      },
+      pyb::arg("poses"), pyb::arg("scene"), pyb::kw_only(),
         pyb::arg("ids") = std::vector<std::string>{}, pyb::arg("dt") = pyb::none(), pyb::arg("backend") = pyb::none(),
         pyb::arg("options") = pyb::none(), pyb::arg("threads") = 1, pyb::arg("refine_agents") = true,
         pyb::arg("ego_clearance") = true, pyb::arg("time_budget_s") = std::numeric_limits<double>::infinity(),
@@ -563,10 +597,11 @@ Returns {'modes': [{'ego': result, 'agents': [result + 'id' + 'center' (N, 4)]}]
 
   m.def(
       "verify",
-      [](const pyb::object& dense, const pyb::object& initial, const Scene* scene, const pyb::object& vehicle,
-         const pyb::object& metric_poses, bool point_mass, bool scene_obstacles, const pyb::object& options,
-         const pyb::kwargs& overrides) {
-        return VerifyPy(dense, initial, scene, vehicle, metric_poses, point_mass, scene_obstacles, options, overrides);
+      [](const pyb::object& dense, std::optional<refine::InitialState> initial, const Scene* scene,
+         const Vehicle& vehicle, const pyb::object& metric_poses, bool point_mass, bool scene_obstacles,
+         std::optional<RefineOptions> options, const pyb::kwargs& overrides) {
+        return VerifyPy(dense, Obj(initial), scene, Obj(vehicle), metric_poses, point_mass, scene_obstacles,
+                        Obj(options), overrides);
       },
       pyb::arg("dense"), pyb::kw_only(), pyb::arg("initial") = pyb::none(), pyb::arg("scene") = pyb::none(),
       pyb::arg("vehicle") = pyb::none(), pyb::arg("metric_poses") = pyb::none(), pyb::arg("point_mass") = false,
