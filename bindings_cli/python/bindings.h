@@ -13,6 +13,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,19 @@ using Array = pyb::array_t<double, pyb::array::c_style | pyb::array::forcecast>;
 [[nodiscard]] double FiniteValue(const pyb::handle& obj, const std::string& what);
 
 [[nodiscard]] pyb::array_t<double> NewMatrix(pyb::ssize_t rows, pyb::ssize_t cols);
+// An (items.size(), Cols) float64 array whose row i is row(items[i]) (a std::array<double, Cols>).
+template <size_t Cols, class Items, class Row>
+[[nodiscard]] pyb::array_t<double> RowsToArray(const Items& items, Row row) {
+  auto a = NewMatrix(static_cast<pyb::ssize_t>(items.size()), static_cast<pyb::ssize_t>(Cols));
+  double* d = a.mutable_data();
+  for (const auto& item : items) {
+    const std::array<double, Cols> values = row(item);
+    for (size_t c = 0; c < Cols; ++c) *d++ = values[c];
+  }
+  return a;
+}
+// Writes poses as consecutive (x, y, heading) triples from dst on; returns the end.
+double* WritePoses(double* dst, const std::vector<Pose2>& poses);
 [[nodiscard]] pyb::array_t<double> PosesToArray(const std::vector<Pose2>& poses);       // (N, 3)
 [[nodiscard]] pyb::array_t<double> PointsToArray(const std::vector<Vec2>& points);      // (N, 2)
 [[nodiscard]] pyb::array_t<double> TrajectoryToArray(const Trajectory& trajectory);     // (N, 4): t, x, y, heading

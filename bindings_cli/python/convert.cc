@@ -73,57 +73,33 @@ pyb::array_t<double> NewMatrix(pyb::ssize_t rows, pyb::ssize_t cols) {
   return pyb::array_t<double>(std::vector<pyb::ssize_t>{rows, cols});
 }
 
-pyb::array_t<double> PosesToArray(const std::vector<Pose2>& poses) {
-  auto a = NewMatrix(static_cast<pyb::ssize_t>(poses.size()), 3);
-  auto w = a.mutable_unchecked<2>();
-  for (size_t i = 0; i < poses.size(); ++i) {
-    const auto r = static_cast<pyb::ssize_t>(i);
-    w(r, 0) = poses[i].x;
-    w(r, 1) = poses[i].y;
-    w(r, 2) = poses[i].heading;
+double* WritePoses(double* dst, const std::vector<Pose2>& poses) {
+  for (const Pose2& p : poses) {
+    *dst++ = p.x;
+    *dst++ = p.y;
+    *dst++ = p.heading;
   }
-  return a;
+  return dst;
+}
+
+pyb::array_t<double> PosesToArray(const std::vector<Pose2>& poses) {
+  return RowsToArray<3>(poses, [](const Pose2& p) { return std::array<double, 3>{p.x, p.y, p.heading}; });
 }
 
 pyb::array_t<double> PointsToArray(const std::vector<Vec2>& points) {
-  auto a = NewMatrix(static_cast<pyb::ssize_t>(points.size()), 2);
-  auto w = a.mutable_unchecked<2>();
-  for (size_t i = 0; i < points.size(); ++i) {
-    w(static_cast<pyb::ssize_t>(i), 0) = points[i].x();
-    w(static_cast<pyb::ssize_t>(i), 1) = points[i].y();
-  }
-  return a;
+  return RowsToArray<2>(points, [](const Vec2& p) { return std::array<double, 2>{p.x(), p.y()}; });
 }
 
 pyb::array_t<double> TrajectoryToArray(const Trajectory& trajectory) {
-  auto a = NewMatrix(static_cast<pyb::ssize_t>(trajectory.Size()), 4);
-  auto w = a.mutable_unchecked<2>();
-  for (size_t i = 0; i < trajectory.Size(); ++i) {
-    const auto r = static_cast<pyb::ssize_t>(i);
-    const TrajectoryPoint& p = trajectory[i];
-    w(r, 0) = p.t;
-    w(r, 1) = p.pose.x;
-    w(r, 2) = p.pose.y;
-    w(r, 3) = p.pose.heading;
-  }
-  return a;
+  return RowsToArray<4>(trajectory.Points(), [](const TrajectoryPoint& p) {
+    return std::array<double, 4>{p.t, p.pose.x, p.pose.y, p.pose.heading};
+  });
 }
 
 pyb::array_t<double> StatesToArray(const std::vector<ObjectState>& states) {
-  auto a = NewMatrix(static_cast<pyb::ssize_t>(states.size()), 7);
-  auto w = a.mutable_unchecked<2>();
-  for (size_t i = 0; i < states.size(); ++i) {
-    const auto r = static_cast<pyb::ssize_t>(i);
-    const ObjectState& s = states[i];
-    w(r, 0) = s.t;
-    w(r, 1) = s.pose.x;
-    w(r, 2) = s.pose.y;
-    w(r, 3) = s.pose.heading;
-    w(r, 4) = s.vx;
-    w(r, 5) = s.vy;
-    w(r, 6) = s.acceleration;
-  }
-  return a;
+  return RowsToArray<7>(states, [](const ObjectState& s) {
+    return std::array<double, 7>{s.t, s.pose.x, s.pose.y, s.pose.heading, s.vx, s.vy, s.acceleration};
+  });
 }
 
 pyb::dict ComfortDict(const eval::ComfortResult& comfort) {

@@ -85,15 +85,9 @@ class Evaluator {
 
   [[nodiscard]] const Scene& GetScene() const { return *scene_; }
   [[nodiscard]] pyb::array_t<double> PdmClosed() const {
-    const auto& states = evaluator_->PdmClosedStates();
-    auto arr = NewMatrix(static_cast<pyb::ssize_t>(states.size()), 3);
-    auto w = arr.mutable_unchecked<2>();
-    for (size_t i = 0; i < states.size(); ++i) {
-      w(static_cast<pyb::ssize_t>(i), 0) = states[i].x;
-      w(static_cast<pyb::ssize_t>(i), 1) = states[i].y;
-      w(static_cast<pyb::ssize_t>(i), 2) = states[i].heading;
-    }
-    return arr;
+    return RowsToArray<3>(evaluator_->PdmClosedStates(), [](const eval::EgoState& e) {
+      return std::array<double, 3>{e.x, e.y, e.heading};
+    });
   }
   [[nodiscard]] pyb::array_t<double> Centerline() const {
     return PointsToArray(evaluator_->GetCenterline().path.Points());

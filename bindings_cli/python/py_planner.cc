@@ -19,34 +19,14 @@ pyb::dict StageDict(const refine::StageTime& s) {
   return d;
 }
 
-pyb::dict SubScoresShort(const eval::SubScores& s) {
-  pyb::dict d;
-  d["nc"] = s.nc;
-  d["dac"] = s.dac;
-  d["ddc"] = s.ddc;
-  d["ttc"] = s.ttc;
-  d["ep"] = s.ep;
-  d["comfort"] = s.comfort;
-  d["progress_m"] = s.progress;
-  d["pdms"] = s.pdms;
-  return d;
-}
-
 // poses[m][i][t] as an (M, P, T, 3) array.
 pyb::array_t<double> LevelArray(const model::LevelPrediction& level) {
   const size_t M = level.poses.size(), P = M ? level.poses[0].size() : 0, T = P ? level.poses[0][0].size() : 0;
   pyb::array_t<double> a(std::vector<pyb::ssize_t>{static_cast<pyb::ssize_t>(M), static_cast<pyb::ssize_t>(P),
                                                     static_cast<pyb::ssize_t>(T), 3});
-  auto w = a.mutable_unchecked<4>();
-  for (size_t m = 0; m < M; ++m)
-    for (size_t i = 0; i < P; ++i)
-      for (size_t t = 0; t < T; ++t) {
-        const Pose2& p = level.poses[m][i][t];
-        const auto mm = static_cast<pyb::ssize_t>(m), ii = static_cast<pyb::ssize_t>(i), tt = static_cast<pyb::ssize_t>(t);
-        w(mm, ii, tt, 0) = p.x;
-        w(mm, ii, tt, 1) = p.y;
-        w(mm, ii, tt, 2) = p.heading;
-      }
+  double* d = a.mutable_data();
+  for (const auto& mode : level.poses)
+    for (const auto& participant : mode) d = WritePoses(d, participant);
   return a;
 }
 
@@ -61,14 +41,12 @@ pyb::dict ResultDict(const refine::PlannerResult& r) {
   d["reason"] = r.reason;
   const size_t M = r.candidates.size();
   pyb::array_t<double> candidates(std::vector<pyb::ssize_t>{static_cast<pyb::ssize_t>(M), kNavsimPoses, 3});
-  auto w = candidates.mutable_unchecked<3>();
-  for (size_t m = 0; m < M; ++m)
-    for (size_t t = 0; t < r.candidates[m].size() && t < static_cast<size_t>(kNavsimPoses); ++t) {
-      const auto mm = static_cast<pyb::ssize_t>(m), tt = static_cast<pyb::ssize_t>(t);
-      w(mm, tt, 0) = r.candidates[m][t].x;
-      w(mm, tt, 1) = r.candidates[m][t].y;
-      w(mm, tt, 2) = r.candidates[m][t].heading;
-    }
+  double* cand = candidates.mutable_data();
+  for (const auto& candidate : r.candidates) {
+    if (candidate.size() != static_cast<size_t>(kNavsimPoses))
+      throw Error("planner: scene '" + r.scene_id + "': a candidate of " + std::to_string(candidate.size()) + " poses");
+    cand = WritePoses(cand, candidate);
+  }
   d["candidates"] = candidates;
   d["ids"] = r.ids;
   d["valid"] = r.valid;
@@ -91,7 +69,7 @@ pyb::dict ResultDict(const refine::PlannerResult& r) {
     s["progress_m"] = c.progress_m;
     pyb::list worlds;
     for (const auto& ws : c.worlds) {
-      pyb::dict wd = SubScoresShort(ws.scores);
+      pyb::dict wd = SubScoresDict(ws.scores, false);
       wd["world"] = ws.world;
       worlds.append(wd);
     }

@@ -118,27 +118,15 @@ pyb::dict VerificationDict(const refine::Verification& v) {
 }
 
 pyb::array_t<double> StatesArray(const std::vector<BicycleState>& states) {
-  auto a = NewMatrix(static_cast<pyb::ssize_t>(states.size()), 5);
-  auto w = a.mutable_unchecked<2>();
-  for (size_t i = 0; i < states.size(); ++i) {
-    const auto r = static_cast<pyb::ssize_t>(i);
-    w(r, 0) = states[i].x;
-    w(r, 1) = states[i].y;
-    w(r, 2) = states[i].heading;
-    w(r, 3) = states[i].v;
-    w(r, 4) = states[i].steering;
-  }
-  return a;
+  return RowsToArray<5>(states, [](const BicycleState& s) {
+    return std::array<double, 5>{s.x, s.y, s.heading, s.v, s.steering};
+  });
 }
 
 pyb::array_t<double> ControlsArray(const std::vector<BicycleControl>& controls) {
-  auto a = NewMatrix(static_cast<pyb::ssize_t>(controls.size()), 2);
-  auto w = a.mutable_unchecked<2>();
-  for (size_t i = 0; i < controls.size(); ++i) {
-    w(static_cast<pyb::ssize_t>(i), 0) = controls[i].acceleration;
-    w(static_cast<pyb::ssize_t>(i), 1) = controls[i].steering_rate;
-  }
-  return a;
+  return RowsToArray<2>(controls, [](const BicycleControl& u) {
+    return std::array<double, 2>{u.acceleration, u.steering_rate};
+  });
 }
 
 }  // namespace
@@ -352,7 +340,7 @@ pyb::dict RefineSetPy(const pyb::object& poses_arg, const Scene& scene, const st
   auto stacked = pyb::array_t<double>(std::vector<pyb::ssize_t>{static_cast<pyb::ssize_t>(M),
                                                                  static_cast<pyb::ssize_t>(P),
                                                                  static_cast<pyb::ssize_t>(T), 3});
-  auto w = stacked.mutable_unchecked<4>();
+  double* out = stacked.mutable_data();
   for (size_t m = 0; m < M; ++m) {
     const refine::ModeResult& mr = result.modes[m];
     pyb::dict mode;
@@ -363,19 +351,17 @@ pyb::dict RefineSetPy(const pyb::object& poses_arg, const Scene& scene, const st
       ego["score_after"] = SubScoresDict(after[m], false);
     }
     mode["ego"] = ego;
-    const auto put = [&](size_t p, size_t t, const Pose2& q) {
-      const auto mm = static_cast<pyb::ssize_t>(m), pp = static_cast<pyb::ssize_t>(p), tt = static_cast<pyb::ssize_t>(t);
-      w(mm, pp, tt, 0) = q.x;
-      w(mm, pp, tt, 1) = q.y;
-      w(mm, pp, tt, 2) = q.heading;
-    };
-    for (size_t t = 0; t < T; ++t) put(0, t, t < mr.ego.resampled.size() ? mr.ego.resampled[t] : poses[m][0][t]);
+    // Rows of (m, p): the ego's result (its input when the result holds no poses), then each agent's.
+    const auto row = [&](size_t p) { return out + ((m * P + p) * T) * 3; };
+    WritePoses(row(0), mr.ego.resampled.size() == T ? mr.ego.resampled : poses[m][0]);
     pyb::list agent_list;
     for (size_t a = 0; a < agents.size(); ++a) {
       const refine::AgentTrack& track = modes[m].agents[a];
       const refine::Obstacle refined =
           refine_agents ? refine::RefinedObstacle(track, mr.agents[a]) : track.agent;
-      for (size_t t = 0; t < T; ++t) put(a + 1, t, refined.center.PoseAt(dt * static_cast<double>(t + 1)));
+      std::vector<Pose2> at_times;
+      for (size_t t = 0; t < T; ++t) at_times.push_back(refined.center.PoseAt(dt * static_cast<double>(t + 1)));
+      WritePoses(row(a + 1), at_times);
       pyb::dict ad = refine_agents ? RefineResultDict(mr.agents[a]) : pyb::dict();
       ad["id"] = track.agent.id;
       ad["center"] = TrajectoryToArray(refined.center);

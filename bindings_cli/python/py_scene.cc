@@ -34,10 +34,7 @@ pyb::tuple AgentsAt(const Scene& scene, double t) {
           rows.push_back({s.pose.x, s.pose.y, s.pose.heading, s.vx, s.vy, a.length, a.width});
         }
   }
-  auto arr = NewMatrix(static_cast<pyb::ssize_t>(rows.size()), 7);
-  auto w = arr.mutable_unchecked<2>();
-  for (size_t i = 0; i < rows.size(); ++i)
-    for (size_t c = 0; c < 7; ++c) w(static_cast<pyb::ssize_t>(i), static_cast<pyb::ssize_t>(c)) = rows[i][c];
+  const auto arr = RowsToArray<7>(rows, [](const std::array<double, 7>& r) { return r; });
   return pyb::make_tuple(ids, arr);
 }
 

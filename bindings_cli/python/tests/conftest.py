@@ -3,6 +3,7 @@
 import json
 import os
 import subprocess
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +52,21 @@ def read_plans(path):
         for line in f:
             record = json.loads(line)
             out[record["scene_id"]] = np.array(record["poses"], dtype=float)
+    return out
+
+
+def in_threads(fn, count):
+    """[fn(0), ..., fn(count - 1)], each call on its own thread, all started before any is joined."""
+    out = [None] * count
+
+    def work(i):
+        out[i] = fn(i)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(count)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
     return out
 
 

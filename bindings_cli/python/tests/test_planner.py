@@ -1,10 +1,8 @@
 """The planner from Python against `rewam plan`: the same model, scenes and seed give the same plans."""
-import threading
-
 import numpy as np
 
 import rewam
-from conftest import MODEL, SAMPLE, read_plans, run_cli
+from conftest import MODEL, SAMPLE, in_threads, read_plans, run_cli
 
 BUDGET = 60.0  # per trajectory: no solve stops at its deadline, so the plans are deterministic
 SCENES = 2
@@ -38,15 +36,6 @@ def test_plans_from_two_threads_equal_sequential(scenes):
     planner = rewam.Planner(str(MODEL), seed=1, levels=1, modes=2,
                             refine_options=rewam.RefineOptions(time_budget_s=BUDGET))
     alone = [planner.plan(s)["plan"] for s in scenes[:2]]
-    together = [None, None]
-
-    def work(i):
-        together[i] = planner.plan(scenes[i])["plan"]
-
-    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    together = in_threads(lambda i: planner.plan(scenes[i])["plan"], 2)
     for a, b in zip(alone, together):
         np.testing.assert_array_equal(a, b)

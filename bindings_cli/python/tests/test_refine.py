@@ -1,13 +1,11 @@
 """The refiner from Python against `rewam refine`: the same plans give the same refined poses and the same report,
 for several backends; sets, verification and threads."""
 import csv
-import threading
-
 import numpy as np
 import pytest
 
 import rewam
-from conftest import SAMPLE, perturbed_plan, read_plans, run_cli, write_plans
+from conftest import SAMPLE, in_threads, perturbed_plan, read_plans, run_cli, write_plans
 
 # A generous budget so that no solve stops at its deadline: results are then deterministic (refiner.h RefineSet).
 BUDGET = 60.0
@@ -115,16 +113,7 @@ def test_refine_set_modes_by_participants(scenes):
 def test_threads_refine_concurrently_with_the_same_results(scenes):
     plans = [(s, perturbed_plan(s, i)) for i, s in enumerate(scenes[:4])]
     alone = [rewam.refine(p, s, backend="ceres", time_budget_s=BUDGET)["poses"] for s, p in plans]
-    together = [None] * len(plans)
-
-    def work(i):
-        s, p = plans[i]
-        together[i] = rewam.refine(p, s, backend="ceres", time_budget_s=BUDGET)["poses"]
-
-    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(plans))]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    together = in_threads(lambda i: rewam.refine(plans[i][1], plans[i][0], backend="ceres",
+                                                 time_budget_s=BUDGET)["poses"], len(plans))
     for a, b in zip(alone, together):
         np.testing.assert_array_equal(a, b)
