@@ -21,7 +21,8 @@ if(NOT Python3_FOUND OR NOT pybind11_FOUND)
   return()
 endif()
 
-pybind11_add_module(rewam_python MODULE
+# NO_EXTRAS: no link-time optimisation (its serial LTRANS jobs slow the link and warn) and no stripping.
+pybind11_add_module(rewam_python MODULE NO_EXTRAS
   module.cc
   convert.cc
   py_scene.cc
@@ -70,7 +71,8 @@ if(REWAM_BUILD_TESTS)
     foreach(_t ${_rewam_py_tests})
       get_filename_component(_name ${_t} NAME_WE)
       add_test(NAME python_${_name}
-               COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${_t}
+               COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
+                       --basetemp=${PROJECT_BINARY_DIR}/python-tests/${_name} ${_t}
                WORKING_DIRECTORY ${PROJECT_BINARY_DIR})
       set_tests_properties(python_${_name} PROPERTIES TIMEOUT 900 ENVIRONMENT
         "PYTHONPATH=${REWAM_PYTHON_BUILD_DIR};REWAM_CLI=$<TARGET_FILE:rewam>;REWAM_SOURCE_DIR=${PROJECT_SOURCE_DIR};REWAM_BUILD_DIR=${PROJECT_BINARY_DIR};REWAM_CMAKE=${CMAKE_COMMAND};MPLBACKEND=Agg;OPENBLAS_NUM_THREADS=1")
