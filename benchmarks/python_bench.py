@@ -133,7 +133,7 @@ def peer_side_by_side(peer, n, n_fd, backends, budget):
             r, wall, cpu = timed(lambda: rewam.refine(inp["ref"], initial=rewam.InitialState(speed=inp["v0"]),
                                                       backend=b, time_budget_s=budget))
             record("rewam " + b, wall, cpu, r["feasible"], r["dense"][:, 1:], r["poses"], inp)
-        if (i + 1) % 10 == 0:
+        if (i + 1) % 2 == 0:
             print("  peer: %d / %d trajectories" % (i + 1, n), file=sys.stderr, flush=True)
     return rows
 
