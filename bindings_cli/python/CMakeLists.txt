@@ -67,6 +67,7 @@ if(REWAM_BUILD_TESTS)
   if(NOT _rewam_pytest EQUAL 0)
     message(WARNING "rewam Python tests: ${Python3_EXECUTABLE} has no pytest (Debian python3-pytest); not added")
   else()
+    file(MAKE_DIRECTORY ${PROJECT_BINARY_DIR}/python-tests)  # pytest makes only the last level of --basetemp
     file(GLOB _rewam_py_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.py)
     foreach(_t ${_rewam_py_tests})
       get_filename_component(_name ${_t} NAME_WE)
