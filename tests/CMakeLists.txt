@@ -100,3 +100,10 @@ target_link_libraries(rewam_plan_cli_tests PRIVATE GTest::gtest_main rewam_warni
 target_compile_definitions(rewam_plan_cli_tests PRIVATE REWAM_CLI="$<TARGET_FILE:rewam>")
 add_dependencies(rewam_plan_cli_tests rewam)
 gtest_discover_tests(rewam_plan_cli_tests DISCOVERY_TIMEOUT 60)
+
+# The fuzzers' seed corpora and the inputs they found (tests/fuzz/), replayed with the normal build.
+add_executable(rewam_fuzz_regression_tests fuzz/regression_test.cc)
+target_link_libraries(rewam_fuzz_regression_tests PRIVATE rewam::model GTest::gtest_main rewam_warnings)
+target_include_directories(rewam_fuzz_regression_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/fuzz)
+target_compile_definitions(rewam_fuzz_regression_tests PRIVATE REWAM_FUZZ_DIR="${CMAKE_CURRENT_SOURCE_DIR}/fuzz")
+gtest_discover_tests(rewam_fuzz_regression_tests DISCOVERY_TIMEOUT 60)
