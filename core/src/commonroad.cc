@@ -69,8 +69,11 @@ class Reader {
     const pugi::xml_attribute a = n.attribute(attr);
     if (!a) Fail(element, std::string("missing attribute '") + attr + "'");
     char* end = nullptr;
+    errno = 0;
     const long long v = std::strtoll(a.value(), &end, 10);
     if (end == a.value() || *end) Fail(element, std::string("attribute '") + attr + "' = '" + a.value() + "' is not an integer id");
+    // strtoll saturates an id beyond 64 bits: two different ids would read as one.
+    if (errno == ERANGE) Fail(element, std::string("attribute '") + attr + "' = '" + a.value() + "' is out of range");
     return v;
   }
 

@@ -1,6 +1,7 @@
 #include "rewam/core/scene_io.h"
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -134,6 +135,9 @@ class Node {
   }
   std::int64_t Integer() const {
     if (!j_.is_number_integer()) Fail("expected an integer");
+    // JSON integers above 2^63 - 1 parse as unsigned; reading them as int64 would wrap them negative.
+    if (j_.is_number_unsigned() && j_.get<std::uint64_t>() > static_cast<std::uint64_t>(INT64_MAX))
+      Fail("integer " + j_.dump() + " is out of range");
     return j_.get<std::int64_t>();
   }
   std::vector<std::string> Strings() const {

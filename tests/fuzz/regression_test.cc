@@ -2,7 +2,8 @@
 // own functions (replay.h, replay_model.h).
 //
 // tests/fuzz/corpus/NAME/*: every seed is valid input (it reads and keeps every property).
-// tests/fuzz/regressions/NAME/CASE with CASE.expect: an input a fuzzer found that once crashed, hung, broke a
+// tests/fuzz/regressions/NAME/CASE with CASE.expect: an input (found by a fuzzer or while writing the harnesses)
+// that once crashed, hung, broke a
 // property or raised an internal error. It must now raise rewam::Error whose message holds every non-empty line of
 // CASE.expect (the field it names), or, when CASE.expect is the single line "ok", replay without error.
 #include <gtest/gtest.h>
@@ -104,7 +105,7 @@ TEST(FuzzRegressions, FoundInputsGetCleanErrors) {
         ADD_FAILURE() << "not a rewam::Error: " << e.what();
       }
     }
-  std::printf("%d fuzzer-found inputs replayed\n", cases);
+  std::printf("%d regression inputs replayed\n", cases);
 }
 
 }  // namespace

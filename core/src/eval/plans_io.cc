@@ -1,6 +1,7 @@
 #include "rewam/core/eval/plans_io.h"
 
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -37,6 +38,11 @@ std::vector<Pose2> PosesFromJson(const json& j, const std::string& where) {
       v[k] = p[k].get<double>();
       if (!std::isfinite(v[k])) throw Error(at + ": not finite");
     }
+    // Positions within the scenes' plausibility bound (scene.h), as scene coordinates are.
+    for (size_t k = 0; k < 2; ++k)
+      if (std::abs(v[k]) > kMaxSceneCoordinate)
+        throw Error(at + (k == 0 ? ".x" : ".y") + ": magnitude " + json(v[k]).dump() + " exceeds " +
+                    json(kMaxSceneCoordinate).dump() + " m");
     out.push_back({v[0], v[1], v[2]});
   }
   return out;
@@ -75,8 +81,9 @@ PlanRecord PlanRecordFromJson(const std::string& line, const std::string& where)
   if (!j.is_object()) throw Error(where + ": must be a JSON object");
   if (!j.contains("schema") || j["schema"] != "rewam.plans")
     throw Error(where + ".schema: must be \"rewam.plans\"");
+  // Compared as a 64-bit integer: a narrower read would wrap 4294967297 to 1.
   if (!j.contains("version") || !j["version"].is_number_integer() ||
-      j["version"].get<int>() != kPlansSchemaVersion)
+      j["version"].get<std::int64_t>() != kPlansSchemaVersion)
     throw Error(where + ".version: must be " + std::to_string(kPlansSchemaVersion));
   if (!j.contains("scene_id") || !j["scene_id"].is_string() || j["scene_id"].get<std::string>().empty())
     throw Error(where + ".scene_id: must be a non-empty string");
