@@ -3,9 +3,9 @@
 //
 // tests/fuzz/corpus/NAME/*: every seed is valid input (it reads and keeps every property).
 // tests/fuzz/regressions/NAME/CASE with CASE.expect: an input (found by a fuzzer or while writing the harnesses)
-// that once crashed, hung, broke a
-// property or raised an internal error. It must now raise rewam::Error whose message holds every non-empty line of
-// CASE.expect (the field it names), or, when CASE.expect is the single line "ok", replay without error.
+// that once crashed, hung, broke a property, raised an internal error or was silently misread. It must now raise
+// rewam::Error whose message holds every non-empty line of CASE.expect (the field it names), or, when CASE.expect
+// is the single line "ok", replay without error.
 #include <gtest/gtest.h>
 
 #include <algorithm>
