@@ -8,6 +8,7 @@
 // (-rss_limit_mb).
 #pragma once
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <stdexcept>
@@ -53,8 +54,10 @@ inline void RequireScoreInRange(const eval::SceneEvaluator& evaluator, const std
 }
 
 // A scene line (SceneFromJson, as ForEachScene reads a dataset). Properties: what was read writes back
-// (SceneToJson) to text that reads again to the same text (the lossless round trip scene_io.h promises); it can be
-// scored (SceneEvaluator, what `rewam eval` does) on a plan that drives straight on at the ego's speed.
+// (SceneToJson) to text that reads again to the same text (the lossless round trip scene_io.h promises); the PDM
+// Score's inputs can be built from it (drivable map, centreline, the simulated ego on a plan that drives straight
+// on at the ego's speed: finite states). The full SceneEvaluator (PDM-Closed reference included) is left out: it
+// costs seconds per input under the sanitizers, and the plans harness scores plans on a fixed scene.
 inline void ReplaySceneLine(const std::string& line) {
   const Scene scene = SceneFromJson(line, "fuzz.jsonl:1");
   const std::string written = SceneToJson(scene);
@@ -65,10 +68,15 @@ inline void ReplaySceneLine(const std::string& line) {
     Require(false, std::string("a scene that was read does not read back after writing: ") + e.what());
   }
   Require(again == written, "the scene round trip changes the scene:\n" + written + "\n" + again);
-  const eval::SceneEvaluator evaluator(scene);
+  const eval::DrivableMap map = eval::DrivableMap::FromScene(scene);
+  (void)eval::BuildCenterline(scene);
   std::vector<Pose2> poses;
   for (int i = 1; i <= 8; ++i) poses.push_back({0.5 * i * scene.ego.speed, 0.0, 0.0});
-  RequireScoreInRange(evaluator, poses);
+  for (const eval::EgoState& st : eval::SimulatePoses(scene, poses)) {
+    Require(std::isfinite(st.x) && std::isfinite(st.y) && std::isfinite(st.heading),
+            "the simulated ego state is not finite");
+    (void)map.InDrivable({st.x, st.y});
+  }
 }
 
 // The fixed scene plans are scored on: synthetic scene 0 of seed 1.

@@ -1,7 +1,10 @@
 // Feature extraction from a rewam::Scene into the model's fixed-size arrays (no libtorch here).
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <set>
+#include <string>
+#include <utility>
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
@@ -229,6 +232,27 @@ void ModelConfig::Validate() const {
   check(modes >= 1, "modes", "must be >= 1");
   check(flow_steps >= 1, "flow_steps", "must be >= 1");
   check(intermediate_flow_steps >= 0, "intermediate_flow_steps", "must be >= 0");
+  // Upper bounds, so that a config read from a file cannot ask for more memory or time than a machine has: each
+  // size at most kMaxConfigSize (d_model kMaxConfigWidth), and the transformer weights, estimated as
+  // (2 dit_blocks + world_blocks) * (10 + 2 ffn_mult) * d_model^2 (attention, feed-forward, adaLN), at most
+  // kMaxConfigWeights floats.
+  constexpr int kMaxConfigWidth = 4096, kMaxConfigSize = 1024;
+  constexpr double kMaxConfigWeights = 2.5e8, kMaxConfigLength = 1e4;  // floats; m
+  const std::string at_most = "must be <= ";
+  check(d_model <= kMaxConfigWidth, "d_model", at_most + std::to_string(kMaxConfigWidth));
+  for (const auto& [field, v] : {std::pair<const char*, int>{"dit_blocks", dit_blocks}, {"world_blocks", world_blocks},
+                                 {"ffn_mult", ffn_mult}, {"max_lane_chunks", max_lane_chunks},
+                                 {"lane_points", lane_points}, {"modes", modes}, {"flow_steps", flow_steps},
+                                 {"intermediate_flow_steps", intermediate_flow_steps}})
+    check(v <= kMaxConfigSize, field, at_most + std::to_string(kMaxConfigSize));
+  for (const auto& [field, v] : {std::pair<const char*, double>{"lane_chunk_length", lane_chunk_length},
+                                 {"map_radius", map_radius}, {"agent_radius", agent_radius}})
+    check(v <= kMaxConfigLength, field, at_most + "1e4 m");
+  const double weights = (2.0 * dit_blocks + world_blocks) * (10.0 + 2.0 * ffn_mult) * d_model * d_model;
+  char estimate[96];
+  std::snprintf(estimate, sizeof(estimate), "about %.3g transformer weights (at most %.3g)", weights,
+                kMaxConfigWeights);
+  check(weights <= kMaxConfigWeights, "d_model", std::string("with these block counts and ffn_mult: ") + estimate);
 }
 
 }  // namespace rewam::model

@@ -111,13 +111,25 @@ void WriteModelArchive(const Model& model, torch::serialize::OutputArchive& arch
   archive.write("rewam_weights_checksum", torch::tensor(WeightsChecksum(model.impl().net, nullptr)));
 }
 
+namespace {
+// The archive's scalar integer `key` (a one-element integer tensor), else rewam::Error naming it.
+std::int64_t ScalarInteger(const torch::Tensor& t, const char* key, const std::string& path) {
+  if (t.numel() != 1 || !c10::isIntegralType(t.scalar_type(), /*includeBool=*/false))
+    throw Error("'" + path + "': " + key + " must be one integer");
+  return t.item<int64_t>();
+}
+}  // namespace
+
 Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::string& path) {
   torch::Tensor version, config_bytes;
   if (!archive.try_read("rewam_format_version", version) || !archive.try_read("rewam_model_config", config_bytes))
     throw Error("'" + path + "': not a rewam model (no format version or config)");
-  if (version.item<int64_t>() != kModelFormatVersion)
-    throw Error("'" + path + "': model format version " + std::to_string(version.item<int64_t>()) +
-                " (this build reads " + std::to_string(kModelFormatVersion) + ")");
+  const std::int64_t format = ScalarInteger(version, "rewam_format_version", path);
+  if (format != kModelFormatVersion)
+    throw Error("'" + path + "': model format version " + std::to_string(format) + " (this build reads " +
+                std::to_string(kModelFormatVersion) + ")");
+  if (config_bytes.dim() != 1 || config_bytes.scalar_type() != torch::kUInt8)
+    throw Error("'" + path + "': rewam_model_config must be a byte string (1-d uint8 tensor)");
   const ModelConfig config = ModelConfigFromJson(detail::BytesToString(config_bytes), path + ": config");
   Model model(config);
   try {
@@ -131,7 +143,8 @@ Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::strin
     throw Error("'" + path + "': the weights hold NaN or infinite values (first in '" + non_finite + "')");
   // Files written before the checksum existed have none and load as they are.
   torch::Tensor stored;
-  if (archive.try_read("rewam_weights_checksum", stored) && stored.item<int64_t>() != computed)
+  if (archive.try_read("rewam_weights_checksum", stored) &&
+      ScalarInteger(stored, "rewam_weights_checksum", path) != computed)
     throw Error("'" + path + "': the weights do not match their checksum: the file is corrupted");
   return model;
 }
