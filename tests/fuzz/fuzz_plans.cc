@@ -7,11 +7,6 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  for (const std::string& line : rewam::fuzz::Lines({reinterpret_cast<const char*>(data), size})) {
-    try {
-      rewam::fuzz::ReplayPlansLine(line);
-    } catch (const rewam::Error&) {
-    }
-  }
+  rewam::fuzz::ReplayLinesOf(data, size, rewam::fuzz::ReplayPlansLine);
   return 0;
 }

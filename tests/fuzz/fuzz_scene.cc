@@ -2,11 +2,6 @@
 #include "replay.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  for (const std::string& line : rewam::fuzz::Lines({reinterpret_cast<const char*>(data), size})) {
-    try {
-      rewam::fuzz::ReplaySceneLine(line);
-    } catch (const rewam::Error&) {
-    }
-  }
+  rewam::fuzz::ReplayLinesOf(data, size, rewam::fuzz::ReplaySceneLine);
   return 0;
 }

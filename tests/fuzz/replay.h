@@ -47,6 +47,16 @@ inline std::vector<std::string> Lines(std::string_view text) {
   return out;
 }
 
+// A harness's body for JSON Lines: every line through `replay`, a rewam::Error rejecting that line only.
+inline void ReplayLinesOf(const std::uint8_t* data, std::size_t size, void (*replay)(const std::string&)) {
+  for (const std::string& line : Lines({reinterpret_cast<const char*>(data), size})) {
+    try {
+      replay(line);
+    } catch (const Error&) {
+    }
+  }
+}
+
 // Scores 8 poses: sub-scores in [0, 1], or a rewam::Error.
 inline void RequireScoreInRange(const eval::SceneEvaluator& evaluator, const std::vector<Pose2>& poses) {
   const eval::SubScores s = evaluator.Evaluate(poses);
