@@ -8,6 +8,7 @@ option(REWAM_WITH_NLOPT "Build the NLopt backend" ON)
 option(REWAM_BUILD_TESTS "Build the tests" ON)
 option(REWAM_BUILD_BENCHMARKS "Build the benchmarks" ON)
 option(BUILD_SHARED_LIBS "Build shared libraries (keeps solver and model dependencies private)" ON)
+option(REWAM_BUILD_FUZZERS "Build the libFuzzer harnesses in tests/fuzz (clang only; scripts/fuzz.sh)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -37,6 +38,15 @@ endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
+# Fuzzing: every target is instrumented for libFuzzer's coverage and checked by ASan + UBSan (any UB aborts).
+if(REWAM_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "REWAM_BUILD_FUZZERS needs clang (libFuzzer); configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_subdirectory(core)
 add_subdirectory(solvers)
 add_subdirectory(refine)
@@ -58,6 +68,9 @@ if(REWAM_BUILD_TESTS)
 endif()
 if(REWAM_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+if(REWAM_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
 endif()
 
 # The Python module `rewam` (bindings_cli/python): AUTO builds it where pybind11, the Python headers and NumPy are
