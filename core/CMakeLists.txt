@@ -33,6 +33,10 @@ install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 
 # ---- the ReWAM model (libtorch stays private to this library) ------------------------------------------------------
 find_package(Torch REQUIRED)
+# libzip checks a model file's archive (every entry's CRC) before libtorch parses it. Through pkg-config: Debian's
+# libzip CMake package also imports its command-line tools, which libzip-dev does not install.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 add_library(rewam_model
   src/model/features.cc
   src/model/config.cc
@@ -47,7 +51,7 @@ add_library(rewam_model
 add_library(rewam::model ALIAS rewam_model)
 set_target_properties(rewam_model PROPERTIES OUTPUT_NAME rewam_model EXPORT_NAME model)
 target_link_libraries(rewam_model PUBLIC rewam_core
-                                  PRIVATE ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json
+                                  PRIVATE ${TORCH_LIBRARIES} PkgConfig::LIBZIP nlohmann_json::nlohmann_json
                                           $<BUILD_INTERFACE:rewam_warnings>)
 install(TARGETS rewam_model EXPORT rewamTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

@@ -27,8 +27,9 @@ target_link_libraries(rewam_distributed_tests PRIVATE rewam::model GTest::gtest_
 gtest_discover_tests(rewam_distributed_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 # Forging a checkpoint of another format version needs libtorch's archive API: the one test that sees torch headers.
 find_package(Torch REQUIRED)
+find_package(ZLIB REQUIRED)  # the corrupted-weights test recomputes a zip entry's CRC-32
 add_executable(rewam_model_format_tests core/model/model_format_test.cc)
-target_link_libraries(rewam_model_format_tests PRIVATE rewam::model ${TORCH_LIBRARIES} GTest::gtest_main)
+target_link_libraries(rewam_model_format_tests PRIVATE rewam::model ${TORCH_LIBRARIES} GTest::gtest_main ZLIB::ZLIB)
 target_compile_definitions(rewam_model_format_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(rewam_model_format_tests DISCOVERY_TIMEOUT 60)
 target_sources(rewam_core_tests PRIVATE core/synthetic_test.cc core/interaction_test.cc)  # issue 3

@@ -2,9 +2,11 @@
 #include <cmath>
 #include <cstring>
 #include <dlfcn.h>
+#include <zip.h>
 
 #include <chrono>
 #include <cstdio>
+#include <memory>
 #include <ctime>
 #include <mutex>
 #include <optional>
@@ -43,7 +45,57 @@ void SaveArchive(torch::serialize::OutputArchive& archive, const std::string& pa
   if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error("cannot rename '" + tmp + "' to '" + path + "'");
 }
 
+// Reads every entry of the zip archive at `path` to its end with libzip, which checks each entry's CRC-32 against
+// the archive's directory (ZIP_CHECKCONS also checks the directory against the local headers). libtorch 1.13
+// reads archives without checking CRCs and compiles the TorchScript sources inside them, so a damaged file would
+// otherwise reach its parser (which can crash on it) before any of rewam's checks run.
+void CheckArchiveIntegrity(const std::string& path, const std::string& what) {
+  const std::string where = "cannot read " + what + " '" + path + "': ";
+  int code = 0;
+  zip_t* raw = zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &code);
+  if (!raw) {
+    zip_error_t e;
+    zip_error_init_with_code(&e, code);
+    const std::string why = zip_error_strerror(&e);
+    zip_error_fini(&e);
+    throw Error(where + "not an intact archive (" + why + ")");
+  }
+  const std::unique_ptr<zip_t, void (*)(zip_t*)> archive(raw, zip_discard);
+  const zip_int64_t n = zip_get_num_entries(raw, 0);
+  std::vector<char> buffer(1 << 16);
+  for (zip_int64_t i = 0; i < n; ++i) {
+    const char* name = zip_get_name(raw, static_cast<zip_uint64_t>(i), 0);
+    const std::string entry = name ? name : "#" + std::to_string(i);
+    zip_file_t* f = zip_fopen_index(raw, static_cast<zip_uint64_t>(i), 0);
+    if (!f) throw Error(where + "entry '" + entry + "': " + zip_strerror(raw));
+    zip_int64_t got = 0;
+    while ((got = zip_fread(f, buffer.data(), buffer.size())) > 0) {
+    }
+    const std::string why = got < 0 ? zip_file_strerror(f) : "";
+    const int closed = zip_fclose(f);
+    if (got < 0 || closed != 0) {
+      std::string reason = why;
+      if (reason.empty()) {
+        zip_error_t e;
+        zip_error_init_with_code(&e, closed);
+        reason = zip_error_strerror(&e);
+        zip_error_fini(&e);
+      }
+      throw Error(where + "the file is corrupted (entry '" + entry + "': " + reason + ")");
+    }
+  }
+}
+
 }  // namespace
+
+void LoadArchive(torch::serialize::InputArchive& archive, const std::string& path, const std::string& what) {
+  CheckArchiveIntegrity(path, what);
+  try {
+    archive.load_from(path);
+  } catch (const std::exception& e) {
+    throw Error("cannot read " + what + " '" + path + "': " + detail::FirstLine(e.what()));
+  }
+}
 
 namespace {
 // Debian's single-threaded OpenBLAS (libopenblas0-serial, which scripts/setup.sh installs for its speed on small
@@ -151,11 +203,7 @@ Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::strin
 
 Model Model::Load(const std::string& path) {
   torch::serialize::InputArchive archive;
-  try {
-    archive.load_from(path);
-  } catch (const std::exception& e) {
-    throw Error("cannot read model '" + path + "': " + detail::FirstLine(e.what()));
-  }
+  LoadArchive(archive, path, "model");
   return ReadModelArchive(archive, path);
 }
 

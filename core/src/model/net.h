@@ -186,4 +186,7 @@ struct Model::Impl {
 // The model's part of a checkpoint archive (weights, buffers, format version, config).
 void WriteModelArchive(const Model& model, torch::serialize::OutputArchive& archive);
 [[nodiscard]] Model ReadModelArchive(torch::serialize::InputArchive& archive, const std::string& path);
+// archive.load_from(path) after checking that the file is an intact zip archive (every entry's CRC); a damaged or
+// unreadable file is an Error "cannot read WHAT 'PATH': ...".
+void LoadArchive(torch::serialize::InputArchive& archive, const std::string& path, const std::string& what);
 }  // namespace rewam::model

@@ -508,11 +508,7 @@ void Trainer::SaveCheckpoint(const std::string& path) const {
 Trainer Trainer::Resume(const std::string& path, std::vector<SceneFeatures> train,
                         const DistributedOptions& dist) {
   torch::serialize::InputArchive archive;
-  try {
-    archive.load_from(path);
-  } catch (const std::exception& e) {
-    throw Error("cannot read checkpoint '" + path + "': " + detail::FirstLine(e.what()));
-  }
+  LoadArchive(archive, path, "checkpoint");
   torch::Tensor cfg_bytes, stage, step, rng;
   if (!archive.try_read("trainer_config", cfg_bytes) || !archive.try_read("trainer_stage", stage) ||
       !archive.try_read("trainer_step", step) || !archive.try_read("trainer_rng", rng))

@@ -2,7 +2,9 @@
 // such a file needs libtorch's archive API, so this one test file sees torch headers (like the model's sources).
 #include <gtest/gtest.h>
 #include <torch/torch.h>
+#include <zlib.h>
 
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -73,9 +75,39 @@ TEST(ModelFile, CorruptedWeightsAreRefused) {
   const auto at = bytes.find(pattern);
   ASSERT_NE(at, std::string::npos);
   ASSERT_EQ(bytes.find(pattern, at + 1), std::string::npos);
-  auto write_with = [&](const std::string& four) {
+  // With `fix_crc`, the zip entry holding the weight gets the CRC-32 of its new bytes, as a tool that rewrites the
+  // archive would: the archive is intact, the weights are not.
+  auto write_with = [&](const std::string& four, bool fix_crc) {
     std::string b = bytes;
     b.replace(at, 4, four);
+    if (fix_crc) {
+      auto u16 = [&b](size_t i) { return static_cast<size_t>(static_cast<unsigned char>(b[i]) |
+                                                             static_cast<unsigned char>(b[i + 1]) << 8); };
+      auto u32 = [&](size_t i) { return static_cast<std::uint32_t>(u16(i) | u16(i + 2) << 16); };
+      auto put32 = [&b](size_t i, std::uint32_t v) {
+        for (int k = 0; k < 4; ++k) b[i + k] = static_cast<char>(v >> (8 * k) & 0xff);
+      };
+      // PyTorch writes each entry with a data descriptor (flag bit 3): the CRC is in the central directory and in
+      // the descriptor after the data, the local header holds zeros.
+      bool found = false;
+      for (size_t c = b.find(std::string("PK\x01\x02", 4)); c != std::string::npos && !found;
+           c = b.find(std::string("PK\x01\x02", 4), c + 4)) {
+        const size_t local = u32(c + 42), size = u32(c + 20);
+        const size_t data = local + 30 + u16(local + 26) + u16(local + 28);
+        if (at < data || at >= data + size) continue;
+        found = true;
+        const auto crc = static_cast<std::uint32_t>(
+            crc32(0L, reinterpret_cast<const Bytef*>(b.data() + data), static_cast<uInt>(size)));
+        put32(c + 16, crc);
+        if (u16(local + 6) & 0x8) {
+          const bool signed_descriptor = b.compare(data + size, 4, std::string("PK\x07\x08", 4)) == 0;
+          put32(data + size + (signed_descriptor ? 4 : 0), crc);
+        } else {
+          put32(local + 14, crc);
+        }
+      }
+      ASSERT_TRUE(found);
+    }
     std::ofstream(path, std::ios::binary | std::ios::trunc) << b;
   };
   auto error_of = [&]() -> std::string {
@@ -88,11 +120,16 @@ TEST(ModelFile, CorruptedWeightsAreRefused) {
   };
   std::string flipped = pattern;
   flipped[1] = static_cast<char>(flipped[1] ^ 0x10);
-  write_with(flipped);
+  // A flipped bit: the zip entry's CRC no longer matches, refused before libtorch parses the archive.
+  write_with(flipped, false);
+  EXPECT_NE(error_of().find("the file is corrupted (entry '"), std::string::npos) << error_of();
+  EXPECT_NE(error_of().find("CRC error"), std::string::npos) << error_of();
+  // The same bit with the CRC recomputed: the weights' own checksum refuses it.
+  write_with(flipped, true);
   EXPECT_NE(error_of().find("the weights do not match their checksum: the file is corrupted"), std::string::npos)
       << error_of();
   const float nan = std::numeric_limits<float>::quiet_NaN();
-  write_with(std::string(reinterpret_cast<const char*>(&nan), sizeof(nan)));
+  write_with(std::string(reinterpret_cast<const char*>(&nan), sizeof(nan)), true);
   EXPECT_NE(error_of().find("the weights hold NaN or infinite values"), std::string::npos) << error_of();
   std::remove(path.c_str());
   EXPECT_NO_THROW((void)Model::Load(std::string(REWAM_SOURCE_DIR) + "/models/rewam-small.pt"));
