@@ -359,6 +359,11 @@ class CeresSolver final : public Solver {
     bool round_capped = false;
     std::vector<double> c(static_cast<std::size_t>(problem.num_constraints()));
     for (int round = 0; round < (constrained ? co.max_penalty_rounds : 1); ++round) {
+      // The deadline between rounds too: a new round would run at least one iteration past it.
+      if (round > 0 && context.Expired()) {
+        deadline_hit = true;
+        break;
+      }
       const int left = options.max_iterations - iterations;
       so.max_num_iterations = std::max(1, constrained ? std::min(left, co.max_iterations_per_round) : left);
       so.max_solver_time_in_seconds = std::max(1e-3, context.RemainingSeconds());

@@ -412,7 +412,7 @@ class IpoptSolver final : public Solver {
       details.reused_application = true;
     }
     std::string bad_option;
-    if (!SetOptions(options, exact, linear.ipopt_name, context, &bad_option)) {
+    if (!SetOptions(options, exact, linear.ipopt_name, &bad_option)) {
       result->status = SolveStatus::kInvalidInput;
       result->message = "Ipopt rejected option '" + bad_option + "'";
       app_ = nullptr;  // do not keep half-set options
@@ -490,8 +490,7 @@ class IpoptSolver final : public Solver {
   }
 
  private:
-  bool SetOptions(const SolverOptions& options, bool exact, const std::string& linear_solver,
-                  const Context& context, std::string* bad) {
+  bool SetOptions(const SolverOptions& options, bool exact, const std::string& linear_solver, std::string* bad) {
     Ipopt::SmartPtr<Ipopt::OptionsList> o = app_->Options();
     auto str = [&](const char* name, const std::string& value) {
       if (!o->SetStringValue(name, value)) *bad = name;
@@ -511,7 +510,10 @@ class IpoptSolver final : public Solver {
               num("acceptable_constr_viol_tol", options.constraint_tolerance) &&
               integer("acceptable_iter", io.acceptable_iterations) &&
               integer("max_iter", options.max_iterations) &&
-              num("max_cpu_time", std::max(1e-3, std::min(context.RemainingSeconds(), 1e6))) &&
+              // Ipopt 3.11 measures max_cpu_time as the CPU time of the whole process (every thread's, from its
+              // start), so it cannot be a per-solve deadline: switched off (1e6 s); the wall-clock deadline is
+              // checked in intermediate_callback after every iteration.
+              num("max_cpu_time", 1e6) &&
               str("hessian_approximation", exact ? "exact" : "limited-memory") &&
               str("linear_solver", linear_solver) && str("mu_strategy", io.mu_strategy) &&
               // rewam's module in the MA27 slot (ChooseLinearSolver): no MC19 scaling (there is no HSL), the

@@ -1,10 +1,19 @@
 // The NLopt backend through NLopt's C API (see solver.h for the declared behaviour). NLopt's callbacks are C
 // function pointers: each catches everything, records the message and forces a stop.
+// Deadline: nlopt's maxtime and a forced stop from the callbacks once the wall clock passes it. Between two
+// callbacks SLSQP solves its dense least-squares subproblem, which on the refiner's problems can take longer than a
+// whole small budget; so nlopt_optimize runs on a worker thread, and when the deadline passes first the call returns
+// the last point evaluated (status kTimeLimit) and leaves the worker to stop at its next callback, which then no
+// longer touches the problem (the callbacks and the abandonment share one mutex).
 #include <nlopt.h>
 
 #include <algorithm>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
+#include <memory>
+#include <mutex>
+#include <thread>
 #include <vector>
 
 #include "solver_internal.h"
@@ -32,9 +41,22 @@ struct CallbackData {
   std::vector<double> cached_x, c, jac;
   bool cache_valid = false;
   bool cache_ok = false;
+  // Worker thread (see the file comment): `mutex` is held by every callback and by the caller when it gives up;
+  // `abandoned` set means the caller has returned and the problem must not be touched; `last_x` is the last point
+  // the objective was evaluated at; `done` with `code` and `f` when nlopt_optimize returned.
+  std::mutex mutex;
+  std::condition_variable finished;
+  bool abandoned = false, done = false;
+  std::vector<double> last_x, x;
+  double f = 0.0;
+  nlopt_result code = NLOPT_FAILURE;
 };
 
 bool StopRequested(CallbackData* d) {
+  if (d->abandoned) {
+    nlopt_force_stop(d->opt);
+    return true;
+  }
   if (!d->error.empty()) return true;
   if (Clock::now() >= d->deadline) {
     d->deadline_hit = true;
@@ -52,11 +74,13 @@ void Fail(CallbackData* d, const std::string& what) {
 double Objective(unsigned n, const double* x, double* grad, void* data) noexcept {
   auto* d = static_cast<CallbackData*>(data);
   try {
-    ++d->evaluations;
+    const std::lock_guard<std::mutex> lock(d->mutex);
     if (StopRequested(d)) {
       if (grad != nullptr) std::fill(grad, grad + n, 0.0);
       return HUGE_VAL;
     }
+    ++d->evaluations;
+    d->last_x.assign(x, x + n);
     double f = 0.0;
     const bool ok = grad != nullptr ? d->problem->EvalCostGradient(x, &f, grad) : d->problem->EvalCost(x, &f);
     if (!ok) Fail(d, "the cost could not be evaluated (a functor failed or gave a non-finite value)");
@@ -110,6 +134,7 @@ void Inequalities(unsigned m, double* result, unsigned n, const double* x, doubl
                   void* data) noexcept {
   auto* d = static_cast<CallbackData*>(data);
   try {
+    const std::lock_guard<std::mutex> lock(d->mutex);
     Constraints(d->inequalities, m, result, n, x, grad, d);
   } catch (const std::exception& e) {
     Fail(d, std::string("exception in the constraints: ") + e.what());
@@ -121,6 +146,7 @@ void Inequalities(unsigned m, double* result, unsigned n, const double* x, doubl
 void Equalities(unsigned m, double* result, unsigned n, const double* x, double* grad, void* data) noexcept {
   auto* d = static_cast<CallbackData*>(data);
   try {
+    const std::lock_guard<std::mutex> lock(d->mutex);
     Constraints(d->equalities, m, result, n, x, grad, d);
   } catch (const std::exception& e) {
     Fail(d, std::string("exception in the constraints: ") + e.what());
@@ -162,7 +188,8 @@ class NloptSolver final : public Solver {
     nlopt_algorithm algorithm = NLOPT_LD_SLSQP;
     if (no.algorithm == NloptOptions::Algorithm::kAuglagLbfgs) algorithm = NLOPT_LD_AUGLAG;
     if (no.algorithm == NloptOptions::Algorithm::kMma) algorithm = NLOPT_LD_MMA;
-    OptPtr opt(nlopt_create(algorithm, n));
+    // Shared with the worker thread, which may outlive this call (see the file comment).
+    const std::shared_ptr<std::remove_pointer_t<nlopt_opt>> opt(nlopt_create(algorithm, n), OptDeleter());
     if (!opt) {
       result->status = SolveStatus::kNumericalFailure;
       result->message = "nlopt_create failed";
@@ -171,7 +198,8 @@ class NloptSolver final : public Solver {
     NloptDetails details;
     details.algorithm = nlopt_algorithm_name(algorithm);
 
-    CallbackData data;
+    const auto shared = std::make_shared<CallbackData>();
+    CallbackData& data = *shared;
     data.problem = &problem;
     data.opt = opt.get();
     data.deadline = context.deadline;
@@ -226,14 +254,44 @@ class NloptSolver final : public Solver {
     result->setup_seconds = SecondsSince(t_setup);
 
     const Clock::time_point t_solve = Clock::now();
-    double f = 0.0;
-    const nlopt_result code = nlopt_optimize(opt.get(), x.data(), &f);
+    data.x = std::move(x);
+    std::thread worker([shared, opt] {
+      double f = 0.0;
+      const nlopt_result code = nlopt_optimize(opt.get(), shared->x.data(), &f);
+      const std::lock_guard<std::mutex> lock(shared->mutex);
+      shared->f = f;
+      shared->code = code;
+      shared->done = true;
+      shared->finished.notify_all();
+    });
+    std::unique_lock<std::mutex> lock(data.mutex);
+    bool abandoned = false;
+    if (context.deadline == Clock::time_point::max()) {
+      data.finished.wait(lock, [&] { return data.done; });
+    } else if (!data.finished.wait_until(lock, context.deadline, [&] { return data.done; })) {
+      data.abandoned = true;  // no callback runs now (this thread holds the mutex), and none will touch the problem
+      data.deadline_hit = true;
+      abandoned = true;
+    }
+    const nlopt_result code = abandoned ? NLOPT_MAXTIME_REACHED : data.code;
+    x = abandoned ? (data.last_x.size() == n ? data.last_x : std::vector<double>(context.x0, context.x0 + n))
+                  : data.x;
+    const int evaluations = data.evaluations;
+    lock.unlock();
+    if (abandoned) {
+      worker.detach();  // it stops at its next callback and frees what it shares
+    } else {
+      worker.join();
+    }
     result->solve_seconds = SecondsSince(t_solve);
+    if (abandoned) {
+      for (unsigned i = 0; i < n; ++i) x[i] = std::clamp(x[i], problem.lower()[i], problem.upper()[i]);
+    }
 
     details.result_code = static_cast<int>(code);
     details.result_name = nlopt_result_to_string(code);
-    details.function_evaluations = data.evaluations;
-    result->iterations = data.evaluations;
+    details.function_evaluations = evaluations;
+    result->iterations = evaluations;
     result->x = Eigen::Map<const Eigen::VectorXd>(x.data(), n);
     result->message = details.result_name;
     switch (code) {
@@ -259,13 +317,16 @@ class NloptSolver final : public Solver {
         result->status = SolveStatus::kNumericalFailure;
         break;
     }
-    if (!data.error.empty()) {
+    lock.lock();  // the worker may still be running when it was abandoned
+    if (!data.error.empty() && !abandoned) {
       result->status = SolveStatus::kNumericalFailure;
       result->message = data.error;
     } else if (data.deadline_hit) {
       result->status = SolveStatus::kTimeLimit;
-      result->message = "deadline reached after " + std::to_string(data.evaluations) + " evaluations";
+      result->message = "deadline reached after " + std::to_string(evaluations) + " evaluations" +
+                        (abandoned ? " (inside an iteration: the last point evaluated)" : "");
     }
+    lock.unlock();
     result->details = details;
   }
 };

@@ -15,8 +15,8 @@
 //
 // Backends and their declared behaviour:
 //   ipopt  the full NLP; exact sparse Jacobian; exact Hessian of the Lagrangian (second-order AD) or limited
-//          memory (IpoptOptions::hessian). Deadline via the intermediate callback (Ipopt checks max_cpu_time
-//          only between iterations and in CPU time). All Ipopt calls hold one process-wide mutex (MUMPS is
+//          memory (IpoptOptions::hessian). Deadline: the wall clock, checked in the intermediate callback after
+//          every iteration (max_cpu_time is off: Ipopt 3.11 counts the CPU time of the whole process). All Ipopt calls hold one process-wide mutex (MUMPS is
 //          not thread-safe), so Ipopt solves from several threads run one at a time. A Solver keeps its
 //          IpoptApplication between solves (IpoptOptions::reuse_application) to amortise set-up.
 //   nlopt  SLSQP (equalities and inequalities), AUGLAG around L-BFGS (equalities and inequalities), MMA
