@@ -61,3 +61,7 @@ target_compile_definitions(bench_plan PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE
 # The interaction-intensity score and its parts per scene, CSV (a reporting program; scripts/interaction_report.py).
 add_executable(interaction_parts interaction_parts.cc)
 target_link_libraries(interaction_parts PRIVATE rewam::core rewam_warnings)
+# Reliability of the refiner's verdict and deadlines (issue 28): a reporting program, see its header.
+add_executable(bench_feasible bench_feasible.cc)
+target_link_libraries(bench_feasible PRIVATE rewam::refine rewam_warnings)
+target_compile_definitions(bench_feasible PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

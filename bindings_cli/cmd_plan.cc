@@ -60,6 +60,7 @@ json RefineJson(const refine::RefineResult& r) {
           {"solver_message", r.solver_message},
           {"drivable_checked", r.drivable_checked},
           {"iterations", r.iterations},
+          {"deadline_hits", r.deadline_hits},
           {"seconds", r.seconds},
           {"mean_displacement", r.mean_displacement},
           {"max_displacement", r.max_displacement},
@@ -224,6 +225,7 @@ int RunPlan(const PlanArgs& a) {
   std::vector<IndexEntry> entries;
   std::vector<double> totals;
   int count = 0;
+  long long deadline_hits = 0;  // refinements cut short by --time-budget (RefineResult::deadline_hits)
   std::size_t position = 0;
   ForEachScene(a.scenes, [&](Scene&& scene) {
     if (a.max_scenes >= 0 && count >= a.max_scenes) return false;
@@ -231,6 +233,10 @@ int RunPlan(const PlanArgs& a) {
     ++count;
     const refine::PlannerResult r = planner.Plan(scene);
     totals.push_back(r.timing.total.wall_ms);
+    for (const refine::ModeResult& m : r.refined) {
+      deadline_hits += m.ego.deadline_hits;
+      for (const refine::RefineResult& ag : m.agents) deadline_hits += ag.deadline_hits;
+    }
     eval::PlanRecord rec;
     rec.scene_id = scene.id;
     rec.planner = "rewam-K" + std::to_string(r.levels) + "-M" + std::to_string(r.modes) + "-" + r.solver;
@@ -284,7 +290,8 @@ int RunPlan(const PlanArgs& a) {
   std::sort(totals.begin(), totals.end());
   std::cout << "plan (K " << (o.levels < 0 ? planner.GetModel().Config().levels : o.levels) << ", solver "
             << a.solver << "): " << records.size() << " scenes, median " << totals[totals.size() / 2]
-            << " ms per scene (wall)\n";
+            << " ms per scene (wall); refinement deadline hits " << deadline_hits
+            << (deadline_hits == 0 ? " (the plans do not depend on the machine's load)" : " (see --details)") << "\n";
   return 0;
 }
 

@@ -7,7 +7,8 @@
 // predictions), with the scene's drivable area; a refined plan with a lower NC or DAC than its input (scored
 // by the PDMS evaluator) is replaced by the input (flagged). The report has one row per trajectory: what was
 // returned (refined / enforced / stopping / input), whether it is feasible, the checks that failed before and
-// after, displacement, iterations, time and the reason for a fallback.
+// after, displacement, iterations, deadline hits (RefineResult::deadline_hits: > 0 when the time budget cut the
+// refinement short, the only way its result can depend on the machine's load), time and the reason for a fallback.
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -62,8 +63,8 @@ int RunRefine(const RefineArgs& a) {
   std::ostringstream report;
   report
       << "scene_id,mode,source,feasible,fallback,before,after,mean_displacement,max_displacement,iterations,"
-         "seconds,reason\n";
-  int trajectories = 0, feasible = 0, fallbacks = 0, before_ok = 0;
+         "deadline_hits,seconds,reason\n";
+  int trajectories = 0, feasible = 0, fallbacks = 0, before_ok = 0, deadline_hits = 0, cut = 0;
   const auto start = std::chrono::steady_clock::now();
   std::set<std::string> matched;
   std::size_t position = 0;
@@ -101,9 +102,12 @@ int RunRefine(const RefineArgs& a) {
       feasible += r.feasible ? 1 : 0;
       fallbacks += r.fallback ? 1 : 0;
       before_ok += r.before.Feasible() ? 1 : 0;
+      deadline_hits += r.deadline_hits;
+      cut += r.deadline_hits > 0 ? 1 : 0;
       report << Csv(scene.id) << ',' << m << ',' << refine::ToString(r.source) << ',' << r.feasible << ','
              << r.fallback << ',' << Csv(r.before.Summary()) << ',' << Csv(r.after.Summary()) << ','
-             << r.mean_displacement << ',' << r.max_displacement << ',' << r.iterations << ',' << r.seconds
+             << r.mean_displacement << ',' << r.max_displacement << ',' << r.iterations << ',' << r.deadline_hits
+             << ',' << r.seconds
              << ',' << Csv(r.reason) << '\n';
     }
     out.push_back(std::move(record));
@@ -118,7 +122,8 @@ int RunRefine(const RefineArgs& a) {
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cout << "refine (" << a.solver << "): " << out.size() << " scenes, " << trajectories
             << " trajectories in " << secs << " s; feasible before " << before_ok << ", after " << feasible
-            << "; fallbacks " << fallbacks << "\n";
+            << "; fallbacks " << fallbacks << "; deadline hits " << deadline_hits << " (" << cut
+            << " trajectories cut short by --time-budget, the others are independent of the machine's load)\n";
   // A plan whose scene is not in the dataset cannot be refined (no map, agents or initial state). It is not
   // dropped in silence: the refined plans are written, and the run fails naming the others.
   if (matched.size() < plans.size()) {

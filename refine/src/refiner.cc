@@ -300,9 +300,14 @@ bool Verification::LimitsHold() const {
   }
   return comfort_direct.Comfortable();
 }
-bool Verification::Feasible() const {
+bool Verification::PlanHolds() const {
   return LimitsHold() && (*this)[Check::kDrivable].Holds() && (*this)[Check::kCollision].Holds();
 }
+bool Verification::MetricHolds() const {
+  return !metric_computed ||
+         (comfort_metric.Comfortable() && metric_off_drivable_steps == 0 && metric_collision_steps == 0);
+}
+bool Verification::Feasible() const { return PlanHolds() && MetricHolds(); }
 int Verification::FailedLimits() const {
   int n = 0;
   for (Check c : {Check::kLonAccel, Check::kLatAccel, Check::kLonJerk, Check::kJerk, Check::kYawRate,
@@ -335,6 +340,10 @@ std::string Verification::Summary() const {
   }
   if (metric_off_drivable_steps > 0) {
     os << (any ? "; " : "") << "metric leaves the drivable area (" << metric_off_drivable_steps << " steps)";
+    any = true;
+  }
+  if (metric_collision_steps > 0) {
+    os << (any ? "; " : "") << "metric collides (" << metric_collision_steps << " steps)";
     any = true;
   }
   if (!any) return "all checks hold";
@@ -394,21 +403,36 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       jerk[k] = std::hypot(lon_jerk[k], j_lat);
     }
   } else {
-    // Speed at mid-steps, then everything at the samples by differences (the first sample from the initial
-    // state).
+    // Velocity vectors at mid-steps (t = k + 1/2) and, at t = 0, the initial state's (its speed along its
+    // heading). The acceleration at sample k is the change of the velocity vector around it: from t = 0 to the
+    // first mid-step (half a step) at k = 0, between mid-steps k - 1/2 and k + 1/2 after; lon / lat are its
+    // components along / across the heading at k. So a plan that does not continue the initial speed, or moves
+    // sideways (which a bicycle's rear axle cannot), breaks the acceleration bounds where it does.
+    std::vector<Vec2> vel(n - 1);
     std::vector<double> mid(n - 1);
     for (int k = 0; k + 1 < n; ++k) {
-      const double dx = (x[k + 1] - x[k]) / kDt, dy = (y[k + 1] - y[k]) / kDt;
+      vel[k] = Vec2((x[k + 1] - x[k]) / kDt, (y[k + 1] - y[k]) / kDt);
       const double hm = 0.5 * (h[k] + h[k + 1]);
-      mid[k] = point_mass ? std::hypot(dx, dy) : dx * std::cos(hm) + dy * std::sin(hm);
+      mid[k] = point_mass ? vel[k].norm() : vel[k].x() * std::cos(hm) + vel[k].y() * std::sin(hm);
     }
+    const Vec2 v0 = initial.speed * Vec2(std::cos(initial.pose.heading), std::sin(initial.pose.heading));
     speed[0] = initial.speed;
     for (int k = 1; k < n; ++k) speed[k] = k + 1 < n ? 0.5 * (mid[k - 1] + mid[k]) : mid[k - 1];
-    accel[0] = initial.acceleration;
-    for (int k = 1; k < n; ++k) accel[k] = k + 1 < n ? (mid[k] - mid[k - 1]) / kDt : accel[k - 1];
     yaw_rate[0] = point_mass ? 0.0 : initial.speed * std::tan(initial.steering) / L;
     for (int k = 1; k < n; ++k) yaw_rate[k] = (h[k] - h[k - 1]) / kDt;
-    for (int k = 0; k < n; ++k) lat[k] = speed[k] * yaw_rate[k];
+    for (int k = 0; k < n; ++k) {
+      if (point_mass) {
+        // Pedestrians: the rate of the speed (no heading to resolve it along), checked from the first step.
+        accel[k] = k == 0 ? initial.acceleration : (k + 1 < n ? (mid[k] - mid[k - 1]) / kDt : accel[k - 1]);
+        lat[k] = speed[k] * yaw_rate[k];
+        continue;
+      }
+      const Vec2 a_vec = k == 0 ? Vec2((vel[0] - v0) / (0.5 * kDt))
+                                : (k + 1 < n ? Vec2((vel[k] - vel[k - 1]) / kDt) : Vec2(0.0, 0.0));
+      const Vec2 along(std::cos(h[k]), std::sin(h[k]));
+      accel[k] = k + 1 < n ? a_vec.dot(along) : accel[k - 1];
+      lat[k] = k + 1 < n ? along.x() * a_vec.y() - along.y() * a_vec.x() : lat[k - 1];
+    }
     yaw_accel[0] = 0.0;
     lon_jerk[0] = 0.0;
     jerk[0] = 0.0;
@@ -459,23 +483,26 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       if (worst_i >= 0) Record(v[Check::kDrivable], worst, k * kDt, kCorner[worst_i]);
     }
   }
-  // Collisions by oriented boxes (exact). Obstacles overlapping at t = 0 are skipped (nothing can fix them).
+  // Collisions by oriented boxes (exact), at every step from t = 0: an obstacle already overlapping at t = 0
+  // counts (nothing can fix it, but the score sees it; the problem leaves it out, formulation.cc).
   const auto box_at = [&](int k) {
     return point_mass ? OrientedBox{dense[k], vehicle.length, vehicle.width} : vehicle.BoxAt(dense[k]);
   };
-  for (const Obstacle& ob : obstacles) {
-    if (ob.center.Empty()) continue;
-    const auto ob_box = [&](double t) { return OrientedBox{ob.center.PoseAt(t), ob.length, ob.width}; };
-    if (ob.center.StartTime() <= 1e-9 && eval::BoxesIntersect(box_at(0).Corners(), ob_box(0.0).Corners()))
-      continue;
-    for (int k = 1; k < n; ++k) {
-      const double t = k * kDt;
-      if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
-      if (eval::BoxesIntersect(box_at(k).Corners(), ob_box(t).Corners())) {
-        Record(v[Check::kCollision], 1.0, t, "agent '" + ob.id + "'");
+  // Steps k (boxes `box(k)` at t = k dt) at which some obstacle overlaps; `record` is called for each overlap.
+  const auto overlaps = [&](const auto& box, const auto& record) {
+    for (const Obstacle& ob : obstacles) {
+      if (ob.center.Empty()) continue;
+      for (int k = 0; k < n; ++k) {
+        const double t = k * kDt;
+        if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
+        const OrientedBox other{ob.center.PoseAt(t), ob.length, ob.width};
+        if (eval::BoxesIntersect(box(k).Corners(), other.Corners())) record(k, ob);
       }
     }
-  }
+  };
+  overlaps(box_at, [&](int k, const Obstacle& ob) {
+    Record(v[Check::kCollision], 1.0, k * kDt, "agent '" + ob.id + "'");
+  });
   // NAVSIM comfort on the states directly.
   std::vector<eval::EgoState> states(n);
   for (int k = 0; k < n; ++k) {
@@ -495,14 +522,14 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     v.comfort_direct.pass.fill(true);
   }
   if (!point_mass && o.metric_comfort && metric_poses.size() == static_cast<size_t>(kNavsimPoses)) {
+    // Started as the score starts its simulation (eval::InitialEgoState: pose, speed and acceleration; steering
+    // and yaw rate 0), so that this check sees what the PDMS sees.
     eval::EgoState init;
     init.x = initial.pose.x;
     init.y = initial.pose.y;
     init.heading = initial.pose.heading;
     init.vx = initial.speed;
     init.ax = initial.acceleration;
-    init.steering = initial.steering;
-    init.yaw_rate = initial.speed * std::tan(initial.steering) / L;
     const std::vector<Pose2> reference = ResampleLikeNavsim(initial.pose, metric_poses);
     const std::vector<eval::EgoState> simulated = eval::SimulateProposal(init, reference);
     v.comfort_metric = eval::EvaluateComfort(simulated, kDt);
@@ -513,6 +540,12 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
         v.metric_off_drivable_steps += std::all_of(corners.begin(), corners.end(), inside) ? 0 : 1;
       }
     }
+    std::vector<bool> hit(static_cast<size_t>(n), false);
+    if (simulated.size() != hit.size()) throw Error("Verify: the metric's simulation must hold 41 states");
+    overlaps([&](int k) { return vehicle.BoxAt({simulated[static_cast<size_t>(k)].x, simulated[static_cast<size_t>(k)].y,
+                                                simulated[static_cast<size_t>(k)].heading}); },
+             [&](int k, const Obstacle&) { hit[static_cast<size_t>(k)] = true; });
+    v.metric_collision_steps = static_cast<int>(std::count(hit.begin(), hit.end(), true));
   } else {
     v.comfort_metric.pass.fill(true);
   }
@@ -719,6 +752,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   const SceneContext* map_context = input.point_mass ? nullptr : context;
 
   RefineResult result;
+  double backend_seconds = 0.0;  // inside the backend's Solve
   result.backend = ToString(options.backend);
   result.drivable_checked = map_context != nullptr && map_context->HasMap();
   const auto verify = [&](const std::vector<Pose2>& dense) {
@@ -728,8 +762,12 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   Candidate in;
   in.source = Source::kInput;
   in.dense = dense_ref;
+  const Clock::time_point verify_start = Clock::now();
   in.verification = Verify(dense_ref, init, input.vehicle, input.point_mass, input.obstacles, map_context,
                            metric_in, options);
+  // What one verification costs here: the backend's deadline leaves room for the (up to 3) verifications after it,
+  // so that the whole call, not only the backend, keeps time_budget_s.
+  const double verify_seconds = std::chrono::duration<double>(Clock::now() - verify_start).count();
   Displacement(in, ref);
   result.before = in.verification;
 
@@ -791,11 +829,13 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       if (solver == nullptr) solver = solvers::MakeSolver(kind);
       const double used = std::chrono::duration<double>(Clock::now() - start).count();
       const solvers::Result r = solver->Solve(
-          form.problem,
-          BackendOptions(options, options.backend, std::max(1e-3, options.time_budget_s - used)));
+          form.problem, BackendOptions(options, options.backend,
+                                       std::max(1e-4, options.time_budget_s - used - 3.0 * verify_seconds)));
+      backend_seconds = r.setup_seconds + r.solve_seconds;
       result.solve_status = r.status;
       result.solver_message = r.Brief();
       result.iterations = r.iterations;
+      result.deadline_hits += r.status == solvers::SolveStatus::kTimeLimit ? 1 : 0;
       bool finite = r.x.size() == form.problem.num_variables() && r.x.allFinite();
       if (finite) {
         Candidate c = make(Source::kRefined, internal::SolutionControls(form, r.x));
@@ -833,8 +873,10 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     // The enforced input and the stopping profile can only be returned when the refined result fails (a feasible
     // refined result ranks first below), so they are verified only then; the enforced input also when it is
     // offered to GuardWithMetric (RefineOptions::offer_enforced).
-    const bool refined_ok =
-        !candidates.empty() && candidates.front().source == Source::kRefined && candidates.front().verification.Feasible();
+    // (PlanHolds: a refined result failing only the metric's checks still ranks first; the metric retries below
+    // try to mend it.)
+    const bool refined_ok = !candidates.empty() && candidates.front().source == Source::kRefined &&
+                            candidates.front().verification.PlanHolds();
     if (!refined_ok || options.offer_enforced) {
       candidates.push_back(std::move(enforced));
       check(candidates.back());
@@ -884,7 +926,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
           "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
     for (const Candidate& c : candidates) {
-      if (c.source == Source::kEnforced && &c != &chosen && c.verification.Feasible()) result.enforced = FallbackOf(c);
+      if (c.source == Source::kEnforced && &c != &chosen && c.verification.PlanHolds()) result.enforced = FallbackOf(c);
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     // Two shortcuts get a second solve when the refined result fails a check, and the better result is kept:
@@ -897,7 +939,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     bool refined_fails = false, refined_collides = false;
     for (const Candidate& c : candidates) {
       if (c.source != Source::kRefined) continue;
-      refined_fails = !c.verification.Feasible();
+      refined_fails = !c.verification.PlanHolds();
       refined_collides = !c.verification[Check::kCollision].Holds();
     }
     const bool at_limit = result.solve_status == solvers::SolveStatus::kIterationLimit ||
@@ -906,20 +948,33 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     const bool accepted_early = options.backend == Backend::kIpopt &&
                                 result.solve_status == solvers::SolveStatus::kAcceptable &&
                                 options.solver.ipopt.acceptable_iterations < kIpoptAcceptance;
-    // A second refinement with `again` in the time left, returned (its message saying why, with the iterations
-    // and the time of both) when `take` accepts it.
+    // Whether a second solve is decided by the results alone (deterministic); the deadline only cuts it: when the
+    // time left is less than this call spent outside its backend (what the second call needs besides its solve),
+    // it is skipped, and that counts as a deadline hit.
+    const auto time_left = [&] {
+      result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      if (options.time_budget_s - result.seconds > result.seconds - backend_seconds) return true;
+      ++result.deadline_hits;
+      return false;
+    };
+    // A second refinement with `again` in the time left, returned (its message saying why, with the iterations,
+    // deadline hits and time of both) when `take` accepts it.
     const auto solve_again = [&](RefineOptions again, const std::string& why,
                                  const auto& take) -> std::optional<RefineResult> {
       again.time_budget_s = options.time_budget_s - result.seconds;
       RefineResult retry = RefineTrajectory(input, context, again);
-      if (!take(retry)) return std::nullopt;
+      if (!take(retry)) {
+        result.deadline_hits += retry.deadline_hits;
+        return std::nullopt;
+      }
       retry.solver_message = why + ": " + retry.solver_message;
       retry.iterations += result.iterations;
+      retry.deadline_hits += result.deadline_hits;
       retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
       return retry;
     };
     if (((refined_collides && screened) || (refined_fails && !at_limit && (screened || accepted_early))) &&
-        options.time_budget_s - result.seconds > 0.0) {
+        time_left()) {
       RefineOptions every = options;
       every.clearance_screen = kEveryDiscPair;
       every.solver.ipopt.acceptable_iterations = std::max(every.solver.ipopt.acceptable_iterations, kIpoptAcceptance);
@@ -937,9 +992,8 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep
     // (tight turns): re-solve with a tighter margin (x 0.85, down to 0.6) while time is left, and keep the
     // better result.
-    if (result.source == Source::kRefined && result.feasible && result.after.metric_computed &&
-        !result.after.comfort_metric.Comfortable() && options.margin * 0.85 >= 0.6 &&
-        options.time_budget_s - result.seconds > 0.0) {
+    if (result.source == Source::kRefined && result.after.PlanHolds() && result.after.metric_computed &&
+        !result.after.comfort_metric.Comfortable() && options.margin * 0.85 >= 0.6 && time_left()) {
       RefineOptions tighter = options;
       tighter.margin = options.margin * 0.85;
       if (std::optional<RefineResult> retry = solve_again(
@@ -947,7 +1001,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
               "margin " + std::to_string(tighter.margin) + " (metric comfort failed at " +
                   std::to_string(options.margin) + ")",
               [](const RefineResult& r) {
-                return r.source == Source::kRefined && r.feasible && r.after.comfort_metric.Comfortable();
+                return r.source == Source::kRefined && r.after.PlanHolds() && r.after.comfort_metric.Comfortable();
               })) {
         return *std::move(retry);
       }
@@ -956,9 +1010,8 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     // which lags the plan in turns): re-solve with the drivable margin 0.25 m deeper (at most 0.6 m), and keep
     // that result if its simulation stays inside. Also when the input's simulation left too (a model sample
     // cutting the turn): its DAC is 0 either way, and the deeper solve can make it 1.
-    if (result.source == Source::kRefined && result.feasible && result.after.metric_off_drivable_steps > 0 &&
-        options.drivable_margin + kDrivableMarginStep <= kMaxDrivableMargin &&
-        options.time_budget_s - result.seconds > 0.0) {
+    if (result.source == Source::kRefined && result.after.PlanHolds() && result.after.metric_off_drivable_steps > 0 &&
+        options.drivable_margin + kDrivableMarginStep <= kMaxDrivableMargin && time_left()) {
       RefineOptions deeper = options;
       deeper.drivable_margin = options.drivable_margin + kDrivableMarginStep;
       if (std::optional<RefineResult> retry = solve_again(
@@ -966,7 +1019,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
               "drivable margin " + std::to_string(deeper.drivable_margin) + " (the metric's simulation left the " +
                   "drivable area at " + std::to_string(options.drivable_margin) + ")",
               [](const RefineResult& r) {
-                return r.source == Source::kRefined && r.feasible && r.after.metric_off_drivable_steps == 0;
+                return r.source == Source::kRefined && r.after.PlanHolds() && r.after.metric_off_drivable_steps == 0;
               })) {
         return *std::move(retry);
       }

@@ -67,21 +67,24 @@
 //   (refined,
 //     enforced, stopping) on the roll-out's own states and controls, exactly as the problem defines them
 //     (a_k, (a_k - a_{k-1})/dt, v^2 tan(delta)/L, ...); for the input (no model) by finite differences of the
-//     poses (speed at mid-steps along the heading, accel and jerk from its differences, yaw rate from
-//     unwrapped headings, lateral accel = v * yaw rate, jerk = d/dt |(a_lon, a_lat)|);
+//     poses (speed at mid-steps along the heading, the velocity at t = 0 the initial state's; lon / lat accel the
+//     velocity vector's change along / across the heading, so a plan that does not start at the initial speed or
+//     moves sideways fails them; yaw rate from unwrapped headings, jerk = d/dt |(a_lon, a_lat)|);
 //   - NAVSIM comfort (eval/comfort.h, the evaluator's own code) twice: "direct" on the 41 states (ax = lon
 //   accel,
 //     ay = 0 as NAVSIM's own bicycle propagation sets it; the lateral limit is the hard-limit check above:
 //     NAVSIM's SG(41, 2) fit of ay overshoots pointwise bounds at the ends), and "metric" as the PDMS does it
-//     (the 0.5 s poses -> ResampleLikeNavsim -> LQR tracker + bicycle -> comfort; ego only). The status uses
-//     the direct check and the hard limits; the metric check is reported because it is what the score sees;
+//     (the 0.5 s poses -> ResampleLikeNavsim -> LQR tracker + bicycle -> comfort; ego only). Both count in
+//     the status: the metric check is what the score sees;
 //   - drivable area by corners (exact: eval::DrivableMap::InDrivable, as DAC), collisions by oriented boxes
-//     (exact: rewam::Polygon::Intersects on the boxes at every 0.1 s step; no FCL needed for exact overlap).
-// Status: "feasible" only when every hard limit, the drivable check and the collision check hold. Otherwise
+//     (exact: eval::BoxesIntersect on the boxes at every 0.1 s step from t = 0, an obstacle already overlapping at
+//     t = 0 included: the score counts it); the same two on the metric's simulation of the plan.
+// Status: "feasible" only when every check above holds: hard limits, direct comfort, drivable area and
+// collisions of the trajectory, and comfort, drivable area and collisions of the metric's simulation. Otherwise
 // the best of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is
 // returned, flagged, in the lexicographic order (collision steps, off-drivable steps, failed limits,
 // displacement), and never one with more collisions or off-drivable steps than the input (the NC/DAC rule).
-// When the refined result verifies but the metric-pipeline comfort still fails (tight turns: the LQR tracker
+// When the refined result keeps its own checks (PlanHolds) but the metric-pipeline comfort still fails (tight turns: the LQR tracker
 // of the 0.5 s poses overshoots the yaw rate), it is re-solved with margin x 0.85 (down to 0.6) while the
 // time budget lasts. GuardWithMetric applies the NC/DAC rule on the PDMS itself (the LQR-simulated plan),
 // which the CLI and the benchmark do for every ego plan. Pedestrians (point_mass) are not an NLP here:
@@ -254,10 +257,18 @@ struct Verification {
   // Steps at which the metric's own simulation of the plan (the same LQR-tracked bicycle as comfort_metric) has a
   // box corner outside the drivable area, as DAC sees it; 0 when not computed (no map, pedestrians).
   int metric_off_drivable_steps = 0;
+  // Steps at which the box of the metric's simulation overlaps an obstacle's box at the same time; 0 when not
+  // computed.
+  int metric_collision_steps = 0;
   [[nodiscard]] const CheckItem& operator[](Check c) const { return items[static_cast<int>(c)]; }
   [[nodiscard]] CheckItem& operator[](Check c) { return items[static_cast<int>(c)]; }
   [[nodiscard]] bool LimitsHold() const;  // the comfort/kinematic checks, speed and dynamics
-  [[nodiscard]] bool Feasible() const;    // LimitsHold, drivable and collision
+  // The checks on the trajectory itself: LimitsHold, drivable and collision (the refiner's problem keeps these).
+  [[nodiscard]] bool PlanHolds() const;
+  // The checks of the metric's simulation (when computed): comfort, drivable area, no box overlap.
+  [[nodiscard]] bool MetricHolds() const;
+  // PlanHolds and MetricHolds: every check this verification made holds. RefineResult::feasible is this, always.
+  [[nodiscard]] bool Feasible() const;
   [[nodiscard]] int FailedLimits() const;
   [[nodiscard]] std::string Summary() const;  // one line: failed checks with worst value and time
 };
@@ -277,7 +288,9 @@ struct RefineInput {
 
 struct RefineResult {
   Source source = Source::kInput;
-  bool feasible = false;  // every hard limit, drivable and collision check holds on the returned trajectory
+  // after.Feasible(): every check of the verification holds on the returned trajectory (its limits, drivable area
+  // and collisions, and those of the metric's simulation of it), whatever its source.
+  bool feasible = false;
   bool fallback = false;  // something other than the refined result was returned
   std::string reason;     // why (empty when the refined result is feasible)
   std::string backend;
@@ -296,6 +309,10 @@ struct RefineResult {
                                                            // GuardWithMetric replaced it)
   int iterations = 0;
   double seconds = 0.0;
+  // Times the deadline (time_budget_s) cut this refinement short: a backend solve stopped by it (kTimeLimit), or a
+  // second solve (the retries in RefineTrajectory) skipped because no time was left. 0 means the result is the
+  // deterministic one (iteration and tolerance rules only): the same on any machine and load.
+  int deadline_hits = 0;
   double mean_displacement = 0.0, max_displacement = 0.0;  // m, at the input's timestamps
   // The input through the kinematic enforcer, when it verified feasible and something else was returned: the
   // fallback GuardWithMetric tries before the input itself. Empty otherwise (and when RefineOptions::

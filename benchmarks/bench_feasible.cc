@@ -1,0 +1,127 @@
+// bench_feasible: the reliability runs of issue 28 (a reporting program, not a test).
+//
+//   bench_feasible property N [BACKEND ...]      N perturbed trajectories (tests/refine/feasibility_property.h) per
+//                                                backend (default: ceres), refined as `rewam refine` does; every
+//                                                claim of feasible judged by the independent checker. Prints the
+//                                                counts and the first rejected claims.
+//   bench_feasible deadlines N BUDGET [BACKEND ...]
+//                                                N perturbed trajectories per backend (default: all five) at
+//                                                time_budget_s = BUDGET; prints, per backend, the wall time of each
+//                                                RefineTrajectory call over the budget: p50 / p99 / max of
+//                                                seconds / budget, the share over budget + 10%, and deadline hits.
+// Scenes: the real sample (data/ngsim-sample, three recordings) and the synthetic sample (data/synthetic), with a
+// copy of every 6th scene that has a vehicle overlapping the ego at t = 0. Run with `nice -n 10` and say the load.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "../tests/refine/feasibility_property.h"
+#include "rewam/core/error.h"
+
+namespace {
+
+using namespace rewam;
+using namespace rewam::refine;
+using namespace rewam::refine::testing;
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
+  return v[i];
+}
+
+int Property(const std::deque<PropertyScene>& scenes, int n, const std::vector<std::string>& backends) {
+  int worst = 0;
+  for (const std::string& name : backends) {
+    RefineOptions options;
+    options.backend = ParseBackend(name);
+    PropertyTally tally;
+    const auto start = std::chrono::steady_clock::now();
+    for (int i = 0; i < n; ++i) {
+      const PropertyTally one = RunOne(scenes, i, options, 7);
+      tally.Add(one);
+    }
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::printf("property %s: %d trajectories in %.1f s; claims of feasible: result %d (", name.c_str(),
+                tally.trajectories, secs, tally.claims);
+    for (const auto& [k, c] : tally.claims_by_source) std::printf(" %s %d", k.c_str(), c);
+    std::printf(" ), rejected by the checker %d; input (before) %d, rejected %d\n", tally.rejected_claims,
+                tally.before_claims, tally.rejected_before_claims);
+    for (const std::string& e : tally.examples) std::printf("  rejected: %s\n", e.c_str());
+    worst = std::max(worst, tally.rejected_claims + tally.rejected_before_claims);
+  }
+  return worst == 0 ? 0 : 1;
+}
+
+int Deadlines(const std::deque<PropertyScene>& scenes, int n, double budget, const std::vector<std::string>& backends) {
+  std::printf("| backend | budget s | n | p50 s/budget | p99 s/budget | max s/budget | over budget+10%% | trajectories "
+              "with deadline hits |\n|---|---|---|---|---|---|---|---|\n");
+  for (const std::string& name : backends) {
+    RefineOptions options;
+    options.backend = ParseBackend(name);
+    options.time_budget_s = budget;
+    std::vector<double> ratio;
+    int over = 0, hit = 0;
+    for (int i = 0; i < n; ++i) {
+      const PropertyScene& s = scenes[static_cast<size_t>(i) % scenes.size()];
+      std::mt19937_64 rng(11 * 1000003ULL + static_cast<std::uint64_t>(i));
+      const std::vector<Pose2> poses = Perturb(s, (i + i / static_cast<int>(scenes.size())) % 8, rng);
+      RefineInput input;
+      input.trajectory = Trajectory::FromPoses(poses, kNavsimInterval, kNavsimInterval);
+      input.initial = s.initial;
+      input.vehicle = s.scene.ego.vehicle;
+      input.obstacles = s.obstacles;
+      const auto t0 = std::chrono::steady_clock::now();
+      const RefineResult r = RefineTrajectory(input, &s.context, options);
+      const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      ratio.push_back(wall / budget);
+      over += wall > 1.1 * budget ? 1 : 0;
+      hit += r.deadline_hits > 0 ? 1 : 0;
+    }
+    std::printf("| %s | %g | %d | %.3f | %.3f | %.3f | %d | %d |\n", name.c_str(), budget, n, Quantile(ratio, 0.5),
+                Quantile(ratio, 0.99), Quantile(ratio, 1.0), over, hit);
+    std::fflush(stdout);
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    if (argc < 3) {
+      std::cerr << "usage: bench_feasible property N [BACKEND ...] | deadlines N BUDGET [BACKEND ...]\n";
+      return 2;
+    }
+    const std::string mode = argv[1];
+    const int n = std::atoi(argv[2]);
+    if (n < 1) throw Error("N must be a positive count");
+    const std::deque<PropertyScene> scenes = LoadPropertyScenes(REWAM_SOURCE_DIR);
+    int real = 0;
+    for (const PropertyScene& s : scenes) real += s.origin == "real" ? 1 : 0;
+    std::printf("scenes: %zu (%d real, %zu synthetic, every 6th also with a vehicle overlapping the ego at t = 0)\n",
+                scenes.size(), real, scenes.size() - static_cast<size_t>(real));
+    if (mode == "property") {
+      std::vector<std::string> backends(argv + 3, argv + argc);
+      if (backends.empty()) backends = {"ceres"};
+      return Property(scenes, n, backends);
+    }
+    if (mode == "deadlines" && argc >= 4) {
+      const double budget = std::atof(argv[3]);
+      if (!(budget > 0.0)) throw Error("BUDGET must be positive seconds");
+      std::vector<std::string> backends(argv + 4, argv + argc);
+      if (backends.empty()) backends = BackendNames();
+      return Deadlines(scenes, n, budget, backends);
+    }
+    std::cerr << "bench_feasible: unknown mode '" << mode << "'\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "bench_feasible: " << e.what() << "\n";
+    return 1;
+  }
+}
