@@ -8,11 +8,14 @@
 //                                                N perturbed trajectories per backend (default: all five) at
 //                                                time_budget_s = BUDGET; prints, per backend, the wall time of each
 //                                                RefineTrajectory call over the budget: p50 / p99 / max of
-//                                                seconds / budget, the share over budget + 10%, and deadline hits.
+//                                                seconds / budget, the count over budget + 10%, deadline hits, and
+//                                                the calling thread's CPU time over the budget (p50 / p99: what
+//                                                the call cost without the machine's other load).
 // Scenes: the real sample (data/ngsim-sample, three recordings) and the synthetic sample (data/synthetic), with a
 // copy of every 6th scene that has a vehicle overlapping the ego at t = 0. Run with `nice -n 10` and say the load.
 #include <algorithm>
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
@@ -27,6 +30,12 @@ namespace {
 using namespace rewam;
 using namespace rewam::refine;
 using namespace rewam::refine::testing;
+
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -59,13 +68,15 @@ int Property(const std::deque<PropertyScene>& scenes, int n, const std::vector<s
 }
 
 int Deadlines(const std::deque<PropertyScene>& scenes, int n, double budget, const std::vector<std::string>& backends) {
-  std::printf("| backend | budget s | n | p50 s/budget | p99 s/budget | max s/budget | over budget+10%% | trajectories "
-              "with deadline hits |\n|---|---|---|---|---|---|---|---|\n");
+  std::printf("| backend | budget s | n | p50 wall/budget | p99 wall/budget | max wall/budget | over budget+10%% | "
+              "trajectories with deadline hits | p50 CPU/budget | p99 CPU/budget |\n"
+              "|---|---|---|---|---|---|---|---|---|---|\n");
   for (const std::string& name : backends) {
     RefineOptions options;
     options.backend = ParseBackend(name);
     options.time_budget_s = budget;
-    std::vector<double> ratio;
+    std::vector<double> ratio, cpu;  // wall and this thread's CPU time over the budget
+    std::string worst;  // the slowest call: scene, wall time, the backend's own account
     int over = 0, hit = 0;
     for (int i = 0; i < n; ++i) {
       const PropertyScene& s = scenes[static_cast<size_t>(i) % scenes.size()];
@@ -77,14 +88,21 @@ int Deadlines(const std::deque<PropertyScene>& scenes, int n, double budget, con
       input.vehicle = s.scene.ego.vehicle;
       input.obstacles = s.obstacles;
       const auto t0 = std::chrono::steady_clock::now();
+      const double c0 = ThreadCpuSeconds();
       const RefineResult r = RefineTrajectory(input, &s.context, options);
       const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      cpu.push_back((ThreadCpuSeconds() - c0) / budget);
+      if (ratio.empty() || wall / budget > *std::max_element(ratio.begin(), ratio.end())) {
+        worst = s.scene.id + ": " + std::to_string(wall) + " s, " + r.solver_message;
+      }
       ratio.push_back(wall / budget);
       over += wall > 1.1 * budget ? 1 : 0;
       hit += r.deadline_hits > 0 ? 1 : 0;
     }
-    std::printf("| %s | %g | %d | %.3f | %.3f | %.3f | %d | %d |\n", name.c_str(), budget, n, Quantile(ratio, 0.5),
-                Quantile(ratio, 0.99), Quantile(ratio, 1.0), over, hit);
+    std::printf("| %s | %g | %d | %.3f | %.3f | %.3f | %d | %d | %.3f | %.3f |\n", name.c_str(), budget, n,
+                Quantile(ratio, 0.5), Quantile(ratio, 0.99), Quantile(ratio, 1.0), over, hit, Quantile(cpu, 0.5),
+                Quantile(cpu, 0.99));
+    std::fprintf(stderr, "slowest %s call: %s\n", name.c_str(), worst.c_str());
     std::fflush(stdout);
   }
   return 0;

@@ -488,10 +488,22 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
   const auto box_at = [&](int k) {
     return point_mass ? OrientedBox{dense[k], vehicle.length, vehicle.width} : vehicle.BoxAt(dense[k]);
   };
-  // Steps k (boxes `box(k)` at t = k dt) at which some obstacle overlaps; `record` is called for each overlap.
+  // Steps k (boxes `box(k)` at t = k dt) at which some obstacle overlaps; `record` is called for each overlap. An
+  // obstacle whose path (its poses' bounding box, grown by its half-diagonal) stays clear of the bounding box of
+  // all the ego's boxes cannot overlap and is not looked at step by step.
   const auto overlaps = [&](const auto& box, const auto& record) {
+    Eigen::AlignedBox2d reach;
+    for (int k = 0; k < n; ++k) {
+      for (const Vec2& c : box(k).Corners()) reach.extend(c);
+    }
     for (const Obstacle& ob : obstacles) {
       if (ob.center.Empty()) continue;
+      Eigen::AlignedBox2d path;
+      for (const TrajectoryPoint& p : ob.center.Points()) path.extend(p.pose.Position());
+      const double half = 0.5 * std::hypot(ob.length, ob.width);
+      path.min() -= Vec2(half, half);
+      path.max() += Vec2(half, half);
+      if (!path.intersects(reach)) continue;
       for (int k = 0; k < n; ++k) {
         const double t = k * kDt;
         if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
@@ -766,7 +778,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   in.verification = Verify(dense_ref, init, input.vehicle, input.point_mass, input.obstacles, map_context,
                            metric_in, options);
   // What one verification costs here: the backend's deadline leaves room for the (up to 3) verifications after it,
-  // so that the whole call, not only the backend, keeps time_budget_s.
+  // at most a quarter of the time left, so that the whole call, not only the backend, keeps time_budget_s.
   const double verify_seconds = std::chrono::duration<double>(Clock::now() - verify_start).count();
   Displacement(in, ref);
   result.before = in.verification;
@@ -828,9 +840,10 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
           solvers_of_thread[kind == solvers::BackendKind::kIpopt ? 0 : kind == solvers::BackendKind::kCeres ? 1 : 2];
       if (solver == nullptr) solver = solvers::MakeSolver(kind);
       const double used = std::chrono::duration<double>(Clock::now() - start).count();
-      const solvers::Result r = solver->Solve(
-          form.problem, BackendOptions(options, options.backend,
-                                       std::max(1e-4, options.time_budget_s - used - 3.0 * verify_seconds)));
+      const double left = options.time_budget_s - used;
+      const double reserve = std::min(3.0 * verify_seconds, 0.25 * left);  // never most of what is left
+      const solvers::Result r =
+          solver->Solve(form.problem, BackendOptions(options, options.backend, std::max(1e-4, left - reserve)));
       backend_seconds = r.setup_seconds + r.solve_seconds;
       result.solve_status = r.status;
       result.solver_message = r.Brief();
