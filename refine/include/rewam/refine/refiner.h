@@ -314,7 +314,7 @@ struct RefineResult {
   // deterministic one (iteration and tolerance rules only): the same on any machine and load.
   int deadline_hits = 0;
   double mean_displacement = 0.0, max_displacement = 0.0;  // m, at the input's timestamps
-  // The input through the kinematic enforcer, when it verified feasible and something else was returned: the
+  // The input through the kinematic enforcer, when its own checks held (PlanHolds) and something else was returned: the
   // fallback GuardWithMetric tries before the input itself. Empty otherwise (and when RefineOptions::
   // offer_enforced is false and the refined result verified feasible).
   struct Fallback {
@@ -346,7 +346,7 @@ struct RefineResult {
 
 // The NC/DAC rule on the metric itself: scores `input` (8 NAVSIM poses) and r->resampled with the scene's
 // PDMS evaluator (LQR tracking + bicycle, as the score sees them); when the refined plan has a lower NC or
-// DAC, the enforced input (r->enforced, feasible by the refiner's checks) is returned instead if its NC and DAC
+// DAC, the enforced input (r->enforced, its own checks holding: PlanHolds) is returned instead if its NC and DAC
 // are no lower than the input's (source kEnforced), else the input itself (source kInput: resampled = input,
 // states, controls and dense emptied); either is flagged (fallback, reason "metric guard: ..."). Returns true when it replaced the plan. `before` / `after` receive the sub-scores of the input and of what is finally returned (may
 // be null).
