@@ -97,13 +97,14 @@ void LoadArchive(torch::serialize::InputArchive& archive, const std::string& pat
   }
 }
 
-namespace {
+namespace detail {
 // Debian's single-threaded OpenBLAS (libopenblas0-serial, which scripts/setup.sh installs for its speed on small
 // matrices) is built without USE_LOCKING: sgemm calls from two threads at once share its buffers and return wrong
 // results (OpenBLAS issues 2126 and 1755). LiveModel.ConcurrentPlansOnOneModelMatchSerialPlans failed 14 times in
 // 20 on an AVX-512 machine with it, and 0 in 20 each with netlib's and ATLAS' BLAS preloaded. When a
 // single-threaded OpenBLAS is loaded (openblas_get_parallel() == 0), inference calls on any model therefore run
-// one at a time; the planner's refinement and selection stay parallel.
+// one at a time; the planner's refinement and selection stay parallel. Training steps take the same lock around
+// their forward and backward passes (ranks run as threads of one process in the data-parallel tests).
 std::unique_lock<std::mutex> SerialiseBlasIfNeeded() {
   static const bool needed = [] {
     using GetParallel = int (*)();
@@ -113,7 +114,7 @@ std::unique_lock<std::mutex> SerialiseBlasIfNeeded() {
   static std::mutex m;
   return needed ? std::unique_lock<std::mutex>(m) : std::unique_lock<std::mutex>();
 }
-}  // namespace
+}  // namespace detail
 
 void SetThreads(int threads) {
   if (threads < 1) throw Error("threads: must be >= 1");
@@ -271,7 +272,7 @@ void Model::FitNormalisation(const std::vector<SceneFeatures>& scenes) {
 
 Eigen::MatrixXf Model::WorldTokens(const SceneFeatures& features) const {
   c10::InferenceMode guard;
-  const auto blas_lock = SerialiseBlasIfNeeded();
+  const auto blas_lock = detail::SerialiseBlasIfNeeded();
   const Batch b = detail::MakeBatch({&features}, impl_->config);
   return detail::ToEigen(impl_->net->world->forward(b).first[0]);
 }
@@ -296,7 +297,7 @@ WorldContext Context(detail::NetImpl& net, const Batch& b, const Eigen::MatrixXf
 
 Eigen::MatrixXf Model::Velocity(const SceneFeatures& features, const VelocityQuery& q) const {
   c10::InferenceMode guard;
-  const auto blas_lock = SerialiseBlasIfNeeded();
+  const auto blas_lock = detail::SerialiseBlasIfNeeded();
   auto& net = *impl_->net;
   const int P = impl_->config.NumParticipants();
   if (q.x.rows() != P || q.x.cols() != kFutureSteps * 3) throw Error("VelocityQuery.x: expected P x 24");
@@ -320,7 +321,7 @@ PlanResult Model::Plan(const Scene& scene, const PlanOptions& options) const {
 
 PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   c10::InferenceMode guard;
-  const auto blas_lock = SerialiseBlasIfNeeded();
+  const auto blas_lock = detail::SerialiseBlasIfNeeded();
   auto& net = *impl_->net;
   const ModelConfig& c = impl_->config;
   const int K = o.levels >= 0 ? o.levels : c.levels;

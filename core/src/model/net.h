@@ -4,6 +4,7 @@
 
 #include <torch/torch.h>
 
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -171,6 +172,9 @@ TORCH_MODULE(Net);
 [[nodiscard]] Eigen::MatrixXf ToEigen(const torch::Tensor& t);  // 2-D float
 [[nodiscard]] torch::Tensor ConfigBytes(const std::string& text);
 [[nodiscard]] std::string BytesToString(const torch::Tensor& t);
+// A lock that serialises BLAS work across threads when the loaded OpenBLAS is single-threaded and so not
+// thread-safe (model.cc has the reasons); an empty lock otherwise.
+[[nodiscard]] std::unique_lock<std::mutex> SerialiseBlasIfNeeded();
 // The first line of an exception message (torch appends backtraces).
 [[nodiscard]] inline std::string FirstLine(const std::string& s) { return s.substr(0, s.find('\n')); }
 

@@ -403,8 +403,12 @@ struct Trainer::State {
     n_.train();
     VerifyGroup();
     opt->zero_grad();
-    torch::Tensor loss = Loss(s, k_train, reference_loss);
-    loss.backward();
+    torch::Tensor loss;
+    {
+      const auto blas_lock = detail::SerialiseBlasIfNeeded();  // released before the all-reduce below
+      loss = Loss(s, k_train, reference_loss);
+      loss.backward();
+    }
     ++cursor;
     const double value = GlobalLoss(s, loss, "stage " + s + ", step " + std::to_string(k + 1) + ": the gradients");
     if (reference_optimizer) {
@@ -464,12 +468,15 @@ double Trainer::LossForTest(const std::string& stage, int k_train, bool referenc
   const auto rng = st.gen.get_state();
   st.VerifyGroup();
   st.opt->zero_grad();
-  const torch::Tensor loss = st.Loss(stage, k_train, reference);
-  double value = loss.item<double>();
-  if (gradients || st.group) {
-    loss.backward();
-    value = st.GlobalLoss(stage, loss, "LossForTest");
+  torch::Tensor loss;
+  double value = 0;
+  {
+    const auto blas_lock = detail::SerialiseBlasIfNeeded();  // released before the all-reduce below
+    loss = st.Loss(stage, k_train, reference);
+    value = loss.item<double>();
+    if (gradients || st.group) loss.backward();
   }
+  if (gradients || st.group) value = st.GlobalLoss(stage, loss, "LossForTest");
   if (gradients) {
     gradients->clear();
     for (const auto& p : st.StageParameters(stage)) {
