@@ -7,8 +7,6 @@
 #include <unsupported/Eigen/SpecialFunctions>
 #include <vector>
 
-#include "rewam/core/error.h"
-
 namespace rewam::model::detail {
 namespace {
 
@@ -497,8 +495,8 @@ TrainDits::TrainDits(NetImpl& net, const torch::Tensor& tokens, const torch::Ten
     world_v_.push_back(kv.narrow(2, d_, d_));
   }
   in_ = Of(*e.in, *o.in);
-  level_ego_ = e.level_emb;
-  level_other_ = o.level_emb;
+  ego_dit_ = &e;
+  other_dit_ = &o;
   time1_ = Of(e.time_mlp, o.time_mlp, 0);
   time2_ = Of(e.time_mlp, o.time_mlp, 2);
   final_ada_ = Of(*e.final_ada, *o.final_ada);
@@ -525,11 +523,9 @@ TrainDits::Level TrainDits::PrepareLevel(const Strategy& s) const {
   }
   out.mask = s.mask_add.view({S_, P_, P_}).transpose(0, 1).reshape({B, P_}).contiguous();
   out.any = s.any.view({S_, P_}).t().reshape({P_, S_, 1, 1});
-  if (level_ego_.defined()) {
-    if (s.level < 1 || s.level > kMaxLevels) throw Error("level " + std::to_string(s.level) + ": must be in 1..5");
-    out.offset = torch::cat({level_ego_[s.level - 1].expand({S_, d_}),
-                             level_other_[s.level - 1].expand({(P_ - 1) * S_, d_})});
-  }
+  if (ego_dit_->level_emb.defined())
+    out.offset = torch::cat({ego_dit_->LevelOffset(s.level).expand({S_, d_}),
+                             other_dit_->LevelOffset(s.level).expand({(P_ - 1) * S_, d_})});
   return out;
 }
 

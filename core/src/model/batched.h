@@ -80,7 +80,7 @@ class TrainDits {
   std::vector<Role> qkv_, self_o_, world_q_, world_o_, agent_q_, agent_kv_, agent_o_, ffn1_, ffn2_, ada_;
   Role in_, time1_, time2_, final_ada_, out_;
   torch::Tensor pos_;        // [P, 1, T, d]
-  torch::Tensor level_ego_, level_other_;  // the DiTs' level embeddings [kMaxLevels, d], or undefined
+  const ActionDitImpl *ego_dit_, *other_dit_;  // for their level embeddings (ActionDitImpl::LevelOffset)
   torch::Tensor state_emb_;  // [P * S, d]
   std::vector<torch::Tensor> world_k_,
       world_v_;               // per block [2 S, L, d]: ego DiT's keys, then the Other DiT's

@@ -51,15 +51,16 @@ void SaveArchive(torch::serialize::OutputArchive& archive, const std::string& pa
 // otherwise reach its parser (which can crash on it) before any of rewam's checks run.
 void CheckArchiveIntegrity(const std::string& path, const std::string& what) {
   const std::string where = "cannot read " + what + " '" + path + "': ";
-  int code = 0;
-  zip_t* raw = zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &code);
-  if (!raw) {
+  auto message = [](int code) {
     zip_error_t e;
     zip_error_init_with_code(&e, code);
-    const std::string why = zip_error_strerror(&e);
+    const std::string text = zip_error_strerror(&e);
     zip_error_fini(&e);
-    throw Error(where + "not an intact archive (" + why + ")");
-  }
+    return text;
+  };
+  int code = 0;
+  zip_t* raw = zip_open(path.c_str(), ZIP_RDONLY | ZIP_CHECKCONS, &code);
+  if (!raw) throw Error(where + "not an intact archive (" + message(code) + ")");
   const std::unique_ptr<zip_t, void (*)(zip_t*)> archive(raw, zip_discard);
   const zip_int64_t n = zip_get_num_entries(raw, 0);
   std::vector<char> buffer(1 << 16);
@@ -73,16 +74,8 @@ void CheckArchiveIntegrity(const std::string& path, const std::string& what) {
     }
     const std::string why = got < 0 ? zip_file_strerror(f) : "";
     const int closed = zip_fclose(f);
-    if (got < 0 || closed != 0) {
-      std::string reason = why;
-      if (reason.empty()) {
-        zip_error_t e;
-        zip_error_init_with_code(&e, closed);
-        reason = zip_error_strerror(&e);
-        zip_error_fini(&e);
-      }
-      throw Error(where + "the file is corrupted (entry '" + entry + "': " + reason + ")");
-    }
+    if (got < 0 || closed != 0)
+      throw Error(where + "the file is corrupted (entry '" + entry + "': " + (got < 0 ? why : message(closed)) + ")");
   }
 }
 

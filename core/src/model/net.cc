@@ -218,8 +218,8 @@ ActionDitImpl::ActionDitImpl(int d, int heads, int blocks_count, int ffn_mult, b
 }
 
 torch::Tensor ActionDitImpl::LevelOffset(int level) const {
-  if (!level_emb.defined() || level < 1) return torch::zeros({d_});
-  if (level > kMaxLevels) throw Error("level " + std::to_string(level) + ": must be in 1..5");
+  if (!level_emb.defined() || level == 0) return torch::zeros({d_});
+  if (level < 0 || level > kMaxLevels) throw Error("level " + std::to_string(level) + ": must be in 0..5");
   return level_emb[level - 1];
 }
 
