@@ -30,10 +30,11 @@ struct PlanArgs {
   std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures;
   std::string aggregation = "worst_nc", keep_raw = "metric", worlds = "predicted";
   bool ego_clearance = false;
-  int levels = -1, modes = -1, flow_steps = -1, threads = 1, max_scenes = -1;
+  int levels = -1, modes = -1, flow_steps = -1, intermediate_steps = -1, threads = 1, max_scenes = -1;
   std::uint64_t seed = 0;
   bool no_refine_agents = false;
   double time_budget = 1.0;
+  double noise_scale = 1.0;
   std::vector<std::string> weights;
   std::string shard;
 };
@@ -200,6 +201,8 @@ int RunPlan(const PlanArgs& a) {
   o.levels = a.levels;
   o.modes = a.modes;
   o.flow_steps = a.flow_steps;
+  o.intermediate_flow_steps = a.intermediate_steps;
+  o.noise_scale = a.noise_scale;
   o.seed = a.seed;
   o.solver = a.solver;
   o.threads = a.threads;
@@ -304,7 +307,11 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_option("--model", args->model, "Model file (rewam train)")->required();
   cmd->add_option("--levels", args->levels, "Reasoning levels K (0..5; default: the model's)");
   cmd->add_option("--modes", args->modes, "Joint modes M (default: the model's)");
-  cmd->add_option("--flow-steps", args->flow_steps, "Flow-matching steps (default: the model's)");
+  cmd->add_option("--flow-steps", args->flow_steps, "Flow-matching steps at the last level (default: the model's)");
+  cmd->add_option("--intermediate-steps", args->intermediate_steps,
+                  "Flow-matching steps at levels < K (default: the model's)");
+  cmd->add_option("--noise-scale", args->noise_scale,
+                  "Scale of the sampler's initial noise, in (0, 1] (below 1: fewer, more typical samples)");
   cmd->add_option("--solver", args->solver,
                   std::string("Refiner backend (ipopt, ceres, nlopt-slsqp, nlopt-auglag, smooth) or none; default ") +
                       refine::kDefaultPlanSolver);

@@ -129,6 +129,11 @@ void PlannerOptions::Validate() const {
     throw Error("planner options: modes must be in 1..256 (got " + std::to_string(modes) + ")");
   if (flow_steps == 0 || flow_steps < -1 || flow_steps > 1000)
     throw Error("planner options: flow steps must be in 1..1000 (got " + std::to_string(flow_steps) + ")");
+  if (intermediate_flow_steps == 0 || intermediate_flow_steps < -1 || intermediate_flow_steps > 1000)
+    throw Error("planner options: intermediate flow steps must be in 1..1000 (got " +
+                std::to_string(intermediate_flow_steps) + ")");
+  if (!(noise_scale > 0.0 && noise_scale <= 1.0))
+    throw Error("planner options: noise scale must be in (0, 1] (got " + std::to_string(noise_scale) + ")");
   if (threads < 1) throw Error("planner options: threads must be >= 1 (got " + std::to_string(threads) + ")");
   if (!(time_budget_s > 0.0)) throw Error("planner options: the refinement time budget must be positive");
   if (solver != kNoRefinement) {
@@ -213,6 +218,8 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   po.levels = opt.levels;
   po.modes = opt.modes;
   po.flow_steps = opt.flow_steps;
+  po.intermediate_flow_steps = opt.intermediate_flow_steps;
+  po.noise_scale = opt.noise_scale;
   po.seed = opt.seed;
   model::PlanResult pr = impl_->model.Plan(features, po);
   r.timing.model = stage.Elapsed();

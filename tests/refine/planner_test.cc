@@ -240,6 +240,13 @@ TEST(Planner, BadInputNamesWhatIsWrong) {
   o.levels = 2;
   o.modes = 0;
   EXPECT_NE(message([&] { o.Validate(); }).find("modes"), std::string::npos);
+  o.modes = 2;
+  o.intermediate_flow_steps = 0;
+  EXPECT_NE(message([&] { o.Validate(); }).find("intermediate flow steps"), std::string::npos);
+  o.intermediate_flow_steps = -1;
+  o.noise_scale = 1.5;
+  EXPECT_NE(message([&] { o.Validate(); }).find("noise scale"), std::string::npos);
+  o.noise_scale = 1.0;
   EXPECT_NE(message([&] { Planner p("/nonexistent/model.pt"); }).find("/nonexistent/model.pt"), std::string::npos);
   Scene s = Scenes(1).front();
   s.ego.history.clear();

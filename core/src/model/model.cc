@@ -337,7 +337,10 @@ PlanResult Model::Plan(const SceneFeatures& f, const PlanOptions& o) const {
   const Batch b = detail::MakeBatch({&f}, c);
   const Batch bg = b.Repeat(M);
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
-  const auto noise = torch::randn({M, P, kFutureSteps, 3}, gen, torch::kFloat);
+  if (!(o.noise_scale > 0.0 && o.noise_scale <= 1.0))
+    throw Error("noise_scale: must be in (0, 1], got " + std::to_string(o.noise_scale));
+  auto noise = torch::randn({M, P, kFutureSteps, 3}, gen, torch::kFloat);
+  if (o.noise_scale != 1.0) noise.mul_(o.noise_scale);
   const double r0 = o.truncate_at;
   // Level k's start: mode m's noise at r = 1, or (truncated, k >= 1) level k-1's sample re-noised at r0.
   auto start = [&](int k, const torch::Tensor& prev, const torch::Tensor& eps) {

@@ -316,6 +316,35 @@ TEST_F(LiveModel, TruncatedScheduleKeepsLevelZeroAndChangesTheRest) {
   }
 }
 
+// A smaller initial noise brings the M modes closer together (the truncation trick); out-of-range scales are refused.
+TEST_F(LiveModel, NoiseScaleShrinksTheSpreadBetweenModes) {
+  const SceneFeatures f = ExtractFeatures(ThreeAgentScene(), model_.Config());
+  PlanOptions o;
+  o.seed = 5;
+  o.modes = 6;
+  auto spread = [&](const PlanResult& r) {  // mean distance of the modes' final ego positions to their centroid
+    const auto& modes = r.levels.back().poses;
+    double cx = 0, cy = 0;
+    for (const auto& m : modes) cx += m[0][7].x, cy += m[0][7].y;
+    cx /= modes.size(), cy /= modes.size();
+    double s = 0;
+    for (const auto& m : modes) s += std::hypot(m[0][7].x - cx, m[0][7].y - cy);
+    return s / modes.size();
+  };
+  const PlanResult full = model_.Plan(f, o);
+  o.noise_scale = 0.3;
+  const PlanResult narrow = model_.Plan(f, o);
+  ASSERT_EQ(narrow.levels.size(), full.levels.size());
+  EXPECT_GT(spread(full), 1e-3);
+  EXPECT_LT(spread(narrow), 0.8 * spread(full));
+  o.noise_scale = 1.0;
+  EXPECT_EQ(PlanDifference(model_.Plan(f, o), full), 0.0);  // 1 is the default sampler, bit for bit
+  for (double bad : {0.0, -0.5, 1.5, std::nan("")}) {
+    o.noise_scale = bad;
+    EXPECT_THROW((void)model_.Plan(f, o), Error) << bad;
+  }
+}
+
 // The oracle diagnostic conditions levels >= 1 on the logged futures: level 0 is unchanged, the others move; a
 // scene without logged futures plans as without the oracle.
 TEST_F(LiveModel, OracleStrategiesChangeOnlyLevelsThatRespond) {

@@ -122,6 +122,10 @@ struct PlanOptions {
   // x = (1 - r0) x^(k-1) + r0 eps_m (eps_m: mode m's initial noise), and integrates r0 -> 0 with that level's steps
   // (so its step size is r0 / steps). Level 0 always starts from noise at r = 1. Must be 0 or in (0, 1).
   double truncate_at = 0.0;
+  // Scale of the initial Gaussian noise, eps = noise_scale * N(0, I), in (0, 1]. Below 1 the samples move towards the
+  // modes of the learned distribution (the truncation trick of generative models): fewer implausible samples, less
+  // spread between the M modes. 1 samples the distribution as trained.
+  double noise_scale = 1.0;
   // true: evaluate the DiTs op by op as in training (net.cc) instead of the fused inference path (fast.h); the two
   // agree to about 1e-5 (tests), the reference path is 3-5x slower. For tests and benchmarks.
   bool reference_path = false;

@@ -76,6 +76,8 @@ struct PlannerOptions {
   int levels = -1;      // K in 0..kMaxLevels; -1: the model's config
   int modes = -1;       // M >= 1; -1: the model's config
   int flow_steps = -1;  // >= 1; -1: the model's config
+  int intermediate_flow_steps = -1;  // flow steps at levels < K, >= 1; -1: the model's config
+  double noise_scale = 1.0;          // the sampler's initial noise scale, in (0, 1] (model::PlanOptions)
   std::uint64_t seed = 0;
   std::string solver = kDefaultPlanSolver;  // a refiner backend name (refiner.h BackendNames) or "none"
   int threads = 1;                          // refinement worker threads (per call)
