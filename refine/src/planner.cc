@@ -96,7 +96,15 @@ std::string Num(double v, int digits = 3) {
 }  // namespace
 
 const char* ToString(Aggregation aggregation) {
-  return aggregation == Aggregation::kExpected ? "expected" : "worst_nc";
+  switch (aggregation) {
+    case Aggregation::kExpected:
+      return "expected";
+    case Aggregation::kWorstCase:
+      return "worst";
+    case Aggregation::kWorstCaseNc:
+      break;
+  }
+  return "worst_nc";
 }
 
 const char* ToString(KeepRaw keep) {
@@ -118,7 +126,8 @@ KeepRaw ParseKeepRaw(const std::string& name) {
 Aggregation ParseAggregation(const std::string& name) {
   if (name == "worst_nc") return Aggregation::kWorstCaseNc;
   if (name == "expected") return Aggregation::kExpected;
-  throw Error("selection: unknown aggregation '" + name + "' (known: worst_nc, expected)");
+  if (name == "worst") return Aggregation::kWorstCase;
+  throw Error("selection: unknown aggregation '" + name + "' (known: worst_nc, worst, expected)");
 }
 
 void PlannerOptions::Validate() const {
@@ -346,9 +355,10 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   for (size_t i = 0; i < all.size(); ++i) {
     CandidateScore& c = all[i];
     c.mode = i < static_cast<size_t>(M) ? static_cast<int>(i) : alternates[i - static_cast<size_t>(M)];
-    double ttc = 0, ep = 0, pdms = 0, nc = 1;
+    double ttc = 0, ep = 0, pdms = 0, nc = 1, min_ttc = 1;
     for (const WorldScore& ws : c.worlds) {
       nc = std::min(nc, ws.scores.nc);
+      min_ttc = std::min(min_ttc, ws.scores.ttc);
       ttc += ws.scores.ttc;
       ep += ws.scores.ep;
       pdms += ws.scores.pdms;
@@ -357,15 +367,17 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     const eval::SubScores& own = c.worlds[static_cast<size_t>(c.mode)].scores;
     c.worst_nc = nc;
     c.mean_ttc = ttc / n;
+    c.worst_ttc = min_ttc;
     c.ep = ep / n;
     c.expected_pdms = pdms / n;
     c.dac = own.dac;
     c.ddc = own.ddc;
     c.comfort = own.comfort;
     c.progress_m = own.progress;
+    const double ttc_term = opt.selection.aggregation == Aggregation::kWorstCase ? c.worst_ttc : c.mean_ttc;
     c.score = opt.selection.aggregation == Aggregation::kExpected
                   ? c.expected_pdms
-                  : c.worst_nc * c.dac * (5.0 * c.mean_ttc + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
+                  : c.worst_nc * c.dac * (5.0 * ttc_term + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
   }
   r.scores.assign(all.begin(), all.begin() + M);
   r.kept_raw.assign(static_cast<size_t>(M), false);

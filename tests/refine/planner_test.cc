@@ -156,6 +156,35 @@ TEST(Planner, ResultHoldsEveryStageAndChoosesTheBestScore) {
   EXPECT_GE(r.timing.total.wall_ms + 1e-6, r.timing.model.wall_ms + r.timing.refine.wall_ms);
 }
 
+// Each aggregation ranks by its own formula over the per-world sub-scores, and the choice is the top score.
+TEST(Planner, AggregationsScoreByTheirFormulas) {
+  const Scene scene = Scenes(2).back();
+  for (const char* name : {"worst_nc", "worst", "expected"}) {
+    PlannerOptions o = Options("none");
+    o.selection.aggregation = ParseAggregation(name);
+    EXPECT_EQ(std::string(ToString(o.selection.aggregation)), name);
+    const PlannerResult r = Planner(TinyModel(), o).Plan(scene);
+    for (const auto& c : r.scores) {
+      double nc = 1, min_ttc = 1, ttc = 0, ep = 0, pdms = 0;
+      for (const auto& w : c.worlds) {
+        nc = std::min(nc, w.scores.nc);
+        min_ttc = std::min(min_ttc, w.scores.ttc);
+        ttc += w.scores.ttc, ep += w.scores.ep, pdms += w.scores.pdms;
+      }
+      const double n = static_cast<double>(c.worlds.size());
+      EXPECT_EQ(c.worst_ttc, min_ttc) << name;
+      EXPECT_NEAR(c.mean_ttc, ttc / n, 1e-12) << name;
+      const double t = std::string(name) == "worst" ? min_ttc : ttc / n;
+      const double expected = std::string(name) == "expected"
+                                  ? pdms / n
+                                  : nc * c.dac * (5.0 * t + 5.0 * ep / n + 2.0 * c.comfort) / 12.0;
+      EXPECT_NEAR(c.score, expected, 1e-12) << name;
+      EXPECT_LE(c.score, r.scores[static_cast<size_t>(r.chosen)].score) << name;
+    }
+  }
+  EXPECT_THROW((void)ParseAggregation("best"), Error);
+}
+
 TEST(Planner, KeepRawNeverReturnsWhatTheRefinerReturned) {
   PlannerOptions o = Options("smooth");
   o.selection.keep_raw = KeepRaw::kNever;

@@ -42,7 +42,8 @@ inline constexpr const char* kNoRefinement = "none";
 
 enum class Aggregation {
   kWorstCaseNc,  // NC_i = min over worlds; TTC_i = mean; score = NC DAC (5 TTC + 5 EP + 2 C) / 12 (the default)
-  kExpected      // score = mean over worlds of the PDMS in that world
+  kExpected,     // score = mean over worlds of the PDMS in that world
+  kWorstCase     // NC_i and TTC_i = min over worlds; score = NC DAC (5 TTC + 5 EP + 2 C) / 12
 };
 [[nodiscard]] const char* ToString(Aggregation aggregation);
 [[nodiscard]] Aggregation ParseAggregation(const std::string& name);
@@ -118,6 +119,7 @@ struct CandidateScore {
   double expected_pdms = 0.0;  // mean over worlds of the PDMS in that world
   double worst_nc = 1.0;
   double mean_ttc = 1.0;
+  double worst_ttc = 1.0;  // min over worlds
   double dac = 1.0, ddc = 1.0, ep = 1.0, comfort = 1.0;  // world-independent (own mode's world)
   double progress_m = 0.0;
   std::vector<WorldScore> worlds;
