@@ -46,10 +46,15 @@ using PathObstacles = std::vector<std::vector<PathObstacle>>;
 
 PathObstacles FindPathObstacles(const Polyline& path, const Observation& forecast, double half_width) {
   PathObstacles out(forecast.frames.size());
+  Eigen::AlignedBox2d path_box;
+  for (const Vec2& q : path.Points()) path_box.extend(q);
   for (size_t k = 0; k < forecast.frames.size(); ++k) {
     for (const ObservedBox& b : forecast.frames[k]) {
-      const auto pc = path.Project(b.center);
       const double radius = (b.corners[0] - b.center).norm();
+      // The path lies in its box, so a centre farther than radius + half_width from the box is farther from
+      // the path too (the exact test below would drop it).
+      if (!path_box.isEmpty() && path_box.exteriorDistance(b.center) > radius + half_width) continue;
+      const auto pc = path.Project(b.center);
       if (pc.distance > radius + half_width)
         continue;  // no corner can be within half the ego width of the path
       double s_min = std::numeric_limits<double>::infinity();

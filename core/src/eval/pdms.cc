@@ -227,7 +227,12 @@ Observation ConstantVelocityObservation(const Scene& scene, int num_frames, doub
 DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
   DrivableMap m;
   const Vec2 c = scene.ego.vehicle.CenterFromRearAxle(scene.ego.Current().pose).Position();
-  const auto near = [&](const Polygon& p) { return p.Contains(c) || p.BoundaryDistance(c) <= radius; };
+  // A polygon inside a box farther than `radius` from c neither contains c nor comes within `radius` of it: the
+  // box test spares far polygons (and far lanes their outline's construction and validation) the exact test.
+  const auto box_far = [&](const Eigen::AlignedBox2d& b) { return !b.isEmpty() && b.exteriorDistance(c) > radius; };
+  const auto near = [&](const Polygon& p) {
+    return !box_far(p.Bounds()) && (p.Contains(c) || p.BoundaryDistance(c) <= radius);
+  };
   // nuPlan's route is a list of roadblocks and route_lane_ids are all their lanes: a route lane brings along every
   // lane of the areas that hold it (a lane change inside the route's roadblock is not oncoming traffic).
   std::set<std::string> route(scene.route.lane_ids.begin(), scene.route.lane_ids.end());
@@ -238,6 +243,11 @@ DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
       route.insert(area.lane_ids.begin(), area.lane_ids.end());
   }
   for (const Lane& lane : scene.map.lanes) {
+    // The outline's vertices (also those of its repair, AreaBetweenBounds) lie within its bounds' points' box.
+    Eigen::AlignedBox2d box;
+    for (const auto* bound : {&lane.left_boundary, &lane.right_boundary})
+      for (const Vec2& q : bound->Points()) box.extend(q);
+    if (box_far(box)) continue;
     std::optional<Polygon> poly = lane.OutlinePolygon();
     if (!poly) {
       ++m.skipped_lanes;
@@ -256,6 +266,16 @@ DrivableMap DrivableMap::FromScene(const Scene& scene, double radius) {
   return m;
 }
 
+namespace {
+// Polygon::BoundaryDistance(p) <= tolerance, stopping at the first edge that is near enough.
+bool BoundaryWithin(const Polygon& polygon, const Vec2& p, double tolerance) {
+  const auto& ring = polygon.Ring();
+  for (size_t i = 0; i < ring.size(); ++i)
+    if (PointSegmentDistance(p, ring[i], ring[(i + 1) % ring.size()]) <= tolerance) return true;
+  return false;
+}
+}  // namespace
+
 // Inside the union of the drivable polygons, without computing the union (Boost.Geometry's overlay loses whole
 // polygons when abutting edges are collinear up to rounding, which map frame changes always produce): p is inside
 // when it is strictly inside one polygon, or when it lies on a seam, i.e. within kSeamTolerance of the boundaries
@@ -269,7 +289,7 @@ bool DrivableMap::InDrivable(const Vec2& p) const {
     if (q.Contains(p)) return true;
     const Eigen::AlignedBox2d b(q.Bounds().min() - Vec2::Constant(kSeamTolerance),
                                 q.Bounds().max() + Vec2::Constant(kSeamTolerance));
-    if (b.contains(p) && q.BoundaryDistance(p) <= kSeamTolerance) ++near_boundary;
+    if (b.contains(p) && BoundaryWithin(q, p, kSeamTolerance)) ++near_boundary;
   }
   if (near_boundary < 2) return false;
   for (int k = 0; k < 4; ++k) {

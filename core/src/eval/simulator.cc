@@ -49,6 +49,22 @@ Eigen::MatrixXd CumulativeNormal(const std::vector<double>& c2, double dt) {
   return n;
 }
 
+// The velocity fit's normal matrix (below) depends only on M, dt and the jerk penalty (weight and form), not
+// on the poses: the same for every proposal of a scene and every scene. Its factorisation is kept per thread
+// for the last such key; solving with a kept factor gives the very numbers a fresh factorisation of the same
+// matrix gives.
+struct VelocityNormal {
+  int m = -1;
+  double dt = 0.0, lambda = 0.0;
+  JerkPenaltyForm form = JerkPenaltyForm::kNavsim;
+  Eigen::MatrixXd n;
+  Eigen::LLT<Eigen::MatrixXd> llt;
+  [[nodiscard]] Eigen::VectorXd Solve(const Eigen::VectorXd& b) const {
+    if (llt.info() == Eigen::Success) return llt.solve(b);
+    return n.completeOrthogonalDecomposition().pseudoInverse() * b;
+  }
+};
+
 }  // namespace
 
 ReferenceProfiles FitReferenceProfiles(const std::vector<Pose2>& poses, double dt,
@@ -58,24 +74,35 @@ ReferenceProfiles FitReferenceProfiles(const std::vector<Pose2>& poses, double d
   // Velocity: rows (cos h_k, sin h_k) * dt * [1, dt 1{j<k}]. A'A depends on the headings only through
   // cos^2 + sin^2 = 1.
   std::vector<double> c2(static_cast<size_t>(m), dt * dt);
-  Eigen::MatrixXd n = CumulativeNormal(c2, dt);
-  // Jerk penalty lambda R'R (unknown j + 1 is a_j). A row e_p' - e_q' of R adds lambda to (p, p) and (q, q)
-  // and -lambda to (p, q) and (q, p); a row -e_p' adds lambda to (p, p).
   const double lambda = params.jerk_penalty;
-  const auto add_difference = [&](int p, int q) {
-    n(p, p) += lambda;
-    n(q, q) += lambda;
-    n(p, q) -= lambda;
-    n(q, p) -= lambda;
-  };
-  if (params.jerk_form == JerkPenaltyForm::kIntended) {
-    // Rows a_{j+1} - a_j for j = 0..M-3: unknown pairs (j + 1, j + 2).
-    for (int j = 1; j + 1 < m; ++j) add_difference(j + 1, j);
-  } else {
-    // NAVSIM's executed matrix: rows -a_j for j = 0..M-4 (unknowns 1..M-3), then a_{M-2} - a_{M-3}
-    // (unknowns M-1, M-2). For M = 3 this is the single difference a_1 - a_0; for M = 2 there is no row.
-    for (int j = 1; j <= m - 3; ++j) n(j, j) += lambda;
-    if (m >= 3) add_difference(m - 1, m - 2);
+  thread_local VelocityNormal velocity_normal;
+  VelocityNormal& vn = velocity_normal;
+  if (vn.m != m || vn.dt != dt || vn.lambda != lambda || vn.form != params.jerk_form) {
+    Eigen::MatrixXd n = CumulativeNormal(c2, dt);
+    // Jerk penalty lambda R'R (unknown j + 1 is a_j). A row e_p' - e_q' of R adds lambda to (p, p) and (q, q)
+    // and -lambda to (p, q) and (q, p); a row -e_p' adds lambda to (p, p).
+    const auto add_difference = [&](int p, int q) {
+      n(p, p) += lambda;
+      n(q, q) += lambda;
+      n(p, q) -= lambda;
+      n(q, p) -= lambda;
+    };
+    if (params.jerk_form == JerkPenaltyForm::kIntended) {
+      // Rows a_{j+1} - a_j for j = 0..M-3: unknown pairs (j + 1, j + 2).
+      for (int j = 1; j + 1 < m; ++j) add_difference(j + 1, j);
+    } else {
+      // NAVSIM's executed matrix: rows -a_j for j = 0..M-4 (unknowns 1..M-3), then a_{M-2} - a_{M-3}
+      // (unknowns M-1, M-2). For M = 3 this is the single difference a_1 - a_0; for M = 2 there is no row.
+      for (int j = 1; j <= m - 3; ++j) n(j, j) += lambda;
+      if (m >= 3) add_difference(m - 1, m - 2);
+    }
+    vn.m = -1;  // invalid until the factorisation is done
+    vn.llt.compute(n);
+    vn.n = std::move(n);
+    vn.m = m;
+    vn.dt = dt;
+    vn.lambda = lambda;
+    vn.form = params.jerk_form;
   }
   std::vector<double> proj(static_cast<size_t>(m));
   for (int k = 0; k < m; ++k) {
@@ -91,7 +118,7 @@ ReferenceProfiles FitReferenceProfiles(const std::vector<Pose2>& poses, double d
     }
     b(0) = dt * (suffix + proj[0]);
   }
-  const Eigen::VectorXd xv = SolveNormal(n, b);
+  const Eigen::VectorXd xv = vn.Solve(b);
   ReferenceProfiles out;
   out.velocity.resize(static_cast<size_t>(m));
   double v = xv(0);
@@ -101,7 +128,7 @@ ReferenceProfiles FitReferenceProfiles(const std::vector<Pose2>& poses, double d
   }
   // Curvature: row k = v_k dt [1, dt 1{j<k}].
   for (int k = 0; k < m; ++k) c2[k] = out.velocity[k] * out.velocity[k] * dt * dt;
-  n = CumulativeNormal(c2, dt);
+  Eigen::MatrixXd n = CumulativeNormal(c2, dt);
   n(0, 0) += params.initial_curvature_penalty;
   for (int j = 1; j < m; ++j) n(j, j) += params.curvature_rate_penalty;
   Eigen::VectorXd bh(m);

@@ -153,6 +153,11 @@ constexpr double kLowSpeedGain = 1.2;  // 1/s, braking limited to kLowSpeedGain 
 struct Window {
   double s0 = 0.0;           // arc length of sample 0
   std::vector<Pose2> poses;  // every kGrid metres
+  std::vector<Vec2> axes;    // (cos, sin) of each pose's heading, computed once for the pairwise box tests
+  void Push(const Pose2& p) {
+    poses.push_back(p);
+    axes.emplace_back(std::cos(p.heading), std::sin(p.heading));
+  }
 };
 
 struct Envelope {
@@ -198,9 +203,10 @@ Envelope MakeEnvelope(const Path& path) {
 
 // Separating-axis test of two rectangles (hand-written: this runs ~10^5 times per scene, where building
 // Boost.Geometry polygons would dominate; the final sanity check uses rewam::Polygon exactly).
-bool BoxesOverlap(const Pose2& a, double ha_l, double ha_w, const Pose2& b, double hb_l, double hb_w) {
-  const double ca = std::cos(a.heading), sa = std::sin(a.heading), cb = std::cos(b.heading),
-               sb = std::sin(b.heading);
+// The boxes' headings come as their (cos, sin), ua and ub.
+bool BoxesOverlap(const Pose2& a, const Vec2& ua, double ha_l, double ha_w, const Pose2& b, const Vec2& ub,
+                  double hb_l, double hb_w) {
+  const double ca = ua.x(), sa = ua.y(), cb = ub.x(), sb = ub.y();
   const std::array<Vec2, 4> axes = {Vec2(ca, sa), Vec2(-sa, ca), Vec2(cb, sb), Vec2(-sb, cb)};
   const Vec2 d(b.x - a.x, b.y - a.y);
   for (int k = 0; k < 4; ++k) {
@@ -240,13 +246,13 @@ class Simulator {
       Window& w = windows_[i];
       if (p_[i].is_static) {
         w.s0 = p_[i].s;
-        w.poses.push_back(p_[i].path.PoseAt(p_[i].s));
+        w.Push(p_[i].path.PoseAt(p_[i].s));
         continue;
       }
       const double reach = (std::max(p_[i].v, p_[i].style.v_desired) + 2.0) * horizon + 10.0;
       w.s0 = p_[i].s - 5.0;
       const double s1 = std::min(p_[i].path.Length() + 5.0, p_[i].s + reach);
-      for (double s = w.s0; s <= s1; s += kGrid) w.poses.push_back(p_[i].path.PoseAt(s));
+      for (double s = w.s0; s <= s1; s += kGrid) w.Push(p_[i].path.PoseAt(s));
     }
     leader_map_.assign(n * n, {});
     for (size_t i = 0; i < n; ++i)
@@ -319,7 +325,7 @@ class Simulator {
         const Pose2& b = wj.poses[l];
         const double dx = b.x - a.x, dy = b.y - a.y, d2 = dx * dx + dy * dy;
         if (d2 > reach * reach) continue;
-        if (!BoxesOverlap(a, hil, hiw, b, hjl, hjw)) continue;
+        if (!BoxesOverlap(a, wi.axes[k], hil, hiw, b, wj.axes[l], hjl, hjw)) continue;
         const bool aligned = std::cos(b.heading - a.heading) > 0.7;
         if (kmin < 0 || static_cast<int>(k) < kmin) {
           if (kmin < 0 || static_cast<int>(k) < kmin) first_aligned = aligned;

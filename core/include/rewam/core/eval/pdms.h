@@ -128,7 +128,8 @@ struct Observation {
 // scene with lanes but no drivable area gets its lane polygons as roadblocks (CommonRoad: drivable area = the
 // union of the lanelets). A point is in the drivable area when it is strictly inside one drivable polygon or on the
 // seam of two abutting ones (covered by two), i.e. inside their union, without computing the union (see
-// InDrivable). Lanes whose outline is not a valid simple polygon are skipped and counted.
+// InDrivable). Lanes whose outline is not a valid simple polygon are skipped and counted (among the lanes not
+// dropped unbuilt for having every boundary point's box farther than the radius from the ego).
 struct DrivableMap {
   struct Layer {
     Polygon polygon;
