@@ -28,7 +28,7 @@ using nlohmann::json;
 
 struct PlanArgs {
   std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures;
-  std::string aggregation = "worst_nc", keep_raw = "metric", worlds = "predicted";
+  std::string aggregation = "worst", keep_raw = "metric", worlds = "predicted";
   bool ego_clearance = false;
   int levels = -1, modes = -1, flow_steps = -1, intermediate_steps = -1, threads = 1, max_scenes = -1;
   std::uint64_t seed = 0;
@@ -320,7 +320,7 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_flag("--no-refine-agents", args->no_refine_agents, "Keep the agents' samples unrefined");
   cmd->add_option("--time-budget", args->time_budget, "Refinement seconds per trajectory");
   cmd->add_option("--weight", args->weights, "Refinement cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
-  cmd->add_option("--aggregation", args->aggregation, "Selection over the predicted worlds: worst_nc, worst (NC and TTC worst-case) or expected");
+  cmd->add_option("--aggregation", args->aggregation, "Selection over the predicted worlds: worst (NC and TTC worst-case; default), worst_nc (NC worst-case, TTC mean) or expected");
   cmd->add_flag("--ego-clearance", args->ego_clearance,
                "Also keep the refined ego clear of its mode's refined agents (default: limits and drivable area only)");
   cmd->add_option("--worlds", args->worlds,

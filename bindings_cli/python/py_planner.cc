@@ -62,6 +62,7 @@ pyb::dict ResultDict(const refine::PlannerResult& r) {
     s["expected_pdms"] = c.expected_pdms;
     s["worst_nc"] = c.worst_nc;
     s["mean_ttc"] = c.mean_ttc;
+    s["worst_ttc"] = c.worst_ttc;
     s["dac"] = c.dac;
     s["ddc"] = c.ddc;
     s["ep"] = c.ep;
@@ -189,7 +190,7 @@ void BindPlanner(pyb::module_& m) {
            pyb::arg("flow_steps") = d.flow_steps, pyb::arg("seed") = d.seed, pyb::arg("solver") = d.solver,
            pyb::arg("threads") = d.threads, pyb::arg("refine_agents") = d.refine_agents,
            pyb::arg("ego_clearance") = d.ego_clearance, pyb::arg("refine_options") = pyb::none(),
-           pyb::arg("time_budget_s") = d.time_budget_s, pyb::arg("aggregation") = "worst_nc",
+           pyb::arg("time_budget_s") = d.time_budget_s, pyb::arg("aggregation") = "worst",
            pyb::arg("keep_raw") = "metric", pyb::arg("worlds") = "predicted", pyb::arg("torch_threads") = 1,
            R"doc(Loads a model file (`rewam train`); the options are `rewam plan`'s, with its defaults.
 
@@ -197,13 +198,13 @@ levels, modes, flow_steps: K, M and the flow steps (-1: the model's config). see
 backend or 'none' (keep the raw samples). threads: refinement worker threads. refine_agents, ego_clearance: as
 `rewam plan --no-refine-agents / --ego-clearance`. refine_options: a rewam.RefineOptions (its time_budget_s is per
 trajectory; the backend is set from solver). time_budget_s: refinement budget of one plan() call. aggregation:
-'worst_nc' or 'expected'. keep_raw: 'never', 'feasible' or 'metric'. worlds: 'predicted',
+'worst' (default), 'worst_nc' or 'expected'. keep_raw: 'never', 'feasible' or 'metric'. worlds: 'predicted',
 'predicted+constant_velocity' or 'constant_velocity'. torch_threads: the model's intra-op threads (process-wide).)doc")
       .def("plan", &PyPlanner::Plan, pyb::arg("scene"),
            R"doc(Plans one scene. Returns a dict: plan (8, 3) the chosen plan (x, y, heading at t = 0.5 .. 4.0 s);
 chosen (index into candidates); reason; candidates (M, 8, 3); modes (M, P, 8, 3) the last level's raw samples
 (participant 0 the ego, then ids[1:]; valid marks real participants); raw_levels (one (M, P, 8, 3) per level 0..K);
-scores (per candidate: score, expected_pdms, worst_nc, mean_ttc, dac, ddc, ep, comfort, progress_m, worlds);
+scores (per candidate: score, expected_pdms, worst_nc, mean_ttc, worst_ttc, dac, ddc, ep, comfort, progress_m, worlds);
 refined (per mode: ego and agents refinement results, with guarded and kept_raw); worlds (per mode: {agent id:
 (N, 4) t, x, y, heading}); timing ({features, model, refine, select, total}: {wall_ms, cpu_ms}, world_ms,
 level_ms).)doc")

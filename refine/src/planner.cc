@@ -406,7 +406,8 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   std::ostringstream why;
   why << "mode " << r.chosen << " of " << M << " by " << ToString(opt.selection.aggregation) << ": score "
       << Num(best.score) << " (worst-case NC " << Num(best.worst_nc, 2) << ", DAC " << Num(best.dac, 0)
-      << ", mean TTC " << Num(best.mean_ttc, 2) << ", EP " << Num(best.ep, 2) << ", C " << Num(best.comfort, 0)
+      << ", worst-case TTC " << Num(best.worst_ttc, 2) << ", mean TTC " << Num(best.mean_ttc, 2) << ", EP "
+      << Num(best.ep, 2) << ", C " << Num(best.comfort, 0)
       << ", expected PDMS " << Num(best.expected_pdms) << ")";
   if (M > 1) {
     const CandidateScore& next = r.scores[static_cast<size_t>(order[1])];

@@ -41,9 +41,9 @@ inline constexpr const char* kDefaultPlanSolver = "ceres";
 inline constexpr const char* kNoRefinement = "none";
 
 enum class Aggregation {
-  kWorstCaseNc,  // NC_i = min over worlds; TTC_i = mean; score = NC DAC (5 TTC + 5 EP + 2 C) / 12 (the default)
+  kWorstCaseNc,  // NC_i = min over worlds; TTC_i = mean; score = NC DAC (5 TTC + 5 EP + 2 C) / 12
   kExpected,     // score = mean over worlds of the PDMS in that world
-  kWorstCase     // NC_i and TTC_i = min over worlds; score = NC DAC (5 TTC + 5 EP + 2 C) / 12
+  kWorstCase     // NC_i and TTC_i = min over worlds; score = NC DAC (5 TTC + 5 EP + 2 C) / 12 (the default)
 };
 [[nodiscard]] const char* ToString(Aggregation aggregation);
 [[nodiscard]] Aggregation ParseAggregation(const std::string& name);
@@ -59,7 +59,7 @@ enum class KeepRaw {
 [[nodiscard]] KeepRaw ParseKeepRaw(const std::string& name);
 
 struct SelectionOptions {
-  Aggregation aggregation = Aggregation::kWorstCaseNc;
+  Aggregation aggregation = Aggregation::kWorstCase;
   KeepRaw keep_raw = KeepRaw::kMetric;
   // false: the "ego-only" ablation. The model's agent samples are not used at all: the ego is refined against, and
   // every candidate scored in, one world where every agent keeps its t = 0 velocity (the candidates still come from
