@@ -18,8 +18,7 @@
 //
 // Per backend ("none" = the input unrefined; "ipopt" = the refiner's Ipopt: Gauss-Newton Hessian, Eigen LDL^T;
 // "ipopt-exact" / "ipopt-lbfgs" = the exact / limited-memory Hessian; "ipopt-mumps" = Gauss-Newton with
-// MUMPS, the linear solver of Debian's Ipopt; "ipopt-pardiso" = the refiner's Ipopt with the Eigen LDL^T in
-// Ipopt's Pardiso slot instead of its MA27 one, not run unless asked for): share of
+// MUMPS, the linear solver of Debian's Ipopt): share of
 // outputs passing all hard limits + drivable + collision, the returned source, PDMS and sub-scores before and
 // after (the metric guard applied, as the CLI does), mean and worst displacement from the input, iterations,
 // worst violation per check, failing checks before and after, thread CPU and wall time per trajectory (median,
@@ -125,14 +124,11 @@ BackendSetting ParseSetting(const std::string& name) {
   } else if (name == "ipopt-mumps") {
     s.backend = refine::Backend::kIpopt;
     s.linear_solver = "mumps";
-  } else if (name == "ipopt-pardiso") {
-    s.backend = refine::Backend::kIpopt;
-    s.linear_solver = "eigen-ldlt-pardiso";
   } else {
     s.backend = refine::ParseBackend(name);
   }
   // Slow: the Ipopt variants (seconds per set) and NLopt (dense SLSQP, AUGLAG's many evaluations).
-  s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt" && name != "ipopt-pardiso") ||
+  s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt") ||
            s.backend == refine::Backend::kNloptSlsqp || s.backend == refine::Backend::kNloptAuglag;
   return s;
 }

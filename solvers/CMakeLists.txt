@@ -24,16 +24,12 @@ if(REWAM_WITH_IPOPT)
   get_target_property(_ipopt_inc PkgConfig::IPOPT INTERFACE_INCLUDE_DIRECTORIES)
   target_include_directories(rewam_solvers SYSTEM PRIVATE ${_ipopt_inc})
   target_link_libraries(rewam_solvers PRIVATE $<BUILD_INTERFACE:PkgConfig::IPOPT> ${CMAKE_DL_LIBS})
-  # Eigen's sparse LDL^T in Ipopt's MA27 and Pardiso slots (ipopt_eigen_ldlt.cc says why): a module Ipopt's
-  # loader dlopens, found next to librewam_solvers in the build tree and in the private folder rewam/ below it when
-  # installed; its MA27 entry points are handed to Ipopt's HSL loader by ipopt_solver.cc. The private folder keeps
-  # the module (SONAME libpardiso.so, below) out of the dynamic loader's search path and ldconfig's cache, so that
-  # installing rewam never hands it to another program that asks for Pardiso.
+  # Eigen's sparse LDL^T in Ipopt's MA27 slot (ipopt_eigen_ldlt.cc says why): a module ipopt_solver.cc dlopens by
+  # its full path and hands to Ipopt's HSL loader (LSL_setMA27). It is found next to librewam_solvers in the build
+  # tree and in the private folder rewam/ below it when installed: outside the dynamic loader's search path and
+  # ldconfig's cache, and with no SONAME (a MODULE has none), so installing rewam can give it to no other program.
   add_library(rewam_ipopt_eigen_ldlt MODULE src/ipopt_eigen_ldlt.cc)
   target_link_libraries(rewam_ipopt_eigen_ldlt PRIVATE Eigen3::Eigen $<BUILD_INTERFACE:rewam_warnings>)
-  # Ipopt 3.11 always dlopens "libpardiso.so" by that name; once this module is loaded by its full path, the
-  # dynamic loader answers that name with it because it carries the same SONAME.
-  target_link_options(rewam_ipopt_eigen_ldlt PRIVATE "LINKER:-soname,libpardiso.so")
   set_target_properties(rewam_ipopt_eigen_ldlt PROPERTIES
     LIBRARY_OUTPUT_DIRECTORY $<TARGET_FILE_DIR:rewam_solvers> CXX_VISIBILITY_PRESET hidden)
   add_dependencies(rewam_solvers rewam_ipopt_eigen_ldlt)

@@ -1,29 +1,23 @@
-// librewam_ipopt_eigen_ldlt: Eigen's sparse LDL^T behind the Pardiso calling convention, so that Debian's Ipopt
-// (3.11, built with MUMPS only, but with the linear-solver loader) can use it as `linear_solver pardiso`.
+// librewam_ipopt_eigen_ldlt: Eigen's sparse LDL^T behind HSL MA27's calling convention, so that Debian's Ipopt
+// (3.11, built with MUMPS only, but with the linear-solver loader) can use it as its MA27: ipopt_solver.cc loads
+// this module by its full path and hands its four entry points (rewam_ma27ad / bd / cd / id) to Ipopt's HSL
+// loader with LSL_setMA27. It carries no other library's name (no SONAME of Pardiso's or HSL's, no exported
+// symbol of theirs), so no program that asks for those libraries can be given it.
 //
-// Why it exists: Debian's sequential MUMPS 5.5 spends 1-4 ms per factorization and about 1 ms per solve on the
-// refiner's KKT systems (about 1,700 rows, banded) whatever the ordering: a fixed per-front cost, measured with
-// a standalone MUMPS driver (docs/solvers.md). Ipopt needs 1-3 factorizations per iteration, so MUMPS was about
-// 95% of every Ipopt refinement. Eigen::SimplicialLDLT (AMD ordering) factors the same systems in tens of
-// microseconds. No packaged library offers a faster sparse symmetric-indefinite factorization with inertia
-// (SuiteSparse's CHOLMOD is Cholesky / LDL^T without pivoting too), and Ipopt 3.11's headers do not let a
-// program plug in a linear solver class, so this shim implements the four entry points Ipopt's loader looks up.
+// Why it exists: Debian's sequential MUMPS is slow on the refiner's small banded KKT systems (a fixed cost per
+// front), and no packaged library offers a faster sparse symmetric-indefinite factorization with inertia;
+// Ipopt 3.11's headers do not let a program plug in a linear solver class. docs/solvers.md has the figures.
 //
-// What it implements of Pardiso (exactly what IpPardisoSolverInterface uses, matrix type -2, real symmetric
-// indefinite): phase 11 (analysis of the pattern), 22 (numerical factorization), 33 (solve, the solution
-// overwrites B as IPARM(6) = 1 asks), -1 / 0 (release). The matrix comes as Pardiso's 1-based CSR upper
-// triangle, which is the lower triangle in compressed columns. The factorization is LDL^T without pivoting (a
-// symmetric fill-reducing permutation only), so the inertia is read from the signs of D (Sylvester), reported in
-// IPARM(22) / IPARM(23) as Ipopt reads it. A zero pivot is reported as ERROR = -4 ("singular"), on which Ipopt
-// raises its own regularization and factors again; every solve is refined against the matrix (see Solve).
-// Not implemented (ERROR = -3 "invalid phase" / -1 "input inconsistent"): other matrix types, the iterative
-// phases, several factorizations in one handle (MAXFCT > 1).
+// The factorization is LDL^T without pivoting (a symmetric fill-reducing AMD permutation only). That is sound
+// for quasi-definite matrices [H + Sigma + delta_w I, J^T; J, -delta_c I] with the (1,1) block positive definite
+// and delta_c > 0: every symmetric permutation of such a matrix has an LDL^T factorization (Vanderbei 1995), and
+// the inertia is read from the signs of D (Sylvester). ipopt_solver.cc makes Ipopt perturb every system's (2,2)
+// block (perturb_always_cd) for that reason. On any other matrix a pivot may vanish by cancellation; a pivot
+// tiny relative to the entries that formed it (kTinyPivot, Factor) is therefore reported as zero, "rank
+// deficient", on which Ipopt raises its regularization delta_w and factors again, until the (1,1) block is
+// positive definite and the matrix quasi-definite. Every solve is refined against the matrix (SolveRefined).
 //
-// The same factorization is also offered behind MA27's calling convention (rewam_ma27ad / bd / cd / id, handed
-// to Ipopt's HSL loader with LSL_setMA27 by ipopt_solver.cc), which is what Ipopt uses when the MA27 slot is free.
-// Ipopt gives MA27 its matrix as triplets; for Pardiso it first converts them to CSR with its
-// TripletToCSRConverter, a comparison sort of every entry once per Ipopt solve: 14% of the refiner's Ipopt set
-// time (docs/solvers.md). MA27 keeps its factors in the caller's arrays and has no release call, so here:
+// MA27 keeps its factors in the caller's arrays and has no release call, so here:
 //   MA27AD analyses the pattern (or takes back this thread's analysis of the same pattern) and writes the
 //          analysis' id into IKEEP; it asks for LA = NZ (A keeps the input values, never overwritten) and LIW =
 //          8 + 2 NZ (a header and a copy of the pattern);
@@ -31,8 +25,8 @@
 //          factors A's values, writes the header (id, factorization ticket) and, once per analysis, the pattern
 //          into IW; INFO(15) is the number of negative pivots, IFLAG 3 a zero pivot ("rank deficient",
 //          which Ipopt treats as singular);
-//   MA27CD solves with the factors of IW's ticket, refined as the Pardiso solves are; when this thread no longer
-//          has them (another thread, or evicted) it factors A's values again from IW's pattern first.
+//   MA27CD solves with the factors of IW's ticket, refined; when this thread no longer has them (another
+//          thread, or evicted) it factors A's values again from IW's pattern first.
 // Analyses and factors are kept per thread, the last kMa27Kept; ids and tickets are unique in the process.
 #include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
@@ -41,7 +35,6 @@
 #include <atomic>
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <iterator>
 #include <limits>
 #include <memory>
@@ -61,8 +54,7 @@ using Permutation = Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int
 struct Handle {
   int n = 0;
   int nnz = 0;
-  // The analysed pattern as given, to check later calls against: Pardiso's CSR (ia: n + 1 row starts, ja: nnz
-  // columns) or MA27's triplets (ia: nnz rows, ja: nnz columns), 1-based.
+  // The analysed pattern as given (MA27's 1-based triplets: ia rows, ja columns), to find it again.
   std::vector<int> ia, ja;
   std::vector<int> slot;         // input entry -> value index in `matrix` (duplicates add up)
   std::vector<int> slot_ordered; // input entry -> value index in `ordered`
@@ -79,7 +71,7 @@ struct Handle {
   std::uint64_t ticket = 0;  // MA27: the factorization now held, as written into IW
 };
 
-// Pardiso's ERROR codes used here.
+// The analysis' and factorization's own status codes (MA27's are made from them).
 constexpr int kOk = 0;
 constexpr int kInconsistent = -1;
 constexpr int kNoMemory = -2;
@@ -155,34 +147,6 @@ int AnalyseEntries(Handle* h, int n, const std::vector<int>& row, const std::vec
   if (h->ldlt.info() != Eigen::Success) return kReordering;
   h->factored = false;
   return kOk;
-}
-
-// Pardiso's 1-based CSR upper triangle: entry (row i, column j) is entry (j, i) of the lower triangle.
-int Analyse(Handle* h, int n, const int* ia, const int* ja) {
-  if (n < 1 || ia == nullptr || ja == nullptr || ia[0] != 1) return kInconsistent;
-  const int nnz = ia[n] - 1;
-  if (nnz < 0) return kInconsistent;
-  std::vector<int> row, col;
-  row.reserve(static_cast<size_t>(nnz));
-  col.reserve(static_cast<size_t>(nnz));
-  for (int i = 0; i < n; ++i) {
-    if (ia[i + 1] < ia[i] || ia[i + 1] - 1 > nnz) return kInconsistent;
-    for (int p = ia[i] - 1; p < ia[i + 1] - 1; ++p) {
-      const int j = ja[p] - 1;
-      if (j < 0 || j >= n) return kInconsistent;
-      row.push_back(i);
-      col.push_back(j);
-    }
-  }
-  const int status = AnalyseEntries(h, n, row, col);
-  h->ia.assign(ia, ia + n + 1);
-  h->ja.assign(ja, ja + nnz);
-  return status;
-}
-
-bool SamePattern(const Handle& h, int n, const int* ia, const int* ja) {
-  return n == h.n && ia != nullptr && ja != nullptr && ia[n] - 1 == h.nnz &&
-         std::equal(h.ia.begin(), h.ia.end(), ia) && std::equal(h.ja.begin(), h.ja.end(), ja);
 }
 
 // Iterative refinement: without pivoting a small pivot costs accuracy, which a few residual corrections recover
@@ -264,37 +228,6 @@ int Factor(Handle* h, const double* a, int* negative_pivots) {
   h->factored = true;
   return kOk;
 }
-
-int Solve(Handle* h, int nrhs, double* b, double* x, int* iparm) {
-  if (!h->factored || nrhs < 1 || b == nullptr) return kInconsistent;
-  Eigen::Map<Eigen::MatrixXd> rhs(b, h->n, nrhs);
-  Eigen::MatrixXd solution;
-  int steps = 0;
-  (void)SolveRefined(*h, rhs, &solution, &steps);  // Ipopt judges the residual of its own systems
-  if (!solution.allFinite()) return kZeroPivot;
-  iparm[6] = steps;
-  if (iparm[5] != 0 || x == nullptr) {
-    rhs = solution;  // IPARM(6) = 1: the solution overwrites B (what Ipopt asks and reads)
-  }
-  if (x != nullptr) Eigen::Map<Eigen::MatrixXd>(x, h->n, nrhs) = solution;
-  return kOk;
-}
-
-// The last handles this thread released, kept for their analysed patterns: the refiner solves many problems of a
-// few structures in turn (a set's agents with and without the map, pedestrians, the modes' egos with their
-// clearance rows), one analysis per Ipopt solve. The analysis (the fill-reducing ordering and the
-// elimination tree) is about 6 M instructions, 1 ms of a 7 ms refinement. An analysis of a kept pattern takes its
-// handle back; the ordering is deterministic, so results do not depend on it. At most kSpares are kept, the most
-// recently released last. (A DSO's thread-local destructors keep them loaded until they have run.)
-constexpr std::size_t kSpares = 4;
-thread_local std::vector<std::unique_ptr<Handle>> spares;
-// Set when this thread's `spares` have been destroyed (thread exit): an Ipopt application that outlives it (one
-// kept in another thread_local, destroyed later) then releases its handle by deleting it. A bool has no destructor,
-// so it stays readable to the end of the thread.
-thread_local bool spare_destroyed = false;
-struct SpareGuard {
-  ~SpareGuard() { spare_destroyed = true; }
-};
 
 // --- MA27 ---------------------------------------------------------------------------------------------------
 
@@ -532,98 +465,6 @@ __attribute__((visibility("default"))) void rewam_ma27cd(int* n, double* a, int*
   } catch (...) {
     b.setConstant(std::numeric_limits<double>::quiet_NaN());
   }
-}
-
-// The loader takes the presence of this symbol to mean "Pardiso >= 4.0 calling convention" (with DPARM).
-__attribute__((visibility("default"))) void pardiso_ipopt_newinterface() {}
-
-__attribute__((visibility("default"))) void pardisoinit(void* pt, const int* mtype, const int* /*solver*/,
-                                                        int* iparm, double* dparm, int* error) {
-  std::memset(pt, 0, 64 * sizeof(void*));
-  if (iparm != nullptr) std::fill(iparm, iparm + 64, 0);
-  if (dparm != nullptr) std::fill(dparm, dparm + 64, 0.0);
-  if (error != nullptr) *error = (mtype != nullptr && *mtype == -2) ? kOk : kInconsistent;
-}
-
-__attribute__((visibility("default"))) void pardiso(void** pt, const int* maxfct, const int* /*mnum*/,
-                                                    const int* mtype, const int* phase, const int* n,
-                                                    const double* a, const int* ia, const int* ja,
-                                                    const int* /*perm*/, const int* nrhs, int* iparm,
-                                                    const int* /*msglvl*/, double* b, double* x, int* error,
-                                                    double* /*dparm*/) {
-  if (error == nullptr) return;
-  if (pt == nullptr || phase == nullptr || n == nullptr || mtype == nullptr || iparm == nullptr) {
-    *error = kInconsistent;
-    return;
-  }
-  int status = kOk;
-  try {
-    auto* h = static_cast<Handle*>(pt[0]);
-    const int ph = *phase;
-    if (ph <= 0) {  // -1: release everything; 0: release the factors
-      if (h != nullptr) {
-        h->factored = false;
-        if (spare_destroyed) {
-          delete h;
-        } else {
-          thread_local SpareGuard guard;  // constructed after `spares`' first use, so destroyed before it
-          (void)guard;
-          spares.emplace_back(h);
-          if (spares.size() > kSpares) spares.erase(spares.begin());
-        }
-      }
-      pt[0] = nullptr;
-      *error = kOk;
-      return;
-    }
-    if (*mtype != -2 || (maxfct != nullptr && *maxfct != 1)) {
-      *error = kInconsistent;
-      return;
-    }
-    const int first = ph / 10, last = ph % 10;  // 11, 12, 13, 22, 23, 33
-    if (first < 1 || first > 3 || last < first || last > 3) {
-      *error = kReordering;
-      return;
-    }
-    if (first == 1) {
-      bool analysed = false;
-      if (h == nullptr) {
-        for (auto it = spares.rbegin(); it != spares.rend(); ++it) {
-          if (SamePattern(**it, *n, ia, ja)) {
-            h = it->release();  // analysed already
-            spares.erase(std::next(it).base());
-            pt[0] = h;
-            analysed = true;
-            break;
-          }
-        }
-      }
-      if (!analysed) {
-        if (h == nullptr) {
-          h = new Handle();
-          pt[0] = h;
-        }
-        status = Analyse(h, *n, ia, ja);
-      }
-    } else if (h == nullptr || !SamePattern(*h, *n, ia, ja)) {
-      status = kInconsistent;
-    }
-    if (status == kOk && first <= 2 && last >= 2) {
-      int negative = 0;
-      status = Factor(h, a, &negative);
-      if (status == kOk) {
-        iparm[13] = 0;  // perturbed pivots: none (this solver never perturbs)
-        iparm[21] = *n - negative;
-        iparm[22] = negative;
-      }
-    }
-    if (status == kOk && last == 3) status = Solve(h, nrhs != nullptr ? *nrhs : 0, b, x, iparm);
-  } catch (const std::bad_alloc&) {
-    status = kNoMemory;
-  } catch (...) {
-    status = kInconsistent;
-  }
-  *error = status;
 }
 
 }  // extern "C"

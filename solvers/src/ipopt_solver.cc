@@ -5,7 +5,6 @@
 #include <IpSolveStatistics.hpp>
 #include <HSLLoader.h>
 #include <IpTNLP.hpp>
-#include <PardisoLoader.h>
 #include <dlfcn.h>
 
 #include <algorithm>
@@ -31,22 +30,26 @@ std::mutex& IpoptMutex() {
   return mutex;
 }
 
-// The Eigen LDL^T shim (ipopt_eigen_ldlt.cc), loaded once into Ipopt's Pardiso slot. It is looked up next to
-// this library (build tree and installed package alike), then at the build and install paths CMake recorded.
+// The Eigen LDL^T module (ipopt_eigen_ldlt.cc), loaded once by its full path (RTLD_LOCAL: none of its symbols
+// is seen by another library) and handed to Ipopt's MA27 slot with LSL_setMA27. It is looked up next to this
+// library (the build tree) and in the private folder rewam/ below it (installed), then at the build and install
+// paths CMake recorded. Ipopt's Pardiso slot is never used: it is filled by dlopen("libpardiso.so"), which would
+// need the module to carry that SONAME.
 struct EigenLdlt {
-  bool loaded = false;
-  // Its MA27 entry points were handed to Ipopt's HSL loader (LSL_setMA27): Ipopt's MA27 slot is this module.
-  // Not when an HSL library had been loaded already (then only the Pardiso slot is used).
-  bool ma27 = false;
-  std::string path;   // the library loaded, or every path tried
-  std::string error;  // why it is not available
+  bool loaded = false;  // the module is loaded and was handed to the MA27 slot
+  std::string path;     // the library loaded, or every path tried
+  std::string error;    // why it is not available
 };
-// Whether Ipopt's Pardiso / MA27 slots hold the module (set once LoadEigenLdlt has loaded it), readable without
+// Whether the module was handed to Ipopt's MA27 slot (set once LoadEigenLdlt has done it), readable without
 // loading it.
-std::atomic<bool> pardiso_is_module{false}, ma27_is_module{false};
+std::atomic<bool> ma27_is_module{false};
 const EigenLdlt& LoadEigenLdlt() {
   static const EigenLdlt state = [] {
     EigenLdlt s;
+    if (LSL_isHSLLoaded() != 0 || LSL_isMA27available() != 0) {
+      s.error = "Ipopt's MA27 slot is taken (an HSL library was loaded into Ipopt in this process)";
+      return s;
+    }
     std::vector<std::string> candidates;
     Dl_info info{};
     if (dladdr(reinterpret_cast<void*>(&LoadEigenLdlt), &info) != 0 && info.dli_fname != nullptr) {
@@ -58,46 +61,57 @@ const EigenLdlt& LoadEigenLdlt() {
     }
     candidates.emplace_back(REWAM_IPOPT_LDLT_BUILD_PATH);
     candidates.emplace_back(REWAM_IPOPT_LDLT_INSTALL_PATH);
-    if (LSL_isPardisoLoaded() != 0) {
-      s.error = "another Pardiso library is already loaded into Ipopt";
-      return s;
-    }
     for (const std::string& c : candidates) {
-      // Ipopt 3.11 itself dlopens "libpardiso.so" when it builds a Pardiso solver; the module's SONAME is that
-      // name, so keeping it loaded (never closed) makes the loader hand back this module.
-      void* module = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL);
+      void* module = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL);  // never closed: Ipopt keeps calling into it
       if (module == nullptr) {
         const char* why = dlerror();
         s.error += (s.error.empty() ? "" : "; ") + c + ": " + (why != nullptr ? why : "dlopen failed");
         continue;
       }
-      char message[512] = {0};
-      if (LSL_loadPardisoLib(c.c_str(), message, sizeof(message) - 1) == 0) {
-        s.loaded = true;
-        s.path = c;
-        s.error.clear();
-        pardiso_is_module = true;
-        // The same factorization in MA27's convention: Ipopt hands MA27 its triplets as they are, where it first
-        // converts them to CSR for Pardiso (a sort of every entry once per solve; docs/solvers.md).
-        const auto ad = reinterpret_cast<ma27ad_t>(dlsym(module, "rewam_ma27ad"));
-        const auto bd = reinterpret_cast<ma27bd_t>(dlsym(module, "rewam_ma27bd"));
-        const auto cd = reinterpret_cast<ma27cd_t>(dlsym(module, "rewam_ma27cd"));
-        const auto id = reinterpret_cast<ma27id_t>(dlsym(module, "rewam_ma27id"));
-        if (ad != nullptr && bd != nullptr && cd != nullptr && id != nullptr && LSL_isMA27available() == 0) {
-          LSL_setMA27(ad, bd, cd, id);
-          s.ma27 = true;
-          ma27_is_module = true;
-        }
-        return s;
+      const auto ad = reinterpret_cast<ma27ad_t>(dlsym(module, "rewam_ma27ad"));
+      const auto bd = reinterpret_cast<ma27bd_t>(dlsym(module, "rewam_ma27bd"));
+      const auto cd = reinterpret_cast<ma27cd_t>(dlsym(module, "rewam_ma27cd"));
+      const auto id = reinterpret_cast<ma27id_t>(dlsym(module, "rewam_ma27id"));
+      if (ad == nullptr || bd == nullptr || cd == nullptr || id == nullptr) {
+        s.error += (s.error.empty() ? "" : "; ") + c + ": the MA27 entry points are missing";
+        continue;
       }
-      s.error += (s.error.empty() ? "" : "; ") + c + ": " + message;
+      LSL_setMA27(ad, bd, cd, id);
+      s.loaded = true;
+      s.path = c;
+      s.error.clear();
+      ma27_is_module = true;
+      return s;
     }
     return s;
   }();
   return state;
 }
 
-// The Ipopt linear_solver value and whether it needs the MUMPS lock, for IpoptOptions::linear_solver.
+// Whether Ipopt's MA27 slot holds the module now. Ipopt's own HSL loader (LSL_loadHSL, called when a solve asks
+// for an HSL routine the slot table lacks) replaces every HSL slot, MA27's included, with the library it loads
+// (or with null pointers when that library lacks them); it also marks the HSL library as loaded, which
+// LSL_setMA27 never does.
+bool ModuleHoldsMa27Slot() {
+  return ma27_is_module && LSL_isHSLLoaded() == 0 && LSL_isMA27available() != 0;
+}
+
+// The raw option (or linear_solver value) that would make Ipopt 3.11 call its HSL loader in this solve, empty
+// when none would: an HSL linear solver other than MA27, MC19 scaling, or MA28 as the dependency detector.
+std::string HslLoaderTrigger(const IpoptOptions& o) {
+  const auto hsl_solver = [](const std::string& v) {
+    return v == "ma57" || v == "ma77" || v == "ma86" || v == "ma97";
+  };
+  if (hsl_solver(o.linear_solver)) return "ipopt.linear_solver '" + o.linear_solver + "'";
+  for (const auto& [name, value] : o.string_options) {
+    if ((name == "linear_system_scaling" && value == "mc19") || (name == "dependency_detector" && value == "ma28")) {
+      return "ipopt.string_options '" + name + "' = '" + value + "'";
+    }
+  }
+  return {};
+}
+
+// The Ipopt linear_solver value and whether it is the module (no MUMPS lock), for IpoptOptions::linear_solver.
 struct LinearSolverChoice {
   std::string ipopt_name;
   bool eigen_ldlt = false;
@@ -105,30 +119,52 @@ struct LinearSolverChoice {
 };
 LinearSolverChoice ChooseLinearSolver(const std::string& requested) {
   LinearSolverChoice c;
-  if (requested == "eigen-ldlt" || requested == "auto" || requested == "eigen-ldlt-pardiso") {
+  if (requested == "eigen-ldlt" || requested == "auto") {
     const EigenLdlt& l = LoadEigenLdlt();
-    if (l.loaded) {
-      c.ipopt_name = l.ma27 && requested != "eigen-ldlt-pardiso" ? "ma27" : "pardiso";
+    if (l.loaded && ModuleHoldsMa27Slot()) {
+      c.ipopt_name = "ma27";
       c.eigen_ldlt = true;
       return c;
     }
     if (requested != "auto") {
-      c.error = "ipopt.linear_solver '" + requested + "' is unavailable: " + l.error;
+      c.error = "ipopt.linear_solver 'eigen-ldlt' is unavailable: " +
+                (l.loaded ? std::string("Ipopt's MA27 slot no longer holds rewam's Eigen LDL^T (an HSL library "
+                                        "was loaded into Ipopt in this process after it)")
+                          : l.error);
       return c;
     }
-    c.ipopt_name = "mumps";  // auto without the shim
+    c.ipopt_name = "mumps";  // auto without the module
     return c;
   }
-  if ((requested == "ma27" && ma27_is_module) || (requested == "pardiso" && pardiso_is_module)) {
-    // Ipopt would run rewam's module under that name: say so rather than pretend it is HSL's or Pardiso's.
-    c.error = "ipopt.linear_solver '" + requested + "': Ipopt's " + requested +
-              " slot holds rewam's Eigen LDL^T in this process (ask for 'eigen-ldlt'); no " +
-              (requested == "ma27" ? "HSL" : "Pardiso") + " library is loaded";
+  if (requested == "ma27" && ma27_is_module) {
+    // Ipopt would run rewam's module (or, once an HSL library replaced it, HSL's MA27 with the module's
+    // settings) under that name: say so rather than pretend it is HSL's.
+    c.error = "ipopt.linear_solver 'ma27': Ipopt's MA27 slot was given to rewam's Eigen LDL^T in this process (ask "
+              "for 'eigen-ldlt')";
     return c;
   }
   c.ipopt_name = requested;
   return c;
 }
+
+}  // namespace
+
+std::optional<std::string> IpoptRefusedOption(const IpoptOptions& options) {
+  for (const auto& [name, value] : options.string_options) {
+    if (name == "linear_solver") {
+      return "ipopt.string_options 'linear_solver' = '" + value +
+             "': set ipopt.linear_solver instead (it decides the lock and the slot the solve needs)";
+    }
+  }
+  if (!ModuleHoldsMa27Slot()) return std::nullopt;
+  const std::string trigger = HslLoaderTrigger(options);
+  if (trigger.empty()) return std::nullopt;
+  return trigger +
+         " would make Ipopt load an HSL library, which replaces rewam's Eigen LDL^T in Ipopt's process-wide MA27 "
+         "slot while this process uses it; not allowed once 'eigen-ldlt' (or 'auto') has been used";
+}
+
+namespace {
 
 const char* StatusName(Ipopt::ApplicationReturnStatus s) {
   switch (s) {
@@ -375,8 +411,7 @@ class IpoptSolver final : public Solver {
       result->message = linear.error;
       return;
     }
-    details.linear_solver = !linear.eigen_ldlt ? linear.ipopt_name
-                            : linear.ipopt_name == "ma27" ? "eigen-ldlt" : "eigen-ldlt-pardiso";
+    details.linear_solver = linear.eigen_ldlt ? "eigen-ldlt" : linear.ipopt_name;
 
     // MUMPS needs the process-wide lock; so does releasing an application that last used it.
     std::unique_lock<std::mutex> lock(IpoptMutex(), std::defer_lock);

@@ -81,6 +81,7 @@ void IpoptOptions::Validate() const {
   for (const auto& [name, value] : integer_options) {
     if (name.empty()) throw Error("solver options: ipopt.integer_options has an empty name");
   }
+  if (std::optional<std::string> why = IpoptRefusedOption(*this)) throw Error("solver options: " + *why);
 }
 
 void NloptOptions::Validate() const {

@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "rewam/solvers/solver.h"
@@ -32,6 +33,11 @@ struct Solver::Context {
 [[nodiscard]] std::unique_ptr<Solver> MakeIpoptSolver();
 [[nodiscard]] std::unique_ptr<Solver> MakeNloptSolver();
 [[nodiscard]] std::unique_ptr<Solver> MakeCeresSolver();
+
+// Why these Ipopt options cannot be used in this process now, or nothing: a raw linear_solver (the field decides the
+// lock and the slot), and, while Ipopt's MA27 slot holds rewam's Eigen LDL^T, any option that would make Ipopt's
+// HSL loader replace it (ipopt_solver.cc). Always nothing without the Ipopt backend.
+[[nodiscard]] std::optional<std::string> IpoptRefusedOption(const IpoptOptions& options);
 
 // A stub for a backend that was not built.
 class UnavailableSolver final : public Solver {

@@ -6,6 +6,7 @@ namespace rewam::solvers {
 
 #if !REWAM_HAS_IPOPT
 std::unique_ptr<Solver> MakeIpoptSolver() { return std::make_unique<UnavailableSolver>(BackendKind::kIpopt); }
+std::optional<std::string> IpoptRefusedOption(const IpoptOptions& /*options*/) { return std::nullopt; }
 #endif
 #if !REWAM_HAS_NLOPT
 std::unique_ptr<Solver> MakeNloptSolver() { return std::make_unique<UnavailableSolver>(BackendKind::kNlopt); }

@@ -337,8 +337,8 @@ TEST(IpoptLinearSolver, EigenLdltAndMumpsReachTheSameOptimum) {
     const Result mumps = s->Solve(ex.problem, o);
     ASSERT_TRUE(mumps.usable()) << mumps.Brief();
     EXPECT_EQ(std::get<IpoptDetails>(mumps.details).linear_solver, "mumps");
-    // The module in Ipopt's MA27 slot (the default) and in its Pardiso slot.
-    for (const char* name : {"eigen-ldlt", "eigen-ldlt-pardiso"}) {
+    // The module in Ipopt's MA27 slot.
+    for (const char* name : {"eigen-ldlt"}) {
       SCOPED_TRACE(name);
       o.ipopt.linear_solver = name;
       const Result ldlt = s->Solve(ex.problem, o);
@@ -352,21 +352,62 @@ TEST(IpoptLinearSolver, EigenLdltAndMumpsReachTheSameOptimum) {
   }
 }
 
-// Once the module is loaded, Ipopt's "ma27" and "pardiso" would be the module under another name: refused, naming
-// what to ask for.
-TEST(IpoptLinearSolver, TheModulesSlotsAreNotOfferedUnderHslsOrPardisosName) {
+// Once the module is loaded, Ipopt's "ma27" would be the module under HSL's name: refused, naming what to ask for.
+TEST(IpoptLinearSolver, TheModulesSlotIsNotOfferedUnderHslsName) {
   std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
   if (!s->available()) GTEST_SKIP() << "ipopt not built";
   SolverOptions o;
   o.ipopt.linear_solver = "eigen-ldlt";
   ASSERT_TRUE(s->Solve(examples::Hs071().problem, o).usable());
-  for (const char* name : {"ma27", "pardiso"}) {
-    SCOPED_TRACE(name);
-    o.ipopt.linear_solver = name;
-    const Result r = s->Solve(examples::Hs071().problem, o);
-    EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << r.Brief();
-    EXPECT_NE(r.message.find("'eigen-ldlt'"), std::string::npos) << r.message;
+  o.ipopt.linear_solver = "ma27";
+  const Result r = s->Solve(examples::Hs071().problem, o);
+  EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << r.Brief();
+  EXPECT_NE(r.message.find("'eigen-ldlt'"), std::string::npos) << r.message;
+}
+
+// Ipopt 3.11's HSL loader replaces the whole process's MA27 slot when a solve asks for another HSL routine. While
+// the slot holds the module, options that would call the loader are refused before the solve, naming the option,
+// and the module is still what "eigen-ldlt" solves with afterwards. A raw linear_solver is always refused (the
+// field decides the lock and the slot).
+TEST(IpoptLinearSolver, OptionsThatWouldReplaceTheModuleAreRefusedNamingThem) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  const examples::Example ex = examples::Hs071();
+  SolverOptions o;
+  o.ipopt.linear_solver = "eigen-ldlt";
+  ASSERT_TRUE(s->Solve(ex.problem, o).usable());
+  struct Case {
+    std::string linear_solver;
+    std::pair<std::string, std::string> raw;
+    std::string named;
+  };
+  const std::vector<Case> cases = {
+      {"ma57", {}, "ipopt.linear_solver 'ma57'"},
+      {"ma86", {}, "ipopt.linear_solver 'ma86'"},
+      {"ma97", {}, "ipopt.linear_solver 'ma97'"},
+      {"eigen-ldlt", {"linear_system_scaling", "mc19"}, "'linear_system_scaling' = 'mc19'"},
+      {"mumps", {"linear_system_scaling", "mc19"}, "'linear_system_scaling' = 'mc19'"},
+      {"eigen-ldlt", {"dependency_detector", "ma28"}, "'dependency_detector' = 'ma28'"},
+      {"eigen-ldlt", {"linear_solver", "mumps"}, "'linear_solver' = 'mumps': set ipopt.linear_solver"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.named);
+    SolverOptions bad = o;
+    bad.ipopt.linear_solver = c.linear_solver;
+    if (!c.raw.first.empty()) bad.ipopt.string_options.push_back(c.raw);
+    try {
+      (void)s->Solve(ex.problem, bad);
+      ADD_FAILURE() << "not refused";
+    } catch (const rewam::Error& e) {
+      EXPECT_NE(std::string(e.what()).find(c.named), std::string::npos) << e.what();
+    }
   }
+  // Options that do not call the loader are taken.
+  SolverOptions fine = o;
+  fine.ipopt.string_options.push_back({"linear_system_scaling", "none"});
+  const Result r = s->Solve(ex.problem, fine);
+  ASSERT_TRUE(r.usable()) << r.Brief();
+  EXPECT_EQ(std::get<IpoptDetails>(r.details).linear_solver, "eigen-ldlt");
 }
 
 TEST(IpoptLinearSolver, EigenLdltSolvesRunConcurrently) {

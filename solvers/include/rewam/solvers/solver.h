@@ -78,12 +78,12 @@ struct IpoptOptions {
   // iterations when the constraints are mildly curved (trajectory refinement: docs/solvers.md).
   enum class Hessian { kAuto, kExact, kLimitedMemory, kGaussNewton };
   Hessian hessian = Hessian::kAuto;
-  // "auto" (eigen-ldlt when its library loads, else mumps), "eigen-ldlt" (Eigen's sparse LDL^T with AMD
-  // ordering, librewam_ipopt_eigen_ldlt, in Ipopt's MA27 slot, or in its Pardiso slot when an HSL library holds
-  // the MA27 one; 10-60x faster than Debian's MUMPS on trajectory KKT systems, docs/solvers.md),
-  // "eigen-ldlt-pardiso" (the same module, always in the Pardiso slot: Ipopt then converts every matrix to CSR
-  // first), "mumps" (the only solver in Debian's Ipopt build), or any other Ipopt linear_solver value ("ma27" and
-  // "pardiso" are refused while those slots hold the module).
+  // "auto" (eigen-ldlt when its module loads and holds Ipopt's MA27 slot, else mumps), "eigen-ldlt" (Eigen's
+  // sparse LDL^T with AMD ordering and no pivoting, librewam_ipopt_eigen_ldlt, in Ipopt's process-wide MA27 slot;
+  // docs/solvers.md), "mumps" (the only solver in Debian's Ipopt build), or any other Ipopt linear_solver value
+  // ("ma27" is refused once the slot was given to the module). While the slot holds the module, options that would
+  // make Ipopt's HSL loader replace it (linear_solver ma57 / ma77 / ma86 / ma97, linear_system_scaling mc19,
+  // dependency_detector ma28) are refused by Validate(); a raw "linear_solver" in string_options always is.
   std::string linear_solver = "auto";
   std::string mu_strategy = "monotone";  // or "adaptive"
   double acceptable_tolerance = 1e-6;    // Ipopt's acceptable_tol
