@@ -50,6 +50,7 @@ endif()
 add_subdirectory(core)
 add_subdirectory(solvers)
 add_subdirectory(refine)
+add_subdirectory(planner)
 add_subdirectory(bindings_cli)
 
 # ---- install and export -------------------------------------------------------------------------------------------

@@ -56,7 +56,7 @@ target_link_libraries(bench_hotpaths PRIVATE rewam::refine rewam::model benchmar
 target_compile_definitions(bench_hotpaths PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # Plan-and-refine (issue 8): time per scene of the Planner and of each stage (a reporting program).
 add_executable(bench_plan bench_plan.cc)
-target_link_libraries(bench_plan PRIVATE rewam::refine rewam_bench_harness rewam_warnings)
+target_link_libraries(bench_plan PRIVATE rewam::planner rewam_bench_harness rewam_warnings)
 target_compile_definitions(bench_plan PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # The interaction-intensity score and its parts per scene, CSV (a reporting program; scripts/interaction_report.py).
 add_executable(interaction_parts interaction_parts.cc)

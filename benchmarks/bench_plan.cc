@@ -1,12 +1,12 @@
-// bench_plan: time per scene of the plan-and-refine Planner (refine/planner.h), the whole call and each stage
+// bench_plan: time per scene of the plan-and-refine Planner (rewam/planner/planner.h), the whole call and each stage
 // (features, model = world encoding + levels, refinement, selection), median and p95 of wall and CPU time
 // (process CPU: one scene at a time, so it is this call's), after one warm-up call. A reporting program, not a test.
 // Also the peak resident memory (getrusage) before the first call and after the last.
 //
 //   bench_plan --model MODEL.pt [--scenes SCENES.jsonl] [--n N] [--solver NAME|none] [--levels K] [--modes M]
 //              [--threads T] [--no-refine-agents] [--seed S]
-// Defaults: the Planner's defaults (the model's K and M, kDefaultPlanSolver, agents refined, 1 thread) on the first N = 12
-// scenes of data/synthetic/sample.jsonl. Run with LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-serial.
+// Defaults: the Planner's defaults (the model's K and M, kDefaultPlanSolver, agents refined, 1 thread) on the first N =
+// 12 scenes of data/synthetic/sample.jsonl. Run with LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-serial.
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -21,7 +21,7 @@
 #include "harness.h"
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
-#include "rewam/refine/planner.h"
+#include "rewam/planner/planner.h"
 
 using namespace rewam;
 

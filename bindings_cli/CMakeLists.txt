@@ -8,7 +8,7 @@ add_executable(rewam
 )
 target_sources(rewam PRIVATE cmd_eval.cc)
 target_include_directories(rewam PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(rewam PRIVATE rewam::refine CLI11::CLI11 rewam_warnings)
+target_link_libraries(rewam PRIVATE rewam::planner rewam::refine CLI11::CLI11 rewam_warnings)
 install(TARGETS rewam RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 target_link_libraries(rewam PRIVATE rewam::model)
 target_sources(rewam PRIVATE cmd_generate.cc)  # rewam generate (issue 3)

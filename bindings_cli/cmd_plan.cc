@@ -1,4 +1,4 @@
-// rewam plan: ReWAM plan-and-refine (refine/planner.h) on a scene dataset.
+// rewam plan: ReWAM plan-and-refine (planner/include/rewam/planner/planner.h) on a scene dataset.
 //
 //   rewam plan SCENES.jsonl --model FILE [--levels K] [--modes M] [--solver NAME|none] [--threads N] [--seed S]
 //        -o plans.jsonl [--details details.jsonl] [--pictures DIR] [--max-scenes N]
@@ -19,7 +19,7 @@
 #include "rewam/core/eval/plans_io.h"
 #include "rewam/core/plan_render.h"
 #include "rewam/core/scene_io.h"
-#include "rewam/refine/planner.h"
+#include "rewam/planner/planner.h"
 
 namespace rewam::cli {
 namespace {

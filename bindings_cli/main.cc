@@ -4,7 +4,7 @@
 
 #include "commands.h"
 #include "rewam/core/error.h"
-#include "rewam/refine/version.h"
+#include "rewam/core/version.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"rewam: interactive level-k motion planning with solver-backed refinement"};

@@ -14,6 +14,7 @@ add_library(rewam_core
   src/render.cc
   src/plan_render.cc
   src/dataset_info.cc
+  src/version.cc
 )
 # Evaluation (PDMS): issue 4.
 target_sources(rewam_core PRIVATE src/eval/savgol.cc src/eval/simulator.cc src/eval/comfort.cc src/eval/pdms.cc
@@ -26,6 +27,7 @@ target_link_libraries(rewam_core PUBLIC Eigen3::Eigen
                                  PRIVATE Boost::headers pugixml::pugixml nlohmann_json::nlohmann_json
                                          $<BUILD_INTERFACE:rewam_warnings>)
 target_compile_definitions(rewam_core PRIVATE BOOST_ALLOW_DEPRECATED_HEADERS)
+set_source_files_properties(src/version.cc PROPERTIES COMPILE_DEFINITIONS REWAM_VERSION_STRING="${PROJECT_VERSION}")
 
 install(TARGETS rewam_core EXPORT rewamTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

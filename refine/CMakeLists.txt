@@ -1,18 +1,17 @@
+# rewam::refine: the solver-backed trajectory refiner. Torch-free: it links rewam::solvers and rewam::core only
+# (plan-and-refine with the model is rewam::planner).
 add_library(rewam_refine
-  src/build_info.cc
   src/drivable_field.cc
   src/formulation.cc
   src/refiner.cc
   src/refine_set.cc
-  src/planner.cc
 )
 add_library(rewam::refine ALIAS rewam_refine)
 set_target_properties(rewam_refine PROPERTIES OUTPUT_NAME rewam_refine EXPORT_NAME refine)
 target_include_directories(rewam_refine PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 find_package(Threads REQUIRED)
-target_link_libraries(rewam_refine PUBLIC rewam::solvers rewam::core rewam::model PRIVATE Threads::Threads $<BUILD_INTERFACE:rewam_warnings>)
-target_compile_definitions(rewam_refine PRIVATE REWAM_VERSION_STRING="${PROJECT_VERSION}")
+target_link_libraries(rewam_refine PUBLIC rewam::solvers rewam::core PRIVATE Threads::Threads $<BUILD_INTERFACE:rewam_warnings>)
 
 install(TARGETS rewam_refine EXPORT rewamTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

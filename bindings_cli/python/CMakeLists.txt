@@ -31,7 +31,7 @@ pybind11_add_module(rewam_python MODULE NO_EXTRAS
   py_planner.cc
 )
 target_include_directories(rewam_python PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(rewam_python PRIVATE rewam::refine rewam::model rewam::core Python3::NumPy rewam_warnings)
+target_link_libraries(rewam_python PRIVATE rewam::planner rewam::refine rewam::model rewam::core Python3::NumPy rewam_warnings)
 # The build tree's module sits alone in build/python, so PYTHONPATH=build/python imports exactly it.
 set(REWAM_PYTHON_BUILD_DIR ${PROJECT_BINARY_DIR}/python)
 set_target_properties(rewam_python PROPERTIES OUTPUT_NAME rewam LIBRARY_OUTPUT_DIRECTORY ${REWAM_PYTHON_BUILD_DIR})

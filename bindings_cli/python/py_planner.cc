@@ -1,13 +1,13 @@
-// bindings_cli/python/py_planner.cc: ReWAM plan-and-refine (refine/planner.h): load a model once, plan scenes. The
-// options and their defaults are those of `rewam plan` (bindings_cli/cmd_plan.cc), so a scene planned here and there
-// with the same seed gets the same plan.
+// bindings_cli/python/py_planner.cc: ReWAM plan-and-refine (rewam/planner/planner.h): load a model once, plan scenes.
+// The options and their defaults are those of `rewam plan` (bindings_cli/cmd_plan.cc), so a scene planned here and
+// there with the same seed gets the same plan.
 #include <limits>
 #include <memory>
 
 #include "bindings.h"
 #include "rewam/core/error.h"
 #include "rewam/core/model.h"
-#include "rewam/refine/planner.h"
+#include "rewam/planner/planner.h"
 
 namespace rewam::py {
 namespace {
@@ -179,10 +179,11 @@ class PyPlanner {
 
 void BindPlanner(pyb::module_& m) {
   const refine::PlannerOptions d;
-  pyb::class_<PyPlanner>(m, "Planner",
-                         "ReWAM plan-and-refine (refine/planner.h): the model is loaded once; plan(scene) samples "
-                         "level-k joint modes, refines them and selects an ego plan using only what is known at "
-                         "t = 0. plan() may be called from several threads (the GIL is released).")
+  pyb::class_<PyPlanner>(
+      m, "Planner",
+      "ReWAM plan-and-refine (rewam/planner/planner.h): the model is loaded once; plan(scene) samples "
+      "level-k joint modes, refines them and selects an ego plan using only what is known at "
+      "t = 0. plan() may be called from several threads (the GIL is released).")
       .def(pyb::init<const std::string&, int, int, int, std::uint64_t, const std::string&, int, bool, bool,
                      const pyb::object&, double, const std::string&, const std::string&, const std::string&, int>(),
            pyb::arg("model_path"), pyb::kw_only(), pyb::arg("levels") = d.levels, pyb::arg("modes") = d.modes,

@@ -5,7 +5,7 @@
 #include "rewam/core/commonroad.h"
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
-#include "rewam/refine/version.h"
+#include "rewam/core/version.h"
 
 int main(int argc, char** argv) {
   if (argc != 2) {

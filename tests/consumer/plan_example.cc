@@ -4,7 +4,7 @@
 
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
-#include "rewam/refine/planner.h"
+#include "rewam/planner/planner.h"
 
 int main(int argc, char** argv) {
   if (argc != 3) {

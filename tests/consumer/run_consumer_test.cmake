@@ -17,6 +17,22 @@ if(NOT LAST_OUTPUT MATCHES "rewam [0-9.]+: [0-9]+ scenes")
 endif()
 message(STATUS "${LAST_OUTPUT}")
 
+# rewam::refine alone is torch-free: nothing the dynamic loader would load for refine_only is a libtorch library
+# (ldd lists the whole closure), and it refines.
+run(ldd ${WORK_DIR}/build/refine_only)
+set(ldd_output "${LAST_OUTPUT}")
+if(ldd_output MATCHES "(libtorch|libc10|libcaffe2|librewam_model|librewam_planner)[^ ]*")
+  message(FATAL_ERROR "refine_only (rewam::refine alone) loads ${CMAKE_MATCH_0}:\n${ldd_output}")
+endif()
+if(NOT ldd_output MATCHES "librewam_refine")
+  message(FATAL_ERROR "refine_only does not load librewam_refine (static build?):\n${ldd_output}")
+endif()
+run(${WORK_DIR}/build/refine_only)
+if(NOT LAST_OUTPUT MATCHES "rewam [0-9.]+ refine_only: refined, feasible")
+  message(FATAL_ERROR "unexpected refine_only output: ${LAST_OUTPUT}")
+endif()
+message(STATUS "${LAST_OUTPUT}")
+
 # The README's plan-and-refine example against the installed package, with a tiny model trained in a few steps by
 # the installed `rewam` program.
 file(WRITE ${WORK_DIR}/tiny.json [=[

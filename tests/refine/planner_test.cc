@@ -1,5 +1,5 @@
-// The plan-and-refine Planner (refine/planner.h) on a tiny model with live random weights and generated scenes.
-#include "rewam/refine/planner.h"
+// The plan-and-refine Planner (rewam/planner/planner.h) on a tiny model with live random weights and generated scenes.
+#include "rewam/planner/planner.h"
 
 #include <gtest/gtest.h>
 

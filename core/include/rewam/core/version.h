@@ -1,4 +1,4 @@
-// rewam/refine/version.h: the library version, for embedding applications to report.
+// rewam/core/version.h: the library version, for embedding applications to report.
 #pragma once
 
 namespace rewam {

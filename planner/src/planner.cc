@@ -1,5 +1,5 @@
 // Plan-and-refine (planner.h; docs/planning.md).
-#include "rewam/refine/planner.h"
+#include "rewam/planner/planner.h"
 
 #include <algorithm>
 #include <chrono>
@@ -75,7 +75,8 @@ std::vector<ObjectState> FutureStates(const Trajectory& from_zero) {
 
 Trajectory ConstantVelocity(const ObjectState& s) {
   std::vector<TrajectoryPoint> pts{{0.0, s.pose}};
-  pts.push_back({kWorldHorizon, Pose2(s.pose.x + s.vx * kWorldHorizon, s.pose.y + s.vy * kWorldHorizon, s.pose.heading)});
+  pts.push_back(
+      {kWorldHorizon, Pose2(s.pose.x + s.vx * kWorldHorizon, s.pose.y + s.vy * kWorldHorizon, s.pose.heading)});
   return Trajectory(std::move(pts), "constant-velocity forecast");
 }
 
@@ -101,9 +102,12 @@ const char* ToString(Aggregation aggregation) {
 
 const char* ToString(KeepRaw keep) {
   switch (keep) {
-    case KeepRaw::kNever: return "never";
-    case KeepRaw::kFeasible: return "feasible";
-    case KeepRaw::kMetric: break;
+    case KeepRaw::kNever:
+      return "never";
+    case KeepRaw::kFeasible:
+      return "feasible";
+    case KeepRaw::kMetric:
+      break;
   }
   return "metric";
 }
@@ -161,8 +165,8 @@ Scene PredictedWorld(const Scene& present, const std::vector<std::pair<std::stri
   for (Agent& a : s.agents) {
     a.future.clear();
     if (!a.PresentAtZero()) continue;
-    const auto it = std::find_if(predictions.begin(), predictions.end(),
-                                 [&](const auto& p) { return p.first == a.id; });
+    const auto it =
+        std::find_if(predictions.begin(), predictions.end(), [&](const auto& p) { return p.first == a.id; });
     a.future = FutureStates(it != predictions.end() ? it->second : ConstantVelocity(a.history.back()));
   }
   return s;
@@ -230,8 +234,8 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   std::vector<const Agent*> agents;
   for (size_t i = 1; i < r.ids.size(); ++i) {
     if (!r.valid[i]) continue;
-    const auto it = std::find_if(present.agents.begin(), present.agents.end(),
-                                 [&](const Agent& a) { return a.id == r.ids[i]; });
+    const auto it =
+        std::find_if(present.agents.begin(), present.agents.end(), [&](const Agent& a) { return a.id == r.ids[i]; });
     if (it == present.agents.end() || !it->PresentAtZero())
       throw Error("planner: scene '" + scene.id + "': model participant '" + r.ids[i] + "' is not an agent at t = 0");
     r.agent_slots.push_back(static_cast<int>(i));
@@ -264,7 +268,8 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   r.guarded.assign(static_cast<size_t>(M), false);
   for (int m = 0; m < M; ++m) {
     r.candidates[static_cast<size_t>(m)] = inputs[static_cast<size_t>(m)].ego.Poses();
-    for (const AgentTrack& t : inputs[static_cast<size_t>(m)].agents) r.worlds[static_cast<size_t>(m)].push_back(t.agent.center);
+    for (const AgentTrack& t : inputs[static_cast<size_t>(m)].agents)
+      r.worlds[static_cast<size_t>(m)].push_back(t.agent.center);
   }
   const bool predicted = opt.selection.predicted_worlds;
   const auto world_scene = [&](int m) {
@@ -301,8 +306,7 @@ PlannerResult Planner::Plan(const Scene& scene) const {
       // The NC/DAC rule on the metric, in this mode's own predicted world.
       const Scene world = world_scene(m);
       const eval::SceneEvaluator evaluator(world, opt.selection.pdms);
-      r.guarded[static_cast<size_t>(m)] =
-          GuardWithMetric(evaluator, r.candidates[static_cast<size_t>(m)], &mr.ego);
+      r.guarded[static_cast<size_t>(m)] = GuardWithMetric(evaluator, r.candidates[static_cast<size_t>(m)], &mr.ego);
       r.candidates[static_cast<size_t>(m)] = mr.ego.resampled;
     }
     r.refined = std::move(set.modes);
@@ -386,13 +390,14 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   const CandidateScore& best = r.scores[static_cast<size_t>(r.chosen)];
   std::ostringstream why;
   why << "mode " << r.chosen << " of " << M << " by " << ToString(opt.selection.aggregation) << ": score "
-      << Num(best.score) << " (worst-case NC " << Num(best.worst_nc, 2) << ", DAC " << Num(best.dac, 0)
-      << ", mean TTC " << Num(best.mean_ttc, 2) << ", EP " << Num(best.ep, 2) << ", C " << Num(best.comfort, 0)
-      << ", expected PDMS " << Num(best.expected_pdms) << ")";
+      << Num(best.score) << " (worst-case NC " << Num(best.worst_nc, 2) << ", DAC " << Num(best.dac, 0) << ", mean TTC "
+      << Num(best.mean_ttc, 2) << ", EP " << Num(best.ep, 2) << ", C " << Num(best.comfort, 0) << ", expected PDMS "
+      << Num(best.expected_pdms) << ")";
   if (M > 1) {
     const CandidateScore& next = r.scores[static_cast<size_t>(order[1])];
     why << "; runner-up mode " << next.mode << " " << Num(next.score);
-    if (next.score == best.score) why << (next.expected_pdms == best.expected_pdms ? " (tie: model order)" : " (tie: expected PDMS)");
+    if (next.score == best.score)
+      why << (next.expected_pdms == best.expected_pdms ? " (tie: model order)" : " (tie: expected PDMS)");
   }
   if (opt.solver != kNoRefinement && r.guarded[static_cast<size_t>(r.chosen)])
     why << "; the raw sample was kept (metric guard)";

@@ -1,4 +1,4 @@
-// rewam/refine/planner.h: plan-and-refine, the ReWAM planner end to end (issue 8; docs/planning.md).
+// rewam/planner/planner.h: plan-and-refine, the ReWAM planner end to end (issue 8; docs/planning.md).
 //
 // One call Plan(scene):
 //   1. present   the scene as known at t = 0: every logged future (the ego's and the agents') is dropped, so nothing
@@ -86,7 +86,7 @@ struct PlannerOptions {
   // (K = 4, Ceres; docs/planning.md): PDMS 89.50 without, 88.89 with clearance, raw 89.10; clearing the ego of
   // predicted agents that are wrong moved it into the logged ones in critical scenes.
   bool ego_clearance = false;
-  RefineOptions refine;                     // backend is set from `solver`
+  RefineOptions refine;                       // backend is set from `solver`
   double time_budget_s = solvers::kInfinity;  // refinement budget of one call (whole set)
   SelectionOptions selection;
   // Throws rewam::Error naming the option (levels out of range, unknown solver, ...).
@@ -101,8 +101,8 @@ struct StageTime {
 };
 struct PlannerTiming {
   StageTime features, model, refine, select, total;
-  double world_ms = 0.0;          // inside model: world encoding (wall)
-  std::vector<double> level_ms;   // inside model: each level 0..K (wall)
+  double world_ms = 0.0;         // inside model: world encoding (wall)
+  std::vector<double> level_ms;  // inside model: each level 0..K (wall)
 };
 
 // One candidate's score in one predicted world (the world of mode `world`).
@@ -154,7 +154,8 @@ struct PlannerResult {
 // The present scene with every agent present at t = 0 given a future to 5 s at 0.1 s: the trajectory in
 // `predictions` (by agent id; box centre, from t = 0, extended at constant velocity beyond its end) or constant
 // velocity from its t = 0 state. This is the "world" a candidate is scored in.
-[[nodiscard]] Scene PredictedWorld(const Scene& present, const std::vector<std::pair<std::string, Trajectory>>& predictions);
+[[nodiscard]] Scene PredictedWorld(const Scene& present,
+                                   const std::vector<std::pair<std::string, Trajectory>>& predictions);
 
 class Planner {
  public:

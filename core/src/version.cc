@@ -1,4 +1,4 @@
-#include "rewam/refine/version.h"
+#include "rewam/core/version.h"
 
 namespace rewam {
 
