@@ -66,6 +66,7 @@ struct Handle {
   Permutation p, pinv;           // AMD: ordered = P A P^T
   SparseMatrix ordered;          // upper triangle of P A P^T, compressed columns (what is factored)
   Ldlt ldlt;
+  std::vector<double> pivot_scale;  // Factor: what each pivot is made of (kTinyPivot)
   bool factored = false;
   std::uint64_t id = 0;      // MA27: the analysis, as written into IKEEP and IW
   std::uint64_t ticket = 0;  // MA27: the factorization now held, as written into IW
@@ -194,11 +195,21 @@ double SolveRefined(const Handle& h, const Eigen::Ref<const Eigen::MatrixXd>& b,
   return worst;
 }
 
-// Factors `h->matrix`. A zero (or NaN) pivot is ERROR = -4, "singular": the KKT matrix's (2,2) block is 0
-// until Ipopt regularizes it, and a constraint row eliminated before its neighbours then meets a zero pivot;
-// Ipopt answers with its own regularization (delta_c, delta_w) and keeps it in later iterations. (Shifting the
-// diagonal here instead and refining the solves was tried: it needs two factorizations per iteration and made
-// refinements 1.3-2x slower, docs/solvers.md.)
+// A pivot of A = L D L^T is d_i = a_ii - sum_{k<i} L_ik^2 d_k (in the permuted order). It counts as zero when
+// cancellation left less than kTinyPivot of the magnitude of the terms it is made of:
+//   |d_i| <= kTinyPivot (|a_ii| + sum_{k<i} L_ik^2 |d_k|),
+// a norm of the part of A that formed the pivot. Its sign is then no longer trustworthy, nor the inertia read
+// from it. In a quasi-definite matrix no pivot cancels (the (1,1) pivots add positive terms, the (2,2) pivots
+// negative ones, beyond the Cholesky-like updates within each block), so the rule fires only on matrices this
+// factorization is not meant for, or on ill-conditioned blocks (condition above about 1 / kTinyPivot). The norm
+// of the whole matrix would be the wrong scale: an interior-point KKT matrix holds barrier terms up to about
+// 1 / mu next to legitimate pivots of about delta_c (1e-8 mu^(1/4)), which a global bar would call zero.
+constexpr double kTinyPivot = 1e-12;
+
+// Factors `h->matrix`. A zero, tiny (above) or NaN pivot is kZeroPivot, "singular": Ipopt then raises its
+// regularization (delta_w, with perturb_always_cd delta_c > 0 is always there) and factors again, and keeps it in
+// later iterations. (Shifting the diagonal here instead and refining the solves was tried: it needs two
+// factorizations per iteration and made refinements 1.3-2x slower, docs/solvers.md.)
 int Factor(Handle* h, const double* a, int* negative_pivots) {
   double* values = h->matrix.valuePtr();
   double* ordered = h->ordered.valuePtr();
@@ -219,9 +230,29 @@ int Factor(Handle* h, const double* a, int* negative_pivots) {
   h->ldlt.factorize(h->ordered);
   if (h->ldlt.info() != Eigen::Success) return kZeroPivot;
   const Eigen::VectorXd& d = h->ldlt.vectorD();
-  int negative = 0;
   for (int i = 0; i < d.size(); ++i) {
     if (!(d[i] != 0.0) || !std::isfinite(d[i])) return kZeroPivot;
+  }
+  // The magnitudes the pivots are made of: |a_ii| (the diagonal of `ordered`, the last entry of its upper-
+  // triangle column), plus L_ik^2 |d_k| over the strictly lower entries of L's column k.
+  const int n = h->n;
+  h->pivot_scale.resize(static_cast<size_t>(n));
+  const int* outer = h->ordered.outerIndexPtr();
+  const int* inner = h->ordered.innerIndexPtr();
+  for (int j = 0; j < n; ++j) {
+    const int last = outer[j + 1] - 1;
+    h->pivot_scale[static_cast<size_t>(j)] = last >= outer[j] && inner[last] == j ? std::abs(ordered[last]) : 0.0;
+  }
+  const auto& l = h->ldlt.matrixL().nestedExpression();
+  for (int k = 0; k < n; ++k) {
+    const double dk = std::abs(d[k]);
+    for (Eigen::SparseMatrix<double, Eigen::ColMajor, int>::InnerIterator it(l, k); it; ++it) {
+      if (it.row() > k) h->pivot_scale[static_cast<size_t>(it.row())] += it.value() * it.value() * dk;
+    }
+  }
+  int negative = 0;
+  for (int i = 0; i < n; ++i) {
+    if (std::abs(d[i]) <= kTinyPivot * h->pivot_scale[static_cast<size_t>(i)]) return kZeroPivot;
     if (d[i] < 0.0) ++negative;
   }
   *negative_pivots = negative;

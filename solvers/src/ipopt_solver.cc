@@ -1,12 +1,12 @@
 // The Ipopt backend: a TNLP adapter that only translates Problem's evaluations (see solver.h for the
 // contract).
+#include <HSLLoader.h>
+#include <dlfcn.h>
+
 #include <IpIpoptApplication.hpp>
 #include <IpIpoptCalculatedQuantities.hpp>
 #include <IpSolveStatistics.hpp>
-#include <HSLLoader.h>
 #include <IpTNLP.hpp>
-#include <dlfcn.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -92,16 +92,12 @@ const EigenLdlt& LoadEigenLdlt() {
 // for an HSL routine the slot table lacks) replaces every HSL slot, MA27's included, with the library it loads
 // (or with null pointers when that library lacks them); it also marks the HSL library as loaded, which
 // LSL_setMA27 never does.
-bool ModuleHoldsMa27Slot() {
-  return ma27_is_module && LSL_isHSLLoaded() == 0 && LSL_isMA27available() != 0;
-}
+bool ModuleHoldsMa27Slot() { return ma27_is_module && LSL_isHSLLoaded() == 0 && LSL_isMA27available() != 0; }
 
 // The raw option (or linear_solver value) that would make Ipopt 3.11 call its HSL loader in this solve, empty
 // when none would: an HSL linear solver other than MA27, MC19 scaling, or MA28 as the dependency detector.
 std::string HslLoaderTrigger(const IpoptOptions& o) {
-  const auto hsl_solver = [](const std::string& v) {
-    return v == "ma57" || v == "ma77" || v == "ma86" || v == "ma97";
-  };
+  const auto hsl_solver = [](const std::string& v) { return v == "ma57" || v == "ma77" || v == "ma86" || v == "ma97"; };
   if (hsl_solver(o.linear_solver)) return "ipopt.linear_solver '" + o.linear_solver + "'";
   for (const auto& [name, value] : o.string_options) {
     if ((name == "linear_system_scaling" && value == "mc19") || (name == "dependency_detector" && value == "ma28")) {
@@ -117,8 +113,15 @@ struct LinearSolverChoice {
   bool eigen_ldlt = false;
   std::string error;  // set when the choice cannot be honoured
 };
-LinearSolverChoice ChooseLinearSolver(const std::string& requested) {
+// "auto" takes the module only with the Gauss-Newton Hessian (positive semidefinite: with Sigma and delta_w the
+// (1,1) block is positive definite and the KKT matrix quasi-definite without inertia correction); with the exact
+// or an L-BFGS Hessian the (1,1) block may be indefinite, and MUMPS, which pivots, is the sound choice.
+LinearSolverChoice ChooseLinearSolver(const std::string& requested, IpoptOptions::Hessian hessian) {
   LinearSolverChoice c;
+  if (requested == "auto" && hessian != IpoptOptions::Hessian::kGaussNewton) {
+    c.ipopt_name = "mumps";
+    return c;
+  }
   if (requested == "eigen-ldlt" || requested == "auto") {
     const EigenLdlt& l = LoadEigenLdlt();
     if (l.loaded && ModuleHoldsMa27Slot()) {
@@ -139,8 +142,9 @@ LinearSolverChoice ChooseLinearSolver(const std::string& requested) {
   if (requested == "ma27" && ma27_is_module) {
     // Ipopt would run rewam's module (or, once an HSL library replaced it, HSL's MA27 with the module's
     // settings) under that name: say so rather than pretend it is HSL's.
-    c.error = "ipopt.linear_solver 'ma27': Ipopt's MA27 slot was given to rewam's Eigen LDL^T in this process (ask "
-              "for 'eigen-ldlt')";
+    c.error =
+        "ipopt.linear_solver 'ma27': Ipopt's MA27 slot was given to rewam's Eigen LDL^T in this process (ask "
+        "for 'eigen-ldlt')";
     return c;
   }
   c.ipopt_name = requested;
@@ -401,16 +405,49 @@ class IpoptSolver final : public Solver {
     if (hessian == IpoptOptions::Hessian::kAuto) {
       hessian = problem.has_second_order() ? IpoptOptions::Hessian::kExact : IpoptOptions::Hessian::kLimitedMemory;
     }
-    const bool exact = hessian != IpoptOptions::Hessian::kLimitedMemory;  // Ipopt is given Hessian values
-    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, hessian);
     IpoptDetails details;
     details.hessian = hessian;
-    const LinearSolverChoice linear = ChooseLinearSolver(options.ipopt.linear_solver);
+    const LinearSolverChoice linear = ChooseLinearSolver(options.ipopt.linear_solver, hessian);
     if (!linear.error.empty()) {
       result->status = SolveStatus::kInvalidInput;
       result->message = linear.error;
       return;
     }
+    const Ipopt::ApplicationReturnStatus status =
+        SolveOnce(problem, options, context, hessian, linear, t_setup, &details, result);
+    // The module factors without pivoting: when Ipopt could not compute a step with it (or its restoration phase
+    // failed), the same problem is solved again from the same start with MUMPS, which pivots, while time is left.
+    if (linear.eigen_ldlt && (status == Ipopt::Error_In_Step_Computation || status == Ipopt::Restoration_Failed) &&
+        !context.Expired()) {
+      const std::string first = details.status_name;
+      const double first_optimize = details.optimize_seconds;
+      LinearSolverChoice mumps;
+      mumps.ipopt_name = "mumps";
+      IpoptDetails retry;
+      retry.hessian = hessian;
+      Result again;
+      (void)SolveOnce(problem, options, context, hessian, mumps, Clock::now(), &retry, &again);
+      retry.first_attempt = "eigen-ldlt: " + first;
+      retry.optimize_seconds += first_optimize;
+      again.setup_seconds += result->setup_seconds;
+      again.solve_seconds += result->solve_seconds;
+      again.iterations += result->iterations;
+      again.backend = result->backend;
+      again.message = "eigen-ldlt: " + first + "; retried with mumps: " + again.message;
+      again.details = retry;
+      if (again.x.size() != problem.num_variables()) again.x = result->x;
+      *result = std::move(again);
+    }
+  }
+
+  // One OptimizeTNLP with the given linear solver from context.x0; fills `details` and `result` (status, x,
+  // message, timings) and returns Ipopt's status.
+  Ipopt::ApplicationReturnStatus SolveOnce(const Problem& problem, const SolverOptions& options, const Context& context,
+                                           IpoptOptions::Hessian hessian, const LinearSolverChoice& linear,
+                                           Clock::time_point t_setup, IpoptDetails* details_out, Result* result) {
+    IpoptDetails& details = *details_out;
+    const bool exact = hessian != IpoptOptions::Hessian::kLimitedMemory;  // Ipopt is given Hessian values
+    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, hessian);
     details.linear_solver = linear.eigen_ldlt ? "eigen-ldlt" : linear.ipopt_name;
 
     // MUMPS needs the process-wide lock; so does releasing an application that last used it.
@@ -435,7 +472,7 @@ class IpoptSolver final : public Solver {
         result->status = SolveStatus::kNumericalFailure;
         result->message = "IpoptApplication::Initialize failed";
         app_ = nullptr;
-        return;
+        return Ipopt::Internal_Error;
       }
       details.initialize_seconds = SecondsSince(t_init);
     } else {
@@ -451,7 +488,7 @@ class IpoptSolver final : public Solver {
       result->status = SolveStatus::kInvalidInput;
       result->message = "Ipopt rejected option '" + bad_option + "'";
       app_ = nullptr;  // do not keep half-set options
-      return;
+      return Ipopt::Invalid_Option;
     }
     result->setup_seconds = SecondsSince(t_setup) - details.lock_wait_seconds;
 
@@ -522,6 +559,7 @@ class IpoptSolver final : public Solver {
     if (nlp->deadline_hit() && result->status != SolveStatus::kConverged)
       result->status = SolveStatus::kTimeLimit;
     result->details = details;
+    return status;
   }
 
  private:
@@ -543,20 +581,20 @@ class IpoptSolver final : public Solver {
     bool ok = num("tol", options.tolerance) && num("constr_viol_tol", options.constraint_tolerance) &&
               num("acceptable_tol", io.acceptable_tolerance) &&
               num("acceptable_constr_viol_tol", options.constraint_tolerance) &&
-              integer("acceptable_iter", io.acceptable_iterations) &&
-              integer("max_iter", options.max_iterations) &&
+              integer("acceptable_iter", io.acceptable_iterations) && integer("max_iter", options.max_iterations) &&
               // Ipopt 3.11 measures max_cpu_time as the CPU time of the whole process (every thread's, from its
               // start), so it cannot be a per-solve deadline: switched off (1e6 s); the wall-clock deadline is
               // checked in intermediate_callback after every iteration.
-              num("max_cpu_time", 1e6) &&
-              str("hessian_approximation", exact ? "exact" : "limited-memory") &&
+              num("max_cpu_time", 1e6) && str("hessian_approximation", exact ? "exact" : "limited-memory") &&
               str("linear_solver", linear_solver) && str("mu_strategy", io.mu_strategy) &&
               // rewam's module in the MA27 slot (ChooseLinearSolver): no MC19 scaling (there is no HSL), the
-              // arrays it asks for and no more, and a pivot tolerance that cannot be raised (it does not pivot,
-              // as Pardiso's interface cannot raise its quality either).
-              (linear_solver != "ma27" ||
-               (str("linear_system_scaling", "none") && num("ma27_la_init_factor", 1.0) &&
-                num("ma27_liw_init_factor", 1.0) && num("ma27_pivtol", 1e-8) && num("ma27_pivtolmax", 1e-8))) &&
+              // arrays it asks for and no more, a pivot tolerance that cannot be raised (it does not pivot), and
+              // every system made quasi-definite: perturb_always_cd puts -delta_c I (delta_c > 0) in the (2,2)
+              // block of every KKT matrix, so that with Ipopt's delta_w making the (1,1) block positive definite
+              // an LDL^T without pivoting exists in any order (ipopt_eigen_ldlt.cc).
+              (linear_solver != "ma27" || (str("linear_system_scaling", "none") && num("ma27_la_init_factor", 1.0) &&
+                                           num("ma27_liw_init_factor", 1.0) && num("ma27_pivtol", 1e-8) &&
+                                           num("ma27_pivtolmax", 1e-8) && str("perturb_always_cd", "yes"))) &&
               integer("print_level", options.verbosity >= 2 ? 5 : 0) &&
               str("print_timing_statistics", io.print_timing_statistics ? "yes" : "no") &&
               str("warm_start_init_point", io.warm_start ? "yes" : "no");

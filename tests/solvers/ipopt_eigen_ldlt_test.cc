@@ -215,7 +215,8 @@ TEST_F(EigenLdltMa27, SolvesBitForBitAsEigensOwnOrderedLdlt) {
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(dim, -1.0, 2.0);
   for (int round = 0; round < 2; ++round) {  // the second factorization reuses the first's analysis
     std::vector<double> values;
-    for (int e = 0; e < s.nz; ++e) values.push_back(k(s.irn[static_cast<size_t>(e)] - 1, s.icn[static_cast<size_t>(e)] - 1));
+    for (int e = 0; e < s.nz; ++e)
+      values.push_back(k(s.irn[static_cast<size_t>(e)] - 1, s.icn[static_cast<size_t>(e)] - 1));
     ASSERT_EQ(Factor(&s, values), 0);
     EXPECT_EQ(s.info[14], Negative(k));
     const Eigen::VectorXd out = Solve(&s, b);
@@ -254,6 +255,44 @@ TEST_F(EigenLdltMa27, WrongInertiaIsReportedNotHidden) {
   ASSERT_EQ(Factor(&s, values), 0);
   EXPECT_EQ(s.info[14], Negative(k));
   EXPECT_EQ(s.info[14], 3);
+}
+
+// Without pivoting, an indefinite (not quasi-definite) matrix can lose a pivot to cancellation: here
+// [9 0.7; 0.7 0.49/9] (singular but for rounding) leaves d_2 = 0.49/9 - 9 (0.7/9)^2, a rounding error (-7e-18),
+// not 0. The module reports
+// it as a zero pivot (IFLAG 3, on which Ipopt regularizes) instead of an inertia read from a rounding error's
+// sign; regularized as Ipopt then does, it factors with the right inertia. A KKT system [H J^T; J -delta] with that
+// H block and a constraint coupling only the first variable.
+TEST_F(EigenLdltMa27, APivotLostToCancellationIsAZeroPivot) {
+  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(3, 3);
+  k(0, 0) = 9.0;
+  k(0, 1) = k(1, 0) = 0.7;
+  k(1, 1) = 0.7 * 0.7 / 9.0;
+  k(2, 0) = k(0, 2) = 1.0;
+  k(2, 2) = -1e-8;
+  // What Eigen's LDL^T of this matrix (in the module's ordering or any other) gives: a tiny nonzero pivot.
+  const Eigen::MatrixXd dense_lower = k.triangularView<Eigen::Lower>();
+  const Eigen::SparseMatrix<double> lower = dense_lower.sparseView();
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::AMDOrdering<int>> eigen(lower);
+  ASSERT_EQ(eigen.info(), Eigen::Success);
+  const double smallest = eigen.vectorD().cwiseAbs().minCoeff();
+  EXPECT_GT(smallest, 0.0);
+  EXPECT_LT(smallest, 1e-12);
+  Ma27System s;
+  std::vector<double> values;
+  SetTriplets(k, &s, &values);
+  ASSERT_EQ(Analyse(&s), 0);
+  EXPECT_EQ(Factor(&s, values), 3);
+  EXPECT_TRUE(Solve(&s, Eigen::Vector3d(1.0, 1.0, 1.0)).array().isNaN().all());
+  // delta_w = 1e-4 on the (1,1) block: positive definite, the matrix quasi-definite.
+  k.topLeftCorner(2, 2) += 1e-4 * Eigen::Matrix2d::Identity();
+  SetTriplets(k, &s, &values);
+  ASSERT_EQ(Analyse(&s), 0);
+  ASSERT_EQ(Factor(&s, values), 0);
+  EXPECT_EQ(s.info[14], Negative(k));
+  EXPECT_EQ(s.info[14], 1);
+  const Eigen::Vector3d b(1.0, -2.0, 0.5);
+  EXPECT_LE((k * Solve(&s, b) - b).lpNorm<Eigen::Infinity>(), 1e-9 * (1.0 + b.lpNorm<Eigen::Infinity>()));
 }
 
 // The module is nobody else's library: no SONAME (the dynamic loader cannot answer another library's name with

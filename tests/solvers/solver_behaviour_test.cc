@@ -5,8 +5,8 @@
 
 #include <atomic>
 #include <chrono>
-#include <stdexcept>
 #include <cmath>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 
@@ -435,6 +435,106 @@ TEST(IpoptLinearSolver, EigenLdltSolvesRunConcurrently) {
   }
 }
 
+// An indefinite Hessian of the Lagrangian: min -(x0^2 + x1^2) + 0.1 x0 on the unit disk, from an interior point
+// where the Hessian is -2 I. The KKT matrices are not quasi-definite until Ipopt's inertia correction adds delta_w
+// > 2; with the module (no pivoting) Ipopt sees the wrong inertia from the signs of D and corrects it, and reaches
+// the optimum (-1, 0), cost -1.1, as with MUMPS. "auto" with the exact Hessian takes MUMPS.
+struct NegativeSquares {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = -(x[0] * x[0] + x[1] * x[1]) + 0.1 * x[0];
+    return true;
+  }
+};
+struct SquaredRadius {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = x[0] * x[0] + x[1] * x[1];
+    return true;
+  }
+};
+TEST(IpoptLinearSolver, AnIndefiniteHessianIsCorrectedWithTheModuleAsWithMumps) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  Problem p;
+  const VariableBlock x =
+      p.AddVariables("x", Eigen::Vector2d(0.3, 0.2), Eigen::Vector2d(-2.0, -2.0), Eigen::Vector2d(2.0, 2.0));
+  p.AddCost<2>("negative squares", NegativeSquares{}, {x});
+  p.AddConstraint<2, 1>("disk", SquaredRadius{}, {x}, -kInfinity, 1.0);
+  SolverOptions o;
+  o.ipopt.hessian = IpoptOptions::Hessian::kExact;
+  for (const char* name : {"eigen-ldlt", "mumps", "auto"}) {
+    SCOPED_TRACE(name);
+    o.ipopt.linear_solver = name;
+    const Result r = s->Solve(p, o);
+    ASSERT_TRUE(r.usable()) << r.Brief();
+    EXPECT_NEAR(r.cost, -1.1, 1e-6);
+    EXPECT_NEAR(r.x[0], -1.0, 1e-5);
+    EXPECT_NEAR(r.x[1], 0.0, 1e-5);
+    const auto& d = std::get<IpoptDetails>(r.details);
+    EXPECT_EQ(d.linear_solver, std::string(name) == "auto" ? "mumps" : name);
+    EXPECT_EQ(d.first_attempt, "");
+  }
+}
+
+// A singular Gauss-Newton Hessian H = R^T R, R = [sqrt 3, 1 / sqrt 3], with a constraint x0 - 3 x1 = 1 that makes
+// the KKT matrix nonsingular with the right inertia (H is positive on the constraint's null space). Without
+// pivoting, the second pivot is H's own 1/3 - 1/3 cancelled to a rounding error: the module reports it as zero,
+// on which Ipopt perturbs the Hessian (delta_w) and solves it. Allowed no more than 1e-6 (max_hessian_perturbation),
+// less than Ipopt's first trial of 1e-4, Ipopt cannot compute a step with the module; from a feasible start its
+// restoration phase refuses to start (Restoration_Failed). The problem is then solved again with MUMPS (which
+// pivots and needs no perturbation) from the same start, and the result says so. (From an infeasible start the
+// restoration phase runs, and whether it fails depends on Ipopt 3.11's filter, which valgrind shows reading
+// uninitialised memory there: not a deterministic test.)
+struct SingularResidual {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = std::sqrt(3.0) * x[0] + x[1] / std::sqrt(3.0) - 2.0;
+    return true;
+  }
+};
+TEST(IpoptLinearSolver, AStepTheModuleCannotComputeIsRetriedWithMumps) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  Problem p;
+  const VariableBlock x = p.AddVariables("x", Eigen::Vector2d(1.0, 0.0), Eigen::Vector2d::Constant(-kInfinity),
+                                         Eigen::Vector2d::Constant(kInfinity));
+  p.AddResidual<2, 1>("singular", SingularResidual{}, {x});
+  p.AddLinearConstraint("line", (Eigen::MatrixXd(1, 2) << 1.0, -3.0).finished(), {x}, Eigen::VectorXd::Ones(1),
+                        Eigen::VectorXd::Ones(1));
+  SolverOptions o;
+  o.ipopt.hessian = IpoptOptions::Hessian::kGaussNewton;
+  // Perturbation allowed: the module solves it itself, to MUMPS' point.
+  o.ipopt.linear_solver = "mumps";
+  const Result mumps = s->Solve(p, o);
+  ASSERT_TRUE(mumps.usable()) << mumps.Brief();
+  o.ipopt.linear_solver = "eigen-ldlt";
+  const Result itself = s->Solve(p, o);
+  ASSERT_TRUE(itself.usable()) << itself.Brief();
+  EXPECT_EQ(std::get<IpoptDetails>(itself.details).linear_solver, "eigen-ldlt");
+  EXPECT_EQ(std::get<IpoptDetails>(itself.details).first_attempt, "");
+  EXPECT_LE((itself.x - mumps.x).lpNorm<Eigen::Infinity>(), 1e-8);
+  // Not allowed.
+  o.ipopt.numeric_options = {{"max_hessian_perturbation", 1e-6}};
+  o.ipopt.linear_solver = "mumps";
+  const Result capped = s->Solve(p, o);
+  ASSERT_TRUE(capped.usable()) << capped.Brief();
+  EXPECT_EQ(capped.x, mumps.x);
+  EXPECT_EQ(std::get<IpoptDetails>(capped.details).first_attempt, "");
+  for (const char* name : {"eigen-ldlt", "auto"}) {
+    SCOPED_TRACE(name);
+    o.ipopt.linear_solver = name;
+    const Result r = s->Solve(p, o);
+    ASSERT_TRUE(r.usable()) << r.Brief();
+    const auto& d = std::get<IpoptDetails>(r.details);
+    EXPECT_EQ(d.linear_solver, "mumps");
+    EXPECT_EQ(d.first_attempt, "eigen-ldlt: Restoration_Failed");
+    EXPECT_EQ(r.backend, "ipopt");
+    EXPECT_NE(r.message.find("eigen-ldlt: Restoration_Failed; retried with mumps: Solve_Succeeded"), std::string::npos)
+        << r.message;
+    EXPECT_EQ(r.x, capped.x);  // the retry is MUMPS' solve from the same start
+  }
+}
 
 TEST(CeresPenalty, AStalledViolationEndsThePenaltyRoundsEarly) {
   std::unique_ptr<Solver> s = MakeSolver(BackendKind::kCeres);

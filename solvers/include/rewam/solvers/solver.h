@@ -78,8 +78,10 @@ struct IpoptOptions {
   // iterations when the constraints are mildly curved (trajectory refinement: docs/solvers.md).
   enum class Hessian { kAuto, kExact, kLimitedMemory, kGaussNewton };
   Hessian hessian = Hessian::kAuto;
-  // "auto" (eigen-ldlt when its module loads and holds Ipopt's MA27 slot, else mumps), "eigen-ldlt" (Eigen's
-  // sparse LDL^T with AMD ordering and no pivoting, librewam_ipopt_eigen_ldlt, in Ipopt's process-wide MA27 slot;
+  // "auto" (eigen-ldlt with the Gauss-Newton Hessian when its module loads and holds Ipopt's MA27 slot, else
+  // mumps), "eigen-ldlt" (Eigen's sparse LDL^T with AMD ordering and no pivoting, librewam_ipopt_eigen_ldlt, in
+  // Ipopt's process-wide MA27 slot; Ipopt then perturbs every KKT system to be quasi-definite, and a solve that
+  // ends in Error_In_Step_Computation or Restoration_Failed is solved again with MUMPS, IpoptDetails::first_attempt;
   // docs/solvers.md), "mumps" (the only solver in Debian's Ipopt build), or any other Ipopt linear_solver value
   // ("ma27" is refused once the slot was given to the module). While the slot holds the module, options that would
   // make Ipopt's HSL loader replace it (linear_solver ma57 / ma77 / ma86 / ma97, linear_system_scaling mc19,
@@ -166,6 +168,9 @@ struct IpoptDetails {
   double lock_wait_seconds = 0;   // waiting for the process-wide Ipopt mutex (MUMPS only)
   int function_evaluations = 0;
   std::string linear_solver;  // the one used: "eigen-ldlt", "mumps", ...
+  // Empty, or the first attempt's linear solver and status when the solve was retried with MUMPS (e.g.
+  // "eigen-ldlt: Restoration_Failed"); the figures above are then the retry's, optimize_seconds both attempts'.
+  std::string first_attempt;
 };
 struct NloptDetails {
   int result_code = 0;  // nlopt_result
