@@ -582,10 +582,11 @@ class IpoptSolver final : public Solver {
               num("acceptable_tol", io.acceptable_tolerance) &&
               num("acceptable_constr_viol_tol", options.constraint_tolerance) &&
               integer("acceptable_iter", io.acceptable_iterations) && integer("max_iter", options.max_iterations) &&
-              // Ipopt 3.11 measures max_cpu_time as the CPU time of the whole process (every thread's, from its
-              // start), so it cannot be a per-solve deadline: switched off (1e6 s); the wall-clock deadline is
-              // checked in intermediate_callback after every iteration.
-              num("max_cpu_time", 1e6) && str("hessian_approximation", exact ? "exact" : "limited-memory") &&
+              // Ipopt 3.11 compares max_cpu_time with CPU time of the whole process (getrusage: every thread's),
+              // so it cannot be a per-solve deadline: it would fire early, and differently, with other threads
+              // busy. Switched off (1e300 s, out of any process's reach). The deadline is the wall clock, checked
+              // in intermediate_callback after every iteration (restoration iterations included).
+              num("max_cpu_time", 1e300) && str("hessian_approximation", exact ? "exact" : "limited-memory") &&
               str("linear_solver", linear_solver) && str("mu_strategy", io.mu_strategy) &&
               // rewam's module in the MA27 slot (ChooseLinearSolver): no MC19 scaling (there is no HSL), the
               // arrays it asks for and no more, a pivot tolerance that cannot be raised (it does not pivot), and

@@ -6,6 +6,8 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <ctime>
+#include <iostream>
 #include <stdexcept>
 #include <thread>
 #include <vector>
@@ -534,6 +536,108 @@ TEST(IpoptLinearSolver, AStepTheModuleCannotComputeIsRetriedWithMumps) {
         << r.message;
     EXPECT_EQ(r.x, capped.x);  // the retry is MUMPS' solve from the same start
   }
+}
+
+// Ipopt's deadline is the wall clock checked after every iteration, never the process's CPU time: a solve under a
+// deadline returns the same point whether other threads of the process are busy or not, and whether one or two
+// solves run at once. Ipopt 3.11's max_cpu_time compares getrusage's CPU time of the whole process (every
+// thread's) since the solve started with its value. Here two other threads burn CPU while each solve's first
+// residual evaluation waits (asleep) until the process has used more CPU time than the whole budget since the
+// solve began, or until 0.7 of the budget has passed on the wall clock: a deadline on process CPU time then
+// fires, one on the wall clock does not. (The CPU bar is reached only when the process gets more than 1.5 cores
+// during the wait; on a machine busy with other work the wait ends at 0.7 of the budget and the solve must still
+// return the same point. `cpu_bar_reached` counts the solves that showed the difference.)
+struct CpuGate {
+  double budget_s = 0.0;
+  std::atomic<int> cpu_bar_reached{0};
+  static double ProcessCpu() {
+    timespec t{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+  }
+  void Wait() {
+    const double cpu0 = ProcessCpu();
+    const auto wall0 = std::chrono::steady_clock::now();
+    const auto wall_cap = std::chrono::duration<double>(0.7 * budget_s);
+    while (std::chrono::steady_clock::now() - wall0 < wall_cap) {
+      if (ProcessCpu() - cpu0 >= 1.05 * budget_s) {
+        ++cpu_bar_reached;
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  }
+};
+// Rosenbrock's residuals; the first evaluation of each solve (thread_local: one per solving thread) waits at the
+// gate when there is one.
+thread_local bool gate_passed = false;
+struct GatedRosenbrock {
+  CpuGate* gate = nullptr;
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    if (gate != nullptr && !gate_passed) {
+      gate_passed = true;
+      gate->Wait();
+    }
+    out[0] = 10.0 * (x[1] - x[0] * x[0]);
+    out[1] = 1.0 - x[0];
+    return true;
+  }
+};
+TEST(IpoptDeadline, OtherThreadsCpuTimeNeverCutsASolveShort) {
+  std::unique_ptr<Solver> reference_solver = MakeSolver(BackendKind::kIpopt);
+  if (!reference_solver->available()) GTEST_SKIP() << "ipopt not built";
+  CpuGate gate;
+  gate.budget_s = 1.0;
+  const auto make_problem = [](CpuGate* g) {
+    Problem p;
+    const VariableBlock x = p.AddVariables("x", Eigen::Vector2d(-1.2, 1.0), Eigen::Vector2d::Constant(-kInfinity),
+                                           Eigen::Vector2d::Constant(kInfinity));
+    p.AddResidual<2, 2>("rosenbrock", GatedRosenbrock{g}, {x});
+    p.AddLinearConstraint("half-plane", (Eigen::MatrixXd(1, 2) << 1.0, 1.0).finished(), {x},
+                          Eigen::VectorXd::Constant(1, -kInfinity), Eigen::VectorXd::Constant(1, 1.5));
+    return p;
+  };
+  SolverOptions o;
+  o.time_budget_s = gate.budget_s;
+  o.ipopt.hessian = IpoptOptions::Hessian::kGaussNewton;
+  const Result reference = reference_solver->Solve(make_problem(nullptr), o);
+  ASSERT_EQ(reference.status, SolveStatus::kConverged) << reference.Brief();
+  ASSERT_GT(reference.iterations, 3);
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> burners;
+  for (int b = 0; b < 2; ++b) {
+    burners.emplace_back([&] {
+      volatile double sink = 0.0;
+      while (!stop) {
+        for (int i = 0; i < 10000; ++i) sink = sink + 1e-9 * i;
+      }
+    });
+  }
+  std::vector<Result> results(3);
+  std::thread alone([&] {  // one solve at a time
+    std::unique_ptr<Solver> solver = MakeSolver(BackendKind::kIpopt);
+    results[0] = solver->Solve(make_problem(&gate), o);
+  });
+  alone.join();
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 2; ++t) {  // two at once
+    threads.emplace_back([&, t] {
+      std::unique_ptr<Solver> solver = MakeSolver(BackendKind::kIpopt);
+      results[static_cast<size_t>(1 + t)] = solver->Solve(make_problem(&gate), o);
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  stop = true;
+  for (std::thread& b : burners) b.join();
+  for (const Result& r : results) {
+    EXPECT_EQ(r.status, reference.status) << r.Brief();
+    EXPECT_EQ(r.iterations, reference.iterations);
+    EXPECT_EQ(r.x, reference.x);  // bitwise
+  }
+  RecordProperty("cpu_bar_reached", gate.cpu_bar_reached.load());
+  std::cout << "[          ] solves whose wait saw more process CPU time than the budget: "
+            << gate.cpu_bar_reached.load() << " of 3\n";
 }
 
 TEST(CeresPenalty, AStalledViolationEndsThePenaltyRoundsEarly) {
