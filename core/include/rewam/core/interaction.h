@@ -29,7 +29,7 @@
 // scenes (seed 3, 400 per family) together with FamilyMix::Default() so that the default mix comes near the
 // paper's navtest shares (None 54.5, Weak 15.2, Medium 15.2, Strong 10.6, Critical 4.6 %); they are not
 // tuned per dataset. A score within 1e-9 above a cut point takes the lower group.
-// The aligned-PET bend (2026-12-22): the knee (1.3 s) is the 5th percentile of the aligned PETs of the synthetic
+// The aligned-PET bend: the knee (1.3 s) is the 5th percentile of the aligned PETs of the synthetic
 // splits, so the ramp the synthetic calibration saw is unchanged above it; below it the ramp had never been
 // calibrated, and real car following at ordinary gaps (under 1.15 s) scored Critical on its own. The gap at which
 // a following or merging gap alone becomes Critical (kPetAlignedCritical) was set on the NGSIM train and val

@@ -123,7 +123,7 @@ struct PlanOptions {
   // (so its step size is r0 / steps). Level 0 always starts from noise at r = 1. Must be 0 or in (0, 1).
   double truncate_at = 0.0;
   // true: evaluate the DiTs op by op as in training (net.cc) instead of the fused inference path (fast.h); the two
-  // agree to about 1e-5 (tests), the reference path is 3-5x slower. For tests and benchmarks.
+  // agree to about 1e-5 (tests), the reference path is slower. For tests and benchmarks.
   bool reference_path = false;
   // Diagnostic (the value of perfect information about the others' strategies): every level k >= 1 is conditioned
   // on the logged futures (SceneFeatures::future) of the participants whose logged future covers all 8 steps

@@ -1,4 +1,4 @@
-// rewam/planner/planner.h: plan-and-refine, the ReWAM planner end to end (issue 8; docs/planning.md).
+// rewam/planner/planner.h: plan-and-refine, the ReWAM planner end to end (docs/planning.md; target rewam::planner).
 //
 // One call Plan(scene):
 //   1. present   the scene as known at t = 0: every logged future (the ego's and the agents') is dropped, so nothing
@@ -33,9 +33,7 @@
 namespace rewam::refine {
 
 // The refiner backend plan-and-refine uses unless told otherwise: the one place to change it. Ceres (single
-// shooting over 0.5 s control knots) is today's fastest optimising backend and the most reliable one on perturbed
-// expert trajectories: 5.5-6.6 ms CPU median per ego trajectory, 99.0-99.5% feasible, where Ipopt takes 450-660 ms
-// (benchmarks/results/refine-2026-12-14.md).
+// shooting over 0.5 s control knots); why, with the measurements, in docs/planning.md.
 inline constexpr const char* kDefaultPlanSolver = "ceres";
 // The solver name that keeps the raw samples.
 inline constexpr const char* kNoRefinement = "none";
@@ -82,9 +80,7 @@ struct PlannerOptions {
   bool refine_agents = true;                // false: agents stay as sampled (obstacles for the ego's refinement)
   // false (the default): every mode's agents are refined, but the ego only for the hard limits and the drivable
   // area, with no clearance rows to any agent (SetOptions::ego_clearance): collisions are left to the model and the
-  // selection. true: the ego is also kept clear of its mode's refined agents. Measured on 250 synthetic test scenes
-  // (K = 4, Ceres; docs/planning.md): PDMS 89.50 without, 88.89 with clearance, raw 89.10; clearing the ego of
-  // predicted agents that are wrong moved it into the logged ones in critical scenes.
+  // selection. true: the ego is also kept clear of its mode's refined agents (docs/planning.md compares the two).
   bool ego_clearance = false;
   RefineOptions refine;                       // backend is set from `solver`
   double time_budget_s = solvers::kInfinity;  // refinement budget of one call (whole set)

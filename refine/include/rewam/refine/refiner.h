@@ -1,4 +1,4 @@
-// rewam/refine/refiner.h: the solver-backed trajectory refiner (refiner.md; issue 6).
+// rewam/refine/refiner.h: the solver-backed trajectory refiner (spec: refiner.md).
 //
 // Problem (one trajectory; written once on solvers::Problem and handed to every backend):
 //   grid      dt = 0.1 s, K = 40 steps (4 s); state s_k = (x, y, h, v, delta) at the rear axle, k = 0..K, s_0
@@ -84,13 +84,13 @@
 // the best of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is
 // returned, flagged, in the lexicographic order (collision steps, off-drivable steps, failed limits,
 // displacement), and never one with more collisions or off-drivable steps than the input (the NC/DAC rule).
-// When the refined result keeps its own checks (PlanHolds) but the metric-pipeline comfort still fails (tight turns: the LQR tracker
-// of the 0.5 s poses overshoots the yaw rate), it is re-solved with margin x 0.85 (down to 0.6) while the
-// time budget lasts. GuardWithMetric applies the NC/DAC rule on the PDMS itself (the LQR-simulated plan),
-// which the CLI and the benchmark do for every ego plan. Pedestrians (point_mass) are not an NLP here:
-// Savitzky-Golay smoothing of the positions, speed clamped to 2.85 m/s and its change to 2.5 m/s^2 per step,
-// heading along the motion; checked for speed, acceleration and collisions. Usable solver statuses: only the
-// verification decides; the backend's status is reported (solve_status).
+// When the refined result keeps its own checks (PlanHolds) but the metric-pipeline comfort still fails (tight turns:
+// the LQR tracker of the 0.5 s poses overshoots the yaw rate), it is re-solved with margin x 0.85 (down to 0.6) while
+// the time budget lasts. GuardWithMetric applies the NC/DAC rule on the PDMS itself (the LQR-simulated plan), which the
+// CLI and the benchmark do for every ego plan. Pedestrians (point_mass) are not an NLP here: Savitzky-Golay smoothing
+// of the positions, speed clamped to 2.85 m/s and its change to 2.5 m/s^2 per step, heading along the motion; checked
+// for speed, acceleration and collisions. Usable solver statuses: only the verification decides; the backend's status
+// is reported (solve_status).
 #pragma once
 
 #include <array>
@@ -131,8 +131,8 @@ struct RefineWeights {
   double position = 1.0;       // 1/m, per input timestamp
   double heading = 2.0;        // 1/rad, per input timestamp
   double progress = 3.0;       // 1/m, final shortfall along the input's final heading
-  // 1/m, per input timestamp: lead over the input along its heading (one-sided). 0 by default: 1, 3 and 10 made
-  // refined - raw plan PDMS +0.52, +0.32, +0.34 against +0.53 with 0 on the stress split (docs/planning.md).
+  // 1/m, per input timestamp: lead over the input along its heading (one-sided). 0 by default (the comparison of
+  // weights is in docs/planning.md).
   double lead = 0.0;
   double accel = 0.1;          // s^2/m, per step
   double jerk = 0.1;           // s^3/m, per step
@@ -143,11 +143,11 @@ struct RefineWeights {
 // The backend settings the refiner uses by default (RefineOptions::solver), sized to what the verification needs:
 // it checks the full bounds while the problem uses margin x bounds, so a violation of the problem's rows of 1e-4
 // is harmless. tol 1e-6, constraint tolerance 1e-4 (NLopt: min(that, 1e-6), its collocation states must match
-// the roll-out). Ipopt: acceptable level 1e-3 for 3 iterations, MUMPS scaling off (mumps_scaling 0,
-// mumps_permuting_scaling 0: about 20% less time here; the problem is well scaled). Ceres: augmented Lagrangian
-// from mu = 1e3, 4 constraint rows per penalty residual, function tolerance 1e-4, parameter tolerance 1e-8, 50
-// iterations per round, dense normal Cholesky (few variables, many rows). Measured in
-// benchmarks/results/refine-*.md.
+// the roll-out). Ipopt: the Gauss-Newton Hessian, the adaptive barrier update, and a stop at the first iterate
+// within the acceptable level (the verification decides; a result that fails it is solved again with Ipopt's own
+// acceptance); MUMPS scaling off when MUMPS is used (the problem is well scaled). Ceres: augmented Lagrangian,
+// several constraint rows per penalty residual, dense normal Cholesky (few variables, many rows). The values are
+// in refiner.cc; why each was chosen, with the measurements, in docs/solvers.md.
 [[nodiscard]] solvers::SolverOptions RefinerSolverDefaults();
 
 // Sets one weight from "name=value" (the field names above: position, heading, progress, lead, accel, jerk,

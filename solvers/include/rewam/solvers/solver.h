@@ -90,8 +90,8 @@ struct IpoptOptions {
   std::string mu_strategy = "monotone";  // or "adaptive"
   double acceptable_tolerance = 1e-6;    // Ipopt's acceptable_tol
   int acceptable_iterations = 15;        // Ipopt's acceptable_iter
-  bool reuse_application = true;  // keep one IpoptApplication per Solver (saves ~0.7 ms per solve here); its
-                                  // options are cleared and set again for every solve
+  bool reuse_application = true;         // keep one IpoptApplication per Solver (saves its set-up per solve); its
+                                         // options are cleared and set again for every solve
   bool print_timing_statistics = false;  // Ipopt's print_timing_statistics (seen with verbosity >= 2)
   bool warm_start = false;               // Ipopt's warm_start_init_point
   // Any other Ipopt option, applied last: name -> value.
@@ -131,9 +131,8 @@ struct CeresOptions {
   LinearSolver linear_solver = LinearSolver::kAuto;
   // On a problem with variable bounds Ceres runs a projected Armijo line search along every trust-region step.
   // kCubic (Ceres' default) evaluates the gradient, that is the whole Jacobian, at each trial step; kBisection
-  // evaluates only the cost (the refiner's choice: 13% faster median and half the p95 on its trajectories, with
-  // fewer iterations, docs/solvers.md). Ceres' quadratic interpolation is not offered: it was slower than both on
-  // the refiner's trajectories and did not converge on the bicycle example.
+  // evaluates only the cost (the refiner's choice; docs/solvers.md compares them). Ceres' quadratic interpolation
+  // is not offered (docs/solvers.md says why).
   enum class BoundsLineSearch { kCubic, kBisection };
   BoundsLineSearch bounds_line_search = BoundsLineSearch::kCubic;
   double function_tolerance = 1e-12;
@@ -231,12 +230,11 @@ class Solver {
 [[nodiscard]] std::unique_ptr<Solver> MakeSolver(BackendKind kind);
 
 // Solves several independent problems as one block-diagonal NLP (Problem::Append) in a single backend call,
-// which shares the backend's fixed per-solve cost among them (Debian's Ipopt pays ~29 MUMPS calls of ~0.2 ms
-// per solve whatever the size: see benchmarks/bench_solvers.cc). Returns one Result per member, in order: its
-// x, and its cost and worst violation recomputed by its own problem; its status is the batch's, downgraded to
-// kInfeasible when its own violation exceeds options.constraint_tolerance; iterations, times and details are
-// the batch's. One hard or infeasible member slows or fails the whole batch (the optimality test is global),
-// so a caller that needs isolation re-solves the members that did not come back usable on their own.
+// which shares the backend's fixed per-solve cost among them (benchmarks/bench_solvers.cc measures it). Returns one
+// Result per member, in order: its x, and its cost and worst violation recomputed by its own problem; its status is the
+// batch's, downgraded to kInfeasible when its own violation exceeds options.constraint_tolerance; iterations, times and
+// details are the batch's. One hard or infeasible member slows or fails the whole batch (the optimality test is
+// global), so a caller that needs isolation re-solves the members that did not come back usable on their own.
 [[nodiscard]] std::vector<Result> SolveStacked(Solver& solver, const std::vector<const Problem*>& problems,
                                                const SolverOptions& options = {});
 

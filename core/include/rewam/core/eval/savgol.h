@@ -32,7 +32,7 @@ struct SavgolSpec {
 [[nodiscard]] Eigen::MatrixXd SavgolMatrix(int n, const SavgolSpec& spec);
 // The same matrix, built once per (n, spec) per process and shared (thread-safe; the reference stays valid):
 // for callers that need it again and again (the comfort check, every refinement problem's fitted-acceleration
-// rows). Building one costs a pseudo-inverse per edge row: about 140 us for SG(41, 2) here.
+// rows). Building one costs a pseudo-inverse per edge row.
 [[nodiscard]] const Eigen::MatrixXd& CachedSavgolMatrix(int n, const SavgolSpec& spec);
 [[nodiscard]] std::vector<double> SavgolFilter(const std::vector<double>& x, const SavgolSpec& spec);
 
