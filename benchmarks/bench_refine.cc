@@ -13,8 +13,9 @@
 // split; any scene file, e.g. the NGSIM test split out/ngsim/test.jsonl of scripts/make_ngsim_splits.sh), and
 // "fixtures" = the CommonRoad recordings of --fixtures DIR cut into scenes (default the bundled fixtures, the same
 // scenes as `rewam import commonroad data/commonroad-fixtures/*.xml`: synthetic stand-ins, NOT real traffic; a DIR
-// that does not exist skips the dataset). Slow backends (ipopt-exact, ipopt-lbfgs, ipopt-mumps, nlopt-*) run on the first --slow-limit
-// trajectories of each dataset (default 40) and --slow-sets sets (default 1); every figure says its n.
+// that does not exist skips the dataset). Slow backends (ipopt-exact, ipopt-lbfgs, ipopt-mumps, nlopt-*) run on the
+// first --slow-limit trajectories of each dataset (default 40) and --slow-sets sets (default 1); every figure says its
+// n.
 //
 // Per backend ("none" = the input unrefined; "ipopt" = the refiner's Ipopt: Gauss-Newton Hessian, Eigen LDL^T;
 // "ipopt-exact" / "ipopt-lbfgs" = the exact / limited-memory Hessian; "ipopt-mumps" = Gauss-Newton with
@@ -128,8 +129,8 @@ BackendSetting ParseSetting(const std::string& name) {
     s.backend = refine::ParseBackend(name);
   }
   // Slow: the Ipopt variants (seconds per set) and NLopt (dense SLSQP, AUGLAG's many evaluations).
-  s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt") ||
-           s.backend == refine::Backend::kNloptSlsqp || s.backend == refine::Backend::kNloptAuglag;
+  s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt") || s.backend == refine::Backend::kNloptSlsqp ||
+           s.backend == refine::Backend::kNloptAuglag;
   return s;
 }
 
