@@ -1,7 +1,11 @@
-// Every backend on the same problems with known optima (examples.h). A backend that cannot take a problem is
-// skipped with its reason; the infeasible problem must never come back usable.
+// Every backend on the same problems with known optima (examples.h). The problems a backend cannot take are a
+// table (ExpectedRefusals): each listed refusal must happen with its reason, and is a pass; a refusal not listed,
+// or a listed one that no longer happens, fails. A backend this build was configured without (a stub) must refuse
+// every case naming its build option. The infeasible problem must never come back usable.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <iostream>
 #include <string>
@@ -35,19 +39,97 @@ std::vector<Case> AllCases() {
   return cases;
 }
 
+// The capability refusals the suite expects: backend setting (backend_configs.h), example, and what the reason
+// must say.
+struct ExpectedRefusal {
+  std::string config;
+  std::string example;
+  std::string reason;
+};
+const std::vector<ExpectedRefusal>& ExpectedRefusals() {
+  static const std::vector<ExpectedRefusal> table = [] {
+    std::vector<ExpectedRefusal> t;
+    // A general scalar cost: Gauss-Newton needs least squares, and so does Ceres.
+    for (const char* example : {"hs035", "hs040", "hs071"}) {
+      t.push_back({"ipopt_gauss_newton", example, "Gauss-Newton needs a least-squares cost"});
+      t.push_back({"ceres", example, "Ceres solves nonlinear least squares, and cost term 'objective'"});
+      t.push_back({"ceres_bisection", example, "Ceres solves nonlinear least squares, and cost term 'objective'"});
+    }
+    // Equality constraints: MMA takes inequalities only.
+    t.push_back({"nlopt_mma", "hs006", "MMA takes inequality constraints only, and the problem has 1 equality"});
+    t.push_back({"nlopt_mma", "hs040", "MMA takes inequality constraints only, and the problem has 3 equality"});
+    t.push_back({"nlopt_mma", "hs071", "MMA takes inequality constraints only, and the problem has 1 equality"});
+    t.push_back({"nlopt_mma", "bicycle_collocation_15",
+                 "MMA takes inequality constraints only, and the problem has 75 equality"});
+    return t;
+  }();
+  return table;
+}
+const ExpectedRefusal* FindExpectedRefusal(const std::string& config, const std::string& example) {
+  for (const ExpectedRefusal& e : ExpectedRefusals()) {
+    if (e.config == config && e.example == example) return &e;
+  }
+  return nullptr;
+}
+
+// Checks the refusal of `config` on `example`, when one is due: the stub's (backend not built) or the table's.
+// Returns true when the case was a refusal (checked here), false when the backend must solve it.
+bool CheckRefusal(const BackendConfig& config, const examples::Example& example) {
+  std::unique_ptr<Solver> solver = MakeSolver(config.kind);
+  const std::optional<std::string> why = solver->WhyCannotSolve(example.problem, config.options);
+  const std::string where = config.label + " on " + example.name;
+  if (!solver->available()) {
+    std::string option = ToString(config.kind);
+    for (char& ch : option) ch = static_cast<char>(std::toupper(static_cast<unsigned char>(ch)));
+    EXPECT_TRUE(why.has_value()) << where << ": a backend that was not built must say so";
+    if (why) {
+      EXPECT_NE(why->find("was not built (REWAM_WITH_" + option + "=OFF)"), std::string::npos) << *why;
+    }
+    const Result r = solver->Solve(example.problem, config.options);
+    EXPECT_EQ(r.status, SolveStatus::kUnavailable) << where;
+    EXPECT_FALSE(r.usable());
+    if (why) {
+      EXPECT_EQ(r.message, *why);
+    }
+    return true;
+  }
+  const ExpectedRefusal* expected = FindExpectedRefusal(config.label, example.name);
+  if (expected == nullptr) {
+    EXPECT_FALSE(why.has_value()) << where << ": refused but not in ExpectedRefusals: " << why.value_or("");
+    return why.has_value();
+  }
+  EXPECT_TRUE(why.has_value()) << where << ": ExpectedRefusals lists a refusal that no longer happens";
+  if (!why) return false;
+  EXPECT_NE(why->find(expected->reason), std::string::npos) << where << ": " << *why;
+  // The solve comes back with the same reason and a status, not a crash.
+  const Result r = solver->Solve(example.problem, config.options);
+  EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << where;
+  EXPECT_FALSE(r.usable());
+  EXPECT_EQ(r.message, *why);
+  return true;
+}
+
+// Every entry of the table names a backend setting and an example the suites run (a renamed one would make its
+// entry dead).
+TEST(ConformanceTable, EveryExpectedRefusalNamesARunCase) {
+  std::vector<std::string> examples_run;
+  for (const examples::Example& e : examples::Classic()) examples_run.push_back(e.name);
+  examples_run.push_back(examples::BicycleCollocation(15).name);
+  std::vector<std::string> labels;
+  for (const BackendConfig& c : AllBackendConfigs()) labels.push_back(c.label);
+  for (const ExpectedRefusal& e : ExpectedRefusals()) {
+    EXPECT_NE(std::find(labels.begin(), labels.end(), e.config), labels.end()) << e.config;
+    EXPECT_NE(std::find(examples_run.begin(), examples_run.end(), e.example), examples_run.end()) << e.example;
+  }
+}
+
 class Conformance : public ::testing::TestWithParam<Case> {};
 
 TEST_P(Conformance, ReachesTheKnownOptimumOrRefusesWithAReason) {
   const Case& c = GetParam();
   const examples::Example example = std::move(examples::Classic()[c.example]);
+  if (CheckRefusal(c.config, example)) return;
   std::unique_ptr<Solver> solver = MakeSolver(c.config.kind);
-  if (std::optional<std::string> why = solver->WhyCannotSolve(example.problem, c.config.options)) {
-    // The refusal must say something and the solve must come back with a status, not a crash.
-    const Result refused = solver->Solve(example.problem, c.config.options);
-    EXPECT_FALSE(refused.usable());
-    EXPECT_TRUE(refused.status == SolveStatus::kInvalidInput || refused.status == SolveStatus::kUnavailable);
-    GTEST_SKIP() << c.config.label << " cannot solve " << example.name << ": " << *why;
-  }
   const Result r = solver->Solve(example.problem, c.config.options);
   SCOPED_TRACE(r.Brief());
   EXPECT_NE(r.status, SolveStatus::kNotSet);
@@ -126,9 +208,7 @@ TEST_P(Bicycle, SolvesTheTrajectoryProblemFeasibly) {
   const examples::Example example = shooting ? examples::BicycleShooting(bc.steps, bc.lane_change_s)
                                              : examples::BicycleCollocation(bc.steps, bc.lane_change_s);
   const SolverOptions& options = c.options;
-  if (std::optional<std::string> why = solver->WhyCannotSolve(example.problem, options)) {
-    GTEST_SKIP() << c.label << " cannot solve " << example.name << ": " << *why;
-  }
+  if (CheckRefusal(c, example)) return;
   const Result r = solver->Solve(example.problem, options);
   SCOPED_TRACE(r.Brief());
   const double reference_cost = [&] {
