@@ -13,13 +13,13 @@
 // split; any scene file, e.g. the NGSIM test split out/ngsim/test.jsonl of scripts/make_ngsim_splits.sh), and
 // "fixtures" = the CommonRoad recordings of --fixtures DIR cut into scenes (default the bundled fixtures, the same
 // scenes as `rewam import commonroad data/commonroad-fixtures/*.xml`: synthetic stand-ins, NOT real traffic; a DIR
-// that does not exist skips the dataset). Slow backends (ipopt-exact, ipopt-lbfgs, ipopt-mumps, nlopt-*) run on the first --slow-limit
-// trajectories of each dataset (default 40) and --slow-sets sets (default 1); every figure says its n.
+// that does not exist skips the dataset). Slow backends (ipopt-exact, ipopt-lbfgs, ipopt-mumps, nlopt-*) run on the
+// first --slow-limit trajectories of each dataset (default 40) and --slow-sets sets (default 1); every figure says its
+// n.
 //
 // Per backend ("none" = the input unrefined; "ipopt" = the refiner's Ipopt: Gauss-Newton Hessian, Eigen LDL^T;
 // "ipopt-exact" / "ipopt-lbfgs" = the exact / limited-memory Hessian; "ipopt-mumps" = Gauss-Newton with
-// MUMPS, the linear solver of Debian's Ipopt; "ipopt-pardiso" = the refiner's Ipopt with the Eigen LDL^T in
-// Ipopt's Pardiso slot instead of its MA27 one, not run unless asked for): share of
+// MUMPS, the linear solver of Debian's Ipopt): share of
 // outputs passing all hard limits + drivable + collision, the returned source, PDMS and sub-scores before and
 // after (the metric guard applied, as the CLI does), mean and worst displacement from the input, iterations,
 // worst violation per check, failing checks before and after, thread CPU and wall time per trajectory (median,
@@ -125,15 +125,12 @@ BackendSetting ParseSetting(const std::string& name) {
   } else if (name == "ipopt-mumps") {
     s.backend = refine::Backend::kIpopt;
     s.linear_solver = "mumps";
-  } else if (name == "ipopt-pardiso") {
-    s.backend = refine::Backend::kIpopt;
-    s.linear_solver = "eigen-ldlt-pardiso";
   } else {
     s.backend = refine::ParseBackend(name);
   }
   // Slow: the Ipopt variants (seconds per set) and NLopt (dense SLSQP, AUGLAG's many evaluations).
-  s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt" && name != "ipopt-pardiso") ||
-           s.backend == refine::Backend::kNloptSlsqp || s.backend == refine::Backend::kNloptAuglag;
+  s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt") || s.backend == refine::Backend::kNloptSlsqp ||
+           s.backend == refine::Backend::kNloptAuglag;
   return s;
 }
 

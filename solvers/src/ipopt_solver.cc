@@ -1,13 +1,12 @@
 // The Ipopt backend: a TNLP adapter that only translates Problem's evaluations (see solver.h for the
 // contract).
+#include <HSLLoader.h>
+#include <dlfcn.h>
+
 #include <IpIpoptApplication.hpp>
 #include <IpIpoptCalculatedQuantities.hpp>
 #include <IpSolveStatistics.hpp>
-#include <HSLLoader.h>
 #include <IpTNLP.hpp>
-#include <PardisoLoader.h>
-#include <dlfcn.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -31,22 +30,26 @@ std::mutex& IpoptMutex() {
   return mutex;
 }
 
-// The Eigen LDL^T shim (ipopt_eigen_ldlt.cc), loaded once into Ipopt's Pardiso slot. It is looked up next to
-// this library (build tree and installed package alike), then at the build and install paths CMake recorded.
+// The Eigen LDL^T module (ipopt_eigen_ldlt.cc), loaded once by its full path (RTLD_LOCAL: none of its symbols
+// is seen by another library) and handed to Ipopt's MA27 slot with LSL_setMA27. It is looked up next to this
+// library (the build tree) and in the private folder rewam/ below it (installed), then at the build and install
+// paths CMake recorded. Ipopt's Pardiso slot is never used: it is filled by dlopen("libpardiso.so"), which would
+// need the module to carry that SONAME.
 struct EigenLdlt {
-  bool loaded = false;
-  // Its MA27 entry points were handed to Ipopt's HSL loader (LSL_setMA27): Ipopt's MA27 slot is this module.
-  // Not when an HSL library had been loaded already (then only the Pardiso slot is used).
-  bool ma27 = false;
-  std::string path;   // the library loaded, or every path tried
-  std::string error;  // why it is not available
+  bool loaded = false;  // the module is loaded and was handed to the MA27 slot
+  std::string path;     // the library loaded, or every path tried
+  std::string error;    // why it is not available
 };
-// Whether Ipopt's Pardiso / MA27 slots hold the module (set once LoadEigenLdlt has loaded it), readable without
+// Whether the module was handed to Ipopt's MA27 slot (set once LoadEigenLdlt has done it), readable without
 // loading it.
-std::atomic<bool> pardiso_is_module{false}, ma27_is_module{false};
+std::atomic<bool> ma27_is_module{false};
 const EigenLdlt& LoadEigenLdlt() {
   static const EigenLdlt state = [] {
     EigenLdlt s;
+    if (LSL_isHSLLoaded() != 0 || LSL_isMA27available() != 0) {
+      s.error = "Ipopt's MA27 slot is taken (an HSL library was loaded into Ipopt in this process)";
+      return s;
+    }
     std::vector<std::string> candidates;
     Dl_info info{};
     if (dladdr(reinterpret_cast<void*>(&LoadEigenLdlt), &info) != 0 && info.dli_fname != nullptr) {
@@ -58,77 +61,114 @@ const EigenLdlt& LoadEigenLdlt() {
     }
     candidates.emplace_back(REWAM_IPOPT_LDLT_BUILD_PATH);
     candidates.emplace_back(REWAM_IPOPT_LDLT_INSTALL_PATH);
-    if (LSL_isPardisoLoaded() != 0) {
-      s.error = "another Pardiso library is already loaded into Ipopt";
-      return s;
-    }
     for (const std::string& c : candidates) {
-      // Ipopt 3.11 itself dlopens "libpardiso.so" when it builds a Pardiso solver; the module's SONAME is that
-      // name, so keeping it loaded (never closed) makes the loader hand back this module.
-      void* module = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL);
+      void* module = dlopen(c.c_str(), RTLD_NOW | RTLD_LOCAL);  // never closed: Ipopt keeps calling into it
       if (module == nullptr) {
         const char* why = dlerror();
         s.error += (s.error.empty() ? "" : "; ") + c + ": " + (why != nullptr ? why : "dlopen failed");
         continue;
       }
-      char message[512] = {0};
-      if (LSL_loadPardisoLib(c.c_str(), message, sizeof(message) - 1) == 0) {
-        s.loaded = true;
-        s.path = c;
-        s.error.clear();
-        pardiso_is_module = true;
-        // The same factorization in MA27's convention: Ipopt hands MA27 its triplets as they are, where it first
-        // converts them to CSR for Pardiso (a sort of every entry once per solve; docs/solvers.md).
-        const auto ad = reinterpret_cast<ma27ad_t>(dlsym(module, "rewam_ma27ad"));
-        const auto bd = reinterpret_cast<ma27bd_t>(dlsym(module, "rewam_ma27bd"));
-        const auto cd = reinterpret_cast<ma27cd_t>(dlsym(module, "rewam_ma27cd"));
-        const auto id = reinterpret_cast<ma27id_t>(dlsym(module, "rewam_ma27id"));
-        if (ad != nullptr && bd != nullptr && cd != nullptr && id != nullptr && LSL_isMA27available() == 0) {
-          LSL_setMA27(ad, bd, cd, id);
-          s.ma27 = true;
-          ma27_is_module = true;
-        }
-        return s;
+      const auto ad = reinterpret_cast<ma27ad_t>(dlsym(module, "rewam_ma27ad"));
+      const auto bd = reinterpret_cast<ma27bd_t>(dlsym(module, "rewam_ma27bd"));
+      const auto cd = reinterpret_cast<ma27cd_t>(dlsym(module, "rewam_ma27cd"));
+      const auto id = reinterpret_cast<ma27id_t>(dlsym(module, "rewam_ma27id"));
+      if (ad == nullptr || bd == nullptr || cd == nullptr || id == nullptr) {
+        s.error += (s.error.empty() ? "" : "; ") + c + ": the MA27 entry points are missing";
+        continue;
       }
-      s.error += (s.error.empty() ? "" : "; ") + c + ": " + message;
+      LSL_setMA27(ad, bd, cd, id);
+      s.loaded = true;
+      s.path = c;
+      s.error.clear();
+      ma27_is_module = true;
+      return s;
     }
     return s;
   }();
   return state;
 }
 
-// The Ipopt linear_solver value and whether it needs the MUMPS lock, for IpoptOptions::linear_solver.
+// Whether Ipopt's MA27 slot holds the module now. Ipopt's own HSL loader (LSL_loadHSL, called when a solve asks
+// for an HSL routine the slot table lacks) replaces every HSL slot, MA27's included, with the library it loads
+// (or with null pointers when that library lacks them); it also marks the HSL library as loaded, which
+// LSL_setMA27 never does.
+bool ModuleHoldsMa27Slot() { return ma27_is_module && LSL_isHSLLoaded() == 0 && LSL_isMA27available() != 0; }
+
+// The raw option (or linear_solver value) that would make Ipopt 3.11 call its HSL loader in this solve, empty
+// when none would: an HSL linear solver other than MA27, MC19 scaling, or MA28 as the dependency detector.
+std::string HslLoaderTrigger(const IpoptOptions& o) {
+  const auto hsl_solver = [](const std::string& v) { return v == "ma57" || v == "ma77" || v == "ma86" || v == "ma97"; };
+  if (hsl_solver(o.linear_solver)) return "ipopt.linear_solver '" + o.linear_solver + "'";
+  for (const auto& [name, value] : o.string_options) {
+    if ((name == "linear_system_scaling" && value == "mc19") || (name == "dependency_detector" && value == "ma28")) {
+      return "ipopt.string_options '" + name + "' = '" + value + "'";
+    }
+  }
+  return {};
+}
+
+// The Ipopt linear_solver value and whether it is the module (no MUMPS lock), for IpoptOptions::linear_solver.
 struct LinearSolverChoice {
   std::string ipopt_name;
   bool eigen_ldlt = false;
   std::string error;  // set when the choice cannot be honoured
 };
-LinearSolverChoice ChooseLinearSolver(const std::string& requested) {
+// "auto" takes the module only with the Gauss-Newton Hessian (positive semidefinite: with Sigma and delta_w the
+// (1,1) block is positive definite and the KKT matrix quasi-definite without inertia correction); with the exact
+// or an L-BFGS Hessian the (1,1) block may be indefinite, and MUMPS, which pivots, is the sound choice.
+LinearSolverChoice ChooseLinearSolver(const std::string& requested, IpoptOptions::Hessian hessian) {
   LinearSolverChoice c;
-  if (requested == "eigen-ldlt" || requested == "auto" || requested == "eigen-ldlt-pardiso") {
+  if (requested == "auto" && hessian != IpoptOptions::Hessian::kGaussNewton) {
+    c.ipopt_name = "mumps";
+    return c;
+  }
+  if (requested == "eigen-ldlt" || requested == "auto") {
     const EigenLdlt& l = LoadEigenLdlt();
-    if (l.loaded) {
-      c.ipopt_name = l.ma27 && requested != "eigen-ldlt-pardiso" ? "ma27" : "pardiso";
+    if (l.loaded && ModuleHoldsMa27Slot()) {
+      c.ipopt_name = "ma27";
       c.eigen_ldlt = true;
       return c;
     }
     if (requested != "auto") {
-      c.error = "ipopt.linear_solver '" + requested + "' is unavailable: " + l.error;
+      c.error = "ipopt.linear_solver 'eigen-ldlt' is unavailable: " +
+                (l.loaded ? std::string("Ipopt's MA27 slot no longer holds rewam's Eigen LDL^T (an HSL library "
+                                        "was loaded into Ipopt in this process after it)")
+                          : l.error);
       return c;
     }
-    c.ipopt_name = "mumps";  // auto without the shim
+    c.ipopt_name = "mumps";  // auto without the module
     return c;
   }
-  if ((requested == "ma27" && ma27_is_module) || (requested == "pardiso" && pardiso_is_module)) {
-    // Ipopt would run rewam's module under that name: say so rather than pretend it is HSL's or Pardiso's.
-    c.error = "ipopt.linear_solver '" + requested + "': Ipopt's " + requested +
-              " slot holds rewam's Eigen LDL^T in this process (ask for 'eigen-ldlt'); no " +
-              (requested == "ma27" ? "HSL" : "Pardiso") + " library is loaded";
+  if (requested == "ma27" && ma27_is_module) {
+    // Ipopt would run rewam's module (or, once an HSL library replaced it, HSL's MA27 with the module's
+    // settings) under that name: say so rather than pretend it is HSL's.
+    c.error =
+        "ipopt.linear_solver 'ma27': Ipopt's MA27 slot was given to rewam's Eigen LDL^T in this process (ask "
+        "for 'eigen-ldlt')";
     return c;
   }
   c.ipopt_name = requested;
   return c;
 }
+
+}  // namespace
+
+std::optional<std::string> IpoptRefusedOption(const IpoptOptions& options) {
+  for (const auto& [name, value] : options.string_options) {
+    if (name == "linear_solver") {
+      return "ipopt.string_options 'linear_solver' = '" + value +
+             "': set ipopt.linear_solver instead (it decides the lock and the slot the solve needs)";
+    }
+  }
+  if (!ModuleHoldsMa27Slot()) return std::nullopt;
+  const std::string trigger = HslLoaderTrigger(options);
+  if (trigger.empty()) return std::nullopt;
+  return trigger +
+         " would make Ipopt load an HSL library, which replaces rewam's Eigen LDL^T in Ipopt's process-wide MA27 "
+         "slot while this process uses it; not allowed once 'eigen-ldlt' (or 'auto') has been used";
+}
+
+namespace {
 
 const char* StatusName(Ipopt::ApplicationReturnStatus s) {
   switch (s) {
@@ -365,18 +405,50 @@ class IpoptSolver final : public Solver {
     if (hessian == IpoptOptions::Hessian::kAuto) {
       hessian = problem.has_second_order() ? IpoptOptions::Hessian::kExact : IpoptOptions::Hessian::kLimitedMemory;
     }
-    const bool exact = hessian != IpoptOptions::Hessian::kLimitedMemory;  // Ipopt is given Hessian values
-    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, hessian);
     IpoptDetails details;
     details.hessian = hessian;
-    const LinearSolverChoice linear = ChooseLinearSolver(options.ipopt.linear_solver);
+    const LinearSolverChoice linear = ChooseLinearSolver(options.ipopt.linear_solver, hessian);
     if (!linear.error.empty()) {
       result->status = SolveStatus::kInvalidInput;
       result->message = linear.error;
       return;
     }
-    details.linear_solver = !linear.eigen_ldlt ? linear.ipopt_name
-                            : linear.ipopt_name == "ma27" ? "eigen-ldlt" : "eigen-ldlt-pardiso";
+    const Ipopt::ApplicationReturnStatus status =
+        SolveOnce(problem, options, context, hessian, linear, t_setup, &details, result);
+    // The module factors without pivoting: when Ipopt could not compute a step with it (or its restoration phase
+    // failed), the same problem is solved again from the same start with MUMPS, which pivots, while time is left.
+    if (linear.eigen_ldlt && (status == Ipopt::Error_In_Step_Computation || status == Ipopt::Restoration_Failed) &&
+        !context.Expired()) {
+      const std::string first = details.status_name;
+      const double first_optimize = details.optimize_seconds;
+      LinearSolverChoice mumps;
+      mumps.ipopt_name = "mumps";
+      IpoptDetails retry;
+      retry.hessian = hessian;
+      Result again;
+      (void)SolveOnce(problem, options, context, hessian, mumps, Clock::now(), &retry, &again);
+      retry.first_attempt = "eigen-ldlt: " + first;
+      retry.optimize_seconds += first_optimize;
+      again.setup_seconds += result->setup_seconds;
+      again.solve_seconds += result->solve_seconds;
+      again.iterations += result->iterations;
+      again.backend = result->backend;
+      again.message = "eigen-ldlt: " + first + "; retried with mumps: " + again.message;
+      again.details = retry;
+      if (again.x.size() != problem.num_variables()) again.x = result->x;
+      *result = std::move(again);
+    }
+  }
+
+  // One OptimizeTNLP with the given linear solver from context.x0; fills `details` and `result` (status, x,
+  // message, timings) and returns Ipopt's status.
+  Ipopt::ApplicationReturnStatus SolveOnce(const Problem& problem, const SolverOptions& options, const Context& context,
+                                           IpoptOptions::Hessian hessian, const LinearSolverChoice& linear,
+                                           Clock::time_point t_setup, IpoptDetails* details_out, Result* result) {
+    IpoptDetails& details = *details_out;
+    const bool exact = hessian != IpoptOptions::Hessian::kLimitedMemory;  // Ipopt is given Hessian values
+    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, hessian);
+    details.linear_solver = linear.eigen_ldlt ? "eigen-ldlt" : linear.ipopt_name;
 
     // MUMPS needs the process-wide lock; so does releasing an application that last used it.
     std::unique_lock<std::mutex> lock(IpoptMutex(), std::defer_lock);
@@ -400,7 +472,7 @@ class IpoptSolver final : public Solver {
         result->status = SolveStatus::kNumericalFailure;
         result->message = "IpoptApplication::Initialize failed";
         app_ = nullptr;
-        return;
+        return Ipopt::Internal_Error;
       }
       details.initialize_seconds = SecondsSince(t_init);
     } else {
@@ -416,7 +488,7 @@ class IpoptSolver final : public Solver {
       result->status = SolveStatus::kInvalidInput;
       result->message = "Ipopt rejected option '" + bad_option + "'";
       app_ = nullptr;  // do not keep half-set options
-      return;
+      return Ipopt::Invalid_Option;
     }
     result->setup_seconds = SecondsSince(t_setup) - details.lock_wait_seconds;
 
@@ -487,6 +559,7 @@ class IpoptSolver final : public Solver {
     if (nlp->deadline_hit() && result->status != SolveStatus::kConverged)
       result->status = SolveStatus::kTimeLimit;
     result->details = details;
+    return status;
   }
 
  private:
@@ -508,20 +581,21 @@ class IpoptSolver final : public Solver {
     bool ok = num("tol", options.tolerance) && num("constr_viol_tol", options.constraint_tolerance) &&
               num("acceptable_tol", io.acceptable_tolerance) &&
               num("acceptable_constr_viol_tol", options.constraint_tolerance) &&
-              integer("acceptable_iter", io.acceptable_iterations) &&
-              integer("max_iter", options.max_iterations) &&
-              // Ipopt 3.11 measures max_cpu_time as the CPU time of the whole process (every thread's, from its
-              // start), so it cannot be a per-solve deadline: switched off (1e6 s); the wall-clock deadline is
-              // checked in intermediate_callback after every iteration.
-              num("max_cpu_time", 1e6) &&
-              str("hessian_approximation", exact ? "exact" : "limited-memory") &&
+              integer("acceptable_iter", io.acceptable_iterations) && integer("max_iter", options.max_iterations) &&
+              // Ipopt 3.11 compares max_cpu_time with CPU time of the whole process (getrusage: every thread's),
+              // so it cannot be a per-solve deadline: it would fire early, and differently, with other threads
+              // busy. Switched off (1e300 s, out of any process's reach). The deadline is the wall clock, checked
+              // in intermediate_callback after every iteration (restoration iterations included).
+              num("max_cpu_time", 1e300) && str("hessian_approximation", exact ? "exact" : "limited-memory") &&
               str("linear_solver", linear_solver) && str("mu_strategy", io.mu_strategy) &&
               // rewam's module in the MA27 slot (ChooseLinearSolver): no MC19 scaling (there is no HSL), the
-              // arrays it asks for and no more, and a pivot tolerance that cannot be raised (it does not pivot,
-              // as Pardiso's interface cannot raise its quality either).
-              (linear_solver != "ma27" ||
-               (str("linear_system_scaling", "none") && num("ma27_la_init_factor", 1.0) &&
-                num("ma27_liw_init_factor", 1.0) && num("ma27_pivtol", 1e-8) && num("ma27_pivtolmax", 1e-8))) &&
+              // arrays it asks for and no more, a pivot tolerance that cannot be raised (it does not pivot), and
+              // every system made quasi-definite: perturb_always_cd puts -delta_c I (delta_c > 0) in the (2,2)
+              // block of every KKT matrix, so that with Ipopt's delta_w making the (1,1) block positive definite
+              // an LDL^T without pivoting exists in any order (ipopt_eigen_ldlt.cc).
+              (linear_solver != "ma27" || (str("linear_system_scaling", "none") && num("ma27_la_init_factor", 1.0) &&
+                                           num("ma27_liw_init_factor", 1.0) && num("ma27_pivtol", 1e-8) &&
+                                           num("ma27_pivtolmax", 1e-8) && str("perturb_always_cd", "yes"))) &&
               integer("print_level", options.verbosity >= 2 ? 5 : 0) &&
               str("print_timing_statistics", io.print_timing_statistics ? "yes" : "no") &&
               str("warm_start_init_point", io.warm_start ? "yes" : "no");

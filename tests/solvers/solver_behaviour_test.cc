@@ -5,8 +5,10 @@
 
 #include <atomic>
 #include <chrono>
-#include <stdexcept>
 #include <cmath>
+#include <ctime>
+#include <iostream>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 
@@ -337,8 +339,8 @@ TEST(IpoptLinearSolver, EigenLdltAndMumpsReachTheSameOptimum) {
     const Result mumps = s->Solve(ex.problem, o);
     ASSERT_TRUE(mumps.usable()) << mumps.Brief();
     EXPECT_EQ(std::get<IpoptDetails>(mumps.details).linear_solver, "mumps");
-    // The module in Ipopt's MA27 slot (the default) and in its Pardiso slot.
-    for (const char* name : {"eigen-ldlt", "eigen-ldlt-pardiso"}) {
+    // The module in Ipopt's MA27 slot.
+    for (const char* name : {"eigen-ldlt"}) {
       SCOPED_TRACE(name);
       o.ipopt.linear_solver = name;
       const Result ldlt = s->Solve(ex.problem, o);
@@ -352,21 +354,62 @@ TEST(IpoptLinearSolver, EigenLdltAndMumpsReachTheSameOptimum) {
   }
 }
 
-// Once the module is loaded, Ipopt's "ma27" and "pardiso" would be the module under another name: refused, naming
-// what to ask for.
-TEST(IpoptLinearSolver, TheModulesSlotsAreNotOfferedUnderHslsOrPardisosName) {
+// Once the module is loaded, Ipopt's "ma27" would be the module under HSL's name: refused, naming what to ask for.
+TEST(IpoptLinearSolver, TheModulesSlotIsNotOfferedUnderHslsName) {
   std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
   if (!s->available()) GTEST_SKIP() << "ipopt not built";
   SolverOptions o;
   o.ipopt.linear_solver = "eigen-ldlt";
   ASSERT_TRUE(s->Solve(examples::Hs071().problem, o).usable());
-  for (const char* name : {"ma27", "pardiso"}) {
-    SCOPED_TRACE(name);
-    o.ipopt.linear_solver = name;
-    const Result r = s->Solve(examples::Hs071().problem, o);
-    EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << r.Brief();
-    EXPECT_NE(r.message.find("'eigen-ldlt'"), std::string::npos) << r.message;
+  o.ipopt.linear_solver = "ma27";
+  const Result r = s->Solve(examples::Hs071().problem, o);
+  EXPECT_EQ(r.status, SolveStatus::kInvalidInput) << r.Brief();
+  EXPECT_NE(r.message.find("'eigen-ldlt'"), std::string::npos) << r.message;
+}
+
+// Ipopt 3.11's HSL loader replaces the whole process's MA27 slot when a solve asks for another HSL routine. While
+// the slot holds the module, options that would call the loader are refused before the solve, naming the option,
+// and the module is still what "eigen-ldlt" solves with afterwards. A raw linear_solver is always refused (the
+// field decides the lock and the slot).
+TEST(IpoptLinearSolver, OptionsThatWouldReplaceTheModuleAreRefusedNamingThem) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  const examples::Example ex = examples::Hs071();
+  SolverOptions o;
+  o.ipopt.linear_solver = "eigen-ldlt";
+  ASSERT_TRUE(s->Solve(ex.problem, o).usable());
+  struct Case {
+    std::string linear_solver;
+    std::pair<std::string, std::string> raw;
+    std::string named;
+  };
+  const std::vector<Case> cases = {
+      {"ma57", {}, "ipopt.linear_solver 'ma57'"},
+      {"ma86", {}, "ipopt.linear_solver 'ma86'"},
+      {"ma97", {}, "ipopt.linear_solver 'ma97'"},
+      {"eigen-ldlt", {"linear_system_scaling", "mc19"}, "'linear_system_scaling' = 'mc19'"},
+      {"mumps", {"linear_system_scaling", "mc19"}, "'linear_system_scaling' = 'mc19'"},
+      {"eigen-ldlt", {"dependency_detector", "ma28"}, "'dependency_detector' = 'ma28'"},
+      {"eigen-ldlt", {"linear_solver", "mumps"}, "'linear_solver' = 'mumps': set ipopt.linear_solver"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.named);
+    SolverOptions bad = o;
+    bad.ipopt.linear_solver = c.linear_solver;
+    if (!c.raw.first.empty()) bad.ipopt.string_options.push_back(c.raw);
+    try {
+      (void)s->Solve(ex.problem, bad);
+      ADD_FAILURE() << "not refused";
+    } catch (const rewam::Error& e) {
+      EXPECT_NE(std::string(e.what()).find(c.named), std::string::npos) << e.what();
+    }
   }
+  // Options that do not call the loader are taken.
+  SolverOptions fine = o;
+  fine.ipopt.string_options.push_back({"linear_system_scaling", "none"});
+  const Result r = s->Solve(ex.problem, fine);
+  ASSERT_TRUE(r.usable()) << r.Brief();
+  EXPECT_EQ(std::get<IpoptDetails>(r.details).linear_solver, "eigen-ldlt");
 }
 
 TEST(IpoptLinearSolver, EigenLdltSolvesRunConcurrently) {
@@ -394,6 +437,208 @@ TEST(IpoptLinearSolver, EigenLdltSolvesRunConcurrently) {
   }
 }
 
+// An indefinite Hessian of the Lagrangian: min -(x0^2 + x1^2) + 0.1 x0 on the unit disk, from an interior point
+// where the Hessian is -2 I. The KKT matrices are not quasi-definite until Ipopt's inertia correction adds delta_w
+// > 2; with the module (no pivoting) Ipopt sees the wrong inertia from the signs of D and corrects it, and reaches
+// the optimum (-1, 0), cost -1.1, as with MUMPS. "auto" with the exact Hessian takes MUMPS.
+struct NegativeSquares {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = -(x[0] * x[0] + x[1] * x[1]) + 0.1 * x[0];
+    return true;
+  }
+};
+struct SquaredRadius {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = x[0] * x[0] + x[1] * x[1];
+    return true;
+  }
+};
+TEST(IpoptLinearSolver, AnIndefiniteHessianIsCorrectedWithTheModuleAsWithMumps) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  Problem p;
+  const VariableBlock x =
+      p.AddVariables("x", Eigen::Vector2d(0.3, 0.2), Eigen::Vector2d(-2.0, -2.0), Eigen::Vector2d(2.0, 2.0));
+  p.AddCost<2>("negative squares", NegativeSquares{}, {x});
+  p.AddConstraint<2, 1>("disk", SquaredRadius{}, {x}, -kInfinity, 1.0);
+  SolverOptions o;
+  o.ipopt.hessian = IpoptOptions::Hessian::kExact;
+  for (const char* name : {"eigen-ldlt", "mumps", "auto"}) {
+    SCOPED_TRACE(name);
+    o.ipopt.linear_solver = name;
+    const Result r = s->Solve(p, o);
+    ASSERT_TRUE(r.usable()) << r.Brief();
+    EXPECT_NEAR(r.cost, -1.1, 1e-6);
+    EXPECT_NEAR(r.x[0], -1.0, 1e-5);
+    EXPECT_NEAR(r.x[1], 0.0, 1e-5);
+    const auto& d = std::get<IpoptDetails>(r.details);
+    EXPECT_EQ(d.linear_solver, std::string(name) == "auto" ? "mumps" : name);
+    EXPECT_EQ(d.first_attempt, "");
+  }
+}
+
+// A singular Gauss-Newton Hessian H = R^T R, R = [sqrt 3, 1 / sqrt 3], with a constraint x0 - 3 x1 = 1 that makes
+// the KKT matrix nonsingular with the right inertia (H is positive on the constraint's null space). Without
+// pivoting, the second pivot is H's own 1/3 - 1/3 cancelled to a rounding error: the module reports it as zero,
+// on which Ipopt perturbs the Hessian (delta_w) and solves it. Allowed no more than 1e-6 (max_hessian_perturbation),
+// less than Ipopt's first trial of 1e-4, Ipopt cannot compute a step with the module; from a feasible start its
+// restoration phase refuses to start (Restoration_Failed). The problem is then solved again with MUMPS (which
+// pivots and needs no perturbation) from the same start, and the result says so. (From an infeasible start the
+// restoration phase runs, and whether it fails depends on Ipopt 3.11's filter, which valgrind shows reading
+// uninitialised memory there: not a deterministic test.)
+struct SingularResidual {
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    out[0] = std::sqrt(3.0) * x[0] + x[1] / std::sqrt(3.0) - 2.0;
+    return true;
+  }
+};
+TEST(IpoptLinearSolver, AStepTheModuleCannotComputeIsRetriedWithMumps) {
+  std::unique_ptr<Solver> s = MakeSolver(BackendKind::kIpopt);
+  if (!s->available()) GTEST_SKIP() << "ipopt not built";
+  Problem p;
+  const VariableBlock x = p.AddVariables("x", Eigen::Vector2d(1.0, 0.0), Eigen::Vector2d::Constant(-kInfinity),
+                                         Eigen::Vector2d::Constant(kInfinity));
+  p.AddResidual<2, 1>("singular", SingularResidual{}, {x});
+  p.AddLinearConstraint("line", (Eigen::MatrixXd(1, 2) << 1.0, -3.0).finished(), {x}, Eigen::VectorXd::Ones(1),
+                        Eigen::VectorXd::Ones(1));
+  SolverOptions o;
+  o.ipopt.hessian = IpoptOptions::Hessian::kGaussNewton;
+  // Perturbation allowed: the module solves it itself, to MUMPS' point.
+  o.ipopt.linear_solver = "mumps";
+  const Result mumps = s->Solve(p, o);
+  ASSERT_TRUE(mumps.usable()) << mumps.Brief();
+  o.ipopt.linear_solver = "eigen-ldlt";
+  const Result itself = s->Solve(p, o);
+  ASSERT_TRUE(itself.usable()) << itself.Brief();
+  EXPECT_EQ(std::get<IpoptDetails>(itself.details).linear_solver, "eigen-ldlt");
+  EXPECT_EQ(std::get<IpoptDetails>(itself.details).first_attempt, "");
+  EXPECT_LE((itself.x - mumps.x).lpNorm<Eigen::Infinity>(), 1e-8);
+  // Not allowed.
+  o.ipopt.numeric_options = {{"max_hessian_perturbation", 1e-6}};
+  o.ipopt.linear_solver = "mumps";
+  const Result capped = s->Solve(p, o);
+  ASSERT_TRUE(capped.usable()) << capped.Brief();
+  EXPECT_EQ(capped.x, mumps.x);
+  EXPECT_EQ(std::get<IpoptDetails>(capped.details).first_attempt, "");
+  for (const char* name : {"eigen-ldlt", "auto"}) {
+    SCOPED_TRACE(name);
+    o.ipopt.linear_solver = name;
+    const Result r = s->Solve(p, o);
+    ASSERT_TRUE(r.usable()) << r.Brief();
+    const auto& d = std::get<IpoptDetails>(r.details);
+    EXPECT_EQ(d.linear_solver, "mumps");
+    EXPECT_EQ(d.first_attempt, "eigen-ldlt: Restoration_Failed");
+    EXPECT_EQ(r.backend, "ipopt");
+    EXPECT_NE(r.message.find("eigen-ldlt: Restoration_Failed; retried with mumps: Solve_Succeeded"), std::string::npos)
+        << r.message;
+    EXPECT_EQ(r.x, capped.x);  // the retry is MUMPS' solve from the same start
+  }
+}
+
+// Ipopt's deadline is the wall clock checked after every iteration, never the process's CPU time: a solve under a
+// deadline returns the same point whether other threads of the process are busy or not, and whether one or two
+// solves run at once. Ipopt 3.11's max_cpu_time compares getrusage's CPU time of the whole process (every
+// thread's) since the solve started with its value. Here two other threads burn CPU while each solve's first
+// residual evaluation waits (asleep) until the process has used more CPU time than the whole budget since the
+// solve began, or until 0.7 of the budget has passed on the wall clock: a deadline on process CPU time then
+// fires, one on the wall clock does not. (The CPU bar is reached only when the process gets more than 1.5 cores
+// during the wait; on a machine busy with other work the wait ends at 0.7 of the budget and the solve must still
+// return the same point. `cpu_bar_reached` counts the solves that showed the difference.)
+struct CpuGate {
+  double budget_s = 0.0;
+  std::atomic<int> cpu_bar_reached{0};
+  static double ProcessCpu() {
+    timespec t{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+  }
+  void Wait() {
+    const double cpu0 = ProcessCpu();
+    const auto wall0 = std::chrono::steady_clock::now();
+    const auto wall_cap = std::chrono::duration<double>(0.7 * budget_s);
+    while (std::chrono::steady_clock::now() - wall0 < wall_cap) {
+      if (ProcessCpu() - cpu0 >= 1.05 * budget_s) {
+        ++cpu_bar_reached;
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  }
+};
+// Rosenbrock's residuals; the first evaluation of each solve (thread_local: one per solving thread) waits at the
+// gate when there is one.
+thread_local bool gate_passed = false;
+struct GatedRosenbrock {
+  CpuGate* gate = nullptr;
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    if (gate != nullptr && !gate_passed) {
+      gate_passed = true;
+      gate->Wait();
+    }
+    out[0] = 10.0 * (x[1] - x[0] * x[0]);
+    out[1] = 1.0 - x[0];
+    return true;
+  }
+};
+TEST(IpoptDeadline, OtherThreadsCpuTimeNeverCutsASolveShort) {
+  std::unique_ptr<Solver> reference_solver = MakeSolver(BackendKind::kIpopt);
+  if (!reference_solver->available()) GTEST_SKIP() << "ipopt not built";
+  CpuGate gate;
+  gate.budget_s = 1.0;
+  const auto make_problem = [](CpuGate* g) {
+    Problem p;
+    const VariableBlock x = p.AddVariables("x", Eigen::Vector2d(-1.2, 1.0), Eigen::Vector2d::Constant(-kInfinity),
+                                           Eigen::Vector2d::Constant(kInfinity));
+    p.AddResidual<2, 2>("rosenbrock", GatedRosenbrock{g}, {x});
+    p.AddLinearConstraint("half-plane", (Eigen::MatrixXd(1, 2) << 1.0, 1.0).finished(), {x},
+                          Eigen::VectorXd::Constant(1, -kInfinity), Eigen::VectorXd::Constant(1, 1.5));
+    return p;
+  };
+  SolverOptions o;
+  o.time_budget_s = gate.budget_s;
+  o.ipopt.hessian = IpoptOptions::Hessian::kGaussNewton;
+  const Result reference = reference_solver->Solve(make_problem(nullptr), o);
+  ASSERT_EQ(reference.status, SolveStatus::kConverged) << reference.Brief();
+  ASSERT_GT(reference.iterations, 3);
+  std::atomic<bool> stop{false};
+  std::vector<std::thread> burners;
+  for (int b = 0; b < 2; ++b) {
+    burners.emplace_back([&] {
+      volatile double sink = 0.0;
+      while (!stop) {
+        for (int i = 0; i < 10000; ++i) sink = sink + 1e-9 * i;
+      }
+    });
+  }
+  std::vector<Result> results(3);
+  std::thread alone([&] {  // one solve at a time
+    std::unique_ptr<Solver> solver = MakeSolver(BackendKind::kIpopt);
+    results[0] = solver->Solve(make_problem(&gate), o);
+  });
+  alone.join();
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 2; ++t) {  // two at once
+    threads.emplace_back([&, t] {
+      std::unique_ptr<Solver> solver = MakeSolver(BackendKind::kIpopt);
+      results[static_cast<size_t>(1 + t)] = solver->Solve(make_problem(&gate), o);
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  stop = true;
+  for (std::thread& b : burners) b.join();
+  for (const Result& r : results) {
+    EXPECT_EQ(r.status, reference.status) << r.Brief();
+    EXPECT_EQ(r.iterations, reference.iterations);
+    EXPECT_EQ(r.x, reference.x);  // bitwise
+  }
+  RecordProperty("cpu_bar_reached", gate.cpu_bar_reached.load());
+  std::cout << "[          ] solves whose wait saw more process CPU time than the budget: "
+            << gate.cpu_bar_reached.load() << " of 3\n";
+}
 
 TEST(CeresPenalty, AStalledViolationEndsThePenaltyRoundsEarly) {
   std::unique_ptr<Solver> s = MakeSolver(BackendKind::kCeres);

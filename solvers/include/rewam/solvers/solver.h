@@ -78,18 +78,20 @@ struct IpoptOptions {
   // iterations when the constraints are mildly curved (trajectory refinement: docs/solvers.md).
   enum class Hessian { kAuto, kExact, kLimitedMemory, kGaussNewton };
   Hessian hessian = Hessian::kAuto;
-  // "auto" (eigen-ldlt when its library loads, else mumps), "eigen-ldlt" (Eigen's sparse LDL^T with AMD
-  // ordering, librewam_ipopt_eigen_ldlt, in Ipopt's MA27 slot, or in its Pardiso slot when an HSL library holds
-  // the MA27 one; 10-60x faster than Debian's MUMPS on trajectory KKT systems, docs/solvers.md),
-  // "eigen-ldlt-pardiso" (the same module, always in the Pardiso slot: Ipopt then converts every matrix to CSR
-  // first), "mumps" (the only solver in Debian's Ipopt build), or any other Ipopt linear_solver value ("ma27" and
-  // "pardiso" are refused while those slots hold the module).
+  // "auto" (eigen-ldlt with the Gauss-Newton Hessian when its module loads and holds Ipopt's MA27 slot, else
+  // mumps), "eigen-ldlt" (Eigen's sparse LDL^T with AMD ordering and no pivoting, librewam_ipopt_eigen_ldlt, in
+  // Ipopt's process-wide MA27 slot; Ipopt then perturbs every KKT system to be quasi-definite, and a solve that
+  // ends in Error_In_Step_Computation or Restoration_Failed is solved again with MUMPS, IpoptDetails::first_attempt;
+  // docs/solvers.md), "mumps" (the only solver in Debian's Ipopt build), or any other Ipopt linear_solver value
+  // ("ma27" is refused once the slot was given to the module). While the slot holds the module, options that would
+  // make Ipopt's HSL loader replace it (linear_solver ma57 / ma77 / ma86 / ma97, linear_system_scaling mc19,
+  // dependency_detector ma28) are refused by Validate(); a raw "linear_solver" in string_options always is.
   std::string linear_solver = "auto";
   std::string mu_strategy = "monotone";  // or "adaptive"
   double acceptable_tolerance = 1e-6;    // Ipopt's acceptable_tol
   int acceptable_iterations = 15;        // Ipopt's acceptable_iter
-  bool reuse_application = true;  // keep one IpoptApplication per Solver (saves ~0.7 ms per solve here); its
-                                  // options are cleared and set again for every solve
+  bool reuse_application = true;         // keep one IpoptApplication per Solver (saves its set-up per solve); its
+                                         // options are cleared and set again for every solve
   bool print_timing_statistics = false;  // Ipopt's print_timing_statistics (seen with verbosity >= 2)
   bool warm_start = false;               // Ipopt's warm_start_init_point
   // Any other Ipopt option, applied last: name -> value.
@@ -129,9 +131,8 @@ struct CeresOptions {
   LinearSolver linear_solver = LinearSolver::kAuto;
   // On a problem with variable bounds Ceres runs a projected Armijo line search along every trust-region step.
   // kCubic (Ceres' default) evaluates the gradient, that is the whole Jacobian, at each trial step; kBisection
-  // evaluates only the cost (the refiner's choice: 13% faster median and half the p95 on its trajectories, with
-  // fewer iterations, docs/solvers.md). Ceres' quadratic interpolation is not offered: it was slower than both on
-  // the refiner's trajectories and did not converge on the bicycle example.
+  // evaluates only the cost (the refiner's choice; docs/solvers.md compares them). Ceres' quadratic interpolation
+  // is not offered (docs/solvers.md says why).
   enum class BoundsLineSearch { kCubic, kBisection };
   BoundsLineSearch bounds_line_search = BoundsLineSearch::kCubic;
   double function_tolerance = 1e-12;
@@ -166,6 +167,9 @@ struct IpoptDetails {
   double lock_wait_seconds = 0;   // waiting for the process-wide Ipopt mutex (MUMPS only)
   int function_evaluations = 0;
   std::string linear_solver;  // the one used: "eigen-ldlt", "mumps", ...
+  // Empty, or the first attempt's linear solver and status when the solve was retried with MUMPS (e.g.
+  // "eigen-ldlt: Restoration_Failed"); the figures above are then the retry's, optimize_seconds both attempts'.
+  std::string first_attempt;
 };
 struct NloptDetails {
   int result_code = 0;  // nlopt_result
@@ -226,12 +230,11 @@ class Solver {
 [[nodiscard]] std::unique_ptr<Solver> MakeSolver(BackendKind kind);
 
 // Solves several independent problems as one block-diagonal NLP (Problem::Append) in a single backend call,
-// which shares the backend's fixed per-solve cost among them (Debian's Ipopt pays ~29 MUMPS calls of ~0.2 ms
-// per solve whatever the size: see benchmarks/bench_solvers.cc). Returns one Result per member, in order: its
-// x, and its cost and worst violation recomputed by its own problem; its status is the batch's, downgraded to
-// kInfeasible when its own violation exceeds options.constraint_tolerance; iterations, times and details are
-// the batch's. One hard or infeasible member slows or fails the whole batch (the optimality test is global),
-// so a caller that needs isolation re-solves the members that did not come back usable on their own.
+// which shares the backend's fixed per-solve cost among them (benchmarks/bench_solvers.cc measures it). Returns one
+// Result per member, in order: its x, and its cost and worst violation recomputed by its own problem; its status is the
+// batch's, downgraded to kInfeasible when its own violation exceeds options.constraint_tolerance; iterations, times and
+// details are the batch's. One hard or infeasible member slows or fails the whole batch (the optimality test is
+// global), so a caller that needs isolation re-solves the members that did not come back usable on their own.
 [[nodiscard]] std::vector<Result> SolveStacked(Solver& solver, const std::vector<const Problem*>& problems,
                                                const SolverOptions& options = {});
 
