@@ -72,9 +72,9 @@ struct SelectionOptions {
 };
 
 struct PlannerOptions {
-  int levels = -1;      // K in 0..kMaxLevels; -1: the model's config
-  int modes = -1;       // M >= 1; -1: the model's config
-  int flow_steps = -1;  // >= 1; -1: the model's config
+  int levels = -1;                   // K in 0..kMaxLevels; -1: the model's config
+  int modes = -1;                    // M >= 1; -1: the model's config
+  int flow_steps = -1;               // >= 1; -1: the model's config
   int intermediate_flow_steps = -1;  // flow steps at levels < K, >= 1; -1: the model's config
   double noise_scale = 1.0;          // the sampler's initial noise scale, in (0, 1] (model::PlanOptions)
   std::uint64_t seed = 0;
@@ -115,7 +115,7 @@ struct CandidateScore {
   double expected_pdms = 0.0;  // mean over worlds of the PDMS in that world
   double worst_nc = 1.0;
   double mean_ttc = 1.0;
-  double worst_ttc = 1.0;  // min over worlds
+  double worst_ttc = 1.0;                                // min over worlds
   double dac = 1.0, ddc = 1.0, ep = 1.0, comfort = 1.0;  // world-independent (own mode's world)
   double progress_m = 0.0;
   std::vector<WorldScore> worlds;
