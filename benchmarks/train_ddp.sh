@@ -6,7 +6,8 @@
 # it waited for), and the load average before the run. A run with zero steps gives the CPU time of reading the
 # scenes and extracting features, which the report subtracts.
 #
-#   [STAGES="world level1"] [LAYOUTS="1x1 2x1"] benchmarks/train_ddp.sh BUILD_DIR TRAIN.jsonl [ROUNDS]
+#   [STAGES="world level1"] [LAYOUTS="1x1 2x1"] [WORLD_STEPS=40] [LEVEL1_STEPS=16] [LEVELK_STEPS=8] [BATCH=32] \
+#     benchmarks/train_ddp.sh BUILD_DIR TRAIN.jsonl [ROUNDS]
 set -euo pipefail
 build="${1:?build dir}"
 train="${2:?training scenes}"
@@ -17,9 +18,10 @@ rewam="$build/bindings_cli/rewam"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 
-# One stage of configs/model-small.json with `steps` steps, logged once at the end, no checkpoint before the end.
+# One stage of configs/model-small.json with `steps` steps, logged once at the end, no checkpoint before the end;
+# BATCH (when set) is the global batch (split over the ranks).
 config() {  # stage steps
-  python3 - "$here/configs/model-small.json" "$1" "$2" > "$work/$1.json" <<'EOF'
+  python3 - "$here/configs/model-small.json" "$1" "$2" "${BATCH:-0}" > "$work/$1.json" <<'EOF'
 import json, sys
 c = json.load(open(sys.argv[1]))
 t = c["train"]
@@ -28,12 +30,14 @@ for s in ("world", "level1", "levelk"):
 t["log_every"] = max(1, int(sys.argv[3]))
 t["checkpoint_every"] = 0
 t["warmup_steps"] = 0
+if int(sys.argv[4]) > 0:
+    t["batch_size"] = int(sys.argv[4])
 print(json.dumps(c))
 EOF
 }
-config world 40
-config level1 16
-config levelk 8
+config world "${WORLD_STEPS:-40}"
+config level1 "${LEVEL1_STEPS:-16}"
+config levelk "${LEVELK_STEPS:-8}"
 config none 0
 
 run() {  # round stage layout args...
