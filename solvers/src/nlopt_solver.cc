@@ -4,7 +4,8 @@
 // callbacks SLSQP solves its dense least-squares subproblem, which on the refiner's problems can take longer than a
 // whole small budget; so nlopt_optimize runs on a worker thread, and when the deadline passes first the call returns
 // the last point evaluated (status kTimeLimit) and leaves the worker to stop at its next callback, which then no
-// longer touches the problem (the callbacks and the abandonment share one mutex).
+// longer touches the problem (the callbacks hold one mutex while they touch the problem, and the caller takes it
+// to give up; the dense copies into NLopt's arrays run outside it).
 #include <nlopt.h>
 
 #include <algorithm>
@@ -37,8 +38,11 @@ struct CallbackData {
   std::string error;
   bool deadline_hit = false;
   int evaluations = 0;
-  // Constraint values and Jacobian at the last x, shared by the inequality and equality callbacks.
+  // Constraint values and Jacobian at the last x, shared by the inequality and equality callbacks, and the
+  // Jacobian's structure copied from the problem: written and read by the worker alone, so the dense scatter
+  // into NLopt's arrays runs outside `mutex` and never touches the problem.
   std::vector<double> cached_x, c, jac;
+  std::vector<int> jac_rows, jac_cols;
   bool cache_valid = false;
   bool cache_ok = false;
   // Worker thread (see the file comment): `mutex` is held by every callback and by the caller when it gives up;
@@ -101,10 +105,18 @@ bool UpdateCache(CallbackData* d, unsigned n, const double* x) {
   return d->cache_ok;
 }
 
+// Holds `mutex` only while it may touch the problem (the stop test and the evaluation into the cache): the dense
+// m x n fill and scatter below can take longer than a small budget on a large problem, and the caller giving up
+// at the deadline must not wait for them.
 void Constraints(const std::vector<Row>& rows, unsigned m, double* result, unsigned n, const double* x,
                  double* grad, CallbackData* d) {
-  if (StopRequested(d) || !UpdateCache(d, n, x)) {
-    if (d->error.empty() && !d->deadline_hit) Fail(d, "the constraints could not be evaluated");
+  bool ok = false;
+  {
+    const std::lock_guard<std::mutex> lock(d->mutex);
+    ok = !StopRequested(d) && UpdateCache(d, n, x);
+    if (!ok && d->error.empty() && !d->deadline_hit) Fail(d, "the constraints could not be evaluated");
+  }
+  if (!ok) {
     std::fill(result, result + m, 0.0);
     if (grad != nullptr) std::fill(grad, grad + static_cast<std::size_t>(m) * n, 0.0);
     return;
@@ -112,14 +124,13 @@ void Constraints(const std::vector<Row>& rows, unsigned m, double* result, unsig
   for (unsigned i = 0; i < m; ++i) result[i] = rows[i].sign * (d->c[rows[i].row] - rows[i].bound);
   if (grad == nullptr) return;
   std::fill(grad, grad + static_cast<std::size_t>(m) * n, 0.0);
-  const Problem& p = *d->problem;
   // Scatter the sparse Jacobian into NLopt's dense row-major m x n gradient. `targets` lists, per problem
   // row, the NLopt rows made from it (a two-sided row gives two inequalities); built once per set of rows.
   const std::vector<std::vector<int>>& targets =
       &rows == &d->inequalities ? d->inequality_targets : d->equality_targets;
   for (std::size_t e = 0; e < d->jac.size(); ++e) {
-    for (int i : targets[p.jacobian_rows()[e]]) {
-      grad[static_cast<std::size_t>(i) * n + p.jacobian_cols()[e]] += rows[i].sign * d->jac[e];
+    for (int i : targets[d->jac_rows[e]]) {
+      grad[static_cast<std::size_t>(i) * n + d->jac_cols[e]] += rows[i].sign * d->jac[e];
     }
   }
 }
@@ -134,7 +145,6 @@ void Inequalities(unsigned m, double* result, unsigned n, const double* x, doubl
                   void* data) noexcept {
   auto* d = static_cast<CallbackData*>(data);
   try {
-    const std::lock_guard<std::mutex> lock(d->mutex);
     Constraints(d->inequalities, m, result, n, x, grad, d);
   } catch (const std::exception& e) {
     Fail(d, std::string("exception in the constraints: ") + e.what());
@@ -146,7 +156,6 @@ void Inequalities(unsigned m, double* result, unsigned n, const double* x, doubl
 void Equalities(unsigned m, double* result, unsigned n, const double* x, double* grad, void* data) noexcept {
   auto* d = static_cast<CallbackData*>(data);
   try {
-    const std::lock_guard<std::mutex> lock(d->mutex);
     Constraints(d->equalities, m, result, n, x, grad, d);
   } catch (const std::exception& e) {
     Fail(d, std::string("exception in the constraints: ") + e.what());
@@ -205,6 +214,8 @@ class NloptSolver final : public Solver {
     data.deadline = context.deadline;
     data.c.resize(static_cast<std::size_t>(problem.num_constraints()));
     data.jac.resize(problem.jacobian_rows().size());
+    data.jac_rows.assign(problem.jacobian_rows().begin(), problem.jacobian_rows().end());
+    data.jac_cols.assign(problem.jacobian_cols().begin(), problem.jacobian_cols().end());
     for (int r = 0; r < problem.num_constraints(); ++r) {
       const double lo = problem.constraint_lower()[r], up = problem.constraint_upper()[r];
       if (lo == up) {
