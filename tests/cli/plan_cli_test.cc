@@ -2,6 +2,9 @@
 // scored by `rewam eval`, details and pictures; bad input gets a clear error, exit code 1 and no output.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -189,6 +192,23 @@ TEST_F(PlanCli, ShardedRunsMergeToTheUnshardedBytes) {
   EXPECT_EQ(swapped.code, 1) << swapped.output;
   EXPECT_NE(swapped.output.find("not the shards 0..N-1 of one --shard run"), std::string::npos) << swapped.output;
   EXPECT_FALSE(fs::exists(Path("y.jsonl")));
+}
+
+// A shard run killed before it finishes leaves no file under its output names (every file is written at the end,
+// atomically: a temporary file renamed into place), so a scheduler can simply re-run the shard.
+TEST_F(PlanCli, AKilledShardRunLeavesNoOutput) {
+  const std::string scenes = Path("many.jsonl");
+  ASSERT_EQ(Rewam("generate --family all --count 600 --seed 9 -o " + scenes).code, 0);
+  const fs::path out = dir_ / "killed.jsonl", details = dir_ / "killed-details.jsonl";
+  const std::string cmd = "timeout -s KILL 1 " + std::string(REWAM_CLI) + " plan " + scenes + " --model " +
+                          Path("tiny.pt") + " --solver ceres --shard 0/2 -o " + out.string() + " --details " +
+                          details.string() + " > /dev/null 2>&1";
+  const int status = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(status));
+  if (WEXITSTATUS(status) == 0) GTEST_SKIP() << "the shard finished within the 1 s before the kill";
+  ASSERT_EQ(WEXITSTATUS(status), 137) << "timeout's exit code for a run it killed";
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(details));
 }
 
 }  // namespace
