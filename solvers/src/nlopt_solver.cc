@@ -9,6 +9,7 @@
 #include <nlopt.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <condition_variable>
 #include <cstring>
@@ -49,11 +50,28 @@ struct CallbackData {
   // `abandoned` set means the caller has returned and the problem must not be touched; `last_x` is the last point
   // the objective was evaluated at; `done` with `code` and `f` when nlopt_optimize returned.
   std::mutex mutex;
-  std::condition_variable finished;
+  std::condition_variable finished;  // notified when nlopt_optimize returned and when longest_hold_s grows
   bool abandoned = false, done = false;
+  double longest_hold_s = 0.0;  // the longest a callback has held `mutex` (one evaluation of the problem)
   std::vector<double> last_x, x;
   double f = 0.0;
   nlopt_result code = NLOPT_FAILURE;
+};
+
+// Declared right after taking `mutex`, so that it runs while the callback still holds it: records how long the
+// callback held it, which the caller subtracts from its deadline.
+struct HoldClock {
+  CallbackData* d;
+  Clock::time_point since = Clock::now();
+  HoldClock(const HoldClock&) = delete;
+  HoldClock& operator=(const HoldClock&) = delete;
+  ~HoldClock() {
+    const double held = std::chrono::duration<double>(Clock::now() - since).count();
+    if (held > d->longest_hold_s) {
+      d->longest_hold_s = held;
+      d->finished.notify_all();
+    }
+  }
 };
 
 bool StopRequested(CallbackData* d) {
@@ -79,6 +97,7 @@ double Objective(unsigned n, const double* x, double* grad, void* data) noexcept
   auto* d = static_cast<CallbackData*>(data);
   try {
     const std::lock_guard<std::mutex> lock(d->mutex);
+    const HoldClock hold{d};
     if (StopRequested(d)) {
       if (grad != nullptr) std::fill(grad, grad + n, 0.0);
       return HUGE_VAL;
@@ -113,6 +132,7 @@ void Constraints(const std::vector<Row>& rows, unsigned m, double* result, unsig
   bool ok = false;
   {
     const std::lock_guard<std::mutex> lock(d->mutex);
+    const HoldClock hold{d};
     ok = !StopRequested(d) && UpdateCache(d, n, x);
     if (!ok && d->error.empty() && !d->deadline_hit) Fail(d, "the constraints could not be evaluated");
   }
@@ -279,10 +299,21 @@ class NloptSolver final : public Solver {
     bool abandoned = false;
     if (context.deadline == Clock::time_point::max()) {
       data.finished.wait(lock, [&] { return data.done; });
-    } else if (!data.finished.wait_until(lock, context.deadline, [&] { return data.done; })) {
-      data.abandoned = true;  // no callback runs now (this thread holds the mutex), and none will touch the problem
-      data.deadline_hit = true;
-      abandoned = true;
+    } else {
+      // Giving up needs the mutex, which a callback holds while it evaluates the problem: aim at the deadline less
+      // the longest such hold seen so far (re-aimed when it grows), so that the call returns by the deadline
+      // even when it has to wait for one evaluation.
+      while (!data.done) {
+        const Clock::time_point aim = context.deadline - std::chrono::duration_cast<Clock::duration>(
+                                                             std::chrono::duration<double>(data.longest_hold_s));
+        if (Clock::now() >= aim) break;
+        data.finished.wait_until(lock, aim);
+      }
+      if (!data.done) {
+        data.abandoned = true;  // no callback runs now (this thread holds the mutex); none will touch the problem
+        data.deadline_hit = true;
+        abandoned = true;
+      }
     }
     const nlopt_result code = abandoned ? NLOPT_MAXTIME_REACHED : data.code;
     x = abandoned ? (data.last_x.size() == n ? data.last_x : std::vector<double>(context.x0, context.x0 + n))
