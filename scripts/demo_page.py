@@ -121,8 +121,8 @@ def main():
              "raw and refined) on each data set. Per-scene scores, the interaction groups and the logs are linked "
              "below each table. The bundled real recordings belong to the train split of the project's NGSIM "
              "splits (data/ngsim-sample/README.md), and the shipped model was trained on that split, so ReWAM's "
-             "scores on them are in-sample: the held-out figures are in benchmarks/results/"
-             "model-levelk-2026-12-22.md.</p>"]
+             "scores on them are in-sample: the held-out figures (the real test split, per level and "
+             "interaction group) are in benchmarks/results/model-selection-2026-12-22.md.</p>"]
     for spec in sys.argv[2:]:
         name, _, title = spec.partition(":")
         t, bars = table(out, name)

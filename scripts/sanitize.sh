@@ -22,9 +22,12 @@ if command -v ccache >/dev/null 2>&1; then
 fi
 san="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer"
 # -O1 -g1: line numbers in the reports, a build about as fast as Release; assertions stay on (no NDEBUG).
+# -Wno-maybe-uninitialized: with -fsanitize GCC's flow analysis reports false positives in libstdc++ (std::regex's
+# std::function members, GCC 12), which -Werror would turn into a failed build (GCC's manual, Instrumentation
+# Options: sanitizers raise the rate of false -Wmaybe-uninitialized warnings). The Release build keeps it.
 cmake -S "$here" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Sanitize "${launcher[@]}" \
   -DCMAKE_CXX_COMPILER=g++ \
-  -DCMAKE_CXX_FLAGS_SANITIZE="-O1 -g1 $san" \
+  -DCMAKE_CXX_FLAGS_SANITIZE="-O1 -g1 $san -Wno-maybe-uninitialized" \
   -DCMAKE_EXE_LINKER_FLAGS_SANITIZE="$san" -DCMAKE_SHARED_LINKER_FLAGS_SANITIZE="$san" \
   -DCMAKE_MODULE_LINKER_FLAGS_SANITIZE="$san" -DREWAM_WERROR=ON ${REWAM_CMAKE_ARGS:-}
 cmake --build "$build_dir" --parallel "$(nproc)"
