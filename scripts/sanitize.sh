@@ -10,7 +10,7 @@
 # access, bad shift, ...) aborts the test that triggered it, so the suite fails. Leaks: LeakSanitizer runs with the
 # suppressions in scripts/lsan.supp (allocations libtorch and OpenBLAS keep for the whole process).
 # install_and_consume is excluded: it builds an outside, unsanitized program against the installed libraries,
-# which cannot load the ASan runtime late.
+# which cannot load the ASan runtime late; so are the Python tests (below).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build_dir="${REWAM_BUILD_DIR:-$here/build-asan}"
@@ -36,4 +36,6 @@ export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:strict_stri
 export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$here/scripts/lsan.supp:print_suppressions=0}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 cd "$build_dir"
-ctest --output-on-failure --timeout 3600 -j "$(nproc)" -E '^install_and_consume$' "$@"
+# python_test_*: the interpreter is not instrumented, so the ASan-built module cannot be loaded into it (the ASan
+# runtime must come first in the process); the module's C++ is the libraries the rest of the suite runs.
+ctest --output-on-failure --timeout 3600 -j "$(nproc)" -E '^(install_and_consume|python_test_.*)$' "$@"

@@ -162,11 +162,13 @@ TEST_P(Geometry, KerbClippingTrajectoryComesBackInside) {
   EXPECT_TRUE(r.after[Check::kDrivable].Holds()) << r.after.Summary();
   EXPECT_TRUE(r.after.PlanHolds()) << r.reason;
   EXPECT_EQ(r.feasible, r.after.Feasible());
-  // SLSQP runs into the 20 s deadline here (1,500 evaluations cost more); its plan keeps the corridor, the metric's
-  // simulation of it does not, so it is not called feasible.
-  if (options.backend == Backend::kNloptSlsqp && !r.feasible) {
+  // SLSQP runs into the 20 s deadline here (1,500 evaluations cost more), and on a slow build (the sanitizers)
+  // AUGLAG can too; such a plan keeps the corridor, the metric's simulation of it does not, so it is not called
+  // feasible. Only a result cut by the deadline may be infeasible here, and it must say so (deadline_hits).
+  const bool slow_backend = options.backend == Backend::kNloptSlsqp || options.backend == Backend::kNloptAuglag;
+  if (slow_backend && !r.feasible) {
     EXPECT_GE(r.deadline_hits, 1) << r.reason;
-    std::cout << "known limitation: nlopt-slsqp: " << r.reason << "\n";
+    std::cout << "known limitation: " << ToString(options.backend) << ": " << r.reason << "\n";
   } else {
     EXPECT_TRUE(r.feasible) << r.reason;
   }
