@@ -38,4 +38,15 @@ export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 cd "$build_dir"
 # python_test_*: the interpreter is not instrumented, so the ASan-built module cannot be loaded into it (the ASan
 # runtime must come first in the process); the module's C++ is the libraries the rest of the suite runs.
-ctest --output-on-failure --timeout 3600 -j "$(nproc)" -E '^(install_and_consume|python_test_.*)$' "$@"
+# tls_scan_crash: in these two Ipopt tests LeakSanitizer's exit-time tracer crashes (signal 11) while it scans the
+# main thread's thread-local storage, so their leak check never ran. They run again below with use_tls=0: thread-
+# local storage is then not a root, which can only add leak reports, so that check is stricter, not weaker.
+tls_scan_crash='Backends/(ComfortRepair.EveryLimitBreakingInputComesBackComfortable|LeadWeight.KeepsAnAbruptStopFromBeingOverrun)/ipopt'
+status=0
+ctest --output-on-failure --timeout 3600 -j "$(nproc)" -E "^(install_and_consume|python_test_.*|$tls_scan_crash)( |\$)" \
+  "$@" || status=$?
+if [[ $# -eq 0 ]]; then  # (with a selection of tests of their own, the caller's arguments decide alone)
+  LSAN_OPTIONS="$LSAN_OPTIONS:use_tls=0" ctest --output-on-failure --timeout 3600 -R "^($tls_scan_crash)( |\$)" ||
+    status=$?
+fi
+exit "$status"
