@@ -141,9 +141,18 @@ json DetailsJson(const refine::PlannerResult& r, const refine::PlannerOptions& o
       j["world"] = w.world;
       per_world.push_back(j);
     }
-    scores.push_back({{"mode", c.mode}, {"score", c.score}, {"expected_pdms", c.expected_pdms},
-                      {"worst_nc", c.worst_nc}, {"mean_ttc", c.mean_ttc}, {"worst_ttc", c.worst_ttc}, {"dac", c.dac}, {"ddc", c.ddc},
-                      {"ep", c.ep}, {"comfort", c.comfort}, {"progress_m", c.progress_m}, {"worlds", per_world}});
+    scores.push_back({{"mode", c.mode},
+                      {"score", c.score},
+                      {"expected_pdms", c.expected_pdms},
+                      {"worst_nc", c.worst_nc},
+                      {"mean_ttc", c.mean_ttc},
+                      {"worst_ttc", c.worst_ttc},
+                      {"dac", c.dac},
+                      {"ddc", c.ddc},
+                      {"ep", c.ep},
+                      {"comfort", c.comfort},
+                      {"progress_m", c.progress_m},
+                      {"worlds", per_world}});
   }
   d["scores"] = scores;
   d["chosen"] = r.chosen;
@@ -320,7 +329,9 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_flag("--no-refine-agents", args->no_refine_agents, "Keep the agents' samples unrefined");
   cmd->add_option("--time-budget", args->time_budget, "Refinement seconds per trajectory");
   cmd->add_option("--weight", args->weights, "Refinement cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
-  cmd->add_option("--aggregation", args->aggregation, "Selection over the predicted worlds: worst (NC and TTC worst-case; default), worst_nc (NC worst-case, TTC mean) or expected");
+  cmd->add_option("--aggregation", args->aggregation,
+                  "Selection over the predicted worlds: worst (NC and TTC worst-case; default), worst_nc (NC "
+                  "worst-case, TTC mean) or expected");
   cmd->add_flag("--ego-clearance", args->ego_clearance,
                "Also keep the refined ego clear of its mode's refined agents (default: limits and drivable area only)");
   cmd->add_option("--worlds", args->worlds,

@@ -66,7 +66,7 @@ struct HoldClock {
   HoldClock(const HoldClock&) = delete;
   HoldClock& operator=(const HoldClock&) = delete;
   ~HoldClock() {
-    const double held = std::chrono::duration<double>(Clock::now() - since).count();
+    const double held = SecondsSince(since);
     if (held > d->longest_hold_s) {
       d->longest_hold_s = held;
       d->finished.notify_all();

@@ -1,7 +1,6 @@
 // End-to-end tests of `rewam plan`: a tiny model trained in a few steps by `rewam train`, generated scenes, the plans
 // scored by `rewam eval`, details and pictures; bad input gets a clear error, exit code 1 and no output.
 #include <gtest/gtest.h>
-
 #include <sys/wait.h>
 
 #include <cstdlib>

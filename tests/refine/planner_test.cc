@@ -175,9 +175,8 @@ TEST(Planner, AggregationsScoreByTheirFormulas) {
       EXPECT_EQ(c.worst_ttc, min_ttc) << name;
       EXPECT_NEAR(c.mean_ttc, ttc / n, 1e-12) << name;
       const double t = std::string(name) == "worst" ? min_ttc : ttc / n;
-      const double expected = std::string(name) == "expected"
-                                  ? pdms / n
-                                  : nc * c.dac * (5.0 * t + 5.0 * ep / n + 2.0 * c.comfort) / 12.0;
+      const double expected =
+          std::string(name) == "expected" ? pdms / n : nc * c.dac * (5.0 * t + 5.0 * ep / n + 2.0 * c.comfort) / 12.0;
       EXPECT_NEAR(c.score, expected, 1e-12) << name;
       EXPECT_LE(c.score, r.scores[static_cast<size_t>(r.chosen)].score) << name;
     }

@@ -204,8 +204,8 @@ Envelope MakeEnvelope(const Path& path) {
 // Separating-axis test of two rectangles (hand-written: this runs ~10^5 times per scene, where building
 // Boost.Geometry polygons would dominate; the final sanity check uses rewam::Polygon exactly).
 // The boxes' headings come as their (cos, sin), ua and ub.
-bool BoxesOverlap(const Pose2& a, const Vec2& ua, double ha_l, double ha_w, const Pose2& b, const Vec2& ub,
-                  double hb_l, double hb_w) {
+bool BoxesOverlap(const Pose2& a, const Vec2& ua, double ha_l, double ha_w, const Pose2& b, const Vec2& ub, double hb_l,
+                  double hb_w) {
   const double ca = ua.x(), sa = ua.y(), cb = ub.x(), sb = ub.y();
   const std::array<Vec2, 4> axes = {Vec2(ca, sa), Vec2(-sa, ca), Vec2(cb, sb), Vec2(-sb, cb)};
   const Vec2 d(b.x - a.x, b.y - a.y);
