@@ -27,8 +27,8 @@ namespace {
 using nlohmann::json;
 
 struct PlanArgs {
-  std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures;
-  std::string aggregation = "worst", keep_raw = "metric", worlds = "predicted";
+  std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures, selector;
+  std::string aggregation = "auto", keep_raw = "metric", worlds = "predicted";
   bool ego_clearance = false;
   int levels = -1, modes = -1, flow_steps = -1, intermediate_steps = -1, threads = 1, max_scenes = -1;
   std::uint64_t seed = 0;
@@ -152,9 +152,13 @@ json DetailsJson(const refine::PlannerResult& r, const refine::PlannerOptions& o
                       {"ep", c.ep},
                       {"comfort", c.comfort},
                       {"progress_m", c.progress_m},
-                      {"worlds", per_world}});
+                      {"worlds", per_world},
+                      {"constant_velocity", SubScoresJson(c.constant_velocity)},
+                      {"features", c.features}});
   }
   d["scores"] = scores;
+  d["feature_names"] = refine::SelectionFeatureNames();
+  if (o.selection.selector) d["selector"] = o.selection.selector->description;
   d["chosen"] = r.chosen;
   d["plan"] = PosesJson(r.plan);
   d["reason"] = r.reason;
@@ -218,7 +222,7 @@ int RunPlan(const PlanArgs& a) {
   o.refine_agents = !a.no_refine_agents;
   o.refine.time_budget_s = a.time_budget;
   for (const std::string& w : a.weights) refine::SetWeight(&o.refine.weights, w);
-  o.selection.aggregation = refine::ParseAggregation(a.aggregation);
+  refine::ResolveSelection(a.aggregation, a.selector, a.model, &o.selection);
   o.selection.keep_raw = refine::ParseKeepRaw(a.keep_raw);
   if (a.worlds != "predicted" && a.worlds != "constant_velocity" && a.worlds != "predicted+constant_velocity")
     throw Error("--worlds: expected predicted, predicted+constant_velocity or constant_velocity, got '" + a.worlds +
@@ -330,8 +334,12 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_option("--time-budget", args->time_budget, "Refinement seconds per trajectory");
   cmd->add_option("--weight", args->weights, "Refinement cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
   cmd->add_option("--aggregation", args->aggregation,
-                  "Selection over the predicted worlds: worst (NC and TTC worst-case; default), worst_nc (NC "
-                  "worst-case, TTC mean) or expected");
+                  "Selection over the predicted worlds: auto (default: learned when the model has a companion "
+                  "selector MODEL.selector.json, else worst), learned (a fitted ranker of the candidates' features), "
+                  "worst (NC and TTC worst-case), worst_nc (NC worst-case, TTC mean) or expected");
+  cmd->add_option("--selector", args->selector,
+                  "Selector file of the learned aggregation (scripts/fit_selector.py; default: the model's "
+                  "companion file)");
   cmd->add_flag("--ego-clearance", args->ego_clearance,
                "Also keep the refined ego clear of its mode's refined agents (default: limits and drivable area only)");
   cmd->add_option("--worlds", args->worlds,

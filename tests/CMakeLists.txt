@@ -112,7 +112,7 @@ add_dependencies(rewam_refine_cli_tests rewam)
 gtest_discover_tests(rewam_refine_cli_tests DISCOVERY_TIMEOUT 60)
 # Plan-and-refine (issue 8).
 add_executable(rewam_planner_tests refine/planner_test.cc)
-target_link_libraries(rewam_planner_tests PRIVATE rewam::planner GTest::gtest_main rewam_warnings)
+target_link_libraries(rewam_planner_tests PRIVATE rewam::planner GTest::gtest_main nlohmann_json::nlohmann_json rewam_warnings)
 gtest_discover_tests(rewam_planner_tests DISCOVERY_TIMEOUT 60)
 add_executable(rewam_plan_cli_tests cli/plan_cli_test.cc)
 target_link_libraries(rewam_plan_cli_tests PRIVATE GTest::gtest_main rewam_warnings)

@@ -75,6 +75,10 @@ pyb::dict ResultDict(const refine::PlannerResult& r) {
       worlds.append(wd);
     }
     s["worlds"] = worlds;
+    s["constant_velocity"] = SubScoresDict(c.constant_velocity, false);
+    pyb::dict features;
+    for (size_t k = 0; k < c.features.size(); ++k) features[refine::SelectionFeatureNames()[k].c_str()] = c.features[k];
+    s["features"] = features;
     scores.append(s);
   }
   d["scores"] = scores;
@@ -120,7 +124,7 @@ class PyPlanner {
   PyPlanner(const std::string& model_path, int levels, int modes, int flow_steps, std::uint64_t seed,
             const std::string& solver, int threads, bool refine_agents, bool ego_clearance,
             const pyb::object& refine_options, double time_budget_s, const std::string& aggregation,
-            const std::string& keep_raw, const std::string& worlds, int torch_threads) {
+            const std::string& selector, const std::string& keep_raw, const std::string& worlds, int torch_threads) {
     refine::PlannerOptions o;
     o.levels = levels;
     o.modes = modes;
@@ -132,7 +136,7 @@ class PyPlanner {
     o.ego_clearance = ego_clearance;
     if (!refine_options.is_none()) o.refine = refine_options.cast<refine::RefineOptions>();
     o.time_budget_s = time_budget_s;
-    o.selection.aggregation = refine::ParseAggregation(aggregation);
+    refine::ResolveSelection(aggregation, selector, model_path, &o.selection);
     o.selection.keep_raw = refine::ParseKeepRaw(keep_raw);
     if (worlds != "predicted" && worlds != "constant_velocity" && worlds != "predicted+constant_velocity")
       throw Error("worlds: expected predicted, predicted+constant_velocity or constant_velocity, got '" + worlds + "'");
@@ -186,12 +190,13 @@ void BindPlanner(pyb::module_& m) {
       "level-k joint modes, refines them and selects an ego plan using only what is known at "
       "t = 0. plan() may be called from several threads (the GIL is released).")
       .def(pyb::init<const std::string&, int, int, int, std::uint64_t, const std::string&, int, bool, bool,
-                     const pyb::object&, double, const std::string&, const std::string&, const std::string&, int>(),
+                     const pyb::object&, double, const std::string&, const std::string&, const std::string&,
+                     const std::string&, int>(),
            pyb::arg("model_path"), pyb::kw_only(), pyb::arg("levels") = d.levels, pyb::arg("modes") = d.modes,
            pyb::arg("flow_steps") = d.flow_steps, pyb::arg("seed") = d.seed, pyb::arg("solver") = d.solver,
            pyb::arg("threads") = d.threads, pyb::arg("refine_agents") = d.refine_agents,
            pyb::arg("ego_clearance") = d.ego_clearance, pyb::arg("refine_options") = pyb::none(),
-           pyb::arg("time_budget_s") = d.time_budget_s, pyb::arg("aggregation") = "worst",
+           pyb::arg("time_budget_s") = d.time_budget_s, pyb::arg("aggregation") = "auto", pyb::arg("selector") = "",
            pyb::arg("keep_raw") = "metric", pyb::arg("worlds") = "predicted", pyb::arg("torch_threads") = 1,
            R"doc(Loads a model file (`rewam train`); the options are `rewam plan`'s, with its defaults.
 
@@ -199,13 +204,16 @@ levels, modes, flow_steps: K, M and the flow steps (-1: the model's config). see
 backend or 'none' (keep the raw samples). threads: refinement worker threads. refine_agents, ego_clearance: as
 `rewam plan --no-refine-agents / --ego-clearance`. refine_options: a rewam.RefineOptions (its time_budget_s is per
 trajectory; the backend is set from solver). time_budget_s: refinement budget of one plan() call. aggregation:
-'worst' (default), 'worst_nc' or 'expected'. keep_raw: 'never', 'feasible' or 'metric'. worlds: 'predicted',
+'auto' (default: 'learned' when the model has a companion selector file MODEL.selector.json, else 'worst'),
+'learned', 'worst', 'worst_nc' or 'expected'; selector: the learned rule's file (default: the companion file).
+keep_raw: 'never', 'feasible' or 'metric'. worlds: 'predicted',
 'predicted+constant_velocity' or 'constant_velocity'. torch_threads: the model's intra-op threads (process-wide).)doc")
       .def("plan", &PyPlanner::Plan, pyb::arg("scene"),
            R"doc(Plans one scene. Returns a dict: plan (8, 3) the chosen plan (x, y, heading at t = 0.5 .. 4.0 s);
 chosen (index into candidates); reason; candidates (M, 8, 3); modes (M, P, 8, 3) the last level's raw samples
 (participant 0 the ego, then ids[1:]; valid marks real participants); raw_levels (one (M, P, 8, 3) per level 0..K);
-scores (per candidate: score, expected_pdms, worst_nc, mean_ttc, worst_ttc, dac, ddc, ep, comfort, progress_m, worlds);
+scores (per candidate: score, expected_pdms, worst_nc, mean_ttc, worst_ttc, dac, ddc, ep, comfort, progress_m, worlds,
+constant_velocity, features {name: value});
 refined (per mode: ego and agents refinement results, with guarded and kept_raw); worlds (per mode: {agent id:
 (N, 4) t, x, y, heading}); timing ({features, model, refine, select, total}: {wall_ms, cpu_ms}, world_ms,
 level_ms).)doc")

@@ -7,8 +7,10 @@ set_target_properties(rewam_planner PROPERTIES OUTPUT_NAME rewam_planner EXPORT_
 target_include_directories(rewam_planner PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 find_package(Threads REQUIRED)
+find_package(nlohmann_json 3.9 REQUIRED)
 target_link_libraries(rewam_planner PUBLIC rewam::refine rewam::model rewam::core
-                                    PRIVATE Threads::Threads $<BUILD_INTERFACE:rewam_warnings>)
+                                    PRIVATE Threads::Threads nlohmann_json::nlohmann_json
+                                            $<BUILD_INTERFACE:rewam_warnings>)
 
 install(TARGETS rewam_planner EXPORT rewamTargets
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})

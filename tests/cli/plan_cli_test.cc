@@ -112,6 +112,11 @@ TEST_F(PlanCli, BadOptions) {
   ExpectRejected(base + " --levels -2", "levels must be in 0..5 (got -2)");
   ExpectRejected(base + " --modes 0", "modes must be in 1..256");
   ExpectRejected(base + " --aggregation best", "unknown aggregation 'best'");
+  ExpectRejected(base + " --aggregation learned", "'" + Path("tiny.selector.json") + "' (the model's companion file)");
+  ExpectRejected(base + " --aggregation worst --selector " + Path("scenes.jsonl"), "only by the learned aggregation");
+  std::ofstream(dir_ / "other.json") << R"({"schema": "rewam.plans", "version": 1})";
+  ExpectRejected(base + " --aggregation learned --selector " + Path("other.json"),
+                 Path("other.json") + ": not a selector file");
   ExpectRejected(base + " --keep-raw always", "unknown keep-raw rule 'always' (known: never, feasible, metric)");
   ExpectRejected(base + " --weight leed=3", "weight 'leed=3': expected NAME=VALUE with NAME one of position");
   ExpectRejected(base + " --weight lead=-1", "weight 'lead=-1': the value must be a finite number >= 0");

@@ -2,9 +2,16 @@
 #include "rewam/planner/planner.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
 #include <future>
+#include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -182,6 +189,141 @@ TEST(Planner, AggregationsScoreByTheirFormulas) {
     }
   }
   EXPECT_THROW((void)ParseAggregation("best"), Error);
+}
+
+// A selector with one weight on one feature and zero elsewhere.
+std::shared_ptr<const LinearSelector> OneFeature(const std::string& name, double weight) {
+  LinearSelector sel;
+  sel.features = SelectionFeatureNames();
+  const size_t n = sel.features.size();
+  sel.mean.assign(n, 0.0);
+  sel.scale.assign(n, 1.0);
+  sel.weights.assign(n, 0.0);
+  const auto it = std::find(sel.features.begin(), sel.features.end(), name);
+  EXPECT_NE(it, sel.features.end()) << name;
+  sel.weights[static_cast<size_t>(it - sel.features.begin())] = weight;
+  sel.Validate();
+  return std::make_shared<const LinearSelector>(sel);
+}
+
+double Feature(const CandidateScore& c, const std::string& name) {
+  const auto& names = SelectionFeatureNames();
+  return c.features.at(static_cast<size_t>(std::find(names.begin(), names.end(), name) - names.begin()));
+}
+
+// The features are what their names say (planner.h), the constant-velocity world is scored for every candidate, and
+// the learned rule ranks by the selector: on the worst rule's score alone it chooses what the worst rule chooses; on
+// minus consensus_m, the candidate nearest the others.
+TEST(Planner, LearnedSelectionRanksByTheSelectorsFeatures) {
+  for (const Scene& scene : Scenes(3)) {
+    PlannerOptions o = Options("smooth");
+    const PlannerResult worst = Planner(TinyModel(), o).Plan(scene);
+    const size_t M = worst.scores.size();
+    ASSERT_GT(M, 1u);
+    double best_worst = 0.0, max_progress = 0.0;
+    for (const CandidateScore& c : worst.scores) best_worst = std::max(best_worst, c.score);
+    for (const CandidateScore& c : worst.scores) max_progress = std::max(max_progress, c.progress_m);
+    const Scene cv = PredictedWorld(PresentScene(scene), {});
+    for (size_t i = 0; i < M; ++i) {
+      const CandidateScore& c = worst.scores[i];
+      ASSERT_EQ(c.features.size(), SelectionFeatureNames().size());
+      EXPECT_EQ(c.worlds.size(), M);  // the constant-velocity world is not a world of the selection here
+      EXPECT_EQ(Feature(c, "worst_score"), c.score);
+      EXPECT_NEAR(Feature(c, "worst_gap"), c.score - best_worst, 1e-12);
+      EXPECT_EQ(Feature(c, "worst_nc"), c.worst_nc);
+      EXPECT_EQ(Feature(c, "own_pdms"), c.worlds[static_cast<size_t>(c.mode)].scores.pdms);
+      EXPECT_NEAR(Feature(c, "progress_rel"), max_progress > 0 ? c.progress_m / max_progress : 0.0, 1e-12);
+      EXPECT_EQ(Feature(c, "cv_nc"), c.constant_velocity.nc);
+      EXPECT_EQ(Feature(c, "kept_raw"), worst.kept_raw[i] ? 1.0 : 0.0);
+      double consensus = 0.0;
+      for (size_t j = 0; j < M; ++j) {
+        if (j == i) continue;
+        double d = 0.0;
+        for (size_t t = 0; t < 8; ++t)
+          d += std::hypot(worst.candidates[i][t].x - worst.candidates[j][t].x,
+                          worst.candidates[i][t].y - worst.candidates[j][t].y);
+        consensus += d / 8.0;
+      }
+      EXPECT_NEAR(Feature(c, "consensus_m"), consensus / static_cast<double>(M - 1), 1e-9);
+    }
+    o.selection.aggregation = Aggregation::kLearned;
+    o.selection.selector = OneFeature("worst_score", 1.0);
+    const PlannerResult same = Planner(TinyModel(), o).Plan(scene);
+    EXPECT_EQ(same.chosen, worst.chosen);
+    o.selection.selector = OneFeature("consensus_m", -1.0);
+    const PlannerResult central = Planner(TinyModel(), o).Plan(scene);
+    for (const CandidateScore& c : central.scores) {
+      EXPECT_EQ(c.score, -Feature(c, "consensus_m"));
+      EXPECT_LE(Feature(central.scores[static_cast<size_t>(central.chosen)], "consensus_m"), Feature(c, "consensus_m"));
+    }
+  }
+}
+
+TEST(Planner, SelectorFilesAreCheckedFieldByField) {
+  const auto message = [](const std::function<void()>& f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  PlannerOptions o = Options("none");
+  o.selection.aggregation = Aggregation::kLearned;
+  EXPECT_NE(message([&] { o.Validate(); }).find("needs a selector"), std::string::npos);
+  EXPECT_EQ(std::string(ToString(ParseAggregation("learned"))), "learned");
+  nlohmann::json j{
+      {"schema", "rewam.selector"}, {"version", 1}, {"features", SelectionFeatureNames()}, {"fitted_on", "test"}};
+  const size_t n = SelectionFeatureNames().size();
+  j["mean"] = std::vector<double>(n, 0.0);
+  j["scale"] = std::vector<double>(n, 1.0);
+  j["weights"] = std::vector<double>(n, 0.5);
+  EXPECT_EQ(ParseSelector(j.dump(), "s.json").description, "test");
+  auto bad = j;
+  bad["schema"] = "rewam.model";
+  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("s.json: not a selector"),
+            std::string::npos);
+  bad = j;
+  bad["features"][3] = "speed";
+  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("unknown feature 'speed'"),
+            std::string::npos);
+  bad = j;
+  bad["scale"][2] = 0.0;
+  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("scale[2] (worst_ttc)"),
+            std::string::npos);
+  bad = j;
+  bad["weights"] = std::vector<double>(n - 1, 0.5);
+  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("weights: " + std::to_string(n - 1)),
+            std::string::npos);
+  EXPECT_NE(message([&] { (void)ParseSelector("{", "s.json"); }).find("s.json: not valid JSON"), std::string::npos);
+  EXPECT_NE(message([&] { (void)LoadSelector("/nonexistent/selector.json"); }).find("/nonexistent/selector.json"),
+            std::string::npos);
+
+  // The companion file of a model, and how the names resolve against it.
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("rewam-selector-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const std::string model = (dir / "m.pt").string();
+  EXPECT_EQ(CompanionSelectorPath(model), (dir / "m.selector.json").string());
+  SelectionOptions sel;
+  ResolveSelection("auto", "", model, &sel);  // no companion: worst
+  EXPECT_EQ(sel.aggregation, Aggregation::kWorstCase);
+  EXPECT_FALSE(sel.selector);
+  EXPECT_NE(message([&] { ResolveSelection("learned", "", model, &sel); }).find("m.selector.json"), std::string::npos);
+  EXPECT_NE(message([&] { ResolveSelection("worst", model, model, &sel); }).find("only by the learned"),
+            std::string::npos);
+  {
+    std::ofstream f(CompanionSelectorPath(model));
+    f << j.dump();
+  }
+  ResolveSelection("auto", "", model, &sel);
+  EXPECT_EQ(sel.aggregation, Aggregation::kLearned);
+  ASSERT_TRUE(sel.selector);
+  EXPECT_EQ(sel.selector->description, "test");
+  ResolveSelection("expected", "", model, &sel);
+  EXPECT_EQ(sel.aggregation, Aggregation::kExpected);
+  EXPECT_FALSE(sel.selector);
+  std::filesystem::remove_all(dir);
 }
 
 TEST(Planner, KeepRawNeverReturnsWhatTheRefinerReturned) {

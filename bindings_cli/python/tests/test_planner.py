@@ -15,6 +15,9 @@ def test_plan_matches_the_cli(scenes, tmp_path):
     cli = read_plans(tmp_path / "plans.jsonl")
     planner = rewam.Planner(str(MODEL), seed=7, refine_options=rewam.RefineOptions(time_budget_s=BUDGET))
     assert planner.options["solver"] == "ceres" and planner.options["levels"] >= 0
+    # the default selection: the learned ranker when the model ships a companion selector, as in the CLI
+    companion = MODEL.parent / (MODEL.stem + ".selector.json")
+    assert planner.options["aggregation"] == ("learned" if companion.exists() else "worst")
     for s in scenes[:SCENES]:
         r = planner.plan(s)
         np.testing.assert_array_equal(r["plan"], cli[s.id])
@@ -27,6 +30,8 @@ def test_plan_matches_the_cli(scenes, tmp_path):
         assert len(r["scores"]) == M and len(r["refined"]) == M
         best = max(range(M), key=lambda m: r["scores"][m]["score"])
         assert r["scores"][r["chosen"]]["score"] == r["scores"][best]["score"]
+        assert r["scores"][0]["features"]["worst_nc"] == r["scores"][0]["worst_nc"]
+        assert set(r["scores"][0]["constant_velocity"]) >= {"nc", "ttc", "pdms"}
         t = r["timing"]
         assert t["total"]["wall_ms"] > 0 and len(t["level_ms"]) == r["levels"] + 1
         assert isinstance(r["reason"], str) and r["reason"]

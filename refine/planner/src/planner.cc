@@ -6,7 +6,9 @@
 #include <cmath>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "rewam/core/error.h"
@@ -94,6 +96,61 @@ std::string Num(double v, int digits = 3) {
   return s.str();
 }
 
+// The selection features of the final candidates (SelectionFeatureNames, planner.h).
+void SelectionFeatures(const std::vector<std::vector<Pose2>>& candidates, const std::vector<bool>& kept_raw,
+                       std::vector<CandidateScore>* scores) {
+  const size_t M = scores->size();
+  double best_worst = -1.0, max_progress = 0.0;
+  std::vector<double> worst_score(M);
+  for (size_t i = 0; i < M; ++i) {
+    const CandidateScore& c = (*scores)[i];
+    worst_score[i] = c.worst_nc * c.dac * (5.0 * c.worst_ttc + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
+    best_worst = std::max(best_worst, worst_score[i]);
+    max_progress = std::max(max_progress, c.progress_m);
+  }
+  for (size_t i = 0; i < M; ++i) {
+    CandidateScore& c = (*scores)[i];
+    double mean_nc = 0.0, min_ep = 1.0, fails = 0.0;
+    for (const WorldScore& w : c.worlds) {
+      mean_nc += w.scores.nc;
+      min_ep = std::min(min_ep, w.scores.ep);
+      if (w.scores.nc < 1.0) fails += 1.0;
+    }
+    const double n = static_cast<double>(c.worlds.size());
+    double consensus = 0.0;
+    for (size_t j = 0; j < M; ++j) {
+      if (j == i) continue;
+      const auto& a = candidates[i];
+      const auto& b = candidates[j];
+      double d = 0.0;
+      for (size_t t = 0; t < a.size() && t < b.size(); ++t) d += (a[t].Position() - b[t].Position()).norm();
+      consensus += d / static_cast<double>(std::max<size_t>(1, std::min(a.size(), b.size())));
+    }
+    if (M > 1) consensus /= static_cast<double>(M - 1);
+    const eval::SubScores& own = c.worlds[static_cast<size_t>(c.mode)].scores;
+    c.features = {c.worst_nc,
+                  mean_nc / n,
+                  c.worst_ttc,
+                  c.mean_ttc,
+                  c.ep,
+                  min_ep,
+                  c.dac,
+                  c.ddc,
+                  c.comfort,
+                  c.expected_pdms,
+                  own.pdms,
+                  worst_score[i],
+                  worst_score[i] - best_worst,
+                  max_progress > 0.0 ? c.progress_m / max_progress : 0.0,
+                  consensus,
+                  fails / n,
+                  c.constant_velocity.nc,
+                  c.constant_velocity.ttc,
+                  c.constant_velocity.pdms,
+                  i < kept_raw.size() && kept_raw[i] ? 1.0 : 0.0};
+  }
+}
+
 }  // namespace
 
 const char* ToString(Aggregation aggregation) {
@@ -102,6 +159,8 @@ const char* ToString(Aggregation aggregation) {
       return "expected";
     case Aggregation::kWorstCase:
       return "worst";
+    case Aggregation::kLearned:
+      return "learned";
     case Aggregation::kWorstCaseNc:
       break;
   }
@@ -131,7 +190,118 @@ Aggregation ParseAggregation(const std::string& name) {
   if (name == "worst_nc") return Aggregation::kWorstCaseNc;
   if (name == "expected") return Aggregation::kExpected;
   if (name == "worst") return Aggregation::kWorstCase;
-  throw Error("selection: unknown aggregation '" + name + "' (known: worst_nc, worst, expected)");
+  if (name == "learned") return Aggregation::kLearned;
+  throw Error("selection: unknown aggregation '" + name + "' (known: worst_nc, worst, expected, learned)");
+}
+
+const std::vector<std::string>& SelectionFeatureNames() {
+  static const std::vector<std::string> names{
+      "worst_nc",    "mean_nc",       "worst_ttc",     "mean_ttc", "ep",          "min_ep",    "dac",
+      "ddc",         "comfort",       "expected_pdms", "own_pdms", "worst_score", "worst_gap", "progress_rel",
+      "consensus_m", "nc_fail_share", "cv_nc",         "cv_ttc",   "cv_pdms",     "kept_raw"};
+  return names;
+}
+
+void LinearSelector::Validate() const {
+  const std::vector<std::string>& names = SelectionFeatureNames();
+  if (features != names) {
+    std::string known;
+    for (const auto& n : names) known += (known.empty() ? "" : ", ") + n;
+    for (const auto& f : features)
+      if (std::find(names.begin(), names.end(), f) == names.end())
+        throw Error("selector: unknown feature '" + f + "' (this build's features, in order: " + known + ")");
+    throw Error("selector: the features must be exactly, in order: " + known + " (got " +
+                std::to_string(features.size()) + " names)");
+  }
+  const auto check = [&](const std::vector<double>& v, const char* field, bool positive) {
+    if (v.size() != names.size())
+      throw Error(std::string("selector: ") + field + ": " + std::to_string(v.size()) + " values for " +
+                  std::to_string(names.size()) + " features");
+    for (size_t k = 0; k < v.size(); ++k)
+      if (!std::isfinite(v[k]) || (positive && !(v[k] > 0.0)))
+        throw Error(std::string("selector: ") + field + "[" + std::to_string(k) + "] (" + names[k] + ") must be " +
+                    (positive ? "finite and positive" : "finite"));
+  };
+  check(mean, "mean", false);
+  check(scale, "scale", true);
+  check(weights, "weights", false);
+}
+
+double LinearSelector::Score(const std::vector<double>& f) const {
+  if (f.size() != weights.size())
+    throw Error("selector: " + std::to_string(f.size()) + " features for " + std::to_string(weights.size()) +
+                " weights");
+  double s = 0.0;
+  for (size_t k = 0; k < f.size(); ++k) s += weights[k] * (f[k] - mean[k]) / scale[k];
+  return s;
+}
+
+LinearSelector ParseSelector(const std::string& json_text, const std::string& where) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(json_text);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(where + ": not valid JSON (" + e.what() + ")");
+  }
+  if (!j.is_object() || j.value("schema", "") != "rewam.selector")
+    throw Error(where + ": not a selector file (schema must be \"rewam.selector\")");
+  if (!j.contains("version") || j["version"] != 1) throw Error(where + ": version must be 1");
+  LinearSelector sel;
+  try {
+    sel.features = j.at("features").get<std::vector<std::string>>();
+    sel.mean = j.at("mean").get<std::vector<double>>();
+    sel.scale = j.at("scale").get<std::vector<double>>();
+    sel.weights = j.at("weights").get<std::vector<double>>();
+    sel.description = j.value("fitted_on", "");
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(where + ": features, mean, scale and weights must be arrays of names / numbers (" + e.what() + ")");
+  }
+  try {
+    sel.Validate();
+  } catch (const Error& e) {
+    throw Error(where + ": " + e.what());
+  }
+  return sel;
+}
+
+LinearSelector LoadSelector(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::error_code ec;
+  if (!in || !std::filesystem::is_regular_file(path, ec))
+    throw Error("selector file '" + path + "' does not exist or cannot be read");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return ParseSelector(text.str(), path);
+}
+
+std::string CompanionSelectorPath(const std::string& model_path) {
+  std::filesystem::path p(model_path);
+  if (p.extension() == ".pt") p.replace_extension();
+  return p.string() + ".selector.json";
+}
+
+void ResolveSelection(const std::string& aggregation, const std::string& selector_path, const std::string& model_path,
+                      SelectionOptions* selection) {
+  if (aggregation != "auto" && aggregation != "learned") {
+    if (!selector_path.empty())
+      throw Error("selection: a selector file is used only by the learned aggregation (got aggregation '" +
+                  aggregation + "')");
+    selection->aggregation = ParseAggregation(aggregation);
+    selection->selector.reset();
+    return;
+  }
+  std::string path = selector_path.empty() ? CompanionSelectorPath(model_path) : selector_path;
+  std::error_code ec;
+  if (aggregation == "auto" && selector_path.empty() && !std::filesystem::exists(path, ec)) {
+    selection->aggregation = Aggregation::kWorstCase;
+    selection->selector.reset();
+    return;
+  }
+  if (selector_path.empty() && !std::filesystem::exists(path, ec))
+    throw Error("selection: the learned aggregation needs a selector: '" + path +
+                "' (the model's companion file) does not exist; give one with --selector");
+  selection->aggregation = Aggregation::kLearned;
+  selection->selector = std::make_shared<const LinearSelector>(LoadSelector(path));
 }
 
 void PlannerOptions::Validate() const {
@@ -149,6 +319,9 @@ void PlannerOptions::Validate() const {
     throw Error("planner options: noise scale must be in (0, 1] (got " + std::to_string(noise_scale) + ")");
   if (threads < 1) throw Error("planner options: threads must be >= 1 (got " + std::to_string(threads) + ")");
   if (!(time_budget_s > 0.0)) throw Error("planner options: the refinement time budget must be positive");
+  if (selection.aggregation == Aggregation::kLearned && !selection.selector)
+    throw Error("planner options: the learned aggregation needs a selector (rewam plan --selector FILE)");
+  if (selection.selector) selection.selector->Validate();
   if (solver != kNoRefinement) {
     try {
       (void)ParseBackend(solver);
@@ -347,14 +520,19 @@ PlannerResult Planner::Plan(const Scene& scene) const {
   for (int m : alternates)
     proposals.push_back(eval::SimulatePoses(present, inputs[static_cast<size_t>(m)].ego.Poses(), tracker));
   std::vector<CandidateScore> all(proposals.size() - 1);
-  const int worlds = M + (opt.selection.constant_velocity_world ? 1 : 0);
-  for (int w = 0; w < worlds; ++w) {
+  // Worlds 0..M-1 are the modes' predicted worlds; world M is the constant-velocity one, a world of the selection
+  // only with constant_velocity_world, always a source of features.
+  const bool cv_is_world = opt.selection.constant_velocity_world;
+  for (int w = 0; w <= M; ++w) {
     const Scene world = w < M ? world_scene(w) : PredictedWorld(present, {});
     const eval::Observation observation = eval::LogReplayObservation(world);
     const std::vector<eval::SubScores> s =
         eval::ScoreProposals(proposals, observation, present_eval.Map(), present_eval.GetCenterline().path,
                              opt.selection.pdms, {}, present.ego.vehicle);
-    for (size_t i = 0; i < all.size(); ++i) all[i].worlds.push_back({w, s[i + 1]});
+    for (size_t i = 0; i < all.size(); ++i) {
+      if (w == M) all[i].constant_velocity = s[i + 1];
+      if (w < M || cv_is_world) all[i].worlds.push_back({w, s[i + 1]});
+    }
   }
   for (size_t i = 0; i < all.size(); ++i) {
     CandidateScore& c = all[i];
@@ -378,7 +556,10 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     c.ddc = own.ddc;
     c.comfort = own.comfort;
     c.progress_m = own.progress;
-    const double ttc_term = opt.selection.aggregation == Aggregation::kWorstCase ? c.worst_ttc : c.mean_ttc;
+    // The learned rule ranks the final candidates below; the KeepRaw decisions it follows use the worst rule.
+    const bool worst_ttc =
+        opt.selection.aggregation == Aggregation::kWorstCase || opt.selection.aggregation == Aggregation::kLearned;
+    const double ttc_term = worst_ttc ? c.worst_ttc : c.mean_ttc;
     c.score = opt.selection.aggregation == Aggregation::kExpected
                   ? c.expected_pdms
                   : c.worst_nc * c.dac * (5.0 * ttc_term + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
@@ -396,6 +577,9 @@ PlannerResult Planner::Plan(const Scene& scene) const {
       r.kept_raw[m] = true;
     }
   }
+  SelectionFeatures(r.candidates, r.kept_raw, &r.scores);
+  if (opt.selection.aggregation == Aggregation::kLearned)
+    for (CandidateScore& c : r.scores) c.score = opt.selection.selector->Score(c.features);
   std::vector<int> order(static_cast<size_t>(M));
   for (int i = 0; i < M; ++i) order[static_cast<size_t>(i)] = i;
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) {

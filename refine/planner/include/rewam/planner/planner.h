@@ -14,8 +14,10 @@
 //                sample stays the candidate (kept_raw): refinement never makes a usable plan worse.
 //   5. select    every candidate ego plan is scored with the PDMS scorer (eval/pdms.h, ScoreProposals) in every
 //                mode's predicted world (a scene copy whose agents' futures are that mode's trajectories); the
-//                scores are aggregated over the worlds (SelectionRule below) and the best candidate is chosen, ties
-//                broken by model order.
+//                scores are aggregated over the worlds (Aggregation below) and the best candidate is chosen, ties
+//                broken by the expected PDMS, then model order. Every candidate is also scored in the
+//                constant-velocity world (every agent at its t = 0 velocity), which enters only the selection
+//                features (SelectionFeatureNames) unless SelectionOptions::constant_velocity_world makes it a world.
 // Thread safety: Plan is const and may be called concurrently on different scenes (it relies on Model::Plan being
 // safe to call concurrently, see model.h). Each call uses its own refiner solvers.
 #pragma once
@@ -41,7 +43,8 @@ inline constexpr const char* kNoRefinement = "none";
 enum class Aggregation {
   kWorstCaseNc,  // NC_i = min over worlds; TTC_i = mean; score = NC DAC (5 TTC + 5 EP + 2 C) / 12
   kExpected,     // score = mean over worlds of the PDMS in that world
-  kWorstCase     // NC_i and TTC_i = min over worlds; score = NC DAC (5 TTC + 5 EP + 2 C) / 12 (the default)
+  kWorstCase,    // NC_i and TTC_i = min over worlds; score = NC DAC (5 TTC + 5 EP + 2 C) / 12 (the default)
+  kLearned       // score = LinearSelector::Score of the candidate's features (SelectionOptions::selector)
 };
 [[nodiscard]] const char* ToString(Aggregation aggregation);
 [[nodiscard]] Aggregation ParseAggregation(const std::string& name);
@@ -56,6 +59,37 @@ enum class KeepRaw {
 [[nodiscard]] const char* ToString(KeepRaw keep);
 [[nodiscard]] KeepRaw ParseKeepRaw(const std::string& name);
 
+// The features of a candidate the learned selection ranks by, in this order (CandidateScore::features):
+//   worst_nc, mean_nc            NC over the predicted worlds: minimum, mean
+//   worst_ttc, mean_ttc          TTC over the predicted worlds: minimum, mean
+//   ep, min_ep                   EP over the predicted worlds: mean, minimum
+//   dac, ddc, comfort            in the candidate's own mode's world (world-independent)
+//   expected_pdms, own_pdms      PDMS: mean over the predicted worlds; in its own mode's world
+//   worst_score, worst_gap       the worst rule's score; it minus the highest worst-rule score of the candidates
+//   progress_rel                 progress (own world) / the largest progress of the candidates (0 when that is 0)
+//   consensus_m                  mean over the other candidates of the mean distance between their 8 poses (m)
+//   nc_fail_share                share of the predicted worlds with NC < 1
+//   cv_nc, cv_ttc, cv_pdms       in the constant-velocity world
+//   kept_raw                     1 when the candidate is its mode's raw sample (KeepRaw), else 0
+[[nodiscard]] const std::vector<std::string>& SelectionFeatureNames();
+
+// A linear ranker over the selection features: Score(f) = sum_k weights_k (f_k - mean_k) / scale_k. Fitted offline
+// to the logged-world PDMS of the candidates of a training split (scripts/fit_selector.py); the highest score wins.
+struct LinearSelector {
+  std::vector<std::string> features;  // must equal SelectionFeatureNames()
+  std::vector<double> mean, scale, weights;
+  std::string description;  // what it was fitted on (the file's "fitted_on")
+  // rewam::Error naming what is wrong: unknown or missing feature names, sizes, non-finite values, scale <= 0.
+  void Validate() const;
+  [[nodiscard]] double Score(const std::vector<double>& features) const;
+};
+// Reads a selector file (JSON: schema "rewam.selector", version 1, features, mean, scale, weights, fitted_on);
+// rewam::Error naming the file and the field otherwise.
+[[nodiscard]] LinearSelector ParseSelector(const std::string& json_text, const std::string& where = "selector");
+[[nodiscard]] LinearSelector LoadSelector(const std::string& path);
+// A model's selector ships next to it, fitted to that model's candidates: "<model path without .pt>.selector.json".
+[[nodiscard]] std::string CompanionSelectorPath(const std::string& model_path);
+
 struct SelectionOptions {
   Aggregation aggregation = Aggregation::kWorstCase;
   KeepRaw keep_raw = KeepRaw::kMetric;
@@ -69,7 +103,17 @@ struct SelectionOptions {
   // predictions that are wrong in a way the modes share.
   bool constant_velocity_world = false;
   eval::PdmsOptions pdms;  // the scorer's constants (v1.1 PDMS)
+  // Required by Aggregation::kLearned, which ranks the final candidates (after the KeepRaw decisions, made on the
+  // worst rule's scores) by it.
+  std::shared_ptr<const LinearSelector> selector;
 };
+
+// Sets selection->aggregation and ->selector from the names `rewam plan` and rewam.Planner take: "auto" is learned
+// with the model's companion selector when that file exists and worst otherwise; "learned" uses `selector_path`, or
+// the companion file when it is empty (rewam::Error naming the file when it is missing); the others are
+// ParseAggregation's. A non-empty `selector_path` with an aggregation other than auto or learned is an error.
+void ResolveSelection(const std::string& aggregation, const std::string& selector_path, const std::string& model_path,
+                      SelectionOptions* selection);
 
 struct PlannerOptions {
   int levels = -1;                   // K in 0..kMaxLevels; -1: the model's config
@@ -119,6 +163,8 @@ struct CandidateScore {
   double dac = 1.0, ddc = 1.0, ep = 1.0, comfort = 1.0;  // world-independent (own mode's world)
   double progress_m = 0.0;
   std::vector<WorldScore> worlds;
+  eval::SubScores constant_velocity;  // in the constant-velocity world
+  std::vector<double> features;       // SelectionFeatureNames() order
 };
 
 struct PlannerResult {
