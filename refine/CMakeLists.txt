@@ -5,6 +5,7 @@ add_library(rewam_refine
   src/formulation.cc
   src/refiner.cc
   src/refine_set.cc
+  src/swept_collision.cc
 )
 add_library(rewam::refine ALIAS rewam_refine)
 set_target_properties(rewam_refine PROPERTIES OUTPUT_NAME rewam_refine EXPORT_NAME refine)

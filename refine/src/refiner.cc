@@ -15,6 +15,7 @@
 #include "rewam/core/error.h"
 #include "rewam/core/eval/savgol.h"
 #include "rewam/core/eval/simulator.h"
+#include "swept_collision.h"
 
 namespace rewam::refine {
 
@@ -512,9 +513,69 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       }
     }
   };
+  // sampled[i][k]: obstacle i's box overlaps the ego's at sample k.
+  std::vector<std::vector<bool>> sampled(obstacles.size(), std::vector<bool>(static_cast<size_t>(n), false));
   overlaps(box_at, [&](int k, const Obstacle& ob) {
     Record(v[Check::kCollision], 1.0, k * kDt, "agent '" + ob.id + "'");
+    sampled[static_cast<size_t>(&ob - obstacles.data())][static_cast<size_t>(k)] = true;
   });
+  // Between the samples (continuous motion, swept_collision.h): the ego and each obstacle move from one
+  // sample to the next as their trajectories interpolate (position linear, heading linear the shorter way; an
+  // obstacle's own knots inside an interval split it). A contact during an interval whose end samples do not
+  // overlap (those are counted above) is a collision step at the interval's start. An obstacle whose path box stays
+  // clear of the ego's reach (its sample corners' bounding box, grown by how far a corner can leave the straight
+  // line between two samples while the box turns: rho dh^2 / 8, rho the corner's distance from the reference
+  // point) is not looked at; of the others, only the intervals SweptBoxesMayMeet cannot rule out reach SweptBoxesMeet.
+  if (o.swept_collision) {
+    const double offset = point_mass ? 0.0 : vehicle.RearAxleToCenter();
+    const double rho = std::hypot(std::abs(offset) + 0.5 * vehicle.length, 0.5 * vehicle.width);
+    Eigen::AlignedBox2d reach;
+    double turn = 0.0;
+    for (int k = 0; k < n; ++k) {
+      for (const Vec2& c : box_at(k).Corners()) reach.extend(c);
+      if (k + 1 < n) turn = std::max(turn, std::abs(AngleDiff(dense[k + 1].heading, dense[k].heading)));
+    }
+    const double bulge = rho * turn * turn / 8.0 + 1e-6;
+    reach.min() -= Vec2(bulge, bulge);
+    reach.max() += Vec2(bulge, bulge);
+    const auto ego_at = [&](double t) {  // the dense poses interpolated as Trajectory::PoseAt does
+      const int k = std::clamp(static_cast<int>(std::floor(t / kDt + 1e-9)), 0, n - 2);
+      const double f = std::clamp(t / kDt - k, 0.0, 1.0);
+      const Pose2& a = dense[static_cast<size_t>(k)];
+      const Pose2& b = dense[static_cast<size_t>(k + 1)];
+      return Pose2(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), InterpolateAngle(a.heading, b.heading, f));
+    };
+    std::vector<double> cuts;
+    for (size_t i = 0; i < obstacles.size(); ++i) {
+      const Obstacle& ob = obstacles[i];
+      if (ob.center.Empty()) continue;
+      Eigen::AlignedBox2d path;
+      for (const TrajectoryPoint& p : ob.center.Points()) path.extend(p.pose.Position());
+      const double half = 0.5 * std::hypot(ob.length, ob.width);
+      path.min() -= Vec2(half, half);
+      path.max() += Vec2(half, half);
+      if (!path.intersects(reach)) continue;
+      const double start = ob.center.StartTime(), end = ob.center.EndTime();
+      for (int k = 0; k + 1 < n; ++k) {
+        const double t0 = std::max(k * kDt, start), t1 = std::min((k + 1) * kDt, end);
+        if (t1 - t0 < 1e-9 || sampled[i][static_cast<size_t>(k)] || sampled[i][static_cast<size_t>(k + 1)]) continue;
+        cuts.assign({t0});
+        for (const TrajectoryPoint& p : ob.center.Points()) {
+          if (p.t > t0 + 1e-9 && p.t < t1 - 1e-9) cuts.push_back(p.t);
+        }
+        cuts.push_back(t1);
+        for (size_t c = 0; c + 1 < cuts.size(); ++c) {
+          const internal::SweptBox ego{ego_at(cuts[c]), ego_at(cuts[c + 1]), vehicle.length, vehicle.width, offset};
+          const internal::SweptBox other{ob.center.PoseAt(cuts[c]), ob.center.PoseAt(cuts[c + 1]), ob.length, ob.width,
+                                         0.0};
+          if (internal::SweptBoxesMayMeet(ego, other) && internal::SweptBoxesMeet(ego, other)) {
+            Record(v[Check::kCollision], 1.0, k * kDt, "agent '" + ob.id + "' between samples");
+            break;
+          }
+        }
+      }
+    }
+  }
   // NAVSIM comfort on the states directly.
   std::vector<eval::EgoState> states(n);
   for (int k = 0; k < n; ++k) {

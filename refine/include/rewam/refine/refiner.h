@@ -78,7 +78,19 @@
 //     the status: the metric check is what the score sees;
 //   - drivable area by corners (exact: eval::DrivableMap::InDrivable, as DAC), collisions by oriented boxes
 //     (exact: eval::BoxesIntersect on the boxes at every 0.1 s step from t = 0, an obstacle already overlapping at
-//     t = 0 included: the score counts it); the same two on the metric's simulation of the plan.
+//     t = 0 included: the score counts it); the same two on the metric's simulation of the plan (samples only, as
+//     the score);
+//   - collisions between the samples (RefineOptions::swept_collision): over each step [t_k, t_k+1] the ego's box and
+//     each obstacle's move as their trajectories interpolate (reference point linear: the rear axle, or a box's
+//     centre; heading linear the shorter way; an obstacle's own knots inside the step split it), and a contact at
+//     any instant (closed boxes, within 1.5e-6 m) when neither end sample overlaps is one more collision step, at
+//     t_k, `where` "agent '<id>' between samples". Decided by conservative advancement on separating axes
+//     (refine/src/swept_collision.h): with g the largest separating gap over the four edge normals n and
+//     mu = (v_ego - v_obs) . n + sum |dh| rho (v a reference point's displacement over the step, dh its turn, rho
+//     the farthest box point from it), no contact within g / mu of the step; steps the cheap bound rules out (the
+//     centres' closest approach, exact for straight-line centres, against the half-diagonals plus each turning
+//     centre's deviation |offset| dh^2 / 8) are not advanced. A bicycle roll-out's rear axle leaves the chord
+//     between two samples by at most a_lat dt^2 / 8.
 // Status: "feasible" only when every check above holds: hard limits, direct comfort, drivable area and
 // collisions of the trajectory, and comfort, drivable area and collisions of the metric's simulation. Otherwise
 // the best of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is
@@ -174,6 +186,9 @@ struct RefineOptions {
   double limit_tolerance = 1e-3;     // slack on the full bounds in the verification
   double dynamics_tolerance = 1e-4;  // m or rad, solver states vs roll-out
   bool metric_comfort = true;        // also run the PDMS pipeline comfort check (ego)
+  // Also check for collisions between the 0.1 s samples (the boxes' continuous motion from one sample to the next,
+  // see Verification below). false: at the samples only, as before issue 26 (for comparisons; not for use).
+  bool swept_collision = true;
   // false: the enforced input is verified (and offered as RefineResult::enforced) only when the refined result
   // fails, since only GuardWithMetric reads it there; RefineSet sets this for agents, which no guard sees.
   bool offer_enforced = true;
