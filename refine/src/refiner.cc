@@ -545,7 +545,6 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       const Pose2& b = dense[static_cast<size_t>(k + 1)];
       return Pose2(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), InterpolateAngle(a.heading, b.heading, f));
     };
-    std::vector<double> cuts;
     for (size_t i = 0; i < obstacles.size(); ++i) {
       const Obstacle& ob = obstacles[i];
       if (ob.center.Empty()) continue;
@@ -556,22 +555,30 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       path.max() += Vec2(half, half);
       if (!path.intersects(reach)) continue;
       const double start = ob.center.StartTime(), end = ob.center.EndTime();
+      const std::vector<TrajectoryPoint>& knots = ob.center.Points();
+      size_t next = 0;  // the first knot after the current step's start
+      Pose2 pose_end = ob.center.PoseAt(std::max(0.0, start));
       for (int k = 0; k + 1 < n; ++k) {
         const double t0 = std::max(k * kDt, start), t1 = std::min((k + 1) * kDt, end);
+        const Pose2 pose_start = pose_end;
+        if (t1 > t0) pose_end = ob.center.PoseAt(t1);
         if (t1 - t0 < 1e-9 || sampled[i][static_cast<size_t>(k)] || sampled[i][static_cast<size_t>(k + 1)]) continue;
-        cuts.assign({t0});
-        for (const TrajectoryPoint& p : ob.center.Points()) {
-          if (p.t > t0 + 1e-9 && p.t < t1 - 1e-9) cuts.push_back(p.t);
-        }
-        cuts.push_back(t1);
-        for (size_t c = 0; c + 1 < cuts.size(); ++c) {
-          const internal::SweptBox ego{ego_at(cuts[c]), ego_at(cuts[c + 1]), vehicle.length, vehicle.width, offset};
-          const internal::SweptBox other{ob.center.PoseAt(cuts[c]), ob.center.PoseAt(cuts[c + 1]), ob.length, ob.width,
-                                         0.0};
+        while (next < knots.size() && knots[next].t <= t0 + 1e-9) ++next;
+        Pose2 from = k * kDt >= start ? pose_start : ob.center.PoseAt(t0);
+        double from_t = t0;
+        for (size_t j = next;; ++j) {
+          const bool last = j >= knots.size() || knots[j].t >= t1 - 1e-9;
+          const double to_t = last ? t1 : knots[j].t;
+          const Pose2 to = last ? pose_end : knots[j].pose;
+          const internal::SweptBox ego{ego_at(from_t), ego_at(to_t), vehicle.length, vehicle.width, offset};
+          const internal::SweptBox other{from, to, ob.length, ob.width, 0.0};
           if (internal::SweptBoxesMayMeet(ego, other) && internal::SweptBoxesMeet(ego, other)) {
             Record(v[Check::kCollision], 1.0, k * kDt, "agent '" + ob.id + "' between samples");
             break;
           }
+          if (last) break;
+          from = to;
+          from_t = to_t;
         }
       }
     }
