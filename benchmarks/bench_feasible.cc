@@ -11,14 +11,22 @@
 //                                                seconds / budget, the count over budget + 10%, deadline hits, and
 //                                                the calling thread's CPU time over the budget (p50 / p99: what
 //                                                the call cost without the machine's other load).
+//   bench_feasible verify N [ROUNDS]            the cost of the collision check between samples (issue 26): N
+//                                                perturbed inputs (as `property` makes them) and their Ceres
+//                                                refinements, each verified ROUNDS times (default 5) with
+//                                                RefineOptions::swept_collision off and on, interleaved; prints the
+//                                                median and p95 thread CPU time per Verify call of each and of their
+//                                                difference per trajectory, and how many trajectories the check
+//                                                between samples found colliding that the samples did not.
 // Scenes: the real sample (data/ngsim-sample, three recordings) and the synthetic sample (data/synthetic), with a
 // copy of every 6th scene that has a vehicle overlapping the ego at t = 0. Run with `nice -n 10` and say the load.
 #include <algorithm>
 #include <chrono>
-#include <ctime>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <iostream>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -110,10 +118,87 @@ int Deadlines(const std::deque<PropertyScene>& scenes, int n, double budget, con
 
 }  // namespace
 
+// One trajectory to verify: its 41 dense poses (and the model's states and controls for a refined one).
+struct VerifyCase {
+  const PropertyScene* scene = nullptr;
+  std::vector<Pose2> dense, metric;
+  std::vector<BicycleState> states;
+  std::vector<BicycleControl> controls;
+};
+
+int VerifyCost(const std::deque<PropertyScene>& scenes, int n, int rounds) {
+  std::vector<VerifyCase> cases;
+  RefineOptions refine;
+  refine.backend = Backend::kCeres;
+  for (int i = 0; i < n; ++i) {
+    const PropertyScene& s = scenes[static_cast<size_t>(i) % scenes.size()];
+    const int kind = (i + i / static_cast<int>(scenes.size())) % 8;
+    std::mt19937_64 rng(1000003ULL + static_cast<std::uint64_t>(i));
+    const std::vector<Pose2> poses = Perturb(s, kind, rng);
+    RefineResult as_input;
+    as_input.resampled = poses;
+    cases.push_back({&s, ReturnedPoses(as_input, s.initial), poses, {}, {}});
+    RefineInput input;
+    input.trajectory = Trajectory::FromPoses(poses, kNavsimInterval, kNavsimInterval);
+    input.initial = s.initial;
+    input.vehicle = s.scene.ego.vehicle;
+    input.obstacles = s.obstacles;
+    const RefineResult r = RefineTrajectory(input, &s.context, refine);
+    if (r.states.size() == static_cast<size_t>(kSteps + 1) && r.controls.size() == static_cast<size_t>(kSteps)) {
+      VerifyCase c{&s, {}, r.resampled, r.states, r.controls};
+      for (const BicycleState& b : r.states) c.dense.push_back(b.Pose());
+      cases.push_back(std::move(c));
+    }
+  }
+  RefineOptions off, on;
+  off.swept_collision = false;
+  on.swept_collision = true;
+  std::vector<double> t_off, t_on, t_diff;
+  int found = 0, found_steps = 0;
+  for (int round = 0; round < rounds; ++round) {
+    for (const VerifyCase& c : cases) {
+      const PropertyScene& s = *c.scene;
+      const bool model = !c.states.empty();
+      double cpu_off = 0.0, cpu_on = 0.0;
+      Verification v_off, v_on;
+      for (int order = 0; order < 2; ++order) {  // alternate which runs first
+        const bool first_on = ((round + order) % 2) == 1;
+        const RefineOptions& o = first_on ? on : off;
+        const double t0 = ThreadCpuSeconds();
+        Verification v = Verify(c.dense, s.initial, s.scene.ego.vehicle, false, s.obstacles, &s.context, c.metric, o,
+                                model ? &c.states : nullptr, model ? &c.controls : nullptr);
+        const double dt = ThreadCpuSeconds() - t0;
+        (first_on ? cpu_on : cpu_off) = dt;
+        (first_on ? v_on : v_off) = std::move(v);
+      }
+      t_off.push_back(cpu_off);
+      t_on.push_back(cpu_on);
+      t_diff.push_back(cpu_on - cpu_off);
+      if (round == 0 && v_on[Check::kCollision].steps > v_off[Check::kCollision].steps) {
+        ++found;
+        found_steps += v_on[Check::kCollision].steps - v_off[Check::kCollision].steps;
+      }
+    }
+  }
+  std::printf(
+      "verify: %zu trajectories (%d inputs and their Ceres refinements), %d rounds, thread CPU per Verify call\n",
+      cases.size(), n, rounds);
+  std::printf("  samples only (swept_collision off): median %.1f us, p95 %.1f us\n", 1e6 * Quantile(t_off, 0.5),
+              1e6 * Quantile(t_off, 0.95));
+  std::printf("  with the check between samples:     median %.1f us, p95 %.1f us\n", 1e6 * Quantile(t_on, 0.5),
+              1e6 * Quantile(t_on, 0.95));
+  std::printf("  difference per call (on - off):     median %.1f us, p95 %.1f us\n", 1e6 * Quantile(t_diff, 0.5),
+              1e6 * Quantile(t_diff, 0.95));
+  std::printf("  trajectories with collisions only between samples: %d (%d more collision steps)\n", found,
+              found_steps);
+  return 0;
+}
+
 int main(int argc, char** argv) {
   try {
     if (argc < 3) {
-      std::cerr << "usage: bench_feasible property N [BACKEND ...] | deadlines N BUDGET [BACKEND ...]\n";
+      std::cerr << "usage: bench_feasible property N [BACKEND ...] | deadlines N BUDGET [BACKEND ...] | verify N "
+                   "[ROUNDS]\n";
       return 2;
     }
     const std::string mode = argv[1];
@@ -135,6 +220,11 @@ int main(int argc, char** argv) {
       std::vector<std::string> backends(argv + 4, argv + argc);
       if (backends.empty()) backends = BackendNames();
       return Deadlines(scenes, n, budget, backends);
+    }
+    if (mode == "verify") {
+      const int rounds = argc >= 4 ? std::atoi(argv[3]) : 5;
+      if (rounds < 1) throw Error("ROUNDS must be a positive count");
+      return VerifyCost(scenes, n, rounds);
     }
     std::cerr << "bench_feasible: unknown mode '" << mode << "'\n";
     return 2;
