@@ -187,7 +187,7 @@ struct RefineOptions {
   double dynamics_tolerance = 1e-4;  // m or rad, solver states vs roll-out
   bool metric_comfort = true;        // also run the PDMS pipeline comfort check (ego)
   // Also check for collisions between the 0.1 s samples (the boxes' continuous motion from one sample to the next,
-  // see Verification below). false: at the samples only, as before issue 26 (for comparisons; not for use).
+  // the Verification paragraph above). false: at the samples only, as before issue 26 (for comparisons only).
   bool swept_collision = true;
   // false: the enforced input is verified (and offered as RefineResult::enforced) only when the refined result
   // fails, since only GuardWithMetric reads it there; RefineSet sets this for agents, which no guard sees.
