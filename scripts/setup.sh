@@ -12,7 +12,7 @@ build_dir="${REWAM_BUILD_DIR:-$here/build}"
 
 packages=(
   build-essential cmake ninja-build ccache pkg-config git
-  libeigen3-dev libceres-dev coinor-libipopt-dev libnlopt-dev libnlopt-cxx-dev libfcl-dev
+  libeigen3-dev libceres-dev coinor-libipopt-dev libnlopt-dev libnlopt-cxx-dev
   libtorch-dev libgloo-dev libzip-dev zlib1g-dev libopenblas0-serial
   libboost-dev libpugixml-dev nlohmann-json3-dev libcli11-dev
   libgtest-dev libgmock-dev googletest libbenchmark-dev
