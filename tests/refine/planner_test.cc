@@ -191,6 +191,16 @@ TEST(Planner, AggregationsScoreByTheirFormulas) {
   EXPECT_THROW((void)ParseAggregation("best"), Error);
 }
 
+// What f throws as rewam::Error ("no error" when it does not throw).
+std::string ErrorMessage(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return std::string(e.what());
+  }
+  return std::string("no error");
+}
+
 // A selector with one weight on one feature and zero elsewhere.
 std::shared_ptr<const LinearSelector> OneFeature(const std::string& name, double weight) {
   LinearSelector sel;
@@ -260,17 +270,9 @@ TEST(Planner, LearnedSelectionRanksByTheSelectorsFeatures) {
 }
 
 TEST(Planner, SelectorFilesAreCheckedFieldByField) {
-  const auto message = [](const std::function<void()>& f) {
-    try {
-      f();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
   PlannerOptions o = Options("none");
   o.selection.aggregation = Aggregation::kLearned;
-  EXPECT_NE(message([&] { o.Validate(); }).find("needs a selector"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("needs a selector"), std::string::npos);
   EXPECT_EQ(std::string(ToString(ParseAggregation("learned"))), "learned");
   nlohmann::json j{
       {"schema", "rewam.selector"}, {"version", 1}, {"features", SelectionFeatureNames()}, {"fitted_on", "test"}};
@@ -281,22 +283,22 @@ TEST(Planner, SelectorFilesAreCheckedFieldByField) {
   EXPECT_EQ(ParseSelector(j.dump(), "s.json").description, "test");
   auto bad = j;
   bad["schema"] = "rewam.model";
-  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("s.json: not a selector"),
+  EXPECT_NE(ErrorMessage([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("s.json: not a selector"),
             std::string::npos);
   bad = j;
   bad["features"][3] = "speed";
-  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("unknown feature 'speed'"),
+  EXPECT_NE(ErrorMessage([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("unknown feature 'speed'"),
             std::string::npos);
   bad = j;
   bad["scale"][2] = 0.0;
-  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("scale[2] (worst_ttc)"),
+  EXPECT_NE(ErrorMessage([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("scale[2] (worst_ttc)"),
             std::string::npos);
   bad = j;
   bad["weights"] = std::vector<double>(n - 1, 0.5);
-  EXPECT_NE(message([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("weights: " + std::to_string(n - 1)),
+  EXPECT_NE(ErrorMessage([&] { (void)ParseSelector(bad.dump(), "s.json"); }).find("weights: " + std::to_string(n - 1)),
             std::string::npos);
-  EXPECT_NE(message([&] { (void)ParseSelector("{", "s.json"); }).find("s.json: not valid JSON"), std::string::npos);
-  EXPECT_NE(message([&] { (void)LoadSelector("/nonexistent/selector.json"); }).find("/nonexistent/selector.json"),
+  EXPECT_NE(ErrorMessage([&] { (void)ParseSelector("{", "s.json"); }).find("s.json: not valid JSON"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { (void)LoadSelector("/nonexistent/selector.json"); }).find("/nonexistent/selector.json"),
             std::string::npos);
 
   // The companion file of a model, and how the names resolve against it.
@@ -309,8 +311,8 @@ TEST(Planner, SelectorFilesAreCheckedFieldByField) {
   ResolveSelection("auto", "", model, &sel);  // no companion: worst
   EXPECT_EQ(sel.aggregation, Aggregation::kWorstCase);
   EXPECT_FALSE(sel.selector);
-  EXPECT_NE(message([&] { ResolveSelection("learned", "", model, &sel); }).find("m.selector.json"), std::string::npos);
-  EXPECT_NE(message([&] { ResolveSelection("worst", model, model, &sel); }).find("only by the learned"),
+  EXPECT_NE(ErrorMessage([&] { ResolveSelection("learned", "", model, &sel); }).find("m.selector.json"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { ResolveSelection("worst", model, model, &sel); }).find("only by the learned"),
             std::string::npos);
   {
     std::ofstream f(CompanionSelectorPath(model));
@@ -393,35 +395,27 @@ TEST(Planner, ConcurrentScenesGiveTheSequentialResults) {
 }
 
 TEST(Planner, BadInputNamesWhatIsWrong) {
-  const auto message = [](const std::function<void()>& f) {
-    try {
-      f();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
   PlannerOptions o = Options("lbfgs");
-  EXPECT_NE(message([&] { o.Validate(); }).find("unknown solver 'lbfgs'"), std::string::npos);
-  EXPECT_NE(message([&] { o.Validate(); }).find("none"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("unknown solver 'lbfgs'"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("none"), std::string::npos);
   o = Options("none");
   o.levels = 6;
-  EXPECT_NE(message([&] { o.Validate(); }).find("levels must be in 0..5"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("levels must be in 0..5"), std::string::npos);
   o.levels = 2;
   o.modes = 0;
-  EXPECT_NE(message([&] { o.Validate(); }).find("modes"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("modes"), std::string::npos);
   o.modes = 2;
   o.intermediate_flow_steps = 0;
-  EXPECT_NE(message([&] { o.Validate(); }).find("intermediate flow steps"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("intermediate flow steps"), std::string::npos);
   o.intermediate_flow_steps = -1;
   o.noise_scale = 1.5;
-  EXPECT_NE(message([&] { o.Validate(); }).find("noise scale"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("noise scale"), std::string::npos);
   o.noise_scale = 1.0;
-  EXPECT_NE(message([&] { Planner p("/nonexistent/model.pt"); }).find("/nonexistent/model.pt"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { Planner p("/nonexistent/model.pt"); }).find("/nonexistent/model.pt"), std::string::npos);
   Scene s = Scenes(1).front();
   s.ego.history.clear();
   const Planner planner(TinyModel(), Options("none"));
-  EXPECT_NE(message([&] { (void)planner.Plan(s); }).find("ego.history"), std::string::npos);
+  EXPECT_NE(ErrorMessage([&] { (void)planner.Plan(s); }).find("ego.history"), std::string::npos);
 }
 
 TEST(PredictedWorld, PredictionsAndConstantVelocityTo5Seconds) {
