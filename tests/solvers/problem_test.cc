@@ -229,6 +229,58 @@ TEST(Problem, GaussNewtonHessianIsJacobianTransposeJacobian) {
 // A linear constraint of 40 inputs (more than automatic differentiation's second order allows): its values and
 // Jacobian are A x and A, it adds no Hessian entries (so a long row leaves the pattern banded), the problem
 // stays second order, and Append clones it.
+// A chain of products and sines, and a constant output (a run-time-size dual without derivative entries).
+struct Chain {
+  int n;
+  template <typename T>
+  bool operator()(const T* x, T* out) const {
+    using std::sin;
+    T acc = 0.0 * x[0] + 0.5;  // a constant with derivatives (DynamicAutoDiffTerm's rule)
+    for (int i = 0; i < n; ++i) {
+      acc = 0.3 * acc + sin(x[i]) * x[(i + 1) % n] + 1.0;
+      out[i] = acc * acc;
+    }
+    out[n] = T(2.0);  // a constant output: zero derivatives
+    return true;
+  }
+};
+
+TEST(Problem, DynamicTermsMatchFixedOnesAndFiniteDifferences) {
+  constexpr int kN = 7;
+  Problem fixed, dynamic, inline_dynamic;
+  for (Problem* p : {&fixed, &dynamic, &inline_dynamic}) (void)p->AddVariables("x", kN, -kInfinity, kInfinity, 0.2);
+  const VariableBlock x{0, kN};
+  fixed.AddResidual<kN, kN + 1>("chain", Chain{kN}, {x});
+  fixed.AddConstraint<kN, kN + 1>("c", Chain{kN}, {x}, -10.0, 10.0);
+  dynamic.AddDynamicResidual("chain", Chain{kN}, {x}, kN + 1);
+  dynamic.AddDynamicConstraint("c", Chain{kN}, {x}, Eigen::VectorXd::Constant(kN + 1, -10.0),
+                               Eigen::VectorXd::Constant(kN + 1, 10.0));
+  using Inline = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 16, 1>;
+  inline_dynamic.AddDynamicResidual<Inline>("chain", Chain{kN}, {x}, kN + 1);
+  inline_dynamic.AddDynamicConstraint<Inline>("c", Chain{kN}, {x}, Eigen::VectorXd::Constant(kN + 1, -10.0),
+                                              Eigen::VectorXd::Constant(kN + 1, 10.0));
+  EXPECT_FALSE(dynamic.has_second_order());
+  Eigen::VectorXd at(kN);
+  for (int i = 0; i < kN; ++i) at[i] = 0.3 * std::sin(1.7 * i) + 0.1;
+  double cf = 0, cd = 0, ci = 0;
+  Eigen::VectorXd gf(kN), gd(kN), gi(kN);
+  ASSERT_TRUE(fixed.EvalCostGradient(at.data(), &cf, gf.data()));
+  ASSERT_TRUE(dynamic.EvalCostGradient(at.data(), &cd, gd.data()));
+  ASSERT_TRUE(inline_dynamic.EvalCostGradient(at.data(), &ci, gi.data()));
+  EXPECT_EQ(cf, cd);
+  EXPECT_EQ(cf, ci);
+  EXPECT_LE((gf - gd).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LE((gf - gi).cwiseAbs().maxCoeff(), 1e-12);
+  std::vector<double> jf(fixed.jacobian_rows().size()), jd(dynamic.jacobian_rows().size());
+  ASSERT_EQ(jf.size(), jd.size());
+  ASSERT_TRUE(fixed.EvalConstraintJacobian(at.data(), nullptr, jf.data()));
+  ASSERT_TRUE(dynamic.EvalConstraintJacobian(at.data(), nullptr, jd.data()));
+  for (size_t e = 0; e < jf.size(); ++e) EXPECT_NEAR(jf[e], jd[e], 1e-12) << e;
+  const DerivativeCheck check = CheckDerivatives(inline_dynamic, at, 1e-6);
+  EXPECT_LT(check.gradient_error, 1e-6) << check.worst;
+  EXPECT_LT(check.jacobian_error, 1e-6) << check.worst;
+}
+
 TEST(Problem, LinearConstraintHasAConstantJacobianAndNoHessianEntries) {
   Problem p;
   const VariableBlock x = p.AddVariables("x", 41);

@@ -185,6 +185,46 @@ class AutoDiffTerm final : public TermEvaluator {
   Functor f_;
 };
 
+// A term whose input and output counts are known only at run time (N, M > 0): first derivatives only, from
+// forward-mode dual numbers whose derivative vector has N entries (Der: a dynamic-size Eigen column vector,
+// optionally with a fixed capacity, Eigen::Matrix<double, Eigen::Dynamic, 1, 0, Max, 1>, which keeps the duals
+// off the heap). Slower per operation than AutoDiffTerm; for problems whose size is an option. A constant T(v) has
+// no derivative entries, and Eigen's AutoDiffScalar does not resize one inside an expression of sized ones: a
+// functor builds constants that enter expressions from an input (0.0 * x[0] + v) or with zero derivatives
+// (T(v, Der::Zero(N))); a constant output is fine (its Jacobian row is 0).
+template <typename Functor, typename Der = Eigen::VectorXd>
+class DynamicAutoDiffTerm final : public TermEvaluator {
+ public:
+  DynamicAutoDiffTerm(Functor f, int n, int m) : f_(std::move(f)), n_(n), m_(m) {}
+  [[nodiscard]] int num_inputs() const override { return n_; }
+  [[nodiscard]] int num_outputs() const override { return m_; }
+  [[nodiscard]] bool has_second_order() const override { return false; }
+  [[nodiscard]] std::unique_ptr<TermEvaluator> Clone() const override {
+    return std::make_unique<DynamicAutoDiffTerm>(*this);
+  }
+  [[nodiscard]] bool Evaluate(const double* x, double* values, double* jacobian, double* hessians) const override {
+    if (hessians != nullptr) return false;
+    if (jacobian == nullptr) return static_cast<bool>(f_(x, values));
+    using Jet = Eigen::AutoDiffScalar<Der>;
+    std::vector<Jet> in(static_cast<std::size_t>(n_)), out(static_cast<std::size_t>(m_));
+    for (int i = 0; i < n_; ++i) in[static_cast<std::size_t>(i)] = Jet(x[i], n_, i);
+    for (int k = 0; k < m_; ++k) out[static_cast<std::size_t>(k)] = Jet(0.0, Der::Zero(n_));
+    if (!static_cast<bool>(f_(in.data(), out.data()))) return false;
+    for (int k = 0; k < m_; ++k) {
+      const Jet& o = out[static_cast<std::size_t>(k)];
+      values[k] = o.value();
+      // A constant output has no derivative entries.
+      const bool has = o.derivatives().size() == n_;
+      for (int i = 0; i < n_; ++i) jacobian[k * n_ + i] = has ? o.derivatives()(i) : 0.0;
+    }
+    return true;
+  }
+
+ private:
+  Functor f_;
+  int n_ = 0, m_ = 0;
+};
+
 }  // namespace internal
 
 // One term as the problem stores it (a read-only view for backends and tools).
@@ -255,6 +295,25 @@ class Problem {
                                Eigen::VectorXd::Constant(M, upper));
   }
 
+  // The same with N (the inputs' total size) and M known only at run time (DynamicAutoDiffTerm: first
+  // derivatives only; Der as there).
+  template <typename Der = Eigen::VectorXd, typename Functor>
+  int AddDynamicResidual(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs,
+                         int num_outputs) {
+    return AddTerm(
+        TermKind::kResidual, name,
+        std::make_unique<internal::DynamicAutoDiffTerm<Functor, Der>>(std::move(f), InputSize(inputs), num_outputs),
+        inputs, Eigen::VectorXd(), Eigen::VectorXd());
+  }
+  template <typename Der = Eigen::VectorXd, typename Functor>
+  int AddDynamicConstraint(const std::string& name, Functor f, const std::vector<VariableBlock>& inputs,
+                           const Eigen::VectorXd& lower, const Eigen::VectorXd& upper) {
+    return AddTerm(TermKind::kConstraint, name,
+                   std::make_unique<internal::DynamicAutoDiffTerm<Functor, Der>>(std::move(f), InputSize(inputs),
+                                                                                 static_cast<int>(lower.size())),
+                   inputs, lower, upper);
+  }
+
   // lower <= A x_S <= upper, a linear constraint of M = A.rows() rows on N = A.cols() inputs (any N: no
   // automatic differentiation, constant Jacobian, and no Hessian entries, so a long dense row adds nothing to
   // the Hessian's pattern). Throws rewam::Error on a non-finite A or as AddConstraint.
@@ -308,6 +367,11 @@ class Problem {
   [[nodiscard]] Violation EvalViolation(const double* x) const;
 
  private:
+  static int InputSize(const std::vector<VariableBlock>& inputs) {
+    int n = 0;
+    for (const VariableBlock& b : inputs) n += b.size;
+    return n;
+  }
   int AddTerm(TermKind kind, const std::string& name, std::unique_ptr<internal::TermEvaluator> evaluator,
               const std::vector<VariableBlock>& inputs, const Eigen::VectorXd& lower,
               const Eigen::VectorXd& upper);
