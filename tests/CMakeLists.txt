@@ -99,6 +99,11 @@ target_include_directories(rewam_refine_tests PRIVATE ${PROJECT_SOURCE_DIR}/refi
 target_link_libraries(rewam_refine_tests PRIVATE rewam::refine GTest::gtest_main rewam_warnings)
 target_compile_definitions(rewam_refine_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(rewam_refine_tests DISCOVERY_TIMEOUT 60)
+# The refiner on other grids than NAVSIM's (issue 26).
+add_executable(rewam_horizon_tests refine/horizon_test.cc)
+target_include_directories(rewam_horizon_tests PRIVATE ${PROJECT_SOURCE_DIR}/refine/src)
+target_link_libraries(rewam_horizon_tests PRIVATE rewam::refine GTest::gtest_main rewam_warnings)
+gtest_discover_tests(rewam_horizon_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 # The property test of the refiner's verdict against an independent checker (issue 28; the long run is
 # benchmarks/bench_feasible.cc).
 add_executable(rewam_feasibility_tests refine/feasibility_property_test.cc)

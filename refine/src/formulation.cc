@@ -1,17 +1,18 @@
 #include "formulation.h"
 
+#include <Eigen/QR>
 #include <algorithm>
 #include <atomic>
-#include <cstdint>
 #include <cmath>
+#include <cstdint>
+#include <sstream>
 #include <type_traits>
-#include <Eigen/QR>
 #include <unsupported/Eigen/AutoDiff>
 
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
-#include "rewam/core/vehicle.h"
 #include "rewam/core/eval/savgol.h"
+#include "rewam/core/vehicle.h"
 
 namespace rewam::refine::internal {
 namespace {
@@ -26,8 +27,8 @@ double ValueOf(const Eigen::AutoDiffScalar<D>& x) {
 }
 
 template <typename T>
-void Rk4(const T* s, const T* u, double L, T* next) {
-  KinematicBicycleRk4(s, u, L, kDt, next);
+void Rk4(const T* s, const T* u, double L, double dt, T* next) {
+  KinematicBicycleRk4(s, u, L, dt, next);
 }
 
 // Yaw acceleration and lateral jerk of state s under control u (continuous time).
@@ -43,22 +44,22 @@ void YawAccelLatJerk(const T* s, const T* u, double L, T* yaw_accel, T* lat_jerk
 
 struct DynamicsFirst {  // inputs (u_0, s_1)
   std::array<double, 5> s0;
-  double L;
+  double L, dt;
   template <typename T>
   bool operator()(const T* x, T* c) const {
     const T s[5] = {T(s0[0]), T(s0[1]), T(s0[2]), T(s0[3]), T(s0[4])};
     T next[5];
-    Rk4(s, x, L, next);
+    Rk4(s, x, L, dt, next);
     for (int i = 0; i < 5; ++i) c[i] = x[2 + i] - next[i];
     return true;
   }
 };
 struct Dynamics {  // inputs (s_k, u_k, s_{k+1})
-  double L;
+  double L, dt;
   template <typename T>
   bool operator()(const T* x, T* c) const {
     T next[5];
-    Rk4(x, x + 5, L, next);
+    Rk4(x, x + 5, L, dt, next);
     for (int i = 0; i < 5; ++i) c[i] = x[7 + i] - next[i];
     return true;
   }
@@ -66,13 +67,13 @@ struct Dynamics {  // inputs (s_k, u_k, s_{k+1})
 // Rows: lon jerk (a_k - a_{k-1}) / dt, yaw accel, jerk^2 = j_lon^2 + j_lat^2 at (s_k, u_k).
 struct RateLimitsFirst {  // inputs (u_0); s_0 and a_{-1} constant
   std::array<double, 5> s0;
-  double a_prev, L;
+  double a_prev, L, dt;
   template <typename T>
   bool operator()(const T* u, T* c) const {
     const T s[5] = {T(s0[0]), T(s0[1]), T(s0[2]), T(s0[3]), T(s0[4])};
     T ya, jl;
     YawAccelLatJerk(s, u, L, &ya, &jl);
-    const T jlon = (u[0] - a_prev) / kDt;
+    const T jlon = (u[0] - a_prev) / dt;
     c[0] = jlon;
     c[1] = ya;
     c[2] = jlon * jlon + jl * jl;
@@ -80,12 +81,12 @@ struct RateLimitsFirst {  // inputs (u_0); s_0 and a_{-1} constant
   }
 };
 struct RateLimits {  // inputs (s_k, u_{k-1}, u_k)
-  double L;
+  double L, dt;
   template <typename T>
   bool operator()(const T* x, T* c) const {
     T ya, jl;
     YawAccelLatJerk(x, x + 7, L, &ya, &jl);
-    const T jlon = (x[7] - x[5]) / kDt;
+    const T jlon = (x[7] - x[5]) / dt;
     c[0] = jlon;
     c[1] = ya;
     c[2] = jlon * jlon + jl * jl;
@@ -241,8 +242,8 @@ ClearanceRows ClearanceOf(const Obstacle& ob, const Discs& ego, const std::vecto
     return cs;
   };
   if (ob.center.StartTime() <= 1e-9 && MinDiscDistance(s0.data(), ego_offsets, centres_at(0.0)) < need) return out;
-  for (int k = 1; k <= kSteps; ++k) {
-    const double t = k * kDt;
+  for (int k = 1; k <= o.steps; ++k) {
+    const double t = k * o.step;
     if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
     const std::vector<Vec2> cs = centres_at(t);
     const Pose2& r = dense_ref[static_cast<size_t>(k)];
@@ -324,18 +325,18 @@ struct Effort {  // inputs u_k
   }
 };
 struct JerkCost {  // inputs a_{k-1}, a_k
-  double w;
+  double w, dt;
   template <typename T>
   bool operator()(const T* a, T* r) const {
-    r[0] = w * (a[1] - a[0]) / kDt;
+    r[0] = w * (a[1] - a[0]) / dt;
     return true;
   }
 };
 struct JerkCostFirst {  // inputs a_0
-  double w, a_prev;
+  double w, a_prev, dt;
   template <typename T>
   bool operator()(const T* a, T* r) const {
-    r[0] = w * (a[0] - a_prev) / kDt;
+    r[0] = w * (a[0] - a_prev) / dt;
     return true;
   }
 };
@@ -361,6 +362,8 @@ struct ShootingSetup {
   int ratio = 1;  // steps per control knot (1: the controls themselves are the variables)
   int num_theta = 2 * kSteps;
   std::uint64_t id = 0;  // unique per formulation (copies of its terms share it): the roll-out cache key
+  int steps = kSteps;    // K, the options' grid
+  double dt = kDt;
 };
 
 std::uint64_t NextShootingId() {
@@ -372,8 +375,8 @@ std::uint64_t NextShootingId() {
 // (u_k = (1 - f) theta_j + f theta_{j+1}, j = k / ratio, f = (k % ratio) / ratio); a copy when ratio is 1.
 template <typename T>
 std::vector<T> KnotControls(const ShootingSetup& z, const T* theta) {
-  std::vector<T> u(2 * kSteps);
-  for (int k = 0; k < kSteps; ++k) {
+  std::vector<T> u(static_cast<size_t>(2 * z.steps));
+  for (int k = 0; k < z.steps; ++k) {
     const int j = k / z.ratio;
     const double f = static_cast<double>(k % z.ratio) / z.ratio;
     for (int i = 0; i < 2; ++i) {
@@ -384,11 +387,29 @@ std::vector<T> KnotControls(const ShootingSetup& z, const T* theta) {
   return u;
 }
 
+// The constant v as a T: with zero derivatives of the size of `like`'s for dual numbers of run-time size (whose
+// T(v) has none, and Eigen's AutoDiffScalar does not always resize such a constant when it meets an expression of
+// sized ones), T(v) otherwise.
+template <typename T>
+struct IsRunTimeSized : std::false_type {};
+template <typename D>
+struct IsRunTimeSized<Eigen::AutoDiffScalar<D>> : std::bool_constant<D::RowsAtCompileTime == Eigen::Dynamic> {};
+template <typename T>
+T ConstantLike(double v, const T& like) {
+  if constexpr (IsRunTimeSized<T>::value) {
+    using Der = typename T::DerType;
+    return T(v, Der::Zero(like.derivatives().size()));
+  } else {
+    (void)like;
+    return T(v);
+  }
+}
+
 template <typename T>
 std::vector<T> ShootingRollOut(const ShootingSetup& z, const T* u) {
-  std::vector<T> s(5 * (kSteps + 1));
-  for (int i = 0; i < 5; ++i) s[static_cast<size_t>(i)] = T(z.s0[static_cast<size_t>(i)]);
-  for (int k = 0; k < kSteps; ++k) Rk4(s.data() + 5 * k, u + 2 * k, z.L, s.data() + 5 * (k + 1));
+  std::vector<T> s(static_cast<size_t>(5 * (z.steps + 1)));
+  for (int i = 0; i < 5; ++i) s[static_cast<size_t>(i)] = ConstantLike(z.s0[static_cast<size_t>(i)], u[0]);
+  for (int k = 0; k < z.steps; ++k) Rk4(s.data() + 5 * k, u + 2 * k, z.L, z.dt, s.data() + 5 * (k + 1));
   return s;
 }
 
@@ -418,10 +439,12 @@ const RolledOut<T>& RollOutKnots(const ShootingSetup& z, const T* theta) {
   return cache;
 }
 
-// The cost residuals of the shooting problem. Their number is fixed at compile time (AutoDiffTerm), so the
-// functor is made for at most kTrack input timestamps (8, a NAVSIM plan, or 40) and with or without the lead rows:
-// rows that would always be 0 cost Ceres a Jacobian row each (the 40-timestamp form with lead rows has 321, the
-// 8-timestamp one without 185).
+// The cost residuals of the shooting problem: `track` input timestamps (3 rows each, 4 with the lead rows), the
+// progress row and 4 rows per step. On NAVSIM's grid their number is fixed at compile time (AutoDiffTerm), so the
+// functor is made for at most track = 8 (a NAVSIM plan) or 40 input timestamps, the rows past the input's count 0,
+// and with or without the lead rows: rows that would always be 0 cost Ceres a Jacobian row each (the 40-timestamp
+// form with lead rows has 321, the 8-timestamp one without 185). On any other grid (DynamicAutoDiffTerm) track is
+// the input's count.
 struct ShootingCostData {
   ShootingSetup z;
   std::vector<int> k0;
@@ -430,10 +453,11 @@ struct ShootingCostData {
   Pose2 end;
   RefineWeights w;
 };
-template <int kTrack, bool kLead>
 struct ShootingCost {
-  static constexpr int kRows = kTrack * (kLead ? 4 : 3) + 1 + 2 * kSteps + kSteps + kSteps;
+  static constexpr int Rows(int track, bool lead, int steps) { return track * (lead ? 4 : 3) + 1 + 4 * steps; }
   ShootingCostData d;
+  int track = 0;
+  bool lead = false;
   template <typename T>
   bool operator()(const T* theta, T* r) const {
     const ShootingSetup& z = d.z;
@@ -442,9 +466,10 @@ struct ShootingCost {
     const T* u = ro.u.data();
     const std::vector<T>& s = ro.s;
     int row = 0;
-    for (size_t i = 0; i < static_cast<size_t>(kTrack); ++i) {
+    const int K = z.steps;
+    for (size_t i = 0; i < static_cast<size_t>(track); ++i) {
       if (i < d.ref.size()) {
-        const int a = d.k0[i], b = std::min(d.k0[i] + 1, kSteps);
+        const int a = d.k0[i], b = std::min(d.k0[i] + 1, K);
         const double f = d.frac[i];
         T v[3];
         for (int j = 0; j < 3; ++j) {
@@ -452,22 +477,22 @@ struct ShootingCost {
           const double target = j == 0 ? d.ref[i].x : j == 1 ? d.ref[i].y : d.ref[i].heading;
           r[row++] = (j < 2 ? w.position : w.heading) * (v[j] - target);
         }
-        if (kLead) r[row++] = LeadRow(v[0], v[1], d.ref[i], w.lead);
+        if (lead) r[row++] = LeadRow(v[0], v[1], d.ref[i], w.lead);
       } else {
-        for (int j = 0; j < (kLead ? 4 : 3); ++j) r[row++] = 0.0 * u[0];
+        for (int j = 0; j < (lead ? 4 : 3); ++j) r[row++] = 0.0 * u[0];
       }
     }
-    const T along = (s[5 * kSteps] - d.end.x) * std::cos(d.end.heading) +
-                    (s[5 * kSteps + 1] - d.end.y) * std::sin(d.end.heading);
+    const T along = (s[static_cast<size_t>(5 * K)] - d.end.x) * std::cos(d.end.heading) +
+                    (s[static_cast<size_t>(5 * K + 1)] - d.end.y) * std::sin(d.end.heading);
     r[row++] = ValueOf(along) < 0.0 ? T(w.progress * along) : T(0.0 * along);
-    for (int k = 0; k < kSteps; ++k) {
+    for (int k = 0; k < K; ++k) {
       r[row++] = w.accel * u[2 * k];
       r[row++] = w.steering_rate * u[2 * k + 1];
     }
-    for (int k = 0; k < kSteps; ++k) {
-      r[row++] = w.jerk * (k == 0 ? T((u[0] - z.a_prev) / kDt) : T((u[2 * k] - u[2 * k - 2]) / kDt));
+    for (int k = 0; k < K; ++k) {
+      r[row++] = w.jerk * (k == 0 ? T((u[0] - z.a_prev) / z.dt) : T((u[2 * k] - u[2 * k - 2]) / z.dt));
     }
-    for (int k = 0; k < kSteps; ++k) {
+    for (int k = 0; k < K; ++k) {
       T ya, jl;
       YawAccelLatJerk(s.data() + 5 * k, u + 2 * k, z.L, &ya, &jl);
       r[row++] = w.yaw_accel * ya;
@@ -477,13 +502,14 @@ struct ShootingCost {
 };
 template <int kN, int kTrack, bool kLead>
 void AddShootingCost(solvers::Problem& p, const ShootingCostData& data, const solvers::VariableBlock& controls) {
-  p.AddResidual<kN, ShootingCost<kTrack, kLead>::kRows>("shooting_cost", ShootingCost<kTrack, kLead>{data},
-                                                         {controls});
+  p.AddResidual<kN, ShootingCost::Rows(kTrack, kLead, kSteps)>("shooting_cost", ShootingCost{data, kTrack, kLead},
+                                                               {controls});
 }
 
-constexpr int kShootLimitRows = 7 * kSteps + 3;
+// Rows: 7 per step and the 3 accel-fit values.
+constexpr int ShootLimitRows(int steps) { return 7 * steps + 3; }
 // Rows per step: lat accel, yaw rate, v, steering (states 1..K); lon jerk, yaw accel, jerk^2 (controls
-// 0..K-1); then the three SG(41, 2) accel-fit values.
+// 0..K-1); then the three SG(K + 1, 2) accel-fit values.
 struct ShootingLimits {
   ShootingSetup z;
   std::array<std::vector<double>, 3> sg;
@@ -494,7 +520,8 @@ struct ShootingLimits {
     const T* u = ro.u.data();
     const std::vector<T>& s = ro.s;
     int row = 0;
-    for (int k = 1; k <= kSteps; ++k) {
+    const int K = z.steps;
+    for (int k = 1; k <= K; ++k) {
       const T* sk = s.data() + 5 * k;
       const T kappa = tan(sk[4]) / z.L;
       c[row++] = sk[3] * sk[3] * kappa;
@@ -502,17 +529,17 @@ struct ShootingLimits {
       c[row++] = sk[3];
       c[row++] = sk[4];
     }
-    for (int k = 0; k < kSteps; ++k) {
+    for (int k = 0; k < K; ++k) {
       T ya, jl;
       YawAccelLatJerk(s.data() + 5 * k, u + 2 * k, z.L, &ya, &jl);
-      const T jlon = k == 0 ? T((u[0] - z.a_prev) / kDt) : T((u[2 * k] - u[2 * k - 2]) / kDt);
+      const T jlon = k == 0 ? T((u[0] - z.a_prev) / z.dt) : T((u[2 * k] - u[2 * k - 2]) / z.dt);
       c[row++] = jlon;
       c[row++] = ya;
       c[row++] = jlon * jlon + jl * jl;
     }
     for (int q = 0; q < 3; ++q) {
       T acc = 0.0 * u[0];
-      for (int k = 0; k < kSteps; ++k) acc += sg[static_cast<size_t>(q)][static_cast<size_t>(k)] * u[2 * k];
+      for (int k = 0; k < K; ++k) acc += sg[static_cast<size_t>(q)][static_cast<size_t>(k)] * u[2 * k];
       c[row++] = acc;
     }
     return true;
@@ -526,7 +553,7 @@ struct ShootingCorners {
   bool operator()(const T* theta, T* c) const {
     const RolledOut<T>& ro = RollOutKnots(z, theta);
     const std::vector<T>& s = ro.s;
-    for (int k = 1; k <= kSteps; ++k) {
+    for (int k = 1; k <= z.steps; ++k) {
       if (!corners(s.data() + 5 * k, c + 4 * (k - 1))) return false;
     }
     return true;
@@ -570,33 +597,39 @@ Discs DiscCover(double length, double width, bool point) {
   return d;
 }
 
-Reference MakeReference(const Trajectory& trajectory, const InitialState& initial) {
+Reference MakeReference(const Trajectory& trajectory, const InitialState& initial, const RefineOptions& options) {
   Reference ref;
   std::vector<double> headings = {initial.pose.heading};
+  const double horizon = options.steps * options.step;
   for (const auto& p : trajectory.Points()) {
-    if (p.t <= 1e-9 || p.t > kSteps * kDt + 1e-9) continue;
+    if (p.t <= 1e-9 || p.t > horizon + 1e-9) continue;
     ref.t.push_back(p.t);
     ref.poses.push_back(p.pose);
     headings.push_back(p.pose.heading);
   }
-  if (ref.t.size() < 2)
-    throw Error("refine: trajectory '" + std::string("input") + "' needs at least 2 poses in (0, 4] s");
+  if (ref.t.size() < 2) {
+    std::ostringstream os;
+    os << "refine: trajectory 'input' needs at least 2 poses in (0, " << horizon << "] s (the horizon, "
+       << options.steps << " steps x " << options.step << " s)";
+    throw Error(os.str());
+  }
   const std::vector<double> unwrapped = UnwrapAngles(headings);
   for (size_t i = 0; i < ref.poses.size(); ++i) ref.poses[i].heading = unwrapped[i + 1];
   return ref;
 }
 
-std::vector<Pose2> DenseReference(const Reference& ref, const InitialState& initial) {
+std::vector<Pose2> DenseReference(const Reference& ref, const InitialState& initial, const RefineOptions& options) {
+  const int K = options.steps;
   std::vector<double> t = {0.0};
   std::vector<Pose2> p = {initial.pose};
   for (size_t i = 0; i < ref.t.size(); ++i) {
     t.push_back(ref.t[i]);
     p.push_back(ref.poses[i]);
   }
-  std::vector<Pose2> dense(kSteps + 1);
+  std::vector<Pose2> dense(static_cast<size_t>(K + 1));
   size_t seg = 0;
-  for (int k = 0; k <= kSteps; ++k) {
-    const double tk = k * kDt;
+  for (int k = 0; k <= K; ++k) {
+    const double tk = k * options.step;
     if (tk >= t.back()) {
       // Beyond the last pose: continue at the last segment's velocity (keeps the plan's progress).
       const size_t n = t.size();
@@ -614,15 +647,15 @@ std::vector<Pose2> DenseReference(const Reference& ref, const InitialState& init
   return dense;
 }
 
-std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector<BicycleControl>& u,
-                                  double wheel_base) {
+std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector<BicycleControl>& u, double wheel_base,
+                                  double dt) {
   std::vector<BicycleState> states(u.size() + 1);
   double s[5] = {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering};
   states[0] = {s[0], s[1], s[2], s[3], s[4]};
   for (size_t k = 0; k < u.size(); ++k) {
     const double c[2] = {u[k].acceleration, u[k].steering_rate};
     double next[5];
-    Rk4(s, c, wheel_base, next);
+    Rk4(s, c, wheel_base, dt, next);
     for (int i = 0; i < 5; ++i) s[i] = next[i];
     states[k + 1] = {s[0], s[1], s[2], s[3], s[4]};
   }
@@ -664,25 +697,27 @@ double SteeringBound(double v, double L, const VehicleParameters& vehicle, const
 std::vector<BicycleControl> Track(const std::vector<Pose2>* dense, const InitialState& initial,
                                   const VehicleParameters& vehicle, const RefineOptions& o) {
   const double L = vehicle.wheel_base, m = o.margin;
-  std::vector<BicycleControl> u(kSteps);
+  const int K = o.steps;
+  const double dt = o.step;
+  std::vector<BicycleControl> u(static_cast<size_t>(K));
   double s[5] = {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering};
   double a_prev = Clamp(initial.acceleration, o.limits.lon_accel_min * m, o.limits.lon_accel_max * m);
-  const double jmax = o.limits.lon_jerk * m * kDt * 0.95;
-  for (int k = 0; k < kSteps; ++k) {
+  const double jmax = o.limits.lon_jerk * m * dt * 0.95;
+  for (int k = 0; k < K; ++k) {
     double a_des = 0.0, delta_des = 0.0;
     if (dense != nullptr) {
       const auto& d = *dense;
       const auto speed_at = [&](int i) {
-        i = std::clamp(i, 0, kSteps - 1);
-        return std::hypot(d[i + 1].x - d[i].x, d[i + 1].y - d[i].y) / kDt;
+        i = std::clamp(i, 0, K - 1);
+        return std::hypot(d[i + 1].x - d[i].x, d[i + 1].y - d[i].y) / dt;
       };
       const double v_ref = speed_at(k + 1);
-      const double a_ff = (speed_at(k + 2) - speed_at(k)) / (2 * kDt);
+      const double a_ff = (speed_at(k + 2) - speed_at(k)) / (2 * dt);
       a_des = a_ff + 1.5 * (v_ref - s[3]);
       // Pure pursuit on the reference at a look-ahead of max(4 m, 1 s) ahead of the matching step.
       const double ld = std::max(4.0, s[3] * 1.0);
-      int target = std::min(k + 1, kSteps);
-      while (target < kSteps && std::hypot(d[target].x - s[0], d[target].y - s[1]) < ld) ++target;
+      int target = std::min(k + 1, K);
+      while (target < K && std::hypot(d[target].x - s[0], d[target].y - s[1]) < ld) ++target;
       const double dx = d[target].x - s[0], dy = d[target].y - s[1];
       const double dist = std::hypot(dx, dy);
       if (dist > 0.5 && s[3] > 0.1) {
@@ -698,15 +733,15 @@ std::vector<BicycleControl> Track(const std::vector<Pose2>* dense, const Initial
     double a = Clamp(a_des, o.limits.lon_accel_min * m, o.limits.lon_accel_max * m);
     a = Clamp(a, a_prev - jmax, a_prev + jmax);
     // never drive backwards: the speed after the step stays >= 0 (a braking command fades out near a stop)
-    if (s[3] + a * kDt < 0.0) a = std::max(-s[3] / kDt, a_prev - jmax);
-    const double bound = SteeringBound(std::max(s[3] + a * kDt, 0.0), L, vehicle, o);
+    if (s[3] + a * dt < 0.0) a = std::max(-s[3] / dt, a_prev - jmax);
+    const double bound = SteeringBound(std::max(s[3] + a * dt, 0.0), L, vehicle, o);
     delta_des = Clamp(delta_des, -bound, bound);
-    double dd = (delta_des - s[4]) / kDt * 0.6;
+    double dd = (delta_des - s[4]) / dt * 0.6;
     dd = ClampSteeringRate(dd, s, a, L, o);
     u[k] = {a, dd};
     const double c[2] = {a, dd};
     double next[5];
-    Rk4(s, c, L, next);
+    Rk4(s, c, L, dt, next);
     if (next[3] < 0.0) next[3] = 0.0;  // numerical guard only; a was chosen to avoid it
     for (int i = 0; i < 5; ++i) s[i] = next[i];
     a_prev = a;
@@ -731,12 +766,15 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
                              const RefineOptions& o) {
   const double L = vehicle.wheel_base, m = o.margin;
   const Limits& lim = o.limits;
+  const int K = o.steps;  // the options' grid
+  const double dt = o.step;
   Formulation f;
+  f.steps = K;
   solvers::Problem& p = f.problem;
-  const std::vector<BicycleState> guess = RollOut(initial, x0, L);
-  Eigen::VectorXd s_init(5 * kSteps), s_lo(5 * kSteps), s_up(5 * kSteps);
+  const std::vector<BicycleState> guess = RollOut(initial, x0, L, dt);
+  Eigen::VectorXd s_init(5 * K), s_lo(5 * K), s_up(5 * K);
   const double steer_max = m * vehicle.max_steering;
-  for (int k = 0; k < kSteps; ++k) {
+  for (int k = 0; k < K; ++k) {
     const BicycleState& g = guess[k + 1];
     s_init.segment<5>(5 * k) << g.x, g.y, g.heading, std::max(g.v, 0.0),
         Clamp(g.steering, -steer_max, steer_max);
@@ -744,8 +782,8 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
     s_up.segment<5>(5 * k) << kInfinity, kInfinity, kInfinity, kInfinity, steer_max;
   }
   f.states = p.AddVariables("state", s_init, s_lo, s_up);
-  Eigen::VectorXd u_init(2 * kSteps), u_lo(2 * kSteps), u_up(2 * kSteps);
-  for (int k = 0; k < kSteps; ++k) {
+  Eigen::VectorXd u_init(2 * K), u_lo(2 * K), u_up(2 * K);
+  for (int k = 0; k < K; ++k) {
     u_lo.segment<2>(2 * k) << lim.lon_accel_min * m, -o.steering_rate_limit;
     u_up.segment<2>(2 * k) << lim.lon_accel_max * m, o.steering_rate_limit;
     u_init.segment<2>(2 * k) << Clamp(x0[k].acceleration, u_lo(2 * k), u_up(2 * k)),
@@ -760,40 +798,40 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   const auto name = [](const char* base, int k) { return std::string(base) + "_" + std::to_string(k); };
 
   // Dynamics.
-  p.AddConstraint<7, 5>("dynamics_0", DynamicsFirst{s0, L}, {control(0), state(1)}, 0.0, 0.0);
-  for (int k = 1; k < kSteps; ++k) {
-    p.AddConstraint<12, 5>(name("dynamics", k), Dynamics{L}, {state(k), control(k), state(k + 1)}, 0.0, 0.0);
+  p.AddConstraint<7, 5>("dynamics_0", DynamicsFirst{s0, L, dt}, {control(0), state(1)}, 0.0, 0.0);
+  for (int k = 1; k < K; ++k) {
+    p.AddConstraint<12, 5>(name("dynamics", k), Dynamics{L, dt}, {state(k), control(k), state(k + 1)}, 0.0, 0.0);
   }
   // Rate limits (lon jerk, yaw accel, jerk^2) at control k.
   const double jerk2 = (lim.jerk * m) * (lim.jerk * m);
   const Eigen::Vector3d rl_lo(-lim.lon_jerk * m, -lim.yaw_accel * m, -kInfinity);
   const Eigen::Vector3d rl_up(lim.lon_jerk * m, lim.yaw_accel * m, jerk2);
-  p.AddConstraint<2, 3>("rate_limits_0", RateLimitsFirst{s0, initial.acceleration, L}, {control(0)}, rl_lo,
-                        rl_up);
-  for (int k = 1; k < kSteps; ++k) {
-    p.AddConstraint<9, 3>(name("rate_limits", k), RateLimits{L}, {state(k), control(k - 1), control(k)},
-                          rl_lo, rl_up);
+  p.AddConstraint<2, 3>("rate_limits_0", RateLimitsFirst{s0, initial.acceleration, L, dt}, {control(0)}, rl_lo, rl_up);
+  for (int k = 1; k < K; ++k) {
+    p.AddConstraint<9, 3>(name("rate_limits", k), RateLimits{L, dt}, {state(k), control(k - 1), control(k)}, rl_lo,
+                          rl_up);
   }
   // State limits (lateral accel, yaw rate) at states 1..K.
-  for (int k = 1; k <= kSteps; ++k) {
+  for (int k = 1; k <= K; ++k) {
     p.AddConstraint<2, 2>(name("state_limits", k), StateLimits{L}, {state(k).Segment(3, 2)},
                           Eigen::Vector2d(-lim.lat_accel * m, -lim.yaw_rate * m),
                           Eigen::Vector2d(lim.lat_accel * m, lim.yaw_rate * m));
   }
-  // NAVSIM's longitudinal-acceleration check fits one quadratic to all 41 samples (SG(41, 2), comfort.h),
-  // which can overshoot pointwise bounds at the ends: bound the fitted values at t = 0, 2 and 4 s too. The
-  // samples are (a_0, ..., a_39, a_39) as the verification reads them: each fitted value is linear in the 40
-  // accelerations, one dense linear row (no Hessian entries; its 40 Jacobian entries are constant).
+  // NAVSIM's longitudinal-acceleration check fits one quadratic to all K + 1 samples (SG(K + 1, 2), comfort.h; 41
+  // on NAVSIM's grid), which can overshoot pointwise bounds at the ends: bound the fitted values at the start, the
+  // middle (step K / 2) and the end too. The samples are (a_0, ..., a_{K-1}, a_{K-1}) as the verification reads
+  // them: each fitted value is linear in the K accelerations, one dense linear row (no Hessian entries; its K
+  // Jacobian entries are constant).
   {
-    const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
-    const int fit_rows[3] = {0, kSteps / 2, kSteps};
-    Eigen::MatrixXd a(3, kSteps);
+    const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(K + 1, {K + 1, 2, 0, 1.0});
+    const int fit_rows[3] = {0, K / 2, K};
+    Eigen::MatrixXd a(3, K);
     for (int q = 0; q < 3; ++q) {
-      for (int k = 0; k < kSteps; ++k) a(q, k) = S(fit_rows[q], k);
-      a(q, kSteps - 1) += S(fit_rows[q], kSteps);
+      for (int k = 0; k < K; ++k) a(q, k) = S(fit_rows[q], k);
+      a(q, K - 1) += S(fit_rows[q], K);
     }
     std::vector<VariableBlock> accelerations;
-    for (int k = 0; k < kSteps; ++k) accelerations.push_back(u.Element(2 * k));
+    for (int k = 0; k < K; ++k) accelerations.push_back(u.Element(2 * k));
     p.AddLinearConstraint("sg_accel_fit", a, accelerations,
                           Eigen::Vector3d::Constant(lim.lon_accel_min * m),
                           Eigen::Vector3d::Constant(lim.lon_accel_max * m));
@@ -806,14 +844,14 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
     (void)corners(x0s, c0);
     double lower = o.drivable_margin;
     for (double c : c0) lower = std::min(lower, c - 0.05);
-    for (int k = 1; k <= kSteps; ++k) {
+    for (int k = 1; k <= K; ++k) {
       p.AddConstraint<3, 4>(name("drivable", k), corners, {state(k).Segment(0, 3)}, lower, kInfinity);
     }
   }
   // Clearance to obstacles.
   std::vector<double> ego_offsets;
   const Discs ego = EgoDiscs(vehicle, &ego_offsets);
-  const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
+  const std::vector<Pose2> dense_ref = DenseReference(ref, initial, o);
   for (const Obstacle& ob : obstacles) {
     const ClearanceRows cl = ClearanceOf(ob, ego, ego_offsets, s0, dense_ref, o);
     f.screened_pairs += cl.screened;
@@ -825,32 +863,32 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   // Costs.
   const RefineWeights& w = o.weights;
   for (size_t i = 0; i < ref.t.size(); ++i) {
-    const double kf = ref.t[i] / kDt;
+    const double kf = ref.t[i] / dt;
     const int k0 = static_cast<int>(std::floor(kf + 1e-9));
     const double frac = kf - k0;
     if (frac < 1e-6 && k0 >= 1) {
       p.AddResidual<3, 4>(name("position", static_cast<int>(i)),
                           TrackPoint{ref.poses[i], w.position, w.heading, w.lead}, {state(k0).Segment(0, 3)});
-    } else if (k0 >= 1 && k0 < kSteps) {
+    } else if (k0 >= 1 && k0 < K) {
       p.AddResidual<6, 4>(name("position", static_cast<int>(i)),
                           TrackBetween{ref.poses[i], frac, w.position, w.heading, w.lead},
                           {state(k0).Segment(0, 3), state(k0 + 1).Segment(0, 3)});
     } else {
-      const int k = std::clamp(static_cast<int>(std::lround(kf)), 1, kSteps);
+      const int k = std::clamp(static_cast<int>(std::lround(kf)), 1, K);
       p.AddResidual<3, 4>(name("position", static_cast<int>(i)),
                           TrackPoint{ref.poses[i], w.position, w.heading, w.lead}, {state(k).Segment(0, 3)});
     }
     f.cost_groups.push_back("tracking");
   }
-  p.AddResidual<2, 1>("progress", Progress{dense_ref[kSteps], w.progress}, {state(kSteps).Segment(0, 2)});
+  p.AddResidual<2, 1>("progress", Progress{dense_ref[K], w.progress}, {state(K).Segment(0, 2)});
   f.cost_groups.push_back("progress");
-  for (int k = 0; k < kSteps; ++k) {
+  for (int k = 0; k < K; ++k) {
     p.AddResidual<2, 2>(name("effort", k), Effort{w.accel, w.steering_rate}, {control(k)});
     f.cost_groups.push_back("effort");
     if (k == 0) {
-      p.AddResidual<1, 1>("jerk_0", JerkCostFirst{w.jerk, initial.acceleration}, {u.Element(0)});
+      p.AddResidual<1, 1>("jerk_0", JerkCostFirst{w.jerk, initial.acceleration, dt}, {u.Element(0)});
     } else {
-      p.AddResidual<2, 1>(name("jerk", k), JerkCost{w.jerk}, {u.Element(2 * (k - 1)), u.Element(2 * k)});
+      p.AddResidual<2, 1>(name("jerk", k), JerkCost{w.jerk, dt}, {u.Element(2 * (k - 1)), u.Element(2 * k)});
     }
     f.cost_groups.push_back("jerk");
     if (k >= 1) {
@@ -861,20 +899,27 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   return f;
 }
 
-int KnotRatio(double interval) {
-  const int ratio = static_cast<int>(std::lround(interval / kDt));
-  if (!(ratio == 1 || ratio == 5) || std::abs(ratio * kDt - interval) > 1e-9) {
-    throw Error("refine options: shooting_knot_interval must be 0.1 or 0.5 s");
+int KnotRatio(const RefineOptions& o) {
+  const double interval = o.shooting_knot_interval;
+  const double r = interval / o.step;
+  const int ratio = std::isfinite(r) && r >= 0.5 && r <= o.steps + 0.5 ? static_cast<int>(std::lround(r)) : 0;
+  if (ratio < 1 || std::abs(ratio * o.step - interval) > 1e-9) {
+    std::ostringstream os;
+    os << "refine options: shooting_knot_interval must be a whole multiple of step (" << o.step
+       << " s), at most the horizon (" << o.steps << " steps); got " << interval << " s";
+    throw Error(os.str());
   }
   return ratio;
 }
 
+int KnotCount(int steps, int ratio) { return ratio == 1 ? steps : (steps + ratio - 1) / ratio + 1; }
+
 namespace {
 // Row k of the interpolation matrix P (u = P theta per channel): the weights of knots j and j + 1.
-Eigen::MatrixXd KnotMatrix(int ratio) {
-  const int knots = ratio == 1 ? kSteps : kSteps / ratio + 1;
-  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(kSteps, knots);
-  for (int k = 0; k < kSteps; ++k) {
+Eigen::MatrixXd KnotMatrix(int steps, int ratio) {
+  const int knots = KnotCount(steps, ratio);
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(steps, knots);
+  for (int k = 0; k < steps; ++k) {
     const int j = k / ratio;
     const double f = static_cast<double>(k % ratio) / ratio;
     P(k, j) += 1.0 - f;
@@ -885,10 +930,12 @@ Eigen::MatrixXd KnotMatrix(int ratio) {
 }  // namespace
 
 Eigen::VectorXd FitKnots(const std::vector<BicycleControl>& u, int ratio) {
-  if (u.size() != static_cast<size_t>(kSteps)) throw Error("FitKnots: needs 40 controls");
-  const Eigen::MatrixXd P = KnotMatrix(ratio);
-  Eigen::MatrixXd U(kSteps, 2);
-  for (int k = 0; k < kSteps; ++k) U.row(k) << u[static_cast<size_t>(k)].acceleration, u[static_cast<size_t>(k)].steering_rate;
+  if (u.empty() || ratio < 1) throw Error("FitKnots: needs controls and a ratio >= 1");
+  const int steps = static_cast<int>(u.size());
+  const Eigen::MatrixXd P = KnotMatrix(steps, ratio);
+  Eigen::MatrixXd U(steps, 2);
+  for (int k = 0; k < steps; ++k)
+    U.row(k) << u[static_cast<size_t>(k)].acceleration, u[static_cast<size_t>(k)].steering_rate;
   const Eigen::MatrixXd theta = P.colPivHouseholderQr().solve(U);  // least squares (exact when ratio is 1)
   Eigen::VectorXd x(2 * P.cols());
   for (int j = 0; j < P.cols(); ++j) x.segment<2>(2 * j) = theta.row(j).transpose();
@@ -897,12 +944,12 @@ Eigen::VectorXd FitKnots(const std::vector<BicycleControl>& u, int ratio) {
 
 std::vector<BicycleControl> SolutionControls(const Formulation& f, const Eigen::VectorXd& x) {
   const int ratio = f.shooting ? f.knot_ratio : 1;
-  const Eigen::MatrixXd P = KnotMatrix(ratio);
+  const Eigen::MatrixXd P = KnotMatrix(f.steps, ratio);
   if (f.controls.size != 2 * P.cols() || x.size() < f.controls.offset + f.controls.size) {
     throw Error("SolutionControls: x does not match the formulation");
   }
-  std::vector<BicycleControl> u(kSteps);
-  for (int k = 0; k < kSteps; ++k) {
+  std::vector<BicycleControl> u(static_cast<size_t>(f.steps));
+  for (int k = 0; k < f.steps; ++k) {
     double a = 0.0, d = 0.0;
     for (int j = 0; j < P.cols(); ++j) {
       if (P(k, j) == 0.0) continue;
@@ -914,73 +961,111 @@ std::vector<BicycleControl> SolutionControls(const Formulation& f, const Eigen::
   return u;
 }
 
-template <int kN>
+namespace {
+constexpr int kInlineDuals = 64;  // knot variables up to which the run-time-size duals stay off the heap
+
+// Adds one term on the knot variables: with sizes fixed at compile time (AutoDiffTerm) when kN > 0 (NAVSIM's grid),
+// with sizes known at run time (DynamicAutoDiffTerm, derivative type Der) when kN is 0 (any other grid).
+template <int kN, int kM, typename Der, typename F>
+void AddShootingResidual(solvers::Problem& p, const std::string& name, F f, const VariableBlock& controls, int rows) {
+  if constexpr (kN > 0) {
+    p.AddResidual<kN, kM>(name, std::move(f), {controls});
+  } else {
+    p.AddDynamicResidual<Der>(name, std::move(f), {controls}, rows);
+  }
+}
+template <int kN, int kM, typename Der, typename F>
+void AddShootingConstraint(solvers::Problem& p, const std::string& name, F f, const VariableBlock& controls,
+                           const Eigen::VectorXd& lo, const Eigen::VectorXd& up) {
+  if constexpr (kN > 0) {
+    p.AddConstraint<kN, kM>(name, std::move(f), {controls}, lo, up);
+  } else {
+    p.AddDynamicConstraint<Der>(name, std::move(f), {controls}, lo, up);
+  }
+}
+
+// kN: the number of knot variables when fixed at compile time (NAVSIM's grid), 0 for any other grid (Der: the dual
+// numbers' derivative type there).
+template <int kN, typename Der = Eigen::VectorXd>
 Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial, const VehicleParameters& vehicle,
                               const std::vector<Obstacle>& obstacles, const DrivableField* field,
                               const std::vector<BicycleControl>& x0, const RefineOptions& o, int ratio) {
+  constexpr bool kFixed = kN > 0;
+  const int K = o.steps;
+  if (kFixed && K != kSteps) throw Error("BuildShootingImpl: fixed sizes need NAVSIM's grid");
+  const int n = kFixed ? kN : 2 * KnotCount(K, ratio);
   const double L = vehicle.wheel_base, m = o.margin;
   const Limits& lim = o.limits;
   Formulation f;
   f.shooting = true;
   f.knot_ratio = ratio;
+  f.steps = K;
   solvers::Problem& p = f.problem;
   const Eigen::VectorXd u_init = FitKnots(x0, ratio);
-  Eigen::VectorXd u_lo(kN), u_up(kN);
-  for (int j = 0; j < kN / 2; ++j) {
+  Eigen::VectorXd u_lo(n), u_up(n);
+  for (int j = 0; j < n / 2; ++j) {
     u_lo.segment<2>(2 * j) << lim.lon_accel_min * m, -o.steering_rate_limit;
     u_up.segment<2>(2 * j) << lim.lon_accel_max * m, o.steering_rate_limit;
   }
   f.controls = p.AddVariables("control", u_init.cwiseMax(u_lo).cwiseMin(u_up), u_lo, u_up);
-  const ShootingSetup z{
-      {initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering},
-      L,
-      initial.acceleration,
-      ratio,
-      kN,
-      NextShootingId()};
+  const ShootingSetup z{{initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering},
+                        L,
+                        initial.acceleration,
+                        ratio,
+                        n,
+                        NextShootingId(),
+                        K,
+                        o.step};
   ShootingCostData cost;
   cost.z = z;
   cost.w = o.weights;
-  for (size_t i = 0; i < ref.t.size() && i < static_cast<size_t>(kSteps); ++i) {
-    const double kf = ref.t[i] / kDt;
+  // (On NAVSIM's grid at most 40 input timestamps are tracked: the fixed-size functor's rows.)
+  for (size_t i = 0; i < ref.t.size() && (!kFixed || i < static_cast<size_t>(kSteps)); ++i) {
+    const double kf = ref.t[i] / o.step;
     int k0 = static_cast<int>(std::floor(kf + 1e-9));
     double frac = kf - k0;
-    if (k0 >= kSteps) {
-      k0 = kSteps;
+    if (k0 >= K) {
+      k0 = K;
       frac = 0.0;
     }
     cost.k0.push_back(k0);
     cost.frac.push_back(frac);
     cost.ref.push_back(ref.poses[i]);
   }
-  const std::vector<Pose2> dense_ref = DenseReference(ref, initial);
-  cost.end = dense_ref[kSteps];
+  const std::vector<Pose2> dense_ref = DenseReference(ref, initial, o);
+  cost.end = dense_ref[static_cast<size_t>(K)];
   const bool lead = cost.w.lead > 0.0;
-  if (cost.ref.size() <= static_cast<size_t>(kNavsimPoses)) {
-    lead ? AddShootingCost<kN, kNavsimPoses, true>(p, cost, f.controls)
-         : AddShootingCost<kN, kNavsimPoses, false>(p, cost, f.controls);
+  if constexpr (kFixed) {
+    if (cost.ref.size() <= static_cast<size_t>(kNavsimPoses)) {
+      lead ? AddShootingCost<kN, kNavsimPoses, true>(p, cost, f.controls)
+           : AddShootingCost<kN, kNavsimPoses, false>(p, cost, f.controls);
+    } else {
+      lead ? AddShootingCost<kN, kSteps, true>(p, cost, f.controls)
+           : AddShootingCost<kN, kSteps, false>(p, cost, f.controls);
+    }
   } else {
-    lead ? AddShootingCost<kN, kSteps, true>(p, cost, f.controls) : AddShootingCost<kN, kSteps, false>(p, cost, f.controls);
+    const int track = static_cast<int>(cost.ref.size());
+    p.AddDynamicResidual<Der>("shooting_cost", ShootingCost{cost, track, lead}, {f.controls},
+                              ShootingCost::Rows(track, lead, K));
   }
   ShootingLimits limits;
   limits.z = z;
-  const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(kSteps + 1, {kSteps + 1, 2, 0, 1.0});
-  const int rows[3] = {0, kSteps / 2, kSteps};
+  const Eigen::MatrixXd& S = eval::CachedSavgolMatrix(K + 1, {K + 1, 2, 0, 1.0});
+  const int rows[3] = {0, K / 2, K};
   for (int q = 0; q < 3; ++q) {
-    limits.sg[static_cast<size_t>(q)].resize(kSteps);
-    for (int k = 0; k < kSteps; ++k)
-      limits.sg[static_cast<size_t>(q)][static_cast<size_t>(k)] = S(rows[q], k);
-    limits.sg[static_cast<size_t>(q)][kSteps - 1] += S(rows[q], kSteps);
+    limits.sg[static_cast<size_t>(q)].resize(static_cast<size_t>(K));
+    for (int k = 0; k < K; ++k) limits.sg[static_cast<size_t>(q)][static_cast<size_t>(k)] = S(rows[q], k);
+    limits.sg[static_cast<size_t>(q)][static_cast<size_t>(K - 1)] += S(rows[q], K);
   }
-  Eigen::VectorXd lo(kShootLimitRows), up(kShootLimitRows);
+  Eigen::VectorXd lo(ShootLimitRows(K)), up(ShootLimitRows(K));
   int row = 0;
   const double steer_max = m * vehicle.max_steering;
-  for (int k = 1; k <= kSteps; ++k) {
+  for (int k = 1; k <= K; ++k) {
     lo.segment<4>(row) << -lim.lat_accel * m, -lim.yaw_rate * m, 0.0, -steer_max;
     up.segment<4>(row) << lim.lat_accel * m, lim.yaw_rate * m, kInfinity, steer_max;
     row += 4;
   }
-  for (int k = 0; k < kSteps; ++k) {
+  for (int k = 0; k < K; ++k) {
     lo.segment<3>(row) << -lim.lon_jerk * m, -lim.yaw_accel * m, -kInfinity;
     up.segment<3>(row) << lim.lon_jerk * m, lim.yaw_accel * m, (lim.jerk * m) * (lim.jerk * m);
     row += 3;
@@ -990,7 +1075,7 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     up(row) = lim.lon_accel_max * m;
     ++row;
   }
-  p.AddConstraint<kN, kShootLimitRows>("shooting_limits", limits, {f.controls}, lo, up);
+  AddShootingConstraint<kN, ShootLimitRows(kSteps), Der>(p, "shooting_limits", limits, f.controls, lo, up);
   if (field != nullptr && !field->Empty()) {
     const Corners corners{field, vehicle.FrontLength(), vehicle.rear_length, 0.5 * vehicle.width};
     double c0[4];
@@ -998,8 +1083,9 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     (void)corners(x0s, c0);
     double lower = o.drivable_margin;
     for (double c : c0) lower = std::min(lower, c - 0.05);
-    p.AddConstraint<kN, 4 * kSteps>("shooting_drivable", ShootingCorners{z, corners}, {f.controls}, lower,
-                                    kInfinity);
+    AddShootingConstraint<kN, 4 * kSteps, Der>(p, "shooting_drivable", ShootingCorners{z, corners}, f.controls,
+                                               Eigen::VectorXd::Constant(4 * K, lower),
+                                               Eigen::VectorXd::Constant(4 * K, kInfinity));
   }
   std::vector<double> ego_offsets;
   const Discs ego = EgoDiscs(vehicle, &ego_offsets);
@@ -1021,22 +1107,31 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     for (size_t c = 0; c < chunks.size(); ++c) {
       Eigen::VectorXd clo = Eigen::VectorXd::Constant(kClearanceChunk, -kInfinity);
       clo.head(chunks[c].count).setConstant(cl.need2);
-      p.AddConstraint<kN, kClearanceChunk>("shooting_clearance_" + ob.id + "_" + std::to_string(c),
-                                           std::move(chunks[c]), {f.controls}, clo,
-                                           Eigen::VectorXd::Constant(kClearanceChunk, kInfinity));
+      AddShootingConstraint<kN, kClearanceChunk, Der>(p, "shooting_clearance_" + ob.id + "_" + std::to_string(c),
+                                                      std::move(chunks[c]), f.controls, clo,
+                                                      Eigen::VectorXd::Constant(kClearanceChunk, kInfinity));
     }
   }
   return f;
 }
 
+}  // namespace
+
 Formulation BuildShootingFormulation(const Reference& ref, const InitialState& initial,
                                      const VehicleParameters& vehicle, const std::vector<Obstacle>& obstacles,
                                      const DrivableField* field, const std::vector<BicycleControl>& x0,
                                      const RefineOptions& o) {
-  const int ratio = KnotRatio(o.shooting_knot_interval);
-  if (ratio == 1) return BuildShootingImpl<2 * kSteps>(ref, initial, vehicle, obstacles, field, x0, o, 1);
-  if (ratio == 5) return BuildShootingImpl<2 * (kSteps / 5 + 1)>(ref, initial, vehicle, obstacles, field, x0, o, 5);
-  throw Error("refine options: shooting_knot_interval must be 0.1 or 0.5 s");
+  const int ratio = KnotRatio(o);
+  // NAVSIM's grid with its two knot intervals (0.1 and 0.5 s): sizes fixed at compile time (the fast path).
+  if (o.steps == kSteps && ratio == 1)
+    return BuildShootingImpl<2 * kSteps>(ref, initial, vehicle, obstacles, field, x0, o, 1);
+  if (o.steps == kSteps && ratio == 5)
+    return BuildShootingImpl<2 * (kSteps / 5 + 1)>(ref, initial, vehicle, obstacles, field, x0, o, 5);
+  // Any other grid: sizes at run time, the dual numbers kept off the heap up to 64 knot variables.
+  if (2 * KnotCount(o.steps, ratio) <= kInlineDuals)
+    return BuildShootingImpl<0, Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kInlineDuals, 1>>(
+        ref, initial, vehicle, obstacles, field, x0, o, ratio);
+  return BuildShootingImpl<0, Eigen::VectorXd>(ref, initial, vehicle, obstacles, field, x0, o, ratio);
 }
 
 }  // namespace rewam::refine::internal

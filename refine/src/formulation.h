@@ -12,14 +12,18 @@
 
 namespace rewam::refine::internal {
 
-// What the NLP tracks: reference poses at the input's own timestamps in (0, 4].
+// What the NLP tracks: reference poses at the input's own timestamps in (0, horizon] (options.Horizon(); later
+// poses are left out). rewam::Error when fewer than 2 remain.
 struct Reference {
   std::vector<double> t;
   std::vector<Pose2> poses;  // headings unwrapped
 };
-[[nodiscard]] Reference MakeReference(const Trajectory& trajectory, const InitialState& initial);
-// The reference on the 0.1 s grid, t = 0..4 (41 poses; linear interpolation, constant after the last pose).
-[[nodiscard]] std::vector<Pose2> DenseReference(const Reference& ref, const InitialState& initial);
+[[nodiscard]] Reference MakeReference(const Trajectory& trajectory, const InitialState& initial,
+                                      const RefineOptions& options);
+// The reference on the options' grid, t = k step, k = 0..steps (linear interpolation; after the last pose the last
+// segment's velocity continues at its heading).
+[[nodiscard]] std::vector<Pose2> DenseReference(const Reference& ref, const InitialState& initial,
+                                                const RefineOptions& options);
 
 struct Formulation {
   solvers::Problem problem;
@@ -27,15 +31,20 @@ struct Formulation {
   solvers::VariableBlock controls;       // u_0..u_{K-1}, 2 each
   std::vector<std::string> cost_groups;  // residual-term group names ("position", ...), per term index
   bool shooting = false;                 // single shooting: controls only (states is empty)
+  int steps = kSteps;                    // K, the options' grid
   int knot_ratio = 1;  // shooting: steps per control knot (controls linear in time between knots)
   int screened_pairs = 0;  // disc pairs left out by RefineOptions::clearance_screen
 };
 
-// Steps per knot for RefineOptions::shooting_knot_interval (0.1 s -> 1, 0.5 s -> 5); rewam::Error otherwise.
-[[nodiscard]] int KnotRatio(double interval);
-// Least-squares knot values (2 per knot: acceleration, steering rate) of 40 controls; exact for ratio 1.
+// Steps per knot for RefineOptions::shooting_knot_interval on the options' grid (0.5 s at 0.1 s -> 5): a whole
+// multiple of the step, at most the horizon; rewam::Error naming the field otherwise.
+[[nodiscard]] int KnotRatio(const RefineOptions& options);
+// Knots of K controls at `ratio` steps per knot: K for ratio 1, else ceil(K / ratio) + 1 (the last knot at or
+// after the horizon).
+[[nodiscard]] int KnotCount(int steps, int ratio);
+// Least-squares knot values (2 per knot: acceleration, steering rate) of K = u.size() controls; exact for ratio 1.
 [[nodiscard]] Eigen::VectorXd FitKnots(const std::vector<BicycleControl>& u, int ratio);
-// The 40 controls a solution x of the formulation stands for (knots interpolated for shooting).
+// The K controls a solution x of the formulation stands for (knots interpolated for shooting).
 [[nodiscard]] std::vector<BicycleControl> SolutionControls(const Formulation& f, const Eigen::VectorXd& x);
 
 // The problem for `ref`, obstacles, map, from `x0_controls` (2K) rolled out as the initial point.
@@ -57,12 +66,12 @@ struct Formulation {
                                                    const std::vector<BicycleControl>& x0,
                                                    const RefineOptions& options);
 
-// Roll-out of controls (RK4, the formulation's dynamics): K + 1 states.
-[[nodiscard]] std::vector<BicycleState> RollOut(const InitialState& initial,
-                                                const std::vector<BicycleControl>& u, double wheel_base);
-// Tracks `dense` (41 poses) with a pure-pursuit / speed controller whose commands are clamped to the margin
-// limits (accel, jerk, yaw rate, lateral accel, yaw accel, steering rate): dynamically consistent by
-// construction.
+// Roll-out of controls (RK4 with step dt, the formulation's dynamics): K + 1 states for K = u.size() controls.
+[[nodiscard]] std::vector<BicycleState> RollOut(const InitialState& initial, const std::vector<BicycleControl>& u,
+                                                double wheel_base, double dt);
+// Tracks `dense` (steps + 1 poses on the options' grid) with a pure-pursuit / speed controller whose commands are
+// clamped to the margin limits (accel, jerk, yaw rate, lateral accel, yaw accel, steering rate): dynamically
+// consistent by construction.
 [[nodiscard]] std::vector<BicycleControl> Enforce(const std::vector<Pose2>& dense,
                                                   const InitialState& initial,
                                                   const VehicleParameters& vehicle,

@@ -121,6 +121,7 @@ const char* ToString(Source source) {
 }
 
 namespace {
+constexpr double kStaticUntil = 1e4;  // s: the end of a static object's trajectory (SceneObstacles)
 constexpr int kIpoptAcceptance = 15;  // Ipopt's default acceptable_iter
 // The drivable-margin retry (RefineTrajectory): step and deepest margin, m.
 constexpr double kDrivableMarginStep = 0.25;
@@ -187,7 +188,12 @@ void RefineOptions::Validate() const {
   if (max_iterations < 1) throw Error("refine options: max_iterations must be >= 1");
   positive(limit_tolerance, "limit_tolerance");
   positive(dynamics_tolerance, "dynamics_tolerance");
-  (void)internal::KnotRatio(shooting_knot_interval);  // names the field on anything but 0.1 or 0.5
+  if (steps < kMinSteps || steps > kMaxSteps) {
+    throw Error("refine options: steps must be in [" + std::to_string(kMinSteps) + ", " + std::to_string(kMaxSteps) +
+                "], got " + std::to_string(steps));
+  }
+  if (!(step > 0.0 && step <= 1.0)) throw Error("refine options: step must be in (0, 1] s");
+  (void)internal::KnotRatio(*this);  // names shooting_knot_interval unless a whole multiple of step within the horizon
   positive(limits.lon_accel_max, "limits.lon_accel_max");
   if (!(limits.lon_accel_min < 0.0)) throw Error("refine options: limits.lon_accel_min must be negative");
   positive(limits.lat_accel, "limits.lat_accel");
@@ -241,19 +247,19 @@ std::vector<Obstacle> SceneObstacles(const Scene& scene) {
     o.type = a.type;
     o.length = a.length;
     o.width = a.width;
-    // A static object seen only at t = 0 stays where it is for the whole horizon.
-    if (pts.size() == 1) pts.push_back({kSteps * kDt + 1.0, pts.front().pose});
+    // A static object seen only at t = 0 stays where it is for the whole horizon (any: up to kStaticUntil).
+    if (pts.size() == 1) pts.push_back({kStaticUntil, pts.front().pose});
     o.center = Trajectory(std::move(pts), "agent " + a.id);
     out.push_back(std::move(o));
   }
   return out;
 }
 
-SceneContext SceneContext::FromScene(const Scene& scene, double radius, double cell) {
+SceneContext SceneContext::FromScene(const Scene& scene, double radius, double cell, double horizon) {
   SceneContext c;
+  if (!(horizon > 0.0) || !std::isfinite(horizon)) throw Error("SceneContext::FromScene: horizon must be positive");
   if (!(radius > 0.0)) {
     const Vec2 ego = scene.ego.history.empty() ? Vec2(0, 0) : scene.ego.Current().pose.Position();
-    const double horizon = kSteps * kDt;
     double reach = std::max(0.0, scene.ego.speed) * horizon + 25.0;
     for (const Agent& a : scene.agents) {
       if (!a.PresentAtZero() || a.type == AgentType::kStaticObject) continue;
@@ -370,12 +376,16 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
                     const SceneContext* context, const std::vector<Pose2>& metric_poses,
                     const RefineOptions& o, const std::vector<BicycleState>* model_states,
                     const std::vector<BicycleControl>* controls) {
-  if (dense.size() != static_cast<size_t>(kSteps + 1)) throw Error("Verify: dense must hold 41 poses");
-  const bool model = controls != nullptr && model_states != nullptr &&
-                     controls->size() == static_cast<size_t>(kSteps) &&
-                     model_states->size() == static_cast<size_t>(kSteps + 1);
+  const int K = o.steps;  // the options' grid
+  const double dt = o.step;
+  if (dense.size() != static_cast<size_t>(K + 1)) {
+    throw Error("Verify: dense must hold steps + 1 = " + std::to_string(K + 1) + " poses (the options' grid), got " +
+                std::to_string(dense.size()));
+  }
+  const bool model = controls != nullptr && model_states != nullptr && controls->size() == static_cast<size_t>(K) &&
+                     model_states->size() == static_cast<size_t>(K + 1);
   Verification v;
-  const int n = kSteps + 1;
+  const int n = K + 1;
   const double tol = o.limit_tolerance;
   const Limits& lim = o.limits;
   std::vector<double> h(n), x(n), y(n);
@@ -390,16 +400,16 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
   if (model) {
     for (int k = 0; k < n; ++k) {
       const BicycleState& s = (*model_states)[static_cast<size_t>(k)];
-      const BicycleControl& u = (*controls)[static_cast<size_t>(std::min(k, kSteps - 1))];
-      const double a_prev = k == 0 ? initial.acceleration
-                                   : (*controls)[static_cast<size_t>(std::min(k, kSteps) - 1)].acceleration;
+      const BicycleControl& u = (*controls)[static_cast<size_t>(std::min(k, K - 1))];
+      const double a_prev =
+          k == 0 ? initial.acceleration : (*controls)[static_cast<size_t>(std::min(k, K) - 1)].acceleration;
       const double tn = std::tan(s.steering), c2 = std::cos(s.steering) * std::cos(s.steering);
       speed[k] = s.v;
       accel[k] = u.acceleration;
       yaw_rate[k] = s.v * tn / L;
       lat[k] = s.v * yaw_rate[k];
       yaw_accel[k] = (u.acceleration * tn + s.v * u.steering_rate / c2) / L;
-      lon_jerk[k] = k < kSteps ? (u.acceleration - a_prev) / kDt : 0.0;
+      lon_jerk[k] = k < K ? (u.acceleration - a_prev) / dt : 0.0;
       const double j_lat = (2.0 * s.v * u.acceleration * tn + s.v * s.v * u.steering_rate / c2) / L;
       jerk[k] = std::hypot(lon_jerk[k], j_lat);
     }
@@ -412,7 +422,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     std::vector<Vec2> vel(n - 1);
     std::vector<double> mid(n - 1);
     for (int k = 0; k + 1 < n; ++k) {
-      vel[k] = Vec2((x[k + 1] - x[k]) / kDt, (y[k + 1] - y[k]) / kDt);
+      vel[k] = Vec2((x[k + 1] - x[k]) / dt, (y[k + 1] - y[k]) / dt);
       const double hm = 0.5 * (h[k] + h[k + 1]);
       mid[k] = point_mass ? vel[k].norm() : vel[k].x() * std::cos(hm) + vel[k].y() * std::sin(hm);
     }
@@ -420,16 +430,16 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     speed[0] = initial.speed;
     for (int k = 1; k < n; ++k) speed[k] = k + 1 < n ? 0.5 * (mid[k - 1] + mid[k]) : mid[k - 1];
     yaw_rate[0] = point_mass ? 0.0 : initial.speed * std::tan(initial.steering) / L;
-    for (int k = 1; k < n; ++k) yaw_rate[k] = (h[k] - h[k - 1]) / kDt;
+    for (int k = 1; k < n; ++k) yaw_rate[k] = (h[k] - h[k - 1]) / dt;
     for (int k = 0; k < n; ++k) {
       if (point_mass) {
         // Pedestrians: the rate of the speed (no heading to resolve it along), checked from the first step.
-        accel[k] = k == 0 ? initial.acceleration : (k + 1 < n ? (mid[k] - mid[k - 1]) / kDt : accel[k - 1]);
+        accel[k] = k == 0 ? initial.acceleration : (k + 1 < n ? (mid[k] - mid[k - 1]) / dt : accel[k - 1]);
         lat[k] = speed[k] * yaw_rate[k];
         continue;
       }
-      const Vec2 a_vec = k == 0 ? Vec2((vel[0] - v0) / (0.5 * kDt))
-                                : (k + 1 < n ? Vec2((vel[k] - vel[k - 1]) / kDt) : Vec2(0.0, 0.0));
+      const Vec2 a_vec =
+          k == 0 ? Vec2((vel[0] - v0) / (0.5 * dt)) : (k + 1 < n ? Vec2((vel[k] - vel[k - 1]) / dt) : Vec2(0.0, 0.0));
       const Vec2 along(std::cos(h[k]), std::sin(h[k]));
       accel[k] = k + 1 < n ? a_vec.dot(along) : accel[k - 1];
       lat[k] = k + 1 < n ? along.x() * a_vec.y() - along.y() * a_vec.x() : lat[k - 1];
@@ -438,13 +448,13 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     lon_jerk[0] = 0.0;
     jerk[0] = 0.0;
     for (int k = 1; k < n; ++k) {
-      yaw_accel[k] = (yaw_rate[k] - yaw_rate[k - 1]) / kDt;
-      lon_jerk[k] = (accel[k] - accel[k - 1]) / kDt;
-      jerk[k] = (std::hypot(accel[k], lat[k]) - std::hypot(accel[k - 1], lat[k - 1])) / kDt;
+      yaw_accel[k] = (yaw_rate[k] - yaw_rate[k - 1]) / dt;
+      lon_jerk[k] = (accel[k] - accel[k - 1]) / dt;
+      jerk[k] = (std::hypot(accel[k], lat[k]) - std::hypot(accel[k - 1], lat[k - 1])) / dt;
     }
   }
   for (int k = 0; k < n; ++k) {
-    const double t = k * kDt;
+    const double t = k * dt;
     if (!point_mass) {
       Record(v[Check::kLonAccel], std::max(accel[k] - lim.lon_accel_max, lim.lon_accel_min - accel[k]) - tol,
              t);
@@ -481,7 +491,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
           worst_i = i;
         }
       }
-      if (worst_i >= 0) Record(v[Check::kDrivable], worst, k * kDt, kCorner[worst_i]);
+      if (worst_i >= 0) Record(v[Check::kDrivable], worst, k * dt, kCorner[worst_i]);
     }
   }
   // Collisions by oriented boxes (exact), at every step from t = 0: an obstacle already overlapping at t = 0
@@ -506,7 +516,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       path.max() += Vec2(half, half);
       if (!path.intersects(reach)) continue;
       for (int k = 0; k < n; ++k) {
-        const double t = k * kDt;
+        const double t = k * dt;
         if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
         const OrientedBox other{ob.center.PoseAt(t), ob.length, ob.width};
         if (eval::BoxesIntersect(box(k).Corners(), other.Corners())) record(k, ob);
@@ -516,7 +526,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
   // sampled[i][k]: obstacle i's box overlaps the ego's at sample k.
   std::vector<std::vector<bool>> sampled(obstacles.size(), std::vector<bool>(static_cast<size_t>(n), false));
   overlaps(box_at, [&](int k, const Obstacle& ob) {
-    Record(v[Check::kCollision], 1.0, k * kDt, "agent '" + ob.id + "'");
+    Record(v[Check::kCollision], 1.0, k * dt, "agent '" + ob.id + "'");
     sampled[static_cast<size_t>(&ob - obstacles.data())][static_cast<size_t>(k)] = true;
   });
   // Between the samples (continuous motion, swept_collision.h): the ego and each obstacle move from one
@@ -539,8 +549,8 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     reach.min() -= Vec2(bulge, bulge);
     reach.max() += Vec2(bulge, bulge);
     const auto ego_at = [&](double t) {  // the dense poses interpolated as Trajectory::PoseAt does
-      const int k = std::clamp(static_cast<int>(std::floor(t / kDt + 1e-9)), 0, n - 2);
-      const double f = std::clamp(t / kDt - k, 0.0, 1.0);
+      const int k = std::clamp(static_cast<int>(std::floor(t / dt + 1e-9)), 0, n - 2);
+      const double f = std::clamp(t / dt - k, 0.0, 1.0);
       const Pose2& a = dense[static_cast<size_t>(k)];
       const Pose2& b = dense[static_cast<size_t>(k + 1)];
       return Pose2(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), InterpolateAngle(a.heading, b.heading, f));
@@ -559,12 +569,12 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
       size_t next = 0;  // the first knot after the current step's start
       Pose2 pose_end = ob.center.PoseAt(std::max(0.0, start));
       for (int k = 0; k + 1 < n; ++k) {
-        const double t0 = std::max(k * kDt, start), t1 = std::min((k + 1) * kDt, end);
+        const double t0 = std::max(k * dt, start), t1 = std::min((k + 1) * dt, end);
         const Pose2 pose_start = pose_end;
         if (t1 > t0) pose_end = ob.center.PoseAt(t1);
         if (t1 - t0 < 1e-9 || sampled[i][static_cast<size_t>(k)] || sampled[i][static_cast<size_t>(k + 1)]) continue;
         while (next < knots.size() && knots[next].t <= t0 + 1e-9) ++next;
-        Pose2 from = k * kDt >= start ? pose_start : ob.center.PoseAt(t0);
+        Pose2 from = k * dt >= start ? pose_start : ob.center.PoseAt(t0);
         double from_t = t0;
         for (size_t j = next;; ++j) {
           const bool last = j >= knots.size() || knots[j].t >= t1 - 1e-9;
@@ -573,7 +583,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
           const internal::SweptBox ego{ego_at(from_t), ego_at(to_t), vehicle.length, vehicle.width, offset};
           const internal::SweptBox other{from, to, ob.length, ob.width, 0.0};
           if (internal::SweptBoxesMayMeet(ego, other) && internal::SweptBoxesMeet(ego, other)) {
-            Record(v[Check::kCollision], 1.0, k * kDt, "agent '" + ob.id + "' between samples");
+            Record(v[Check::kCollision], 1.0, k * dt, "agent '" + ob.id + "' between samples");
             break;
           }
           if (last) break;
@@ -597,11 +607,12 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     s.yaw_accel = yaw_accel[k];
   }
   if (!point_mass) {
-    v.comfort_direct = eval::EvaluateComfort(states, kDt);
+    v.comfort_direct = eval::EvaluateComfort(states, dt);
   } else {
     v.comfort_direct.pass.fill(true);
   }
-  if (!point_mass && o.metric_comfort && metric_poses.size() == static_cast<size_t>(kNavsimPoses)) {
+  // The metric pipeline (8 poses at 0.5 s, ResampleLikeNavsim to 41 states at 0.1 s) exists on NAVSIM's grid only.
+  if (!point_mass && o.metric_comfort && o.NavsimGrid() && metric_poses.size() == static_cast<size_t>(kNavsimPoses)) {
     // Started as the score starts its simulation (eval::InitialEgoState: pose, speed and acceleration; steering
     // and yaw rate 0), so that this check sees what the PDMS sees.
     eval::EgoState init;
@@ -655,10 +666,10 @@ std::vector<Pose2> PosesOf(const std::vector<BicycleState>& states) {
 }
 
 Trajectory DenseTrajectory(const std::vector<Pose2>& dense, const std::vector<BicycleState>* states,
-                           const std::vector<BicycleControl>* controls) {
+                           const std::vector<BicycleControl>* controls, double dt) {
   std::vector<TrajectoryPoint> pts;
   for (size_t k = 0; k < dense.size(); ++k) {
-    TrajectoryPoint p{k * kDt, {dense[k].x, dense[k].y, WrapAngle(dense[k].heading)}};
+    TrajectoryPoint p{k * dt, {dense[k].x, dense[k].y, WrapAngle(dense[k].heading)}};
     if (states != nullptr && !states->empty()) p.v = (*states)[k].v;
     if (controls != nullptr && k < controls->size()) p.a = (*controls)[k].acceleration;
     pts.push_back(p);
@@ -667,11 +678,11 @@ Trajectory DenseTrajectory(const std::vector<Pose2>& dense, const std::vector<Bi
 }
 
 // A candidate as the result carries it, and that trajectory made the result's (source and reason apart).
-RefineResult::Fallback FallbackOf(const Candidate& c) {
+RefineResult::Fallback FallbackOf(const Candidate& c, double dt) {
   RefineResult::Fallback f;
   f.states = c.states;
   f.controls = c.controls;
-  f.dense = DenseTrajectory(c.dense, &c.states, &c.controls);
+  f.dense = DenseTrajectory(c.dense, &c.states, &c.controls, dt);
   f.resampled = c.resampled;
   f.verification = c.verification;
   f.mean_displacement = c.mean_displacement;
@@ -689,8 +700,8 @@ void ReturnTrajectory(RefineResult::Fallback f, RefineResult* r) {
   r->max_displacement = f.max_displacement;
 }
 
-void Displacement(Candidate& c, const Reference& ref) {
-  const Trajectory t = DenseTrajectory(c.dense, nullptr, nullptr);
+void Displacement(Candidate& c, const Reference& ref, double dt) {
+  const Trajectory t = DenseTrajectory(c.dense, nullptr, nullptr, dt);
   c.resampled.clear();
   double sum = 0.0, worst = 0.0;
   for (size_t i = 0; i < ref.t.size(); ++i) {
@@ -704,8 +715,10 @@ void Displacement(Candidate& c, const Reference& ref) {
   c.max_displacement = worst;
 }
 
-std::vector<Pose2> MetricPoses(const std::vector<Pose2>& dense) {
+// The 8 poses at 0.5 s the PDMS would score; none off NAVSIM's grid (no metric checks there).
+std::vector<Pose2> MetricPoses(const std::vector<Pose2>& dense, const RefineOptions& o) {
   std::vector<Pose2> p;
+  if (!o.NavsimGrid()) return p;
   for (int i = 1; i <= kNavsimPoses; ++i) {
     const Pose2& d = dense[static_cast<size_t>(i * 5)];
     p.push_back({d.x, d.y, WrapAngle(d.heading)});
@@ -748,7 +761,7 @@ std::vector<std::pair<std::string, double>> CostTerms(const solvers::Problem& p,
 Eigen::VectorXd PackVariables(const internal::Formulation& f, const std::vector<BicycleState>& states,
                               const std::vector<BicycleControl>& controls) {
   Eigen::VectorXd x = f.problem.initial();
-  for (int k = 1; k <= kSteps && !f.shooting; ++k) {
+  for (int k = 1; k <= f.steps && !f.shooting; ++k) {
     const BicycleState& s = states[static_cast<size_t>(k)];
     const int o = f.states.offset + 5 * (k - 1);
     x[o] = s.x;
@@ -762,7 +775,7 @@ Eigen::VectorXd PackVariables(const internal::Formulation& f, const std::vector<
     x.segment(f.controls.offset, f.controls.size) = internal::FitKnots(controls, f.knot_ratio);
     return x;
   }
-  for (int k = 0; k < kSteps; ++k) {
+  for (int k = 0; k < f.steps; ++k) {
     x[f.controls.offset + 2 * k] = controls[static_cast<size_t>(k)].acceleration;
     x[f.controls.offset + 2 * k + 1] = controls[static_cast<size_t>(k)].steering_rate;
   }
@@ -788,7 +801,7 @@ solvers::SolverOptions BackendOptions(const RefineOptions& o, Backend b, double 
 // Pedestrians: a point mass. The smoothed input (Savitzky-Golay, window 7, order 2) with the speed clamped to
 // 3 m/s by shrinking each step's displacement; heading along the motion. Not an NLP (documented in
 // refiner.h).
-std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const InitialState& initial) {
+std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const InitialState& initial, double dt) {
   std::vector<double> x(dense.size()), y(dense.size());
   for (size_t k = 0; k < dense.size(); ++k) {
     x[k] = dense[k].x;
@@ -802,9 +815,8 @@ std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const Initia
   double v_prev = initial.speed;
   for (size_t k = 1; k < dense.size(); ++k) {
     double dx = x[k] - x[k - 1], dy = y[k] - y[k - 1];
-    double v = std::hypot(dx, dy) / kDt;
-    const double v_target =
-        std::clamp(v, std::max(0.0, v_prev - 2.5 * kDt), std::min(3.0 * 0.95, v_prev + 2.5 * kDt));
+    double v = std::hypot(dx, dy) / dt;
+    const double v_target = std::clamp(v, std::max(0.0, v_prev - 2.5 * dt), std::min(3.0 * 0.95, v_prev + 2.5 * dt));
     const double scale = v > 1e-9 ? v_target / v : 0.0;
     const double heading = v > 1e-6 ? std::atan2(dy, dx) : out[k - 1].heading;
     out[k] = {out[k - 1].x + dx * scale, out[k - 1].y + dy * scale, heading};
@@ -826,9 +838,10 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
        {init.pose.x, init.pose.y, init.pose.heading, init.speed, init.acceleration, init.steering}) {
     if (!std::isfinite(v)) throw Error("refine: " + input.label + ".initial: values must be finite");
   }
-  const Reference ref = internal::MakeReference(input.trajectory, init);
-  const std::vector<Pose2> dense_ref = internal::DenseReference(ref, init);
-  const std::vector<Pose2> metric_in = MetricPoses(dense_ref);
+  const Reference ref = internal::MakeReference(input.trajectory, init, options);
+  const std::vector<Pose2> dense_ref = internal::DenseReference(ref, init, options);
+  const std::vector<Pose2> metric_in = MetricPoses(dense_ref, options);
+  const double dt = options.step;
   const SceneContext* map_context = input.point_mass ? nullptr : context;
 
   RefineResult result;
@@ -837,7 +850,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   result.drivable_checked = map_context != nullptr && map_context->HasMap();
   const auto verify = [&](const std::vector<Pose2>& dense) {
     return Verify(dense, init, input.vehicle, input.point_mass, input.obstacles, map_context,
-                  MetricPoses(dense), options);
+                  MetricPoses(dense, options), options);
   };
   Candidate in;
   in.source = Source::kInput;
@@ -848,16 +861,16 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   // What one verification costs here: the backend's deadline leaves room for the (up to 3) verifications after it,
   // at most a quarter of the time left, so that the whole call, not only the backend, keeps time_budget_s.
   const double verify_seconds = std::chrono::duration<double>(Clock::now() - verify_start).count();
-  Displacement(in, ref);
+  Displacement(in, ref, dt);
   result.before = in.verification;
 
   std::vector<Candidate> candidates;
   if (input.point_mass) {
     Candidate c;
     c.source = Source::kRefined;
-    c.dense = PointMassSmooth(dense_ref, init);
+    c.dense = PointMassSmooth(dense_ref, init, dt);
     c.verification = verify(c.dense);
-    Displacement(c, ref);
+    Displacement(c, ref, dt);
     candidates.push_back(std::move(c));
     result.solve_status = solvers::SolveStatus::kNotSet;
     result.solver_message = "point mass: smoothed and speed-clamped";
@@ -867,7 +880,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       Candidate c;
       c.source = source;
       c.controls = std::move(u);
-      c.states = internal::RollOut(init, c.controls, L);
+      c.states = internal::RollOut(init, c.controls, L, dt);
       c.dense = PosesOf(c.states);
       return c;
     };
@@ -921,7 +934,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       if (finite) {
         Candidate c = make(Source::kRefined, internal::SolutionControls(form, r.x));
         double gap = 0.0;
-        for (int k = 1; k <= kSteps && !form.shooting; ++k) {
+        for (int k = 1; k <= form.steps && !form.shooting; ++k) {
           const BicycleState& s = c.states[static_cast<size_t>(k)];
           const int o = form.states.offset + 5 * (k - 1);
           gap = std::max({gap, std::abs(r.x[o] - s.x), std::abs(r.x[o + 1] - s.y),
@@ -934,21 +947,21 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     }
     const auto check = [&](Candidate& c) {
       c.verification = Verify(c.dense, init, input.vehicle, false, input.obstacles, map_context,
-                              MetricPoses(c.dense), options, &c.states, &c.controls);
+                              MetricPoses(c.dense, options), options, &c.states, &c.controls);
       // Dynamic consistency of the trajectory that would be returned: its poses re-integrated from its controls
       // here (independently of how they were made). The backend's own states are not returned; their gap to the
       // roll-out only says how far the solver was from converged, and is reported in solver_message.
-      const std::vector<BicycleState> again = internal::RollOut(init, c.controls, L);
+      const std::vector<BicycleState> again = internal::RollOut(init, c.controls, L, dt);
       for (size_t k = 0; k < again.size(); ++k) {
         const double d = std::max({std::abs(again[k].x - c.dense[k].x), std::abs(again[k].y - c.dense[k].y),
                                    std::abs(again[k].heading - c.dense[k].heading)});
-        Record(c.verification[Check::kDynamics], d - options.dynamics_tolerance, static_cast<double>(k) * kDt,
+        Record(c.verification[Check::kDynamics], d - options.dynamics_tolerance, static_cast<double>(k) * dt,
                "poses vs re-integrated controls");
       }
       if (c.source == Source::kRefined && c.dynamics_gap > options.dynamics_tolerance) {
         result.solver_message += "; solver states vs roll-out gap " + std::to_string(c.dynamics_gap);
       }
-      Displacement(c, ref);
+      Displacement(c, ref, dt);
     };
     for (Candidate& c : candidates) check(c);
     // The enforced input and the stopping profile can only be returned when the refined result fails (a feasible
@@ -990,7 +1003,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     const Candidate& chosen = *best;
     if (chosen.source != Source::kInput) pick(chosen);
     result.source = chosen.source;
-    ReturnTrajectory(FallbackOf(chosen), &result);
+    ReturnTrajectory(FallbackOf(chosen, dt), &result);
     // The fallback chain is used whenever the refined result does not verify; `source` says what was
     // returned.
     result.fallback = chosen.source != Source::kRefined || !result.feasible;
@@ -1007,7 +1020,8 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
           "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
     }
     for (const Candidate& c : candidates) {
-      if (c.source == Source::kEnforced && &c != &chosen && c.verification.PlanHolds()) result.enforced = FallbackOf(c);
+      if (c.source == Source::kEnforced && &c != &chosen && c.verification.PlanHolds())
+        result.enforced = FallbackOf(c, dt);
     }
     result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
     // Two shortcuts get a second solve when the refined result fails a check, and the better result is kept:
@@ -1116,7 +1130,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   if (worse(*best)) best = &candidates.back();
   result.source = best->source;
   result.after = best->verification;
-  result.dense = DenseTrajectory(best->dense, nullptr, nullptr);
+  result.dense = DenseTrajectory(best->dense, nullptr, nullptr, dt);
   result.resampled = best->resampled;
   result.mean_displacement = best->mean_displacement;
   result.max_displacement = best->max_displacement;

@@ -327,9 +327,9 @@ struct DerivativeCase {
     other.length = 4.5;
     other.width = 1.9;
     other.center = Trajectory({{0.0, {20.0, 3.0, 0.1}}, {5.0, {40.0, 3.0, 0.1}}});
-    ref = internal::MakeReference(
-        NavsimFrom([](double t) { return Vec2(8 * t, 2.0 * std::min(1.0, t / 3.0)); }), init);
-    u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+    ref = internal::MakeReference(NavsimFrom([](double t) { return Vec2(8 * t, 2.0 * std::min(1.0, t / 3.0)); }), init,
+                                  options);
+    u0 = internal::Enforce(internal::DenseReference(ref, init, options), init, vehicle, options);
   }
 };
 
@@ -516,13 +516,15 @@ INSTANTIATE_TEST_SUITE_P(KnotIntervals, ShootingDerivatives, ::testing::Values(0
 
 TEST(RefineOptionsTest, ShootingKnotIntervalIsChecked) {
   RefineOptions options;
-  options.shooting_knot_interval = 0.3;
+  options.shooting_knot_interval = 0.25;  // not a whole multiple of the 0.1 s step
   try {
     options.Validate();
-    FAIL() << "0.3 s accepted";
+    FAIL() << "0.25 s accepted";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("shooting_knot_interval"), std::string::npos) << e.what();
   }
+  options.shooting_knot_interval = 0.3;  // any whole multiple is (issue 26)
+  EXPECT_NO_THROW(options.Validate());
 }
 
 // A 4.6 x 1.9 m car driving along y = 0 from x0 at a constant speed (8 poses at 0.5 s).
@@ -691,8 +693,8 @@ TEST(FormulationTest, ShootingTermsOfDifferentProblemsDoNotShareRollOuts) {
   VehicleParameters vehicle;
   const auto make = [&](double lateral) {
     const auto traj = NavsimFrom([lateral](double t) { return Vec2(8 * t, lateral * t / 4); });
-    const internal::Reference ref = internal::MakeReference(traj, init);
-    const auto u0 = internal::Enforce(internal::DenseReference(ref, init), init, vehicle, options);
+    const internal::Reference ref = internal::MakeReference(traj, init, options);
+    const auto u0 = internal::Enforce(internal::DenseReference(ref, init, options), init, vehicle, options);
     return internal::BuildShootingFormulation(ref, init, vehicle, {}, nullptr, u0, options);
   };
   const internal::Formulation a = make(0.0), b = make(3.0);

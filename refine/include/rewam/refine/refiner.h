@@ -1,8 +1,8 @@
 // rewam/refine/refiner.h: the solver-backed trajectory refiner (spec: refiner.md).
 //
 // Problem (one trajectory; written once on solvers::Problem and handed to every backend):
-//   grid      dt = 0.1 s, K = 40 steps (4 s); state s_k = (x, y, h, v, delta) at the rear axle, k = 0..K, s_0
-//   fixed
+//   grid      dt = RefineOptions::step, K = RefineOptions::steps (horizon T = K dt; NAVSIM's 0.1 s x 40 = 4 s by
+//             default); state s_k = (x, y, h, v, delta) at the rear axle at t = k dt, k = 0..K, s_0 fixed
 //             (the initial state); control u_k = (a_k, delta_dot_k) held over [k, k+1] (acceleration and
 //             steering rate; the jerk is the difference of consecutive accelerations, a_{-1} = the initial
 //             acceleration).
@@ -26,10 +26,10 @@
 //             DrivableField (drivable_field.h; smooth, built once per scene). When the initial footprint is
 //             already shallower than the margin, the bound is lowered to (initial depth - 0.05 m) so the
 //             problem stays posed.
-//   accel fit NAVSIM fits one quadratic to the 41 longitudinal accelerations (SG(41, 2)); its values at t =
-//   0, 2, 4 s
-//             are bounded like a (three dense linear rows in the 40 accelerations, solvers'
-//             AddLinearConstraint: no Hessian entries, so the problem stays banded).
+//   accel fit NAVSIM's comfort check fits one quadratic to the K + 1 longitudinal accelerations (SG(K + 1, 2); 41
+//             on NAVSIM's grid); its values at steps 0, K / 2 (integer division) and K are bounded like a (three
+//             dense linear rows in the K accelerations, solvers' AddLinearConstraint: no Hessian entries, so the
+//             problem stays banded).
 //   agents    |c_i - o_j|^2 >= (r_i + r_j + clearance_margin)^2 between the discs covering the ego box and those
 //             covering each obstacle box at the same time: n equal discs along a box's length, radius
 //             hypot(l / 2n, w / 2), n the fewest that stick out of its sides by at most 0.3 m (3 for a car, 7
@@ -40,7 +40,7 @@
 //   cost      sum of 1/2 r^2 with residuals (weights in RefineWeights):
 //             position  w_position (p(t_i) - p_in(t_i)) at the input's own timestamps (p(t) linear between
 //             steps), heading   w_heading (h(t_i) - h_in(t_i)) (input headings unwrapped), progress
-//             w_progress max(0, -(p_K - p_in(4 s)) . dir_in(4 s)) (no shortening to buy comfort), lead
+//             w_progress max(0, -(p_K - p_in(T)) . dir_in(T)) (no shortening to buy comfort), lead
 //             w_lead max(0, (p(t_i) - p_in(t_i)) . dir_in(t_i)) at the input's timestamps (not running ahead of
 //             the sample: a plan that cannot brake as abruptly as its input brakes earlier), smoothness
 //             w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
@@ -49,20 +49,23 @@
 // Backends (by name): "ipopt" (exact sparse Jacobian; Gauss-Newton Hessian, adaptive barrier update and Eigen's
 // LDL^T as its linear solver by default: RefinerSolverDefaults, docs/solvers.md), "nlopt-slsqp", "nlopt-auglag"
 // (L-BFGS inside),
-//   "ceres" (single shooting: the variables are the controls at knots shooting_knot_interval apart, 0.5 s by
+//   "ceres" (single shooting: the variables are the controls at knots shooting_knot_interval apart, r = interval /
+//   dt steps per knot, K knots for r = 1 and ceil(K / r) + 1 otherwise (the last at or after the horizon); 0.5 s by
 //   default = 9 knots x (a, delta_dot) = 18 variables, the controls linear in time between knots (a move-
-//   blocking restriction of the 0.1 s controls; 0.1 s frees all 80), with their bounds; states, limits,
-//   corners and clearance stay at every 0.1 s step; every limit, corner and clearance row enters an augmented-
+//   blocking restriction of the dt controls; interval = dt frees all 2K), with their bounds; states, limits,
+//   corners and clearance stay at every step; every limit, corner and clearance row enters an augmented-
 //   Lagrangian penalty residual (4 rows per residual, solvers/ CeresOptions), mu raised by solvers/ until the
-//   tolerance is met; one roll-out per evaluation is shared by the terms), and "smooth", the
-//   non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input resampled at 0.1
-//   s, then the kinematic enforcer (which clamps to the limits).
+//   tolerance is met; one roll-out per evaluation is shared by the terms; on NAVSIM's grid with 0.1 or 0.5 s knots
+//   the terms' sizes are fixed at compile time, on any other grid they are run-time sizes (solvers'
+//   DynamicAutoDiffTerm: the same values and derivatives, slower per evaluation, the cost growing as knots x K)),
+//   and "smooth", the non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input
+//   resampled on the grid, then the kinematic enforcer (which clamps to the limits).
 // The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model); the
 // dynamics check re-integrates the returned controls and compares them with the returned poses, and the largest gap
 // between the solver's own states and the roll-out (non-convergence of a collocation solve) is reported in
 // solver_message: the roll-out, not the solver's states, is what every other check verifies.
-// Verification (independent of the backend: the backend's controls are re-integrated here), on 41 poses at
-// 0.1 s,
+// Verification (independent of the backend: the backend's controls are re-integrated here), on the K + 1 poses of
+// the grid (41 at 0.1 s on NAVSIM's),
 //   - hard limits against the full bounds (not the margin) plus limit_tolerance. For a model trajectory
 //   (refined,
 //     enforced, stopping) on the roll-out's own states and controls, exactly as the problem defines them
@@ -70,16 +73,16 @@
 //     poses (speed at mid-steps along the heading, the velocity at t = 0 the initial state's; lon / lat accel the
 //     velocity vector's change along / across the heading, so a plan that does not start at the initial speed or
 //     moves sideways fails them; yaw rate from unwrapped headings, jerk = d/dt |(a_lon, a_lat)|);
-//   - NAVSIM comfort (eval/comfort.h, the evaluator's own code) twice: "direct" on the 41 states (ax = lon
-//   accel,
-//     ay = 0 as NAVSIM's own bicycle propagation sets it; the lateral limit is the hard-limit check above:
-//     NAVSIM's SG(41, 2) fit of ay overshoots pointwise bounds at the ends), and "metric" as the PDMS does it
-//     (the 0.5 s poses -> ResampleLikeNavsim -> LQR tracker + bicycle -> comfort; ego only). Both count in
-//     the status: the metric check is what the score sees;
+//   - NAVSIM comfort (eval/comfort.h, the evaluator's own code) twice: "direct" on the K + 1 states at dt (ax =
+//     lon accel, ay = 0 as NAVSIM's own bicycle propagation sets it; the lateral limit is the hard-limit check
+//     above: NAVSIM's SG(41, 2) fit of ay overshoots pointwise bounds at the ends; its filter windows are in
+//     samples, min(window, K + 1), so off NAVSIM's grid it is NAVSIM's filters applied to that grid), and
+//     "metric" as the PDMS does it (the 0.5 s poses -> ResampleLikeNavsim -> LQR tracker + bicycle -> comfort;
+//     ego only; on NAVSIM's grid only, below). Both count in the status: the metric check is what the score sees;
 //   - drivable area by corners (exact: eval::DrivableMap::InDrivable, as DAC), collisions by oriented boxes
-//     (exact: eval::BoxesIntersect on the boxes at every 0.1 s step from t = 0, an obstacle already overlapping at
-//     t = 0 included: the score counts it); the same two on the metric's simulation of the plan (samples only, as
-//     the score);
+//     (exact: eval::BoxesIntersect on the boxes at every step from t = 0, an obstacle already overlapping at
+//     t = 0 included: the score counts it; an obstacle only at the times its trajectory covers); the same two on
+//     the metric's simulation of the plan (samples only, as the score; NAVSIM's grid only);
 //   - collisions between the samples (RefineOptions::swept_collision): over each step [t_k, t_k+1] the ego's box and
 //     each obstacle's move as their trajectories interpolate (reference point linear: the rear axle, or a box's
 //     centre; heading linear the shorter way; an obstacle's own knots inside the step split it), and a contact at
@@ -91,6 +94,19 @@
 //     centres' closest approach, exact for straight-line centres, against the half-diagonals plus each turning
 //     centre's deviation |offset| dh^2 / 8) are not advanced. A bicycle roll-out's rear axle leaves the chord
 //     between two samples by at most a_lat dt^2 / 8.
+// Other grids (RefineOptions::NavsimGrid() false: steps != 40 or step != 0.1 s). The NLP above, the hard limits,
+// the direct comfort check, the drivable area and the collisions (at and between the samples) are made on the
+// options' grid with the options'
+// limits; the metric pipeline (NAVSIM's 8 poses at 0.5 s, ResampleLikeNavsim, LQR tracker, 41 states at 0.1 s)
+// exists for NAVSIM's 4 s only and is not run: metric_computed is false, MetricHolds() is vacuously true, and
+// `feasible` means the checks that were made (hard limits, dynamics, direct comfort, drivable area and collisions
+// of the trajectory) hold; the metric-comfort and metric-drivable re-solves below do not happen. GuardWithMetric
+// scores the 8 NAVSIM poses of the input and of `resampled` with the PDMS whatever the grid: it applies to a NAVSIM
+// input on a grid whose horizon covers its 4 s (resampled holds its 8 poses).
+// Input times (any grid): the poses at t in (0, T] are tracked (at least 2 of them, else rewam::Error naming the
+// horizon); poses after T are left out (resampled then holds only those within the horizon); when the last pose is
+// before T the reference goes on from it at the last segment's velocity and heading (so a 4 s NAVSIM plan on an 8 s
+// grid asks for 4 s more at its final speed).
 // Status: "feasible" only when every check above holds: hard limits, direct comfort, drivable area and
 // collisions of the trajectory, and comfort, drivable area and collisions of the metric's simulation. Otherwise
 // the best of (refined, input through the kinematic enforcer, a stopping profile, the input itself) is
@@ -121,8 +137,14 @@
 
 namespace rewam::refine {
 
+// The defaults of RefineOptions::steps and RefineOptions::step: NAVSIM's grid (40 steps of 0.1 s, a 4 s horizon),
+// on which every check of the verification is made (RefineOptions::NavsimGrid). Not the grid of a given
+// refinement: that is the options'.
 inline constexpr int kSteps = 40;
 inline constexpr double kDt = 0.1;
+// RefineOptions::steps is validated in [kMinSteps, kMaxSteps] (NAVSIM's comfort filters need 5 samples).
+inline constexpr int kMinSteps = 4;
+inline constexpr int kMaxSteps = 1000;
 
 enum class Backend { kIpopt, kCeres, kNloptSlsqp, kNloptAuglag, kSmooth };
 [[nodiscard]] const char* ToString(Backend backend);
@@ -170,6 +192,12 @@ inline constexpr double kEveryDiscPair = 1e9;  // RefineOptions::clearance_scree
 
 struct RefineOptions {
   Backend backend = Backend::kIpopt;
+  // The grid: `steps` controls of `step` seconds each, states at t = k step, k = 0..steps (horizon steps x step).
+  // NAVSIM's 40 x 0.1 s by default; steps in [kMinSteps, kMaxSteps], step in (0, 1] s (see the header comment
+  // for what changes off NAVSIM's grid).
+  int steps = kSteps;
+  double step = kDt;  // s
+  // Limits on the grid's quantities (NAVSIM's comfort bounds by default; any positive values, lon_accel_min < 0).
   Limits limits;
   double margin = 0.9;               // fraction of each bound used as the hard limit in the problem
   double steering_rate_limit = 0.7;  // rad/s (actuator limit; not a NAVSIM bound)
@@ -193,11 +221,16 @@ struct RefineOptions {
   // fails, since only GuardWithMetric reads it there; RefineSet sets this for agents, which no guard sees.
   bool offer_enforced = true;
   // ceres (single shooting): the controls are knots this far apart, linear in time between them (0.5 s: 18
-  // variables, the fast default; 0.1 s: all 80 controls free). The states and every limit stay at 0.1 s.
+  // variables on NAVSIM's grid, the fast default; = step: every control free). A whole multiple of `step` (to
+  // 1e-9 s), at most the horizon. The states and every limit stay on the grid.
   double shooting_knot_interval = 0.5;
   // Passed to the backend (time budget and iterations are overwritten).
   solvers::SolverOptions solver = RefinerSolverDefaults();
   void Validate() const;             // rewam::Error naming the field
+  [[nodiscard]] double Horizon() const { return steps * step; }  // s
+  // The grid is NAVSIM's (steps == kSteps, step == kDt): the checks tied to NAVSIM's 4 s / 8 poses at 0.5 s (the
+  // metric pipeline) are made only then.
+  [[nodiscard]] bool NavsimGrid() const { return steps == kSteps && step == kDt; }
 };
 
 struct InitialState {
@@ -216,7 +249,8 @@ struct Obstacle {
   double length = 0.0, width = 0.0;
   Trajectory center;  // box centre, heading
 };
-// The scene's agents (history at t = 0 plus logged future) as obstacles.
+// The scene's agents (history at t = 0 plus logged future) as obstacles; an object seen only at t = 0 stays where
+// it is for any horizon. An obstacle is checked (and kept clear of) only at the times its trajectory covers.
 [[nodiscard]] std::vector<Obstacle> SceneObstacles(const Scene& scene);
 
 // Built once per scene: the drivable polygons (as DAC sees them) and their smooth field.
@@ -234,10 +268,12 @@ struct SceneContext {
   [[nodiscard]] bool Leaves(const Trajectory& trajectory, double length = 0.0, double width = 0.0,
                             double margin = 0.0) const;
   // radius: map extent around the ego (the polygons within it and the field's window); <= 0 (the default):
-  // what the horizon can reach, the largest of (distance from the ego + 4 s x speed + 25 m) over the ego and
+  // what the horizon can reach, the largest of (distance from the ego + horizon x speed + 25 m) over the ego and
   // the moving agents within 60 m of it, in [40, 200] m (a fixed 70 m let a freeway ego leave the field's
-  // window, which then read as off-road, within 4 s). cell: the field's cell size.
-  [[nodiscard]] static SceneContext FromScene(const Scene& scene, double radius = 0.0, double cell = 0.25);
+  // window, which then read as off-road, within 4 s). cell: the field's cell size. horizon: s, the refinement's
+  // (RefineOptions::Horizon(); NAVSIM's 4 s by default); rewam::Error unless positive.
+  [[nodiscard]] static SceneContext FromScene(const Scene& scene, double radius = 0.0, double cell = 0.25,
+                                              double horizon = kSteps * kDt);
 };
 
 enum class Check {
@@ -293,7 +329,7 @@ enum class Source { kRefined, kEnforced, kStopping, kInput };
 
 // One trajectory to refine.
 struct RefineInput {
-  Trajectory trajectory;  // rear axle (vehicles) or centre (pedestrians), scene frame, times in (0, 4] used
+  Trajectory trajectory;  // rear axle (vehicles) or centre (pedestrians), scene frame, times in (0, T] used
   InitialState initial;
   VehicleParameters vehicle;
   bool point_mass = false;  // pedestrians: no bicycle, no drivable area (see RefineTrajectory)
@@ -311,9 +347,9 @@ struct RefineResult {
   std::string backend;
   solvers::SolveStatus solve_status = solvers::SolveStatus::kNotSet;
   std::string solver_message;
-  std::vector<BicycleState> states;      // 41 dense states (the returned trajectory)
-  std::vector<BicycleControl> controls;  // 40
-  Trajectory dense;                      // t = 0..4 s at 0.1 s
+  std::vector<BicycleState> states;      // steps + 1 dense states (the returned trajectory; 41 on NAVSIM's grid)
+  std::vector<BicycleControl> controls;  // steps (40)
+  Trajectory dense;                      // t = 0..T at step (0..4 s at 0.1 s)
   std::vector<Pose2> resampled;          // at the input's own timestamps (8 NAVSIM poses for NAVSIM input)
   Verification before, after;
   // The drivable area was a constraint and a check: false without a map, for pedestrians, and for a set's agent
@@ -344,14 +380,15 @@ struct RefineResult {
 };
 
 // Refines one trajectory. `context` may be null (no map: the drivable check is skipped). Throws rewam::Error
-// on bad input (fewer than 2 poses in (0, 4], non-finite values, bad options).
+// on bad input (fewer than 2 poses in (0, T], T = options.Horizon(), non-finite values, bad options).
 [[nodiscard]] RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context,
                                             const RefineOptions& options);
 
-// Verification only (the same code the refiner runs on its input and output), on 41 poses at 0.1 s from t =
-// 0. When `controls` (40) is given, `dense` must be their roll-out from `initial` and the limits are
-// evaluated on the model's own quantities (speed, steering, controls: exact, no differencing); otherwise by
-// finite differences.
+// Verification only (the same code the refiner runs on its input and output), on the options' grid: steps + 1 poses
+// at step from t = 0 (41 at 0.1 s by default; rewam::Error otherwise); the metric checks only on NAVSIM's grid, with
+// `metric_poses` the 8 poses at 0.5 s. When `controls` (steps) is given, `dense` must be their roll-out from
+// `initial` and the limits are evaluated on the model's own quantities (speed, steering, controls: exact, no
+// differencing); otherwise by finite differences.
 [[nodiscard]] Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial,
                                   const VehicleParameters& vehicle, bool point_mass,
                                   const std::vector<Obstacle>& obstacles, const SceneContext* context,
@@ -371,14 +408,14 @@ bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Po
 // ---- sets
 // ----------------------------------------------------------------------------------------------------
 struct AgentTrack {
-  Obstacle agent;  // id, type, size, box-centre trajectory (the mode's prediction, t in (0, 4])
+  Obstacle agent;  // id, type, size, box-centre trajectory (the mode's prediction, t in (0, T])
   InitialState
       initial;  // at t = 0, of the box centre (pedestrians) or rear axle (vehicles; see AgentInitialState)
 };
 // An agent's initial state from its box-centre pose and speed at t = 0.
 [[nodiscard]] InitialState AgentInitialState(const Obstacle& agent, const Pose2& center, double speed);
 
-// The obstacle a refined agent stands for: the same agent on its refined (dense, 0.1 s) path as box centre; the
+// The obstacle a refined agent stands for: the same agent on its refined (dense, on the grid) path as box centre; the
 // agent as given when `refined` has no trajectory.
 [[nodiscard]] Obstacle RefinedObstacle(const AgentTrack& track, const RefineResult& refined);
 
