@@ -2,7 +2,7 @@
 // solver-backed refiner (refine/refiner.h) and write the refined plans in the same format.
 //
 //   rewam refine SCENES.jsonl --plans PLANS.jsonl --solver ipopt -o refined.jsonl [--report report.csv]
-//        [--threads N] [--time-budget S] [--margin M]
+//        [--threads N] [--time-budget S] [--margin M] [--steps K --step DT]
 // Every trajectory of a scene is refined against the scene's logged agents (plans carry no agent
 // predictions), with the scene's drivable area; a refined plan with a lower NC or DAC than its input (scored
 // by the PDMS evaluator) is replaced by the input (flagged). The report has one row per trajectory: what was
@@ -33,6 +33,8 @@ struct RefineArgs {
   int threads = 1;
   double time_budget = 1.0;
   double margin = 0.9;
+  int steps = refine::kSteps;
+  double step = refine::kDt;
   std::vector<std::string> weights;
   std::string shard;
 };
@@ -49,10 +51,17 @@ int RunRefine(const RefineArgs& a) {
   options.refine.backend = refine::ParseBackend(a.solver);
   options.refine.time_budget_s = a.time_budget;
   options.refine.margin = a.margin;
+  options.refine.steps = a.steps;
+  options.refine.step = a.step;
   for (const std::string& w : a.weights) refine::SetWeight(&options.refine.weights, w);
   options.threads = a.threads;
   options.refine_agents = false;
   options.refine.Validate();
+  // Plans are NAVSIM's 8 poses at 0.5 s: the grid must cover their 4 s (and then every plan keeps its 8 poses).
+  if (options.refine.Horizon() < kNavsimPoses * kNavsimInterval - 1e-9) {
+    throw Error("refine: --steps x --step must cover the plans' 4 s (got " + std::to_string(a.steps) + " x " +
+                std::to_string(a.step) + " s)");
+  }
   const Shard shard = a.shard.empty() ? Shard{} : ParseShard(a.shard);
   std::map<std::string, eval::PlanRecord> plans;
   for (auto& r : eval::ReadPlans(a.plans)) {
@@ -75,7 +84,7 @@ int RunRefine(const RefineArgs& a) {
     matched.insert(scene.id);  // another shard's scene is in the dataset too
     if (!mine) return true;
     const eval::Plan& plan = it->second.plan;
-    const refine::SceneContext context = refine::SceneContext::FromScene(scene);
+    const refine::SceneContext context = refine::SceneContext::FromScene(scene, 0.0, 0.25, options.refine.Horizon());
     std::vector<refine::ModeInput> modes;
     const auto add = [&](const std::vector<Pose2>& poses) {
       refine::ModeInput m;
@@ -151,6 +160,10 @@ void AddRefineCommands(CLI::App& app, Action& run) {
   cmd->add_option("--threads", args->threads, "Worker threads");
   cmd->add_option("--time-budget", args->time_budget, "Seconds per trajectory");
   cmd->add_option("--margin", args->margin, "Fraction of each comfort bound used as the hard limit");
+  cmd->add_option("--steps", args->steps,
+                  "Refinement grid: number of steps (default 40; with --step, the horizon; NAVSIM's metric checks only "
+                  "on 40 x 0.1 s)");
+  cmd->add_option("--step", args->step, "Refinement grid: step in seconds (default 0.1)");
   cmd->add_option("--weight", args->weights, "Cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
   AddShardOption(cmd, &args->shard);
   cmd->callback([args, &run] { run = [args] { return RunRefine(*args); }; });

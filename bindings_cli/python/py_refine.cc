@@ -178,9 +178,9 @@ RefineOptions OptionsFrom(const pyb::object& base, const pyb::object& backend, c
   return o;
 }
 
-// Times of an input's rows: dt (1..N); dt None: 0.5 s for 8 rows (NAVSIM), else 0.1 s.
-double RowInterval(const pyb::object& dt, size_t rows) {
-  if (dt.is_none()) return rows == static_cast<size_t>(kNavsimPoses) ? kNavsimInterval : refine::kDt;
+// Times of an input's rows: dt (1..N); dt None: 0.5 s for 8 rows (NAVSIM), else the refiner's step.
+double RowInterval(const pyb::object& dt, size_t rows, const RefineOptions& options) {
+  if (dt.is_none()) return rows == static_cast<size_t>(kNavsimPoses) ? kNavsimInterval : options.step;
   const double v = FiniteValue(dt, "dt");
   if (!(v > 0.0)) throw Error("dt: must be positive, got " + std::to_string(v));
   return v;
@@ -188,11 +188,15 @@ double RowInterval(const pyb::object& dt, size_t rows) {
 
 bool IsNavsim(size_t rows, double dt) { return rows == static_cast<size_t>(kNavsimPoses) && dt == kNavsimInterval; }
 
-bool GuardWanted(const pyb::object& guard, const Scene* scene, size_t rows, double dt) {
-  if (guard.is_none()) return scene != nullptr && IsNavsim(rows, dt);
+// The metric guard scores the 8 NAVSIM poses of the input and of the result: it needs NAVSIM's plan and a grid whose
+// horizon covers its 4 s.
+bool GuardWanted(const pyb::object& guard, const Scene* scene, size_t rows, double dt, const RefineOptions& options) {
+  const bool covers = options.Horizon() >= kNavsimPoses * kNavsimInterval - 1e-9;
+  if (guard.is_none()) return scene != nullptr && IsNavsim(rows, dt) && covers;
   const bool g = guard.cast<bool>();
   if (g && scene == nullptr) throw Error("guard: the metric guard scores plans on a scene; pass scene=");
   if (g && !IsNavsim(rows, dt)) throw Error("guard: the metric guard needs 8 poses at 0.5 s (NAVSIM's plan)");
+  if (g && !covers) throw Error("guard: the metric guard needs a horizon (steps x step) of at least 4 s");
   return g;
 }
 
@@ -207,11 +211,11 @@ pyb::dict Refine(const pyb::object& trajectory, const Scene* scene, const pyb::o
                  const pyb::object& options_arg, const pyb::object& guard_arg, bool scene_obstacles,
                  const pyb::kwargs& overrides) {
   const std::vector<Pose2> poses = PosesFromArray(trajectory, "trajectory");
-  const double dt = RowInterval(dt_arg, poses.size());
-  const bool guard = GuardWanted(guard_arg, scene, poses.size(), dt);
   refine::SetOptions set;
   set.refine = OptionsFrom(options_arg, backend, overrides);
   set.refine_agents = false;
+  const double dt = RowInterval(dt_arg, poses.size(), set.refine);
+  const bool guard = GuardWanted(guard_arg, scene, poses.size(), dt, set.refine);
   const refine::InitialState initial = InitialFrom(initial_arg, scene);
   const VehicleParameters vehicle =
       VehicleFrom(vehicle_arg, scene ? scene->ego.vehicle : VehicleParameters::Pacifica());
@@ -227,7 +231,7 @@ pyb::dict Refine(const pyb::object& trajectory, const Scene* scene, const pyb::o
     std::optional<refine::SceneContext> context;
     std::vector<refine::Obstacle> obstacles;
     if (scene != nullptr) {
-      context = refine::SceneContext::FromScene(*scene);
+      context = refine::SceneContext::FromScene(*scene, 0.0, 0.25, set.refine.Horizon());
       if (scene_obstacles) obstacles = refine::SceneObstacles(*scene);
     }
     refine::SetResult result =
@@ -286,10 +290,10 @@ pyb::dict RefineSetPy(const pyb::object& poses_arg, const Scene& scene, const st
   if (ids.size() + 1 != P)
     throw Error("ids: " + std::to_string(ids.size()) + " agent ids for " + std::to_string(P) +
                 " participants (participant 0 is the ego, the others are ids[0..P-2])");
-  const double dt = RowInterval(dt_arg, T);
-  const bool guard = GuardWanted(guard_arg, &scene, T, dt);
   refine::SetOptions set;
   set.refine = OptionsFrom(options_arg, backend, overrides);
+  const double dt = RowInterval(dt_arg, T, set.refine);
+  const bool guard = GuardWanted(guard_arg, &scene, T, dt, set.refine);
   set.threads = threads;
   set.refine_agents = refine_agents;
   set.ego_clearance = ego_clearance;
@@ -326,7 +330,7 @@ pyb::dict RefineSetPy(const pyb::object& poses_arg, const Scene& scene, const st
   std::vector<eval::SubScores> before(M), after(M);
   {
     pyb::gil_scoped_release release;
-    const refine::SceneContext context = refine::SceneContext::FromScene(scene);
+    const refine::SceneContext context = refine::SceneContext::FromScene(scene, 0.0, 0.25, set.refine.Horizon());
     const std::vector<refine::Obstacle> obstacles =
         scene_obstacles ? refine::SceneObstacles(scene) : std::vector<refine::Obstacle>{};
     result = refine::RefineSet(modes, refine::EgoInitialState(scene), scene.ego.vehicle, obstacles, &context, set);
@@ -381,10 +385,10 @@ pyb::dict RefineSetPy(const pyb::object& poses_arg, const Scene& scene, const st
 pyb::dict VerifyPy(const pyb::object& dense_arg, const pyb::object& initial_arg, const Scene* scene,
                    const pyb::object& vehicle_arg, const pyb::object& metric_arg, bool point_mass,
                    bool scene_obstacles, const pyb::object& options_arg, const pyb::kwargs& overrides) {
-  const std::vector<Pose2> dense = PosesFromArray(dense_arg, "dense", refine::kSteps + 1);
+  const refine::RefineOptions o = OptionsFrom(options_arg, pyb::none(), overrides);
+  const std::vector<Pose2> dense = PosesFromArray(dense_arg, "dense", static_cast<pyb::ssize_t>(o.steps) + 1);
   const std::vector<Pose2> metric =
       metric_arg.is_none() ? std::vector<Pose2>{} : PosesFromArray(metric_arg, "metric_poses", kNavsimPoses);
-  const refine::RefineOptions o = OptionsFrom(options_arg, pyb::none(), overrides);
   const refine::InitialState initial = InitialFrom(initial_arg, scene);
   const VehicleParameters vehicle =
       VehicleFrom(vehicle_arg, scene ? scene->ego.vehicle : VehicleParameters::Pacifica());
@@ -394,7 +398,7 @@ pyb::dict VerifyPy(const pyb::object& dense_arg, const pyb::object& initial_arg,
     std::optional<refine::SceneContext> context;
     std::vector<refine::Obstacle> obstacles;
     if (scene != nullptr) {
-      context = refine::SceneContext::FromScene(*scene);
+      context = refine::SceneContext::FromScene(*scene, 0.0, 0.25, o.Horizon());
       if (scene_obstacles) obstacles = refine::SceneObstacles(*scene);
     }
     v = refine::Verify(dense, initial, vehicle, point_mass, obstacles, context ? &*context : nullptr, metric, o);
@@ -411,26 +415,30 @@ using WeightMap = std::optional<std::map<std::string, double>>;
 
 constexpr const char* kOptionsDoc =
     "Refiner options (refine/refiner.h RefineOptions; every default is the C++ one). backend: 'ipopt', 'ceres', "
-    "'nlopt-slsqp', 'nlopt-auglag' or 'smooth'. margin: fraction of each comfort bound used as the problem's hard "
-    "limit. steering_rate_limit rad/s. drivable_margin, clearance_margin m. obstacle_radius m: obstacles farther "
-    "from the input are ignored at that step. clearance_screen m. time_budget_s: per trajectory. max_iterations. "
-    "limit_tolerance: slack on the full bounds in the verification. dynamics_tolerance m or rad. metric_comfort: "
-    "also run the PDMS pipeline's comfort check. offer_enforced. shooting_knot_interval s (ceres). weights: "
-    "{name: value} of position, heading, progress, lead, accel, jerk, steering_rate, yaw_accel. limits: {name: "
-    "value} of lon_accel_min, lon_accel_max, lat_accel, lon_jerk, jerk, yaw_rate, yaw_accel (NAVSIM's bounds).";
+    "'nlopt-slsqp', 'nlopt-auglag' or 'smooth'. steps, step s: the grid (NAVSIM's 40 x 0.1 s; steps in 4..1000, "
+    "step in (0, 1]; NAVSIM's metric checks only on its grid). margin: fraction of each comfort bound used as the "
+    "problem's hard limit. steering_rate_limit rad/s. drivable_margin, clearance_margin m. obstacle_radius m: "
+    "obstacles farther from the input are ignored at that step. clearance_screen m. time_budget_s: per trajectory. "
+    "max_iterations. limit_tolerance: slack on the full bounds in the verification. dynamics_tolerance m or rad. "
+    "metric_comfort: also run the PDMS pipeline's comfort check. offer_enforced. shooting_knot_interval s (ceres; a "
+    "whole multiple of step). weights: {name: value} of position, heading, progress, lead, accel, jerk, "
+    "steering_rate, yaw_accel. limits: {name: value} of lon_accel_min, lon_accel_max, lat_accel, lon_jerk, jerk, "
+    "yaw_rate, yaw_accel (NAVSIM's bounds).";
 
 }  // namespace
 
 void BindRefiner(pyb::module_& m) {
   const RefineOptions d;
   pyb::class_<RefineOptions>(m, "RefineOptions", kOptionsDoc)
-      .def(pyb::init([](const std::string& backend, double margin, double steering_rate_limit, double drivable_margin,
-                        double clearance_margin, double obstacle_radius, double clearance_screen, double time_budget_s,
-                        int max_iterations, double limit_tolerance, double dynamics_tolerance, bool metric_comfort,
-                        bool offer_enforced, double shooting_knot_interval, const WeightMap& weights,
-                        const WeightMap& limits) {
+      .def(pyb::init([](const std::string& backend, int steps, double step, double margin, double steering_rate_limit,
+                        double drivable_margin, double clearance_margin, double obstacle_radius,
+                        double clearance_screen, double time_budget_s, int max_iterations, double limit_tolerance,
+                        double dynamics_tolerance, bool metric_comfort, bool offer_enforced,
+                        double shooting_knot_interval, const WeightMap& weights, const WeightMap& limits) {
              RefineOptions o;
              o.backend = refine::ParseBackend(backend);
+             o.steps = steps;
+             o.step = step;
              o.margin = margin;
              o.steering_rate_limit = steering_rate_limit;
              o.drivable_margin = drivable_margin;
@@ -449,18 +457,20 @@ void BindRefiner(pyb::module_& m) {
              o.Validate();
              return o;
            }),
-           pyb::kw_only(), pyb::arg("backend") = std::string(refine::ToString(d.backend)),
-           pyb::arg("margin") = d.margin, pyb::arg("steering_rate_limit") = d.steering_rate_limit,
-           pyb::arg("drivable_margin") = d.drivable_margin, pyb::arg("clearance_margin") = d.clearance_margin,
-           pyb::arg("obstacle_radius") = d.obstacle_radius, pyb::arg("clearance_screen") = d.clearance_screen,
-           pyb::arg("time_budget_s") = d.time_budget_s, pyb::arg("max_iterations") = d.max_iterations,
-           pyb::arg("limit_tolerance") = d.limit_tolerance, pyb::arg("dynamics_tolerance") = d.dynamics_tolerance,
-           pyb::arg("metric_comfort") = d.metric_comfort, pyb::arg("offer_enforced") = d.offer_enforced,
-           pyb::arg("shooting_knot_interval") = d.shooting_knot_interval, pyb::arg("weights") = pyb::none(),
-           pyb::arg("limits") = pyb::none())
+           pyb::kw_only(), pyb::arg("backend") = std::string(refine::ToString(d.backend)), pyb::arg("steps") = d.steps,
+           pyb::arg("step") = d.step, pyb::arg("margin") = d.margin,
+           pyb::arg("steering_rate_limit") = d.steering_rate_limit, pyb::arg("drivable_margin") = d.drivable_margin,
+           pyb::arg("clearance_margin") = d.clearance_margin, pyb::arg("obstacle_radius") = d.obstacle_radius,
+           pyb::arg("clearance_screen") = d.clearance_screen, pyb::arg("time_budget_s") = d.time_budget_s,
+           pyb::arg("max_iterations") = d.max_iterations, pyb::arg("limit_tolerance") = d.limit_tolerance,
+           pyb::arg("dynamics_tolerance") = d.dynamics_tolerance, pyb::arg("metric_comfort") = d.metric_comfort,
+           pyb::arg("offer_enforced") = d.offer_enforced, pyb::arg("shooting_knot_interval") = d.shooting_knot_interval,
+           pyb::arg("weights") = pyb::none(), pyb::arg("limits") = pyb::none())
       .def_property(
           "backend", [](const RefineOptions& o) { return std::string(refine::ToString(o.backend)); },
           [](RefineOptions& o, const std::string& name) { o.backend = refine::ParseBackend(name); })
+      .def_readwrite("steps", &RefineOptions::steps)
+      .def_readwrite("step", &RefineOptions::step)
       .def_readwrite("margin", &RefineOptions::margin)
       .def_readwrite("steering_rate_limit", &RefineOptions::steering_rate_limit)
       .def_readwrite("drivable_margin", &RefineOptions::drivable_margin)

@@ -55,4 +55,35 @@ TEST(RefineCli, RefinesAPlansFileAndReportsEveryTrajectory) {
   EXPECT_EQ(Lines(out), 3);  // the three refined plans are still written
 }
 
+// --steps / --step: another grid (8 s at 0.1 s, 4 s at 0.05 s) refines the plans and keeps their 8 poses; a grid
+// shorter than the plans' 4 s and a bad grid are refused naming the option or the field.
+TEST(RefineCli, OtherGrids) {
+  const fs::path dir = fs::temp_directory_path() / "rewam_refine_cli_grid";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string scenes = (dir / "s.jsonl").string(), plans = (dir / "p.jsonl").string();
+  const std::string out = (dir / "r.jsonl").string();
+  ASSERT_EQ(Rewam("generate -n 2 --seed 7 -q -o " + scenes).code, 0);
+  const RunResult ev =
+      Rewam("eval " + scenes + " --planner constant_velocity -o " + (dir / "ev").string() + " --write-plans " + plans);
+  ASSERT_EQ(ev.code, 0) << ev.output;
+  for (const std::string grid : {"--steps 80", "--steps 80 --step 0.05"}) {
+    fs::remove(out);
+    const RunResult r =
+        Rewam("refine " + scenes + " --plans " + plans + " --solver ceres --time-budget 60 " + grid + " -o " + out);
+    ASSERT_EQ(r.code, 0) << grid << ": " << r.output;
+    EXPECT_NE(r.output.find("2 scenes"), std::string::npos) << r.output;
+    EXPECT_EQ(Lines(out), 2);
+    const RunResult again = Rewam("eval " + scenes + " --plans " + out + " -o " + (dir / "ev2").string());
+    EXPECT_EQ(again.code, 0) << grid << ": " << again.output;  // 8 poses at 0.5 s each
+  }
+  const RunResult short_grid = Rewam("refine " + scenes + " --plans " + plans + " --solver ceres --steps 20 -o " + out);
+  EXPECT_EQ(short_grid.code, 1);
+  EXPECT_NE(short_grid.output.find("--steps x --step must cover the plans' 4 s"), std::string::npos)
+      << short_grid.output;
+  const RunResult bad = Rewam("refine " + scenes + " --plans " + plans + " --solver ceres --step 0 -o " + out);
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.output.find("refine options: step must be"), std::string::npos) << bad.output;
+}
+
 }  // namespace

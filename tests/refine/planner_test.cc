@@ -269,6 +269,19 @@ TEST(Planner, LearnedSelectionRanksByTheSelectorsFeatures) {
   }
 }
 
+// The refiner's grid (issue 26) must cover the model's 4 s plans, which the selection scores.
+TEST(Planner, RefinementGridMustCoverThePlans) {
+  PlannerOptions o = Options("ceres");
+  o.refine.steps = 20;
+  EXPECT_NE(ErrorMessage([&] { o.Validate(); }).find("must cover the plans' 4 s"), std::string::npos);
+  o.refine.steps = 80;
+  o.refine.step = 0.05;
+  EXPECT_EQ(ErrorMessage([&] { o.Validate(); }), "no error");
+  o.refine.steps = 80;
+  o.refine.step = 0.1;
+  EXPECT_EQ(ErrorMessage([&] { o.Validate(); }), "no error");
+}
+
 TEST(Planner, SelectorFilesAreCheckedFieldByField) {
   PlannerOptions o = Options("none");
   o.selection.aggregation = Aggregation::kLearned;

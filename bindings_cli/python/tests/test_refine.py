@@ -94,6 +94,38 @@ def test_options_and_keywords():
         rewam.refine(np.zeros((8, 3)), initial=rewam.InitialState(), no_such_option=1)
 
 
+def test_other_grid_options(scenes):
+    o = rewam.RefineOptions()
+    assert (o.steps, o.step) == (40, 0.1)  # NAVSIM's grid by default
+    o2 = rewam.RefineOptions(steps=80, step=0.05, backend="ceres")
+    assert (o2.steps, o2.step) == (80, 0.05)
+    o2.steps = 20
+    assert o2.steps == 20
+    for bad, field in (({"steps": 3}, "steps"), ({"step": 0.0}, "step"), ({"step": float("nan")}, "step"),
+                       ({"shooting_knot_interval": 0.25}, "shooting_knot_interval")):
+        with pytest.raises(ValueError, match=field):
+            rewam.RefineOptions(**bad)
+    # 8 s at 0.1 s on a NAVSIM plan: 81 states, the plan's 8 poses back, the PDMS guard still scores them.
+    s = scenes[0]
+    r = rewam.refine(perturbed_plan(s, 1), s, backend="ceres", steps=80, time_budget_s=BUDGET)
+    assert r["poses"].shape == (8, 3)
+    assert r["states"].shape == (81, 5) and r["controls"].shape == (80, 2)
+    assert r["dense"].shape == (81, 4) and abs(r["dense"][-1, 0] - 8.0) < 1e-9
+    assert not r["after"]["metric_computed"]
+    assert "score_after" in r
+    # 2 s at 0.05 s without a scene: rows at the options' step by default.
+    t = np.arange(1, 41) * 0.05
+    traj = np.stack([10.0 * t, 0.2 * np.sin(np.pi * t), np.zeros(40)], axis=1)
+    r = rewam.refine(traj, initial=rewam.InitialState(speed=10.0), backend="ipopt", steps=40, step=0.05)
+    assert r["poses"].shape == (40, 3) and r["controls"].shape == (40, 2)
+    assert abs(r["dense"][-1, 0] - 2.0) < 1e-9
+    assert r["feasible"], r["after"]["summary"]
+    v = rewam.verify(r["dense"][:, 1:], initial=rewam.InitialState(speed=10.0), steps=40, step=0.05)
+    assert not v["metric_computed"]
+    with pytest.raises(ValueError, match="guard"):
+        rewam.refine(perturbed_plan(s, 1), s, backend="ceres", steps=20, guard=True)
+
+
 def test_refine_set_modes_by_participants(scenes):
     s = next(sc for sc in scenes if sum(a.present_at_zero for a in sc.agents) >= 1)
     ids, _ = s.agents_at(0.0)

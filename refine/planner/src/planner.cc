@@ -332,6 +332,10 @@ void PlannerOptions::Validate() const {
     }
   }
   refine.Validate();
+  // The model plans NAVSIM's 4 s (8 poses at 0.5 s), which the selection scores: the refiner's grid must cover it.
+  if (refine.Horizon() < kNavsimPoses * kNavsimInterval - 1e-9)
+    throw Error("planner options: refine.steps x refine.step must cover the plans' 4 s (got " +
+                std::to_string(refine.steps) + " x " + std::to_string(refine.step) + " s)");
 }
 
 Scene PresentScene(const Scene& scene) {
@@ -468,7 +472,7 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     return PredictedWorld(present, predictions);
   };
   if (opt.solver != kNoRefinement) {
-    const SceneContext context = SceneContext::FromScene(present);
+    const SceneContext context = SceneContext::FromScene(present, 0.0, 0.25, opt.refine.Horizon());
     SetOptions so;
     so.refine = opt.refine;
     so.refine.backend = ParseBackend(opt.solver);

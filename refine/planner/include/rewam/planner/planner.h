@@ -129,7 +129,7 @@ struct PlannerOptions {
   // area, with no clearance rows to any agent (SetOptions::ego_clearance): collisions are left to the model and the
   // selection. true: the ego is also kept clear of its mode's refined agents (docs/planning.md compares the two).
   bool ego_clearance = false;
-  RefineOptions refine;                       // backend is set from `solver`
+  RefineOptions refine;                       // backend is set from `solver`; its grid must cover the plans' 4 s
   double time_budget_s = solvers::kInfinity;  // refinement budget of one call (whole set)
   SelectionOptions selection;
   // Throws rewam::Error naming the option (levels out of range, unknown solver, ...).
