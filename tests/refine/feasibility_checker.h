@@ -1,5 +1,6 @@
 // An independent judge of the refiner's "feasible" (issue 28): written apart from refine::Verify and sharing none
-// of its code path. A RefineResult that claims feasible must pass every check here:
+// of its code path. For results on the default grid (NAVSIM's 40 x 0.1 s, kSteps x kDt). A RefineResult that claims
+// feasible must pass every check here:
 //   reach      every returned pose (dense, 0.1 s) lies within what any motion with |acceleration| <= A can reach
 //              from the initial state: |p(t) - p0 - v0 t dir(h0)| <= A t^2 / 2 + slack, with A the largest
 //              acceleration the comfort bounds allow, hypot(max(|lon min|, lon max), lat) (strict: no trajectory
