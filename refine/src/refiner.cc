@@ -371,6 +371,18 @@ void Record(CheckItem& item, double excess, double t, const std::string& where =
 
 }  // namespace
 
+namespace {
+// The box an obstacle's box stays inside over its trajectory: its centres' bounding box grown by its half-diagonal.
+Eigen::AlignedBox2d PathBox(const Obstacle& ob) {
+  Eigen::AlignedBox2d path;
+  for (const TrajectoryPoint& p : ob.center.Points()) path.extend(p.pose.Position());
+  const double half = 0.5 * std::hypot(ob.length, ob.width);
+  path.min() -= Vec2(half, half);
+  path.max() += Vec2(half, half);
+  return path;
+}
+}  // namespace
+
 Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial,
                     const VehicleParameters& vehicle, bool point_mass, const std::vector<Obstacle>& obstacles,
                     const SceneContext* context, const std::vector<Pose2>& metric_poses,
@@ -509,12 +521,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     }
     for (const Obstacle& ob : obstacles) {
       if (ob.center.Empty()) continue;
-      Eigen::AlignedBox2d path;
-      for (const TrajectoryPoint& p : ob.center.Points()) path.extend(p.pose.Position());
-      const double half = 0.5 * std::hypot(ob.length, ob.width);
-      path.min() -= Vec2(half, half);
-      path.max() += Vec2(half, half);
-      if (!path.intersects(reach)) continue;
+      if (!PathBox(ob).intersects(reach)) continue;
       for (int k = 0; k < n; ++k) {
         const double t = k * dt;
         if (t < ob.center.StartTime() - 1e-9 || t > ob.center.EndTime() + 1e-9) continue;
@@ -558,12 +565,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
     for (size_t i = 0; i < obstacles.size(); ++i) {
       const Obstacle& ob = obstacles[i];
       if (ob.center.Empty()) continue;
-      Eigen::AlignedBox2d path;
-      for (const TrajectoryPoint& p : ob.center.Points()) path.extend(p.pose.Position());
-      const double half = 0.5 * std::hypot(ob.length, ob.width);
-      path.min() -= Vec2(half, half);
-      path.max() += Vec2(half, half);
-      if (!path.intersects(reach)) continue;
+      if (!PathBox(ob).intersects(reach)) continue;
       const double start = ob.center.StartTime(), end = ob.center.EndTime();
       const std::vector<TrajectoryPoint>& knots = ob.center.Points();
       size_t next = 0;  // the first knot after the current step's start
