@@ -80,6 +80,7 @@ add_executable(rewam_solvers_tests
   solvers/problem_test.cc
   solvers/conformance_test.cc
   solvers/solver_behaviour_test.cc
+  solvers/warm_start_test.cc
 )
 target_link_libraries(rewam_solvers_tests PRIVATE rewam::solvers GTest::gtest_main rewam_warnings)
 gtest_discover_tests(rewam_solvers_tests DISCOVERY_TIMEOUT 60)

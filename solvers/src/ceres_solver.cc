@@ -281,6 +281,14 @@ class CeresSolver final : public Solver {
     multipliers.mu = co.initial_penalty;
     multipliers.upper.assign(static_cast<std::size_t>(problem.num_constraints()), 0.0);
     multipliers.lower.assign(static_cast<std::size_t>(problem.num_constraints()), 0.0);
+    // A warm start: its mu (when > 0) and, for the augmented Lagrangian, its multipliers (sizes checked by Solve).
+    if (const CeresMultipliers* warm = context.ceres_duals; warm != nullptr && constrained) {
+      if (warm->mu > 0.0) multipliers.mu = warm->mu;
+      if (augmented) {
+        std::copy(warm->upper.data(), warm->upper.data() + warm->upper.size(), multipliers.upper.begin());
+        std::copy(warm->lower.data(), warm->lower.data() + warm->lower.size(), multipliers.lower.begin());
+      }
+    }
 
     ceres::Problem::Options problem_options;
     problem_options.enable_fast_removal = false;
@@ -358,6 +366,20 @@ class CeresSolver final : public Solver {
     int stalled = 0;
     bool round_capped = false;
     std::vector<double> c(static_cast<std::size_t>(problem.num_constraints()));
+    // The PHR update of the multipliers from the constraint values c at the round's solution.
+    const auto PhrUpdate = [](const Problem& p, const std::vector<double>& cv, Multipliers* mult) {
+      const double mu = mult->mu;
+      for (int r = 0; r < p.num_constraints(); ++r) {
+        const double lo = p.constraint_lower()[r], up = p.constraint_upper()[r];
+        if (lo == up) {
+          mult->upper[r] += mu * (cv[r] - up);
+          continue;
+        }
+        if (std::isfinite(up)) mult->upper[r] = std::max(0.0, mult->upper[r] + mu * (cv[r] - up));
+        if (std::isfinite(lo)) mult->lower[r] = std::max(0.0, mult->lower[r] + mu * (lo - cv[r]));
+      }
+    };
+    bool updated = false;  // the multipliers were updated after the last round's solve
     for (int round = 0; round < (constrained ? co.max_penalty_rounds : 1); ++round) {
       // The deadline between rounds too: a new round would run at least one iteration past it.
       if (round > 0 && context.Expired()) {
@@ -368,6 +390,7 @@ class CeresSolver final : public Solver {
       so.max_num_iterations = std::max(1, constrained ? std::min(left, co.max_iterations_per_round) : left);
       so.max_solver_time_in_seconds = std::max(1e-3, context.RemainingSeconds());
       ceres::Solve(so, &cp, &summary);
+      updated = false;
       const int used = std::max(0, static_cast<int>(summary.iterations.size()) - 1);
       iterations += used;
       details.line_search_steps += summary.num_line_search_steps;
@@ -386,23 +409,11 @@ class CeresSolver final : public Solver {
         details.stalled = true;
         break;
       }
-      if (augmented && problem.EvalConstraints(x.data(), c.data())) {
-        const double mu = multipliers.mu;
-        for (int r = 0; r < problem.num_constraints(); ++r) {
-          const double lo = problem.constraint_lower()[r], up = problem.constraint_upper()[r];
-          if (lo == up) {
-            multipliers.upper[r] += mu * (c[r] - up);
-            continue;
-          }
-          if (std::isfinite(up))
-            multipliers.upper[r] = std::max(0.0, multipliers.upper[r] + mu * (c[r] - up));
-          if (std::isfinite(lo))
-            multipliers.lower[r] = std::max(0.0, multipliers.lower[r] + mu * (lo - c[r]));
-        }
-      }
+      if (augmented && problem.EvalConstraints(x.data(), c.data())) PhrUpdate(problem, c, &multipliers);
       // The weight grows every round for the pure penalty, and only when the violation did not fall by
       // 4x for the augmented Lagrangian (whose multipliers then do the work).
       if (!augmented || violation > 0.25 * last_violation) multipliers.mu *= co.penalty_growth;
+      updated = true;
       last_violation = violation;
     }
     result->solve_seconds = SecondsSince(t_solve);
@@ -411,6 +422,18 @@ class CeresSolver final : public Solver {
     result->iterations = iterations;
     result->x = Eigen::Map<const Eigen::VectorXd>(x.data(), n);
     result->message = summary.message;
+    // The multipliers for a warm start: one more PHR update at the returned x (what the next round would start
+    // from; kPenalty's stay zero) and the mu of the last round.
+    if (constrained && error.empty()) {
+      CeresMultipliers duals;
+      Multipliers next = multipliers;
+      next.mu = details.final_penalty;  // the mu the last round solved with
+      if (augmented && !updated && problem.EvalConstraints(x.data(), c.data())) PhrUpdate(problem, c, &next);
+      duals.upper = Eigen::Map<const Eigen::VectorXd>(next.upper.data(), problem.num_constraints());
+      duals.lower = Eigen::Map<const Eigen::VectorXd>(next.lower.data(), problem.num_constraints());
+      duals.mu = details.final_penalty;
+      if (duals.upper.allFinite() && duals.lower.allFinite()) result->duals.ceres = std::move(duals);
+    }
     switch (summary.termination_type) {
       case ceres::CONVERGENCE:
         result->status = SolveStatus::kConverged;

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -219,8 +220,10 @@ const char* StatusName(Ipopt::ApplicationReturnStatus s) {
 class Nlp final : public Ipopt::TNLP {
  public:
   // hessian: kExact or kGaussNewton (Ipopt gets our Hessian values) or kLimitedMemory (none).
-  Nlp(const Problem& problem, const double* x0, Clock::time_point deadline, IpoptOptions::Hessian hessian)
-      : problem_(problem), x0_(x0), deadline_(deadline), hessian_(hessian) {}
+  // duals: the warm start's multipliers (sizes checked by Solver::Solve), or null.
+  Nlp(const Problem& problem, const double* x0, const IpoptMultipliers* duals, Clock::time_point deadline,
+      IpoptOptions::Hessian hessian)
+      : problem_(problem), x0_(x0), duals_(duals), deadline_(deadline), hessian_(hessian) {}
 
   bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag,
                     IndexStyleEnum& index_style) override {
@@ -250,12 +253,25 @@ class Nlp final : public Ipopt::TNLP {
   bool get_starting_point(Index n, bool init_x, Number* x, bool init_z, Number* z_l, Number* z_u, Index /*m*/,
                           bool init_lambda, Number* lambda) override {
     if (init_x) std::copy(x0_, x0_ + n, x);
-    // Only reached with warm_start_init_point: start from zero multipliers (we keep none between solves).
+    // Only reached with warm_start_init_point: the warm start's multipliers, else zero (IpoptOptions::warm_start
+    // without multipliers).
     if (init_z) {
-      std::fill(z_l, z_l + n, 0.0);
-      std::fill(z_u, z_u + n, 0.0);
+      if (duals_ != nullptr) {
+        std::copy(duals_->z_lower.data(), duals_->z_lower.data() + n, z_l);
+        std::copy(duals_->z_upper.data(), duals_->z_upper.data() + n, z_u);
+      } else {
+        std::fill(z_l, z_l + n, 0.0);
+        std::fill(z_u, z_u + n, 0.0);
+      }
     }
-    if (init_lambda) std::fill(lambda, lambda + problem_.num_constraints(), 0.0);
+    if (init_lambda) {
+      const int m = problem_.num_constraints();
+      if (duals_ != nullptr) {
+        std::copy(duals_->lambda.data(), duals_->lambda.data() + m, lambda);
+      } else {
+        std::fill(lambda, lambda + m, 0.0);
+      }
+    }
     return true;
   }
 
@@ -313,11 +329,17 @@ class Nlp final : public Ipopt::TNLP {
     return true;
   }
 
-  void finalize_solution(Ipopt::SolverReturn /*status*/, Index n, const Number* x, const Number* /*z_l*/,
-                         const Number* /*z_u*/, Index /*m*/, const Number* /*g*/, const Number* /*lambda*/,
-                         Number /*obj_value*/, const Ipopt::IpoptData* /*ip_data*/,
-                         Ipopt::IpoptCalculatedQuantities* ip_cq) override {
+  void finalize_solution(Ipopt::SolverReturn /*status*/, Index n, const Number* x, const Number* z_l, const Number* z_u,
+                         Index m, const Number* /*g*/, const Number* lambda, Number /*obj_value*/,
+                         const Ipopt::IpoptData* /*ip_data*/, Ipopt::IpoptCalculatedQuantities* ip_cq) override {
     if (x != nullptr) x_final_ = Eigen::Map<const Eigen::VectorXd>(x, n);
+    if (z_l != nullptr && z_u != nullptr && (lambda != nullptr || m == 0)) {
+      IpoptMultipliers d;
+      d.z_lower = Eigen::Map<const Eigen::VectorXd>(z_l, n);
+      d.z_upper = Eigen::Map<const Eigen::VectorXd>(z_u, n);
+      d.lambda = m > 0 ? Eigen::VectorXd(Eigen::Map<const Eigen::VectorXd>(lambda, m)) : Eigen::VectorXd();
+      if (d.z_lower.allFinite() && d.z_upper.allFinite() && d.lambda.allFinite()) duals_final_ = std::move(d);
+    }
     if (ip_cq != nullptr) {
       try {
         final_nlp_error_ = ip_cq->unscaled_curr_nlp_error();
@@ -328,6 +350,7 @@ class Nlp final : public Ipopt::TNLP {
   }
 
   [[nodiscard]] const Eigen::VectorXd& x_final() const { return x_final_; }
+  [[nodiscard]] const std::optional<IpoptMultipliers>& duals_final() const { return duals_final_; }
   [[nodiscard]] const std::string& error() const { return error_; }
   [[nodiscard]] bool deadline_hit() const { return deadline_hit_; }
   [[nodiscard]] int iterations() const { return iterations_; }
@@ -355,9 +378,11 @@ class Nlp final : public Ipopt::TNLP {
 
   const Problem& problem_;
   const double* x0_;
+  const IpoptMultipliers* duals_;
   Clock::time_point deadline_;
   IpoptOptions::Hessian hessian_;
   Eigen::VectorXd x_final_;
+  std::optional<IpoptMultipliers> duals_final_;
   std::string error_;
   bool deadline_hit_ = false;
   int iterations_ = 0;
@@ -435,7 +460,12 @@ class IpoptSolver final : public Solver {
       again.backend = result->backend;
       again.message = "eigen-ldlt: " + first + "; retried with mumps: " + again.message;
       again.details = retry;
-      if (again.x.size() != problem.num_variables()) again.x = result->x;
+      if (again.x.size() != problem.num_variables()) {
+        again.x = result->x;
+        again.duals = result->duals;
+      }
+      again.warm_start = result->warm_start;
+      again.warm_start_message = result->warm_start_message;
       *result = std::move(again);
     }
   }
@@ -447,7 +477,7 @@ class IpoptSolver final : public Solver {
                                            Clock::time_point t_setup, IpoptDetails* details_out, Result* result) {
     IpoptDetails& details = *details_out;
     const bool exact = hessian != IpoptOptions::Hessian::kLimitedMemory;  // Ipopt is given Hessian values
-    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.deadline, hessian);
+    Ipopt::SmartPtr<Nlp> nlp = new Nlp(problem, context.x0, context.ipopt_duals, context.deadline, hessian);
     details.linear_solver = linear.eigen_ldlt ? "eigen-ldlt" : linear.ipopt_name;
 
     // MUMPS needs the process-wide lock; so does releasing an application that last used it.
@@ -484,7 +514,7 @@ class IpoptSolver final : public Solver {
       details.reused_application = true;
     }
     std::string bad_option;
-    if (!SetOptions(options, exact, linear.ipopt_name, &bad_option)) {
+    if (!SetOptions(options, exact, linear.ipopt_name, context.ipopt_duals != nullptr, &bad_option)) {
       result->status = SolveStatus::kInvalidInput;
       result->message = "Ipopt rejected option '" + bad_option + "'";
       app_ = nullptr;  // do not keep half-set options
@@ -505,7 +535,10 @@ class IpoptSolver final : public Solver {
     details.callback_seconds = nlp->callback_seconds();
     details.function_evaluations = nlp->evaluations();
     result->iterations = iterations;
-    if (nlp->x_final().size() == problem.num_variables()) result->x = nlp->x_final();
+    if (nlp->x_final().size() == problem.num_variables()) {
+      result->x = nlp->x_final();
+      result->duals.ipopt = nlp->duals_final();
+    }
     result->message = details.status_name;
     switch (status) {
       case Ipopt::Solve_Succeeded:
@@ -563,7 +596,8 @@ class IpoptSolver final : public Solver {
   }
 
  private:
-  bool SetOptions(const SolverOptions& options, bool exact, const std::string& linear_solver, std::string* bad) {
+  bool SetOptions(const SolverOptions& options, bool exact, const std::string& linear_solver, bool warm_duals,
+                  std::string* bad) {
     Ipopt::SmartPtr<Ipopt::OptionsList> o = app_->Options();
     auto str = [&](const char* name, const std::string& value) {
       if (!o->SetStringValue(name, value)) *bad = name;
@@ -598,7 +632,15 @@ class IpoptSolver final : public Solver {
                                            num("ma27_pivtolmax", 1e-8) && str("perturb_always_cd", "yes"))) &&
               integer("print_level", options.verbosity >= 2 ? 5 : 0) &&
               str("print_timing_statistics", io.print_timing_statistics ? "yes" : "no") &&
-              str("warm_start_init_point", io.warm_start ? "yes" : "no");
+              str("warm_start_init_point", io.warm_start || warm_duals ? "yes" : "no");
+    if (ok && warm_duals) {
+      ok = num("warm_start_bound_push", io.warm_start_bound_push) &&
+           num("warm_start_bound_frac", io.warm_start_bound_push) &&
+           num("warm_start_slack_bound_push", io.warm_start_bound_push) &&
+           num("warm_start_slack_bound_frac", io.warm_start_bound_push) &&
+           num("warm_start_mult_bound_push", io.warm_start_mult_bound_push) &&
+           (io.warm_start_mu_init <= 0.0 || num("mu_init", io.warm_start_mu_init));
+    }
     for (const auto& [name, value] : io.string_options) ok = ok && str(name.c_str(), value);
     for (const auto& [name, value] : io.numeric_options) ok = ok && num(name.c_str(), value);
     for (const auto& [name, value] : io.integer_options) ok = ok && integer(name.c_str(), value);

@@ -71,6 +71,10 @@ void IpoptOptions::Validate() const {
   }
   RequirePositiveFinite(acceptable_tolerance, "ipopt.acceptable_tolerance");
   if (acceptable_iterations < 0) throw Error("solver options: ipopt.acceptable_iterations must be >= 0");
+  RequirePositiveFinite(warm_start_bound_push, "ipopt.warm_start_bound_push");
+  RequirePositiveFinite(warm_start_mult_bound_push, "ipopt.warm_start_mult_bound_push");
+  if (!(warm_start_mu_init >= 0.0) || !std::isfinite(warm_start_mu_init))
+    throw Error("solver options: ipopt.warm_start_mu_init must be >= 0 and finite");
   for (const auto& [name, value] : string_options) {
     if (name.empty()) throw Error("solver options: ipopt.string_options has an empty name");
   }
@@ -144,7 +148,82 @@ Result Solver::Solve(const Problem& problem, const SolverOptions& options) {
   return Solve(problem, problem.initial(), options);
 }
 
+const char* ToString(WarmStartUse use) {
+  switch (use) {
+    case WarmStartUse::kCold:
+      return "cold";
+    case WarmStartUse::kPrimal:
+      return "primal";
+    case WarmStartUse::kPrimalDual:
+      return "primal-dual";
+  }
+  return "unknown";
+}
+
+WarmStart WarmStartFrom(const Result& result) {
+  WarmStart w;
+  w.x = result.x;
+  w.duals = result.duals;
+  return w;
+}
+
 Result Solver::Solve(const Problem& problem, const Eigen::VectorXd& x0, const SolverOptions& options) {
+  return Run(problem, x0, options, nullptr, nullptr, WarmStartUse::kCold, {});
+}
+
+namespace {
+
+// "" when v has `size` entries, else the mismatch; rewam::Error on non-finite values or (nonnegative) negative ones.
+std::string CheckDualVector(const Eigen::VectorXd& v, int size, const char* field, const char* what, bool nonnegative) {
+  if (!v.allFinite()) throw Error(std::string("Solve: ") + field + " must be finite");
+  if (nonnegative && v.size() > 0 && v.minCoeff() < 0.0) throw Error(std::string("Solve: ") + field + " must be >= 0");
+  if (v.size() == size) return {};
+  return std::string(field) + " has " + std::to_string(v.size()) + " entries but the problem has " +
+         std::to_string(size) + " " + what;
+}
+
+}  // namespace
+
+Result Solver::Solve(const Problem& problem, const WarmStart& warm_start, const SolverOptions& options) {
+  const Eigen::VectorXd& x0 = warm_start.x.size() > 0 ? warm_start.x : problem.initial();
+  if (warm_start.x.size() > 0 && warm_start.x.size() != problem.num_variables()) {
+    throw Error("Solve: warm_start.x has " + std::to_string(warm_start.x.size()) + " entries but the problem has " +
+                std::to_string(problem.num_variables()) + " variables");
+  }
+  const int n = problem.num_variables(), m = problem.num_constraints();
+  std::string mismatch;
+  const IpoptMultipliers* ipopt_duals = nullptr;
+  const CeresMultipliers* ceres_duals = nullptr;
+  const auto note = [&](std::string why) {
+    if (why.empty() || !mismatch.empty()) return;
+    if (warm_start.refuse_mismatch) throw Error("Solve: " + why);
+    mismatch = std::move(why);
+  };
+  if (kind() == BackendKind::kIpopt && warm_start.duals.ipopt) {
+    const IpoptMultipliers& d = *warm_start.duals.ipopt;
+    note(CheckDualVector(d.lambda, m, "warm_start.duals.ipopt.lambda", "constraint rows", false));
+    note(CheckDualVector(d.z_lower, n, "warm_start.duals.ipopt.z_lower", "variables", true));
+    note(CheckDualVector(d.z_upper, n, "warm_start.duals.ipopt.z_upper", "variables", true));
+    if (mismatch.empty()) ipopt_duals = &d;
+  } else if (kind() == BackendKind::kCeres && warm_start.duals.ceres) {
+    const CeresMultipliers& d = *warm_start.duals.ceres;
+    if (!(d.mu >= 0.0) || !std::isfinite(d.mu)) throw Error("Solve: warm_start.duals.ceres.mu must be finite and >= 0");
+    note(CheckDualVector(d.upper, m, "warm_start.duals.ceres.upper", "constraint rows", false));
+    note(CheckDualVector(d.lower, m, "warm_start.duals.ceres.lower", "constraint rows", true));
+    if (mismatch.empty()) ceres_duals = &d;
+  } else if (!warm_start.duals.empty()) {
+    mismatch = std::string("the ") + name() + " backend takes no " + (warm_start.duals.ipopt ? "ipopt" : "ceres") +
+               " multipliers: ignored";
+  }
+  if (!mismatch.empty() && kind() != BackendKind::kNlopt) mismatch += "; multipliers dropped, started as cold";
+  const WarmStartUse use =
+      ipopt_duals != nullptr || ceres_duals != nullptr ? WarmStartUse::kPrimalDual : WarmStartUse::kPrimal;
+  return Run(problem, x0, options, ipopt_duals, ceres_duals, use, std::move(mismatch));
+}
+
+Result Solver::Run(const Problem& problem, const Eigen::VectorXd& x0, const SolverOptions& options,
+                   const IpoptMultipliers* ipopt_duals, const CeresMultipliers* ceres_duals, WarmStartUse use,
+                   std::string warm_start_message) {
   options.Validate();
   if (x0.size() != problem.num_variables()) {
     throw Error("Solve: x0 has " + std::to_string(x0.size()) + " entries but the problem has " +
@@ -152,6 +231,8 @@ Result Solver::Solve(const Problem& problem, const Eigen::VectorXd& x0, const So
   }
   if (!x0.allFinite()) throw Error("Solve: x0 must be finite");
   Context context;
+  context.ipopt_duals = ipopt_duals;
+  context.ceres_duals = ceres_duals;
   context.start = Clock::now();
   context.deadline = Clock::time_point::max();
   if (std::isfinite(options.time_budget_s) && options.time_budget_s < 1e8) {
@@ -163,6 +244,8 @@ Result Solver::Solve(const Problem& problem, const Eigen::VectorXd& x0, const So
   Result result;
   result.backend = name();
   result.x = x0;
+  result.warm_start = use;
+  result.warm_start_message = std::move(warm_start_message);
   if (!available()) {
     result.status = SolveStatus::kUnavailable;
     result.message = DoWhyCannotSolve(problem, options).value_or("backend not built");
@@ -183,6 +266,7 @@ Result Solver::Solve(const Problem& problem, const Eigen::VectorXd& x0, const So
       result.x = x0;
       result.status = SolveStatus::kNumericalFailure;
       result.message += " (backend returned no point)";
+      result.duals = Duals();
     }
   }
 
@@ -236,10 +320,11 @@ std::vector<Result> SolveStacked(Solver& solver, const std::vector<const Problem
                                  const SolverOptions& options) {
   if (problems.empty()) return {};
   Problem stacked;
-  std::vector<int> offsets;
+  std::vector<int> offsets, constraint_offsets;
   offsets.reserve(problems.size());
   for (std::size_t i = 0; i < problems.size(); ++i) {
     if (problems[i] == nullptr) throw Error("SolveStacked: problems[" + std::to_string(i) + "] is null");
+    constraint_offsets.push_back(stacked.num_constraints());
     offsets.push_back(stacked.Append(*problems[i], "[" + std::to_string(i) + "]."));
   }
   const Result batch = solver.Solve(stacked, options);
@@ -256,6 +341,17 @@ std::vector<Result> SolveStacked(Solver& solver, const std::vector<const Problem
     r.setup_seconds = batch.setup_seconds;
     r.solve_seconds = batch.solve_seconds;
     r.details = batch.details;
+    // The member's own multipliers: its variables' and constraint rows' segments of the batch's.
+    const int row0 = constraint_offsets[i], rows = p.num_constraints(), cols = p.num_variables();
+    if (batch.duals.ipopt) {
+      const IpoptMultipliers& b = *batch.duals.ipopt;
+      r.duals.ipopt = IpoptMultipliers{b.lambda.segment(row0, rows), b.z_lower.segment(offsets[i], cols),
+                                       b.z_upper.segment(offsets[i], cols)};
+    }
+    if (batch.duals.ceres) {
+      const CeresMultipliers& b = *batch.duals.ceres;
+      r.duals.ceres = CeresMultipliers{b.upper.segment(row0, rows), b.lower.segment(row0, rows), b.mu};
+    }
     try {
       double cost = kInfinity;
       r.cost = p.EvalCost(r.x.data(), &cost) ? cost : kInfinity;

@@ -20,6 +20,9 @@ struct Solver::Context {
   Clock::time_point start;
   Clock::time_point deadline;  // Clock::time_point::max() when the budget is infinite
   const double* x0 = nullptr;  // num_variables() entries
+  // The checked multipliers of a warm start, of the sizes of the problem (null: none, start them as cold).
+  const IpoptMultipliers* ipopt_duals = nullptr;
+  const CeresMultipliers* ceres_duals = nullptr;
   [[nodiscard]] bool Expired() const { return Clock::now() >= deadline; }
   // Seconds left (large when unlimited, never negative).
   [[nodiscard]] double RemainingSeconds() const {

@@ -16,21 +16,42 @@
 // Backends and their declared behaviour:
 //   ipopt  the full NLP; exact sparse Jacobian; exact Hessian of the Lagrangian (second-order AD) or limited
 //          memory (IpoptOptions::hessian). Deadline: the wall clock, checked in the intermediate callback after
-//          every iteration (max_cpu_time is off: Ipopt 3.11 counts the CPU time of the whole process). All Ipopt calls hold one process-wide mutex (MUMPS is
-//          not thread-safe), so Ipopt solves from several threads run one at a time. A Solver keeps its
-//          IpoptApplication between solves (IpoptOptions::reuse_application) to amortise set-up.
+//          every iteration (max_cpu_time is off: Ipopt 3.11 counts the CPU time of the whole process). All Ipopt calls
+//          hold one process-wide mutex (MUMPS is not thread-safe), so Ipopt solves from several threads run one at a
+//          time. A Solver keeps its IpoptApplication between solves (IpoptOptions::reuse_application) to amortise
+//          set-up.
 //   nlopt  SLSQP (equalities and inequalities), AUGLAG around L-BFGS (equalities and inequalities), MMA
 //          (inequalities only). Constraint rows are turned into c - up <= 0, lo - c <= 0, c - b = 0. Deadline
 //          via maxtime and a forced stop from the callbacks. "iterations" counts objective evaluations.
 //   ceres  nonlinear least squares (residual terms only; general scalar costs are refused); variable bounds
 //          natively. Constraints are handled as declared by CeresOptions::constraint_handling:
 //          kAugmentedLagrangian (default) adds per row one residual sqrt(mu) hypot(d_up, d_lo), d_up =
-//          max(0, c - up + l_up / mu), d_lo = max(0, lo - c + l_lo / mu) (signed for equalities), re-solves after a PHR multiplier
-//          update, and multiplies mu by penalty_growth only when the violation did not fall 4x; kPenalty is
+//          max(0, c - up + l_up / mu), d_lo = max(0, lo - c + l_lo / mu) (signed for equalities), re-solves after a PHR
+//          multiplier update, and multiplies mu by penalty_growth only when the violation did not fall 4x; kPenalty is
 //          the same with the multipliers kept at zero and mu grown every round; both stop when the worst
 //          violation is within tolerance, after max_penalty_rounds, or when the violation stalls
 //          (max_stalled_rounds; the result is verified like any other);
 //          kReject refuses problems with constraints. Deadline via an iteration callback.
+// Warm start (Solve with a WarmStart): a starting point x and, where the backend uses them, multipliers from an
+// earlier solve (Result::duals, WarmStartFrom). Sign conventions are the backends' own:
+//   ipopt  lambda (one per constraint row): the Lagrangian is f(x) + lambda^T c(x) - z_L^T (x - lo_x) + z_U^T (x -
+//          up_x), so lambda_i >= 0 when c_i sits at its upper bound, <= 0 at its lower bound, signed for an equality;
+//          z_L, z_U >= 0 (one per variable; 0 for an infinite bound). Given multipliers switch on Ipopt's
+//          warm_start_init_point, and get_starting_point hands them over; Ipopt then pushes x and the bound
+//          multipliers off their bounds by IpoptOptions::warm_start_bound_push and warm_start_mult_bound_push and
+//          starts the barrier at warm_start_mu_init (when > 0).
+//   ceres  the PHR multipliers of its augmented-Lagrangian rounds, l_up and l_lo per row (l_up signed for an
+//          equality row, both >= 0 otherwise) and the penalty mu: round 1 starts from them instead of zero and
+//          ceres.initial_penalty. Returned: the multipliers after one more PHR update at the returned x (the
+//          estimate the next round would use) and the mu of the last round. kPenalty keeps its multipliers at
+//          zero (given ones are ignored; mu is used).
+//   nlopt  keeps no multipliers: only x is used, given multipliers are ignored (Result::warm_start says so), and
+//          Result::duals stays empty.
+// Sizes: a wrong-sized x is a programmer error (rewam::Error naming warm_start.x). Multipliers whose sizes do not
+// match the problem (its structure changed: other constraint rows or variables) are dropped and the solve starts
+// its multipliers as a cold solve would, with x still used (WarmStartUse::kPrimal, and Result::warm_start_message
+// naming the field), unless WarmStart::refuse_mismatch asks for rewam::Error naming the field instead.
+// Non-finite values, negative Ipopt bound multipliers and a negative or non-finite mu are always rewam::Error.
 // Thread safety: a Solver object serves one thread at a time; distinct Solver objects may solve concurrently,
 // and the result does not depend on what other threads do.
 #pragma once
@@ -93,7 +114,16 @@ struct IpoptOptions {
   bool reuse_application = true;         // keep one IpoptApplication per Solver (saves its set-up per solve); its
                                          // options are cleared and set again for every solve
   bool print_timing_statistics = false;  // Ipopt's print_timing_statistics (seen with verbosity >= 2)
-  bool warm_start = false;               // Ipopt's warm_start_init_point
+  // Ipopt's warm_start_init_point for a solve without given multipliers (they then start at zero). A Solve given
+  // multipliers (WarmStart::ipopt) always warm-starts them, whatever this says.
+  bool warm_start = false;
+  // With given multipliers (WarmStart::ipopt): Ipopt's warm_start_bound_push, warm_start_bound_frac,
+  // warm_start_slack_bound_push, warm_start_slack_bound_frac (all set to warm_start_bound_push) and
+  // warm_start_mult_bound_push; and mu_init when warm_start_mu_init > 0 (0: the cold solve's mu_init). Raw options
+  // in numeric_options are applied after these.
+  double warm_start_bound_push = 1e-6;
+  double warm_start_mult_bound_push = 1e-6;
+  double warm_start_mu_init = 1e-6;
   // Any other Ipopt option, applied last: name -> value.
   std::vector<std::pair<std::string, std::string>> string_options;
   std::vector<std::pair<std::string, double>> numeric_options;
@@ -155,6 +185,39 @@ struct SolverOptions {
   void Validate() const;  // validates the shared fields and every backend's options
 };
 
+// ---- multipliers and warm start ---------------------------------------------------------------------------
+// Ipopt's multipliers at its returned point (conventions above): lambda per constraint row, z_lower and z_upper per
+// variable.
+struct IpoptMultipliers {
+  Eigen::VectorXd lambda, z_lower, z_upper;
+};
+// The Ceres backend's augmented-Lagrangian state: per constraint row the multiplier of c <= up (of c = b for an
+// equality row) and of c >= lo, and the penalty mu.
+struct CeresMultipliers {
+  Eigen::VectorXd upper, lower;
+  double mu = 0.0;
+};
+// The multipliers a backend returned (Result::duals) or is given (WarmStart); at most one of the two is set.
+struct Duals {
+  std::optional<IpoptMultipliers> ipopt;
+  std::optional<CeresMultipliers> ceres;
+  [[nodiscard]] bool empty() const { return !ipopt && !ceres; }
+};
+
+struct WarmStart {
+  Eigen::VectorXd x;  // the starting point (num_variables() entries); empty: problem.initial()
+  Duals duals;        // the backend's own kind is used, the other ignored
+  // false (default): multipliers of the wrong size are dropped (the solve is primal-warm only, and says so);
+  // true: rewam::Error naming the field.
+  bool refuse_mismatch = false;
+};
+enum class WarmStartUse {
+  kCold,        // no warm start (Solve without one)
+  kPrimal,      // x only (no multipliers given, or dropped: Result::warm_start_message says why)
+  kPrimalDual,  // x and the backend's multipliers
+};
+[[nodiscard]] const char* ToString(WarmStartUse use);
+
 // ---- result -----------------------------------------------------------------------------------------------
 struct IpoptDetails {
   int application_status = 0;  // Ipopt::ApplicationReturnStatus
@@ -200,6 +263,11 @@ struct Result {
   double setup_seconds = 0.0;  // problem translation and backend set-up
   double solve_seconds = 0.0;  // the backend's optimisation
   BackendDetails details;
+  // The backend's multipliers at x (ipopt and ceres; empty for nlopt, and when the backend did not run or returned
+  // none), in the form WarmStart takes them.
+  Duals duals;
+  WarmStartUse warm_start = WarmStartUse::kCold;
+  std::string warm_start_message;  // why given multipliers were not used (empty otherwise)
   [[nodiscard]] bool usable() const { return IsUsable(status); }
   [[nodiscard]] std::string Brief() const;  // one line
 };
@@ -217,6 +285,9 @@ class Solver {
   // Solves from problem.initial(), or from x0.
   [[nodiscard]] Result Solve(const Problem& problem, const SolverOptions& options = {});
   [[nodiscard]] Result Solve(const Problem& problem, const Eigen::VectorXd& x0, const SolverOptions& options);
+  // Solves from warm_start.x (or problem.initial()) with the backend's multipliers from warm_start.duals (see
+  // "Warm start" above for the sizes and what each backend does with them).
+  [[nodiscard]] Result Solve(const Problem& problem, const WarmStart& warm_start, const SolverOptions& options);
 
  protected:
   struct Context;  // deadline and bookkeeping of one Solve call (defined in src/)
@@ -225,9 +296,18 @@ class Solver {
   // Fills result->status (the backend's own verdict), x, iterations, message, details, setup/solve seconds.
   virtual void DoSolve(const Problem& problem, const SolverOptions& options, const Context& context,
                        Result* result) = 0;
+
+ private:
+  // Both Solve paths: checks, DoSolve with the (already checked) multipliers, verification.
+  [[nodiscard]] Result Run(const Problem& problem, const Eigen::VectorXd& x0, const SolverOptions& options,
+                           const IpoptMultipliers* ipopt_duals, const CeresMultipliers* ceres_duals, WarmStartUse use,
+                           std::string warm_start_message);
 };
 
 [[nodiscard]] std::unique_ptr<Solver> MakeSolver(BackendKind kind);
+
+// The warm start of a re-solve of the same problem: result.x and result.duals.
+[[nodiscard]] WarmStart WarmStartFrom(const Result& result);
 
 // Solves several independent problems as one block-diagonal NLP (Problem::Append) in a single backend call,
 // which shares the backend's fixed per-solve cost among them (benchmarks/bench_solvers.cc measures it). Returns one
