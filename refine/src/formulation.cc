@@ -222,6 +222,7 @@ struct ClearanceRows {
     int k;
     size_t ego_disc;
     std::vector<Vec2> centres;
+    std::vector<int> discs;  // the obstacle discs of `centres` (indices into its cover)
   };
   double need2 = 0.0;
   std::vector<Row> rows;
@@ -253,7 +254,7 @@ ClearanceRows ClearanceOf(const Obstacle& ob, const Discs& ego, const std::vecto
     for (size_t i = 0; i < ego_offsets.size(); ++i) {
       out.screened += static_cast<int>(cs.size() - near[i].size());
       if (near[i].empty()) continue;
-      ClearanceRows::Row row{k, i, {}};
+      ClearanceRows::Row row{k, i, {}, near[i]};
       for (int j : near[i]) row.centres.push_back(cs[static_cast<size_t>(j)]);
       out.rows.push_back(std::move(row));
     }
@@ -790,6 +791,15 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
         Clamp(x0[k].steering_rate, u_lo(2 * k + 1), u_up(2 * k + 1));
   }
   f.controls = p.AddVariables("control", u_init, u_lo, u_up);
+  for (int k = 1; k <= K; ++k) {
+    for (int i = 0; i < 5; ++i) f.variable_keys.push_back({kGroupStateVariable, -1, k, i});
+  }
+  for (int k = 0; k < K; ++k) {
+    for (int i = 0; i < 2; ++i) f.variable_keys.push_back({kGroupControlVariable, -1, k, i});
+  }
+  const auto keys = [&](int group, int obstacle, int k, int rows) {
+    for (int i = 0; i < rows; ++i) f.row_keys.push_back({group, obstacle, k, i});
+  };
   const VariableBlock s = f.states, u = f.controls;
   const auto state = [&](int k) { return s.Segment(5 * (k - 1), 5); };  // k = 1..K
   const auto control = [&](int k) { return u.Segment(2 * k, 2); };
@@ -799,23 +809,28 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
 
   // Dynamics.
   p.AddConstraint<7, 5>("dynamics_0", DynamicsFirst{s0, L, dt}, {control(0), state(1)}, 0.0, 0.0);
+  keys(kGroupDynamics, -1, 0, 5);
   for (int k = 1; k < K; ++k) {
     p.AddConstraint<12, 5>(name("dynamics", k), Dynamics{L, dt}, {state(k), control(k), state(k + 1)}, 0.0, 0.0);
+    keys(kGroupDynamics, -1, k, 5);
   }
   // Rate limits (lon jerk, yaw accel, jerk^2) at control k.
   const double jerk2 = (lim.jerk * m) * (lim.jerk * m);
   const Eigen::Vector3d rl_lo(-lim.lon_jerk * m, -lim.yaw_accel * m, -kInfinity);
   const Eigen::Vector3d rl_up(lim.lon_jerk * m, lim.yaw_accel * m, jerk2);
   p.AddConstraint<2, 3>("rate_limits_0", RateLimitsFirst{s0, initial.acceleration, L, dt}, {control(0)}, rl_lo, rl_up);
+  keys(kGroupRateLimits, -1, 0, 3);
   for (int k = 1; k < K; ++k) {
     p.AddConstraint<9, 3>(name("rate_limits", k), RateLimits{L, dt}, {state(k), control(k - 1), control(k)}, rl_lo,
                           rl_up);
+    keys(kGroupRateLimits, -1, k, 3);
   }
   // State limits (lateral accel, yaw rate) at states 1..K.
   for (int k = 1; k <= K; ++k) {
     p.AddConstraint<2, 2>(name("state_limits", k), StateLimits{L}, {state(k).Segment(3, 2)},
                           Eigen::Vector2d(-lim.lat_accel * m, -lim.yaw_rate * m),
                           Eigen::Vector2d(lim.lat_accel * m, lim.yaw_rate * m));
+    keys(kGroupStateLimits, -1, k, 2);
   }
   // NAVSIM's longitudinal-acceleration check fits one quadratic to all K + 1 samples (SG(K + 1, 2), comfort.h; 41
   // on NAVSIM's grid), which can overshoot pointwise bounds at the ends: bound the fitted values at the start, the
@@ -835,6 +850,7 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
     p.AddLinearConstraint("sg_accel_fit", a, accelerations,
                           Eigen::Vector3d::Constant(lim.lon_accel_min * m),
                           Eigen::Vector3d::Constant(lim.lon_accel_max * m));
+    keys(kGroupAccelFit, -1, 0, 3);
   }
   // Drivable area by corners.
   if (field != nullptr && !field->Empty()) {
@@ -846,6 +862,7 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
     for (double c : c0) lower = std::min(lower, c - 0.05);
     for (int k = 1; k <= K; ++k) {
       p.AddConstraint<3, 4>(name("drivable", k), corners, {state(k).Segment(0, 3)}, lower, kInfinity);
+      keys(kGroupDrivable, -1, k, 4);
     }
   }
   // Clearance to obstacles.
@@ -855,9 +872,14 @@ Formulation BuildFormulation(const Reference& ref, const InitialState& initial,
   for (const Obstacle& ob : obstacles) {
     const ClearanceRows cl = ClearanceOf(ob, ego, ego_offsets, s0, dense_ref, o);
     f.screened_pairs += cl.screened;
+    const int obstacle = static_cast<int>(f.obstacle_ids.size());
+    f.obstacle_ids.push_back(ob.id);
     for (const ClearanceRows::Row& row : cl.rows) {
       AddClearanceRow<1>(p, name(("clearance_" + ob.id + "_d" + std::to_string(row.ego_disc)).c_str(), row.k),
                          ego_offsets[row.ego_disc], row.centres, state(row.k).Segment(0, 3), cl.need2);
+      for (int j : row.discs) {
+        f.row_keys.push_back({kGroupClearance, obstacle, row.k, static_cast<int>(row.ego_disc) * 16 + j});
+      }
     }
   }
   // Costs.
@@ -1008,6 +1030,9 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     u_up.segment<2>(2 * j) << lim.lon_accel_max * m, o.steering_rate_limit;
   }
   f.controls = p.AddVariables("control", u_init.cwiseMax(u_lo).cwiseMin(u_up), u_lo, u_up);
+  for (int j = 0; j < n / 2; ++j) {
+    for (int i = 0; i < 2; ++i) f.variable_keys.push_back({kGroupKnotVariable, -1, j * ratio, i});
+  }
   const ShootingSetup z{{initial.pose.x, initial.pose.y, initial.pose.heading, initial.speed, initial.steering},
                         L,
                         initial.acceleration,
@@ -1076,6 +1101,13 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     ++row;
   }
   AddShootingConstraint<kN, ShootLimitRows(kSteps), Der>(p, "shooting_limits", limits, f.controls, lo, up);
+  for (int k = 1; k <= K; ++k) {
+    for (int i = 0; i < 4; ++i) f.row_keys.push_back({kGroupStateLimits, -1, k, i});
+  }
+  for (int k = 0; k < K; ++k) {
+    for (int i = 0; i < 3; ++i) f.row_keys.push_back({kGroupRateLimits, -1, k, i});
+  }
+  for (int i = 0; i < 3; ++i) f.row_keys.push_back({kGroupAccelFit, -1, 0, i});
   if (field != nullptr && !field->Empty()) {
     const Corners corners{field, vehicle.FrontLength(), vehicle.rear_length, 0.5 * vehicle.width};
     double c0[4];
@@ -1086,12 +1118,24 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     AddShootingConstraint<kN, 4 * kSteps, Der>(p, "shooting_drivable", ShootingCorners{z, corners}, f.controls,
                                                Eigen::VectorXd::Constant(4 * K, lower),
                                                Eigen::VectorXd::Constant(4 * K, kInfinity));
+    for (int k = 1; k <= K; ++k) {
+      for (int i = 0; i < 4; ++i) f.row_keys.push_back({kGroupDrivable, -1, k, i});
+    }
   }
   std::vector<double> ego_offsets;
   const Discs ego = EgoDiscs(vehicle, &ego_offsets);
   for (const Obstacle& ob : obstacles) {
     const ClearanceRows cl = ClearanceOf(ob, ego, ego_offsets, z.s0, dense_ref, o);
     f.screened_pairs += cl.screened;
+    const int obstacle = static_cast<int>(f.obstacle_ids.size());
+    f.obstacle_ids.push_back(ob.id);
+    std::vector<DualKey> pair_keys;
+    for (const ClearanceRows::Row& pairs : cl.rows) {
+      for (int j : pairs.discs) {
+        pair_keys.push_back({kGroupClearance, obstacle, pairs.k, static_cast<int>(pairs.ego_disc) * 16 + j});
+      }
+    }
+    size_t next_pair = 0;
     // The pairs in chunks of kClearanceChunk rows.
     std::vector<ShootingClearanceChunk> chunks;
     for (const ClearanceRows::Row& pairs : cl.rows) {
@@ -1107,6 +1151,9 @@ Formulation BuildShootingImpl(const Reference& ref, const InitialState& initial,
     for (size_t c = 0; c < chunks.size(); ++c) {
       Eigen::VectorXd clo = Eigen::VectorXd::Constant(kClearanceChunk, -kInfinity);
       clo.head(chunks[c].count).setConstant(cl.need2);
+      for (int q = 0; q < kClearanceChunk; ++q) {
+        f.row_keys.push_back(q < chunks[c].count ? pair_keys[next_pair++] : DualKey{kGroupPadding, -1, 0, q});
+      }
       AddShootingConstraint<kN, kClearanceChunk, Der>(p, "shooting_clearance_" + ob.id + "_" + std::to_string(c),
                                                       std::move(chunks[c]), f.controls, clo,
                                                       Eigen::VectorXd::Constant(kClearanceChunk, kInfinity));

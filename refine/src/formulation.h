@@ -34,6 +34,22 @@ struct Formulation {
   int steps = kSteps;                    // K, the options' grid
   int knot_ratio = 1;  // shooting: steps per control knot (controls linear in time between knots)
   int screened_pairs = 0;  // disc pairs left out by RefineOptions::clearance_screen
+  // What each constraint row and variable constrains (RefineDuals; obstacle indices into obstacle_ids).
+  std::vector<DualKey> row_keys, variable_keys;
+  std::vector<std::string> obstacle_ids;
+};
+// DualKey::group codes.
+enum DualGroup : int {
+  kGroupDynamics = 1,
+  kGroupRateLimits,
+  kGroupStateLimits,  // collocation: lateral accel, yaw rate; shooting: lateral accel, yaw rate, v, steering
+  kGroupAccelFit,     // not per step: never shifted
+  kGroupDrivable,
+  kGroupClearance,
+  kGroupPadding,  // unused rows of a shooting clearance chunk: never matched
+  kGroupStateVariable,
+  kGroupControlVariable,
+  kGroupKnotVariable,
 };
 
 // Steps per knot for RefineOptions::shooting_knot_interval on the options' grid (0.5 s at 0.1 s -> 5): a whole

@@ -4,6 +4,8 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <map>
 #include <optional>
 #include <sstream>
 #include <stdexcept>
@@ -827,7 +829,115 @@ std::vector<Pose2> PointMassSmooth(const std::vector<Pose2>& dense, const Initia
   return out;
 }
 
+// ---- warm start: keyed multipliers ----
+// A key as one integer: group, obstacle (+1), step (+256) and row; kNoObstacle-free keys for the held lookups.
+std::uint64_t PackKey(int group, int obstacle, int step, int index) {
+  return (static_cast<std::uint64_t>(group & 0xff) << 56) |
+         (static_cast<std::uint64_t>((obstacle + 1) & 0xffff) << 40) |
+         (static_cast<std::uint64_t>((step + 256) & 0xffff) << 24) | static_cast<std::uint64_t>(index & 0xffffff);
+}
+
+// The previous keyed values (`keys`, obstacle indices into `ids`) looked up for the new keys (obstacles into
+// `new_ids`); a vector per new key of `values`' entries, 0 where nothing matches (rules: RefineWarmStart).
+class KeyMatcher {
+ public:
+  KeyMatcher(const std::vector<DualKey>& keys, const std::vector<std::string>& ids,
+             const std::vector<std::string>& new_ids, int last_step)
+      : last_step_(last_step) {
+    std::vector<int> to_new(ids.size(), -2);
+    for (size_t i = 0; i < ids.size(); ++i) {
+      for (size_t j = 0; j < new_ids.size(); ++j) {
+        if (ids[i] == new_ids[j]) to_new[i] = static_cast<int>(j);
+      }
+    }
+    exact_.reserve(keys.size());
+    for (size_t r = 0; r < keys.size(); ++r) {
+      const DualKey& k = keys[r];
+      if (k.group == internal::kGroupPadding) continue;
+      const int obstacle = k.obstacle < 0 ? -1 : to_new[static_cast<size_t>(k.obstacle)];
+      if (obstacle == -2) continue;  // an obstacle the new problem does not have
+      exact_.emplace_back(PackKey(k.group, obstacle, k.step, k.index), static_cast<int>(r));
+      // The row's last step (for the held lookup past the previous horizon).
+      const std::uint64_t row = PackKey(k.group, obstacle, 0, k.index);
+      const auto [it, inserted] = last_.emplace(row, std::make_pair(k.step, static_cast<int>(r)));
+      if (!inserted && k.step > it->second.first) it->second = {k.step, static_cast<int>(r)};
+    }
+    std::sort(exact_.begin(), exact_.end());
+  }
+  // The previous entry for a new key, or -1.
+  [[nodiscard]] int Find(const DualKey& k) const {
+    if (k.group == internal::kGroupPadding) return -1;
+    const std::uint64_t key = PackKey(k.group, k.obstacle, k.step, k.index);
+    const auto it = std::lower_bound(exact_.begin(), exact_.end(), std::make_pair(key, -1));
+    if (it != exact_.end() && it->first == key) return it->second;
+    if (k.step <= last_step_ || k.group == internal::kGroupAccelFit) return -1;
+    const auto held = last_.find(PackKey(k.group, k.obstacle, 0, k.index));
+    if (held == last_.end() || held->second.first < last_step_ - 1) return -1;
+    return held->second.second;
+  }
+
+ private:
+  int last_step_;
+  std::vector<std::pair<std::uint64_t, int>> exact_;
+  std::map<std::uint64_t, std::pair<int, int>> last_;  // row -> (its last step, its entry)
+};
+
+Eigen::VectorXd Gather(const KeyMatcher& m, const std::vector<DualKey>& keys, const Eigen::VectorXd& values) {
+  Eigen::VectorXd out = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(keys.size()));
+  for (size_t r = 0; r < keys.size(); ++r) {
+    const int at = m.Find(keys[r]);
+    if (at >= 0 && at < values.size()) out[static_cast<Eigen::Index>(r)] = values[at];
+  }
+  return out;
+}
+
+// The multipliers of `previous` for the problem `f` (the rules of RefineWarmStart), for `backend`.
+solvers::Duals MatchDuals(const RefineDuals& previous, const internal::Formulation& f, const std::string& backend) {
+  solvers::Duals out;
+  if (previous.empty() || previous.backend != backend) return out;
+  const KeyMatcher rows(previous.rows, previous.obstacle_ids, f.obstacle_ids, previous.last_step);
+  if (const auto& d = previous.duals.ipopt) {
+    const KeyMatcher vars(previous.variables, {}, {}, previous.last_step);
+    solvers::IpoptMultipliers m;
+    m.lambda = Gather(rows, f.row_keys, d->lambda);
+    m.z_lower = Gather(vars, f.variable_keys, d->z_lower);
+    m.z_upper = Gather(vars, f.variable_keys, d->z_upper);
+    out.ipopt = std::move(m);
+  }
+  if (const auto& d = previous.duals.ceres) {
+    solvers::CeresMultipliers m;
+    m.upper = Gather(rows, f.row_keys, d->upper);
+    m.lower = Gather(rows, f.row_keys, d->lower);
+    m.mu = d->mu;
+    out.ceres = std::move(m);
+  }
+  return out;
+}
+
 }  // namespace
+
+RefineWarmStart ShiftWarmStart(const RefineResult& previous, int steps) {
+  // The previous grid's step count (its controls'; the default grid's when it has none).
+  const int K = previous.controls.empty() ? kSteps : static_cast<int>(previous.controls.size());
+  if (steps < 0 || steps >= K) {
+    throw Error("ShiftWarmStart: steps must be in [0, " + std::to_string(K) + "), got " + std::to_string(steps));
+  }
+  RefineWarmStart w;
+  if (!previous.controls.empty()) {
+    w.controls.assign(previous.controls.begin() + steps, previous.controls.end());
+    while (w.controls.size() < static_cast<size_t>(K)) w.controls.push_back(previous.controls.back());
+  }
+  if (previous.source == Source::kRefined && !previous.duals.empty()) {
+    w.duals = previous.duals;
+    for (std::vector<DualKey>* keys : {&w.duals.rows, &w.duals.variables}) {
+      for (DualKey& k : *keys) {
+        if (k.group != internal::kGroupAccelFit) k.step -= steps;
+      }
+    }
+    w.duals.last_step -= steps;
+  }
+  return w;
+}
 
 RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context,
                               const RefineOptions& options) {
@@ -889,12 +999,29 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
     Candidate enforced = make(Source::kEnforced, internal::Enforce(dense_ref, init, input.vehicle, options));
     const DrivableField* field =
         (map_context != nullptr && !map_context->field.Empty()) ? &map_context->field : nullptr;
+    // The initial point: the warm start's controls when it has them, else the enforced input.
+    const std::vector<BicycleControl>* start_controls = &enforced.controls;
+    if (input.warm_start && !input.warm_start->controls.empty()) {
+      const std::vector<BicycleControl>& u = input.warm_start->controls;
+      if (u.size() != static_cast<size_t>(options.steps)) {
+        throw Error("refine: " + input.label + ".warm_start.controls must hold " + std::to_string(options.steps) +
+                    " controls, got " + std::to_string(u.size()));
+      }
+      for (const BicycleControl& c : u) {
+        if (!std::isfinite(c.acceleration) || !std::isfinite(c.steering_rate))
+          throw Error("refine: " + input.label + ".warm_start.controls must be finite");
+      }
+      start_controls = &u;
+    }
     internal::Formulation form =
         options.backend == Backend::kCeres
-            ? internal::BuildShootingFormulation(ref, init, input.vehicle, input.obstacles, field,
-                                                 enforced.controls, options)
-            : internal::BuildFormulation(ref, init, input.vehicle, input.obstacles, field, enforced.controls,
-                                         options);
+            ? internal::BuildShootingFormulation(ref, init, input.vehicle, input.obstacles, field, *start_controls,
+                                                 options)
+            : internal::BuildFormulation(ref, init, input.vehicle, input.obstacles, field, *start_controls, options);
+    if (form.row_keys.size() != static_cast<size_t>(form.problem.num_constraints()) ||
+        form.variable_keys.size() != static_cast<size_t>(form.problem.num_variables())) {
+      throw std::logic_error("refine: the formulation's keys do not match its rows or variables");
+    }
     if (options.backend == Backend::kSmooth) {
       std::vector<double> x(dense_ref.size()), y(dense_ref.size()), h(dense_ref.size());
       for (size_t k = 0; k < dense_ref.size(); ++k) {
@@ -925,8 +1052,26 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       const double used = std::chrono::duration<double>(Clock::now() - start).count();
       const double left = options.time_budget_s - used;
       const double reserve = std::min(3.0 * verify_seconds, 0.25 * left);  // never most of what is left
-      const solvers::Result r =
-          solver->Solve(form.problem, BackendOptions(options, options.backend, std::max(1e-4, left - reserve)));
+      const solvers::SolverOptions backend_options =
+          BackendOptions(options, options.backend, std::max(1e-4, left - reserve));
+      solvers::Result r;
+      if (input.warm_start) {
+        solvers::WarmStart warm;
+        warm.x = form.problem.initial();
+        warm.duals = MatchDuals(input.warm_start->duals, form, solvers::ToString(kind));
+        r = solver->Solve(form.problem, warm, backend_options);
+      } else {
+        r = solver->Solve(form.problem, backend_options);
+      }
+      result.warm_start = r.warm_start;
+      if (!r.duals.empty()) {
+        result.duals.backend = solvers::ToString(kind);
+        result.duals.obstacle_ids = form.obstacle_ids;
+        result.duals.rows = form.row_keys;
+        result.duals.variables = form.variable_keys;
+        result.duals.duals = r.duals;
+        result.duals.last_step = options.steps;
+      }
       backend_seconds = r.setup_seconds + r.solve_seconds;
       result.solve_status = r.status;
       result.solver_message = r.Brief();

@@ -327,6 +327,45 @@ struct Verification {
 enum class Source { kRefined, kEnforced, kStopping, kInput };
 [[nodiscard]] const char* ToString(Source source);
 
+// ---- warm start (receding horizon) -------------------------------------------------------------------------
+// A constraint row or variable of a refinement problem named by what it constrains, so that the multipliers of one
+// problem can be carried to the next (shifted in time, with other obstacles or screened pairs): the group (dynamics,
+// rate limits, state limits, the acceleration fit, drivable corners, clearance pairs, state and control variables;
+// internal codes), the obstacle (an index into RefineDuals::obstacle_ids, -1 for none), the 0.1 s step, and the row
+// within its step (a clearance pair: ego disc * 16 + obstacle disc).
+struct DualKey {
+  int group = 0;
+  int obstacle = -1;
+  int step = 0;
+  int index = 0;
+};
+// The multipliers of a refinement's last backend solve (Ipopt: constraint and bound multipliers; Ceres: its
+// augmented-Lagrangian multipliers and mu; NLopt and smooth: none), each row and variable keyed. Opaque to callers:
+// made by RefineTrajectory, shifted by ShiftWarmStart, read by the next RefineTrajectory.
+struct RefineDuals {
+  std::string backend;  // "ipopt", "ceres"; empty: none
+  std::vector<std::string> obstacle_ids;
+  std::vector<DualKey> rows;       // per constraint row, in the order of duals' row vectors
+  std::vector<DualKey> variables;  // per variable (Ipopt's bound multipliers)
+  solvers::Duals duals;
+  int last_step = kSteps;  // the last step of the horizon the keys are in (the problem's steps - the shift)
+  [[nodiscard]] bool empty() const { return backend.empty() || duals.empty(); }
+};
+// Where a refinement starts (RefineInput::warm_start), usually ShiftWarmStart of the previous cycle's result.
+//   controls  RefineOptions::steps controls: the initial point (rolled out from the input's initial state) in place of the
+//             input through the kinematic enforcer; empty: the enforced input, as without a warm start. The
+//             enforced input stays the fallback candidate either way.
+//   duals     the backend's multipliers for the new problem, matched by key: a row (or variable) takes the value of
+//             the row with the same key (same group, obstacle id, step and row); a step past the previous horizon
+//             (step > last_step) takes the previous last step's value of the same row when that row was there at
+//             last_step or last_step - 1 (held, as the controls are); every other row (a new obstacle, a pair the
+//             screen kept out before, a different backend's multipliers) starts at zero, and the Ceres penalty mu at
+//             the previous one. Multipliers of another backend are dropped (the solve is then warm in x only).
+struct RefineWarmStart {
+  std::vector<BicycleControl> controls;
+  RefineDuals duals;
+};
+
 // One trajectory to refine.
 struct RefineInput {
   Trajectory trajectory;  // rear axle (vehicles) or centre (pedestrians), scene frame, times in (0, T] used
@@ -335,6 +374,9 @@ struct RefineInput {
   bool point_mass = false;  // pedestrians: no bicycle, no drivable area (see RefineTrajectory)
   std::vector<Obstacle> obstacles;
   std::string label = "ego";
+  // Receding-horizon use: the starting point and multipliers (RefineWarmStart). Unset: cold, as before (the
+  // enforced input, multipliers as each backend starts them). The verification alone still decides `feasible`.
+  std::optional<RefineWarmStart> warm_start;
 };
 
 struct RefineResult {
@@ -377,7 +419,19 @@ struct RefineResult {
     double mean_displacement = 0.0, max_displacement = 0.0;
   };
   std::optional<Fallback> enforced;
+  // The multipliers of the last backend solve behind this result (the retry's when a retry was returned), for the
+  // next cycle's warm start (ShiftWarmStart uses them only when the refined result was returned); empty for NLopt,
+  // smooth and point masses.
+  RefineDuals duals;
+  solvers::WarmStartUse warm_start = solvers::WarmStartUse::kCold;  // how the backend solve was started
 };
+
+// The warm start of the next cycle from `previous`, `steps` 0.1 s steps later (10 Hz replanning: 1): its controls
+// without the first `steps`, the last held; its multipliers with every step key lowered by `steps` (rows before
+// the new t = 0 drop out), only when `previous` returned its refined result (source kRefined; otherwise none). The
+// new initial state is the caller's (e.g. previous.states[steps]); rewam::Error when steps is outside [0, K), K the
+// previous grid's step count. The steps are the previous grid's (10 Hz on a 0.1 s grid: 1).
+[[nodiscard]] RefineWarmStart ShiftWarmStart(const RefineResult& previous, int steps);
 
 // Refines one trajectory. `context` may be null (no map: the drivable check is skipped). Throws rewam::Error
 // on bad input (fewer than 2 poses in (0, T], T = options.Horizon(), non-finite values, bad options).
