@@ -119,6 +119,11 @@
 // of the positions, speed clamped to 2.85 m/s and its change to 2.5 m/s^2 per step, heading along the motion; checked
 // for speed, acceleration and collisions. Usable solver statuses: only the verification decides; the backend's status
 // is reported (solve_status).
+// Warm start (receding horizon, RefineInput::warm_start): the backend starts from the given controls (rolled out from
+// the input's initial state: the collocation states, or the shooting knots by the least-squares fit) instead of the
+// enforced input, and from the previous solve's multipliers matched row by row (RefineWarmStart); the problem, the
+// verification, the fallback chain and the retries are unchanged, so a warm start changes where the backend starts,
+// never what counts as feasible. Without one the refinement is what it was (the same bits).
 #pragma once
 
 #include <array>
