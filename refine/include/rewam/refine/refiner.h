@@ -357,8 +357,8 @@ struct RefineDuals {
   [[nodiscard]] bool empty() const { return backend.empty() || duals.empty(); }
 };
 // Where a refinement starts (RefineInput::warm_start), usually ShiftWarmStart of the previous cycle's result.
-//   controls  RefineOptions::steps controls: the initial point (rolled out from the input's initial state) in place of the
-//             input through the kinematic enforcer; empty: the enforced input, as without a warm start. The
+//   controls  RefineOptions::steps controls: the initial point (rolled out from the input's initial state) in place
+//             of the input through the kinematic enforcer; empty: the enforced input, as without a warm start. The
 //             enforced input stays the fallback candidate either way.
 //   duals     the backend's multipliers for the new problem, matched by key: a row (or variable) takes the value of
 //             the row with the same key (same group, obstacle id, step and row); a step past the previous horizon
