@@ -48,7 +48,7 @@ add_executable(bench_horizon micro/bench_horizon.cc)
 target_link_libraries(bench_horizon PRIVATE rewam::refine benchmark::benchmark rewam_warnings)
 # The refiner (issue 6): a reporting program, see its header.
 add_executable(bench_replan bench_replan.cc)  # issue 26: 10 Hz receding horizon, cold against warm start
-target_link_libraries(bench_replan PRIVATE rewam::refine rewam_warnings)
+target_link_libraries(bench_replan PRIVATE rewam::refine rewam_bench_harness rewam_warnings)
 add_executable(bench_refine bench_refine.cc)
 target_link_libraries(bench_refine PRIVATE rewam::refine rewam_bench_harness rewam_warnings)
 target_compile_definitions(bench_refine PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

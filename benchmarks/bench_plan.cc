@@ -37,12 +37,7 @@ double PeakResidentMiB() {
   return static_cast<double>(u.ru_maxrss) / 1024.0;
 }
 
-std::string LoadAverage() {
-  std::ifstream f("/proc/loadavg");
-  std::string a, b, c;
-  f >> a >> b >> c;
-  return a + " " + b + " " + c;
-}
+using rewam::bench::LoadAverage;
 
 std::string CpuName() {
   std::ifstream f("/proc/cpuinfo");

@@ -69,19 +69,8 @@ namespace bench = rewam::bench;
 
 namespace {
 
-double ThreadCpu() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
-std::string LoadAverage() {
-  double l[3] = {0, 0, 0};
-  if (getloadavg(l, 3) != 3) return "unknown";
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.2f %.2f %.2f", l[0], l[1], l[2]);
-  return buf;
-}
+double ThreadCpu() { return rewam::bench::ThreadCpuSeconds(); }
+using rewam::bench::LoadAverage;
 
 std::vector<Pose2> Perturb(const std::vector<Pose2>& poses, std::mt19937_64& rng) {
   std::normal_distribution<double> pos(0.0, 0.3), wobble(0.0, 1.0), jitter(0.0, 0.05);

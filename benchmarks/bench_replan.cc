@@ -33,25 +33,15 @@
 
 #include "rewam/core/error.h"
 #include "rewam/core/scene_io.h"
+#include "harness.h"
 #include "rewam/refine/refiner.h"
 
 using namespace rewam;
 
 namespace {
 
-double ThreadCpu() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-
-std::string LoadAverage() {
-  double l[3] = {0, 0, 0};
-  if (getloadavg(l, 3) != 3) return "unknown";
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.2f %.2f %.2f", l[0], l[1], l[2]);
-  return buf;
-}
+double ThreadCpu() { return rewam::bench::ThreadCpuSeconds(); }
+using rewam::bench::LoadAverage;
 
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");

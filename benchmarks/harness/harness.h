@@ -55,6 +55,11 @@ struct Stats {
 [[nodiscard]] double Percentile(std::vector<double> values, double q);
 [[nodiscard]] Stats Summarize(const std::vector<double>& values);
 
+// This thread's CPU time, seconds (CLOCK_THREAD_CPUTIME_ID).
+[[nodiscard]] double ThreadCpuSeconds();
+// The 1, 5 and 15 minute load averages as "a b c" (two decimals), or "unknown".
+[[nodiscard]] std::string LoadAverage();
+
 struct MachineInfo {
   std::string host, cpu_model, kernel;
   int cores = 0;
