@@ -122,7 +122,8 @@ def main():
              "below each table. The bundled real recordings belong to the train split of the project's NGSIM "
              "splits (data/ngsim-sample/README.md), and the shipped model was trained on that split, so ReWAM's "
              "scores on them are in-sample: the held-out figures (the real test split, per level and "
-             "interaction group) are in benchmarks/results/model-selection-2026-12-22.md.</p>"]
+             "interaction group, with the default learned selection) are in "
+             "benchmarks/results/selection-learned-2026-12-22.md.</p>"]
     for spec in sys.argv[2:]:
         name, _, title = spec.partition(":")
         t, bars = table(out, name)
