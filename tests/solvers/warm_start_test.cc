@@ -134,6 +134,10 @@ TEST(WarmStart, NloptReturnsNoMultipliersAndIgnoresGivenOnes) {
   SolverOptions o;
   const Result r = nlopt->Solve(e.problem, o);
   EXPECT_TRUE(r.duals.empty());
+  if (!nlopt->available()) {  // a build without NLopt (REWAM_WITH_NLOPT=OFF): its stub refuses, with no multipliers
+    EXPECT_EQ(r.status, SolveStatus::kUnavailable) << r.Brief();
+    return;
+  }
   auto ipopt = MakeSolver(BackendKind::kIpopt);
   const Result i = ipopt->Solve(e.problem, o);
   const Result w = nlopt->Solve(e.problem, WarmStartFrom(i), o);
