@@ -86,6 +86,7 @@ def test_options_and_keywords():
     assert (o2.backend, o2.margin, o2.weights["jerk"]) == ("ceres", 0.8, 0.5)
     o2.limits = {"yaw_rate": 0.5}
     assert o2.limits["yaw_rate"] == 0.5
+    assert o.swept_collision and not rewam.RefineOptions(swept_collision=False).swept_collision
     with pytest.raises(ValueError, match="speed"):
         rewam.RefineOptions(weights={"speed": 1.0})
     with pytest.raises(ValueError, match="bogus"):
