@@ -15,6 +15,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -217,6 +218,9 @@ int RunTrain(const TrainArgs& a) {
     return LaunchLocalRanks(a);
   }
   const model::DistributedOptions dist = a.nproc == 1 ? model::DistributedOptions{} : DistributedFrom(a);
+  // Gloo writes to its peers' sockets without MSG_NOSIGNAL: a peer that died would end this rank by SIGPIPE
+  // (exit 141, no message). Ignored, the write fails with EPIPE and the all-reduce raises the error reported below.
+  if (dist.world_size > 1) std::signal(SIGPIPE, SIG_IGN);
   const bool lead = dist.rank == 0;
   model::TrainConfig config = model::ParseTrainConfig(ReadFile(a.config), a.config);
   if (a.threads > 0) config.threads = a.threads;
