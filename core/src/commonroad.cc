@@ -140,7 +140,42 @@ const CrState* CrObstacle::At(std::int64_t step) const {
   return it != states.end() && it->step == step ? &*it : nullptr;
 }
 
+namespace {
+// The offset of the first byte that does not continue a well-formed UTF-8 sequence (RFC 3629: no overlong forms,
+// no surrogates, nothing above U+10FFFF), or npos. pugixml keeps the bytes as they are, and the ids and names it
+// gives end up in scene files, which are JSON and must be UTF-8.
+size_t FirstInvalidUtf8(const std::string& s) {
+  const auto* b = reinterpret_cast<const unsigned char*>(s.data());
+  const size_t n = s.size();
+  for (size_t i = 0; i < n;) {
+    const unsigned c = b[i];
+    size_t len = 0;
+    unsigned lo = 0x80, hi = 0xBF;  // the allowed range of the second byte
+    if (c < 0x80)
+      len = 1;
+    else if (c >= 0xC2 && c <= 0xDF)
+      len = 2;
+    else if (c >= 0xE0 && c <= 0xEF)
+      len = 3, lo = c == 0xE0 ? 0xA0 : 0x80, hi = c == 0xED ? 0x9F : 0xBF;
+    else if (c >= 0xF0 && c <= 0xF4)
+      len = 4, lo = c == 0xF0 ? 0x90 : 0x80, hi = c == 0xF4 ? 0x8F : 0xBF;
+    else
+      return i;
+    if (i + len > n) return i;
+    for (size_t k = 1; k < len; ++k) {
+      const unsigned d = b[i + k];
+      if (k == 1 ? (d < lo || d > hi) : (d < 0x80 || d > 0xBF)) return i;
+    }
+    i += len;
+  }
+  return std::string::npos;
+}
+}  // namespace
+
 CommonRoadRecording ParseCommonRoad(const std::string& xml, const std::string& where) {
+  if (const size_t bad = FirstInvalidUtf8(xml); bad != std::string::npos)
+    throw Error(where + ": not valid UTF-8 at byte " + std::to_string(bad) +
+                " (CommonRoad files are UTF-8; the names and ids they give go into UTF-8 scene files)");
   pugi::xml_document doc;
   const pugi::xml_parse_result parsed = doc.load_buffer(xml.data(), xml.size());
   if (!parsed)
