@@ -175,6 +175,22 @@ TEST(CommonRoad, MalformedXmlIsRefused) {
   EXPECT_NE(ErrorOf("").find("malformed XML"), std::string::npos);
 }
 
+// Well-formed UTF-8 (2-, 3- and 4-byte sequences) reads; a stray continuation byte, an overlong form, a surrogate, a
+// code point above U+10FFFF and a sequence cut short are refused at their byte offset.
+TEST(CommonRoad, OnlyUtf8IsRead) {
+  const std::string xml = ReadFile(kFreeway);
+  const std::string key = "benchmarkID=\"";
+  const size_t at = xml.find(key);
+  ASSERT_NE(at, std::string::npos);
+  const size_t offset = at + key.size();  // where the inserted bytes start
+  const auto with = [&](const std::string& bytes) { return xml.substr(0, offset) + bytes + xml.substr(offset); };
+  EXPECT_NO_THROW((void)ParseCommonRoad(with("M\xC3\xBCnchen-\xE2\x82\xAC-\xF0\x9F\x9A\x97-"), "ok.xml"));
+  for (const std::string bad : {"\x80", "\xC0\xAF", "\xED\xA0\x80", "\xF4\x90\x80\x80", "\xE2\x82"}) {
+    const std::string e = ErrorOf(with(bad + "x"));
+    EXPECT_NE(e.find("bad.xml: not valid UTF-8 at byte " + std::to_string(offset)), std::string::npos) << e;
+  }
+}
+
 TEST(CommonRoad, UnknownVersionIsRefused) {
   const std::string xml = ReadFile(kFreeway);
   const std::string e = ErrorOf(Replace(xml, "commonRoadVersion=\"2020a\"", "commonRoadVersion=\"2025x\""));
