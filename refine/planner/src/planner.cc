@@ -96,6 +96,11 @@ std::string Num(double v, int digits = 3) {
   return s.str();
 }
 
+// NC DAC (5 TTC + 5 EP + 2 C) / 12 with the candidate's worst-case NC and the given TTC term (Aggregation).
+double RuleScore(const CandidateScore& c, double ttc) {
+  return c.worst_nc * c.dac * (5.0 * ttc + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
+}
+
 // The selection features of the final candidates (SelectionFeatureNames, planner.h).
 void SelectionFeatures(const std::vector<std::vector<Pose2>>& candidates, const std::vector<bool>& kept_raw,
                        std::vector<CandidateScore>* scores) {
@@ -104,7 +109,7 @@ void SelectionFeatures(const std::vector<std::vector<Pose2>>& candidates, const 
   std::vector<double> worst_score(M);
   for (size_t i = 0; i < M; ++i) {
     const CandidateScore& c = (*scores)[i];
-    worst_score[i] = c.worst_nc * c.dac * (5.0 * c.worst_ttc + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
+    worst_score[i] = RuleScore(c, c.worst_ttc);
     best_worst = std::max(best_worst, worst_score[i]);
     max_progress = std::max(max_progress, c.progress_m);
   }
@@ -564,9 +569,7 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     const bool worst_ttc =
         opt.selection.aggregation == Aggregation::kWorstCase || opt.selection.aggregation == Aggregation::kLearned;
     const double ttc_term = worst_ttc ? c.worst_ttc : c.mean_ttc;
-    c.score = opt.selection.aggregation == Aggregation::kExpected
-                  ? c.expected_pdms
-                  : c.worst_nc * c.dac * (5.0 * ttc_term + 5.0 * c.ep + 2.0 * c.comfort) / 12.0;
+    c.score = opt.selection.aggregation == Aggregation::kExpected ? c.expected_pdms : RuleScore(c, ttc_term);
   }
   r.scores.assign(all.begin(), all.begin() + M);
   r.kept_raw.assign(static_cast<size_t>(M), false);
