@@ -6,6 +6,8 @@
 #   - per location (Lankershim, Peachtree, US-101) the groups that give scenes are dealt in a seeded order: 15% of
 #     them (at least one) to test, 15% (at least one) to val, the rest to train, so every split holds every
 #     location and several recordings;
+#   - a scene that repeats an earlier one of its split (the same ego and agents: the recordings of a group repeat
+#     the same traffic under other benchmark ids) is kept once;
 #   - writes OUT/{train,val,test}.jsonl, OUT/splits.tsv (recording, location, group, scenes, split) and
 #     OUT/splits.log: the counts per split x location and the interaction-group shares of every split.
 #
@@ -72,7 +74,9 @@ for split in train val test; do
   awk -v s="$split" -F'\t' 'NR > 1 && $5 == s { print $1 }' "$out/splits.tsv" | while read -r file; do
     cat "$out/recordings/${file%.xml}.jsonl" >> "$out/$split.jsonl.tmp"
   done
-  mv "$out/$split.jsonl.tmp" "$out/$split.jsonl"
+  # The recordings of one group repeat the same traffic: each scene is kept once.
+  python3 "$here/scripts/ngsim_groups.py" dedup "$out/$split.jsonl.tmp" "$out/$split.jsonl" | tee -a "$log"
+  rm "$out/$split.jsonl.tmp"
 done
 
 {

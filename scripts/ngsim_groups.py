@@ -3,6 +3,8 @@
 
   ngsim_groups.py groups DIR            one line per recording: file, location, group
   ngsim_groups.py assign COUNTS SEED    COUNTS: lines "file location group scenes"; prints "file split"
+  ngsim_groups.py dedup IN OUT          copies scene lines, leaving out every scene whose ego and agents equal
+                                        an earlier scene's (prints the counts)
 
 Location: the recording's map family from its benchmark file name (USA_Lanker-*: Lankershim, USA_Peach-*:
 Peachtree, USA_US101-*: US-101). Group: recordings that share recorded traffic (the same box-centre positions,
@@ -11,9 +13,13 @@ rounded to 0.1 m, make up over 5% of the smaller one's states) are one group, so
 splits. Assignment: per location, the groups that give scenes in a seeded random order, the first 15% (at least
 one) to test, the next 15% (at least one) to val, the rest to train, where a location has at least three such
 groups (else all to train); groups without scenes go to train. Dealing groups, not scenes, keeps several
-recordings in every test split. Standard library only.
+recordings in every test split. Dedup: the recordings of one group repeat the same traffic, so a split file that
+holds two of them holds the same scenes twice (the same ego and agents; the maps may differ in ids or extent);
+make_ngsim_splits.sh keeps the first, so no scene weighs twice in a split's mean. Standard library only.
 """
 import glob
+import hashlib
+import json
 import os
 import random
 import sys
@@ -95,10 +101,35 @@ def assign(counts_file, seed):
         print(f, out[f])
 
 
+def dedup(src, dst):
+    seen = set()
+    kept = total = 0
+    with open(src) as f, open(dst, "w") as out:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            total += 1
+            try:
+                scene = json.loads(line)
+                key = json.dumps([scene["ego"], scene["agents"]], sort_keys=True, separators=(",", ":"))
+            except (ValueError, KeyError, TypeError) as e:
+                sys.exit(f"ngsim_groups dedup: {src}:{n}: not a scene with 'ego' and 'agents' ({e})")
+            digest = hashlib.sha256(key.encode()).digest()
+            if digest in seen:
+                continue
+            seen.add(digest)
+            kept += 1
+            out.write(line if line.endswith("\n") else line + "\n")
+    print(f"{os.path.basename(dst)}: kept {kept} of {total} scenes ({total - kept} repeat an earlier scene's ego "
+          "and agents)")
+
+
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "groups":
         groups(sys.argv[2])
     elif len(sys.argv) == 4 and sys.argv[1] == "assign":
         assign(sys.argv[2], int(sys.argv[3]))
+    elif len(sys.argv) == 4 and sys.argv[1] == "dedup":
+        dedup(sys.argv[2], sys.argv[3])
     else:
         sys.exit(__doc__)
