@@ -4,7 +4,7 @@
 // Also the peak resident memory (getrusage) before the first call and after the last.
 //
 //   bench_plan --model MODEL.pt [--scenes SCENES.jsonl] [--n N] [--solver NAME|none] [--levels K] [--modes M]
-//              [--threads T] [--no-refine-agents] [--seed S]
+//              [--threads T] [--no-refine-agents] [--agent-radius M|inf] [--seed S]
 // Defaults: the Planner's defaults (the model's K and M, kDefaultPlanSolver, agents refined, 1 thread) on the first N =
 // 12 scenes of data/synthetic/sample.jsonl. Run with LD_LIBRARY_PATH=/usr/lib/x86_64-linux-gnu/openblas-serial.
 #include <sys/resource.h>
@@ -15,6 +15,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -80,9 +81,13 @@ int main(int argc, char** argv) {
     else if (a == "--threads") o.threads = std::stoi(next());
     else if (a == "--seed") o.seed = std::stoull(next());
     else if (a == "--no-refine-agents") o.refine_agents = false;
-    else {
-      std::fprintf(stderr, "usage: bench_plan --model MODEL.pt [--scenes F] [--n N] [--solver S] [--levels K] "
-                           "[--modes M] [--threads T] [--no-refine-agents] [--seed S]\n");
+    else if (a == "--agent-radius") {
+      const std::string v = next();
+      o.agent_refine_radius = v == "inf" ? std::numeric_limits<double>::infinity() : std::stod(v);
+    } else {
+      std::fprintf(stderr,
+                   "usage: bench_plan --model MODEL.pt [--scenes F] [--n N] [--solver S] [--levels K] "
+                   "[--modes M] [--threads T] [--no-refine-agents] [--agent-radius M|inf] [--seed S]\n");
       return 2;
     }
   }
@@ -103,17 +108,19 @@ int main(int argc, char** argv) {
     gethostname(host, sizeof(host) - 1);
     const auto& cfg = planner.GetModel().Config();
     std::printf("# bench_plan  host %s, cpu %s, load before %s\n", host, CpuName().c_str(), LoadAverage().c_str());
-    std::printf("# model %s (d=%d, agents %d), K=%d M=%d flow steps %d, solver %s, refine agents %s, threads %d\n",
-                model.c_str(), cfg.d_model, cfg.max_agents, o.levels < 0 ? cfg.levels : o.levels,
-                o.modes < 0 ? cfg.modes : o.modes, o.flow_steps < 0 ? cfg.flow_steps : o.flow_steps,
-                o.solver.c_str(), o.refine_agents ? "on" : "off", o.threads);
+    std::printf(
+        "# model %s (d=%d, agents %d), K=%d M=%d flow steps %d, solver %s, refine agents %s (radius %g m), threads "
+        "%d\n",
+        model.c_str(), cfg.d_model, cfg.max_agents, o.levels < 0 ? cfg.levels : o.levels,
+        o.modes < 0 ? cfg.modes : o.modes, o.flow_steps < 0 ? cfg.flow_steps : o.flow_steps, o.solver.c_str(),
+        o.refine_agents ? "on" : "off", o.agent_refine_radius, o.threads);
     std::printf("# scenes: the first %zu of %s (one warm-up call on the first, not counted)\n", scenes.size(),
                 scenes_path.c_str());
     const double peak_loaded = PeakResidentMiB();
     (void)planner.Plan(scenes.front());
     std::vector<double> tw, tc, fw, fc, mw, mc, rw, rc, sw, sc, world;
     std::vector<std::vector<double>> levels;
-    int refined = 0, feasible = 0;
+    int refined = 0, feasible = 0, agents = 0, agents_refined = 0;
     for (const Scene& s : scenes) {
       const refine::PlannerResult r = planner.Plan(s);
       const auto& t = r.timing;
@@ -133,6 +140,10 @@ int main(int argc, char** argv) {
       for (const auto& m : r.refined) {
         ++refined;
         feasible += m.ego.feasible ? 1 : 0;
+        for (const auto& a : m.agents) {
+          ++agents;
+          agents_refined += a.reason == refine::kNotRefinedReason ? 0 : 1;
+        }
       }
     }
     std::printf("per scene (%zu scenes):\n", scenes.size());
@@ -144,6 +155,8 @@ int main(int argc, char** argv) {
     Row("refinement", rw, rc);
     Row("selection", sw, sc);
     if (refined > 0) std::printf("refined ego plans feasible: %d of %d\n", feasible, refined);
+    if (agents > 0)
+      std::printf("agents refined: %d of %d (the others beyond --agent-radius)\n", agents_refined, agents);
     const double peak = PeakResidentMiB();
     std::printf("peak resident memory: %.1f MiB after loading the model and the scenes, %.1f MiB after planning "
                 "(the calls add %.1f MiB)\n",

@@ -7,9 +7,11 @@
 // planned before anything is written, and every file is written atomically: a bad scene or model leaves no output.
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -26,6 +28,27 @@ namespace {
 
 using nlohmann::json;
 
+std::string FormatRadius(double r) {
+  if (!std::isfinite(r)) return "inf";
+  std::ostringstream out;
+  out << r;
+  return out.str();
+}
+// --agent-radius: metres >= 0 or "inf".
+double ParseRadius(const std::string& text) {
+  if (text == "inf") return std::numeric_limits<double>::infinity();
+  size_t used = 0;
+  double v = 0.0;
+  try {
+    v = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != text.size() || !std::isfinite(v) || v < 0.0)
+    throw Error("--agent-radius: expected metres >= 0 or 'inf', got '" + text + "'");
+  return v;
+}
+
 struct PlanArgs {
   std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures, selector;
   std::string aggregation = "auto", keep_raw = "metric", worlds = "predicted";
@@ -33,6 +56,7 @@ struct PlanArgs {
   int levels = -1, modes = -1, flow_steps = -1, intermediate_steps = -1, threads = 1, max_scenes = -1;
   std::uint64_t seed = 0;
   bool no_refine_agents = false;
+  std::string agent_radius = FormatRadius(refine::PlannerOptions{}.agent_refine_radius);
   double time_budget = 1.0;
   double noise_scale = 1.0;
   std::vector<std::string> weights;
@@ -88,6 +112,7 @@ json DetailsJson(const refine::PlannerResult& r, const refine::PlannerOptions& o
   d["seed"] = o.seed;
   d["refine_agents"] = o.refine_agents;
   d["ego_clearance"] = o.ego_clearance;
+  d["agent_refine_radius"] = std::isfinite(o.agent_refine_radius) ? json(o.agent_refine_radius) : json(nullptr);
   d["aggregation"] = refine::ToString(o.selection.aggregation);
   d["keep_raw"] = refine::ToString(o.selection.keep_raw);
   d["worlds"] = !o.selection.predicted_worlds         ? "constant_velocity"
@@ -230,6 +255,7 @@ int RunPlan(const PlanArgs& a) {
   o.selection.predicted_worlds = a.worlds != "constant_velocity";
   o.selection.constant_velocity_world = a.worlds == "predicted+constant_velocity";
   o.ego_clearance = a.ego_clearance;
+  o.agent_refine_radius = ParseRadius(a.agent_radius);
   o.Validate();  // options first: a typo is reported before the model is loaded
   const Shard shard = a.shard.empty() ? Shard{} : ParseShard(a.shard);
   model::SetThreads(1);  // one torch intra-op thread; --threads is for the refinement
@@ -340,6 +366,10 @@ void AddPlanCommands(CLI::App& app, Action& run) {
   cmd->add_option("--selector", args->selector,
                   "Selector file of the learned aggregation (scripts/fit_selector.py; default: the model's "
                   "companion file)");
+  cmd->add_option("--agent-radius", args->agent_radius,
+                  "Refine only the agents whose sample comes within this many metres of some ego sample (boxes, "
+                  "the TTC look-ahead included); the others stay as sampled. 'inf': every agent")
+      ->capture_default_str();
   cmd->add_flag("--ego-clearance", args->ego_clearance,
                "Also keep the refined ego clear of its mode's refined agents (default: limits and drivable area only)");
   cmd->add_option("--worlds", args->worlds,

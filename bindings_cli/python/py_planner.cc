@@ -122,7 +122,7 @@ pyb::dict ResultDict(const refine::PlannerResult& r) {
 class PyPlanner {
  public:
   PyPlanner(const std::string& model_path, int levels, int modes, int flow_steps, std::uint64_t seed,
-            const std::string& solver, int threads, bool refine_agents, bool ego_clearance,
+            const std::string& solver, int threads, bool refine_agents, bool ego_clearance, double agent_refine_radius,
             const pyb::object& refine_options, double time_budget_s, const std::string& aggregation,
             const std::string& selector, const std::string& keep_raw, const std::string& worlds, int torch_threads) {
     refine::PlannerOptions o;
@@ -134,6 +134,7 @@ class PyPlanner {
     o.threads = threads;
     o.refine_agents = refine_agents;
     o.ego_clearance = ego_clearance;
+    o.agent_refine_radius = agent_refine_radius;
     if (!refine_options.is_none()) o.refine = refine_options.cast<refine::RefineOptions>();
     o.time_budget_s = time_budget_s;
     refine::ResolveSelection(aggregation, selector, model_path, &o.selection);
@@ -170,6 +171,7 @@ class PyPlanner {
     d["threads"] = o.threads;
     d["refine_agents"] = o.refine_agents;
     d["ego_clearance"] = o.ego_clearance;
+    d["agent_refine_radius"] = o.agent_refine_radius;
     d["aggregation"] = refine::ToString(o.selection.aggregation);
     d["keep_raw"] = refine::ToString(o.selection.keep_raw);
     d["max_agents"] = c.max_agents;
@@ -189,20 +191,22 @@ void BindPlanner(pyb::module_& m) {
       "ReWAM plan-and-refine (rewam/planner/planner.h): the model is loaded once; plan(scene) samples "
       "level-k joint modes, refines them and selects an ego plan using only what is known at "
       "t = 0. plan() may be called from several threads (the GIL is released).")
-      .def(pyb::init<const std::string&, int, int, int, std::uint64_t, const std::string&, int, bool, bool,
+      .def(pyb::init<const std::string&, int, int, int, std::uint64_t, const std::string&, int, bool, bool, double,
                      const pyb::object&, double, const std::string&, const std::string&, const std::string&,
                      const std::string&, int>(),
            pyb::arg("model_path"), pyb::kw_only(), pyb::arg("levels") = d.levels, pyb::arg("modes") = d.modes,
            pyb::arg("flow_steps") = d.flow_steps, pyb::arg("seed") = d.seed, pyb::arg("solver") = d.solver,
            pyb::arg("threads") = d.threads, pyb::arg("refine_agents") = d.refine_agents,
-           pyb::arg("ego_clearance") = d.ego_clearance, pyb::arg("refine_options") = pyb::none(),
-           pyb::arg("time_budget_s") = d.time_budget_s, pyb::arg("aggregation") = "auto", pyb::arg("selector") = "",
-           pyb::arg("keep_raw") = "metric", pyb::arg("worlds") = "predicted", pyb::arg("torch_threads") = 1,
+           pyb::arg("ego_clearance") = d.ego_clearance, pyb::arg("agent_refine_radius") = d.agent_refine_radius,
+           pyb::arg("refine_options") = pyb::none(), pyb::arg("time_budget_s") = d.time_budget_s,
+           pyb::arg("aggregation") = "auto", pyb::arg("selector") = "", pyb::arg("keep_raw") = "metric",
+           pyb::arg("worlds") = "predicted", pyb::arg("torch_threads") = 1,
            R"doc(Loads a model file (`rewam train`); the options are `rewam plan`'s, with its defaults.
 
 levels, modes, flow_steps: K, M and the flow steps (-1: the model's config). seed: sampling seed. solver: a refiner
 backend or 'none' (keep the raw samples). threads: refinement worker threads. refine_agents, ego_clearance: as
-`rewam plan --no-refine-agents / --ego-clearance`. refine_options: a rewam.RefineOptions (its time_budget_s is per
+`rewam plan --no-refine-agents / --ego-clearance`. agent_refine_radius: `--agent-radius` (metres; only agents
+that come this near some ego sample are refined; math.inf: every agent). refine_options: a rewam.RefineOptions (its time_budget_s is per
 trajectory; the backend is set from solver). time_budget_s: refinement budget of one plan() call. aggregation:
 'auto' (default: 'learned' when the model has a companion selector file MODEL.selector.json, else 'worst'),
 'learned', 'worst', 'worst_nc' or 'expected'; selector: the learned rule's file (default: the companion file).

@@ -76,8 +76,15 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
   for (size_t m = 0; m < modes.size(); ++m) {
     out.modes[m].agents.resize(options.refine_agents ? modes[m].agents.size() : 0);
     if (!options.refine_agents) continue;
-    for (size_t a = 0; a < modes[m].agents.size(); ++a)
-      agent_tasks.emplace_back(static_cast<int>(m), static_cast<int>(a));
+    for (size_t a = 0; a < modes[m].agents.size(); ++a) {
+      if (modes[m].agents[a].refine) {
+        agent_tasks.emplace_back(static_cast<int>(m), static_cast<int>(a));
+        continue;
+      }
+      RefineResult& skipped = out.modes[m].agents[a];
+      skipped.backend = "none";
+      skipped.reason = kNotRefinedReason;
+    }
   }
   ParallelFor(static_cast<int>(agent_tasks.size()), options.threads, [&](int i) {
     const auto [m, a] = agent_tasks[static_cast<size_t>(i)];

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <functional>
 #include <future>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -405,6 +406,55 @@ TEST(Planner, ConcurrentScenesGiveTheSequentialResults) {
   std::vector<std::future<PlannerResult>> jobs;
   for (const Scene& s : scenes) jobs.push_back(std::async(std::launch::async, [&] { return planner.Plan(s); }));
   for (size_t i = 0; i < scenes.size(); ++i) ExpectSame(sequential[i], jobs[i].get());
+}
+
+// agent_refine_radius: a radius no agent is beyond refines every agent, exactly as infinity does; at radius 0 an agent
+// left as sampled is flagged, and stays farther from every mode's ego sample than the two boxes' extents at the
+// samples' own times (a necessary condition of the planner's rule, checked here without its code).
+TEST(Planner, AgentRadiusRefinesOnlyAgentsNearSomeEgoSample) {
+  PlannerOptions all = Options("ceres");
+  all.agent_refine_radius = std::numeric_limits<double>::infinity();
+  PlannerOptions huge = all;
+  huge.agent_refine_radius = 1e9;
+  PlannerOptions none = all;
+  none.agent_refine_radius = 0.0;
+  const Planner p_all(TinyModel(), all), p_huge(TinyModel(), huge), p_none(TinyModel(), none);
+  int left = 0, agents = 0;
+  for (const Scene& scene : Scenes(6)) {
+    SCOPED_TRACE(scene.id);
+    const PlannerResult a = p_all.Plan(scene);
+    ExpectSame(a, p_huge.Plan(scene));
+    for (const ModeResult& m : a.refined)
+      for (const RefineResult& r : m.agents) EXPECT_NE(r.reason, kNotRefinedReason);
+    const PlannerResult z = p_none.Plan(scene);
+    const double ego_extent = std::hypot(scene.ego.vehicle.length, scene.ego.vehicle.width);
+    for (size_t m = 0; m < z.refined.size(); ++m) {
+      for (size_t k = 0; k < z.refined[m].agents.size(); ++k) {
+        ++agents;
+        const RefineResult& r = z.refined[m].agents[k];
+        if (r.reason != kNotRefinedReason) continue;
+        ++left;
+        EXPECT_EQ(r.backend, "none");
+        const Agent& agent = *std::find_if(scene.agents.begin(), scene.agents.end(), [&](const Agent& g) {
+          return g.id == z.ids[static_cast<size_t>(z.agent_slots[k])];
+        });
+        const double bound = ego_extent + 0.5 * std::hypot(agent.length, agent.width);
+        const Trajectory& world = z.worlds[m][k];
+        for (const auto& ego : z.raw.back().poses)
+          for (size_t t = 0; t < ego[0].size(); ++t) {
+            const Pose2 q = world.PoseAt(0.5 * static_cast<double>(t + 1));
+            EXPECT_GT(std::hypot(q.x - ego[0][t].x, q.y - ego[0][t].y), bound) << "mode " << m << " step " << t;
+          }
+      }
+    }
+  }
+  EXPECT_GT(agents, 0);
+  RecordProperty("agents_left_as_sampled_at_radius_0", std::to_string(left) + " of " + std::to_string(agents));
+  PlannerOptions bad = Options("none");
+  bad.agent_refine_radius = -1.0;
+  EXPECT_NE(ErrorMessage([&] { bad.Validate(); }).find("agent_refine_radius"), std::string::npos);
+  bad.agent_refine_radius = std::nan("");
+  EXPECT_NE(ErrorMessage([&] { bad.Validate(); }).find("agent_refine_radius"), std::string::npos);
 }
 
 TEST(Planner, BadInputNamesWhatIsWrong) {

@@ -569,6 +569,39 @@ TEST(RefineSet, WithoutEgoClearanceTheEgoIgnoresEveryAgent) {
   EXPECT_TRUE(cleared.modes[0].ego.fallback || !cleared.modes[0].ego.before[Check::kCollision].Holds());
 }
 
+// An agent flagged refine = false is left as given: no solve, its slot says so, and RefinedObstacle gives the agent as
+// it came; the other agent of the mode is refined exactly as if it were alone.
+TEST(RefineSet, AnAgentNotToRefineIsLeftAsGiven) {
+  const SceneContext ctx = Corridor(-6.0, 6.0);
+  ModeInput mode;
+  mode.ego = NavsimFrom([](double t) { return Vec2(9 * t, 0.0); });
+  mode.agents.push_back(StraightAgent("near", 30.0, 6.0));
+  AgentTrack far = StraightAgent("far", 90.0, 6.0);
+  far.refine = false;
+  mode.agents.push_back(far);
+  SetOptions options;
+  options.refine.backend = Backend::kCeres;
+  const SetResult set = RefineSet({mode}, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  ASSERT_EQ(set.modes[0].agents.size(), 2u);
+  const RefineResult& skipped = set.modes[0].agents[1];
+  EXPECT_EQ(skipped.backend, "none");
+  EXPECT_EQ(skipped.reason, kNotRefinedReason);
+  EXPECT_FALSE(skipped.feasible);  // nothing was verified
+  EXPECT_EQ(skipped.iterations, 0);
+  EXPECT_TRUE(skipped.dense.Empty());
+  const Obstacle as_given = RefinedObstacle(far, skipped);
+  ASSERT_EQ(as_given.center.Size(), far.agent.center.Size());
+  for (size_t k = 0; k < as_given.center.Size(); ++k) EXPECT_EQ(as_given.center[k].pose.x, far.agent.center[k].pose.x);
+  ModeInput alone = mode;
+  alone.agents.pop_back();
+  const SetResult single = RefineSet({alone}, Start(9.0), VehicleParameters(), {}, &ctx, options);
+  const RefineResult& near = set.modes[0].agents[0];
+  EXPECT_EQ(near.backend, "ceres");
+  ASSERT_EQ(near.dense.Size(), single.modes[0].agents[0].dense.Size());
+  for (size_t k = 0; k < near.dense.Size(); ++k)
+    EXPECT_EQ(near.dense[k].pose.x, single.modes[0].agents[0].dense[k].pose.x) << k;
+}
+
 // An agent that drives off the end of the known map is refined without the map: the lanes missing beyond it are
 // not off-road.
 TEST(RefineSet, AnAgentDrivingOffTheKnownMapIsRefinedWithoutIt) {

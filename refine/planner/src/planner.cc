@@ -156,6 +156,65 @@ void SelectionFeatures(const std::vector<std::vector<Pose2>>& candidates, const 
   }
 }
 
+// Whether each agent of each mode can come near some mode's ego sample (PlannerOptions::agent_refine_radius):
+// near[m][a] when, at some t on a 0.1 s grid over [0, T] and some Delta in {0, 0.1, .., 0.9} s (the PDM Score's TTC
+// compares the ego at t, moved ahead by v_t Delta, with the agents at t + Delta), the distance between the ego's
+// rear axle at t and the agent's box centre at t + Delta is at most radius + v_t Delta + the ego's box diagonal +
+// half the agent's. That sum bounds the distance between the two boxes from below (the rear axle lies in the ego's
+// box), so an agent that is not near stays more than `radius` from every ego sample's box, TTC projection included.
+// Poses between t = 0 (the initial states) and a trajectory's first point are interpolated linearly.
+std::vector<std::vector<bool>> AgentsNearEgo(const std::vector<ModeInput>& inputs, const Pose2& ego0,
+                                             const VehicleParameters& ego_vehicle, double radius, double horizon) {
+  constexpr double kStep = 0.1, kTtcReach = 0.9;
+  const auto pose_at = [](const Trajectory& tr, const Pose2& p0, double t) {
+    if (tr.Empty()) return p0;
+    const double t1 = tr.StartTime();
+    if (t >= t1 || t1 <= 0.0) return tr.PoseAt(t);
+    const Pose2 p1 = tr.PoseAt(t1);
+    const double w = t / t1;
+    return Pose2(p0.x + w * (p1.x - p0.x), p0.y + w * (p1.y - p0.y), p0.heading);
+  };
+  const int steps = static_cast<int>(std::lround(horizon / kStep));
+  const int reach = static_cast<int>(std::lround(kTtcReach / kStep));
+  const double ego_extent = std::hypot(ego_vehicle.length, ego_vehicle.width);
+  // The ego samples on the grid, with their speed over the step ending at t (the first step: the next one).
+  std::vector<std::vector<Pose2>> ego(inputs.size());
+  for (size_t m = 0; m < inputs.size(); ++m)
+    for (int k = 0; k <= steps; ++k) ego[m].push_back(pose_at(inputs[m].ego, ego0, k * kStep));
+  const auto speed = [&](size_t m, int k) {
+    const int k1 = std::max(k, 1);
+    const Pose2& a = ego[m][static_cast<size_t>(k1 - 1)];
+    const Pose2& b = ego[m][static_cast<size_t>(k1)];
+    return std::hypot(b.x - a.x, b.y - a.y) / kStep;
+  };
+  std::vector<std::vector<bool>> near(inputs.size());
+  for (size_t m = 0; m < inputs.size(); ++m) {
+    for (const AgentTrack& track : inputs[m].agents) {
+      const double bound0 = radius + ego_extent + 0.5 * std::hypot(track.agent.length, track.agent.width);
+      // AgentTrack::initial is at the rear axle for vehicles (AgentInitialState); the prediction is of the centre.
+      const Pose2 center0 = track.agent.type == AgentType::kPedestrian
+                                ? track.initial.pose
+                                : VehicleParameters::FromBox(track.agent.length, track.agent.width)
+                                      .CenterFromRearAxle(track.initial.pose);
+      std::vector<Pose2> agent;
+      for (int k = 0; k <= steps; ++k) agent.push_back(pose_at(track.agent.center, center0, k * kStep));
+      bool is_near = false;
+      for (size_t e = 0; e < ego.size() && !is_near; ++e) {
+        for (int k = 0; k <= steps && !is_near; ++k) {
+          const double v = speed(e, k);
+          for (int d = 0; d <= reach && k + d <= steps && !is_near; ++d) {
+            const Pose2& p = agent[static_cast<size_t>(k + d)];
+            const Pose2& q = ego[e][static_cast<size_t>(k)];
+            is_near = std::hypot(p.x - q.x, p.y - q.y) <= bound0 + v * d * kStep;
+          }
+        }
+      }
+      near[m].push_back(is_near);
+    }
+  }
+  return near;
+}
+
 }  // namespace
 
 const char* ToString(Aggregation aggregation) {
@@ -323,6 +382,9 @@ void PlannerOptions::Validate() const {
   if (!(noise_scale > 0.0 && noise_scale <= 1.0))
     throw Error("planner options: noise scale must be in (0, 1] (got " + std::to_string(noise_scale) + ")");
   if (threads < 1) throw Error("planner options: threads must be >= 1 (got " + std::to_string(threads) + ")");
+  if (!(agent_refine_radius >= 0.0))
+    throw Error("planner options: agent_refine_radius must be >= 0 m (got " + std::to_string(agent_refine_radius) +
+                ")");
   if (!(time_budget_s > 0.0)) throw Error("planner options: the refinement time budget must be positive");
   if (selection.aggregation == Aggregation::kLearned && !selection.selector)
     throw Error("planner options: the learned aggregation needs a selector (rewam plan --selector FILE)");
@@ -458,6 +520,12 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     }
   }
   r.raw = std::move(pr.levels);
+  if (std::isfinite(opt.agent_refine_radius) && opt.refine_agents) {
+    const std::vector<std::vector<bool>> near = AgentsNearEgo(
+        inputs, EgoInitialState(present).pose, present.ego.vehicle, opt.agent_refine_radius, opt.refine.Horizon());
+    for (int m = 0; m < M; ++m)
+      for (size_t a = 0; a < A; ++a) inputs[static_cast<size_t>(m)].agents[a].refine = near[static_cast<size_t>(m)][a];
+  }
 
   // 4. Refinement of the last level.
   stage = StageTimer();

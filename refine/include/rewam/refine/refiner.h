@@ -470,7 +470,12 @@ struct AgentTrack {
   Obstacle agent;  // id, type, size, box-centre trajectory (the mode's prediction, t in (0, T])
   InitialState
       initial;  // at t = 0, of the box centre (pedestrians) or rear axle (vehicles; see AgentInitialState)
+  // false: RefineSet leaves this agent as given (no solve); its slot in ModeResult::agents then holds a result with
+  // backend "none", source kInput, feasible false (nothing was verified), an empty trajectory (so RefinedObstacle
+  // gives the agent as given) and reason kNotRefinedReason.
+  bool refine = true;
 };
+inline constexpr const char* kNotRefinedReason = "not refined (AgentTrack::refine is false)";
 // An agent's initial state from its box-centre pose and speed at t = 0.
 [[nodiscard]] InitialState AgentInitialState(const Obstacle& agent, const Pose2& center, double speed);
 
