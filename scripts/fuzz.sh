@@ -4,6 +4,8 @@
 #   scripts/fuzz.sh NAME SECONDS [libFuzzer flags...]   NAME: scene, plans, commonroad or model
 #   scripts/fuzz.sh build                               only build every harness
 #   REWAM_FUZZ_BUILD_DIR=dir ...                        build somewhere else (default: build-fuzz)
+#   REWAM_FUZZ_CXX=compiler ...                         the clang to build with (default: clang++-16, Debian's
+#                                                       clang-16 and libclang-rt-16-dev from scripts/setup.sh)
 #   REWAM_FUZZ_WORK=dir ...                             where the growing corpus and crash files go
 #                                                       (default: build-fuzz/fuzz-NAME)
 #
@@ -22,9 +24,19 @@ if command -v ccache >/dev/null 2>&1; then
   export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$here}"
   launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
 fi
+cxx="${REWAM_FUZZ_CXX:-clang++-16}"
+command -v "$cxx" >/dev/null 2>&1 ||
+  { echo "fuzz.sh: no $cxx (scripts/setup.sh installs clang-16; or set REWAM_FUZZ_CXX)" >&2; exit 2; }
+cxx="$(command -v "$cxx")"
+# A build dir configured with another compiler is configured afresh (CMake cannot switch compilers in place).
+if [[ -f "$build_dir/CMakeCache.txt" ]] &&
+   ! grep -qx "CMAKE_CXX_COMPILER:[A-Z]*=$cxx" "$build_dir/CMakeCache.txt"; then
+  echo "fuzz.sh: $build_dir was configured with another compiler; configuring it afresh with $cxx" >&2
+  rm -rf "$build_dir/CMakeCache.txt" "$build_dir/CMakeFiles"
+fi
 # Static libraries: one instrumented binary per harness. Only the harnesses and what they link get built.
 cmake -S "$here" -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "${launcher[@]}" \
-  -DCMAKE_CXX_COMPILER=clang++ -DBUILD_SHARED_LIBS=OFF \
+  -DCMAKE_CXX_COMPILER="$cxx" -DBUILD_SHARED_LIBS=OFF \
   -DREWAM_BUILD_FUZZERS=ON -DREWAM_BUILD_TESTS=OFF -DREWAM_BUILD_BENCHMARKS=OFF >/dev/null
 if [[ "$name" == build ]]; then
   cmake --build "$build_dir" --parallel "$(nproc)" --target "${names[@]/#/fuzz_}"

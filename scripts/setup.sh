@@ -18,7 +18,7 @@ packages=(
   libgtest-dev libgmock-dev googletest libbenchmark-dev
   python3-scipy python3-numpy
   python3-dev pybind11-dev python3-pytest python3-matplotlib
-  clang clang-format libclang-rt-14-dev
+  clang-16 libclang-rt-16-dev clang-format
 )
 
 if [[ "${REWAM_SKIP_APT:-0}" != "1" ]]; then
