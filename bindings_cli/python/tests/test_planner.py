@@ -44,3 +44,23 @@ def test_plans_from_two_threads_equal_sequential(scenes):
     together = in_threads(lambda i: planner.plan(scenes[i])["plan"], 2)
     for a, b in zip(alone, together):
         np.testing.assert_array_equal(a, b)
+
+
+def test_agent_radius_is_the_clis(scenes, tmp_path):
+    # --agent-radius and agent_refine_radius are one option: the same plans for a radius that leaves agents out
+    p = run_cli("plan", SAMPLE, "--model", MODEL, "--max-scenes", 1, "--time-budget", BUDGET, "--agent-radius", 0,
+                "-o", tmp_path / "plans.jsonl")
+    assert p.returncode == 0, p.stderr
+    planner = rewam.Planner(str(MODEL), agent_refine_radius=0.0,
+                            refine_options=rewam.RefineOptions(time_budget_s=BUDGET))
+    assert planner.options["agent_refine_radius"] == 0.0
+    r = planner.plan(scenes[0])
+    np.testing.assert_array_equal(r["plan"], read_plans(tmp_path / "plans.jsonl")[scenes[0].id])
+    assert rewam.Planner(str(MODEL)).options["agent_refine_radius"] == 5.0
+    for bad in (-1.0, float("nan")):
+        try:
+            rewam.Planner(str(MODEL), agent_refine_radius=bad)
+        except ValueError as e:
+            assert "agent_refine_radius" in str(e)
+        else:
+            raise AssertionError(f"agent_refine_radius={bad} was accepted")
