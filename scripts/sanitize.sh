@@ -38,15 +38,19 @@ export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 cd "$build_dir"
 # python_test_*: the interpreter is not instrumented, so the ASan-built module cannot be loaded into it (the ASan
 # runtime must come first in the process); the module's C++ is the libraries the rest of the suite runs.
-# tls_scan_crash: in these two Ipopt tests LeakSanitizer's exit-time tracer crashes (signal 11) while it scans the
-# main thread's thread-local storage, so their leak check never ran. They run again below with use_tls=0: thread-
-# local storage is then not a root, which can only add leak reports, so that check is stricter, not weaker.
+# tls_scan_crash: in these two Ipopt tests LeakSanitizer's exit-time tracer crashes (signal 11) in the sanitizer
+# runtime's __tls_get_addr interceptor, a bug of GCC <= 13 and LLVM <= 16: it takes a dynamic TLS block that happens
+# to start at the offset of glibc 2.19's TLS header within its page for such a header and reads a bogus range from
+# it (Mudlet's PR #9930 describes the mechanism; the two tests load the dlopen'ed LDL^T module, which has
+# thread-local storage, i.e. a dynamic TLS block; with intercept_tls_get_addr=0 both finish their leak check with no
+# report, with the default they crash, every run). They run again below with intercept_tls_get_addr=0: LeakSanitizer then scans the
+# static TLS and the stacks but not dynamic TLS blocks, which can only add leak reports, so that check is stricter.
 tls_scan_crash='Backends/(ComfortRepair.EveryLimitBreakingInputComesBackComfortable|LeadWeight.KeepsAnAbruptStopFromBeingOverrun)/ipopt'
 status=0
 ctest --output-on-failure --timeout 3600 -j "$(nproc)" -E "^(install_and_consume|python_test_.*|$tls_scan_crash)( |\$)" \
   "$@" || status=$?
 if [[ $# -eq 0 ]]; then  # (with a selection of tests of their own, the caller's arguments decide alone)
-  LSAN_OPTIONS="$LSAN_OPTIONS:use_tls=0" ctest --output-on-failure --timeout 3600 -R "^($tls_scan_crash)( |\$)" ||
+  LSAN_OPTIONS="$LSAN_OPTIONS:intercept_tls_get_addr=0" ctest --output-on-failure --timeout 3600 -R "^($tls_scan_crash)( |\$)" ||
     status=$?
 fi
 exit "$status"
