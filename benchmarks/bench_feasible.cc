@@ -38,6 +38,12 @@ namespace {
 using namespace rewam;
 using namespace rewam::refine;
 using namespace rewam::refine::testing;
+// The benchmark's one Refiner (it refines on one thread): the solvers are set up once and reused, as a
+// long-lived caller's are (refiner.h, Refiner).
+rewam::refine::Refiner& BenchRefiner() {
+  static rewam::refine::Refiner refiner;
+  return refiner;
+}
 
 double ThreadCpuSeconds() {
   timespec ts{};
@@ -97,7 +103,7 @@ int Deadlines(const std::deque<PropertyScene>& scenes, int n, double budget, con
       input.obstacles = s.obstacles;
       const auto t0 = std::chrono::steady_clock::now();
       const double c0 = ThreadCpuSeconds();
-      const RefineResult r = RefineTrajectory(input, &s.context, options);
+      const RefineResult r = BenchRefiner().Refine(input, &s.context, options);
       const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       cpu.push_back((ThreadCpuSeconds() - c0) / budget);
       if (ratio.empty() || wall / budget > *std::max_element(ratio.begin(), ratio.end())) {
@@ -143,7 +149,7 @@ int VerifyCost(const std::deque<PropertyScene>& scenes, int n, int rounds) {
     input.initial = s.initial;
     input.vehicle = s.scene.ego.vehicle;
     input.obstacles = s.obstacles;
-    const RefineResult r = RefineTrajectory(input, &s.context, refine);
+    const RefineResult r = BenchRefiner().Refine(input, &s.context, refine);
     if (r.states.size() == static_cast<size_t>(kSteps + 1) && r.controls.size() == static_cast<size_t>(kSteps)) {
       VerifyCase c{&s, {}, r.resampled, r.states, r.controls};
       for (const BicycleState& b : r.states) c.dense.push_back(b.Pose());

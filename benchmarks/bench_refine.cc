@@ -71,6 +71,12 @@ namespace {
 
 double ThreadCpu() { return rewam::bench::ThreadCpuSeconds(); }
 using rewam::bench::LoadAverage;
+// The benchmark's one Refiner (it refines on one thread): the solvers are set up once and reused, as a
+// long-lived caller's are (refiner.h, Refiner).
+rewam::refine::Refiner& BenchRefiner() {
+  static rewam::refine::Refiner refiner;
+  return refiner;
+}
 
 std::vector<Pose2> Perturb(const std::vector<Pose2>& poses, std::mt19937_64& rng) {
   std::normal_distribution<double> pos(0.0, 0.3), wobble(0.0, 1.0), jitter(0.0, 0.05);
@@ -233,18 +239,18 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
   std::vector<Pose2> cold_poses;
   if (!setting.none) {
     const double cc = ThreadCpu();
-    cold_poses = refine::RefineTrajectory(in, &d.contexts[item.scene], o).resampled;
+    cold_poses = BenchRefiner().Refine(in, &d.contexts[item.scene], o).resampled;
     cold_cpu = 1e3 * (ThreadCpu() - cc);
     double warm_ms = 0.0;
     for (int run = 0; run < kTrajectoryWarmRuns && cold_cpu + warm_ms < kTrajectoryWarmMs; ++run) {
       const double cw = ThreadCpu();
-      (void)refine::RefineTrajectory(in, &d.contexts[item.scene], o);
+      (void)BenchRefiner().Refine(in, &d.contexts[item.scene], o);
       warm_ms += 1e3 * (ThreadCpu() - cw);
     }
   }
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpu();
-  refine::RefineResult r = refine::RefineTrajectory(in, &d.contexts[item.scene], o);
+  refine::RefineResult r = BenchRefiner().Refine(in, &d.contexts[item.scene], o);
   const double cpu = 1e3 * (ThreadCpu() - c0);
   const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   const bool repeat_differs =
@@ -340,19 +346,20 @@ bench::Row RunSet(const Dataset& d, size_t s, const BackendSetting& setting, dou
   // once when that is cheap (kSetWarmLimitMs).
   if (!modes.empty()) {
     const refine::RefineInput ego = EgoInput(d, s, modes.front().ego);
-    (void)refine::RefineTrajectory(ego, &d.contexts[s], so.refine);
+    (void)BenchRefiner().Refine(ego, &d.contexts[s], so.refine);
     const double ce = ThreadCpu();
-    (void)refine::RefineTrajectory(ego, &d.contexts[s], so.refine);
+    (void)BenchRefiner().Refine(ego, &d.contexts[s], so.refine);
     size_t participants = 0;
     for (const refine::ModeInput& m : modes) participants += 1 + m.agents.size();
     if (1e3 * (ThreadCpu() - ce) * static_cast<double>(participants) <= kSetWarmLimitMs) {
-      (void)refine::RefineSet(modes, refine::EgoInitialState(sc), sc.ego.vehicle, d.obstacles[s], &d.contexts[s], so);
+      (void)BenchRefiner().RefineSet(modes, refine::EgoInitialState(sc), sc.ego.vehicle, d.obstacles[s], &d.contexts[s],
+                                     so);
     }
   }
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = ThreadCpu();
   const refine::SetResult r =
-      refine::RefineSet(modes, refine::EgoInitialState(sc), sc.ego.vehicle, d.obstacles[s], &d.contexts[s], so);
+      BenchRefiner().RefineSet(modes, refine::EgoInitialState(sc), sc.ego.vehicle, d.obstacles[s], &d.contexts[s], so);
   const double cpu = 1e3 * (ThreadCpu() - c0);
   const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   long long ego_ok = 0, agents = 0, agent_ok = 0;

@@ -42,6 +42,12 @@ namespace {
 
 double ThreadCpu() { return rewam::bench::ThreadCpuSeconds(); }
 using rewam::bench::LoadAverage;
+// The benchmark's one Refiner (it refines on one thread): the solvers are set up once and reused, as a
+// long-lived caller's are (refiner.h, Refiner).
+rewam::refine::Refiner& BenchRefiner() {
+  static rewam::refine::Refiner refiner;
+  return refiner;
+}
 
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
@@ -181,7 +187,7 @@ int main(int argc, char** argv) {
           in.initial = init;
           in.vehicle = sc.ego.vehicle;
           in.obstacles = obstacles;
-          (void)refine::RefineTrajectory(in, &ctx, o);
+          (void)BenchRefiner().Refine(in, &ctx, o);
         }
         for (int c = 0; c < cycles; ++c) {
           const double tc = 0.1 * c;
@@ -213,7 +219,7 @@ int main(int argc, char** argv) {
             }
             const auto w0 = std::chrono::steady_clock::now();
             const double c0 = ThreadCpu();
-            results[v] = refine::RefineTrajectory(vin, &ctx, vo);
+            results[v] = BenchRefiner().Refine(vin, &ctx, vo);
             const double cpu = 1e3 * (ThreadCpu() - c0);
             const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
             Stats& st = stats[b][static_cast<size_t>(v)];

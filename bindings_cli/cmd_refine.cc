@@ -77,6 +77,8 @@ int RunRefine(const RefineArgs& a) {
   const auto start = std::chrono::steady_clock::now();
   std::set<std::string> matched;
   std::size_t position = 0;
+  if (options.threads < 1) throw Error("refine: --threads must be >= 1 (got " + std::to_string(a.threads) + ")");
+  refine::Refiner refiner(options.threads);  // its solvers serve every scene's set
   ForEachScene(a.scenes, [&](Scene&& scene) {
     const auto it = plans.find(scene.id);
     const bool mine = shard.Takes(position++);
@@ -93,7 +95,7 @@ int RunRefine(const RefineArgs& a) {
     };
     add(plan.poses);
     for (const auto& m : plan.modes) add(m.poses);
-    refine::SetResult result = refine::RefineSet(modes, refine::EgoInitialState(scene), scene.ego.vehicle,
+    refine::SetResult result = refiner.RefineSet(modes, refine::EgoInitialState(scene), scene.ego.vehicle,
                                                  refine::SceneObstacles(scene), &context, options);
     eval::PlanRecord record = it->second;
     record.planner = (record.planner.empty() ? std::string("plans") : record.planner) + "+refine-" + a.solver;

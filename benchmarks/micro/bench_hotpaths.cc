@@ -23,6 +23,12 @@
 #include "rewam/refine/refiner.h"
 
 namespace {
+// The benchmark's one Refiner (it refines on one thread): the solvers are set up once and reused, as a
+// long-lived caller's are (refiner.h, Refiner).
+rewam::refine::Refiner& BenchRefiner() {
+  static rewam::refine::Refiner refiner;
+  return refiner;
+}
 
 const std::vector<rewam::Scene>& Scenes() {
   static const std::vector<rewam::Scene> scenes =
@@ -95,7 +101,7 @@ void BM_RefineEgo(benchmark::State& state, const char* backend) {
   o.backend = rewam::refine::ParseBackend(backend);
   bool feasible = true;
   for (auto _ : state) {
-    const auto r = rewam::refine::RefineTrajectory(in, &context, o);
+    const auto r = BenchRefiner().Refine(in, &context, o);
     feasible = feasible && r.feasible;
     benchmark::DoNotOptimize(r.states.data());  // not r.cost: Google Benchmark 1.7 garbles a double in place
   }

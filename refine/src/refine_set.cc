@@ -1,12 +1,13 @@
-// Sets of modes x (ego + agents) on a small thread pool. Tasks write to fixed slots and each builds its own
-// Solver, so the results do not depend on the thread count or on scheduling (only a deadline can make them
-// differ).
+// Sets of modes x (ego + agents) on a small thread pool. Tasks write to fixed slots and each worker thread refines
+// with its own solvers (the Refiner's worker of its index), so the results do not depend on the thread count or on
+// scheduling (only a deadline can make them differ).
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <exception>
 #include <functional>
 #include <mutex>
+#include <string>
 #include <thread>
 
 #include "rewam/core/error.h"
@@ -15,19 +16,21 @@
 namespace rewam::refine {
 namespace {
 
-// Runs fn(0..n-1) on `threads` workers (work stealing by an atomic counter). The first exception is rethrown.
-void ParallelFor(int n, int threads, const std::function<void(int)>& fn) {
+// Runs fn(i, worker) for i = 0..n-1 on min(threads, n) threads (work stealing by an atomic counter), `worker` the
+// index of the thread running it (0 when it runs on the caller's, for threads <= 1 or n <= 1). The first
+// exception is rethrown.
+void ParallelFor(int n, int threads, const std::function<void(int, int)>& fn) {
   if (threads <= 1 || n <= 1) {
-    for (int i = 0; i < n; ++i) fn(i);
+    for (int i = 0; i < n; ++i) fn(i, 0);
     return;
   }
   std::atomic<int> next{0};
   std::exception_ptr error;
   std::mutex error_mutex;
-  const auto worker = [&]() {
+  const auto worker = [&](int w) {
     for (int i = next++; i < n; i = next++) {
       try {
-        fn(i);
+        fn(i, w);
       } catch (...) {
         std::lock_guard<std::mutex> lock(error_mutex);
         if (!error) error = std::current_exception();
@@ -36,7 +39,7 @@ void ParallelFor(int n, int threads, const std::function<void(int)>& fn) {
   };
   std::vector<std::thread> pool;
   const int count = std::min(threads, n);
-  for (int t = 0; t < count; ++t) pool.emplace_back(worker);
+  for (int t = 0; t < count; ++t) pool.emplace_back(worker, t);
   for (auto& t : pool) t.join();
   if (error) std::rethrow_exception(error);
 }
@@ -58,9 +61,21 @@ Obstacle RefinedObstacle(const AgentTrack& track, const RefineResult& r) {
 SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
                     const VehicleParameters& ego_vehicle, const std::vector<Obstacle>& extra_obstacles,
                     const SceneContext* context, const SetOptions& options) {
+  if (options.threads < 1) throw Error("set options: threads must be >= 1");
+  Refiner refiner(options.threads);
+  return refiner.RefineSet(modes, ego_initial, ego_vehicle, extra_obstacles, context, options);
+}
+
+SetResult Refiner::RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
+                             const VehicleParameters& ego_vehicle, const std::vector<Obstacle>& extra_obstacles,
+                             const SceneContext* context, const SetOptions& options) {
   using Clock = std::chrono::steady_clock;
   const Clock::time_point start = Clock::now();
   if (options.threads < 1) throw Error("set options: threads must be >= 1");
+  if (options.threads > workers()) {
+    throw Error("set options: threads (" + std::to_string(options.threads) + ") exceed the Refiner's workers (" +
+                std::to_string(workers()) + ")");
+  }
   if (!(options.time_budget_s > 0.0)) throw Error("set options: time_budget_s must be positive");
   options.refine.Validate();
   SetResult out;
@@ -79,7 +94,7 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
     for (size_t a = 0; a < modes[m].agents.size(); ++a)
       agent_tasks.emplace_back(static_cast<int>(m), static_cast<int>(a));
   }
-  ParallelFor(static_cast<int>(agent_tasks.size()), options.threads, [&](int i) {
+  ParallelFor(static_cast<int>(agent_tasks.size()), options.threads, [&](int i, int worker) {
     const auto [m, a] = agent_tasks[static_cast<size_t>(i)];
     const AgentTrack& track = modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)];
     RefineInput in;
@@ -113,11 +128,11 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
         (in.point_mass ? context->Leaves(track.agent.center)
                        : context->Leaves(track.agent.center, track.agent.length, track.agent.width, o.drivable_margin));
     const SceneContext* agent_context = leaves ? nullptr : context;
-    out.modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)] = RefineTrajectory(in, agent_context, o);
+    out.modes[static_cast<size_t>(m)].agents[static_cast<size_t>(a)] = Refine(in, agent_context, o, worker);
   });
 
   // Phase 2: the ego of each mode against that mode's refined agents.
-  ParallelFor(static_cast<int>(modes.size()), options.threads, [&](int m) {
+  ParallelFor(static_cast<int>(modes.size()), options.threads, [&](int m, int worker) {
     const ModeInput& mode = modes[static_cast<size_t>(m)];
     ModeResult& res = out.modes[static_cast<size_t>(m)];
     RefineInput in;
@@ -136,7 +151,7 @@ SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego
     }
     RefineOptions o = options.refine;
     o.time_budget_s = budget(o.time_budget_s);
-    res.ego = RefineTrajectory(in, context, o);
+    res.ego = Refine(in, context, o, worker);
   });
   out.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   return out;

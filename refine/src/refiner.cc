@@ -13,6 +13,7 @@
 #include <tuple>
 
 #include "formulation.h"
+#include "refine_parts.h"
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
 #include "rewam/core/eval/savgol.h"
@@ -651,16 +652,7 @@ Verification Verify(const std::vector<Pose2>& dense, const InitialState& initial
 // --------------------------------------------------------------------------------------------------
 namespace {
 
-struct Candidate {
-  Source source = Source::kInput;
-  std::vector<BicycleControl> controls;
-  std::vector<BicycleState> states;
-  std::vector<Pose2> dense;
-  Verification verification;
-  double dynamics_gap = 0.0;
-  double mean_displacement = 0.0, max_displacement = 0.0;
-  std::vector<Pose2> resampled;
-};
+using internal::Candidate;
 
 std::vector<Pose2> PosesOf(const std::vector<BicycleState>& states) {
   std::vector<Pose2> p;
@@ -916,6 +908,178 @@ solvers::Duals MatchDuals(const RefineDuals& previous, const internal::Formulati
 
 }  // namespace
 
+// ---- the parts of a refinement (refine_parts.h) --------------------------------------------------------------
+namespace internal {
+
+solvers::Solver& SolverSet::Get(solvers::BackendKind kind) {
+  std::unique_ptr<solvers::Solver>& solver = solvers_[kind == solvers::BackendKind::kIpopt   ? 0
+                                                      : kind == solvers::BackendKind::kCeres ? 1
+                                                                                             : 2];
+  if (solver == nullptr) solver = solvers::MakeSolver(kind);
+  return *solver;
+}
+
+Verifier::Verifier(const RefineInput& input, const SceneContext* context, const RefineOptions& options,
+                   const Reference& reference)
+    : input_(input), map_context_(input.point_mass ? nullptr : context), options_(options), reference_(reference) {}
+
+Verification Verifier::OfPoses(const std::vector<Pose2>& dense) const {
+  return Verify(dense, input_.initial, input_.vehicle, input_.point_mass, input_.obstacles, map_context_,
+                MetricPoses(dense, options_), options_);
+}
+
+Verification Verifier::OfModel(const Candidate& c) const {
+  Verification v = Verify(c.dense, input_.initial, input_.vehicle, input_.point_mass, input_.obstacles, map_context_,
+                          MetricPoses(c.dense, options_), options_, &c.states, &c.controls);
+  // Dynamic consistency of the trajectory that would be returned: its poses re-integrated from its controls here
+  // (independently of how they were made). The backend's own states are not returned; their gap to the roll-out
+  // only says how far the solver was from converged (Candidate::dynamics_gap).
+  const double dt = options_.step;
+  const std::vector<BicycleState> again = RollOut(input_.initial, c.controls, input_.vehicle.wheel_base, dt);
+  for (size_t k = 0; k < again.size(); ++k) {
+    const double d = std::max({std::abs(again[k].x - c.dense[k].x), std::abs(again[k].y - c.dense[k].y),
+                               std::abs(again[k].heading - c.dense[k].heading)});
+    Record(v[refine::Check::kDynamics], d - options_.dynamics_tolerance, static_cast<double>(k) * dt,
+           "poses vs re-integrated controls");
+  }
+  return v;
+}
+
+void Verifier::Displace(Candidate& c) const { Displacement(c, reference_, options_.step); }
+
+void Verifier::Check(Candidate& c) const {
+  c.verification = c.controls.empty() ? OfPoses(c.dense) : OfModel(c);
+  Displace(c);
+}
+
+Rank CandidateRank(const Candidate& c) {
+  const Verification& v = c.verification;
+  return {v[Check::kCollision].steps, v[Check::kDrivable].steps, v.FailedLimits(), c.source == Source::kRefined ? 0 : 1,
+          c.mean_displacement};
+}
+
+const Candidate& ChooseCandidate(const std::vector<Candidate>& candidates, const Verification& input) {
+  const int in_collision = input[Check::kCollision].steps;
+  const int in_off_drivable = input[Check::kDrivable].steps;
+  const Candidate* best = nullptr;
+  for (const Candidate& c : candidates) {
+    if (c.verification[Check::kCollision].steps > in_collision ||
+        c.verification[Check::kDrivable].steps > in_off_drivable)
+      continue;
+    if (best == nullptr || CandidateRank(c) < CandidateRank(*best)) best = &c;
+  }
+  if (best == nullptr) {
+    throw std::logic_error("refine: no candidate collides and leaves the drivable area no more than the input");
+  }
+  return *best;
+}
+
+std::string ChoiceReason(const Candidate& chosen, const std::vector<Candidate>& candidates, bool feasible,
+                         const std::string& solver_message) {
+  if (chosen.source == Source::kRefined) {
+    return feasible ? std::string()
+                    : "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
+  }
+  const Candidate* refined = nullptr;
+  for (const Candidate& c : candidates) {
+    if (c.source == Source::kRefined) refined = &c;
+  }
+  return std::string("returned ") + ToString(chosen.source) + ": refined " +
+         (refined == nullptr ? std::string("result missing (") + solver_message + ")"
+                             : "result fails: " + refined->verification.Summary());
+}
+
+const Candidate& ChoosePointMass(const Candidate& smoothed, const Candidate& input) {
+  return smoothed.verification[Check::kCollision].steps > input.verification[Check::kCollision].steps ? input
+                                                                                                      : smoothed;
+}
+
+namespace {
+// The returned result keeps its own checks, and it is the refined one (the metric retries mend only that).
+bool RefinedPlanHolds(const RefineResult& r) { return r.source == Source::kRefined && r.after.PlanHolds(); }
+// The every-pair retry's rank of a result (CandidateRank without the displacement).
+std::tuple<int, int, int, int> ResultRank(const RefineResult& r) {
+  return {r.after[Check::kCollision].steps, r.after[Check::kDrivable].steps, r.after.FailedLimits(),
+          r.source == Source::kRefined ? 0 : 1};
+}
+}  // namespace
+
+std::optional<RefineOptions> RetryOptions(Retry which, const RefineOptions& options, const RefineResult& first,
+                                          const SolveFacts& facts) {
+  switch (which) {
+    case Retry::kEveryPair: {
+      // The screened problem leaves out disc pairs the refined trajectory can still meet (and Ceres' penalty rounds
+      // can stall on it where they converge on the whole one), and Ipopt stops at its first acceptable iterate
+      // (RefinerSolverDefaults). Always when the result collides (by boxes) and pairs were left out; otherwise
+      // not after the iteration or time limit (an infeasible problem would only take as long again).
+      if (!((facts.refined_collides && facts.screened) ||
+            (facts.refined_fails && !facts.at_limit && (facts.screened || facts.accepted_early)))) {
+        return std::nullopt;
+      }
+      RefineOptions every = options;
+      every.clearance_screen = kEveryDiscPair;
+      every.solver.ipopt.acceptable_iterations = std::max(every.solver.ipopt.acceptable_iterations, kIpoptAcceptance);
+      return every;
+    }
+    case Retry::kTighterMargin: {
+      // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep
+      // (tight turns).
+      if (!(RefinedPlanHolds(first) && first.after.metric_computed && !first.after.comfort_metric.Comfortable() &&
+            options.margin * 0.85 >= 0.6)) {
+        return std::nullopt;
+      }
+      RefineOptions tighter = options;
+      tighter.margin = options.margin * 0.85;
+      return tighter;
+    }
+    case Retry::kDeeperDrivable: {
+      // ... and can cut a corner of the drivable area that the refined trajectory keeps (DAC sees the simulation,
+      // which lags the plan in turns); also when the input's simulation left too (a model sample cutting the turn):
+      // its DAC is 0 either way, and the deeper solve can make it 1.
+      if (!(RefinedPlanHolds(first) && first.after.metric_off_drivable_steps > 0 &&
+            options.drivable_margin + kDrivableMarginStep <= kMaxDrivableMargin)) {
+        return std::nullopt;
+      }
+      RefineOptions deeper = options;
+      deeper.drivable_margin = options.drivable_margin + kDrivableMarginStep;
+      return deeper;
+    }
+  }
+  return std::nullopt;
+}
+
+bool RetryReplaces(Retry which, const RefineResult& retry, const RefineResult& first) {
+  switch (which) {
+    case Retry::kEveryPair:
+      return ResultRank(retry) <= ResultRank(first);
+    case Retry::kTighterMargin:
+      return RefinedPlanHolds(retry) && retry.after.comfort_metric.Comfortable();
+    case Retry::kDeeperDrivable:
+      return RefinedPlanHolds(retry) && retry.after.metric_off_drivable_steps == 0;
+  }
+  return false;
+}
+
+std::string RetryWhy(Retry which, const RefineOptions& options, const RefineOptions& again) {
+  switch (which) {
+    case Retry::kEveryPair:
+      return "second solve, every disc pair and full acceptance (the first result failed)";
+    case Retry::kTighterMargin:
+      return "margin " + std::to_string(again.margin) + " (metric comfort failed at " + std::to_string(options.margin) +
+             ")";
+    case Retry::kDeeperDrivable:
+      return "drivable margin " + std::to_string(again.drivable_margin) + " (the metric's simulation left the " +
+             "drivable area at " + std::to_string(options.drivable_margin) + ")";
+  }
+  return "?";
+}
+
+bool TimeLeftForRetry(double budget, double elapsed, double backend_seconds) {
+  return budget - elapsed > elapsed - backend_seconds;
+}
+
+}  // namespace internal
+
 RefineWarmStart ShiftWarmStart(const RefineResult& previous, int steps) {
   // The previous grid's step count (its controls'; the default grid's when it has none).
   const int K = previous.controls.empty() ? kSteps : static_cast<int>(previous.controls.size());
@@ -939,10 +1103,11 @@ RefineWarmStart ShiftWarmStart(const RefineResult& previous, int steps) {
   return w;
 }
 
-RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context,
+RefineResult internal::Refine(SolverSet& backends, const RefineInput& input, const SceneContext* context,
                               const RefineOptions& options) {
   using Clock = std::chrono::steady_clock;
   const Clock::time_point start = Clock::now();
+  const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   options.Validate();
   if (!input.point_mass) input.vehicle.Validate(input.label + ".vehicle");
   const InitialState& init = input.initial;
@@ -952,40 +1117,46 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
   }
   const Reference ref = internal::MakeReference(input.trajectory, init, options);
   const std::vector<Pose2> dense_ref = internal::DenseReference(ref, init, options);
-  const std::vector<Pose2> metric_in = MetricPoses(dense_ref, options);
   const double dt = options.step;
-  const SceneContext* map_context = input.point_mass ? nullptr : context;
+  const internal::Verifier verifier(input, context, options, ref);
+  const SceneContext* map_context = verifier.map_context();
 
   RefineResult result;
   double backend_seconds = 0.0;  // inside the backend's Solve
   result.backend = ToString(options.backend);
   result.drivable_checked = map_context != nullptr && map_context->HasMap();
-  const auto verify = [&](const std::vector<Pose2>& dense) {
-    return Verify(dense, init, input.vehicle, input.point_mass, input.obstacles, map_context,
-                  MetricPoses(dense, options), options);
-  };
   Candidate in;
   in.source = Source::kInput;
   in.dense = dense_ref;
   const Clock::time_point verify_start = Clock::now();
-  in.verification = Verify(dense_ref, init, input.vehicle, input.point_mass, input.obstacles, map_context,
-                           metric_in, options);
+  in.verification = verifier.OfPoses(in.dense);
   // What one verification costs here: the backend's deadline leaves room for the (up to 3) verifications after it,
   // at most a quarter of the time left, so that the whole call, not only the backend, keeps time_budget_s.
   const double verify_seconds = std::chrono::duration<double>(Clock::now() - verify_start).count();
-  Displacement(in, ref, dt);
+  verifier.Displace(in);
   result.before = in.verification;
 
   std::vector<Candidate> candidates;
   if (input.point_mass) {
-    Candidate c;
-    c.source = Source::kRefined;
-    c.dense = PointMassSmooth(dense_ref, init, dt);
-    c.verification = verify(c.dense);
-    Displacement(c, ref, dt);
-    candidates.push_back(std::move(c));
+    // Not an NLP (refiner.h): the smoothed path, unless it collides more than the input; no retries.
+    Candidate smoothed;
+    smoothed.source = Source::kRefined;
+    smoothed.dense = PointMassSmooth(dense_ref, init, dt);
+    verifier.Check(smoothed);
     result.solve_status = solvers::SolveStatus::kNotSet;
     result.solver_message = "point mass: smoothed and speed-clamped";
+    const Candidate& best = internal::ChoosePointMass(smoothed, in);
+    result.source = best.source;
+    result.after = best.verification;
+    result.dense = DenseTrajectory(best.dense, nullptr, nullptr, dt);
+    result.resampled = best.resampled;
+    result.mean_displacement = best.mean_displacement;
+    result.max_displacement = best.max_displacement;
+    result.feasible = best.verification.Feasible();
+    result.fallback = best.source != Source::kRefined;
+    if (result.fallback) result.reason = "returned input: the smoothed point mass collides more";
+    result.seconds = elapsed();
+    return result;
   } else {
     const double L = input.vehicle.wheel_base;
     const auto make = [&](Source source, std::vector<BicycleControl> u) {
@@ -1043,12 +1214,8 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       const solvers::BackendKind kind = options.backend == Backend::kIpopt   ? solvers::BackendKind::kIpopt
                                         : options.backend == Backend::kCeres ? solvers::BackendKind::kCeres
                                                                              : solvers::BackendKind::kNlopt;
-      // One solver per thread and backend, reused: Ipopt then keeps its IpoptApplication (option registry,
-      // journalist, linear-solver loader) from one refinement to the next, with every option set again.
-      thread_local std::array<std::unique_ptr<solvers::Solver>, 3> solvers_of_thread;
-      std::unique_ptr<solvers::Solver>& solver =
-          solvers_of_thread[kind == solvers::BackendKind::kIpopt ? 0 : kind == solvers::BackendKind::kCeres ? 1 : 2];
-      if (solver == nullptr) solver = solvers::MakeSolver(kind);
+      // The worker's solver of this backend (SolverSet: made once, reused by its later refinements).
+      solvers::Solver& solver = backends.Get(kind);
       const double used = std::chrono::duration<double>(Clock::now() - start).count();
       const double left = options.time_budget_s - used;
       const double reserve = std::min(3.0 * verify_seconds, 0.25 * left);  // never most of what is left
@@ -1059,9 +1226,9 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
         solvers::WarmStart warm;
         warm.x = form.problem.initial();
         warm.duals = MatchDuals(input.warm_start->duals, form, solvers::ToString(kind));
-        r = solver->Solve(form.problem, warm, backend_options);
+        r = solver.Solve(form.problem, warm, backend_options);
       } else {
-        r = solver->Solve(form.problem, backend_options);
+        r = solver.Solve(form.problem, backend_options);
       }
       result.warm_start = r.warm_start;
       if (!r.duals.empty()) {
@@ -1092,23 +1259,13 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
         candidates.push_back(std::move(c));
       }
     }
+    // The verifier on every candidate (the dynamics gap of a collocation solve is reported, not checked: the
+    // roll-out is what is returned and verified).
     const auto check = [&](Candidate& c) {
-      c.verification = Verify(c.dense, init, input.vehicle, false, input.obstacles, map_context,
-                              MetricPoses(c.dense, options), options, &c.states, &c.controls);
-      // Dynamic consistency of the trajectory that would be returned: its poses re-integrated from its controls
-      // here (independently of how they were made). The backend's own states are not returned; their gap to the
-      // roll-out only says how far the solver was from converged, and is reported in solver_message.
-      const std::vector<BicycleState> again = internal::RollOut(init, c.controls, L, dt);
-      for (size_t k = 0; k < again.size(); ++k) {
-        const double d = std::max({std::abs(again[k].x - c.dense[k].x), std::abs(again[k].y - c.dense[k].y),
-                                   std::abs(again[k].heading - c.dense[k].heading)});
-        Record(c.verification[Check::kDynamics], d - options.dynamics_tolerance, static_cast<double>(k) * dt,
-               "poses vs re-integrated controls");
-      }
+      verifier.Check(c);
       if (c.source == Source::kRefined && c.dynamics_gap > options.dynamics_tolerance) {
         result.solver_message += "; solver states vs roll-out gap " + std::to_string(c.dynamics_gap);
       }
-      Displacement(c, ref, dt);
     };
     for (Candidate& c : candidates) check(c);
     // The enforced input and the stopping profile can only be returned when the refined result fails (a feasible
@@ -1126,166 +1283,92 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       candidates.push_back(make(Source::kStopping, internal::StoppingProfile(init, input.vehicle, options)));
       check(candidates.back());
     }
-    // Cost terms of every candidate are computed below for the returned one.
-    const auto pick = [&](const Candidate& c) {
-      double total = 0.0;
-      result.cost_terms = CostTerms(form.problem, PackVariables(form, c.states, c.controls), &total);
-      result.cost = total;
-    };
-    // Selection below; cost evaluated after.
     candidates.push_back(in);
-    const auto key = [](const Candidate& c) {
-      const Verification& v = c.verification;
-      return std::make_tuple(v[Check::kCollision].steps, v[Check::kDrivable].steps, v.FailedLimits(),
-                             c.source == Source::kRefined ? 0 : 1, c.mean_displacement);
-    };
-    const int in_coll = in.verification[Check::kCollision].steps;
-    const int in_da = in.verification[Check::kDrivable].steps;
-    const Candidate* best = nullptr;
-    for (const Candidate& c : candidates) {
-      if (c.verification[Check::kCollision].steps > in_coll || c.verification[Check::kDrivable].steps > in_da)
-        continue;
-      if (best == nullptr || key(c) < key(*best)) best = &c;
+
+    // The ranking: what is returned, its cost terms (the problem's at its controls) and the reason.
+    const Candidate& chosen = internal::ChooseCandidate(candidates, in.verification);
+    if (chosen.source != Source::kInput) {
+      double total = 0.0;
+      result.cost_terms = CostTerms(form.problem, PackVariables(form, chosen.states, chosen.controls), &total);
+      result.cost = total;
     }
-    const Candidate& chosen = *best;
-    if (chosen.source != Source::kInput) pick(chosen);
     result.source = chosen.source;
     ReturnTrajectory(FallbackOf(chosen, dt), &result);
-    // The fallback chain is used whenever the refined result does not verify; `source` says what was
-    // returned.
+    // The fallback chain is used whenever the refined result does not verify; `source` says what was returned.
     result.fallback = chosen.source != Source::kRefined || !result.feasible;
-    if (chosen.source != Source::kRefined) {
-      const Candidate* refined = nullptr;
-      for (const Candidate& c : candidates) {
-        if (c.source == Source::kRefined) refined = &c;
-      }
-      result.reason = std::string("returned ") + ToString(chosen.source) + ": refined " +
-                      (refined == nullptr ? std::string("result missing (") + result.solver_message + ")"
-                                          : "result fails: " + refined->verification.Summary());
-    } else if (!result.feasible) {
-      result.reason =
-          "returned refined (the best candidate) although it fails: " + chosen.verification.Summary();
-    }
+    result.reason = internal::ChoiceReason(chosen, candidates, result.feasible, result.solver_message);
     for (const Candidate& c : candidates) {
       if (c.source == Source::kEnforced && &c != &chosen && c.verification.PlanHolds())
         result.enforced = FallbackOf(c, dt);
     }
-    result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    // Two shortcuts get a second solve when the refined result fails a check, and the better result is kept:
-    // the screened problem (clearance_screen) leaves out disc pairs that the refined trajectory can still meet
-    // (and Ceres' penalty rounds can stall on it where they converge on the whole one), and Ipopt stops at its
-    // first acceptable iterate (RefinerSolverDefaults). The second solve has every pair and Ipopt's own
-    // acceptance (15 acceptable iterates in a row). Always when the result collides (by boxes) and pairs were
-    // left out; otherwise not after the iteration or time limit (an infeasible problem would only take as long
-    // again).
-    bool refined_fails = false, refined_collides = false;
+    result.seconds = elapsed();
+
+    // The retry policy (refine_parts.h): second solves in kRetryOrder; the first one that replaces the result is
+    // returned (its message saying why, with the iterations, deadline hits and time of both).
+    internal::SolveFacts facts;
     for (const Candidate& c : candidates) {
       if (c.source != Source::kRefined) continue;
-      refined_fails = !c.verification.PlanHolds();
-      refined_collides = !c.verification[Check::kCollision].Holds();
+      facts.refined_fails = !c.verification.PlanHolds();
+      facts.refined_collides = !c.verification[Check::kCollision].Holds();
     }
-    const bool at_limit = result.solve_status == solvers::SolveStatus::kIterationLimit ||
-                          result.solve_status == solvers::SolveStatus::kTimeLimit;
-    const bool screened = form.screened_pairs > 0;
-    const bool accepted_early = options.backend == Backend::kIpopt &&
-                                result.solve_status == solvers::SolveStatus::kAcceptable &&
-                                options.solver.ipopt.acceptable_iterations < kIpoptAcceptance;
-    // Whether a second solve is decided by the results alone (deterministic); the deadline only cuts it: when the
-    // time left is less than this call spent outside its backend (what the second call needs besides its solve),
-    // it is skipped, and that counts as a deadline hit.
-    const auto time_left = [&] {
-      result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-      if (options.time_budget_s - result.seconds > result.seconds - backend_seconds) return true;
-      ++result.deadline_hits;
-      return false;
-    };
-    // A second refinement with `again` in the time left, returned (its message saying why, with the iterations,
-    // deadline hits and time of both) when `take` accepts it.
-    const auto solve_again = [&](RefineOptions again, const std::string& why,
-                                 const auto& take) -> std::optional<RefineResult> {
-      again.time_budget_s = options.time_budget_s - result.seconds;
-      RefineResult retry = RefineTrajectory(input, context, again);
-      if (!take(retry)) {
-        result.deadline_hits += retry.deadline_hits;
-        return std::nullopt;
+    facts.at_limit = result.solve_status == solvers::SolveStatus::kIterationLimit ||
+                     result.solve_status == solvers::SolveStatus::kTimeLimit;
+    facts.screened = form.screened_pairs > 0;
+    facts.accepted_early = options.backend == Backend::kIpopt &&
+                           result.solve_status == solvers::SolveStatus::kAcceptable &&
+                           options.solver.ipopt.acceptable_iterations < kIpoptAcceptance;
+    for (const internal::Retry which : internal::kRetryOrder) {
+      std::optional<RefineOptions> again = internal::RetryOptions(which, options, result, facts);
+      if (!again) continue;
+      result.seconds = elapsed();
+      if (!internal::TimeLeftForRetry(options.time_budget_s, result.seconds, backend_seconds)) {
+        ++result.deadline_hits;
+        continue;
       }
-      retry.solver_message = why + ": " + retry.solver_message;
+      again->time_budget_s = options.time_budget_s - result.seconds;
+      RefineResult retry = internal::Refine(backends, input, context, *again);
+      if (!internal::RetryReplaces(which, retry, result)) {
+        result.deadline_hits += retry.deadline_hits;
+        result.seconds = elapsed();
+        continue;
+      }
+      retry.solver_message = internal::RetryWhy(which, options, *again) + ": " + retry.solver_message;
       retry.iterations += result.iterations;
       retry.deadline_hits += result.deadline_hits;
-      retry.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      retry.seconds = elapsed();
       return retry;
-    };
-    if (((refined_collides && screened) || (refined_fails && !at_limit && (screened || accepted_early))) &&
-        time_left()) {
-      RefineOptions every = options;
-      every.clearance_screen = kEveryDiscPair;
-      every.solver.ipopt.acceptable_iterations = std::max(every.solver.ipopt.acceptable_iterations, kIpoptAcceptance);
-      const auto rank = [](const RefineResult& r) {
-        return std::make_tuple(r.after[Check::kCollision].steps, r.after[Check::kDrivable].steps,
-                               r.after.FailedLimits(), r.source == Source::kRefined ? 0 : 1);
-      };
-      if (std::optional<RefineResult> retry =
-              solve_again(every, "second solve, every disc pair and full acceptance (the first result failed)",
-                          [&](const RefineResult& r) { return rank(r) <= rank(result); })) {
-        return *std::move(retry);
-      }
-      result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    }
-    // The metric's own pipeline (0.5 s poses -> LQR tracker) can still break a limit the refined states keep
-    // (tight turns): re-solve with a tighter margin (x 0.85, down to 0.6) while time is left, and keep the
-    // better result.
-    if (result.source == Source::kRefined && result.after.PlanHolds() && result.after.metric_computed &&
-        !result.after.comfort_metric.Comfortable() && options.margin * 0.85 >= 0.6 && time_left()) {
-      RefineOptions tighter = options;
-      tighter.margin = options.margin * 0.85;
-      if (std::optional<RefineResult> retry = solve_again(
-              tighter,
-              "margin " + std::to_string(tighter.margin) + " (metric comfort failed at " +
-                  std::to_string(options.margin) + ")",
-              [](const RefineResult& r) {
-                return r.source == Source::kRefined && r.after.PlanHolds() && r.after.comfort_metric.Comfortable();
-              })) {
-        return *std::move(retry);
-      }
-    }
-    // ... and can cut a corner of the drivable area that the refined trajectory keeps (DAC sees the simulation,
-    // which lags the plan in turns): re-solve with the drivable margin 0.25 m deeper (at most 0.6 m), and keep
-    // that result if its simulation stays inside. Also when the input's simulation left too (a model sample
-    // cutting the turn): its DAC is 0 either way, and the deeper solve can make it 1.
-    if (result.source == Source::kRefined && result.after.PlanHolds() && result.after.metric_off_drivable_steps > 0 &&
-        options.drivable_margin + kDrivableMarginStep <= kMaxDrivableMargin && time_left()) {
-      RefineOptions deeper = options;
-      deeper.drivable_margin = options.drivable_margin + kDrivableMarginStep;
-      if (std::optional<RefineResult> retry = solve_again(
-              deeper,
-              "drivable margin " + std::to_string(deeper.drivable_margin) + " (the metric's simulation left the " +
-                  "drivable area at " + std::to_string(options.drivable_margin) + ")",
-              [](const RefineResult& r) {
-                return r.source == Source::kRefined && r.after.PlanHolds() && r.after.metric_off_drivable_steps == 0;
-              })) {
-        return *std::move(retry);
-      }
     }
     return result;
   }
-  // Point mass: refined (smoothed) unless it is worse than the input.
-  candidates.push_back(in);
-  const Candidate* best = &candidates.front();
-  const auto worse = [&](const Candidate& c) {
-    return c.verification[Check::kCollision].steps > in.verification[Check::kCollision].steps;
-  };
-  if (worse(*best)) best = &candidates.back();
-  result.source = best->source;
-  result.after = best->verification;
-  result.dense = DenseTrajectory(best->dense, nullptr, nullptr, dt);
-  result.resampled = best->resampled;
-  result.mean_displacement = best->mean_displacement;
-  result.max_displacement = best->max_displacement;
-  result.feasible = best->verification.Feasible();
-  result.fallback = best->source != Source::kRefined;
-  if (result.fallback) result.reason = "returned input: the smoothed point mass collides more";
-  result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-  return result;
+}
+
+// ---- Refiner ---------------------------------------------------------------------------------------------------
+Refiner::Refiner(int workers) {
+  if (workers < 1) throw Error("Refiner: workers must be >= 1 (got " + std::to_string(workers) + ")");
+  workers_.reserve(static_cast<size_t>(workers));
+  for (int w = 0; w < workers; ++w) workers_.push_back(std::make_unique<internal::SolverSet>());
+}
+Refiner::~Refiner() = default;
+Refiner::Refiner(Refiner&&) noexcept = default;
+Refiner& Refiner::operator=(Refiner&&) noexcept = default;
+
+int Refiner::workers() const { return static_cast<int>(workers_.size()); }
+
+internal::SolverSet& Refiner::Worker(int worker) {
+  if (worker < 0 || worker >= workers()) {
+    throw Error("Refiner: worker " + std::to_string(worker) + " is not in [0, " + std::to_string(workers()) + ")");
+  }
+  return *workers_[static_cast<size_t>(worker)];
+}
+
+RefineResult Refiner::Refine(const RefineInput& input, const SceneContext* context, const RefineOptions& options,
+                             int worker) {
+  return internal::Refine(Worker(worker), input, context, options);
+}
+
+RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context, const RefineOptions& options) {
+  Refiner refiner;
+  return refiner.Refine(input, context, options);
 }
 
 bool GuardWithMetric(const eval::SceneEvaluator& evaluator, const std::vector<Pose2>& input, RefineResult* r,

@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -372,6 +374,35 @@ struct Planner::Impl {
   model::Model model;
   PlannerOptions options;
   Impl(model::Model m, PlannerOptions o) : model(std::move(m)), options(std::move(o)) {}
+
+  // The Refiners no call is using (planner.h, thread safety).
+  std::mutex refiners_mutex;
+  std::vector<std::unique_ptr<Refiner>> idle_refiners;
+  // A Refiner of options.threads workers for one call, back to idle_refiners when the lease ends.
+  class RefinerLease {
+   public:
+    explicit RefinerLease(Impl& impl) : impl_(impl) {
+      {
+        const std::lock_guard<std::mutex> lock(impl_.refiners_mutex);
+        if (!impl_.idle_refiners.empty()) {
+          refiner_ = std::move(impl_.idle_refiners.back());
+          impl_.idle_refiners.pop_back();
+        }
+      }
+      if (refiner_ == nullptr) refiner_ = std::make_unique<Refiner>(impl_.options.threads);
+    }
+    ~RefinerLease() {
+      const std::lock_guard<std::mutex> lock(impl_.refiners_mutex);
+      impl_.idle_refiners.push_back(std::move(refiner_));
+    }
+    RefinerLease(const RefinerLease&) = delete;
+    RefinerLease& operator=(const RefinerLease&) = delete;
+    Refiner& operator*() const { return *refiner_; }
+
+   private:
+    Impl& impl_;
+    std::unique_ptr<Refiner> refiner_;
+  };
 };
 
 Planner::Planner(const std::string& model_path, PlannerOptions options) {
@@ -492,8 +523,9 @@ PlannerResult Planner::Plan(const Scene& scene) const {
       ego_only = inputs;
       for (ModeInput& in : ego_only) in.agents.clear();
     }
-    SetResult set = RefineSet(predicted ? inputs : ego_only, EgoInitialState(present), present.ego.vehicle, others,
-                              context.HasMap() ? &context : nullptr, so);
+    const Impl::RefinerLease refiner(*impl_);
+    SetResult set = (*refiner).RefineSet(predicted ? inputs : ego_only, EgoInitialState(present), present.ego.vehicle,
+                                         others, context.HasMap() ? &context : nullptr, so);
     for (int m = 0; m < M; ++m) {
       ModeResult& mr = set.modes[static_cast<size_t>(m)];
       if (opt.refine_agents && predicted) {

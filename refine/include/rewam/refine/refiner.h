@@ -438,8 +438,10 @@ struct RefineResult {
 // previous grid's step count. The steps are the previous grid's (10 Hz on a 0.1 s grid: 1).
 [[nodiscard]] RefineWarmStart ShiftWarmStart(const RefineResult& previous, int steps);
 
-// Refines one trajectory. `context` may be null (no map: the drivable check is skipped). Throws rewam::Error
-// on bad input (fewer than 2 poses in (0, T], T = options.Horizon(), non-finite values, bad options).
+// Refines one trajectory: Refiner::Refine with a Refiner made for this call, so the backend's solver (Ipopt's
+// IpoptApplication, ...) is set up on every call; callers that refine repeatedly keep a Refiner instead (the same
+// results). `context` may be null (no map: the drivable check is skipped). Throws rewam::Error on bad input (fewer
+// than 2 poses in (0, T], T = options.Horizon(), non-finite values, bad options).
 [[nodiscard]] RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* context,
                                             const RefineOptions& options);
 
@@ -502,12 +504,51 @@ struct SetResult {
 };
 // Refines agents of every mode first (in parallel), then the ego of mode m against the refined agents of mode
 // m (and the scene obstacles not among them, `extra_obstacles`). Results are identical for any thread count
-// as long as no deadline is hit (every task uses its own Solver; tasks write to fixed slots). An agent whose
-// prediction leaves the known map (SceneContext::Leaves) is refined without the map: the limits hold, the
-// drivable area is neither a constraint nor checked for it.
+// as long as no deadline is hit (each worker thread uses its own solvers; tasks write to fixed slots). An agent
+// whose prediction leaves the known map (SceneContext::Leaves) is refined without the map: the limits hold, the
+// drivable area is neither a constraint nor checked for it. Refiner::RefineSet with a Refiner of options.threads
+// workers made for this call (the backends' set-up on every call; see RefineTrajectory).
 [[nodiscard]] SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
                                   const VehicleParameters& ego_vehicle,
                                   const std::vector<Obstacle>& extra_obstacles, const SceneContext* context,
                                   const SetOptions& options);
+
+namespace internal {
+class SolverSet;
+}
+
+// The refiner as an object that owns its backend solvers: one set per worker (a solver per backend, made when the
+// worker first uses that backend and reused by every later refinement of that worker, Ipopt keeping its
+// IpoptApplication). Reuse changes no result: a refinement gives the same result on a Refiner that has refined
+// anything before as on a new one (and as RefineTrajectory), the deadline (time_budget_s) apart.
+// Thread safety: worker w serves one call at a time. Refine calls with distinct `worker` indices may run
+// concurrently on one Refiner; calls with the same index must not overlap. RefineSet uses workers 0 ..
+// options.threads - 1 and must not overlap any other call on the same Refiner. Distinct Refiners share nothing
+// (Ipopt's calls still run one at a time process-wide: solver.h). So: one Refiner per thread, or one Refiner of N
+// workers for a pool of N threads, each thread passing its own index.
+class Refiner {
+ public:
+  // rewam::Error unless workers >= 1. No solver is made before it is used.
+  explicit Refiner(int workers = 1);
+  ~Refiner();
+  Refiner(Refiner&&) noexcept;
+  Refiner& operator=(Refiner&&) noexcept;
+  Refiner(const Refiner&) = delete;
+  Refiner& operator=(const Refiner&) = delete;
+
+  [[nodiscard]] int workers() const;
+  // RefineTrajectory with worker `worker`'s solvers (its retries too); rewam::Error unless 0 <= worker < workers().
+  [[nodiscard]] RefineResult Refine(const RefineInput& input, const SceneContext* context, const RefineOptions& options,
+                                    int worker = 0);
+  // RefineSet (the function above) on options.threads threads, thread t using worker t; rewam::Error when
+  // options.threads exceeds workers().
+  [[nodiscard]] SetResult RefineSet(const std::vector<ModeInput>& modes, const InitialState& ego_initial,
+                                    const VehicleParameters& ego_vehicle, const std::vector<Obstacle>& extra_obstacles,
+                                    const SceneContext* context, const SetOptions& options);
+
+ private:
+  internal::SolverSet& Worker(int worker);
+  std::vector<std::unique_ptr<internal::SolverSet>> workers_;
+};
 
 }  // namespace rewam::refine

@@ -19,7 +19,9 @@
 //                constant-velocity world (every agent at its t = 0 velocity), which enters only the selection
 //                features (SelectionFeatureNames) unless SelectionOptions::constant_velocity_world makes it a world.
 // Thread safety: Plan is const and may be called concurrently on different scenes (it relies on Model::Plan being
-// safe to call concurrently, see model.h). Each call uses its own refiner solvers.
+// safe to call concurrently, see model.h). The planner keeps the refine::Refiners its calls used (options.threads
+// workers each) and lends each call one no other call is using (a new one when all are in use), so concurrent calls
+// never share solvers and later calls reuse them (the same results: refiner.h, Refiner).
 #pragma once
 
 #include <cstdint>
