@@ -2,7 +2,7 @@
 // solver-backed refiner (refine/refiner.h) and write the refined plans in the same format.
 //
 //   rewam refine SCENES.jsonl --plans PLANS.jsonl --solver ipopt -o refined.jsonl [--report report.csv]
-//        [--threads N] [--time-budget S] [--margin M] [--steps K --step DT]
+//        [--threads N] [--time-budget S] [--margin M] [--steps K --step DT] [--formulation auto|shooting|collocation]
 // Every trajectory of a scene is refined against the scene's logged agents (plans carry no agent
 // predictions), with the scene's drivable area; a refined plan with a lower NC or DAC than its input (scored
 // by the PDMS evaluator) is replaced by the input (flagged). The report has one row per trajectory: what was
@@ -29,7 +29,7 @@ namespace rewam::cli {
 namespace {
 
 struct RefineArgs {
-  std::string scenes, plans, solver = "ipopt", output, report;
+  std::string scenes, plans, solver = "ipopt", output, report, formulation = "auto";
   int threads = 1;
   double time_budget = 1.0;
   double margin = 0.9;
@@ -49,6 +49,7 @@ std::string Csv(std::string s) {
 int RunRefine(const RefineArgs& a) {
   refine::SetOptions options;
   options.refine.backend = refine::ParseBackend(a.solver);
+  options.refine.formulation = refine::ParseFormulation(a.formulation);
   options.refine.time_budget_s = a.time_budget;
   options.refine.margin = a.margin;
   options.refine.steps = a.steps;
@@ -164,6 +165,9 @@ void AddRefineCommands(CLI::App& app, Action& run) {
                   "Refinement grid: number of steps (default 40; with --step, the horizon; NAVSIM's metric checks only "
                   "on 40 x 0.1 s)");
   cmd->add_option("--step", args->step, "Refinement grid: step in seconds (default 0.1)");
+  cmd->add_option("--formulation", args->formulation,
+                  "auto (shooting for ceres, collocation otherwise), shooting or collocation (refiner.h; smooth "
+                  "ignores it)");
   cmd->add_option("--weight", args->weights, "Cost weight NAME=VALUE (refiner.h RefineWeights; repeatable)");
   AddShardOption(cmd, &args->shard);
   cmd->callback([args, &run] { run = [args] { return RunRefine(*args); }; });

@@ -95,7 +95,8 @@ if(TARGET rewam_ipopt_eigen_ldlt)
 endif()
 
 # Refiner (issue 6).
-add_executable(rewam_refine_tests refine/refiner_test.cc refine/swept_collision_test.cc refine/warm_start_test.cc)
+add_executable(rewam_refine_tests refine/refiner_test.cc refine/swept_collision_test.cc refine/warm_start_test.cc
+                                  refine/formulation_choice_test.cc)
 target_include_directories(rewam_refine_tests PRIVATE ${PROJECT_SOURCE_DIR}/refine/src)
 target_link_libraries(rewam_refine_tests PRIVATE rewam::refine GTest::gtest_main rewam_warnings)
 target_compile_definitions(rewam_refine_tests PRIVATE REWAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -142,6 +142,7 @@ pyb::dict RefineResultDict(const refine::RefineResult& r) {
   d["fallback"] = r.fallback;
   d["reason"] = r.reason;
   d["backend"] = r.backend;
+  d["formulation"] = std::string(refine::ToString(r.formulation));
   d["solve_status"] = solvers::ToString(r.solve_status);
   d["solver_message"] = r.solver_message;
   d["drivable_checked"] = r.drivable_checked;
@@ -415,14 +416,16 @@ using WeightMap = std::optional<std::map<std::string, double>>;
 
 constexpr const char* kOptionsDoc =
     "Refiner options (refine/refiner.h RefineOptions; every default is the C++ one). backend: 'ipopt', 'ceres', "
-    "'nlopt-slsqp', 'nlopt-auglag' or 'smooth'. steps, step s: the grid (NAVSIM's 40 x 0.1 s; steps in 4..1000, "
+    "'nlopt-slsqp', 'nlopt-auglag' or 'smooth'. formulation: 'auto' (shooting for ceres, collocation otherwise), "
+    "'shooting' or 'collocation' (smooth ignores it). steps, step s: the grid (NAVSIM's 40 x 0.1 s; steps in 4..1000, "
     "step in (0, 1]; NAVSIM's metric checks only on its grid). margin: fraction of each comfort bound used as the "
     "problem's hard limit. steering_rate_limit rad/s. drivable_margin, clearance_margin m. obstacle_radius m: "
     "obstacles farther from the input are ignored at that step. clearance_screen m. time_budget_s: per trajectory. "
     "max_iterations. limit_tolerance: slack on the full bounds in the verification. dynamics_tolerance m or rad. "
-    "metric_comfort: also run the PDMS pipeline's comfort check. offer_enforced. shooting_knot_interval s (ceres; a "
-    "whole multiple of step). swept_collision: also check the boxes between the samples. weights: {name: value} "
-    "of position, heading, progress, lead, accel, jerk, steering_rate, yaw_accel. limits: {name: value} of "
+    "metric_comfort: also run the PDMS pipeline's comfort check. offer_enforced. shooting_knot_interval s (the "
+    "shooting formulation; a whole multiple of step). swept_collision: also check the boxes between the samples. "
+    "weights: {name: value} of position, heading, progress, lead, accel, jerk, steering_rate, yaw_accel. limits: "
+    "{name: value} of "
     "lon_accel_min, lon_accel_max, lat_accel, lon_jerk, jerk, "
     "yaw_rate, yaw_accel (NAVSIM's bounds).";
 
@@ -431,48 +434,53 @@ constexpr const char* kOptionsDoc =
 void BindRefiner(pyb::module_& m) {
   const RefineOptions d;
   pyb::class_<RefineOptions>(m, "RefineOptions", kOptionsDoc)
-      .def(
-          pyb::init([](const std::string& backend, int steps, double step, double margin, double steering_rate_limit,
-                       double drivable_margin, double clearance_margin, double obstacle_radius, double clearance_screen,
-                       double time_budget_s, int max_iterations, double limit_tolerance, double dynamics_tolerance,
-                       bool metric_comfort, bool offer_enforced, double shooting_knot_interval, bool swept_collision,
-                       const WeightMap& weights, const WeightMap& limits) {
-            RefineOptions o;
-            o.backend = refine::ParseBackend(backend);
-            o.steps = steps;
-            o.step = step;
-            o.margin = margin;
-            o.steering_rate_limit = steering_rate_limit;
-            o.drivable_margin = drivable_margin;
-            o.clearance_margin = clearance_margin;
-            o.obstacle_radius = obstacle_radius;
-            o.clearance_screen = clearance_screen;
-            o.time_budget_s = time_budget_s;
-            o.max_iterations = max_iterations;
-            o.limit_tolerance = limit_tolerance;
-            o.dynamics_tolerance = dynamics_tolerance;
-            o.metric_comfort = metric_comfort;
-            o.offer_enforced = offer_enforced;
-            o.shooting_knot_interval = shooting_knot_interval;
-            o.swept_collision = swept_collision;
-            if (weights) SetWeights(&o.weights, Obj(weights).cast<pyb::dict>());
-            if (limits) SetLimits(&o.limits, Obj(limits).cast<pyb::dict>());
-            o.Validate();
-            return o;
-          }),
-          pyb::kw_only(), pyb::arg("backend") = std::string(refine::ToString(d.backend)), pyb::arg("steps") = d.steps,
-          pyb::arg("step") = d.step, pyb::arg("margin") = d.margin,
-          pyb::arg("steering_rate_limit") = d.steering_rate_limit, pyb::arg("drivable_margin") = d.drivable_margin,
-          pyb::arg("clearance_margin") = d.clearance_margin, pyb::arg("obstacle_radius") = d.obstacle_radius,
-          pyb::arg("clearance_screen") = d.clearance_screen, pyb::arg("time_budget_s") = d.time_budget_s,
-          pyb::arg("max_iterations") = d.max_iterations, pyb::arg("limit_tolerance") = d.limit_tolerance,
-          pyb::arg("dynamics_tolerance") = d.dynamics_tolerance, pyb::arg("metric_comfort") = d.metric_comfort,
-          pyb::arg("offer_enforced") = d.offer_enforced, pyb::arg("shooting_knot_interval") = d.shooting_knot_interval,
-          pyb::arg("swept_collision") = d.swept_collision, pyb::arg("weights") = pyb::none(),
-          pyb::arg("limits") = pyb::none())
+      .def(pyb::init([](const std::string& backend, const std::string& formulation, int steps, double step,
+                        double margin, double steering_rate_limit, double drivable_margin, double clearance_margin,
+                        double obstacle_radius, double clearance_screen, double time_budget_s, int max_iterations,
+                        double limit_tolerance, double dynamics_tolerance, bool metric_comfort, bool offer_enforced,
+                        double shooting_knot_interval, bool swept_collision, const WeightMap& weights,
+                        const WeightMap& limits) {
+             RefineOptions o;
+             o.backend = refine::ParseBackend(backend);
+             o.formulation = refine::ParseFormulation(formulation);
+             o.steps = steps;
+             o.step = step;
+             o.margin = margin;
+             o.steering_rate_limit = steering_rate_limit;
+             o.drivable_margin = drivable_margin;
+             o.clearance_margin = clearance_margin;
+             o.obstacle_radius = obstacle_radius;
+             o.clearance_screen = clearance_screen;
+             o.time_budget_s = time_budget_s;
+             o.max_iterations = max_iterations;
+             o.limit_tolerance = limit_tolerance;
+             o.dynamics_tolerance = dynamics_tolerance;
+             o.metric_comfort = metric_comfort;
+             o.offer_enforced = offer_enforced;
+             o.shooting_knot_interval = shooting_knot_interval;
+             o.swept_collision = swept_collision;
+             if (weights) SetWeights(&o.weights, Obj(weights).cast<pyb::dict>());
+             if (limits) SetLimits(&o.limits, Obj(limits).cast<pyb::dict>());
+             o.Validate();
+             return o;
+           }),
+           pyb::kw_only(), pyb::arg("backend") = std::string(refine::ToString(d.backend)),
+           pyb::arg("formulation") = std::string(refine::ToString(d.formulation)), pyb::arg("steps") = d.steps,
+           pyb::arg("step") = d.step, pyb::arg("margin") = d.margin,
+           pyb::arg("steering_rate_limit") = d.steering_rate_limit, pyb::arg("drivable_margin") = d.drivable_margin,
+           pyb::arg("clearance_margin") = d.clearance_margin, pyb::arg("obstacle_radius") = d.obstacle_radius,
+           pyb::arg("clearance_screen") = d.clearance_screen, pyb::arg("time_budget_s") = d.time_budget_s,
+           pyb::arg("max_iterations") = d.max_iterations, pyb::arg("limit_tolerance") = d.limit_tolerance,
+           pyb::arg("dynamics_tolerance") = d.dynamics_tolerance, pyb::arg("metric_comfort") = d.metric_comfort,
+           pyb::arg("offer_enforced") = d.offer_enforced, pyb::arg("shooting_knot_interval") = d.shooting_knot_interval,
+           pyb::arg("swept_collision") = d.swept_collision, pyb::arg("weights") = pyb::none(),
+           pyb::arg("limits") = pyb::none())
       .def_property(
           "backend", [](const RefineOptions& o) { return std::string(refine::ToString(o.backend)); },
           [](RefineOptions& o, const std::string& name) { o.backend = refine::ParseBackend(name); })
+      .def_property(
+          "formulation", [](const RefineOptions& o) { return std::string(refine::ToString(o.formulation)); },
+          [](RefineOptions& o, const std::string& name) { o.formulation = refine::ParseFormulation(name); })
       .def_readwrite("steps", &RefineOptions::steps)
       .def_readwrite("step", &RefineOptions::step)
       .def_readwrite("margin", &RefineOptions::margin)

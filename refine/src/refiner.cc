@@ -52,6 +52,34 @@ Backend ParseBackend(const std::string& name) {
               "' (known: ipopt, ceres, nlopt-slsqp, nlopt-auglag, smooth)");
 }
 
+const char* ToString(Formulation formulation) {
+  switch (formulation) {
+    case Formulation::kAuto:
+      return "auto";
+    case Formulation::kShooting:
+      return "shooting";
+    case Formulation::kCollocation:
+      return "collocation";
+  }
+  return "?";
+}
+
+std::vector<std::string> FormulationNames() { return {"auto", "shooting", "collocation"}; }
+
+Formulation ParseFormulation(const std::string& name) {
+  for (Formulation f : {Formulation::kAuto, Formulation::kShooting, Formulation::kCollocation}) {
+    if (name == ToString(f)) return f;
+  }
+  throw Error("refine options: unknown formulation '" + name + "' (known: auto, shooting, collocation)");
+}
+
+Formulation RefineOptions::SolvedFormulation() const {
+  if (backend == Backend::kSmooth) return Formulation::kCollocation;  // smooth ignores it (the cost's problem)
+  if (formulation == Formulation::kAuto)
+    return backend == Backend::kCeres ? Formulation::kShooting : Formulation::kCollocation;
+  return formulation;
+}
+
 void SetWeight(RefineWeights* weights, const std::string& assignment) {
   const size_t eq = assignment.find('=');
   const std::string name = assignment.substr(0, eq);
@@ -180,6 +208,11 @@ void RefineOptions::Validate() const {
     if (!(v > 0.0) || !std::isfinite(v))
       throw Error(std::string("refine options: ") + field + " must be positive");
   };
+  if (formulation != Formulation::kAuto && formulation != Formulation::kShooting &&
+      formulation != Formulation::kCollocation) {
+    throw Error("refine options: formulation must be auto, shooting or collocation (got the value " +
+                std::to_string(static_cast<int>(formulation)) + ")");
+  }
   if (!(margin > 0.0 && margin <= 1.0)) throw Error("refine options: margin must be in (0, 1]");
   positive(steering_rate_limit, "steering_rate_limit");
   if (!(drivable_margin >= 0.0)) throw Error("refine options: drivable_margin must be >= 0");
@@ -790,6 +823,14 @@ solvers::SolverOptions BackendOptions(const RefineOptions& o, Backend b, double 
   solvers::SolverOptions s = o.solver;
   s.time_budget_s = budget;
   s.max_iterations = o.max_iterations;
+  // Ceres on collocation: one constraint row per penalty residual (a grouped residual, the norm of its rows, has
+  // no derivative where they vanish, and the dynamics equalities vanish at every feasible point: the penalty rounds
+  // stall there) and sparse normal Cholesky (280 variables, banded normal equations; the dense one formed them in
+  // about 17 times the time). refiner.h RefineOptions::solver.
+  if (b == Backend::kCeres && o.SolvedFormulation() == Formulation::kCollocation) {
+    s.ceres.penalty_rows_per_residual = 1;
+    s.ceres.linear_solver = solvers::CeresOptions::LinearSolver::kSparseNormalCholesky;
+  }
   if (b == Backend::kNloptSlsqp) s.nlopt.algorithm = solvers::NloptOptions::Algorithm::kSlsqp;
   if (b == Backend::kNloptAuglag) {
     s.nlopt.algorithm = solvers::NloptOptions::Algorithm::kAuglagLbfgs;
@@ -894,7 +935,9 @@ Eigen::VectorXd Gather(const KeyMatcher& m, const std::vector<DualKey>& keys, co
 // The multipliers of `previous` for the problem `f` (the rules of RefineWarmStart), for `backend`.
 solvers::Duals MatchDuals(const RefineDuals& previous, const internal::Formulation& f, const std::string& backend) {
   solvers::Duals out;
-  if (previous.empty() || previous.backend != backend) return out;
+  if (previous.empty() || previous.backend != backend ||
+      previous.formulation != (f.shooting ? Formulation::kShooting : Formulation::kCollocation))
+    return out;
   const KeyMatcher rows(previous.rows, previous.obstacle_ids, f.obstacle_ids, previous.last_step);
   if (const auto& d = previous.duals.ipopt) {
     const KeyMatcher vars(previous.variables, {}, {}, previous.last_step);
@@ -1013,8 +1056,9 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       }
       start_controls = &u;
     }
+    result.formulation = options.SolvedFormulation();
     internal::Formulation form =
-        options.backend == Backend::kCeres
+        result.formulation == Formulation::kShooting
             ? internal::BuildShootingFormulation(ref, init, input.vehicle, input.obstacles, field, *start_controls,
                                                  options)
             : internal::BuildFormulation(ref, init, input.vehicle, input.obstacles, field, *start_controls, options);
@@ -1066,6 +1110,7 @@ RefineResult RefineTrajectory(const RefineInput& input, const SceneContext* cont
       result.warm_start = r.warm_start;
       if (!r.duals.empty()) {
         result.duals.backend = solvers::ToString(kind);
+        result.duals.formulation = result.formulation;
         result.duals.obstacle_ids = form.obstacle_ids;
         result.duals.rows = form.row_keys;
         result.duals.variables = form.variable_keys;

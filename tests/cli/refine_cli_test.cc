@@ -1,15 +1,16 @@
 // End-to-end test of `rewam refine`: generate scenes, write the human plans, refine them, read the result
 // back.
 #include <gtest/gtest.h>
-
-#include "run_rewam.h"
 #include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
+
+#include "run_rewam.h"
 
 namespace {
 
@@ -84,6 +85,39 @@ TEST(RefineCli, OtherGrids) {
   const RunResult bad = Rewam("refine " + scenes + " --plans " + plans + " --solver ceres --step 0 -o " + out);
   EXPECT_EQ(bad.code, 1);
   EXPECT_NE(bad.output.find("refine options: step must be"), std::string::npos) << bad.output;
+}
+
+// --formulation: auto writes the same plans as naming the backend's own formulation, the other one is accepted on
+// every backend, and a bad value is refused naming the option's field.
+TEST(RefineCli, Formulation) {
+  const fs::path dir = fs::temp_directory_path() / "rewam_refine_cli_formulation";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string scenes = (dir / "s.jsonl").string(), plans = (dir / "p.jsonl").string();
+  ASSERT_EQ(Rewam("generate -n 2 --seed 9 -q -o " + scenes).code, 0);
+  const RunResult ev =
+      Rewam("eval " + scenes + " --planner constant_velocity -o " + (dir / "ev").string() + " --write-plans " + plans);
+  ASSERT_EQ(ev.code, 0) << ev.output;
+  const auto read = [](const std::string& path) {
+    std::ifstream f(path);
+    return std::string(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
+  };
+  const auto refine = [&](const std::string& solver, const std::string& formulation) {
+    const std::string out = (dir / (solver + "-" + formulation + ".jsonl")).string();
+    const RunResult r = Rewam("refine " + scenes + " --plans " + plans + " --solver " + solver +
+                              " --time-budget 60 --formulation " + formulation + " -o " + out);
+    EXPECT_EQ(r.code, 0) << solver << " " << formulation << ": " << r.output;
+    EXPECT_EQ(Lines(out), 2) << solver << " " << formulation;
+    return read(out);
+  };
+  EXPECT_EQ(refine("ceres", "auto"), refine("ceres", "shooting"));
+  EXPECT_EQ(refine("ipopt", "auto"), refine("ipopt", "collocation"));
+  EXPECT_NE(refine("ceres", "collocation"), "");
+  EXPECT_NE(refine("ipopt", "shooting"), "");
+  const RunResult bad = Rewam("refine " + scenes + " --plans " + plans + " --solver ceres --formulation direct -o " +
+                              (dir / "bad.jsonl").string());
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.output.find("unknown formulation 'direct'"), std::string::npos) << bad.output;
 }
 
 }  // namespace

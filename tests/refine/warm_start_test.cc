@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "formulation.h"
@@ -47,12 +48,25 @@ double MaxGap(const RefineResult& a, const RefineResult& b) {
   return d;
 }
 
-class RefineWarm : public ::testing::TestWithParam<std::string> {};
+// Every backend that keeps multipliers, on both formulations (RefineOptions::formulation).
+using WarmCase = std::tuple<std::string, Formulation>;
+class RefineWarm : public ::testing::TestWithParam<WarmCase> {
+ protected:
+  [[nodiscard]] RefineOptions Options() const {
+    RefineOptions o;
+    o.backend = ParseBackend(std::get<0>(GetParam()));
+    o.formulation = std::get<1>(GetParam());
+    o.time_budget_s = 300.0;  // no deadline: the results must not depend on the machine's load
+    return o;
+  }
+};
+std::string WarmCaseName(const ::testing::TestParamInfo<WarmCase>& info) {
+  return std::get<0>(info.param) + "_" + ToString(std::get<1>(info.param));
+}
 
 // The same problem again from its own solution and multipliers: no more iterations, the same verified result.
 TEST_P(RefineWarm, ResolveOfTheSameProblemTakesNoMoreIterationsAndVerifiesTheSame) {
-  RefineOptions o;
-  o.backend = ParseBackend(GetParam());
+  const RefineOptions o = Options();
   const SceneContext ctx = Corridor();
   RefineInput in = Bend();
   const RefineResult cold = RefineTrajectory(in, &ctx, o);
@@ -60,7 +74,8 @@ TEST_P(RefineWarm, ResolveOfTheSameProblemTakesNoMoreIterationsAndVerifiesTheSam
   ASSERT_TRUE(cold.feasible) << cold.reason;
   EXPECT_EQ(cold.warm_start, solvers::WarmStartUse::kCold);
   ASSERT_FALSE(cold.duals.empty());
-  EXPECT_EQ(cold.duals.backend, GetParam());
+  EXPECT_EQ(cold.duals.backend, std::get<0>(GetParam()));
+  EXPECT_EQ(cold.duals.formulation, o.formulation);
   in.warm_start = ShiftWarmStart(cold, 0);
   ASSERT_EQ(in.warm_start->controls.size(), static_cast<size_t>(kSteps));
   const RefineResult warm = RefineTrajectory(in, &ctx, o);
@@ -68,15 +83,21 @@ TEST_P(RefineWarm, ResolveOfTheSameProblemTakesNoMoreIterationsAndVerifiesTheSam
   EXPECT_EQ(warm.source, Source::kRefined) << warm.reason;
   EXPECT_EQ(warm.feasible, cold.feasible) << warm.reason;
   EXPECT_LE(warm.iterations, cold.iterations);
-  EXPECT_LT(MaxGap(warm, cold), 0.05);
-  EXPECT_NEAR(warm.cost, cold.cost, 0.02 * std::max(1.0, cold.cost));
+  if (cold.solve_status == solvers::SolveStatus::kIterationLimit) {
+    // The cold solve did not converge (Ipopt's Gauss-Newton Hessian on the shooting problem, which leaves out the
+    // constraints' curvature, crawls along the active limits: docs/solvers.md): the re-solve goes on from where it
+    // stopped, to a cost no higher.
+    EXPECT_LE(warm.cost, cold.cost + 1e-6 * std::max(1.0, cold.cost)) << warm.solver_message;
+  } else {
+    EXPECT_LT(MaxGap(warm, cold), 0.05);
+    EXPECT_NEAR(warm.cost, cold.cost, 0.02 * std::max(1.0, cold.cost));
+  }
 }
 
 // One cycle later (0.1 s): the shifted warm start solves the next problem as well as a cold solve does there, and an
 // obstacle that is gone (its rows with it) or new (rows without multipliers) changes nothing of that.
 TEST_P(RefineWarm, ShiftedWarmStartSolvesTheNextCycleLikeACold) {
-  RefineOptions o;
-  o.backend = ParseBackend(GetParam());
+  const RefineOptions o = Options();
   const SceneContext ctx = Corridor();
   const RefineResult first = RefineTrajectory(Bend(), &ctx, o);
   ASSERT_EQ(first.states.size(), 41u);
@@ -116,7 +137,10 @@ TEST_P(RefineWarm, ShiftedWarmStartSolvesTheNextCycleLikeACold) {
   EXPECT_EQ(m.after[Check::kCollision].steps, 0) << m.reason;
 }
 
-INSTANTIATE_TEST_SUITE_P(Backends, RefineWarm, ::testing::Values("ipopt", "ceres"));
+INSTANTIATE_TEST_SUITE_P(Backends, RefineWarm,
+                         ::testing::Combine(::testing::Values("ipopt", "ceres"),
+                                            ::testing::Values(Formulation::kShooting, Formulation::kCollocation)),
+                         WarmCaseName);
 
 TEST(RefineWarmStart, BadWarmStartsAreRefusedAndStepsChecked) {
   RefineOptions o;
@@ -135,6 +159,18 @@ TEST(RefineWarmStart, BadWarmStartsAreRefusedAndStepsChecked) {
   cross.warm_start = ShiftWarmStart(r, 0);
   const RefineResult c = RefineTrajectory(cross, nullptr, ipopt);
   EXPECT_EQ(c.warm_start, solvers::WarmStartUse::kPrimal);
+  // ... and so are those of the other formulation, whose rows and variables are other quantities.
+  for (Backend b : {Backend::kCeres, Backend::kIpopt}) {
+    RefineOptions shooting = o, collocation = o;
+    shooting.backend = collocation.backend = b;
+    shooting.formulation = Formulation::kShooting;
+    collocation.formulation = Formulation::kCollocation;
+    RefineInput other = Bend();
+    other.warm_start = ShiftWarmStart(RefineTrajectory(Bend(), nullptr, shooting), 0);
+    ASSERT_FALSE(other.warm_start->duals.empty());
+    EXPECT_EQ(RefineTrajectory(other, nullptr, collocation).warm_start, solvers::WarmStartUse::kPrimal) << ToString(b);
+    EXPECT_EQ(RefineTrajectory(other, nullptr, shooting).warm_start, solvers::WarmStartUse::kPrimalDual) << ToString(b);
+  }
   // No warm start: cold, as before.
   EXPECT_EQ(RefineTrajectory(Bend(), nullptr, ipopt).warm_start, solvers::WarmStartUse::kCold);
 }

@@ -91,6 +91,8 @@ def test_options_and_keywords():
         rewam.RefineOptions(weights={"speed": 1.0})
     with pytest.raises(ValueError, match="bogus"):
         rewam.RefineOptions(backend="bogus")
+    with pytest.raises(ValueError, match="formulation 'multiple'"):
+        rewam.RefineOptions(formulation="multiple")
     with pytest.raises(TypeError, match="no_such_option"):
         rewam.refine(np.zeros((8, 3)), initial=rewam.InitialState(), no_such_option=1)
 
@@ -125,6 +127,17 @@ def test_other_grid_options(scenes):
     assert not v["metric_computed"]
     with pytest.raises(ValueError, match="guard"):
         rewam.refine(perturbed_plan(s, 1), s, backend="ceres", steps=20, guard=True)
+
+
+def test_formulation_option():
+    assert rewam.RefineOptions().formulation == "auto"
+    t = np.arange(1, 9) * 0.5
+    traj = np.stack([10.0 * t, 0.2 * np.sin(0.5 * np.pi * t), np.zeros(8)], axis=1)
+    for backend, formulation, solved in (("ipopt", "auto", "collocation"), ("ceres", "auto", "shooting"),
+                                         ("ipopt", "shooting", "shooting"), ("ceres", "collocation", "collocation")):
+        r = rewam.refine(traj, initial=rewam.InitialState(speed=10.0), backend=backend, formulation=formulation)
+        assert r["formulation"] == solved, (backend, formulation)
+        assert r["feasible"], (backend, formulation, r["after"]["summary"])
 
 
 def test_refine_set_modes_by_participants(scenes):

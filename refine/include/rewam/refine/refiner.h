@@ -8,9 +8,19 @@
 //             acceleration).
 //   dynamics  s_{k+1} = RK4(s_k, u_k) of the kinematic bicycle x' = v cos h, y' = v sin h, h' = v tan(delta)
 //   / L,
-//             v' = a, delta' = delta_dot; equality constraints (collocation: ipopt, nlopt-slsqp,
-//             nlopt-auglag), or single shooting (ceres: the controls are the only variables, states rolled
-//             out inside the terms).
+//             v' = a, delta' = delta_dot; two formulations of the same problem (RefineOptions::formulation),
+//             either one on every backend:
+//             collocation  the states s_1..s_K (5 each, bounds v >= 0, |delta| <= m max_steering) and the K
+//                          controls are the variables (7K: 280 on NAVSIM's grid), the dynamics 5K equality
+//                          constraints, every other row on the states and controls of its own steps (banded);
+//             shooting     the controls at knots shooting_knot_interval apart are the only variables (below,
+//                          under "ceres"), the states rolled out from s_0 inside the terms (the dynamics hold
+//                          exactly), so every row depends on every knot before it (dense), and v >= 0, |delta|
+//                          bounds become rows;
+//             auto (the default) is shooting for ceres and collocation for the other backends. Ipopt handles
+//             the rows natively, NLopt by SLSQP or AUGLAG, Ceres by its augmented-Lagrangian penalty (below; on
+//             collocation the dynamics equalities too, so its states match the roll-out to the constraint
+//             tolerance).
 //   limits    (m = options.margin, default 0.9, times each bound of refiner.md section 2)
 //             bounds:   a in [-4.05 m, 2.40 m], |delta_dot| <= steering_rate_limit, |delta| <= m
 //             max_steering, v >= 0 rows:     |v^2 tan(delta) / L| <= 4.89 m              (lateral
@@ -46,9 +56,10 @@
 //             w_accel a_k, w_jerk (a_k - a_{k-1})/dt, w_steering_rate delta_dot_k, w_yaw_accel yaw_accel_k.
 //   initial   the input passed through the kinematic enforcer (below), dynamically consistent and within
 //   limits.
-// Backends (by name): "ipopt" (exact sparse Jacobian; Gauss-Newton Hessian, adaptive barrier update and Eigen's
+// Backends (by name; each solves the formulation RefineOptions::formulation names, auto: the one in brackets):
+// "ipopt" (collocation; exact sparse Jacobian; Gauss-Newton Hessian, adaptive barrier update and Eigen's
 // LDL^T as its linear solver by default: RefinerSolverDefaults, docs/solvers.md), "nlopt-slsqp", "nlopt-auglag"
-// (L-BFGS inside),
+// (collocation; L-BFGS inside),
 //   "ceres" (single shooting: the variables are the controls at knots shooting_knot_interval apart, r = interval /
 //   dt steps per knot, K knots for r = 1 and ceil(K / r) + 1 otherwise (the last at or after the horizon); 0.5 s by
 //   default = 9 knots x (a, delta_dot) = 18 variables, the controls linear in time between knots (a move-
@@ -57,8 +68,9 @@
 //   Lagrangian penalty residual (4 rows per residual, solvers/ CeresOptions), mu raised by solvers/ until the
 //   tolerance is met; one roll-out per evaluation is shared by the terms; on NAVSIM's grid with 0.1 or 0.5 s knots
 //   the terms' sizes are fixed at compile time, on any other grid they are run-time sizes (solvers'
-//   DynamicAutoDiffTerm: the same values and derivatives, slower per evaluation, the cost growing as knots x K)),
-//   and "smooth", the non-optimising baseline: Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input
+//   DynamicAutoDiffTerm: the same values and derivatives, slower per evaluation, the cost growing as knots x K);
+//   the shooting problem is the same whichever backend solves it), and "smooth", the non-optimising baseline
+//   (it ignores RefineOptions::formulation): Savitzky-Golay (window 7, order 2; eval/savgol.h) on the input
 //   resampled on the grid, then the kinematic enforcer (which clamps to the limits).
 // The output is always the roll-out of the returned controls from s_0 (so it is exactly the bicycle model); the
 // dynamics check re-integrates the returned controls and compares them with the returned poses, and the largest gap
@@ -121,7 +133,8 @@
 // is reported (solve_status).
 // Warm start (receding horizon, RefineInput::warm_start): the backend starts from the given controls (rolled out from
 // the input's initial state: the collocation states, or the shooting knots by the least-squares fit) instead of the
-// enforced input, and from the previous solve's multipliers matched row by row (RefineWarmStart); the problem, the
+// enforced input, and from the previous solve's multipliers matched row by row (RefineWarmStart; only those of the
+// same backend and formulation); the problem, the
 // verification, the fallback chain and the retries are unchanged, so a warm start changes where the backend starts,
 // never what counts as feasible. Without one the refinement is what it was (the same bits).
 #pragma once
@@ -156,6 +169,15 @@ enum class Backend { kIpopt, kCeres, kNloptSlsqp, kNloptAuglag, kSmooth };
 // "ipopt", "ceres", "nlopt-slsqp", "nlopt-auglag", "smooth"; rewam::Error naming them otherwise.
 [[nodiscard]] Backend ParseBackend(const std::string& name);
 [[nodiscard]] std::vector<std::string> BackendNames();
+
+// How the dynamics enter the problem (the header comment above): kCollocation, states and controls as variables and
+// the dynamics as equality constraints; kShooting, the control knots as the only variables and the states rolled
+// out inside the terms; kAuto, kShooting for ceres and kCollocation for ipopt and nlopt-*.
+enum class Formulation { kAuto, kShooting, kCollocation };
+[[nodiscard]] const char* ToString(Formulation formulation);
+// "auto", "shooting", "collocation"; rewam::Error naming them otherwise.
+[[nodiscard]] Formulation ParseFormulation(const std::string& name);
+[[nodiscard]] std::vector<std::string> FormulationNames();
 
 struct Limits {  // refiner.md section 2 (NAVSIM's comfort bounds)
   double lon_accel_min = -4.05, lon_accel_max = 2.40;
@@ -197,6 +219,8 @@ inline constexpr double kEveryDiscPair = 1e9;  // RefineOptions::clearance_scree
 
 struct RefineOptions {
   Backend backend = Backend::kIpopt;
+  // The formulation the backend solves (kAuto: the backend's, see Formulation); smooth ignores it.
+  Formulation formulation = Formulation::kAuto;
   // The grid: `steps` controls of `step` seconds each, states at t = k step, k = 0..steps (horizon steps x step).
   // NAVSIM's 40 x 0.1 s by default; steps in [kMinSteps, kMaxSteps], step in (0, 1] s (see the header comment
   // for what changes off NAVSIM's grid).
@@ -225,13 +249,18 @@ struct RefineOptions {
   // false: the enforced input is verified (and offered as RefineResult::enforced) only when the refined result
   // fails, since only GuardWithMetric reads it there; RefineSet sets this for agents, which no guard sees.
   bool offer_enforced = true;
-  // ceres (single shooting): the controls are knots this far apart, linear in time between them (0.5 s: 18
-  // variables on NAVSIM's grid, the fast default; = step: every control free). A whole multiple of `step` (to
-  // 1e-9 s), at most the horizon. The states and every limit stay on the grid.
+  // The shooting formulation (any backend): the controls are knots this far apart, linear in time between them
+  // (0.5 s: 18 variables on NAVSIM's grid, the fast default; = step: every control free). A whole multiple of
+  // `step` (to 1e-9 s), at most the horizon. The states and every limit stay on the grid.
   double shooting_knot_interval = 0.5;
-  // Passed to the backend (time budget and iterations are overwritten).
+  // Passed to the backend (time budget and iterations are overwritten; Ceres on the collocation formulation always
+  // runs one constraint row per penalty residual and sparse normal Cholesky, whatever ceres.penalty_rows_per_residual
+  // and ceres.linear_solver say: grouped rows stall on the dynamics equalities).
   solvers::SolverOptions solver = RefinerSolverDefaults();
   void Validate() const;             // rewam::Error naming the field
+  // The formulation the refinement solves: `formulation` resolved for `backend` (kAuto: kShooting for ceres,
+  // kCollocation otherwise); kCollocation for smooth, whose reported cost is evaluated on that problem.
+  [[nodiscard]] Formulation SolvedFormulation() const;
   [[nodiscard]] double Horizon() const { return steps * step; }  // s
   // The grid is NAVSIM's (steps == kSteps, step == kDt): the checks tied to NAVSIM's 4 s / 8 poses at 0.5 s (the
   // metric pipeline) are made only then.
@@ -349,6 +378,7 @@ struct DualKey {
 // made by RefineTrajectory, shifted by ShiftWarmStart, read by the next RefineTrajectory.
 struct RefineDuals {
   std::string backend;  // "ipopt", "ceres"; empty: none
+  Formulation formulation = Formulation::kAuto;  // the problem's (shooting or collocation)
   std::vector<std::string> obstacle_ids;
   std::vector<DualKey> rows;       // per constraint row, in the order of duals' row vectors
   std::vector<DualKey> variables;  // per variable (Ipopt's bound multipliers)
@@ -365,7 +395,8 @@ struct RefineDuals {
 //             (step > last_step) takes the previous last step's value of the same row when that row was there at
 //             last_step or last_step - 1 (held, as the controls are); every other row (a new obstacle, a pair the
 //             screen kept out before, a different backend's multipliers) starts at zero, and the Ceres penalty mu at
-//             the previous one. Multipliers of another backend are dropped (the solve is then warm in x only).
+//             the previous one. Multipliers of another backend or of the other formulation (whose rows and
+//             variables are other quantities) are dropped (the solve is then warm in x only).
 struct RefineWarmStart {
   std::vector<BicycleControl> controls;
   RefineDuals duals;
@@ -392,6 +423,7 @@ struct RefineResult {
   bool fallback = false;  // something other than the refined result was returned
   std::string reason;     // why (empty when the refined result is feasible)
   std::string backend;
+  Formulation formulation = Formulation::kAuto;  // RefineOptions::SolvedFormulation(); kAuto for point masses
   solvers::SolveStatus solve_status = solvers::SolveStatus::kNotSet;
   std::string solver_message;
   std::vector<BicycleState> states;      // steps + 1 dense states (the returned trajectory; 41 on NAVSIM's grid)
