@@ -19,10 +19,14 @@
 //
 // Per backend ("none" = the input unrefined; "ipopt" = the refiner's Ipopt: Gauss-Newton Hessian, Eigen LDL^T;
 // "ipopt-exact" / "ipopt-lbfgs" = the exact / limited-memory Hessian; "ipopt-mumps" = Gauss-Newton with
-// MUMPS, the linear solver of Debian's Ipopt): share of
+// MUMPS, the linear solver of Debian's Ipopt; any of them followed by ":shooting" or ":collocation" for
+// RefineOptions::formulation, "ipopt...:tol" for Ipopt without its first-acceptable-iterate stop and "ceres...:sparse"
+// for Ceres with sparse normal Cholesky, e.g. --backends ceres:collocation,ipopt:shooting:tol; the report's legend
+// gives each setting's formulation and stopping rule): share of
 // outputs passing all hard limits + drivable + collision, the returned source, PDMS and sub-scores before and
 // after (the metric guard applied, as the CLI does), mean and worst displacement from the input, iterations,
-// worst violation per check, failing checks before and after, thread CPU and wall time per trajectory (median,
+// worst violation per check, failing checks before and after, thread CPU (and the process's: NLopt's worker thread),
+// and wall time per trajectory (median,
 // p95). Sets: --sets per dataset, 8 modes (8 perturbation draws of the ego) x (ego + up to 10 nearest moving
 // agents, each agent's logged future perturbed alike), RefineSet on one thread; time per set. The set scenes are
 // the ones with the most such agents (--set-scenes dense, the default: issue 6's target is 8 x 11 participants;
@@ -70,6 +74,13 @@ namespace bench = rewam::bench;
 namespace {
 
 double ThreadCpu() { return rewam::bench::ThreadCpuSeconds(); }
+// CPU time of the whole process: NLopt solves on a worker thread (solvers/src/nlopt_solver.cc), which the calling
+// thread's CPU time does not see; a case runs in its own forked process, so this is the case's own work.
+double ProcessCpu() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 using rewam::bench::LoadAverage;
 
 std::vector<Pose2> Perturb(const std::vector<Pose2>& poses, std::mt19937_64& rng) {
@@ -90,6 +101,9 @@ bool HasFullFuture(const Scene& s) { return s.ego.HasFuture() && s.ego.future.ba
 struct BackendSetting {
   std::string label;
   refine::Backend backend = refine::Backend::kSmooth;
+  refine::Formulation formulation = refine::Formulation::kAuto;  // ":shooting" / ":collocation"
+  bool full_tolerance = false;  // ":tol": Ipopt without its acceptable-iterate stop (acceptable_iterations 0)
+  bool sparse = false;          // ":sparse": Ceres with sparse normal Cholesky
   // Ipopt variants of the refiner's default (Gauss-Newton Hessian, Eigen LDL^T): another Hessian, MUMPS.
   std::optional<solvers::IpoptOptions::Hessian> hessian;
   std::string linear_solver;  // empty: the default
@@ -97,9 +111,23 @@ struct BackendSetting {
   bool slow = false;
 };
 
-BackendSetting ParseSetting(const std::string& name) {
+// A backend name, optionally followed by ":shooting" or ":collocation" (RefineOptions::formulation), ":tol" (Ipopt:
+// stop at tol 1e-6 only, not at the first acceptable iterate) and ":sparse" (Ceres: sparse normal Cholesky).
+BackendSetting ParseSetting(const std::string& label) {
   BackendSetting s;
-  s.label = name;
+  s.label = label;
+  std::stringstream parts(label);
+  std::string name, part;
+  std::getline(parts, name, ':');
+  while (std::getline(parts, part, ':')) {
+    if (part == "tol") {
+      s.full_tolerance = true;
+    } else if (part == "sparse") {
+      s.sparse = true;
+    } else {
+      s.formulation = refine::ParseFormulation(part);
+    }
+  }
   if (name == "none") {
     s.none = true;
     return s;
@@ -120,16 +148,60 @@ BackendSetting ParseSetting(const std::string& name) {
   // Slow: the Ipopt variants (seconds per set) and NLopt (dense SLSQP, AUGLAG's many evaluations).
   s.slow = (s.backend == refine::Backend::kIpopt && name != "ipopt") || s.backend == refine::Backend::kNloptSlsqp ||
            s.backend == refine::Backend::kNloptAuglag;
+  if (s.full_tolerance && s.backend != refine::Backend::kIpopt) throw Error("bench_refine: ':tol' is for ipopt only");
+  if (s.sparse && s.backend != refine::Backend::kCeres) throw Error("bench_refine: ':sparse' is for ceres only");
   return s;
 }
 
 refine::RefineOptions OptionsFor(const BackendSetting& s, double budget) {
   refine::RefineOptions o;
   o.backend = s.none ? refine::Backend::kSmooth : s.backend;
+  o.formulation = s.formulation;
   o.time_budget_s = budget;
+  if (s.full_tolerance) o.solver.ipopt.acceptable_iterations = 0;
+  if (s.sparse) o.solver.ceres.linear_solver = solvers::CeresOptions::LinearSolver::kSparseNormalCholesky;
   if (s.hessian) o.solver.ipopt.hessian = *s.hessian;
   if (!s.linear_solver.empty()) o.solver.ipopt.linear_solver = s.linear_solver;
   return o;
+}
+
+// What the setting solves and when its backend stops, from the options it runs with (the report's legend).
+std::string FormulationOf(const BackendSetting& s) {
+  if (s.none || s.backend == refine::Backend::kSmooth) return "-";
+  return refine::ToString(OptionsFor(s, 1.0).SolvedFormulation());
+}
+std::string StoppingRuleOf(const BackendSetting& s) {
+  if (s.none || s.backend == refine::Backend::kSmooth) return "- (no solver)";
+  const refine::RefineOptions o = OptionsFor(s, 1.0);
+  const solvers::SolverOptions& so = o.solver;
+  std::ostringstream os;
+  os.precision(3);
+  switch (s.backend) {
+    case refine::Backend::kIpopt:
+      if (so.ipopt.acceptable_iterations == 0) {
+        os << "tol " << so.tolerance << " only (acceptable stop off), violation " << so.constraint_tolerance;
+      } else {
+        os << "first of: tol " << so.tolerance << ", or " << so.ipopt.acceptable_iterations
+           << " acceptable iterate(s) (NLP error " << so.ipopt.acceptable_tolerance << ", violation "
+           << so.constraint_tolerance << "; a result failing verification is solved again with 15)";
+      }
+      os << "; max " << o.max_iterations << " iterations";
+      break;
+    case refine::Backend::kCeres:
+      os << "augmented Lagrangian until violation " << so.constraint_tolerance << " (mu from "
+         << so.ceres.initial_penalty << " x" << so.ceres.penalty_growth << " per round, ends after "
+         << so.ceres.max_stalled_rounds << " stalled rounds); per round Ceres function tol "
+         << so.ceres.function_tolerance << ", parameter tol " << so.ceres.parameter_tolerance << ", "
+         << so.ceres.max_iterations_per_round << " iterations";
+      if (s.sparse) os << "; sparse normal Cholesky";
+      break;
+    default:
+      os << "ftol_rel " << so.nlopt.ftol_rel << ", xtol_rel " << so.nlopt.xtol_rel << ", violation "
+         << std::min(so.constraint_tolerance, 1e-6) << "; max "
+         << (s.backend == refine::Backend::kNloptSlsqp ? 5 : 50) * o.max_iterations << " evaluations";
+      break;
+  }
+  return os.str();
 }
 
 struct Dataset {
@@ -243,9 +315,9 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
     }
   }
   const auto w0 = std::chrono::steady_clock::now();
-  const double c0 = ThreadCpu();
+  const double c0 = ThreadCpu(), p0 = ProcessCpu();
   refine::RefineResult r = refine::RefineTrajectory(in, &d.contexts[item.scene], o);
-  const double cpu = 1e3 * (ThreadCpu() - c0);
+  const double cpu = 1e3 * (ThreadCpu() - c0), process_cpu = 1e3 * (ProcessCpu() - p0);
   const double wall = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count();
   const bool repeat_differs =
       !setting.none && !std::equal(cold_poses.begin(), cold_poses.end(), r.resampled.begin(), r.resampled.end(),
@@ -270,10 +342,12 @@ bench::Row RunTrajectory(const Dataset& d, size_t i, const BackendSetting& setti
   row["backend"] = setting.label;
   row["scene"] = sc.id;
   row["cpu_ms"] = setting.none ? 0.0 : cpu;
+  row["process_cpu_ms"] = setting.none ? 0.0 : process_cpu;
   row["cold_cpu_ms"] = cold_cpu;
   row["repeat_differs"] = repeat_differs;
   row["wall_ms"] = setting.none ? 0.0 : wall;
   row["iterations"] = static_cast<long long>(r.iterations);
+  row["deadline_hits"] = static_cast<long long>(r.deadline_hits);
   row["feasible"] = r.feasible;
   row["limits_ok"] = r.after.LimitsHold();
   row["source"] = std::string(refine::ToString(r.source));
@@ -519,23 +593,34 @@ int main(int argc, char** argv) {
     }
     for (Dataset& d : datasets) Prepare(d, seed);
 
-    std::vector<bench::Column> columns = {
-        {"dataset", bench::ColumnType::kText, ""},     {"backend", bench::ColumnType::kText, ""},
-        {"scene", bench::ColumnType::kText, ""},       {"cpu_ms", bench::ColumnType::kReal, "ms"},
-        {"cold_cpu_ms", bench::ColumnType::kReal, "ms"}, {"repeat_differs", bench::ColumnType::kBool, ""},
-        {"wall_ms", bench::ColumnType::kReal, "ms"},   {"iterations", bench::ColumnType::kInteger, ""},
-        {"feasible", bench::ColumnType::kBool, ""},    {"limits_ok", bench::ColumnType::kBool, ""},
-        {"source", bench::ColumnType::kText, ""},      {"guarded", bench::ColumnType::kBool, ""},
-        {"reason", bench::ColumnType::kText, ""},
-        {"disp_mean", bench::ColumnType::kReal, "m"},  {"disp_max", bench::ColumnType::kReal, "m"},
-        {"cost", bench::ColumnType::kReal, ""},
-        {"metric_comfort_before", bench::ColumnType::kBool, ""},
-        {"metric_comfort_after", bench::ColumnType::kBool, ""},
-        {"fail_comfort_direct", bench::ColumnType::kBool, ""},
-        {"fail_before_comfort_direct", bench::ColumnType::kBool, ""},
-        {"set_cpu_ms", bench::ColumnType::kReal, "ms"}, {"set_wall_ms", bench::ColumnType::kReal, "ms"},
-        {"participants", bench::ColumnType::kInteger, ""}, {"ego_feasible", bench::ColumnType::kInteger, ""},
-        {"agents_feasible", bench::ColumnType::kInteger, ""}, {"agents", bench::ColumnType::kInteger, ""}};
+    std::vector<bench::Column> columns = {{"dataset", bench::ColumnType::kText, ""},
+                                          {"backend", bench::ColumnType::kText, ""},
+                                          {"scene", bench::ColumnType::kText, ""},
+                                          {"cpu_ms", bench::ColumnType::kReal, "ms"},
+                                          {"process_cpu_ms", bench::ColumnType::kReal, "ms"},
+                                          {"cold_cpu_ms", bench::ColumnType::kReal, "ms"},
+                                          {"repeat_differs", bench::ColumnType::kBool, ""},
+                                          {"wall_ms", bench::ColumnType::kReal, "ms"},
+                                          {"iterations", bench::ColumnType::kInteger, ""},
+                                          {"deadline_hits", bench::ColumnType::kInteger, ""},
+                                          {"feasible", bench::ColumnType::kBool, ""},
+                                          {"limits_ok", bench::ColumnType::kBool, ""},
+                                          {"source", bench::ColumnType::kText, ""},
+                                          {"guarded", bench::ColumnType::kBool, ""},
+                                          {"reason", bench::ColumnType::kText, ""},
+                                          {"disp_mean", bench::ColumnType::kReal, "m"},
+                                          {"disp_max", bench::ColumnType::kReal, "m"},
+                                          {"cost", bench::ColumnType::kReal, ""},
+                                          {"metric_comfort_before", bench::ColumnType::kBool, ""},
+                                          {"metric_comfort_after", bench::ColumnType::kBool, ""},
+                                          {"fail_comfort_direct", bench::ColumnType::kBool, ""},
+                                          {"fail_before_comfort_direct", bench::ColumnType::kBool, ""},
+                                          {"set_cpu_ms", bench::ColumnType::kReal, "ms"},
+                                          {"set_wall_ms", bench::ColumnType::kReal, "ms"},
+                                          {"participants", bench::ColumnType::kInteger, ""},
+                                          {"ego_feasible", bench::ColumnType::kInteger, ""},
+                                          {"agents_feasible", bench::ColumnType::kInteger, ""},
+                                          {"agents", bench::ColumnType::kInteger, ""}};
     for (int k = 0; k < 6; ++k) {
       columns.push_back({std::string(kSub[k]) + "_before", bench::ColumnType::kReal, ""});
       columns.push_back({std::string(kSub[k]) + "_after", bench::ColumnType::kReal, ""});
@@ -631,44 +716,62 @@ int main(int argc, char** argv) {
     }
     md << "`\n\n";
     md << "Machine: `cpu`, `cores` and `memory` below (a shared VM: other jobs may have been running, see the load\n"
-          "averages; thread CPU time is the figure to compare, wall time includes waiting for a core). One thread.\n\n";
+          "averages; thread CPU time is the figure to compare, wall time includes waiting for a core). One thread\n"
+          "refines; `CPU` is its thread CPU time, `process CPU` the whole forked case's (NLopt solves on a worker\n"
+          "thread, which only the process CPU time sees).\n\n";
     md << log.MetaMarkdown() << "\n";
     md << "Inputs: expert ego futures perturbed like generative samples (position noise N(0, 0.3 m), speed wobble\n"
           "as a random walk of N(0, 1 m/s) x 0.5 s along the track, heading jitter N(0, 0.05 rad), at the 8 poses\n"
-          "0.5 s apart). `test` = the first " << datasets[0].trajectory_scenes << " scenes of " << test_file
+          "0.5 s apart). `test` = the first "
+       << datasets[0].trajectory_scenes << " scenes of " << test_file
        << " (sets: its\n"
-          "densest scenes, from the whole file); `fixtures` = the CommonRoad scenes of " << fixtures << " ("
-       << datasets[1].scenes.size() << " scenes; the bundled\n"
+          "densest scenes, from the whole file); `fixtures` = the CommonRoad scenes of "
+       << fixtures << " (" << datasets[1].scenes.size()
+       << " scenes; the bundled\n"
           "fixtures are synthetic stand-ins, not real traffic). `none` = the\n"
-          "input itself. Slow backends ran on the first " << slow_limit << " trajectories and " << slow_sets
+          "input itself. Slow backends ran on the first "
+       << slow_limit << " trajectories and " << slow_sets
        << " set(s) of each dataset (n says).\n"
           "Feasible = every hard limit (full bounds), drivable area by corners and collisions by boxes hold.\n"
+          "disp mean / worst = the returned plan's distance from the input (the reference the cost tracks) at the\n"
+          "input's timestamps, mean over trajectories / worst. Cut by deadline = trajectories whose refinement the\n"
+          "--budget cut short (RefineResult::deadline_hits > 0: only these can depend on the machine's load).\n"
           "Times are warm: each case runs in its own forked process; a trajectory is refined there once cold\n"
           "(`cold CPU`: page faults, cold caches, lazy initialisation of a fresh process), up to 4 times more\n"
           "while these runs add up to under 40 ms (the fork's copy-on-write pages), and then timed (`repeat\n"
           "differs` counts trajectories whose cold and timed results were not bitwise equal); a set is timed after\n"
           "two untimed refinements of its first ego and, when that ego's time x participants is at most 1 s, one\n"
           "untimed run of the whole set.\n\n";
+    md << "Settings: the formulation each one solves (`auto` resolved: shooting for ceres, collocation otherwise;\n"
+          "refiner.h) and when its backend stops (the refiner's solver settings, RefinerSolverDefaults, unless the\n"
+          "label changes them). The deadline is --budget per trajectory for every setting.\n\n"
+          "| setting | formulation | stopping rule |\n|---|---|---|\n";
+    for (const BackendSetting& s : settings)
+      md << "| " << s.label << " | " << FormulationOf(s) << " | " << StoppingRuleOf(s) << " |\n";
+    md << "\n";
     std::vector<std::string> svg_labels;
     std::vector<bench::Stats> svg_stats;
     for (const Dataset& d : datasets) {
       if (d.items.empty()) continue;
       md << "## " << d.name << ": single ego trajectories\n\n";
-      md << "| backend | n | feasible % | limits % | CPU med ms | CPU p95 ms | wall med ms | wall p95 ms | cold CPU med ms "
-            "| iters med | disp mean m | disp worst m | sources | repeat differs | runs failed |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+      md << "| backend | n | feasible % | limits % | CPU med ms | CPU p95 ms | process CPU med ms | process CPU p95 ms "
+            "| wall med ms | wall p95 ms | cold CPU med ms "
+            "| iters med | disp mean m | disp worst m | sources | repeat differs | cut by deadline | runs failed |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
       for (const BackendSetting& s : settings) {
         const Group& g = traj[{d.name, s.label}];
         const double n = static_cast<double>(g.rows.size());
-        std::vector<double> cpu, wall, cold, it, dm;
+        std::vector<double> cpu, pcpu, wall, cold, it, dm;
         double feas = 0, lim = 0, worst_disp = 0;
-        int differs = 0;
+        int differs = 0, cut = 0;
         std::map<std::string, int> src;
         for (const bench::Row* r : g.rows) {
           cpu.push_back(Num(*r, "cpu_ms"));
+          pcpu.push_back(Num(*r, "process_cpu_ms"));
           wall.push_back(Num(*r, "wall_ms"));
           cold.push_back(Num(*r, "cold_cpu_ms"));
           differs += Num(*r, "repeat_differs") > 0 ? 1 : 0;
+          cut += Num(*r, "deadline_hits") > 0 ? 1 : 0;
           it.push_back(Num(*r, "iterations"));
           dm.push_back(Num(*r, "disp_mean"));
           feas += Num(*r, "feasible");
@@ -682,10 +785,11 @@ int main(int argc, char** argv) {
         for (double v : dm) mean_disp += v / std::max(1.0, n);
         md << "| " << s.label << " | " << g.rows.size() << " | " << Fmt(100 * feas / std::max(1.0, n), 1) << " | "
            << Fmt(100 * lim / std::max(1.0, n), 1) << " | " << Fmt(bench::Percentile(cpu, 50)) << " | "
-           << Fmt(bench::Percentile(cpu, 95)) << " | " << Fmt(bench::Percentile(wall, 50)) << " | "
+           << Fmt(bench::Percentile(cpu, 95)) << " | " << Fmt(bench::Percentile(pcpu, 50)) << " | "
+           << Fmt(bench::Percentile(pcpu, 95)) << " | " << Fmt(bench::Percentile(wall, 50)) << " | "
            << Fmt(bench::Percentile(wall, 95)) << " | " << Fmt(bench::Percentile(cold, 50)) << " | "
            << Fmt(bench::Percentile(it, 50), 0) << " | " << Fmt(mean_disp, 3) << " | " << Fmt(worst_disp, 2) << " | "
-           << sources << "| " << differs << " | " << g.failed_runs << " |\n";
+           << sources << "| " << differs << " | " << cut << " | " << g.failed_runs << " |\n";
         if (!s.none) {
           svg_labels.push_back(d.name + " " + s.label);
           svg_stats.push_back(bench::Summarize(cpu));
