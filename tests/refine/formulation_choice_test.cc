@@ -53,6 +53,14 @@ std::vector<Pose2> PosesOfStates(const std::vector<BicycleState>& states) {
   return poses;
 }
 
+// Whether this build has the backend (REWAM_WITH_NLOPT=OFF and the like leave a stub that reports false).
+bool Built(Backend b) {
+  const solvers::BackendKind kind = b == Backend::kIpopt   ? solvers::BackendKind::kIpopt
+                                    : b == Backend::kCeres ? solvers::BackendKind::kCeres
+                                                           : solvers::BackendKind::kNlopt;
+  return solvers::MakeSolver(kind)->available();
+}
+
 using Combo = std::tuple<std::string, Formulation>;
 std::string ComboName(const ::testing::TestParamInfo<Combo>& info) {
   std::string n = std::get<0>(info.param) + "_" + ToString(std::get<1>(info.param));
@@ -67,6 +75,7 @@ TEST_P(EveryBackendEveryFormulation, SolvesTheSameProblemAndTheResultVerifiesFea
   o.backend = ParseBackend(std::get<0>(GetParam()));
   o.formulation = std::get<1>(GetParam());
   o.time_budget_s = 300.0;  // no deadline in tests: the result must not depend on the machine's load
+  if (!Built(o.backend)) GTEST_SKIP() << ToString(o.backend) << " is not built";
   const SceneContext ctx = Corridor();
   const RefineInput in = JerkyLaneChange();
   const RefineResult r = RefineTrajectory(in, &ctx, o);
@@ -170,6 +179,7 @@ TEST(Formulations, NamesRoundTripAndBadValuesAreRefusedNamingTheField) {
 
 // NLopt keeps no multipliers: its warm start is the previous controls (x only), on either formulation.
 TEST(Formulations, NloptIsWarmInXOnlyOnBothFormulations) {
+  if (!Built(Backend::kNloptSlsqp)) GTEST_SKIP() << "NLopt is not built";
   for (Formulation f : {Formulation::kShooting, Formulation::kCollocation}) {
     RefineOptions o;
     o.backend = Backend::kNloptSlsqp;
