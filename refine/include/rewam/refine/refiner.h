@@ -58,7 +58,9 @@
 //   limits.
 // Backends (by name; each solves the formulation RefineOptions::formulation names, auto: the one in brackets):
 // "ipopt" (collocation; exact sparse Jacobian; Gauss-Newton Hessian, adaptive barrier update and Eigen's
-// LDL^T as its linear solver by default: RefinerSolverDefaults, docs/solvers.md), "nlopt-slsqp", "nlopt-auglag"
+// LDL^T as its linear solver by default: RefinerSolverDefaults, docs/solvers.md; the Gauss-Newton Hessian, sum of
+// J_r^T J_r over the residual terms, leaves out the constraints' curvature, which on collocation is each row's own
+// step's and on shooting that of the whole roll-out), "nlopt-slsqp", "nlopt-auglag"
 // (collocation; L-BFGS inside),
 //   "ceres" (single shooting: the variables are the controls at knots shooting_knot_interval apart, r = interval /
 //   dt steps per knot, K knots for r = 1 and ceil(K / r) + 1 otherwise (the last at or after the horizon); 0.5 s by
@@ -207,7 +209,8 @@ struct RefineWeights {
 // the roll-out). Ipopt: the Gauss-Newton Hessian, the adaptive barrier update, and a stop at the first iterate
 // within the acceptable level (the verification decides; a result that fails it is solved again with Ipopt's own
 // acceptance); MUMPS scaling off when MUMPS is used (the problem is well scaled). Ceres: augmented Lagrangian,
-// several constraint rows per penalty residual, dense normal Cholesky (few variables, many rows). The values are
+// several constraint rows per penalty residual, dense normal Cholesky (few variables, many rows: the shooting
+// formulation's; on collocation RefineTrajectory replaces the last two, RefineOptions::solver). The values are
 // in refiner.cc; why each was chosen, with the measurements, in docs/solvers.md.
 [[nodiscard]] solvers::SolverOptions RefinerSolverDefaults();
 
