@@ -11,6 +11,7 @@
 #include <thread>
 #include <vector>
 
+#include "refine_fixtures.h"
 #include "refine_parts.h"
 #include "rewam/core/angles.h"
 #include "rewam/core/error.h"
@@ -20,33 +21,13 @@
 namespace rewam::refine {
 namespace {
 
+using fixtures::Corridor;
+using fixtures::NavsimFrom;
+using fixtures::Start;
+
 using internal::Candidate;
 using internal::Retry;
 using internal::SolveFacts;
-
-Trajectory NavsimFrom(const std::function<Vec2(double)>& p) {
-  std::vector<TrajectoryPoint> pts;
-  for (int i = 1; i <= 8; ++i) {
-    const double t = 0.5 * i;
-    const Vec2 a = p(t - 0.05), b = p(t + 0.05), c = p(t);
-    pts.push_back({t, {c.x(), c.y(), std::atan2(b.y() - a.y(), b.x() - a.x())}});
-  }
-  return Trajectory(std::move(pts));
-}
-
-InitialState Start(double v) {
-  InitialState s;
-  s.speed = v;
-  return s;
-}
-
-SceneContext Corridor(double y_min, double y_max) {
-  SceneContext c;
-  c.map.drivable.push_back(Polygon({{-30, y_min}, {150, y_min}, {150, y_max}, {-30, y_max}}));
-  const Eigen::AlignedBox2d b(Vec2(-30, y_min), Vec2(150, y_max));
-  c.field = DrivableField::Build(c.map.drivable, b, 0.25, 5.0);
-  return c;
-}
 
 // One refinement to make: its input, map and options.
 struct Case {

@@ -11,43 +11,21 @@
 #include <vector>
 
 #include "formulation.h"
+#include "refine_fixtures.h"
 #include "rewam/core/angles.h"
 #include "rewam/core/commonroad.h"
 #include "rewam/core/error.h"
-#include "rewam/core/scene_io.h"
 #include "rewam/core/eval/pdms.h"
+#include "rewam/core/scene_io.h"
 #include "rewam/core/synthetic.h"
 #include "rewam/refine/drivable_field.h"
 
 namespace rewam::refine {
 namespace {
 
-// Trajectory of 8 NAVSIM poses from a position function of time (heading from the motion direction).
-Trajectory NavsimFrom(const std::function<Vec2(double)>& p,
-                      const std::function<double(int)>& jitter = nullptr) {
-  std::vector<TrajectoryPoint> pts;
-  for (int i = 1; i <= 8; ++i) {
-    const double t = 0.5 * i;
-    const Vec2 a = p(t - 0.05), b = p(t + 0.05), c = p(t);
-    const double dh = jitter ? jitter(i) : 0.0;
-    pts.push_back({t, {c.x(), c.y(), std::atan2(b.y() - a.y(), b.x() - a.x()) + dh}});
-  }
-  return Trajectory(std::move(pts));
-}
-
-InitialState Start(double v) {
-  InitialState s;
-  s.speed = v;
-  return s;
-}
-
-SceneContext Corridor(double y_min, double y_max) {
-  SceneContext c;
-  c.map.drivable.push_back(Polygon({{-30, y_min}, {150, y_min}, {150, y_max}, {-30, y_max}}));
-  Eigen::AlignedBox2d b(Vec2(-30, y_min), Vec2(150, y_max));
-  c.field = DrivableField::Build(c.map.drivable, b, 0.25, 5.0);
-  return c;
-}
+using fixtures::Corridor;
+using fixtures::NavsimFrom;
+using fixtures::Start;
 
 // 8 m/s straight along y = 0 through a car parked at x = 24 m, 0.8 m to the left.
 RefineInput StraightPastAParkedCar() {
