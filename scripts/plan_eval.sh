@@ -4,7 +4,7 @@
 # every sub-score per level x refinement x interaction group (out/plan-eval/table.md by default).
 #
 #   scripts/plan_eval.sh SCENES.jsonl MODEL.pt [OUT_DIR]
-# Environment: LEVELS ("1 2 3 4 5"), SOLVER (the planner's default, ipopt), MODES (the model's), THREADS (1),
+# Environment: LEVELS ("1 2 3 4 5"), SOLVER (default: the planner's, kDefaultPlanSolver in planner.h), MODES (the model's), THREADS (1),
 # VARIANTS (default "none SOLVER": the refinement settings to run),
 # SEED (0), EVERY (take every N-th scene of SCENES, 1 = all), EXTRA (more `rewam plan` options),
 # REWAM_BUILD_DIR (build).
