@@ -159,12 +159,13 @@ void SelectionFeatures(const std::vector<std::vector<Pose2>>& candidates, const 
 }
 
 // Whether each agent of each mode can come near some mode's ego sample (PlannerOptions::agent_refine_radius):
-// near[m][a] when, at some t on a 0.1 s grid over [0, T] and some Delta in {0, 0.1, .., 0.9} s (the PDM Score's TTC
-// compares the ego at t, moved ahead by v_t Delta, with the agents at t + Delta), the distance between the ego's
-// rear axle at t and the agent's box centre at t + Delta is at most radius + v_t Delta + the ego's box diagonal +
-// half the agent's. That sum bounds the distance between the two boxes from below (the rear axle lies in the ego's
-// box), so an agent that is not near stays more than `radius` from every ego sample's box, TTC projection included.
-// Poses between t = 0 (the initial states) and a trajectory's first point are interpolated linearly.
+// near[m][a] when its sample, or its constant-velocity path from its state at t = 0, comes near: at some t on a 0.1 s
+// grid over [0, T] and some Delta in {0, 0.1, .., 0.9} s (the PDM Score's TTC compares the ego at t, moved ahead by v_t
+// Delta, with the agents at t + Delta), the distance between the ego's rear axle at t and the agent's box centre at t +
+// Delta is at most radius + v_t Delta + the ego's box diagonal + half the agent's. That sum bounds the distance between
+// the two boxes from below (the rear axle lies in the ego's box), so an agent that is not near stays more than `radius`
+// from every ego sample's box, TTC projection included. Poses between t = 0 (the initial states) and a trajectory's
+// first point are interpolated linearly.
 std::vector<std::vector<bool>> AgentsNearEgo(const std::vector<ModeInput>& inputs, const Pose2& ego0,
                                              const VehicleParameters& ego_vehicle, double radius, double horizon) {
   constexpr double kStep = 0.1, kTtcReach = 0.9;
@@ -198,16 +199,26 @@ std::vector<std::vector<bool>> AgentsNearEgo(const std::vector<ModeInput>& input
                                 ? track.initial.pose
                                 : VehicleParameters::FromBox(track.agent.length, track.agent.width)
                                       .CenterFromRearAxle(track.initial.pose);
-      std::vector<Pose2> agent;
-      for (int k = 0; k <= steps; ++k) agent.push_back(pose_at(track.agent.center, center0, k * kStep));
+      // Two paths stand for the agent: its sample, and its constant-velocity path from its state at t = 0 (the
+      // refinement starts from that state, so a sample it cannot follow is pulled towards it).
+      std::vector<Pose2> agent, constant_velocity;
+      const double v0 = track.initial.speed;
+      for (int k = 0; k <= steps; ++k) {
+        const double t = k * kStep;
+        agent.push_back(pose_at(track.agent.center, center0, t));
+        constant_velocity.emplace_back(center0.x + v0 * t * std::cos(center0.heading),
+                                       center0.y + v0 * t * std::sin(center0.heading), center0.heading);
+      }
       bool is_near = false;
-      for (size_t e = 0; e < ego.size() && !is_near; ++e) {
-        for (int k = 0; k <= steps && !is_near; ++k) {
-          const double v = speed(e, k);
-          for (int d = 0; d <= reach && k + d <= steps && !is_near; ++d) {
-            const Pose2& p = agent[static_cast<size_t>(k + d)];
-            const Pose2& q = ego[e][static_cast<size_t>(k)];
-            is_near = std::hypot(p.x - q.x, p.y - q.y) <= bound0 + v * d * kStep;
+      for (const std::vector<Pose2>* path : {&agent, &constant_velocity}) {
+        for (size_t e = 0; e < ego.size() && !is_near; ++e) {
+          for (int k = 0; k <= steps && !is_near; ++k) {
+            const double v = speed(e, k);
+            for (int d = 0; d <= reach && k + d <= steps && !is_near; ++d) {
+              const Pose2& p = (*path)[static_cast<size_t>(k + d)];
+              const Pose2& q = ego[e][static_cast<size_t>(k)];
+              is_near = std::hypot(p.x - q.x, p.y - q.y) <= bound0 + v * d * kStep;
+            }
           }
         }
       }

@@ -131,11 +131,11 @@ struct PlannerOptions {
   // area, with no clearance rows to any agent (SetOptions::ego_clearance): collisions are left to the model and the
   // selection. true: the ego is also kept clear of its mode's refined agents (docs/planning.md compares the two).
   bool ego_clearance = false;
-  // Agents refined: with refine_agents, an agent of a mode is refined only when its sample comes within this
-  // distance (m, between boxes, the TTC look-ahead of the PDM Score included) of some mode's ego sample at some
-  // time; the others stay as sampled (RefineSet: AgentTrack::refine); infinity: every agent. An agent left out
-  // can change the selection only if its refinement would have moved it by more than about this distance less the
-  // ego's own refinement displacement. >= 0.
+  // Agents refined: with refine_agents, an agent of a mode is refined only when its sample, or its constant-velocity
+  // path from its state at t = 0, comes within this distance (m, between boxes, the TTC look-ahead of the PDM Score
+  // included) of some mode's ego sample at some time; the others stay as sampled (RefineSet: AgentTrack::refine);
+  // infinity: every agent. An agent left out can change the selection only if its refinement would have moved it by
+  // more than about this distance less the ego's own refinement displacement. >= 0.
   double agent_refine_radius = 5.0;
   RefineOptions refine;                       // backend is set from `solver`; its grid must cover the plans' 4 s
   double time_budget_s = solvers::kInfinity;  // refinement budget of one call (whole set)
