@@ -1,5 +1,5 @@
-// Small inputs the refiner tests share: 8 NAVSIM poses from a position function, an initial state at a speed, and a
-// straight corridor of drivable area from x = -30 to 150 m.
+// Small inputs the refiner tests share: 8 NAVSIM poses from a position function, an initial state at a speed, a
+// straight corridor of drivable area from x = -30 to 150 m, and a junction turn.
 #pragma once
 
 #include <Eigen/Geometry>
@@ -40,6 +40,20 @@ inline SceneContext Corridor(double y_min, double y_max) {
   const Eigen::AlignedBox2d b(Vec2(-30, y_min), Vec2(150, y_max));
   c.field = DrivableField::Build(c.map.drivable, b, 0.25, 5.0);
   return c;
+}
+
+// An ego plan through the junction of syn-four_way-3003-0000010 (SceneGenerator seed 3003, scene 10) whose metric
+// simulation leaves the road: the case of the deeper drivable retry.
+inline Trajectory JunctionTurn() {
+  return Trajectory::FromPoses({{2.6793, 0.0002, -0.0003},
+                                {5.2480, 0.0008, -0.0007},
+                                {7.9311, 0.0030, -0.0126},
+                                {10.7974, -0.0275, -0.0328},
+                                {13.5059, -0.0397, -0.1460},
+                                {17.0461, -0.4322, -0.1150},
+                                {20.6269, -0.6944, -0.1800},
+                                {24.8792, -1.9719, -0.1656}},
+                               0.5, 0.5);
 }
 
 }  // namespace rewam::refine::fixtures

@@ -22,6 +22,7 @@ namespace rewam::refine {
 namespace {
 
 using fixtures::Corridor;
+using fixtures::JunctionTurn;
 using fixtures::NavsimFrom;
 using fixtures::Start;
 
@@ -75,15 +76,7 @@ std::vector<Case> Cases(const SceneContext* corridor, const SceneContext* narrow
   for (const Backend b : {Backend::kIpopt, Backend::kCeres}) add("crossing car", crossing, corridor, b);
 
   RefineInput turn;
-  turn.trajectory = Trajectory::FromPoses({{2.6793, 0.0002, -0.0003},
-                                           {5.2480, 0.0008, -0.0007},
-                                           {7.9311, 0.0030, -0.0126},
-                                           {10.7974, -0.0275, -0.0328},
-                                           {13.5059, -0.0397, -0.1460},
-                                           {17.0461, -0.4322, -0.1150},
-                                           {20.6269, -0.6944, -0.1800},
-                                           {24.8792, -1.9719, -0.1656}},
-                                          0.5, 0.5);
+  turn.trajectory = JunctionTurn();
   turn.initial = EgoInitialState(junction_scene);
   turn.vehicle = junction_scene.ego.vehicle;
   add("junction turn", turn, junction, Backend::kCeres);

@@ -24,6 +24,7 @@ namespace rewam::refine {
 namespace {
 
 using fixtures::Corridor;
+using fixtures::JunctionTurn;
 using fixtures::NavsimFrom;
 using fixtures::Start;
 
@@ -785,15 +786,7 @@ TEST(RefineTrajectory, SolvesAgainDeeperWhenTheMetricsSimulationLeavesTheRoadEve
   ASSERT_EQ(scene.id, "syn-four_way-3003-0000010");
   const SceneContext ctx = SceneContext::FromScene(scene);
   RefineInput in;
-  in.trajectory = Trajectory::FromPoses({{2.6793, 0.0002, -0.0003},
-                                         {5.2480, 0.0008, -0.0007},
-                                         {7.9311, 0.0030, -0.0126},
-                                         {10.7974, -0.0275, -0.0328},
-                                         {13.5059, -0.0397, -0.1460},
-                                         {17.0461, -0.4322, -0.1150},
-                                         {20.6269, -0.6944, -0.1800},
-                                         {24.8792, -1.9719, -0.1656}},
-                                        0.5, 0.5);
+  in.trajectory = JunctionTurn();
   in.initial = EgoInitialState(scene);
   in.vehicle = scene.ego.vehicle;
   RefineOptions o;
