@@ -11,7 +11,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
-#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -28,27 +27,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string FormatRadius(double r) {
-  if (!std::isfinite(r)) return "inf";
-  std::ostringstream out;
-  out << r;
-  return out.str();
-}
-// --agent-radius: metres >= 0 or "inf".
-double ParseRadius(const std::string& text) {
-  if (text == "inf") return std::numeric_limits<double>::infinity();
-  size_t used = 0;
-  double v = 0.0;
-  try {
-    v = std::stod(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != text.size() || !std::isfinite(v) || v < 0.0)
-    throw Error("--agent-radius: expected metres >= 0 or 'inf', got '" + text + "'");
-  return v;
-}
-
 struct PlanArgs {
   std::string scenes, model, solver = refine::kDefaultPlanSolver, output, details, pictures, selector;
   std::string aggregation = "auto", keep_raw = "metric", worlds = "predicted";
@@ -56,7 +34,7 @@ struct PlanArgs {
   int levels = -1, modes = -1, flow_steps = -1, intermediate_steps = -1, threads = 1, max_scenes = -1;
   std::uint64_t seed = 0;
   bool no_refine_agents = false;
-  std::string agent_radius = FormatRadius(refine::PlannerOptions{}.agent_refine_radius);
+  double agent_radius = refine::PlannerOptions{}.agent_refine_radius;
   double time_budget = 1.0;
   double noise_scale = 1.0;
   std::vector<std::string> weights;
@@ -255,7 +233,7 @@ int RunPlan(const PlanArgs& a) {
   o.selection.predicted_worlds = a.worlds != "constant_velocity";
   o.selection.constant_velocity_world = a.worlds == "predicted+constant_velocity";
   o.ego_clearance = a.ego_clearance;
-  o.agent_refine_radius = ParseRadius(a.agent_radius);
+  o.agent_refine_radius = a.agent_radius;  // PlannerOptions::Validate refuses a negative or NaN radius
   o.Validate();  // options first: a typo is reported before the model is loaded
   const Shard shard = a.shard.empty() ? Shard{} : ParseShard(a.shard);
   model::SetThreads(1);  // one torch intra-op thread; --threads is for the refinement

@@ -562,9 +562,12 @@ PlannerResult Planner::Plan(const Scene& scene) const {
     }
   }
   r.raw = std::move(pr.levels);
-  if (std::isfinite(opt.agent_refine_radius) && opt.refine_agents) {
-    const std::vector<std::vector<bool>> near = AgentsNearEgo(
-        inputs, EgoInitialState(present).pose, present.ego.vehicle, opt.agent_refine_radius, opt.refine.Horizon());
+  const InitialState ego_initial = EgoInitialState(present);
+  // Which agents the refinement needs (only when agents are refined: with a solver, in the predicted worlds).
+  if (std::isfinite(opt.agent_refine_radius) && opt.refine_agents && opt.solver != kNoRefinement &&
+      opt.selection.predicted_worlds) {
+    const std::vector<std::vector<bool>> near =
+        AgentsNearEgo(inputs, ego_initial.pose, present.ego.vehicle, opt.agent_refine_radius, opt.refine.Horizon());
     for (int m = 0; m < M; ++m)
       for (size_t a = 0; a < A; ++a) inputs[static_cast<size_t>(m)].agents[a].refine = near[static_cast<size_t>(m)][a];
   }
@@ -603,8 +606,8 @@ PlannerResult Planner::Plan(const Scene& scene) const {
       for (ModeInput& in : ego_only) in.agents.clear();
     }
     const Impl::RefinerLease refiner(*impl_);
-    SetResult set = (*refiner).RefineSet(predicted ? inputs : ego_only, EgoInitialState(present), present.ego.vehicle,
-                                         others, context.HasMap() ? &context : nullptr, so);
+    SetResult set = (*refiner).RefineSet(predicted ? inputs : ego_only, ego_initial, present.ego.vehicle, others,
+                                         context.HasMap() ? &context : nullptr, so);
     for (int m = 0; m < M; ++m) {
       ModeResult& mr = set.modes[static_cast<size_t>(m)];
       if (opt.refine_agents && predicted) {
