@@ -15,7 +15,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
-#include <limits>
 #include <string>
 #include <vector>
 
@@ -81,10 +80,9 @@ int main(int argc, char** argv) {
     else if (a == "--threads") o.threads = std::stoi(next());
     else if (a == "--seed") o.seed = std::stoull(next());
     else if (a == "--no-refine-agents") o.refine_agents = false;
-    else if (a == "--agent-radius") {
-      const std::string v = next();
-      o.agent_refine_radius = v == "inf" ? std::numeric_limits<double>::infinity() : std::stod(v);
-    } else {
+    else if (a == "--agent-radius")
+      o.agent_refine_radius = std::stod(next());  // "inf" reads as infinity
+    else {
       std::fprintf(stderr,
                    "usage: bench_plan --model MODEL.pt [--scenes F] [--n N] [--solver S] [--levels K] "
                    "[--modes M] [--threads T] [--no-refine-agents] [--agent-radius M|inf] [--seed S]\n");

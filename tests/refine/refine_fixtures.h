@@ -42,6 +42,20 @@ inline SceneContext Corridor(double y_min, double y_max) {
   return c;
 }
 
+// 8 m/s straight along y = 0 through a car parked at x = 24 m, 0.8 m to the left.
+inline RefineInput StraightPastAParkedCar() {
+  RefineInput in;
+  in.initial = Start(8.0);
+  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
+  Obstacle parked;
+  parked.id = "parked";
+  parked.length = 4.5;
+  parked.width = 1.9;
+  parked.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
+  in.obstacles.push_back(parked);
+  return in;
+}
+
 // An ego plan through the junction of syn-four_way-3003-0000010 (SceneGenerator seed 3003, scene 10) whose metric
 // simulation leaves the road: the case of the deeper drivable retry.
 inline Trajectory JunctionTurn() {

@@ -53,15 +53,7 @@ std::vector<Case> Cases(const SceneContext* corridor, const SceneContext* narrow
     c.options.time_budget_s = 300.0;  // no deadline: the results must not depend on the machine's load
     cases.push_back(std::move(c));
   };
-  RefineInput parked;
-  parked.initial = Start(8.0);
-  parked.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
-  Obstacle car;
-  car.id = "parked";
-  car.length = 4.5;
-  car.width = 1.9;
-  car.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
-  parked.obstacles.push_back(car);
+  const RefineInput parked = fixtures::StraightPastAParkedCar();
   for (const Backend b : {Backend::kIpopt, Backend::kCeres, Backend::kSmooth}) add("parked car", parked, corridor, b);
 
   RefineInput crossing;

@@ -27,20 +27,7 @@ using fixtures::Corridor;
 using fixtures::JunctionTurn;
 using fixtures::NavsimFrom;
 using fixtures::Start;
-
-// 8 m/s straight along y = 0 through a car parked at x = 24 m, 0.8 m to the left.
-RefineInput StraightPastAParkedCar() {
-  RefineInput in;
-  in.initial = Start(8.0);
-  in.trajectory = NavsimFrom([](double t) { return Vec2(8 * t, 0.0); });
-  Obstacle parked;
-  parked.id = "parked";
-  parked.length = 4.5;
-  parked.width = 1.9;
-  parked.center = Trajectory({{0.0, {24.0, 0.8, 0.0}}, {5.0, {24.0, 0.8, 0.0}}});
-  in.obstacles.push_back(parked);
-  return in;
-}
+using fixtures::StraightPastAParkedCar;
 
 struct ComfortCase {
   std::string name;
